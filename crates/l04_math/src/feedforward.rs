@@ -1,0 +1,231 @@
+//! The feedforward gait prior (paper section 3): a phase clock driving per-leg foot height
+//! and a shared lateral sway, with a double-support band.
+//!
+//! With the double-support fraction `D`, each leg swings for `s = (1 − D)/2` of the cycle:
+//! the left leg on phase `[0, s)`, the right leg half a period later on `[0.5, 0.5 + s)`; both
+//! feet are down for the remaining fraction `D`. Inside its swing window a leg follows the
+//! raised sinusoid `w(t) = (1 − cos(2π t/s))/2` (0 at lift-off and touch-down with zero slope,
+//! 1 at mid-swing), so position *and* velocity are continuous:
+//! ```text
+//! z_i(phase) = z_max − (z_max − z_min)·w(t_i)      (Z down: z_max = stance, z_min = apex)
+//! y(phase)   = A_sway·(w(t_L) − w(t_R))            (feet shift towards the swing side, i.e.
+//!                                                   the COM moves over the support foot, and
+//!                                                   return to 0 in double support)
+//! ```
+//! In stand mode nothing moves: both feet at `z_max`, `y = 0`, the phase frozen. A stop
+//! request takes effect at the next instant with both feet down, so a swing never snaps.
+
+use serde::{Deserialize, Serialize};
+use thiserror::Error;
+
+use crate::kinematics::FootPlacement;
+use crate::side::{PerSide, Side};
+
+/// Which foot swings first when stepping starts (the paper's reset rule).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum FirstSwing {
+    Left,
+    Right,
+    /// Random, from a uniform sample the caller draws (seeded in training).
+    Random,
+    /// The foot on the side the command moves or turns to; left when the command is straight.
+    FromCommand,
+}
+
+impl FirstSwing {
+    /// Resolves the rule: `lateral_mps`/`yaw_rate_radps` are the velocity command (FLU:
+    /// +y left, +yaw left), `uniform` a sample in `[0, 1)` used only by [`FirstSwing::Random`].
+    pub fn resolve(self, lateral_mps: f64, yaw_rate_radps: f64, uniform: f64) -> Side {
+        const DEADBAND: f64 = 1e-3;
+        match self {
+            FirstSwing::Left => Side::Left,
+            FirstSwing::Right => Side::Right,
+            FirstSwing::Random => {
+                if uniform < 0.5 {
+                    Side::Left
+                } else {
+                    Side::Right
+                }
+            }
+            FirstSwing::FromCommand => {
+                let lead = if lateral_mps.abs() > DEADBAND { lateral_mps } else { yaw_rate_radps };
+                if lead < -DEADBAND { Side::Right } else { Side::Left }
+            }
+        }
+    }
+}
+
+/// Shape of the feedforward gait; lengths in the paper frame (COM origin, Z down).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FeedforwardParams {
+    /// Gait cycle (one left and one right step).
+    pub period_s: f64,
+    /// Fraction of the cycle with both feet down, in `[0, 1)`.
+    pub double_support_fraction: f64,
+    /// Foot depth in stance (the largest Z).
+    pub z_max_m: f64,
+    /// Foot depth at the apex of a swing (the smallest Z).
+    pub z_min_m: f64,
+    /// Amplitude of the lateral sway of the feet relative to the COM.
+    pub sway_m: f64,
+    /// Forward offset of both feet.
+    pub x_m: f64,
+}
+
+#[derive(Debug, Error, Clone, PartialEq)]
+pub enum FeedforwardError {
+    #[error("period_s = {0} must be finite and positive")]
+    Period(f64),
+    #[error("double_support_fraction = {0} must be in [0, 1)")]
+    DoubleSupport(f64),
+    #[error("z_min_m = {z_min} must be finite and not above z_max_m = {z_max} (Z points down: the apex is the smaller value)")]
+    Heights { z_min: f64, z_max: f64 },
+    #[error("sway_m = {0} and x_m = {1} must be finite")]
+    Offsets(f64, f64),
+}
+
+impl FeedforwardParams {
+    pub fn validate(&self) -> Result<(), FeedforwardError> {
+        if !(self.period_s.is_finite() && self.period_s > 0.0) {
+            return Err(FeedforwardError::Period(self.period_s));
+        }
+        if !(0.0..1.0).contains(&self.double_support_fraction) {
+            return Err(FeedforwardError::DoubleSupport(self.double_support_fraction));
+        }
+        if !(self.z_min_m.is_finite() && self.z_max_m.is_finite() && self.z_min_m <= self.z_max_m) {
+            return Err(FeedforwardError::Heights { z_min: self.z_min_m, z_max: self.z_max_m });
+        }
+        if !(self.sway_m.is_finite() && self.x_m.is_finite()) {
+            return Err(FeedforwardError::Offsets(self.sway_m, self.x_m));
+        }
+        Ok(())
+    }
+
+    /// Fraction of the cycle one leg spends in swing.
+    pub fn swing_fraction(&self) -> f64 {
+        0.5 * (1.0 - self.double_support_fraction)
+    }
+
+    /// Swing weight `w ∈ [0, 1]` of a leg at cycle phase `phase ∈ [0, 1)`.
+    pub fn swing_weight(&self, side: Side, phase: f64) -> f64 {
+        let start = match side {
+            Side::Left => 0.0,
+            Side::Right => 0.5,
+        };
+        let t = (phase - start).rem_euclid(1.0);
+        let s = self.swing_fraction();
+        if t < s { 0.5 * (1.0 - (std::f64::consts::TAU * t / s).cos()) } else { 0.0 }
+    }
+
+    /// The stance placement (stand mode): both feet down, no sway.
+    pub fn stance(&self) -> FootPlacement {
+        FootPlacement { x_m: PerSide::both(self.x_m), y_m: 0.0, z_m: PerSide::both(self.z_max_m), yaw_rad: 0.0 }
+    }
+
+    /// The stepping placement at a phase (pure function of the phase).
+    pub fn placement_at(&self, phase: f64) -> FootPlacement {
+        let w = PerSide::from_fn(|side| self.swing_weight(side, phase));
+        let lift = self.z_max_m - self.z_min_m;
+        FootPlacement {
+            x_m: PerSide::both(self.x_m),
+            y_m: self.sway_m * (w.left - w.right),
+            z_m: w.map(|w| self.z_max_m - lift * w),
+            yaw_rad: 0.0,
+        }
+    }
+
+    /// True when both feet are down at this phase.
+    pub fn in_double_support(&self, phase: f64) -> bool {
+        Side::BOTH.iter().all(|&side| self.swing_weight(side, phase) == 0.0)
+    }
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum GaitMode {
+    /// Feet down, still.
+    Standing,
+    Stepping,
+    /// Stepping until both feet are down, then standing.
+    Stopping,
+}
+
+/// One tick of the feedforward.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct FeedforwardSample {
+    /// Cycle phase in `[0, 1)` (frozen while standing).
+    pub phase: f64,
+    pub mode: GaitMode,
+    pub placement: FootPlacement,
+}
+
+/// The phase clock and mode of the feedforward gait.
+#[derive(Clone, Debug)]
+pub struct Feedforward {
+    params: FeedforwardParams,
+    phase: f64,
+    mode: GaitMode,
+}
+
+impl Feedforward {
+    pub fn new(params: FeedforwardParams) -> Result<Self, FeedforwardError> {
+        params.validate()?;
+        Ok(Self { params, phase: 0.0, mode: GaitMode::Standing })
+    }
+
+    pub fn params(&self) -> &FeedforwardParams {
+        &self.params
+    }
+
+    pub fn mode(&self) -> GaitMode {
+        self.mode
+    }
+
+    pub fn phase(&self) -> f64 {
+        self.phase
+    }
+
+    /// Starts stepping with `first` swinging first (reset rule). No effect while stepping.
+    pub fn start(&mut self, first: Side) {
+        match self.mode {
+            GaitMode::Standing => {
+                self.phase = match first {
+                    Side::Left => 0.0,
+                    Side::Right => 0.5,
+                };
+                self.mode = GaitMode::Stepping;
+            }
+            GaitMode::Stopping => self.mode = GaitMode::Stepping,
+            GaitMode::Stepping => {}
+        }
+    }
+
+    /// Asks to stand; takes effect when both feet are down.
+    pub fn request_stop(&mut self) {
+        if self.mode == GaitMode::Stepping {
+            self.mode = GaitMode::Stopping;
+        }
+    }
+
+    /// The current sample without advancing.
+    pub fn sample(&self) -> FeedforwardSample {
+        let placement = match self.mode {
+            GaitMode::Standing => self.params.stance(),
+            GaitMode::Stepping | GaitMode::Stopping => self.params.placement_at(self.phase),
+        };
+        FeedforwardSample { phase: self.phase, mode: self.mode, placement }
+    }
+
+    /// Advances the clock by the measured `dt_s` and returns the new sample.
+    pub fn step(&mut self, dt_s: f64) -> FeedforwardSample {
+        if self.mode != GaitMode::Standing && dt_s.is_finite() && dt_s > 0.0 {
+            self.phase = (self.phase + dt_s / self.params.period_s).rem_euclid(1.0);
+            if self.mode == GaitMode::Stopping && self.params.in_double_support(self.phase) {
+                self.mode = GaitMode::Standing;
+            }
+        }
+        self.sample()
+    }
+}

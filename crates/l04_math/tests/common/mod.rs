@@ -1,0 +1,37 @@
+//! Test data for the math crate: a geometry deliberately unlike the robot's (the robot's own
+//! values live in params/ and are tested by the params and sim crates).
+#![allow(dead_code)]
+
+use l04_math::{Interval, LegGeometry, LegLimits, VirtualLegModel};
+
+pub fn model() -> VirtualLegModel {
+    VirtualLegModel::new(
+        LegGeometry { com_to_o_m: 0.17, hip_a_m: 0.055, hip_b_m: 0.09, hip_c_m: 0.035, rod_spacing_m: 0.07 },
+        LegLimits {
+            hip_yaw_rad: Interval::symmetric(0.4),
+            hip_roll_rad: Interval::symmetric(0.3),
+            hip_pitch_rad: Interval::new(-0.7, 0.6),
+            rod_m: Interval::new(0.36, 0.72),
+            leg_length_m: Interval::new(0.40, 0.68),
+        },
+    )
+    .expect("test geometry is valid")
+}
+
+/// xorshift64*: a fixed-seed generator so every run samples the same points.
+pub struct Rng(u64);
+
+impl Rng {
+    pub fn new(seed: u64) -> Self {
+        Self(seed.max(1))
+    }
+    pub fn uniform(&mut self) -> f64 {
+        self.0 ^= self.0 >> 12;
+        self.0 ^= self.0 << 25;
+        self.0 ^= self.0 >> 27;
+        (self.0.wrapping_mul(0x2545_F491_4F6C_DD1D) >> 11) as f64 / (1u64 << 53) as f64
+    }
+    pub fn in_interval(&mut self, iv: Interval) -> f64 {
+        iv.min + self.uniform() * iv.width()
+    }
+}
