@@ -108,13 +108,23 @@ impl FeedforwardParams {
         0.5 * (1.0 - self.double_support_fraction)
     }
 
-    /// Swing weight `w ∈ [0, 1]` of a leg at cycle phase `phase ∈ [0, 1)`.
-    pub fn swing_weight(&self, side: Side, phase: f64) -> f64 {
+    /// Time since the leg's swing window opened, as a cycle fraction in `[0, 1)`.
+    fn since_swing_start(side: Side, phase: f64) -> f64 {
         let start = match side {
             Side::Left => 0.0,
             Side::Right => 0.5,
         };
-        let t = (phase - start).rem_euclid(1.0);
+        (phase - start).rem_euclid(1.0)
+    }
+
+    /// True while the leg is inside its swing window `[start, start + s)`.
+    pub fn in_swing(&self, side: Side, phase: f64) -> bool {
+        Self::since_swing_start(side, phase) < self.swing_fraction()
+    }
+
+    /// Swing weight `w ∈ [0, 1]` of a leg at cycle phase `phase ∈ [0, 1)`.
+    pub fn swing_weight(&self, side: Side, phase: f64) -> f64 {
+        let t = Self::since_swing_start(side, phase);
         let s = self.swing_fraction();
         if t < s { 0.5 * (1.0 - (std::f64::consts::TAU * t / s).cos()) } else { 0.0 }
     }
@@ -138,7 +148,7 @@ impl FeedforwardParams {
 
     /// True when both feet are down at this phase.
     pub fn in_double_support(&self, phase: f64) -> bool {
-        Side::BOTH.iter().all(|&side| self.swing_weight(side, phase) == 0.0)
+        !Side::BOTH.iter().any(|&side| self.in_swing(side, phase))
     }
 }
 

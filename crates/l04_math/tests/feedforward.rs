@@ -1,0 +1,153 @@
+use l04_math::{Feedforward, FeedforwardParams, FirstSwing, GaitMode, Side};
+
+const DT: f64 = 0.001;
+
+fn params() -> FeedforwardParams {
+    FeedforwardParams {
+        period_s: 0.6,
+        double_support_fraction: 0.2,
+        z_max_m: 0.83,
+        z_min_m: 0.77,
+        sway_m: 0.03,
+        x_m: 0.01,
+    }
+}
+
+#[test]
+fn double_support_fraction_matches_its_parameter_within_one_sample() {
+    for ds in [0.0, 0.1, 0.2, 0.35, 0.6] {
+        let p = FeedforwardParams { double_support_fraction: ds, ..params() };
+        let n = (p.period_s / DT).round() as usize;
+        let both_down = (0..n).filter(|&k| p.in_double_support(k as f64 / n as f64)).count();
+        let expected = ds * n as f64;
+        assert!((both_down as f64 - expected).abs() <= 1.0, "D={ds}: {both_down} of {n} samples, want {expected}");
+        let samples_with_feet_at_z_max =
+            (0..n).filter(|&k| p.placement_at(k as f64 / n as f64).z_m.to_array_pair() == [p.z_max_m; 2]).count();
+        // Plus the two lift-off instants, where the swinging foot is still at z_max.
+        assert!((samples_with_feet_at_z_max as f64 - expected - 2.0).abs() <= 1.0);
+    }
+}
+
+trait Pair {
+    fn to_array_pair(&self) -> [f64; 2];
+}
+impl Pair for l04_math::PerSide<f64> {
+    fn to_array_pair(&self) -> [f64; 2] {
+        [self.left, self.right]
+    }
+}
+
+#[test]
+fn legs_are_half_a_period_apart() {
+    let p = params();
+    for k in 0..1000 {
+        let phase = k as f64 / 1000.0;
+        let now = p.placement_at(phase);
+        let later = p.placement_at((phase + 0.5) % 1.0);
+        assert!((now.z_m.right - later.z_m.left).abs() < 1e-12, "phase {phase}");
+        assert!((now.z_m.left - later.z_m.right).abs() < 1e-12, "phase {phase}");
+        assert!((now.y_m + later.y_m).abs() < 1e-12, "sway mirrors: phase {phase}");
+    }
+}
+
+#[test]
+fn the_swing_reaches_z_min_at_mid_swing_and_sways_to_the_swing_side() {
+    let p = params();
+    let s = p.swing_fraction();
+    let mid_left = p.placement_at(0.5 * s);
+    assert!((mid_left.z_m.left - p.z_min_m).abs() < 1e-12);
+    assert_eq!(mid_left.z_m.right, p.z_max_m);
+    assert!((mid_left.y_m - p.sway_m).abs() < 1e-12, "COM over the right foot: feet at +y");
+    assert!((p.placement_at(0.5 + 0.5 * s).y_m + p.sway_m).abs() < 1e-12);
+}
+
+#[test]
+fn position_and_velocity_are_continuous() {
+    let p = params();
+    let mut ff = Feedforward::new(p).unwrap();
+    ff.start(Side::Left);
+    // Peak acceleration of the raised cosine: (lift/2)·(2π/(s·T))².
+    let omega = std::f64::consts::TAU / (p.swing_fraction() * p.period_s);
+    let a_max = 0.5 * (p.z_max_m - p.z_min_m) * omega * omega;
+    let mut prev = ff.sample().placement;
+    let mut prev_v = [0.0; 2];
+    for _ in 0..3000 {
+        let now = ff.step(DT).placement;
+        let v = [(now.z_m.left - prev.z_m.left) / DT, (now.z_m.right - prev.z_m.right) / DT];
+        for i in 0..2 {
+            // A velocity jump (e.g. a plain half-sine) would break this by orders of magnitude.
+            assert!((v[i] - prev_v[i]).abs() <= a_max * DT * 1.01, "velocity step {} > {}", (v[i] - prev_v[i]).abs(), a_max * DT);
+        }
+        prev_v = v;
+        prev = now;
+    }
+}
+
+#[test]
+fn stand_mode_is_still() {
+    let mut ff = Feedforward::new(params()).unwrap();
+    let first = ff.sample();
+    for _ in 0..2000 {
+        assert_eq!(ff.step(DT), first);
+    }
+    assert_eq!(first.mode, GaitMode::Standing);
+    assert_eq!(first.placement, params().stance());
+}
+
+#[test]
+fn a_stop_request_waits_for_both_feet_down() {
+    let p = params();
+    let mut ff = Feedforward::new(p).unwrap();
+    ff.start(Side::Right);
+    for _ in 0..50 {
+        ff.step(DT);
+    }
+    assert!(!p.in_double_support(ff.phase()), "right foot is mid-swing");
+    let mid_swing_z = ff.sample().placement.z_m.right;
+    ff.request_stop();
+    assert_eq!(ff.mode(), GaitMode::Stopping);
+    let s = ff.step(DT);
+    assert!((s.placement.z_m.right - mid_swing_z).abs() < 0.01, "no snap to stance");
+    let mut ticks = 0;
+    while ff.mode() != GaitMode::Standing {
+        ff.step(DT);
+        ticks += 1;
+        assert!(ticks < 1000);
+    }
+    // The swing had (s·T − 51 ms) left; it finishes, then the feet stay down.
+    let remaining = (p.swing_fraction() * p.period_s / DT) as i32 - 51;
+    assert!((ticks - remaining).abs() <= 2, "stopped after {ticks}, want ~{remaining}");
+    assert_eq!(ff.sample().placement, p.stance());
+}
+
+#[test]
+fn start_swings_the_chosen_foot_first() {
+    for first in Side::BOTH {
+        let mut ff = Feedforward::new(params()).unwrap();
+        ff.start(first);
+        let s = ff.step(0.02).placement;
+        assert!(s.z_m[first] < params().z_max_m);
+        assert_eq!(s.z_m[first.other()], params().z_max_m);
+    }
+}
+
+#[test]
+fn reset_rule() {
+    assert_eq!(FirstSwing::Left.resolve(-1.0, -1.0, 0.9), Side::Left);
+    assert_eq!(FirstSwing::Right.resolve(1.0, 1.0, 0.1), Side::Right);
+    assert_eq!(FirstSwing::Random.resolve(0.0, 0.0, 0.25), Side::Left);
+    assert_eq!(FirstSwing::Random.resolve(0.0, 0.0, 0.75), Side::Right);
+    // Stepping to the right (−y) leads with the right foot; lateral beats yaw.
+    assert_eq!(FirstSwing::FromCommand.resolve(-0.2, 0.5, 0.0), Side::Right);
+    assert_eq!(FirstSwing::FromCommand.resolve(0.0, -0.5, 0.0), Side::Right);
+    assert_eq!(FirstSwing::FromCommand.resolve(0.0, 0.5, 0.0), Side::Left);
+    assert_eq!(FirstSwing::FromCommand.resolve(0.0, 0.0, 0.0), Side::Left);
+}
+
+#[test]
+fn bad_parameters_are_refused() {
+    assert!(Feedforward::new(FeedforwardParams { period_s: 0.0, ..params() }).is_err());
+    assert!(Feedforward::new(FeedforwardParams { double_support_fraction: 1.0, ..params() }).is_err());
+    assert!(Feedforward::new(FeedforwardParams { z_min_m: 0.9, ..params() }).is_err());
+    assert!(Feedforward::new(FeedforwardParams { sway_m: f64::NAN, ..params() }).is_err());
+}

@@ -1,0 +1,55 @@
+use l04_math::{Interval, PdGains, PdLimits, TargetClamp, pd_effort};
+
+const GAINS: PdGains = PdGains { kp: 100.0, kd: 2.0 };
+const LIMITS: PdLimits = PdLimits { position: Interval::new(-0.5, 0.5), effort: 30.0 };
+
+#[test]
+fn effort_is_kp_error_minus_kd_velocity() {
+    // 100·(0.1 − 0.0) − 2·1.5 = 7
+    let out = pd_effort(0.1, 0.0, 1.5, GAINS, LIMITS, TargetClamp::PositionOnly);
+    assert!((out.effort - 7.0).abs() < 1e-12);
+    assert!(!out.saturated);
+}
+
+#[test]
+fn effort_is_clamped_to_the_limit_and_flagged() {
+    // 100·0.4 = 40 N·m > 30
+    let out = pd_effort(0.4, 0.0, 0.0, GAINS, LIMITS, TargetClamp::PositionOnly);
+    assert_eq!(out.effort, 30.0);
+    assert!(out.saturated);
+    let out = pd_effort(-0.4, 0.0, 0.0, GAINS, LIMITS, TargetClamp::PositionOnly);
+    assert_eq!(out.effort, -30.0);
+}
+
+#[test]
+fn targets_beyond_the_joint_limit_are_clamped_first() {
+    // Target 2.0 → 0.5; at q = 0.45: 100·0.05 = 5
+    let out = pd_effort(2.0, 0.45, 0.0, GAINS, LIMITS, TargetClamp::PositionOnly);
+    assert_eq!(out.target, 0.5);
+    assert!((out.effort - 5.0).abs() < 1e-12);
+}
+
+#[test]
+fn torque_feasible_clamp_keeps_the_motor_out_of_saturation() {
+    // q = 0, q̇ = 1: band = [(2 − 30)/100, (2 + 30)/100] = [−0.28, 0.32]
+    let out = pd_effort(0.45, 0.0, 1.0, GAINS, LIMITS, TargetClamp::TorqueFeasible);
+    assert!((out.target - 0.32).abs() < 1e-12);
+    assert!((out.effort - 30.0).abs() < 1e-9);
+    assert!(!out.saturated);
+    let out = pd_effort(-0.45, 0.0, 1.0, GAINS, LIMITS, TargetClamp::TorqueFeasible);
+    assert!((out.target + 0.28).abs() < 1e-12);
+}
+
+#[test]
+fn damping_mode_only_resists_motion() {
+    let out = pd_effort(0.3, 0.0, -2.0, PdGains::damping(3.0), LIMITS, TargetClamp::TorqueFeasible);
+    assert_eq!(out.effort, 6.0);
+}
+
+#[test]
+fn rods_use_newtons_per_metre() {
+    let rod = PdLimits { position: Interval::new(0.38, 0.70), effort: 400.0 };
+    // 8000 N/m · 0.01 m − 150 N·s/m · 0.1 m/s = 65 N
+    let out = pd_effort(0.59, 0.58, 0.1, PdGains { kp: 8000.0, kd: 150.0 }, rod, TargetClamp::PositionOnly);
+    assert!((out.effort - 65.0).abs() < 1e-9);
+}
