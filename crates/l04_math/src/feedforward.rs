@@ -72,6 +72,8 @@ pub struct FeedforwardParams {
     pub sway_m: f64,
     /// Forward offset of both feet.
     pub x_m: f64,
+    /// Reset rule: which foot swings first.
+    pub first_swing: FirstSwing,
 }
 
 #[derive(Debug, Error, Clone, PartialEq)]

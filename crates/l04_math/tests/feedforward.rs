@@ -10,6 +10,7 @@ fn params() -> FeedforwardParams {
         z_min_m: 0.77,
         sway_m: 0.03,
         x_m: 0.01,
+        first_swing: FirstSwing::FromCommand,
     }
 }
 

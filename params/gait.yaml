@@ -1,0 +1,20 @@
+# Feedforward gait, low-pass filter and control rates (paper sections 3 and 4.1).
+# Foot depths are in the paper frame: origin at the COM point, Z DOWN (larger = lower foot).
+# z_max_m must equal the default stance's foot depth (checked by `l04 check-params`).
+/**:
+  ros__parameters:
+    gait:
+      rates:
+        hardware_hz: 1000          # PD, filter and sensor tick (paper: 1000 Hz)
+        policy_hz: 40              # policy and IK (paper: 40 Hz); must divide hardware_hz
+      feedforward:
+        period_s: 0.6              # [A] one left + one right step
+        double_support_fraction: 0.2   # [A] fraction of the cycle with both feet down
+        z_max_m: 0.835             # stance depth = com_to_o + b + default leg length (0.17 + 0.085 + 0.58)
+        z_min_m: 0.785             # [A] swing apex: 5 cm foot lift
+        sway_m: 0.02               # [A] lateral sway amplitude of the feet relative to the COM
+        x_m: 0.0                   # forward offset of both feet
+        first_swing: from_command  # left | right | random | from_command
+      filter:
+        kind: first_order          # first_order (exact discretisation) | butterworth2
+        cutoff_hz: 4.0             # paper: 4 Hz; sample period is 1/hardware_hz
