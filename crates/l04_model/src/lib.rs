@@ -1,0 +1,346 @@
+//! # l04_model — the MuJoCo model, generated from `params/robot.yaml`
+//!
+//! `models/l04.xml` is *generated* by `l04 gen-model` from the robot params, and a test
+//! regenerates it and fails on any difference, so the MJCF and `params/` cannot drift.
+//!
+//! Structure (FLU, world z up): a floating `base` at the paper's COM point B with the `imu`
+//! site; head and arms; per leg `yaw_carrier_* (hip_yaw_*) → roll_link_* (hip_roll_*) →
+//! thigh_* (hip_pitch_*) → rod_front_*, rod_back_* (slides) and foot_* (the passive slide
+//! `leg_*` carrying the site `*_foot` at the virtual foot point F).
+//! * The split pairs `hip_yaw_l/r` and `hip_roll_l/r` are held equal by joint equalities and
+//!   driven by one motor each through a fixed tendon with coefficients ½, ½ (so the motor
+//!   effort is the pair's total, as for the canonical joint: power τ·q̇ = τ_L q̇ + τ_R q̇).
+//! * `leg_*` is held at the mean of the two rods by a tendon equality, so `*_foot` sits at
+//!   the midpoint of the rod tips; it has negligible mass and no actuator.
+//! * Only the spherical rod tips collide, and only with the floor.
+//! * Actuators appear in canonical joint order: actuator `i` drives canonical joint `i`.
+
+use std::fmt::Write as _;
+
+use l04_math::Side;
+use l04_params::{BodyParams, Joint, JointKind, Robot};
+
+/// The keyframe holding the default stance on the floor.
+pub const STAND_KEYFRAME: &str = "stand";
+/// Name of the floating base body and of its free joint.
+pub const BASE_BODY: &str = "base";
+pub const ROOT_JOINT: &str = "root";
+pub const IMU_SITE: &str = "imu";
+pub const IMU_QUAT_SENSOR: &str = "imu_quat";
+pub const IMU_GYRO_SENSOR: &str = "imu_gyro";
+pub const IMU_ACC_SENSOR: &str = "imu_acc";
+
+/// The MJCF site at the virtual foot point F of a leg.
+pub fn foot_site(side: Side) -> &'static str {
+    match side {
+        Side::Left => "l_foot",
+        Side::Right => "r_foot",
+    }
+}
+
+/// The passive slide that carries a leg's foot site.
+pub fn virtual_leg_joint(side: Side) -> &'static str {
+    match side {
+        Side::Left => "leg_l",
+        Side::Right => "leg_r",
+    }
+}
+
+/// The contact geom at the tip of a rod (`front` or `back`).
+pub fn rod_tip_geom(rod_joint: &str) -> String {
+    format!("{rod_joint}_tip")
+}
+
+fn suffix(side: Side) -> &'static str {
+    match side {
+        Side::Left => "l",
+        Side::Right => "r",
+    }
+}
+
+fn v3(v: [f64; 3]) -> String {
+    format!("{} {} {}", v[0], v[1], v[2])
+}
+
+fn mirror(v: [f64; 3], side: Side) -> [f64; 3] {
+    [v[0], side.sign() * v[1], v[2]]
+}
+
+/// Builds the MJCF text. Deterministic: the same params give the same bytes.
+pub fn generate_mjcf(robot: &Robot) -> String {
+    Generator::new(robot).run()
+}
+
+struct Generator<'a> {
+    robot: &'a Robot,
+    out: String,
+    depth: usize,
+    /// MJCF joints in tree order with their stand value: the keyframe's qpos layout.
+    qpos: Vec<(String, Vec<f64>)>,
+}
+
+impl<'a> Generator<'a> {
+    fn new(robot: &'a Robot) -> Self {
+        Self { robot, out: String::with_capacity(16 * 1024), depth: 0, qpos: Vec::new() }
+    }
+
+    fn line(&mut self, text: &str) {
+        for _ in 0..self.depth {
+            self.out.push_str("  ");
+        }
+        self.out.push_str(text);
+        self.out.push('\n');
+    }
+
+    fn open(&mut self, text: &str) {
+        self.line(text);
+        self.depth += 1;
+    }
+
+    fn close(&mut self, tag: &str) {
+        self.depth -= 1;
+        self.line(&format!("</{tag}>"));
+    }
+
+    fn joint_params(&self, name: &str) -> &'a Joint {
+        self.robot.joint(name).unwrap_or_else(|| panic!("validated params have joint `{name}`"))
+    }
+
+    fn inertial(&mut self, body: &BodyParams, side: Side, offset: [f64; 3]) {
+        let com = mirror(body.com_m, side);
+        let pos = [com[0] + offset[0], com[1] + offset[1], com[2] + offset[2]];
+        self.line(&format!(r#"<inertial pos="{}" mass="{}" diaginertia="{}"/>"#, v3(pos), body.mass_kg, v3(body.inertia_kgm2)));
+    }
+
+    /// An MJCF joint for a canonical joint (or a split-pair member of `canonical`).
+    fn joint(&mut self, mjcf_name: &str, canonical: &str, axis: [f64; 3]) {
+        let j = self.joint_params(canonical);
+        let kind = match j.kind {
+            JointKind::Revolute => "hinge",
+            JointKind::Prismatic => "slide",
+        };
+        // Slides take `ref` = the default so the body frames below are drawn at the stance.
+        let reference = if j.kind == JointKind::Prismatic { format!(r#" ref="{}""#, j.default) } else { String::new() };
+        self.line(&format!(
+            r#"<joint name="{mjcf_name}" type="{kind}" axis="{}" range="{} {}"{reference} armature="{}" damping="{}"/>"#,
+            v3(axis),
+            j.position.min,
+            j.position.max,
+            j.armature,
+            j.damping
+        ));
+        self.qpos.push((mjcf_name.to_owned(), vec![j.default]));
+    }
+
+    fn run(mut self) -> String {
+        let robot = self.robot;
+        let p = &robot.params;
+        let sim = &p.simulation;
+        let base_z = self.stand_base_height();
+        self.line(&format!(
+            "<!-- GENERATED by `l04 gen-model` from params/robot.yaml ({}). Do not edit: change params/ and regenerate. -->",
+            p.name
+        ));
+        self.open(r#"<mujoco model="l04">"#);
+        self.line(r#"<compiler angle="radian" autolimits="true"/>"#);
+        self.line(&format!(r#"<option timestep="{}" integrator="implicitfast"/>"#, sim.timestep_s));
+        self.open("<default>");
+        self.line(r#"<geom contype="0" conaffinity="0" rgba="0.6 0.62 0.68 1"/>"#);
+        self.line(&format!(
+            r#"<equality solref="{} {}" solimp="{}"/>"#,
+            sim.equality_solref[0],
+            sim.equality_solref[1],
+            sim.equality_solimp.map(|v| v.to_string()).join(" ")
+        ));
+        self.close("default");
+        self.open("<worldbody>");
+        self.line(r#"<light name="sun" pos="0 0 4" dir="0 0 -1" directional="true"/>"#);
+        self.line(&format!(
+            r#"<geom name="floor" type="plane" size="0 0 0.05" contype="1" conaffinity="0" friction="{} 0.005 0.0001" rgba="0.85 0.85 0.82 1"/>"#,
+            sim.foot_friction
+        ));
+        self.open(&format!(r#"<body name="{BASE_BODY}" pos="0 0 {base_z}">"#));
+        self.line(&format!(r#"<freejoint name="{ROOT_JOINT}"/>"#));
+        self.qpos.push((ROOT_JOINT.to_owned(), vec![0.0, 0.0, base_z, 1.0, 0.0, 0.0, 0.0]));
+        self.inertial(&p.bodies.torso, Side::Left, [0.0; 3]);
+        self.line(r#"<geom name="torso" type="box" size="0.08 0.12 0.14" pos="0 0 0.14"/>"#);
+        self.line(r#"<geom name="pelvis" type="box" size="0.05 0.1 0.03" pos="0 0 -0.14"/>"#);
+        self.line(&format!(r#"<site name="{IMU_SITE}" pos="0 0 0" size="0.01"/>"#));
+        self.head();
+        for side in Side::BOTH {
+            self.arm(side);
+        }
+        for side in Side::BOTH {
+            self.leg(side);
+        }
+        self.close("body");
+        self.close("worldbody");
+        self.couplings();
+        self.actuators();
+        self.sensors();
+        self.keyframe();
+        self.close("mujoco");
+        self.out
+    }
+
+    /// Base height with the default stance's rod tips touching the floor.
+    fn stand_base_height(&self) -> f64 {
+        let legs = self.robot.leg_model().forward(&self.robot.default_lower());
+        legs.left.foot_m[2].max(legs.right.foot_m[2]) + self.robot.params.geometry.rod_tip_radius_m
+    }
+
+    fn head(&mut self) {
+        let p = &self.robot.params;
+        let (bodies, ub) = (&p.bodies, &p.upper_body);
+        self.open(&format!(r#"<body name="neck" pos="{}">"#, v3(ub.neck_m)));
+        self.joint("head_yaw", "head_yaw", [0.0, 0.0, 1.0]);
+        self.inertial(&bodies.neck, Side::Left, [0.0; 3]);
+        self.open(r#"<body name="head" pos="0 0 0">"#);
+        self.joint("head_pitch", "head_pitch", [0.0, 1.0, 0.0]);
+        self.inertial(&bodies.head, Side::Left, ub.head_offset_m);
+        self.line(&format!(r#"<geom name="head" type="sphere" size="0.09" pos="{}"/>"#, v3(ub.head_offset_m)));
+        self.close("body");
+        self.close("body");
+    }
+
+    fn arm(&mut self, side: Side) {
+        let p = &self.robot.params;
+        let (bodies, ub) = (&p.bodies, &p.upper_body);
+        let s = suffix(side);
+        let (upper, fore) = (ub.upper_arm_length_m, ub.forearm_length_m);
+        self.open(&format!(r#"<body name="shoulder_{s}" pos="{}">"#, v3(mirror(ub.shoulder_m, side))));
+        self.joint(&format!("shoulder_pitch_{s}"), &format!("shoulder_pitch_{s}"), [0.0, 1.0, 0.0]);
+        self.inertial(&bodies.shoulder, side, [0.0; 3]);
+        self.open(&format!(r#"<body name="upper_arm_{s}" pos="0 0 0">"#));
+        self.joint(&format!("shoulder_roll_{s}"), &format!("shoulder_roll_{s}"), [1.0, 0.0, 0.0]);
+        self.inertial(&bodies.upper_arm, side, [0.0; 3]);
+        self.line(&format!(r#"<geom name="upper_arm_{s}" type="capsule" size="0.035" fromto="0 0 0 0 0 {}"/>"#, -upper));
+        self.open(&format!(r#"<body name="forearm_{s}" pos="0 0 {}">"#, -upper));
+        self.joint(&format!("elbow_{s}"), &format!("elbow_{s}"), [0.0, 1.0, 0.0]);
+        self.inertial(&bodies.forearm, side, [0.0; 3]);
+        self.line(&format!(r#"<geom name="forearm_{s}" type="capsule" size="0.03" fromto="0 0 0 0 0 {}"/>"#, -fore));
+        self.close("body");
+        self.close("body");
+        self.close("body");
+    }
+
+    fn leg(&mut self, side: Side) {
+        let p = &self.robot.params;
+        let (g, bodies) = (&p.geometry, &p.bodies);
+        let s = suffix(side);
+        let sign = side.sign();
+        let [yaw_l, yaw_r] = self.joint_params("hip_yaw").split_pair.clone().expect("validated split pair");
+        let [roll_l, roll_r] = self.joint_params("hip_roll").split_pair.clone().expect("validated split pair");
+        let (yaw, roll) = match side {
+            Side::Left => (yaw_l, roll_l),
+            Side::Right => (yaw_r, roll_r),
+        };
+        self.open(&format!(r#"<body name="yaw_carrier_{s}" pos="0 0 {}">"#, -g.com_to_o_m));
+        self.joint(&yaw, "hip_yaw", [0.0, 0.0, 1.0]);
+        self.inertial(&bodies.yaw_carrier, side, [0.0; 3]);
+        self.open(&format!(r#"<body name="roll_link_{s}" pos="0 {} 0">"#, sign * g.hip_a_m));
+        self.joint(&roll, "hip_roll", [1.0, 0.0, 0.0]);
+        self.inertial(&bodies.roll_link, side, [0.0; 3]);
+        self.line(&format!(
+            r#"<geom name="roll_link_{s}" type="capsule" size="0.025" fromto="0 0 0 0 {} {}"/>"#,
+            sign * g.hip_c_m,
+            -g.hip_b_m
+        ));
+        self.open(&format!(r#"<body name="thigh_{s}" pos="0 {} {}">"#, sign * g.hip_c_m, -g.hip_b_m));
+        self.joint(&format!("hip_pitch_{s}"), &format!("hip_pitch_{s}"), [0.0, 1.0, 0.0]);
+        self.inertial(&bodies.thigh, side, [0.0; 3]);
+        self.line(&format!(r#"<geom name="thigh_{s}" type="box" size="{} 0.03 0.13" pos="0 0 -0.13"/>"#, 0.5 * g.rod_spacing_m + 0.02));
+        for (rod, x) in [("front", 0.5 * g.rod_spacing_m), ("back", -0.5 * g.rod_spacing_m)] {
+            let name = format!("rod_{rod}_{s}");
+            let length = self.joint_params(&name).default;
+            self.open(&format!(r#"<body name="{name}" pos="{x} 0 0">"#));
+            self.joint(&name, &name, [0.0, 0.0, -1.0]);
+            self.inertial(&bodies.rod, side, [0.0; 3]);
+            self.line(&format!(r#"<geom name="{name}_shaft" type="capsule" size="0.012" fromto="0 0 -0.1 0 0 {}"/>"#, -length));
+            self.line(&format!(
+                r#"<geom name="{}" type="sphere" size="{}" pos="0 0 {}" contype="0" conaffinity="1" condim="3" friction="{} 0.005 0.0001" rgba="0.2 0.2 0.25 1"/>"#,
+                rod_tip_geom(&name),
+                g.rod_tip_radius_m,
+                -length,
+                p.simulation.foot_friction
+            ));
+            self.close("body");
+        }
+        let leg_ref = 0.5 * (self.joint_params(&format!("rod_front_{s}")).default + self.joint_params(&format!("rod_back_{s}")).default);
+        let leg = virtual_leg_joint(side);
+        self.open(&format!(r#"<body name="foot_{s}" pos="0 0 0">"#));
+        self.line(&format!(r#"<joint name="{leg}" type="slide" axis="0 0 -1" ref="{leg_ref}" armature="0.001"/>"#));
+        self.qpos.push((leg.to_owned(), vec![leg_ref]));
+        self.inertial(&bodies.virtual_foot, side, [0.0, 0.0, -leg_ref]);
+        self.line(&format!(r#"<site name="{}" pos="0 0 {}" size="0.015" rgba="1 0.4 0.1 1"/>"#, foot_site(side), -leg_ref));
+        self.close("body");
+        self.close("body");
+        self.close("body");
+        self.close("body");
+    }
+
+    fn couplings(&mut self) {
+        let pairs: Vec<(String, [String; 2])> = self
+            .robot
+            .joints()
+            .iter()
+            .filter_map(|j| j.split_pair.clone().map(|pair| (j.name.clone(), pair)))
+            .collect();
+        self.open("<tendon>");
+        for (name, [l, r]) in &pairs {
+            self.open(&format!(r#"<fixed name="{name}">"#));
+            self.line(&format!(r#"<joint joint="{l}" coef="0.5"/>"#));
+            self.line(&format!(r#"<joint joint="{r}" coef="0.5"/>"#));
+            self.close("fixed");
+        }
+        for side in Side::BOTH {
+            let s = suffix(side);
+            self.open(&format!(r#"<fixed name="{}_mean">"#, virtual_leg_joint(side)));
+            self.line(&format!(r#"<joint joint="{}" coef="1"/>"#, virtual_leg_joint(side)));
+            self.line(&format!(r#"<joint joint="rod_front_{s}" coef="-0.5"/>"#));
+            self.line(&format!(r#"<joint joint="rod_back_{s}" coef="-0.5"/>"#));
+            self.close("fixed");
+        }
+        self.close("tendon");
+        self.open("<equality>");
+        for (name, [l, r]) in &pairs {
+            self.line(&format!(r#"<joint name="{name}_pair" joint1="{l}" joint2="{r}" polycoef="0 1 0 0 0"/>"#));
+        }
+        for side in Side::BOTH {
+            let leg = virtual_leg_joint(side);
+            self.line(&format!(r#"<tendon name="{leg}_midpoint" tendon1="{leg}_mean"/>"#));
+        }
+        self.close("equality");
+    }
+
+    fn actuators(&mut self) {
+        self.open("<actuator>");
+        for j in self.robot.joints() {
+            let target = if j.split_pair.is_some() { "tendon" } else { "joint" };
+            let e = j.effort_max;
+            self.line(&format!(r#"<motor name="{0}" {target}="{0}" ctrlrange="{1} {e}"/>"#, j.name, -e));
+        }
+        self.close("actuator");
+    }
+
+    fn sensors(&mut self) {
+        self.open("<sensor>");
+        self.line(&format!(r#"<framequat name="{IMU_QUAT_SENSOR}" objtype="site" objname="{IMU_SITE}"/>"#));
+        self.line(&format!(r#"<gyro name="{IMU_GYRO_SENSOR}" site="{IMU_SITE}"/>"#));
+        self.line(&format!(r#"<accelerometer name="{IMU_ACC_SENSOR}" site="{IMU_SITE}"/>"#));
+        self.close("sensor");
+    }
+
+    fn keyframe(&mut self) {
+        let mut qpos = String::new();
+        for (i, v) in self.qpos.iter().flat_map(|(_, v)| v.iter()).enumerate() {
+            if i > 0 {
+                qpos.push(' ');
+            }
+            let _ = write!(qpos, "{v}");
+        }
+        self.open("<keyframe>");
+        self.line(&format!(r#"<key name="{STAND_KEYFRAME}" qpos="{qpos}"/>"#));
+        self.close("keyframe");
+    }
+}

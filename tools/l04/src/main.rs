@@ -1,1 +1,271 @@
-fn main(){}
+//! `l04`: the bring-up CLI for engineers at the robot. Every command reads `params/` (or
+//! `--params DIR`, or `$L04_PARAMS_DIR`) and calls the shared math crate; nothing here
+//! computes kinematics of its own.
+
+use std::io::Write as _;
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use clap::{Args, Parser, Subcommand};
+use l04_math::{Feedforward, FootPlacement, LowerBodyJoints, LowerJoint, PerSide, Side};
+use l04_params::Params;
+use serde_json::{Map, Value, json};
+
+#[derive(Parser)]
+#[command(name = "l04", version, about = "L04 bring-up tools: kinematics, gait tables, params checks, MJCF generation")]
+struct Cli {
+    /// Directory with robot.yaml and gait.yaml [default: $L04_PARAMS_DIR or ./params]
+    #[arg(long, global = true, value_name = "DIR")]
+    params: Option<PathBuf>,
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Validate the params files; names the file, key and problem of every error.
+    CheckParams,
+    /// Forward kinematics: lower-body joints -> foot points F (paper frame), JSON on stdout.
+    Fk(FkArgs),
+    /// Inverse kinematics: foot placement (paper frame) -> joints, JSON on stdout.
+    Ik(IkArgs),
+    /// One or more gait periods of feedforward targets and their IK joints, CSV on stdout.
+    Gait(GaitArgs),
+    /// Write the MJCF model generated from robot.yaml (or check the committed one).
+    GenModel(GenModelArgs),
+}
+
+#[derive(Args)]
+struct FkArgs {
+    /// Joint values as NAME=VALUE (rad or m), starting from the default stance; repeatable.
+    #[arg(long = "joint", value_name = "NAME=VALUE", value_parser = parse_assignment)]
+    joints: Vec<(String, f64)>,
+}
+
+#[derive(Args)]
+struct IkArgs {
+    /// Left foot x (m, forward) [default: stance]
+    #[arg(long, allow_negative_numbers = true)]
+    x_l: Option<f64>,
+    /// Right foot x (m, forward) [default: stance]
+    #[arg(long, allow_negative_numbers = true)]
+    x_r: Option<f64>,
+    /// Shared lateral position of the feet's midpoint (m, left) [default: stance]
+    #[arg(long, allow_negative_numbers = true)]
+    y: Option<f64>,
+    /// Left foot depth below the COM (m, Z down) [default: stance]
+    #[arg(long, allow_negative_numbers = true)]
+    z_l: Option<f64>,
+    /// Right foot depth below the COM (m, Z down) [default: stance]
+    #[arg(long, allow_negative_numbers = true)]
+    z_r: Option<f64>,
+    /// Shared hip yaw (rad, left positive) [default: 0]
+    #[arg(long, allow_negative_numbers = true)]
+    yaw: Option<f64>,
+}
+
+#[derive(Args)]
+struct GaitArgs {
+    /// Number of gait periods to print.
+    #[arg(long, default_value_t = 1)]
+    periods: u32,
+    /// Sample rate of the table [default: the policy rate from gait.yaml, where the IK runs]
+    #[arg(long, value_name = "HZ")]
+    rate: Option<f64>,
+    /// Which foot swings first [default: the rule in gait.yaml, with a straight command]
+    #[arg(long, value_enum)]
+    first: Option<FirstFoot>,
+}
+
+#[derive(Clone, Copy, clap::ValueEnum)]
+enum FirstFoot {
+    Left,
+    Right,
+}
+
+#[derive(Args)]
+struct GenModelArgs {
+    /// Output file.
+    #[arg(short, long, default_value = "models/l04.xml")]
+    output: PathBuf,
+    /// Do not write: exit with an error if the file differs from what params/ generates.
+    #[arg(long)]
+    check: bool,
+}
+
+#[derive(Debug, thiserror::Error)]
+enum CliError {
+    #[error(transparent)]
+    Params(#[from] l04_params::ParamsError),
+    #[error("unknown joint `{0}` (lower-body joints: {1})")]
+    UnknownJoint(String, String),
+    #[error(transparent)]
+    Ik(#[from] l04_math::IkError),
+    #[error("{path}: {source}")]
+    Io { path: PathBuf, source: std::io::Error },
+    #[error("{0} is out of date: run `l04 gen-model` and commit the result")]
+    ModelOutOfDate(PathBuf),
+    #[error("--rate must be finite and > 0, got {0}")]
+    Rate(f64),
+    #[error("writing to stdout: {0}")]
+    Stdout(#[from] std::io::Error),
+}
+
+fn parse_assignment(s: &str) -> Result<(String, f64), String> {
+    let (name, value) = s.split_once('=').ok_or_else(|| format!("`{s}` is not NAME=VALUE"))?;
+    let value: f64 = value.trim().parse().map_err(|e| format!("`{value}`: {e}"))?;
+    if !value.is_finite() {
+        return Err(format!("`{s}`: value must be finite"));
+    }
+    Ok((name.trim().to_owned(), value))
+}
+
+fn main() -> ExitCode {
+    tracing_subscriber::fmt()
+        .with_writer(std::io::stderr)
+        .with_env_filter(tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "info".into()))
+        .init();
+    let cli = Cli::parse();
+    match run(cli) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+fn run(cli: Cli) -> Result<(), CliError> {
+    let dir = cli.params.unwrap_or_else(l04_params::default_params_dir);
+    let params = Params::load(&dir)?;
+    match cli.command {
+        Command::CheckParams => {
+            let r = &params.robot;
+            let g = &params.gait;
+            println!(
+                "params OK ({}): {} joints, {} Hz hardware / {} Hz policy (every {} ticks), stance foot depth {:.4} m",
+                dir.display(),
+                r.joints().len(),
+                g.params.rates.hardware_hz,
+                g.params.rates.policy_hz,
+                g.decimation,
+                g.feedforward().z_max_m
+            );
+            Ok(())
+        }
+        Command::Fk(args) => fk(&params, args),
+        Command::Ik(args) => ik(&params, args),
+        Command::Gait(args) => gait(&params, args),
+        Command::GenModel(args) => gen_model(&params, args),
+    }
+}
+
+fn print_json(value: &Value) -> Result<(), CliError> {
+    let mut out = std::io::stdout().lock();
+    serde_json::to_writer_pretty(&mut out, value).map_err(std::io::Error::from)?;
+    writeln!(out)?;
+    Ok(())
+}
+
+fn joints_json(joints: &LowerBodyJoints) -> Value {
+    let map: Map<String, Value> = LowerJoint::ALL.iter().map(|&j| (j.name().to_owned(), json!(joints.get(j)))).collect();
+    Value::Object(map)
+}
+
+fn fk(params: &Params, args: FkArgs) -> Result<(), CliError> {
+    let robot = &params.robot;
+    let mut joints = robot.default_lower();
+    for (name, value) in args.joints {
+        let role = LowerJoint::ALL.iter().copied().find(|j| j.name() == name).ok_or_else(|| {
+            CliError::UnknownJoint(name.clone(), LowerJoint::ALL.map(|j| j.name()).join(", "))
+        })?;
+        joints.set(role, value);
+    }
+    let model = robot.leg_model();
+    let legs = model.forward(&joints);
+    print_json(&json!({
+        "frame": "paper: origin at the COM point, x forward, y left, z down (m, rad)",
+        "joints": joints_json(&joints),
+        "left": legs.left,
+        "right": legs.right,
+        "placement": model.forward_placement(&joints),
+    }))
+}
+
+fn ik(params: &Params, args: IkArgs) -> Result<(), CliError> {
+    let model = params.robot.leg_model();
+    let stance = model.forward_placement(&params.robot.default_lower());
+    let target = FootPlacement {
+        x_m: PerSide::new(args.x_l.unwrap_or(stance.x_m.left), args.x_r.unwrap_or(stance.x_m.right)),
+        y_m: args.y.unwrap_or(stance.y_m),
+        z_m: PerSide::new(args.z_l.unwrap_or(stance.z_m.left), args.z_r.unwrap_or(stance.z_m.right)),
+        yaw_rad: args.yaw.unwrap_or(0.0),
+    };
+    let solution = model.inverse(&target)?;
+    if solution.clamped.any() {
+        tracing::warn!(clamped = ?solution.clamped, "target outside the workspace: clamped to the nearest reachable point");
+    }
+    print_json(&json!({
+        "frame": "paper: origin at the COM point, x forward, y left, z down (m, rad)",
+        "target": target,
+        "joints": joints_json(&solution.joints),
+        "clamped": solution.clamped,
+        "any_clamped": solution.clamped.any(),
+        "reached": solution.reached,
+    }))
+}
+
+fn gait(params: &Params, args: GaitArgs) -> Result<(), CliError> {
+    let rates = params.gait.params.rates;
+    let rate = args.rate.unwrap_or(f64::from(rates.policy_hz));
+    if !(rate.is_finite() && rate > 0.0) {
+        return Err(CliError::Rate(rate));
+    }
+    let ff_params = *params.gait.feedforward();
+    let first = match args.first {
+        Some(FirstFoot::Left) => Side::Left,
+        Some(FirstFoot::Right) => Side::Right,
+        None => ff_params.first_swing.resolve(0.0, 0.0, 0.0),
+    };
+    let model = params.robot.leg_model();
+    let mut ff = Feedforward::new(ff_params).expect("validated by l04_params");
+    ff.start(first);
+    let dt = 1.0 / rate;
+    let rows = (f64::from(args.periods) * ff_params.period_s * rate).round() as u64;
+    let mut out = std::io::BufWriter::new(std::io::stdout().lock());
+    let joint_cols: Vec<&str> = LowerJoint::ALL.iter().map(|j| j.name()).collect();
+    writeln!(out, "t_s,phase,x_l_m,x_r_m,y_m,z_l_m,z_r_m,yaw_rad,clamped,{}", joint_cols.join(","))?;
+    let mut sample = ff.sample();
+    for k in 0..rows {
+        let ik = model.inverse(&sample.placement)?;
+        let p = sample.placement.to_array();
+        write!(out, "{:.4},{:.4}", k as f64 * dt, sample.phase)?;
+        for v in p {
+            write!(out, ",{v:.6}")?;
+        }
+        write!(out, ",{}", u8::from(ik.clamped.any()))?;
+        for v in ik.joints.to_array() {
+            write!(out, ",{v:.6}")?;
+        }
+        writeln!(out)?;
+        sample = ff.step(dt);
+    }
+    out.flush()?;
+    Ok(())
+}
+
+fn gen_model(params: &Params, args: GenModelArgs) -> Result<(), CliError> {
+    let xml = l04_model::generate_mjcf(&params.robot);
+    let io = |source| CliError::Io { path: args.output.clone(), source };
+    if args.check {
+        let current = std::fs::read_to_string(&args.output).map_err(io)?;
+        if current != xml {
+            return Err(CliError::ModelOutOfDate(args.output));
+        }
+        println!("{} matches params/", args.output.display());
+        return Ok(());
+    }
+    std::fs::write(&args.output, xml).map_err(io)?;
+    println!("wrote {}", args.output.display());
+    Ok(())
+}
