@@ -62,14 +62,14 @@
           <body name="thigh_l" pos="0 0.035 -0.085">
             <joint name="hip_pitch_l" type="hinge" axis="0 1 0" range="-0.7 0.7" armature="0.02" damping="0.3"/>
             <inertial pos="0 0 -0.12" mass="2.6" diaginertia="0.02 0.02 0.004"/>
-            <geom name="thigh_l" type="box" size="0.06 0.03 0.13" pos="0 0 -0.13"/>
-            <body name="rod_front_l" pos="0.04 0 0">
+            <geom name="thigh_l" type="box" size="0.07 0.03 0.13" pos="0 0 -0.13"/>
+            <body name="rod_front_l" pos="0.05 0 0">
               <joint name="rod_front_l" type="slide" axis="0 0 -1" range="0.38 0.7" ref="0.58" armature="0.3" damping="5"/>
               <inertial pos="0 0 -0.25" mass="0.35" diaginertia="0.004 0.004 0.0001"/>
               <geom name="rod_front_l_shaft" type="capsule" size="0.012" fromto="0 0 -0.1 0 0 -0.58"/>
               <geom name="rod_front_l_tip" type="sphere" size="0.02" pos="0 0 -0.58" contype="0" conaffinity="1" condim="3" friction="1 0.005 0.0001" rgba="0.2 0.2 0.25 1"/>
             </body>
-            <body name="rod_back_l" pos="-0.04 0 0">
+            <body name="rod_back_l" pos="-0.05 0 0">
               <joint name="rod_back_l" type="slide" axis="0 0 -1" range="0.38 0.7" ref="0.58" armature="0.3" damping="5"/>
               <inertial pos="0 0 -0.25" mass="0.35" diaginertia="0.004 0.004 0.0001"/>
               <geom name="rod_back_l_shaft" type="capsule" size="0.012" fromto="0 0 -0.1 0 0 -0.58"/>
@@ -93,14 +93,14 @@
           <body name="thigh_r" pos="0 -0.035 -0.085">
             <joint name="hip_pitch_r" type="hinge" axis="0 1 0" range="-0.7 0.7" armature="0.02" damping="0.3"/>
             <inertial pos="0 0 -0.12" mass="2.6" diaginertia="0.02 0.02 0.004"/>
-            <geom name="thigh_r" type="box" size="0.06 0.03 0.13" pos="0 0 -0.13"/>
-            <body name="rod_front_r" pos="0.04 0 0">
+            <geom name="thigh_r" type="box" size="0.07 0.03 0.13" pos="0 0 -0.13"/>
+            <body name="rod_front_r" pos="0.05 0 0">
               <joint name="rod_front_r" type="slide" axis="0 0 -1" range="0.38 0.7" ref="0.58" armature="0.3" damping="5"/>
               <inertial pos="0 0 -0.25" mass="0.35" diaginertia="0.004 0.004 0.0001"/>
               <geom name="rod_front_r_shaft" type="capsule" size="0.012" fromto="0 0 -0.1 0 0 -0.58"/>
               <geom name="rod_front_r_tip" type="sphere" size="0.02" pos="0 0 -0.58" contype="0" conaffinity="1" condim="3" friction="1 0.005 0.0001" rgba="0.2 0.2 0.25 1"/>
             </body>
-            <body name="rod_back_r" pos="-0.04 0 0">
+            <body name="rod_back_r" pos="-0.05 0 0">
               <joint name="rod_back_r" type="slide" axis="0 0 -1" range="0.38 0.7" ref="0.58" armature="0.3" damping="5"/>
               <inertial pos="0 0 -0.25" mass="0.35" diaginertia="0.004 0.004 0.0001"/>
               <geom name="rod_back_r_shaft" type="capsule" size="0.012" fromto="0 0 -0.1 0 0 -0.58"/>

@@ -354,6 +354,27 @@ impl VirtualLegModel {
         )
     }
 
+    /// A random flat-foot pose strictly inside every limit (each bound shrunk by
+    /// `margin`): for workspace sweeps in tests and random initial poses in training.
+    pub fn sample_flat_foot_joints(&self, rng: &mut crate::SeededRng, margin: f64) -> LowerBodyJoints {
+        let shrink = |iv: Interval| Interval::new(iv.min + margin, iv.max - margin);
+        let lim = &self.limits;
+        let mut joints = LowerBodyJoints {
+            hip_yaw_rad: rng.in_interval(shrink(lim.hip_yaw_rad)),
+            hip_roll_rad: rng.in_interval(shrink(lim.hip_roll_rad)),
+            ..Default::default()
+        };
+        for side in Side::BOTH {
+            let pitch = rng.in_interval(shrink(lim.hip_pitch_rad));
+            let length = rng.in_interval(shrink(self.length_band(pitch)));
+            let (front, back) = self.flat_foot_rods(length, pitch);
+            joints.hip_pitch_rad[side] = pitch;
+            joints.rod_front_m[side] = front;
+            joints.rod_back_m[side] = back;
+        }
+        joints
+    }
+
     /// Rod lengths (front, back) that give virtual-leg length `l` and a flat foot at pitch θ.
     #[inline]
     pub fn flat_foot_rods(&self, leg_length_m: f64, pitch_rad: f64) -> (f64, f64) {

@@ -27,6 +27,7 @@ pub mod filter;
 pub mod kinematics;
 pub mod pd;
 pub mod range;
+pub mod rng;
 pub mod side;
 
 pub use feedforward::{Feedforward, FeedforwardError, FeedforwardParams, FeedforwardSample, FirstSwing, GaitMode};
@@ -35,6 +36,7 @@ pub use kinematics::{
     FootPlacement, GeometryError, IkClamps, IkError, IkSolution, LegGeometry, LegLimits, LegPose, LowerBodyJoints,
     LowerJoint, VirtualLegModel,
 };
-pub use pd::{PdGains, PdLimits, PdOutput, TargetClamp, pd_effort};
+pub use pd::{JointPd, PdGains, PdLimits, PdOutput, TargetClamp, pd_effort};
 pub use range::Interval;
+pub use rng::SeededRng;
 pub use side::{PerSide, Side};

@@ -69,3 +69,42 @@ pub fn pd_effort(target: f64, q: f64, qdot: f64, gains: PdGains, limits: PdLimit
     let effort = raw.clamp(-limits.effort, limits.effort);
     PdOutput { effort, target, saturated: effort != raw }
 }
+
+/// The PD law over all joints, with gains and limits fixed at configure time.
+#[derive(Clone, Debug)]
+pub struct JointPd {
+    gains: Vec<PdGains>,
+    limits: Vec<PdLimits>,
+    clamp: TargetClamp,
+}
+
+impl JointPd {
+    /// `gains` and `limits` in canonical joint order (their lengths must match).
+    pub fn new(gains: Vec<PdGains>, limits: Vec<PdLimits>, clamp: TargetClamp) -> Self {
+        assert_eq!(gains.len(), limits.len(), "one gain and one limit per joint");
+        Self { gains, limits, clamp }
+    }
+
+    pub fn len(&self) -> usize {
+        self.gains.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.gains.is_empty()
+    }
+
+    pub fn gains(&self) -> &[PdGains] {
+        &self.gains
+    }
+
+    /// Efforts for every joint into `out`; returns how many saturated. No allocation.
+    pub fn efforts(&self, targets: &[f64], q: &[f64], qdot: &[f64], out: &mut [f64]) -> usize {
+        let mut saturated = 0;
+        for i in 0..self.gains.len() {
+            let o = pd_effort(targets[i], q[i], qdot[i], self.gains[i], self.limits[i], self.clamp);
+            out[i] = o.effort;
+            saturated += usize::from(o.saturated);
+        }
+        saturated
+    }
+}

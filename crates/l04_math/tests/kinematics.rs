@@ -1,34 +1,7 @@
 mod common;
 
 use common::{Rng, model};
-use l04_math::{FootPlacement, IkError, Interval, LowerBodyJoints, PerSide, Side};
-
-/// Joints with a flat foot, strictly inside every limit (shrunk by `margin`).
-fn random_flat_foot_joints(rng: &mut Rng, margin: f64) -> LowerBodyJoints {
-    let m = model();
-    let lim = *m.limits();
-    let shrink = |iv: Interval| Interval::new(iv.min + margin, iv.max - margin);
-    let mut joints = LowerBodyJoints {
-        hip_yaw_rad: rng.in_interval(shrink(lim.hip_yaw_rad)),
-        hip_roll_rad: rng.in_interval(shrink(lim.hip_roll_rad)),
-        ..Default::default()
-    };
-    for side in Side::BOTH {
-        let pitch = rng.in_interval(shrink(lim.hip_pitch_rad));
-        // Length band for this pitch (both rods in stroke, flat foot), shrunk as well.
-        let half = 0.5 * m.geometry().rod_spacing_m * pitch.tan().abs();
-        let band = Interval::new(
-            lim.leg_length_m.min.max(lim.rod_m.min + half) + margin,
-            lim.leg_length_m.max.min(lim.rod_m.max - half) - margin,
-        );
-        let length = rng.in_interval(band);
-        let (front, back) = m.flat_foot_rods(length, pitch);
-        joints.hip_pitch_rad[side] = pitch;
-        joints.rod_front_m[side] = front;
-        joints.rod_back_m[side] = back;
-    }
-    joints
-}
+use l04_math::{FootPlacement, IkError, LowerBodyJoints, PerSide, Side};
 
 #[test]
 fn fk_ik_round_trip_is_exact_over_the_workspace() {
@@ -36,7 +9,7 @@ fn fk_ik_round_trip_is_exact_over_the_workspace() {
     let mut rng = Rng::new(0x104);
     let (mut worst_m, mut worst_rad) = (0.0f64, 0.0f64);
     for _ in 0..20_000 {
-        let joints = random_flat_foot_joints(&mut rng, 1e-6);
+        let joints = m.sample_flat_foot_joints(&mut rng, 1e-6);
         let placement = m.forward_placement(&joints);
         let ik = m.inverse(&placement).expect("finite target");
         assert!(!ik.clamped.any(), "interior target was clamped: {joints:?} -> {:?}", ik.clamped);

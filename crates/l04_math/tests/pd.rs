@@ -53,3 +53,15 @@ fn rods_use_newtons_per_metre() {
     let out = pd_effort(0.59, 0.58, 0.1, PdGains { kp: 8000.0, kd: 150.0 }, rod, TargetClamp::PositionOnly);
     assert!((out.effort - 65.0).abs() < 1e-9);
 }
+
+#[test]
+fn joint_pd_applies_each_joints_law_and_counts_saturation() {
+    let rod = PdLimits { position: Interval::new(0.38, 0.70), effort: 400.0 };
+    let pd = l04_math::JointPd::new(vec![GAINS, PdGains { kp: 8000.0, kd: 150.0 }], vec![LIMITS, rod], TargetClamp::PositionOnly);
+    let mut out = [0.0; 2];
+    // Joint 0 saturates (100·0.4 = 40 > 30); joint 1: 8000·0.01 = 80 N.
+    let saturated = pd.efforts(&[0.4, 0.59], &[0.0, 0.58], &[0.0, 0.0], &mut out);
+    assert_eq!(saturated, 1);
+    assert_eq!(out[0], 30.0);
+    assert!((out[1] - 80.0).abs() < 1e-9);
+}

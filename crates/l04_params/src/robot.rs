@@ -4,7 +4,8 @@ use std::collections::BTreeMap;
 use std::path::Path;
 
 use l04_math::{
-    GeometryError, Interval, LegGeometry, LegLimits, LowerBodyJoints, LowerJoint, PdGains, PdLimits, VirtualLegModel,
+    GeometryError, Interval, JointPd, LegGeometry, LegLimits, LowerBodyJoints, LowerJoint, PdGains, PdLimits, TargetClamp,
+    VirtualLegModel,
 };
 use serde::Deserialize;
 
@@ -211,6 +212,11 @@ impl Robot {
 
     pub fn joint(&self, name: &str) -> Option<&Joint> {
         self.joints.iter().find(|j| j.name == name)
+    }
+
+    /// The PD law with every joint's gains and limits from robot.yaml.
+    pub fn joint_pd(&self, clamp: TargetClamp) -> JointPd {
+        JointPd::new(self.joints.iter().map(|j| j.gains).collect(), self.joints.iter().map(Joint::pd_limits).collect(), clamp)
     }
 
     /// Index of a lower-body role in the canonical order.

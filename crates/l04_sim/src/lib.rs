@@ -1,3 +1,289 @@
-pub fn version() -> &'static str { mujoco_rs::mujoco_version() }
-#[test]
-fn v() { assert_eq!(version(), "3.17.0"); }
+//! # l04_sim — the L04 in MuJoCo
+//!
+//! Loads `models/l04.xml` (generated from `params/`), checks it against the params and the
+//! MuJoCo library version, and exposes the robot in *canonical* joint terms: positions and
+//! velocities per canonical joint (a split pair reads as the mean of its two members, which
+//! the model holds equal), efforts per canonical joint (actuator `i` = joint `i`),
+//! the IMU, the base pose and the foot sites. Robot builds do not depend on this crate.
+
+use std::path::Path;
+use std::sync::Arc;
+
+use l04_math::{PerSide, Side};
+use l04_model::{BASE_BODY, IMU_ACC_SENSOR, IMU_GYRO_SENSOR, IMU_QUAT_SENSOR, IMU_SITE, ROOT_JOINT, STAND_KEYFRAME};
+use l04_params::Robot;
+use mujoco_rs::prelude::{MjData, MjModel, MjtObjBase};
+use thiserror::Error;
+
+/// The MuJoCo release the model and the bindings are pinned to.
+pub const MUJOCO_VERSION: &str = "3.17.0";
+
+#[derive(Debug, Error)]
+pub enum SimError {
+    #[error("libmujoco is version {found}, this build needs {MUJOCO_VERSION} (run launch_scripts/setup.sh)")]
+    Version { found: String },
+    #[error("{path}: MuJoCo refused the model: {message}")]
+    Load { path: String, message: String },
+    #[error("model has no {kind} named `{name}` (regenerate it with `l04 gen-model`)")]
+    Missing { kind: &'static str, name: String },
+    #[error("model actuator {index} is `{found}`, params/ expects `{expected}` (regenerate with `l04 gen-model`)")]
+    ActuatorOrder { index: usize, found: String, expected: String },
+    #[error("model has {found} actuators, params/ has {expected} joints")]
+    ActuatorCount { found: usize, expected: usize },
+    #[error("effort vector has {found} entries, the robot has {expected} joints")]
+    EffortLength { found: usize, expected: usize },
+    #[error("effort for joint {index} is not finite ({value}); refusing to step")]
+    NonFinite { index: usize, value: f64 },
+}
+
+/// Where one canonical joint lives in `qpos`/`qvel` (a split pair has two members).
+#[derive(Clone, Debug)]
+struct JointAddress {
+    qpos: Vec<usize>,
+    dof: Vec<usize>,
+}
+
+/// Raw IMU readings in the IMU site frame (= base frame, FLU).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ImuReading {
+    /// Orientation of the site in the world, `[w, x, y, z]` (MuJoCo order).
+    pub quat_wxyz: [f64; 4],
+    pub gyro_radps: [f64; 3],
+    /// Specific force (gravity reads as +9.81 on z when upright and still).
+    pub accel_mps2: [f64; 3],
+}
+
+pub struct L04Sim {
+    data: MjData<Arc<MjModel>>,
+    joints: Vec<JointAddress>,
+    virtual_legs: PerSide<(usize, [usize; 2])>,
+    foot_sites: PerSide<usize>,
+    base_body: usize,
+    root_qpos: usize,
+    imu: [usize; 3],
+    stand_key: usize,
+}
+
+fn mean_of_members<'a>(values: &[f64], members: impl Iterator<Item = &'a [usize]>, out: &mut [f64]) {
+    for (o, addrs) in out.iter_mut().zip(members) {
+        *o = addrs.iter().map(|&a| values[a]).sum::<f64>() / addrs.len() as f64;
+    }
+}
+
+fn id(model: &MjModel, kind: MjtObjBase, label: &'static str, name: &str) -> Result<usize, SimError> {
+    model.name_to_id(kind, name).ok_or_else(|| SimError::Missing { kind: label, name: name.to_owned() })
+}
+
+impl L04Sim {
+    /// The version of the loaded libmujoco.
+    pub fn mujoco_version() -> &'static str {
+        mujoco_rs::mujoco_version()
+    }
+
+    /// Loads and checks the model; the simulation starts in the `stand` keyframe.
+    pub fn load(path: &Path, robot: &Robot) -> Result<Self, SimError> {
+        let found = Self::mujoco_version();
+        if found != MUJOCO_VERSION {
+            return Err(SimError::Version { found: found.to_owned() });
+        }
+        let model = MjModel::from_xml(path)
+            .map_err(|e| SimError::Load { path: path.display().to_string(), message: e.to_string() })?;
+        Self::from_model(Arc::new(model), robot)
+    }
+
+    fn from_model(model: Arc<MjModel>, robot: &Robot) -> Result<Self, SimError> {
+        let m = &*model;
+        let joint_id = |name: &str| id(m, MjtObjBase::mjOBJ_JOINT, "joint", name);
+        let qpos_of = |jid: usize| m.jnt_qposadr()[jid] as usize;
+        let dof_of = |jid: usize| m.jnt_dofadr()[jid] as usize;
+
+        let mut joints = Vec::with_capacity(robot.joints().len());
+        for joint in robot.joints() {
+            let members: Vec<&str> = match &joint.split_pair {
+                Some([l, r]) => vec![l.as_str(), r.as_str()],
+                None => vec![joint.name.as_str()],
+            };
+            let ids = members.iter().map(|n| joint_id(n)).collect::<Result<Vec<_>, _>>()?;
+            joints.push(JointAddress { qpos: ids.iter().map(|&i| qpos_of(i)).collect(), dof: ids.iter().map(|&i| dof_of(i)).collect() });
+        }
+        let nu = m.ffi().nu as usize;
+        if nu != robot.joints().len() {
+            return Err(SimError::ActuatorCount { found: nu, expected: robot.joints().len() });
+        }
+        for (index, joint) in robot.joints().iter().enumerate() {
+            let found = m.id_to_name(MjtObjBase::mjOBJ_ACTUATOR, index).unwrap_or("").to_owned();
+            if found != joint.name {
+                return Err(SimError::ActuatorOrder { index, found, expected: joint.name.clone() });
+            }
+        }
+        let mut virtual_legs = PerSide::both((0, [0, 0]));
+        let mut foot_sites = PerSide::both(0);
+        for side in Side::BOTH {
+            let leg = joint_id(l04_model::virtual_leg_joint(side))?;
+            let s = match side {
+                Side::Left => "l",
+                Side::Right => "r",
+            };
+            let rods = [joint_id(&format!("rod_front_{s}"))?, joint_id(&format!("rod_back_{s}"))?];
+            virtual_legs[side] = (qpos_of(leg), rods.map(qpos_of));
+            foot_sites[side] = id(m, MjtObjBase::mjOBJ_SITE, "site", l04_model::foot_site(side))?;
+        }
+        let sensor_adr = |name: &str| -> Result<usize, SimError> {
+            Ok(m.sensor_adr()[id(m, MjtObjBase::mjOBJ_SENSOR, "sensor", name)?] as usize)
+        };
+        let imu = [sensor_adr(IMU_QUAT_SENSOR)?, sensor_adr(IMU_GYRO_SENSOR)?, sensor_adr(IMU_ACC_SENSOR)?];
+        id(m, MjtObjBase::mjOBJ_SITE, "site", IMU_SITE)?;
+        let base_body = id(m, MjtObjBase::mjOBJ_BODY, "body", BASE_BODY)?;
+        let root_qpos = qpos_of(joint_id(ROOT_JOINT)?);
+        let stand_key = id(m, MjtObjBase::mjOBJ_KEY, "keyframe", STAND_KEYFRAME)?;
+
+        let data = MjData::new(model.clone());
+        let mut sim = Self { data, joints, virtual_legs, foot_sites, base_body, root_qpos, imu, stand_key };
+        sim.reset_to_stand();
+        Ok(sim)
+    }
+
+    pub fn model(&self) -> &MjModel {
+        self.data.model()
+    }
+
+    /// Back to the default stance on the floor, at rest, time 0.
+    pub fn reset_to_stand(&mut self) {
+        self.data.reset_keyframe(self.stand_key).expect("keyframe id was checked at load");
+        self.data.forward();
+    }
+
+    pub fn time_s(&self) -> f64 {
+        self.data.ffi().time
+    }
+
+    pub fn timestep_s(&self) -> f64 {
+        self.data.model().opt().timestep
+    }
+
+    /// Sets canonical joint positions, keeping the model's equality constraints satisfied
+    /// (both members of a split pair, and the virtual foot slide at the mean of its rods).
+    pub fn set_joint_positions(&mut self, canonical: &[f64]) {
+        let qpos = self.data.qpos_mut();
+        for (addr, &value) in self.joints.iter().zip(canonical) {
+            for &a in &addr.qpos {
+                qpos[a] = value;
+            }
+        }
+        for side in Side::BOTH {
+            let (leg, [front, back]) = self.virtual_legs[side];
+            qpos[leg] = 0.5 * (qpos[front] + qpos[back]);
+        }
+    }
+
+    /// Places the floating base (world position, `[w, x, y, z]` orientation).
+    pub fn set_base_pose(&mut self, position: [f64; 3], quat_wxyz: [f64; 4]) {
+        let r = self.root_qpos;
+        let qpos = self.data.qpos_mut();
+        qpos[r..r + 3].copy_from_slice(&position);
+        qpos[r + 3..r + 7].copy_from_slice(&quat_wxyz);
+    }
+
+    /// Runs MuJoCo's own position kinematics (`mj_kinematics`).
+    pub fn kinematics(&mut self) {
+        self.data.kinematics();
+    }
+
+    /// Canonical joint positions (a split pair reads as the mean of its members, which the
+    /// model's equality holds together).
+    pub fn joint_positions(&self, out: &mut [f64]) {
+        mean_of_members(self.data.qpos(), self.joints.iter().map(|a| a.qpos.as_slice()), out);
+    }
+
+    /// Canonical joint velocities (split pairs as the mean of their members).
+    pub fn joint_velocities(&self, out: &mut [f64]) {
+        mean_of_members(self.data.qvel(), self.joints.iter().map(|a| a.dof.as_slice()), out);
+    }
+
+    /// Largest |left − right| over the split pairs (rad): how well the equality holds.
+    pub fn split_pair_mismatch(&self) -> f64 {
+        let qpos = self.data.qpos();
+        self.joints
+            .iter()
+            .filter(|a| a.qpos.len() == 2)
+            .map(|a| (qpos[a.qpos[0]] - qpos[a.qpos[1]]).abs())
+            .fold(0.0, f64::max)
+    }
+
+    /// Applies canonical efforts (N·m or N) and advances one timestep. Refuses non-finite
+    /// efforts; MuJoCo clamps to each actuator's ctrlrange (the params effort limits).
+    pub fn step(&mut self, efforts: &[f64]) -> Result<(), SimError> {
+        if efforts.len() != self.joints.len() {
+            return Err(SimError::EffortLength { found: efforts.len(), expected: self.joints.len() });
+        }
+        if let Some((index, &value)) = efforts.iter().enumerate().find(|(_, v)| !v.is_finite()) {
+            return Err(SimError::NonFinite { index, value });
+        }
+        self.data.ctrl_mut().copy_from_slice(efforts);
+        self.data.step();
+        Ok(())
+    }
+
+    /// World position of the base (the paper's COM point B).
+    pub fn base_position(&self) -> [f64; 3] {
+        self.data.xpos()[self.base_body]
+    }
+
+    /// Base orientation `[w, x, y, z]` in the world.
+    pub fn base_quat_wxyz(&self) -> [f64; 4] {
+        self.data.xquat()[self.base_body]
+    }
+
+    /// Roll and pitch of the base (rad, ZYX Euler, FLU).
+    pub fn base_roll_pitch(&self) -> (f64, f64) {
+        let m = self.data.xmat()[self.base_body];
+        // Row-major rotation matrix: roll = atan2(R32, R33), pitch = −asin(R31).
+        let roll = m[7].atan2(m[8]);
+        let pitch = -m[6].clamp(-1.0, 1.0).asin();
+        (roll, pitch)
+    }
+
+    pub fn imu(&self) -> ImuReading {
+        let s = self.data.sensordata();
+        let [q, g, a] = self.imu;
+        ImuReading {
+            quat_wxyz: [s[q], s[q + 1], s[q + 2], s[q + 3]],
+            gyro_radps: [s[g], s[g + 1], s[g + 2]],
+            accel_mps2: [s[a], s[a + 1], s[a + 2]],
+        }
+    }
+
+    /// A world point expressed in the paper frame of the base (origin B, x fwd, y left, z down).
+    fn world_to_paper(&self, world: [f64; 3]) -> [f64; 3] {
+        let p = self.data.xpos()[self.base_body];
+        let m = self.data.xmat()[self.base_body];
+        let d = [world[0] - p[0], world[1] - p[1], world[2] - p[2]];
+        // Body-frame coordinates are Rᵀ·d (xmat is row-major body→world).
+        let body = [0, 1, 2].map(|c| m[c] * d[0] + m[3 + c] * d[1] + m[6 + c] * d[2]);
+        [body[0], body[1], -body[2]]
+    }
+
+    /// The `l_foot`/`r_foot` site in the paper frame of the base (valid after kinematics).
+    pub fn foot_site_paper(&self, side: Side) -> [f64; 3] {
+        self.world_to_paper(self.data.site_xpos()[self.foot_sites[side]])
+    }
+
+    /// Midpoint of a leg's two rod-tip geoms in the paper frame of the base.
+    pub fn rod_tip_midpoint_paper(&self, side: Side) -> Result<[f64; 3], SimError> {
+        let s = match side {
+            Side::Left => "l",
+            Side::Right => "r",
+        };
+        let m = self.data.model();
+        let mut mid = [0.0; 3];
+        for rod in ["front", "back"] {
+            let name = l04_model::rod_tip_geom(&format!("rod_{rod}_{s}"));
+            let g = id(m, MjtObjBase::mjOBJ_GEOM, "geom", &name)?;
+            let x = self.data.geom_xpos()[g];
+            for i in 0..3 {
+                mid[i] += 0.5 * x[i];
+            }
+        }
+        Ok(self.world_to_paper(mid))
+    }
+}

@@ -18,20 +18,4 @@ pub fn model() -> VirtualLegModel {
     .expect("test geometry is valid")
 }
 
-/// xorshift64*: a fixed-seed generator so every run samples the same points.
-pub struct Rng(u64);
-
-impl Rng {
-    pub fn new(seed: u64) -> Self {
-        Self(seed.max(1))
-    }
-    pub fn uniform(&mut self) -> f64 {
-        self.0 ^= self.0 >> 12;
-        self.0 ^= self.0 << 25;
-        self.0 ^= self.0 >> 27;
-        (self.0.wrapping_mul(0x2545_F491_4F6C_DD1D) >> 11) as f64 / (1u64 << 53) as f64
-    }
-    pub fn in_interval(&mut self, iv: Interval) -> f64 {
-        iv.min + self.uniform() * iv.width()
-    }
-}
+pub use l04_math::SeededRng as Rng;

@@ -1,0 +1,27 @@
+//! A tiny seeded generator (xorshift64*) for reproducible sampling: the training reset rule
+//! ([`crate::FirstSwing::Random`]), workspace sweeps in tests and benchmarks. Not for crypto.
+
+use crate::range::Interval;
+
+#[derive(Clone, Debug)]
+pub struct SeededRng(u64);
+
+impl SeededRng {
+    pub fn new(seed: u64) -> Self {
+        // xorshift has a fixed point at 0; any other seed is fine.
+        Self(seed.max(1))
+    }
+
+    /// Uniform in `[0, 1)` with 53 random bits.
+    pub fn uniform(&mut self) -> f64 {
+        self.0 ^= self.0 >> 12;
+        self.0 ^= self.0 << 25;
+        self.0 ^= self.0 >> 27;
+        (self.0.wrapping_mul(0x2545_F491_4F6C_DD1D) >> 11) as f64 / (1u64 << 53) as f64
+    }
+
+    /// Uniform in `[iv.min, iv.max)`.
+    pub fn in_interval(&mut self, iv: Interval) -> f64 {
+        iv.min + self.uniform() * iv.width()
+    }
+}

@@ -1,0 +1,132 @@
+//! MuJoCo-backed checks of the model and the math (one process for all slow sim tests).
+
+use l04_math::{SeededRng, Side, TargetClamp};
+use l04_sim::{L04Sim, MUJOCO_VERSION};
+use l04_tests::{model_path, params};
+
+fn sim() -> (l04_params::Params, L04Sim) {
+    let p = params();
+    let sim = L04Sim::load(&model_path(), &p.robot).unwrap_or_else(|e| panic!("{e}"));
+    (p, sim)
+}
+
+#[test]
+fn the_model_loads_in_the_pinned_mujoco_with_params_effort_limits() {
+    assert_eq!(L04Sim::mujoco_version(), MUJOCO_VERSION);
+    let (p, sim) = sim();
+    let ranges = sim.model().actuator_ctrlrange();
+    for (joint, range) in p.robot.joints().iter().zip(ranges) {
+        assert_eq!(*range, [-joint.effort_max, joint.effort_max], "{}", joint.name);
+    }
+}
+
+#[test]
+fn ik_agrees_with_mujoco_kinematics() {
+    let (p, mut sim) = sim();
+    let model = p.robot.leg_model();
+    let mut canonical = p.robot.default_positions();
+    let mut rng = SeededRng::new(0x5eed);
+    let mut worst = 0.0f64;
+    sim.set_base_pose([0.3, -0.2, 1.5], [1.0, 0.0, 0.0, 0.0]);
+    for k in 0..3000 {
+        // Targets: FK of random in-workspace poses, so every one is reachable.
+        let target = model.forward_placement(&model.sample_flat_foot_joints(&mut rng, 1e-4));
+        let ik = model.inverse(&target).unwrap();
+        assert!(!ik.clamped.any());
+        p.robot.lower_into_canonical(&ik.joints, &mut canonical);
+        if k % 2 == 1 {
+            // A tilted base must not matter: sites are compared in the base frame.
+            let (s, c) = (0.3f64).sin_cos();
+            sim.set_base_pose([0.0, 0.0, 1.0], [c, s * 0.6, s * 0.8, 0.0]);
+        }
+        sim.set_joint_positions(&canonical);
+        sim.kinematics();
+        let legs = model.forward(&ik.joints);
+        for side in Side::BOTH {
+            let ours = legs[side].foot_m;
+            let site = sim.foot_site_paper(side);
+            let tips = sim.rod_tip_midpoint_paper(side).unwrap();
+            for i in 0..3 {
+                worst = worst.max((ours[i] - site[i]).abs()).max((ours[i] - tips[i]).abs());
+            }
+            // The IK's own target, through MuJoCo: x and z per foot.
+            assert!((site[0] - target.x_m[side]).abs() < 1e-6 && (site[2] - target.z_m[side]).abs() < 1e-6);
+        }
+        let mean_y = 0.5 * (sim.foot_site_paper(Side::Left)[1] + sim.foot_site_paper(Side::Right)[1]);
+        assert!((mean_y - target.y_m).abs() < 1e-6);
+    }
+    assert!(worst < 1e-6, "IK/FK vs MuJoCo sites and rod tips: {worst} m");
+}
+
+#[test]
+fn pd_at_the_default_pose_stands_for_10_s() {
+    let (p, mut sim) = sim();
+    let pd = p.robot.joint_pd(TargetClamp::PositionOnly);
+    let n = pd.len();
+    let target = p.robot.default_positions();
+    let (mut q, mut qd, mut tau) = (vec![0.0; n], vec![0.0; n], vec![0.0; n]);
+    sim.kinematics();
+    let nominal_height = sim.base_position()[2];
+    let steps = (10.0 / sim.timestep_s()).round() as usize;
+    let (mut worst_height, mut worst_tilt, mut worst_pair) = (0.0f64, 0.0f64, 0.0f64);
+    for k in 0..steps {
+        sim.joint_positions(&mut q);
+        sim.joint_velocities(&mut qd);
+        pd.efforts(&target, &q, &qd, &mut tau);
+        sim.step(&tau).unwrap();
+        if k > 500 {
+            // After the first 0.5 s of settling onto the contacts.
+            worst_pair = worst_pair.max(sim.split_pair_mismatch());
+        }
+        let (roll, pitch) = sim.base_roll_pitch();
+        worst_tilt = worst_tilt.max(roll.abs()).max(pitch.abs());
+        worst_height = worst_height.max((sim.base_position()[2] - nominal_height).abs());
+    }
+    let [x, y, _] = sim.base_position();
+    println!(
+        "standing 10 s: |Δh| max {:.4} m, tilt max {:.3}°, split-pair max {:.2e} rad, drift ({x:.4}, {y:.4}) m",
+        worst_height,
+        worst_tilt.to_degrees(),
+        worst_pair
+    );
+    assert!(worst_height < 0.02, "base height moved {worst_height} m");
+    assert!(worst_tilt.to_degrees() < 3.0, "tilted {}°", worst_tilt.to_degrees());
+    assert!(worst_pair < 1e-3, "split pair differs by {worst_pair} rad");
+    assert!(x.hypot(y) < 0.05, "slid away: ({x}, {y})");
+}
+
+#[test]
+fn the_imu_reads_free_fall_then_gravity_once_standing() {
+    let (p, mut sim) = sim();
+    let pd = p.robot.joint_pd(TargetClamp::PositionOnly);
+    let target = p.robot.default_positions();
+    let n = pd.len();
+    // The keyframe puts the tips exactly on the floor: the first step is (nearly) free fall,
+    // which an accelerometer reads as ~0 specific force.
+    sim.step(&vec![0.0; n]).unwrap();
+    assert!(sim.imu().accel_mps2.iter().all(|a| a.abs() < 0.5), "{:?}", sim.imu().accel_mps2);
+    let (mut q, mut qd, mut tau) = (vec![0.0; n], vec![0.0; n], vec![0.0; n]);
+    for _ in 0..2000 {
+        sim.joint_positions(&mut q);
+        sim.joint_velocities(&mut qd);
+        pd.efforts(&target, &q, &qd, &mut tau);
+        sim.step(&tau).unwrap();
+    }
+    let imu = sim.imu();
+    let g = imu.accel_mps2;
+    let norm = (g[0] * g[0] + g[1] * g[1] + g[2] * g[2]).sqrt();
+    assert!((norm - 9.81).abs() < 0.05 && g[2] > 9.7, "standing still: {g:?}");
+    assert!(imu.gyro_radps.iter().all(|w| w.abs() < 0.05), "{:?}", imu.gyro_radps);
+    assert!(imu.quat_wxyz[0] > 0.999, "upright: {:?}", imu.quat_wxyz);
+}
+
+#[test]
+fn non_finite_efforts_are_refused_before_stepping() {
+    let (_, mut sim) = sim();
+    let mut tau = vec![0.0; 16];
+    tau[3] = f64::NAN;
+    let t0 = sim.time_s();
+    assert!(matches!(sim.step(&tau), Err(l04_sim::SimError::NonFinite { index: 3, .. })));
+    assert_eq!(sim.time_s(), t0, "no step was taken");
+    assert!(sim.step(&[0.0; 3]).is_err());
+}
