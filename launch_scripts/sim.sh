@@ -13,6 +13,6 @@ echo "== params =="
 "$bin/l04" check-params
 "$bin/l04" gen-model --check
 echo "== one gait period (40 Hz): feedforward foot targets and their IK joints =="
-"$bin/l04" gait | cut -d, -f1-7,10-13 | column -t -s,
+"$bin/l04" gait | cut -d, -f1-7,10,11,14,16 | column -t -s,
 echo "== MuJoCo: stand under PD at the default pose =="
 "$bin/l04-sim" stand --seconds "${L04_STAND_SECONDS:-10}"

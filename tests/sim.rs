@@ -62,18 +62,13 @@ fn ik_agrees_with_mujoco_kinematics() {
 fn pd_at_the_default_pose_stands_for_10_s() {
     let (p, mut sim) = sim();
     let pd = p.robot.joint_pd(TargetClamp::PositionOnly);
-    let n = pd.len();
     let target = p.robot.default_positions();
-    let (mut q, mut qd, mut tau) = (vec![0.0; n], vec![0.0; n], vec![0.0; n]);
     sim.kinematics();
     let nominal_height = sim.base_position()[2];
     let steps = (10.0 / sim.timestep_s()).round() as usize;
     let (mut worst_height, mut worst_tilt, mut worst_pair) = (0.0f64, 0.0f64, 0.0f64);
     for k in 0..steps {
-        sim.joint_positions(&mut q);
-        sim.joint_velocities(&mut qd);
-        pd.efforts(&target, &q, &qd, &mut tau);
-        sim.step(&tau).unwrap();
+        sim.step_pd(&pd, &target).unwrap();
         if k > 500 {
             // After the first 0.5 s of settling onto the contacts.
             worst_pair = worst_pair.max(sim.split_pair_mismatch());
@@ -105,12 +100,8 @@ fn the_imu_reads_free_fall_then_gravity_once_standing() {
     // which an accelerometer reads as ~0 specific force.
     sim.step(&vec![0.0; n]).unwrap();
     assert!(sim.imu().accel_mps2.iter().all(|a| a.abs() < 0.5), "{:?}", sim.imu().accel_mps2);
-    let (mut q, mut qd, mut tau) = (vec![0.0; n], vec![0.0; n], vec![0.0; n]);
     for _ in 0..2000 {
-        sim.joint_positions(&mut q);
-        sim.joint_velocities(&mut qd);
-        pd.efforts(&target, &q, &qd, &mut tau);
-        sim.step(&tau).unwrap();
+        sim.step_pd(&pd, &target).unwrap();
     }
     let imu = sim.imu();
     let g = imu.accel_mps2;

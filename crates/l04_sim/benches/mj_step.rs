@@ -13,23 +13,11 @@ fn bench(c: &mut Criterion) {
     let mut sim = L04Sim::load(&root.join("models/l04.xml"), &params.robot).unwrap();
     let pd = params.robot.joint_pd(TargetClamp::PositionOnly);
     let target = params.robot.default_positions();
-    let n = pd.len();
-    let (mut q, mut qd, mut tau) = (vec![0.0; n], vec![0.0; n], vec![0.0; n]);
     // Settle onto the floor first so contacts are active, as in a real run.
     for _ in 0..1000 {
-        sim.joint_positions(&mut q);
-        sim.joint_velocities(&mut qd);
-        pd.efforts(&target, &q, &qd, &mut tau);
-        sim.step(&tau).unwrap();
+        sim.step_pd(&pd, &target).unwrap();
     }
-    c.bench_function("mj_step (L04 standing, 4 contacts)", |b| {
-        b.iter(|| {
-            sim.joint_positions(&mut q);
-            sim.joint_velocities(&mut qd);
-            pd.efforts(&target, &q, &qd, &mut tau);
-            sim.step(black_box(&tau)).unwrap();
-        })
-    });
+    c.bench_function("mj_step (L04 standing under PD, 4 contacts)", |b| b.iter(|| sim.step_pd(&pd, black_box(&target)).unwrap()));
 }
 
 criterion_group! {

@@ -9,7 +9,7 @@
 use std::path::Path;
 use std::sync::Arc;
 
-use l04_math::{PerSide, Side};
+use l04_math::{JointPd, PerSide, Side};
 use l04_model::{BASE_BODY, IMU_ACC_SENSOR, IMU_GYRO_SENSOR, IMU_QUAT_SENSOR, IMU_SITE, ROOT_JOINT, STAND_KEYFRAME};
 use l04_params::Robot;
 use mujoco_rs::prelude::{MjData, MjModel, MjtObjBase};
@@ -62,6 +62,8 @@ pub struct L04Sim {
     root_qpos: usize,
     imu: [usize; 3],
     stand_key: usize,
+    /// Scratch for [`L04Sim::step_pd`], sized once at load.
+    scratch: [Vec<f64>; 3],
 }
 
 fn mean_of_members<'a>(values: &[f64], members: impl Iterator<Item = &'a [usize]>, out: &mut [f64]) {
@@ -138,7 +140,9 @@ impl L04Sim {
         let stand_key = id(m, MjtObjBase::mjOBJ_KEY, "keyframe", STAND_KEYFRAME)?;
 
         let data = MjData::new(model.clone());
-        let mut sim = Self { data, joints, virtual_legs, foot_sites, base_body, root_qpos, imu, stand_key };
+        let n = joints.len();
+        let scratch = [vec![0.0; n], vec![0.0; n], vec![0.0; n]];
+        let mut sim = Self { data, joints, virtual_legs, foot_sites, base_body, root_qpos, imu, stand_key, scratch };
         sim.reset_to_stand();
         Ok(sim)
     }
@@ -222,6 +226,18 @@ impl L04Sim {
         self.data.ctrl_mut().copy_from_slice(efforts);
         self.data.step();
         Ok(())
+    }
+
+    /// Servos every joint toward `targets` with the PD law for one timestep (the robot's
+    /// own PD in the loop, without the node suite); returns how many efforts saturated.
+    pub fn step_pd(&mut self, pd: &JointPd, targets: &[f64]) -> Result<usize, SimError> {
+        let [mut q, mut qd, mut tau] = std::mem::take(&mut self.scratch);
+        self.joint_positions(&mut q);
+        self.joint_velocities(&mut qd);
+        let saturated = pd.efforts(targets, &q, &qd, &mut tau);
+        let stepped = self.step(&tau);
+        self.scratch = [q, qd, tau];
+        stepped.map(|()| saturated)
     }
 
     /// World position of the base (the paper's COM point B).

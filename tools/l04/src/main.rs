@@ -240,12 +240,13 @@ fn gait(params: &Params, args: GaitArgs) -> Result<(), CliError> {
         let ik = model.inverse(&sample.placement)?;
         let p = sample.placement.to_array();
         write!(out, "{:.4},{:.4}", k as f64 * dt, sample.phase)?;
+        // `+ 0.0` prints −0.0 (from atan2 of a signed zero) as 0.
         for v in p {
-            write!(out, ",{v:.6}")?;
+            write!(out, ",{:.6}", v + 0.0)?;
         }
         write!(out, ",{}", u8::from(ik.clamped.any()))?;
         for v in ik.joints.to_array() {
-            write!(out, ",{v:.6}")?;
+            write!(out, ",{:.6}", v + 0.0)?;
         }
         writeln!(out)?;
         sample = ff.step(dt);

@@ -58,8 +58,6 @@ fn run(cli: Cli) -> Result<(), Box<dyn std::error::Error>> {
     let mut sim = L04Sim::load(&cli.model, &params.robot)?;
     let pd = params.robot.joint_pd(TargetClamp::PositionOnly);
     let target = params.robot.default_positions();
-    let n = pd.len();
-    let (mut q, mut qd, mut tau) = (vec![0.0; n], vec![0.0; n], vec![0.0; n]);
     let nominal = sim.base_position()[2];
     let per_second = (1.0 / sim.timestep_s()).round() as usize;
     let steps = (seconds / sim.timestep_s()).round() as usize;
@@ -68,10 +66,7 @@ fn run(cli: Cli) -> Result<(), Box<dyn std::error::Error>> {
     let wall = std::time::Instant::now();
     let mut saturated = 0;
     for k in 1..=steps {
-        sim.joint_positions(&mut q);
-        sim.joint_velocities(&mut qd);
-        saturated += pd.efforts(&target, &q, &qd, &mut tau);
-        sim.step(&tau)?;
+        saturated += sim.step_pd(&pd, &target)?;
         if k % per_second == 0 || k == steps {
             let (roll, pitch) = sim.base_roll_pitch();
             println!(
