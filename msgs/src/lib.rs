@@ -1,0 +1,356 @@
+//! # l04_msgs — the ROS 2 messages of the L04 suite
+//!
+//! Serde structs whose field order, names and types are exactly the ROS 2 definitions, so
+//! that their CDR encoding is what a ROS 2 node sends and expects. Standard types are used
+//! wherever one fits; the suite's own types are defined in the ROS 2 interface package
+//! `msgs/l04_msgs` (`colcon build` it on a ROS machine to `ros2 topic echo` the suite).
+//!
+//! Every type carries its `.msg` text ([`RosMessage::DEFINITION`], read from the files in
+//! `msgs/`), and a test traces each struct's serde layout and compares it with that text
+//! field by field, so the two cannot disagree.
+//!
+//! Empty ROS messages (a service request with no fields) carry the one-byte member
+//! `structure_needs_at_least_one_member`, as the ROS 2 C/C++ type support adds it on the wire.
+
+use serde::{Deserialize, Serialize};
+use serde_big_array::BigArray;
+
+/// A ROS 2 message type: its package, name and `.msg` definition text.
+pub trait RosMessage: Serialize + for<'de> Deserialize<'de> {
+    /// ROS package, e.g. `sensor_msgs`.
+    const PACKAGE: &'static str;
+    /// Type name inside the package, e.g. `JointState`.
+    const NAME: &'static str;
+    /// The interface kind's folder: `msg`, or `srv` for service request/response halves.
+    const KIND: &'static str = "msg";
+    /// The `.msg` text (for a service half: the part of the `.srv` before or after `---`).
+    const DEFINITION: &'static str;
+
+    /// `package/msg/Name`, as `ros2 topic info` prints it.
+    fn type_name() -> String {
+        format!("{}/{}/{}", Self::PACKAGE, Self::KIND, Self::NAME)
+    }
+}
+
+macro_rules! ros_message {
+    ($ty:ty, $pkg:literal, $name:literal, $file:literal) => {
+        impl RosMessage for $ty {
+            const PACKAGE: &'static str = $pkg;
+            const NAME: &'static str = $name;
+            const DEFINITION: &'static str = include_str!($file);
+        }
+    };
+}
+
+pub mod builtin_interfaces {
+    use super::*;
+
+    #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+    pub struct Time {
+        pub sec: i32,
+        pub nanosec: u32,
+    }
+
+    impl Time {
+        /// From seconds since the epoch (or since sim start); non-finite or negative → 0.
+        pub fn from_secs_f64(secs: f64) -> Self {
+            if !(secs.is_finite() && secs >= 0.0) {
+                return Self::default();
+            }
+            let sec = secs.floor();
+            let nanosec = ((secs - sec) * 1e9).round().min(999_999_999.0) as u32;
+            Self { sec: sec.min(f64::from(i32::MAX)) as i32, nanosec }
+        }
+
+        pub fn as_secs_f64(&self) -> f64 {
+            f64::from(self.sec) + f64::from(self.nanosec) * 1e-9
+        }
+    }
+
+    ros_message!(Time, "builtin_interfaces", "Time", "../definitions/builtin_interfaces/msg/Time.msg");
+}
+
+pub mod std_msgs {
+    use super::*;
+
+    #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+    pub struct Header {
+        pub stamp: builtin_interfaces::Time,
+        pub frame_id: String,
+    }
+
+    ros_message!(Header, "std_msgs", "Header", "../definitions/std_msgs/msg/Header.msg");
+}
+
+pub mod geometry_msgs {
+    use super::*;
+
+    #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+    pub struct Vector3 {
+        pub x: f64,
+        pub y: f64,
+        pub z: f64,
+    }
+
+    #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+    pub struct Point {
+        pub x: f64,
+        pub y: f64,
+        pub z: f64,
+    }
+
+    /// `x, y, z, w` on the wire (ROS order; MuJoCo's is `w, x, y, z`).
+    #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+    pub struct Quaternion {
+        pub x: f64,
+        pub y: f64,
+        pub z: f64,
+        pub w: f64,
+    }
+
+    impl Default for Quaternion {
+        /// The identity, as the ROS definition's defaults say (w = 1).
+        fn default() -> Self {
+            Self { x: 0.0, y: 0.0, z: 0.0, w: 1.0 }
+        }
+    }
+
+    #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+    pub struct Pose {
+        pub position: Point,
+        pub orientation: Quaternion,
+    }
+
+    #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+    pub struct PoseWithCovariance {
+        pub pose: Pose,
+        #[serde(with = "BigArray")]
+        pub covariance: [f64; 36],
+    }
+
+    impl Default for PoseWithCovariance {
+        fn default() -> Self {
+            Self { pose: Pose::default(), covariance: [0.0; 36] }
+        }
+    }
+
+    #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+    pub struct Twist {
+        pub linear: Vector3,
+        pub angular: Vector3,
+    }
+
+    #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+    pub struct TwistWithCovariance {
+        pub twist: Twist,
+        #[serde(with = "BigArray")]
+        pub covariance: [f64; 36],
+    }
+
+    impl Default for TwistWithCovariance {
+        fn default() -> Self {
+            Self { twist: Twist::default(), covariance: [0.0; 36] }
+        }
+    }
+
+    ros_message!(Vector3, "geometry_msgs", "Vector3", "../definitions/geometry_msgs/msg/Vector3.msg");
+    ros_message!(Point, "geometry_msgs", "Point", "../definitions/geometry_msgs/msg/Point.msg");
+    ros_message!(Quaternion, "geometry_msgs", "Quaternion", "../definitions/geometry_msgs/msg/Quaternion.msg");
+    ros_message!(Pose, "geometry_msgs", "Pose", "../definitions/geometry_msgs/msg/Pose.msg");
+    ros_message!(PoseWithCovariance, "geometry_msgs", "PoseWithCovariance", "../definitions/geometry_msgs/msg/PoseWithCovariance.msg");
+    ros_message!(Twist, "geometry_msgs", "Twist", "../definitions/geometry_msgs/msg/Twist.msg");
+    ros_message!(TwistWithCovariance, "geometry_msgs", "TwistWithCovariance", "../definitions/geometry_msgs/msg/TwistWithCovariance.msg");
+}
+
+pub mod sensor_msgs {
+    use super::*;
+
+    #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+    pub struct Imu {
+        pub header: std_msgs::Header,
+        pub orientation: geometry_msgs::Quaternion,
+        pub orientation_covariance: [f64; 9],
+        pub angular_velocity: geometry_msgs::Vector3,
+        pub angular_velocity_covariance: [f64; 9],
+        pub linear_acceleration: geometry_msgs::Vector3,
+        pub linear_acceleration_covariance: [f64; 9],
+    }
+
+    #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+    pub struct JointState {
+        pub header: std_msgs::Header,
+        pub name: Vec<String>,
+        pub position: Vec<f64>,
+        pub velocity: Vec<f64>,
+        pub effort: Vec<f64>,
+    }
+
+    ros_message!(Imu, "sensor_msgs", "Imu", "../definitions/sensor_msgs/msg/Imu.msg");
+    ros_message!(JointState, "sensor_msgs", "JointState", "../definitions/sensor_msgs/msg/JointState.msg");
+}
+
+pub mod nav_msgs {
+    use super::*;
+
+    #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+    pub struct Odometry {
+        pub header: std_msgs::Header,
+        pub child_frame_id: String,
+        pub pose: geometry_msgs::PoseWithCovariance,
+        pub twist: geometry_msgs::TwistWithCovariance,
+    }
+
+    ros_message!(Odometry, "nav_msgs", "Odometry", "../definitions/nav_msgs/msg/Odometry.msg");
+}
+
+pub mod rosgraph_msgs {
+    use super::*;
+
+    #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+    pub struct Clock {
+        pub clock: builtin_interfaces::Time,
+    }
+
+    ros_message!(Clock, "rosgraph_msgs", "Clock", "../definitions/rosgraph_msgs/msg/Clock.msg");
+}
+
+pub mod diagnostic_msgs {
+    use super::*;
+
+    #[derive(Clone, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+    pub struct KeyValue {
+        pub key: String,
+        pub value: String,
+    }
+
+    #[derive(Clone, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+    pub struct DiagnosticStatus {
+        pub level: u8,
+        pub name: String,
+        pub message: String,
+        pub hardware_id: String,
+        pub values: Vec<KeyValue>,
+    }
+
+    impl DiagnosticStatus {
+        pub const OK: u8 = 0;
+        pub const WARN: u8 = 1;
+        pub const ERROR: u8 = 2;
+        pub const STALE: u8 = 3;
+    }
+
+    #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+    pub struct DiagnosticArray {
+        pub header: std_msgs::Header,
+        pub status: Vec<DiagnosticStatus>,
+    }
+
+    ros_message!(KeyValue, "diagnostic_msgs", "KeyValue", "../definitions/diagnostic_msgs/msg/KeyValue.msg");
+    ros_message!(DiagnosticStatus, "diagnostic_msgs", "DiagnosticStatus", "../definitions/diagnostic_msgs/msg/DiagnosticStatus.msg");
+    ros_message!(DiagnosticArray, "diagnostic_msgs", "DiagnosticArray", "../definitions/diagnostic_msgs/msg/DiagnosticArray.msg");
+}
+
+pub mod std_srvs {
+    use super::*;
+
+    const TRIGGER_SRV: &str = include_str!("../definitions/std_srvs/srv/Trigger.srv");
+
+    /// The part of a `.srv` text before (`request`) or after (`!request`) the `---` line.
+    pub const fn srv_half(srv: &'static str, request: bool) -> &'static str {
+        let bytes = srv.as_bytes();
+        let mut i = 0;
+        while i + 3 <= bytes.len() {
+            let at_line_start = i == 0 || bytes[i - 1] == b'\n';
+            if at_line_start && bytes[i] == b'-' && bytes[i + 1] == b'-' && bytes[i + 2] == b'-' {
+                let (before, after) = srv.split_at(i);
+                let (_, rest) = after.split_at(3);
+                return if request { before } else { rest };
+            }
+            i += 1;
+        }
+        if request { srv } else { "" }
+    }
+
+    /// `std_srvs/srv/Trigger` request: no fields (the one-byte placeholder on the wire).
+    #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+    pub struct TriggerRequest {
+        pub structure_needs_at_least_one_member: u8,
+    }
+
+    #[derive(Clone, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+    pub struct TriggerResponse {
+        pub success: bool,
+        pub message: String,
+    }
+
+    impl RosMessage for TriggerRequest {
+        const PACKAGE: &'static str = "std_srvs";
+        const NAME: &'static str = "Trigger_Request";
+        const KIND: &'static str = "srv";
+        const DEFINITION: &'static str = srv_half(TRIGGER_SRV, true);
+    }
+
+    impl RosMessage for TriggerResponse {
+        const PACKAGE: &'static str = "std_srvs";
+        const NAME: &'static str = "Trigger_Response";
+        const KIND: &'static str = "srv";
+        const DEFINITION: &'static str = srv_half(TRIGGER_SRV, false);
+    }
+}
+
+/// The suite's own types (ROS package `l04_msgs`, in `msgs/l04_msgs/msg`).
+pub mod l04_msgs {
+    use super::*;
+
+    #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+    pub struct MotorState {
+        pub header: std_msgs::Header,
+        pub tick: u64,
+        pub position: Vec<f64>,
+        pub velocity: Vec<f64>,
+        pub effort: Vec<f64>,
+    }
+
+    #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+    pub struct MotorCommand {
+        pub header: std_msgs::Header,
+        pub tick: u64,
+        pub effort: Vec<f64>,
+    }
+
+    #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+    pub struct JointTargets {
+        pub header: std_msgs::Header,
+        pub tick: u64,
+        pub position: Vec<f64>,
+    }
+
+    #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+    pub struct GaitState {
+        pub header: std_msgs::Header,
+        pub tick: u64,
+        pub mode: u8,
+        pub phase: f64,
+        pub feedforward: [f64; 6],
+        pub feedforward_joints: Vec<f64>,
+    }
+
+    impl GaitState {
+        pub const STANDING: u8 = 0;
+        pub const STEPPING: u8 = 1;
+        pub const STOPPING: u8 = 2;
+    }
+
+    #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+    pub struct PolicyAction {
+        pub header: std_msgs::Header,
+        pub gait_tick: u64,
+        pub action: [f64; 6],
+    }
+
+    ros_message!(MotorState, "l04_msgs", "MotorState", "../l04_msgs/msg/MotorState.msg");
+    ros_message!(MotorCommand, "l04_msgs", "MotorCommand", "../l04_msgs/msg/MotorCommand.msg");
+    ros_message!(JointTargets, "l04_msgs", "JointTargets", "../l04_msgs/msg/JointTargets.msg");
+    ros_message!(GaitState, "l04_msgs", "GaitState", "../l04_msgs/msg/GaitState.msg");
+    ros_message!(PolicyAction, "l04_msgs", "PolicyAction", "../l04_msgs/msg/PolicyAction.msg");
+}
