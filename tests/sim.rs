@@ -55,6 +55,7 @@ fn ik_agrees_with_mujoco_kinematics() {
         let mean_y = 0.5 * (sim.foot_site_paper(Side::Left)[1] + sim.foot_site_paper(Side::Right)[1]);
         assert!((mean_y - target.y_m).abs() < 1e-6);
     }
+    println!("IK/FK vs MuJoCo over 3000 poses: worst {worst:e} m");
     assert!(worst < 1e-6, "IK/FK vs MuJoCo sites and rod tips: {worst} m");
 }
 

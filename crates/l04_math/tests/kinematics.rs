@@ -25,6 +25,7 @@ fn fk_ik_round_trip_is_exact_over_the_workspace() {
             assert!(leg.foot_pitch_rad.abs() < 1e-12, "foot not flat: {}", leg.foot_pitch_rad);
         }
     }
+    println!("FK∘IK over 20000 poses: worst position {worst_m:e} m, worst joint {worst_rad:e}");
     assert!(worst_m < 1e-9, "FK∘IK position error {worst_m} m");
     assert!(worst_rad < 1e-9, "IK joint error {worst_rad}");
 }
