@@ -121,4 +121,7 @@ fn non_finite_efforts_are_refused_before_stepping() {
     assert!(matches!(sim.step(&tau), Err(l04_sim::SimError::NonFinite { index: 3, .. })));
     assert_eq!(sim.time_s(), t0, "no step was taken");
     assert!(sim.step(&[0.0; 3]).is_err());
+    let pd = l04_params::Params::load(&l04_tests::params_dir()).unwrap().robot.joint_pd(TargetClamp::PositionOnly);
+    assert!(matches!(sim.step_pd(&pd, &[0.0; 8]), Err(l04_sim::SimError::Pd(_))), "lower body only: refused, no panic");
+    assert_eq!(sim.time_s(), t0);
 }

@@ -233,11 +233,29 @@ impl Feedforward {
     /// Advances the clock by the measured `dt_s` and returns the new sample.
     pub fn step(&mut self, dt_s: f64) -> FeedforwardSample {
         if self.mode != GaitMode::Standing && dt_s.is_finite() && dt_s > 0.0 {
-            self.phase = (self.phase + dt_s / self.params.period_s).rem_euclid(1.0);
-            if self.mode == GaitMode::Stopping && self.params.in_double_support(self.phase) {
-                self.mode = GaitMode::Standing;
+            let before = self.phase;
+            let advance = (dt_s / self.params.period_s).min(1.0);
+            self.phase = (before + advance).rem_euclid(1.0);
+            if self.mode == GaitMode::Stopping {
+                if self.params.in_double_support(self.phase) {
+                    self.mode = GaitMode::Standing;
+                } else if let Some(touch_down) = self.swing_end_crossed(before, advance) {
+                    // A coarse tick (or no double support at all) can jump over the double-
+                    // support window: stop at the touch-down that was crossed, both feet down.
+                    self.phase = touch_down;
+                    self.mode = GaitMode::Standing;
+                }
             }
         }
         self.sample()
+    }
+
+    /// The phase of a touch-down passed while advancing from `before` by `advance`.
+    fn swing_end_crossed(&self, before: f64, advance: f64) -> Option<f64> {
+        let s = self.params.swing_fraction();
+        [0.0, 0.5].into_iter().map(|start: f64| (start + s).rem_euclid(1.0)).find(|&end| {
+            let ahead = (end - before).rem_euclid(1.0);
+            ahead > 0.0 && ahead <= advance
+        })
     }
 }

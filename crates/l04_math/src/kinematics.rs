@@ -284,6 +284,8 @@ pub enum GeometryError {
 
 /// Smallest depth of the mean foot height below the hip line the roll solve divides by.
 const MIN_DEPTH_M: f64 = 1e-3;
+/// Targets are first bounded to this box (m, rad), far outside any leg's reach.
+const MAX_TARGET_M: f64 = 1e3;
 
 /// The virtual-leg model: geometry plus the limits the IK clamps to.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -438,6 +440,10 @@ impl VirtualLegModel {
         if !target.is_finite() {
             return Err(IkError::NonFinite(target.to_array()));
         }
+        // Nothing within 1 km is more reachable than its projection onto this box, and the
+        // box keeps every product below overflow (an absurd 1e308 target cannot become NaN).
+        let bounded = FootPlacement::from_array(target.to_array().map(|v| v.clamp(-MAX_TARGET_M, MAX_TARGET_M)));
+        let target = &bounded;
         let g = &self.geometry;
         let mut clamped = IkClamps::default();
 

@@ -36,7 +36,7 @@ pub use kinematics::{
     FootPlacement, GeometryError, IkClamps, IkError, IkSolution, LegGeometry, LegLimits, LegPose, LowerBodyJoints,
     LowerJoint, VirtualLegModel,
 };
-pub use pd::{JointPd, PdGains, PdLimits, PdOutput, TargetClamp, pd_effort};
+pub use pd::{JointPd, PdGains, PdLengthError, PdLimits, PdOutput, PdStats, TargetClamp, pd_effort};
 pub use range::Interval;
 pub use rng::SeededRng;
 pub use side::{PerSide, Side};

@@ -50,24 +50,55 @@ pub enum TargetClamp {
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct PdOutput {
     pub effort: f64,
-    /// The target actually used (after clamping).
+    /// The target actually used (after clamping); the measured position when the input was
+    /// invalid and only damping was applied.
     pub target: f64,
-    /// The unclamped PD effort exceeded the limit.
+    /// The PD effort for the (position-clamped) target exceeded the limit: the effort was
+    /// clamped, or with [`TargetClamp::TorqueFeasible`] the target was pulled in.
     pub saturated: bool,
+    /// A non-finite input: no position term was applied (damping only, or zero effort
+    /// when the velocity itself is not finite).
+    pub invalid_input: bool,
 }
 
-/// One joint's PD law. Pure: no state, no allocation.
+/// One joint's PD law. Pure: no state, no allocation. Never returns a non-finite effort.
 #[inline]
 pub fn pd_effort(target: f64, q: f64, qdot: f64, gains: PdGains, limits: PdLimits, clamp: TargetClamp) -> PdOutput {
+    if !qdot.is_finite() {
+        return PdOutput { effort: 0.0, target: q, saturated: false, invalid_input: true };
+    }
+    if !(q.is_finite() && target.is_finite()) {
+        let effort = (-gains.kd * qdot).clamp(-limits.effort, limits.effort);
+        return PdOutput { effort, target: q, saturated: false, invalid_input: true };
+    }
     let (mut target, _) = limits.position.clamp(target);
+    let wanted = gains.kp * (target - q) - gains.kd * qdot;
+    let saturated = wanted.abs() > limits.effort;
     if clamp == TargetClamp::TorqueFeasible && gains.kp > 0.0 {
         let lo = q + (gains.kd * qdot - limits.effort) / gains.kp;
         let hi = q + (gains.kd * qdot + limits.effort) / gains.kp;
         target = target.clamp(lo.min(hi), hi.max(lo));
     }
-    let raw = gains.kp * (target - q) - gains.kd * qdot;
-    let effort = raw.clamp(-limits.effort, limits.effort);
-    PdOutput { effort, target, saturated: effort != raw }
+    let effort = (gains.kp * (target - q) - gains.kd * qdot).clamp(-limits.effort, limits.effort);
+    PdOutput { effort, target, saturated, invalid_input: false }
+}
+
+/// What one [`JointPd::efforts`] call did.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct PdStats {
+    pub saturated: usize,
+    /// Joints with a non-finite target, position or velocity (damped, never driven).
+    pub invalid: usize,
+}
+
+#[derive(Debug, thiserror::Error, Clone, PartialEq, Eq)]
+#[error("PD over {joints} joints got {targets} targets, {q} positions, {qdot} velocities and {out} outputs")]
+pub struct PdLengthError {
+    pub joints: usize,
+    pub targets: usize,
+    pub q: usize,
+    pub qdot: usize,
+    pub out: usize,
 }
 
 /// The PD law over all joints, with gains and limits fixed at configure time.
@@ -97,14 +128,21 @@ impl JointPd {
         &self.gains
     }
 
-    /// Efforts for every joint into `out`; returns how many saturated. No allocation.
-    pub fn efforts(&self, targets: &[f64], q: &[f64], qdot: &[f64], out: &mut [f64]) -> usize {
-        let mut saturated = 0;
-        for i in 0..self.gains.len() {
+    /// Efforts for every joint into `out`. No allocation. Vectors of the wrong length are
+    /// refused (and `out` zeroed where it exists) rather than indexed out of bounds.
+    pub fn efforts(&self, targets: &[f64], q: &[f64], qdot: &[f64], out: &mut [f64]) -> Result<PdStats, PdLengthError> {
+        let n = self.gains.len();
+        if targets.len() != n || q.len() != n || qdot.len() != n || out.len() != n {
+            out.fill(0.0);
+            return Err(PdLengthError { joints: n, targets: targets.len(), q: q.len(), qdot: qdot.len(), out: out.len() });
+        }
+        let mut stats = PdStats::default();
+        for i in 0..n {
             let o = pd_effort(targets[i], q[i], qdot[i], self.gains[i], self.limits[i], self.clamp);
             out[i] = o.effort;
-            saturated += usize::from(o.saturated);
+            stats.saturated += usize::from(o.saturated);
+            stats.invalid += usize::from(o.invalid_input);
         }
-        saturated
+        Ok(stats)
     }
 }

@@ -152,3 +152,23 @@ fn bad_parameters_are_refused() {
     assert!(Feedforward::new(FeedforwardParams { z_min_m: 0.9, ..params() }).is_err());
     assert!(Feedforward::new(FeedforwardParams { sway_m: f64::NAN, ..params() }).is_err());
 }
+
+#[test]
+fn a_stop_request_is_honoured_even_when_ticks_jump_over_double_support() {
+    // No double support at all, and a short one stepped at 40 Hz (25 ms > the 15 ms window).
+    for (ds, dt) in [(0.0, 0.001), (0.05, 0.025)] {
+        let p = FeedforwardParams { double_support_fraction: ds, ..params() };
+        let mut ff = Feedforward::new(p).unwrap();
+        ff.start(Side::Left);
+        ff.step(dt);
+        ff.request_stop();
+        let mut ticks = 0;
+        while ff.mode() != GaitMode::Standing {
+            ff.step(dt);
+            ticks += 1;
+            assert!(ticks < 1000, "D={ds}, dt={dt}: never stopped");
+        }
+        assert_eq!(ff.sample().placement, p.stance(), "D={ds}: both feet down");
+        assert!(!p.in_swing(Side::Left, ff.phase()) || p.swing_weight(Side::Left, ff.phase()) == 0.0);
+    }
+}

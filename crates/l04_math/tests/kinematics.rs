@@ -90,6 +90,8 @@ fn unreachable_targets_are_clamped_flagged_and_inside_limits() {
         ("far lateral", FootPlacement { y_m: 0.9, ..stand }),
         ("over-steered", FootPlacement { yaw_rad: 3.0, ..stand }),
         ("huge", FootPlacement::from_array([1e9, -1e9, 1e9, 1e9, -1e9, 1e9])),
+        ("overflowing", FootPlacement::from_array([0.0, 0.0, 0.1, 1.75e308, -1.75e308, 0.0])),
+        ("max", FootPlacement::from_array([f64::MAX, f64::MIN, f64::MAX, f64::MIN, f64::MAX, f64::MIN])),
     ];
     for (name, target) in cases {
         let ik = m.inverse(&target).expect("finite");

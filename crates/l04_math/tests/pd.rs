@@ -35,7 +35,7 @@ fn torque_feasible_clamp_keeps_the_motor_out_of_saturation() {
     let out = pd_effort(0.45, 0.0, 1.0, GAINS, LIMITS, TargetClamp::TorqueFeasible);
     assert!((out.target - 0.32).abs() < 1e-12);
     assert!((out.effort - 30.0).abs() < 1e-9);
-    assert!(!out.saturated);
+    assert!(out.saturated, "the original target asked for 43 N·m: reported even though the band absorbed it");
     let out = pd_effort(-0.45, 0.0, 1.0, GAINS, LIMITS, TargetClamp::TorqueFeasible);
     assert!((out.target + 0.28).abs() < 1e-12);
 }
@@ -60,8 +60,36 @@ fn joint_pd_applies_each_joints_law_and_counts_saturation() {
     let pd = l04_math::JointPd::new(vec![GAINS, PdGains { kp: 8000.0, kd: 150.0 }], vec![LIMITS, rod], TargetClamp::PositionOnly);
     let mut out = [0.0; 2];
     // Joint 0 saturates (100·0.4 = 40 > 30); joint 1: 8000·0.01 = 80 N.
-    let saturated = pd.efforts(&[0.4, 0.59], &[0.0, 0.58], &[0.0, 0.0], &mut out);
-    assert_eq!(saturated, 1);
+    let stats = pd.efforts(&[0.4, 0.59], &[0.0, 0.58], &[0.0, 0.0], &mut out).unwrap();
+    assert_eq!(stats.saturated, 1);
     assert_eq!(out[0], 30.0);
     assert!((out[1] - 80.0).abs() < 1e-9);
+}
+
+#[test]
+fn non_finite_inputs_never_become_a_non_finite_or_driving_effort() {
+    for clamp in [TargetClamp::PositionOnly, TargetClamp::TorqueFeasible] {
+        // NaN velocity: no information at all → zero effort.
+        let out = pd_effort(0.1, 0.0, f64::NAN, GAINS, LIMITS, clamp);
+        assert_eq!(out.effort, 0.0);
+        assert!(out.invalid_input);
+        // NaN position or target: damping only, −kd·q̇ = −2·1.5 = −3.
+        for (target, q) in [(0.1, f64::NAN), (f64::NAN, 0.0), (f64::INFINITY, 0.0)] {
+            let out = pd_effort(target, q, 1.5, GAINS, LIMITS, clamp);
+            assert_eq!(out.effort, -3.0, "{target} {q} {clamp:?}");
+            assert!(out.invalid_input);
+        }
+    }
+}
+
+#[test]
+fn joint_pd_refuses_vectors_of_the_wrong_length() {
+    let pd = l04_math::JointPd::new(vec![GAINS; 3], vec![LIMITS; 3], TargetClamp::PositionOnly);
+    let mut out = [9.0; 3];
+    let err = pd.efforts(&[0.0; 2], &[0.0; 3], &[0.0; 3], &mut out).unwrap_err();
+    assert_eq!(err.targets, 2);
+    assert_eq!(out, [0.0; 3], "no stale effort is left behind");
+    let mut nan = [0.0; 3];
+    let stats = pd.efforts(&[0.0; 3], &[0.0, f64::NAN, 0.0], &[0.0; 3], &mut nan).unwrap();
+    assert_eq!(stats.invalid, 1);
 }

@@ -9,7 +9,7 @@
 use std::path::Path;
 use std::sync::Arc;
 
-use l04_math::{JointPd, PerSide, Side};
+use l04_math::{JointPd, PdLengthError, PdStats, PerSide, Side};
 use l04_model::{BASE_BODY, IMU_ACC_SENSOR, IMU_GYRO_SENSOR, IMU_QUAT_SENSOR, IMU_SITE, ROOT_JOINT, STAND_KEYFRAME};
 use l04_params::Robot;
 use mujoco_rs::prelude::{MjData, MjModel, MjtObjBase};
@@ -32,6 +32,8 @@ pub enum SimError {
     ActuatorCount { found: usize, expected: usize },
     #[error("effort vector has {found} entries, the robot has {expected} joints")]
     EffortLength { found: usize, expected: usize },
+    #[error(transparent)]
+    Pd(#[from] PdLengthError),
     #[error("effort for joint {index} is not finite ({value}); refusing to step")]
     NonFinite { index: usize, value: f64 },
 }
@@ -229,15 +231,17 @@ impl L04Sim {
     }
 
     /// Servos every joint toward `targets` with the PD law for one timestep (the robot's
-    /// own PD in the loop, without the node suite); returns how many efforts saturated.
-    pub fn step_pd(&mut self, pd: &JointPd, targets: &[f64]) -> Result<usize, SimError> {
+    /// own PD in the loop, without the node suite); returns what the PD stage did.
+    pub fn step_pd(&mut self, pd: &JointPd, targets: &[f64]) -> Result<PdStats, SimError> {
         let [mut q, mut qd, mut tau] = std::mem::take(&mut self.scratch);
         self.joint_positions(&mut q);
         self.joint_velocities(&mut qd);
-        let saturated = pd.efforts(targets, &q, &qd, &mut tau);
-        let stepped = self.step(&tau);
+        let result = match pd.efforts(targets, &q, &qd, &mut tau) {
+            Ok(stats) => self.step(&tau).map(|()| stats),
+            Err(e) => Err(SimError::Pd(e)),
+        };
         self.scratch = [q, qd, tau];
-        stepped.map(|()| saturated)
+        result
     }
 
     /// World position of the base (the paper's COM point B).

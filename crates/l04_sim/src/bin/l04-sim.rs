@@ -66,7 +66,7 @@ fn run(cli: Cli) -> Result<(), Box<dyn std::error::Error>> {
     let wall = std::time::Instant::now();
     let mut saturated = 0;
     for k in 1..=steps {
-        saturated += sim.step_pd(&pd, &target)?;
+        saturated += sim.step_pd(&pd, &target)?.saturated;
         if k % per_second == 0 || k == steps {
             let (roll, pitch) = sim.base_roll_pitch();
             println!(
