@@ -45,7 +45,7 @@ fn ik_agrees_with_mujoco_kinematics() {
         for side in Side::BOTH {
             let ours = legs[side].foot_m;
             let site = sim.foot_site_paper(side);
-            let tips = sim.rod_tip_midpoint_paper(side).unwrap();
+            let tips = sim.rod_tip_midpoint_paper(side);
             for i in 0..3 {
                 worst = worst.max((ours[i] - site[i]).abs()).max((ours[i] - tips[i]).abs());
             }

@@ -181,6 +181,22 @@ impl LowerJoint {
         }
     }
 
+    /// The (front, back) rod joints of one leg.
+    pub const fn rods(side: Side) -> [LowerJoint; 2] {
+        match side {
+            Side::Left => [LowerJoint::RodFrontL, LowerJoint::RodBackL],
+            Side::Right => [LowerJoint::RodFrontR, LowerJoint::RodBackR],
+        }
+    }
+
+    /// The hip pitch joint of one leg.
+    pub const fn hip_pitch(side: Side) -> LowerJoint {
+        match side {
+            Side::Left => LowerJoint::HipPitchL,
+            Side::Right => LowerJoint::HipPitchR,
+        }
+    }
+
     pub fn is_prismatic(self) -> bool {
         matches!(self, LowerJoint::RodFrontL | LowerJoint::RodBackL | LowerJoint::RodFrontR | LowerJoint::RodBackR)
     }

@@ -17,7 +17,7 @@
 
 use std::fmt::Write as _;
 
-use l04_math::Side;
+use l04_math::{LowerJoint, Side};
 use l04_params::{BodyParams, Joint, JointKind, Robot};
 
 /// The keyframe holding the default stance on the floor.
@@ -51,7 +51,8 @@ pub fn rod_tip_geom(rod_joint: &str) -> String {
     format!("{rod_joint}_tip")
 }
 
-fn suffix(side: Side) -> &'static str {
+/// The `l`/`r` suffix of per-side MJCF names (bodies, split-pair members).
+pub fn side_suffix(side: Side) -> &'static str {
     match side {
         Side::Left => "l",
         Side::Right => "r",
@@ -206,7 +207,7 @@ impl<'a> Generator<'a> {
     fn arm(&mut self, side: Side) {
         let p = &self.robot.params;
         let (bodies, ub) = (&p.bodies, &p.upper_body);
-        let s = suffix(side);
+        let s = side_suffix(side);
         let (upper, fore) = (ub.upper_arm_length_m, ub.forearm_length_m);
         self.open(&format!(r#"<body name="shoulder_{s}" pos="{}">"#, v3(mirror(ub.shoulder_m, side))));
         self.joint(&format!("shoulder_pitch_{s}"), &format!("shoulder_pitch_{s}"), [0.0, 1.0, 0.0]);
@@ -227,7 +228,7 @@ impl<'a> Generator<'a> {
     fn leg(&mut self, side: Side) {
         let p = &self.robot.params;
         let (g, bodies) = (&p.geometry, &p.bodies);
-        let s = suffix(side);
+        let s = side_suffix(side);
         let sign = side.sign();
         let [yaw_l, yaw_r] = self.joint_params("hip_yaw").split_pair.clone().expect("validated split pair");
         let [roll_l, roll_r] = self.joint_params("hip_roll").split_pair.clone().expect("validated split pair");
@@ -247,26 +248,28 @@ impl<'a> Generator<'a> {
             -g.hip_b_m
         ));
         self.open(&format!(r#"<body name="thigh_{s}" pos="0 {} {}">"#, sign * g.hip_c_m, -g.hip_b_m));
-        self.joint(&format!("hip_pitch_{s}"), &format!("hip_pitch_{s}"), [0.0, 1.0, 0.0]);
+        let pitch = LowerJoint::hip_pitch(side).name();
+        self.joint(pitch, pitch, [0.0, 1.0, 0.0]);
         self.inertial(&bodies.thigh, side, [0.0; 3]);
         self.line(&format!(r#"<geom name="thigh_{s}" type="box" size="{} 0.03 0.13" pos="0 0 -0.13"/>"#, 0.5 * g.rod_spacing_m + 0.02));
-        for (rod, x) in [("front", 0.5 * g.rod_spacing_m), ("back", -0.5 * g.rod_spacing_m)] {
-            let name = format!("rod_{rod}_{s}");
-            let length = self.joint_params(&name).default;
+        let rods = LowerJoint::rods(side);
+        for (rod, x) in rods.iter().zip([0.5 * g.rod_spacing_m, -0.5 * g.rod_spacing_m]) {
+            let name = rod.name();
+            let length = self.joint_params(name).default;
             self.open(&format!(r#"<body name="{name}" pos="{x} 0 0">"#));
-            self.joint(&name, &name, [0.0, 0.0, -1.0]);
+            self.joint(name, name, [0.0, 0.0, -1.0]);
             self.inertial(&bodies.rod, side, [0.0; 3]);
             self.line(&format!(r#"<geom name="{name}_shaft" type="capsule" size="0.012" fromto="0 0 -0.1 0 0 {}"/>"#, -length));
             self.line(&format!(
                 r#"<geom name="{}" type="sphere" size="{}" pos="0 0 {}" contype="0" conaffinity="1" condim="3" friction="{} 0.005 0.0001" rgba="0.2 0.2 0.25 1"/>"#,
-                rod_tip_geom(&name),
+                rod_tip_geom(name),
                 g.rod_tip_radius_m,
                 -length,
                 p.simulation.foot_friction
             ));
             self.close("body");
         }
-        let leg_ref = 0.5 * (self.joint_params(&format!("rod_front_{s}")).default + self.joint_params(&format!("rod_back_{s}")).default);
+        let leg_ref = 0.5 * (self.joint_params(rods[0].name()).default + self.joint_params(rods[1].name()).default);
         let leg = virtual_leg_joint(side);
         self.open(&format!(r#"<body name="foot_{s}" pos="0 0 0">"#));
         self.line(&format!(r#"<joint name="{leg}" type="slide" axis="0 0 -1" ref="{leg_ref}" armature="0.001"/>"#));
@@ -294,11 +297,11 @@ impl<'a> Generator<'a> {
             self.close("fixed");
         }
         for side in Side::BOTH {
-            let s = suffix(side);
+            let [front, back] = LowerJoint::rods(side).map(LowerJoint::name);
             self.open(&format!(r#"<fixed name="{}_mean">"#, virtual_leg_joint(side)));
             self.line(&format!(r#"<joint joint="{}" coef="1"/>"#, virtual_leg_joint(side)));
-            self.line(&format!(r#"<joint joint="rod_front_{s}" coef="-0.5"/>"#));
-            self.line(&format!(r#"<joint joint="rod_back_{s}" coef="-0.5"/>"#));
+            self.line(&format!(r#"<joint joint="{front}" coef="-0.5"/>"#));
+            self.line(&format!(r#"<joint joint="{back}" coef="-0.5"/>"#));
             self.close("fixed");
         }
         self.close("tendon");

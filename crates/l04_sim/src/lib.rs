@@ -9,7 +9,7 @@
 use std::path::Path;
 use std::sync::Arc;
 
-use l04_math::{JointPd, PdLengthError, PdStats, PerSide, Side};
+use l04_math::{JointPd, LowerJoint, PdLengthError, PdStats, PerSide, Side};
 use l04_model::{BASE_BODY, IMU_ACC_SENSOR, IMU_GYRO_SENSOR, IMU_QUAT_SENSOR, IMU_SITE, ROOT_JOINT, STAND_KEYFRAME};
 use l04_params::Robot;
 use mujoco_rs::prelude::{MjData, MjModel, MjtObjBase};
@@ -60,6 +60,7 @@ pub struct L04Sim {
     joints: Vec<JointAddress>,
     virtual_legs: PerSide<(usize, [usize; 2])>,
     foot_sites: PerSide<usize>,
+    rod_tips: PerSide<[usize; 2]>,
     base_body: usize,
     root_qpos: usize,
     imu: [usize; 3],
@@ -122,15 +123,14 @@ impl L04Sim {
         }
         let mut virtual_legs = PerSide::both((0, [0, 0]));
         let mut foot_sites = PerSide::both(0);
+        let mut rod_tips = PerSide::both([0, 0]);
         for side in Side::BOTH {
             let leg = joint_id(l04_model::virtual_leg_joint(side))?;
-            let s = match side {
-                Side::Left => "l",
-                Side::Right => "r",
-            };
-            let rods = [joint_id(&format!("rod_front_{s}"))?, joint_id(&format!("rod_back_{s}"))?];
-            virtual_legs[side] = (qpos_of(leg), rods.map(qpos_of));
+            let [front, back] = LowerJoint::rods(side).map(LowerJoint::name);
+            virtual_legs[side] = (qpos_of(leg), [qpos_of(joint_id(front)?), qpos_of(joint_id(back)?)]);
             foot_sites[side] = id(m, MjtObjBase::mjOBJ_SITE, "site", l04_model::foot_site(side))?;
+            let tip = |rod: &str| id(m, MjtObjBase::mjOBJ_GEOM, "geom", &l04_model::rod_tip_geom(rod));
+            rod_tips[side] = [tip(front)?, tip(back)?];
         }
         let sensor_adr = |name: &str| -> Result<usize, SimError> {
             Ok(m.sensor_adr()[id(m, MjtObjBase::mjOBJ_SENSOR, "sensor", name)?] as usize)
@@ -144,7 +144,7 @@ impl L04Sim {
         let data = MjData::new(model.clone());
         let n = joints.len();
         let scratch = [vec![0.0; n], vec![0.0; n], vec![0.0; n]];
-        let mut sim = Self { data, joints, virtual_legs, foot_sites, base_body, root_qpos, imu, stand_key, scratch };
+        let mut sim = Self { data, joints, virtual_legs, foot_sites, rod_tips, base_body, root_qpos, imu, stand_key, scratch };
         sim.reset_to_stand();
         Ok(sim)
     }
@@ -288,22 +288,10 @@ impl L04Sim {
         self.world_to_paper(self.data.site_xpos()[self.foot_sites[side]])
     }
 
-    /// Midpoint of a leg's two rod-tip geoms in the paper frame of the base.
-    pub fn rod_tip_midpoint_paper(&self, side: Side) -> Result<[f64; 3], SimError> {
-        let s = match side {
-            Side::Left => "l",
-            Side::Right => "r",
-        };
-        let m = self.data.model();
-        let mut mid = [0.0; 3];
-        for rod in ["front", "back"] {
-            let name = l04_model::rod_tip_geom(&format!("rod_{rod}_{s}"));
-            let g = id(m, MjtObjBase::mjOBJ_GEOM, "geom", &name)?;
-            let x = self.data.geom_xpos()[g];
-            for i in 0..3 {
-                mid[i] += 0.5 * x[i];
-            }
-        }
-        Ok(self.world_to_paper(mid))
+    /// Midpoint of a leg's two rod-tip geoms in the paper frame of the base (valid after kinematics).
+    pub fn rod_tip_midpoint_paper(&self, side: Side) -> [f64; 3] {
+        let xpos = self.data.geom_xpos();
+        let [front, back] = self.rod_tips[side].map(|g| xpos[g]);
+        self.world_to_paper([0, 1, 2].map(|i| 0.5 * (front[i] + back[i])))
     }
 }
