@@ -9,6 +9,7 @@
 //! | [`kinematics`] | virtual-leg FK and IK (flat foot, shared yaw and roll of the split pairs) |
 //! | [`feedforward`] | phase clock, foot-height sinusoid with double support, lateral sway, reset rule |
 //! | [`filter`] | 4 Hz low-pass at 1 kHz: exact first order, or second-order Butterworth |
+//! | [`hardware`] | motor order/sign/offset/gear and IMU mounting: hardware ↔ canonical |
 //! | [`pd`] | `τ = kp (q* − q) − kd q̇` with effort clamp and optional torque-feasible target clamp |
 //!
 //! ## Conventions (stated once, used everywhere)
@@ -24,6 +25,7 @@
 
 pub mod feedforward;
 pub mod filter;
+pub mod hardware;
 pub mod kinematics;
 pub mod pd;
 pub mod range;
@@ -32,11 +34,12 @@ pub mod side;
 
 pub use feedforward::{Feedforward, FeedforwardError, FeedforwardParams, FeedforwardSample, FirstSwing, GaitMode};
 pub use filter::{FilterError, FilterKind, LowPass, LowPassDesign};
+pub use hardware::{ImuMount, ImuSample, MotorMap, MotorMapError, Readings, ReadingsMut, Transmission, roll_pitch, tilt_rad};
 pub use kinematics::{
     FootPlacement, GeometryError, IkClamps, IkError, IkSolution, LegGeometry, LegLimits, LegPose, LowerBodyJoints,
     LowerJoint, VirtualLegModel,
 };
-pub use pd::{JointPd, PdGains, PdLengthError, PdLimits, PdOutput, PdStats, TargetClamp, pd_effort};
+pub use pd::{JointPd, smooth_ramp, PdGains, PdLengthError, PdLimits, PdOutput, PdStats, TargetClamp, pd_effort};
 pub use range::Interval;
 pub use rng::SeededRng;
 pub use side::{PerSide, Side};

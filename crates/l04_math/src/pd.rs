@@ -146,3 +146,14 @@ impl JointPd {
         Ok(stats)
     }
 }
+
+/// Smooth 0 → 1 ramp over `duration_s` (cubic smoothstep: zero velocity at both ends, so a
+/// stand-up ramp from the measured pose starts and ends without a torque jump). Clamped
+/// outside `[0, duration_s]`; a non-positive duration is an immediate step.
+pub fn smooth_ramp(elapsed_s: f64, duration_s: f64) -> f64 {
+    if !(duration_s > 0.0) {
+        return 1.0;
+    }
+    let s = (elapsed_s / duration_s).clamp(0.0, 1.0);
+    if s.is_nan() { 0.0 } else { s * s * (3.0 - 2.0 * s) }
+}

@@ -24,4 +24,9 @@ impl SeededRng {
     pub fn in_interval(&mut self, iv: Interval) -> f64 {
         iv.min + self.uniform() * iv.width()
     }
+
+    /// Uniform in `[-half_width, half_width)`: bounded noise.
+    pub fn symmetric(&mut self, half_width: f64) -> f64 {
+        (2.0 * self.uniform() - 1.0) * half_width
+    }
 }

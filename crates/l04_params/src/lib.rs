@@ -9,6 +9,8 @@
 
 mod error;
 mod gait;
+mod hardware;
+mod node;
 mod robot;
 
 use std::path::{Path, PathBuf};
@@ -18,11 +20,14 @@ use serde::de::DeserializeOwned;
 
 pub use error::{ParamsError, Problem};
 pub use gait::{FilterSection, Gait, GaitParams, RatesSection};
+pub use hardware::{Hardware, HardwareParams, ImuParams, MotorParams};
+pub use node::{NodeParamsSource, read_node_params};
 pub use robot::{BodyParams, Joint, JointKind, JointParams, Robot, RobotParams, SimulationParams, UpperBodyParams};
 
 /// The file names inside a params directory.
 pub const ROBOT_FILE: &str = "robot.yaml";
 pub const GAIT_FILE: &str = "gait.yaml";
+pub const HARDWARE_FILE: &str = "hardware.yaml";
 
 /// Environment variable that points the tools and nodes at a params directory.
 pub const PARAMS_DIR_ENV: &str = "L04_PARAMS_DIR";
@@ -37,6 +42,7 @@ pub fn default_params_dir() -> PathBuf {
 pub struct Params {
     pub robot: Robot,
     pub gait: Gait,
+    pub hardware: Hardware,
 }
 
 impl Params {
@@ -46,7 +52,10 @@ impl Params {
         let robot = Robot::from_params(read_ros_params::<RobotFile>(&robot_path)?.robot, &robot_path)?;
         let gait = Gait::from_params(read_ros_params::<GaitFile>(&gait_path)?.gait, &gait_path)?;
         gait.check_against(&robot, &gait_path)?;
-        Ok(Self { robot, gait })
+        let hardware_path = dir.join(HARDWARE_FILE);
+        let hardware =
+            Hardware::from_params(read_ros_params::<HardwareFile>(&hardware_path)?.hardware, &robot, &hardware_path)?;
+        Ok(Self { robot, gait, hardware })
     }
 }
 
@@ -54,6 +63,12 @@ impl Params {
 #[serde(deny_unknown_fields)]
 struct RobotFile {
     robot: RobotParams,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct HardwareFile {
+    hardware: HardwareParams,
 }
 
 #[derive(Deserialize)]

@@ -3,7 +3,7 @@
 use std::path::{Path, PathBuf};
 
 use l04_math::LowerJoint;
-use l04_params::{GAIT_FILE, Params, ParamsError, ROBOT_FILE};
+use l04_params::{GAIT_FILE, HARDWARE_FILE, Params, ParamsError, ROBOT_FILE};
 
 fn params_dir() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../../params")
@@ -12,7 +12,7 @@ fn params_dir() -> PathBuf {
 /// A copy of params/ with `edit` applied to one file's text.
 fn broken(file: &str, edit: impl Fn(&str) -> String) -> (tempfile::TempDir, ParamsError) {
     let dir = tempfile::tempdir().unwrap();
-    for name in [ROBOT_FILE, GAIT_FILE] {
+    for name in [ROBOT_FILE, GAIT_FILE, HARDWARE_FILE] {
         let text = std::fs::read_to_string(params_dir().join(name)).unwrap();
         let text = if name == file { edit(&text) } else { text };
         std::fs::write(dir.path().join(name), text).unwrap();
@@ -104,4 +104,26 @@ fn a_missing_file_names_the_path() {
     let err = Params::load(dir.path()).unwrap_err();
     assert!(matches!(err, ParamsError::Read { .. }));
     assert!(err.to_string().contains("robot.yaml"));
+}
+
+#[test]
+fn a_joint_driven_by_two_motors_is_refused_by_name() {
+    let (_d, err) = broken(HARDWARE_FILE, |t| replace_once(t, "joint: rod_front_r,", "joint: rod_back_r,"));
+    let msg = err.to_string();
+    assert!(msg.contains("hardware.yaml") && msg.contains("`rod_back_r` is driven by both `m00_right_rod_back` and `m01_right_rod_front`"), "{msg}");
+}
+
+#[test]
+fn a_motor_for_an_unknown_joint_is_refused() {
+    let (_d, err) = broken(HARDWARE_FILE, |t| replace_once(t, "joint: hip_yaw,", "joint: hip_yew,"));
+    assert_eq!(err.keys(), vec!["motors[7].joint"], "{err}");
+}
+
+#[test]
+fn the_shipped_bus_is_not_in_canonical_order() {
+    // The bridge must be exercised: at least half the motors sit at another index than their joint.
+    let params = Params::load(&params_dir()).unwrap();
+    let map = params.hardware.motor_map();
+    let moved = (0..map.len()).filter(|&m| map.joint_of(m) != m).count();
+    assert!(moved >= map.len() / 2, "only {moved} motors are permuted");
 }
