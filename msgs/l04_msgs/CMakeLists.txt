@@ -11,6 +11,8 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/JointTargets.msg"
   "msg/GaitState.msg"
   "msg/PolicyAction.msg"
+  "msg/JointEfforts.msg"
+  "msg/ControlMode.msg"
   DEPENDENCIES std_msgs
 )
 

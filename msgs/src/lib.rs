@@ -39,6 +39,9 @@ macro_rules! ros_message {
             const NAME: &'static str = $name;
             const DEFINITION: &'static str = include_str!($file);
         }
+
+        #[cfg(feature = "ros2-client")]
+        impl ros2_client::Message for $ty {}
     };
 }
 
@@ -121,6 +124,12 @@ pub mod geometry_msgs {
         pub orientation: Quaternion,
     }
 
+    #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+    pub struct PoseArray {
+        pub header: std_msgs::Header,
+        pub poses: Vec<Pose>,
+    }
+
     #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
     pub struct PoseWithCovariance {
         pub pose: Pose,
@@ -157,6 +166,7 @@ pub mod geometry_msgs {
     ros_message!(Point, "geometry_msgs", "Point", "../definitions/geometry_msgs/msg/Point.msg");
     ros_message!(Quaternion, "geometry_msgs", "Quaternion", "../definitions/geometry_msgs/msg/Quaternion.msg");
     ros_message!(Pose, "geometry_msgs", "Pose", "../definitions/geometry_msgs/msg/Pose.msg");
+    ros_message!(PoseArray, "geometry_msgs", "PoseArray", "../definitions/geometry_msgs/msg/PoseArray.msg");
     ros_message!(PoseWithCovariance, "geometry_msgs", "PoseWithCovariance", "../definitions/geometry_msgs/msg/PoseWithCovariance.msg");
     ros_message!(Twist, "geometry_msgs", "Twist", "../definitions/geometry_msgs/msg/Twist.msg");
     ros_message!(TwistWithCovariance, "geometry_msgs", "TwistWithCovariance", "../definitions/geometry_msgs/msg/TwistWithCovariance.msg");
@@ -342,6 +352,29 @@ pub mod l04_msgs {
     }
 
     #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+    pub struct JointEfforts {
+        pub header: std_msgs::Header,
+        pub tick: u64,
+        pub mode: u8,
+        pub effort: Vec<f64>,
+    }
+
+    #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+    pub struct ControlMode {
+        pub header: std_msgs::Header,
+        pub tick: u64,
+        pub mode: u8,
+        pub reason: String,
+    }
+
+    impl ControlMode {
+        pub const DAMPING: u8 = 0;
+        pub const STAND: u8 = 1;
+        pub const WALK: u8 = 2;
+        pub const ESTOP: u8 = 3;
+    }
+
+    #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
     pub struct PolicyAction {
         pub header: std_msgs::Header,
         pub gait_tick: u64,
@@ -353,4 +386,6 @@ pub mod l04_msgs {
     ros_message!(JointTargets, "l04_msgs", "JointTargets", "../l04_msgs/msg/JointTargets.msg");
     ros_message!(GaitState, "l04_msgs", "GaitState", "../l04_msgs/msg/GaitState.msg");
     ros_message!(PolicyAction, "l04_msgs", "PolicyAction", "../l04_msgs/msg/PolicyAction.msg");
+    ros_message!(JointEfforts, "l04_msgs", "JointEfforts", "../l04_msgs/msg/JointEfforts.msg");
+    ros_message!(ControlMode, "l04_msgs", "ControlMode", "../l04_msgs/msg/ControlMode.msg");
 }

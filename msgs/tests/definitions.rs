@@ -110,6 +110,9 @@ fn every_struct_matches_its_definition() {
         suite::JointTargets,
         suite::GaitState,
         suite::PolicyAction,
+        suite::JointEfforts,
+        suite::ControlMode,
+        geometry_msgs::PoseArray,
     );
     // Every .msg of the interface package has a Rust type and is built by its CMakeLists.
     let pkg = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("l04_msgs");

@@ -1,0 +1,169 @@
+//! Loop statistics and `/diagnostics`: every node reports its tick rate (from the hardware
+//! stamps, and from the wall clock), the time it spent per tick, overruns and its own
+//! counters (stale or rejected inputs), once per reporting window.
+
+use std::time::{Duration, Instant};
+
+use l04_msgs::builtin_interfaces::Time;
+use l04_msgs::diagnostic_msgs::{DiagnosticArray, DiagnosticStatus, KeyValue};
+use l04_msgs::std_msgs::Header;
+use ros2_client::Publisher;
+
+/// Per-window tick statistics. `record` is allocation-free; `summary` is called once a window.
+#[derive(Clone, Debug)]
+pub struct LoopStats {
+    budget: Duration,
+    window_ticks: u64,
+    window_first_stamp_s: Option<f64>,
+    window_last_stamp_s: f64,
+    window_wall_start: Instant,
+    busy_sum: Duration,
+    busy_max: Duration,
+    window_overruns: u64,
+    pub total_ticks: u64,
+    pub total_overruns: u64,
+}
+
+/// One window's figures.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct LoopSummary {
+    pub ticks: u64,
+    /// Ticks per second of hardware (or sim) time.
+    pub rate_hz: f64,
+    /// Ticks per second of wall time (differs from `rate_hz` in lockstep sim).
+    pub wall_rate_hz: f64,
+    pub busy_mean_us: f64,
+    pub busy_max_us: f64,
+    pub overruns: u64,
+}
+
+impl LoopStats {
+    /// `budget`: the compute time per tick beyond which a tick counts as an overrun.
+    pub fn new(budget: Duration) -> Self {
+        Self {
+            budget,
+            window_ticks: 0,
+            window_first_stamp_s: None,
+            window_last_stamp_s: 0.0,
+            window_wall_start: Instant::now(),
+            busy_sum: Duration::ZERO,
+            busy_max: Duration::ZERO,
+            window_overruns: 0,
+            total_ticks: 0,
+            total_overruns: 0,
+        }
+    }
+
+    /// One tick stamped `stamp_s` that took `busy` to compute.
+    pub fn record(&mut self, stamp_s: f64, busy: Duration) {
+        self.window_first_stamp_s.get_or_insert(stamp_s);
+        self.window_last_stamp_s = stamp_s;
+        self.window_ticks += 1;
+        self.total_ticks += 1;
+        self.busy_sum += busy;
+        self.busy_max = self.busy_max.max(busy);
+        if busy > self.budget {
+            self.window_overruns += 1;
+            self.total_overruns += 1;
+        }
+    }
+
+    /// Stamp time covered by the current window.
+    pub fn window_span_s(&self) -> f64 {
+        self.window_first_stamp_s.map_or(0.0, |first| self.window_last_stamp_s - first)
+    }
+
+    /// The window's figures; starts a new window.
+    pub fn summary(&mut self) -> LoopSummary {
+        let span = self.window_span_s();
+        let wall = self.window_wall_start.elapsed().as_secs_f64();
+        let ticks = self.window_ticks;
+        // n ticks span n − 1 periods.
+        let rate = |t: f64| if t > 0.0 && ticks > 1 { (ticks - 1) as f64 / t } else { 0.0 };
+        let s = LoopSummary {
+            ticks,
+            rate_hz: rate(span),
+            wall_rate_hz: if wall > 0.0 { ticks as f64 / wall } else { 0.0 },
+            busy_mean_us: if ticks > 0 { self.busy_sum.as_secs_f64() * 1e6 / ticks as f64 } else { 0.0 },
+            busy_max_us: self.busy_max.as_secs_f64() * 1e6,
+            overruns: self.window_overruns,
+        };
+        *self = Self { total_ticks: self.total_ticks, total_overruns: self.total_overruns, ..Self::new(self.budget) };
+        s
+    }
+}
+
+/// Severity of a diagnostic status (diagnostic_msgs levels).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Level {
+    Ok,
+    Warn,
+    Error,
+}
+
+/// Publishes one `DiagnosticStatus` named `<node>: <what>` per call.
+pub struct Diagnostics {
+    publisher: Publisher<DiagnosticArray>,
+    name: String,
+    hardware_id: String,
+}
+
+impl Diagnostics {
+    pub fn new(publisher: Publisher<DiagnosticArray>, node: &str, hardware_id: &str) -> Self {
+        Self { publisher, name: format!("{node}: loop"), hardware_id: hardware_id.to_owned() }
+    }
+
+    pub fn publish(&self, stamp: Time, level: Level, message: &str, loop_summary: &LoopSummary, extra: &[(&str, String)]) {
+        let mut values = vec![
+            kv("ticks", loop_summary.ticks),
+            kv("rate_hz", format!("{:.1}", loop_summary.rate_hz)),
+            kv("wall_rate_hz", format!("{:.1}", loop_summary.wall_rate_hz)),
+            kv("loop_time_mean_us", format!("{:.1}", loop_summary.busy_mean_us)),
+            kv("loop_time_max_us", format!("{:.1}", loop_summary.busy_max_us)),
+            kv("overruns", loop_summary.overruns),
+        ];
+        values.extend(extra.iter().map(|(k, v)| kv(k, v)));
+        let status = DiagnosticStatus {
+            level: match level {
+                Level::Ok => DiagnosticStatus::OK,
+                Level::Warn => DiagnosticStatus::WARN,
+                Level::Error => DiagnosticStatus::ERROR,
+            },
+            name: self.name.clone(),
+            message: message.to_owned(),
+            hardware_id: self.hardware_id.clone(),
+            values,
+        };
+        let msg = DiagnosticArray { header: Header { stamp, frame_id: String::new() }, status: vec![status] };
+        if let Err(e) = self.publisher.publish(msg) {
+            tracing::warn!("diagnostics not published: {e:?}");
+        }
+    }
+}
+
+fn kv(key: &str, value: impl ToString) -> KeyValue {
+    KeyValue { key: key.to_owned(), value: value.to_string() }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn rate_comes_from_stamps_and_overruns_from_the_budget() {
+        let mut s = LoopStats::new(Duration::from_micros(500));
+        // 1001 ticks 1 ms apart = 1 s of stamps; two of them too slow.
+        for k in 0..=1000u64 {
+            let busy = if k % 500 == 7 { Duration::from_micros(900) } else { Duration::from_micros(100) };
+            s.record(k as f64 * 1e-3, busy);
+        }
+        let w = s.summary();
+        assert_eq!(w.ticks, 1001);
+        assert!((w.rate_hz - 1000.0).abs() < 1e-6, "{}", w.rate_hz);
+        assert_eq!(w.overruns, 2);
+        assert!((w.busy_max_us - 900.0).abs() < 1e-6);
+        // The next window starts empty, the totals carry on.
+        assert_eq!(s.summary().ticks, 0);
+        assert_eq!((s.total_ticks, s.total_overruns), (1001, 2));
+    }
+}

@@ -1,0 +1,10 @@
+# /l04/mode (latched: reliable, transient local): the PD stage's safety mode.
+uint8 DAMPING=0             # kp = 0, kd > 0: the safe state, and where every fault lands
+uint8 STAND=1               # ramp from the measured pose to the default pose, then hold it
+uint8 WALK=2                # follow /joint_targets from the gait node
+uint8 ESTOP=3               # damping, latched until /l04/damp acknowledges it
+
+std_msgs/Header header      # stamp: the tick the mode began
+uint64 tick                 # hardware tick the mode began
+uint8 mode
+string reason               # why the mode changed (service call, watchdog, fall, ...)
