@@ -63,6 +63,7 @@ pub struct L04Sim {
     rod_tips: PerSide<[usize; 2]>,
     base_body: usize,
     root_qpos: usize,
+    root_dof: usize,
     imu: [usize; 3],
     stand_key: usize,
     /// Scratch for [`L04Sim::step_pd`], sized once at load.
@@ -138,13 +139,14 @@ impl L04Sim {
         let imu = [sensor_adr(IMU_QUAT_SENSOR)?, sensor_adr(IMU_GYRO_SENSOR)?, sensor_adr(IMU_ACC_SENSOR)?];
         id(m, MjtObjBase::mjOBJ_SITE, "site", IMU_SITE)?;
         let base_body = id(m, MjtObjBase::mjOBJ_BODY, "body", BASE_BODY)?;
-        let root_qpos = qpos_of(joint_id(ROOT_JOINT)?);
+        let root = joint_id(ROOT_JOINT)?;
+        let (root_qpos, root_dof) = (qpos_of(root), dof_of(root));
         let stand_key = id(m, MjtObjBase::mjOBJ_KEY, "keyframe", STAND_KEYFRAME)?;
 
         let data = MjData::new(model.clone());
         let n = joints.len();
         let scratch = [vec![0.0; n], vec![0.0; n], vec![0.0; n]];
-        let mut sim = Self { data, joints, virtual_legs, foot_sites, rod_tips, base_body, root_qpos, imu, stand_key, scratch };
+        let mut sim = Self { data, joints, virtual_legs, foot_sites, rod_tips, base_body, root_qpos, root_dof, imu, stand_key, scratch };
         sim.reset_to_stand();
         Ok(sim)
     }
@@ -293,5 +295,39 @@ impl L04Sim {
         let xpos = self.data.geom_xpos();
         let [front, back] = self.rod_tips[side].map(|g| xpos[g]);
         self.world_to_paper([0, 1, 2].map(|i| 0.5 * (front[i] + back[i])))
+    }
+
+    /// A force (N, world frame) on the base's centre of mass until changed; zero to release.
+    pub fn set_base_force(&mut self, force_world_n: [f64; 3]) {
+        let f = &mut self.data.xfrc_applied_mut()[self.base_body];
+        f[..3].copy_from_slice(&force_world_n);
+        f[3..].fill(0.0);
+    }
+
+    /// Holds the floating base at a pose, at rest (the hanging bring-up rig): call after each
+    /// step. The joints stay free; only the root joint is pinned.
+    pub fn pin_base(&mut self, position: [f64; 3], quat_wxyz: [f64; 4]) {
+        self.set_base_pose(position, quat_wxyz);
+        let v = self.root_dof;
+        self.data.qvel_mut()[v..v + 6].fill(0.0);
+        self.data.forward();
+    }
+
+    /// Base linear velocity (world frame, m/s) and angular velocity (base frame, rad/s), from
+    /// the free joint's qvel (MuJoCo: linear in world, angular in the body frame).
+    pub fn base_velocity(&self) -> ([f64; 3], [f64; 3]) {
+        let v = &self.data.qvel()[self.root_dof..self.root_dof + 6];
+        ([v[0], v[1], v[2]], [v[3], v[4], v[5]])
+    }
+
+    /// FNV-1a over the bits of `qpos` and `qvel`: equal hashes mean bit-identical states.
+    pub fn state_hash(&self) -> u64 {
+        let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+        for v in self.data.qpos().iter().chain(self.data.qvel()) {
+            for b in v.to_bits().to_le_bytes() {
+                h = (h ^ u64::from(b)).wrapping_mul(0x0000_0100_0000_01b3);
+            }
+        }
+        h
     }
 }

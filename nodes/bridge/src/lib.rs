@@ -1,0 +1,206 @@
+//! # bridge — hardware ↔ canonical joints
+//!
+//! [`Bridge`] converts the drivers' motor-space state into canonical `/joint_states`, the
+//! mounted IMU into the base frame (`/imu/data`), and the PD stage's canonical efforts into
+//! `/hw/motor_command`, using the one conversion in `l04_math::hardware` that fake_hw uses the
+//! other way round. Anything non-finite, malformed or stale is refused with a reason and is
+//! never forwarded: a refused state or IMU sample stops the stream (downstream watchdogs
+//! act), a refused command is dropped (the driver watchdog acts).
+
+use l04_math::{ImuMount, MotorMap};
+use l04_msgs::l04_msgs::{JointEfforts, MotorCommand, MotorState};
+use l04_msgs::sensor_msgs::{Imu, JointState};
+use l04_params::Params;
+use l04_ros::convert::{fill_imu, imu_sample};
+use serde::Deserialize;
+use thiserror::Error;
+
+/// `params/bridge.yaml`.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BridgeParams {
+    pub imu_max_age_s: f64,
+    pub command_max_age_s: f64,
+    pub base_frame_id: String,
+}
+
+/// Why an input was not forwarded.
+#[derive(Clone, Debug, Error, PartialEq)]
+pub enum Refusal {
+    #[error("{stream}: {field} has {found} entries, the bus has {expected}")]
+    Length { stream: &'static str, field: &'static str, found: usize, expected: usize },
+    #[error("{stream}: {field}[{index}] is not finite")]
+    NonFinite { stream: &'static str, field: &'static str, index: usize },
+    #[error("hw/imu: non-finite value or non-unit orientation")]
+    BadImu,
+    #[error("{stream}: tick {tick} is older than tick {latest} already forwarded")]
+    OutOfOrder { stream: &'static str, tick: u64, latest: u64 },
+    #[error("{stream}: {age_s:.4} s older than the latest motor state (limit {limit_s} s)")]
+    Stale { stream: &'static str, age_s: f64, limit_s: f64 },
+    #[error("joint_efforts: no motor state has been received yet")]
+    NoState,
+}
+
+/// Counters for `/diagnostics`.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct BridgeCounters {
+    pub states: u64,
+    pub imus: u64,
+    pub commands: u64,
+    pub refused_states: u64,
+    pub refused_imus: u64,
+    pub refused_commands: u64,
+    pub clamped_efforts: u64,
+}
+
+pub struct Bridge {
+    map: MotorMap,
+    mount: ImuMount,
+    names: Vec<String>,
+    effort_max: Vec<f64>,
+    params: BridgeParams,
+    latest_state: Option<(u64, f64)>,
+    scratch: Vec<f64>,
+    pub counters: BridgeCounters,
+}
+
+fn check_finite(stream: &'static str, field: &'static str, values: &[f64], expected: usize) -> Result<(), Refusal> {
+    if values.len() != expected {
+        return Err(Refusal::Length { stream, field, found: values.len(), expected });
+    }
+    match values.iter().position(|v| !v.is_finite()) {
+        Some(index) => Err(Refusal::NonFinite { stream, field, index }),
+        None => Ok(()),
+    }
+}
+
+impl Bridge {
+    pub fn new(params: &Params, cfg: BridgeParams) -> Self {
+        let robot = &params.robot;
+        let n = robot.joints().len();
+        Self {
+            map: params.hardware.motor_map().clone(),
+            mount: *params.hardware.imu_mount(),
+            names: robot.joints().iter().map(|j| j.name.clone()).collect(),
+            effort_max: robot.joints().iter().map(|j| j.effort_max).collect(),
+            params: cfg,
+            latest_state: None,
+            scratch: vec![0.0; n],
+            counters: BridgeCounters::default(),
+        }
+    }
+
+    /// The canonical joint names, in order (for the `/joint_states` message).
+    pub fn joint_names(&self) -> &[String] {
+        &self.names
+    }
+
+    /// The tick and stamp of the latest forwarded motor state.
+    pub fn latest_state(&self) -> Option<(u64, f64)> {
+        self.latest_state
+    }
+
+    /// `hw/motor_state` → `joint_states` (header stamp copied, names from robot.yaml).
+    pub fn on_motor_state(&mut self, msg: &MotorState, out: &mut JointState) -> Result<(), Refusal> {
+        let result = self.convert_state(msg, out);
+        match result {
+            Ok(()) => self.counters.states += 1,
+            Err(_) => self.counters.refused_states += 1,
+        }
+        result
+    }
+
+    fn convert_state(&mut self, msg: &MotorState, out: &mut JointState) -> Result<(), Refusal> {
+        let n = self.map.len();
+        check_finite("hw/motor_state", "position", &msg.position, n)?;
+        check_finite("hw/motor_state", "velocity", &msg.velocity, n)?;
+        check_finite("hw/motor_state", "effort", &msg.effort, n)?;
+        if let Some((latest, _)) = self.latest_state {
+            // The same tick again is a re-offer (lockstep start-up); an older one is a reorder.
+            if msg.tick < latest {
+                return Err(Refusal::OutOfOrder { stream: "hw/motor_state", tick: msg.tick, latest });
+            }
+        }
+        if out.name.len() != n {
+            out.name = self.names.clone();
+        }
+        out.position.resize(n, 0.0);
+        out.velocity.resize(n, 0.0);
+        out.effort.resize(n, 0.0);
+        self.map
+            .to_joints((&msg.position, &msg.velocity, &msg.effort), (&mut out.position, &mut out.velocity, &mut out.effort))
+            .expect("lengths checked");
+        out.header.stamp = msg.header.stamp;
+        self.latest_state = Some((msg.tick, msg.header.stamp.as_secs_f64()));
+        Ok(())
+    }
+
+    /// `hw/imu` → `imu/data`: the mounting rotation undone, refused if non-finite or stale.
+    pub fn on_imu(&mut self, msg: &Imu, out: &mut Imu) -> Result<(), Refusal> {
+        let result = self.convert_imu(msg, out);
+        match result {
+            Ok(()) => self.counters.imus += 1,
+            Err(_) => self.counters.refused_imus += 1,
+        }
+        result
+    }
+
+    fn convert_imu(&mut self, msg: &Imu, out: &mut Imu) -> Result<(), Refusal> {
+        let raw = imu_sample(msg).ok_or(Refusal::BadImu)?;
+        self.check_age("hw/imu", msg.header.stamp.as_secs_f64(), self.params.imu_max_age_s)?;
+        let base = self.mount.to_base(&raw);
+        out.header.stamp = msg.header.stamp;
+        if out.header.frame_id != self.params.base_frame_id {
+            out.header.frame_id = self.params.base_frame_id.clone();
+        }
+        fill_imu(out, &base);
+        // Copied unrotated: drivers send isotropic or "unknown" (−1) covariances, which the
+        // mounting rotation leaves unchanged. An anisotropic one would need R·Σ·Rᵀ.
+        out.orientation_covariance = msg.orientation_covariance;
+        out.angular_velocity_covariance = msg.angular_velocity_covariance;
+        out.linear_acceleration_covariance = msg.linear_acceleration_covariance;
+        Ok(())
+    }
+
+    fn check_age(&self, stream: &'static str, stamp_s: f64, limit_s: f64) -> Result<(), Refusal> {
+        if let Some((_, latest)) = self.latest_state {
+            let age_s = latest - stamp_s;
+            if age_s > limit_s {
+                return Err(Refusal::Stale { stream, age_s, limit_s });
+            }
+        }
+        Ok(())
+    }
+
+    /// `joint_efforts` → `hw/motor_command`, refused if non-finite or stale, clamped to the
+    /// effort limits of robot.yaml (a second line of defence behind the PD stage's clamp).
+    pub fn on_efforts(&mut self, msg: &JointEfforts, out: &mut MotorCommand) -> Result<(), Refusal> {
+        let result = self.convert_efforts(msg, out);
+        match result {
+            Ok(()) => self.counters.commands += 1,
+            Err(_) => self.counters.refused_commands += 1,
+        }
+        result
+    }
+
+    fn convert_efforts(&mut self, msg: &JointEfforts, out: &mut MotorCommand) -> Result<(), Refusal> {
+        let n = self.map.len();
+        check_finite("joint_efforts", "effort", &msg.effort, n)?;
+        let Some((latest, _)) = self.latest_state else {
+            return Err(Refusal::NoState);
+        };
+        if msg.tick > latest {
+            return Err(Refusal::OutOfOrder { stream: "joint_efforts", tick: msg.tick, latest });
+        }
+        self.check_age("joint_efforts", msg.header.stamp.as_secs_f64(), self.params.command_max_age_s)?;
+        for ((s, &e), &max) in self.scratch.iter_mut().zip(&msg.effort).zip(&self.effort_max) {
+            *s = e.clamp(-max, max);
+            self.counters.clamped_efforts += u64::from(*s != e);
+        }
+        out.effort.resize(n, 0.0);
+        self.map.efforts_to_motors(&self.scratch, &mut out.effort).expect("lengths checked");
+        out.tick = msg.tick;
+        out.header.stamp = msg.header.stamp;
+        Ok(())
+    }
+}

@@ -1,0 +1,347 @@
+//! # fake_hw — the L04 in MuJoCo, behind the hardware topics
+//!
+//! [`FakeHardware`] is the transport-free core: it owns the MuJoCo model and behaves like the
+//! robot's motor drivers and IMU. It reports in *hardware* conventions (the motor bus of
+//! `params/hardware.yaml`: order, sign, zero offset, gear; the IMU in its mounting frame),
+//! accepts motor commands for the current tick only, and damps on its own when commands
+//! stop (the driver watchdog), as real drivers do. `main.rs` wires it to DDS and a pacing.
+
+use std::path::PathBuf;
+
+use l04_math::{ImuSample, MotorMap, ImuMount, SeededRng, Side};
+use l04_msgs::l04_msgs::{MotorCommand, MotorState};
+use l04_params::Params;
+use l04_sim::{L04Sim, SimError};
+use nalgebra::{UnitQuaternion, Vector3};
+use serde::{Deserialize, Serialize};
+use thiserror::Error;
+
+/// How fake_hw advances time.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Pacing {
+    /// Tick k+1 only after the command answering tick k arrived (or the timeout passed):
+    /// results independent of machine speed.
+    Lockstep,
+    /// 1 kHz on the wall clock, absolute deadlines; the latest command is applied.
+    Realtime,
+}
+
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Push {
+    pub time_s: f64,
+    pub duration_s: f64,
+    pub force_n: [f64; 3],
+}
+
+/// `params/fake_hw.yaml`.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FakeHwParams {
+    pub model_file: PathBuf,
+    pub pacing: Pacing,
+    pub lockstep_timeout_s: f64,
+    pub driver_watchdog_s: f64,
+    pub driver_damping_scale: f64,
+    pub fixed_base: bool,
+    pub fixed_base_lift_m: f64,
+    pub seed: u64,
+    pub duration_s: f64,
+    pub initial_joints: std::collections::BTreeMap<String, f64>,
+    pub initial_joint_noise: f64,
+    pub imu_gyro_noise_radps: f64,
+    pub ground_truth_decimation: u32,
+    pub pushes: Vec<Push>,
+    pub fault_nan_imu_at_s: f64,
+}
+
+#[derive(Debug, Error)]
+pub enum FakeHwError {
+    #[error("fake_hw parameter `{key}`: {problem}")]
+    Param { key: String, problem: String },
+    #[error(transparent)]
+    Sim(#[from] SimError),
+}
+
+impl FakeHwParams {
+    pub fn validate(&self, params: &Params) -> Result<(), FakeHwError> {
+        let bad = |key: &str, problem: String| Err(FakeHwError::Param { key: key.to_owned(), problem });
+        for (key, v) in [
+            ("lockstep_timeout_s", self.lockstep_timeout_s),
+            ("driver_watchdog_s", self.driver_watchdog_s),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                return bad(key, format!("must be > 0, got {v}"));
+            }
+        }
+        for (key, v) in [
+            ("driver_damping_scale", self.driver_damping_scale),
+            ("fixed_base_lift_m", self.fixed_base_lift_m),
+            ("duration_s", self.duration_s),
+            ("initial_joint_noise", self.initial_joint_noise),
+            ("imu_gyro_noise_radps", self.imu_gyro_noise_radps),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                return bad(key, format!("must be finite and >= 0, got {v}"));
+            }
+        }
+        if self.ground_truth_decimation == 0 {
+            return bad("ground_truth_decimation", "must be >= 1".into());
+        }
+        for (name, &value) in &self.initial_joints {
+            let Some(joint) = params.robot.joint(name) else {
+                return bad(&format!("initial_joints.{name}"), "not a joint of robot.yaml".into());
+            };
+            if !joint.position.contains(value) {
+                return bad(&format!("initial_joints.{name}"), format!("{value} is outside [{}, {}]", joint.position.min, joint.position.max));
+            }
+        }
+        for (i, p) in self.pushes.iter().enumerate() {
+            if !(p.time_s.is_finite() && p.time_s >= 0.0 && p.duration_s.is_finite() && p.duration_s > 0.0)
+                || p.force_n.iter().any(|f| !f.is_finite())
+            {
+                return bad(&format!("pushes[{i}]"), "needs time_s >= 0, duration_s > 0 and a finite force_n".into());
+            }
+        }
+        Ok(())
+    }
+}
+
+/// What happened to one motor command.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum CommandVerdict {
+    /// Answers the current tick: it will be applied.
+    Accepted,
+    /// Answers an earlier tick: too late, dropped.
+    Late,
+    /// Names a tick not reached yet: a confused sender, dropped.
+    Future,
+    /// Wrong length or a non-finite effort: refused, as a driver refuses a bad frame.
+    Malformed,
+}
+
+/// Counters a test or `/diagnostics` reads.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize)]
+pub struct Counters {
+    pub accepted: u64,
+    pub late: u64,
+    pub future: u64,
+    pub malformed: u64,
+    pub missed_deadlines: u64,
+    /// Ticks stepped with the driver watchdog's damping instead of a command.
+    pub damped_ticks: u64,
+    /// Times the watchdog went from commanded to damping.
+    pub watchdog_trips: u64,
+}
+
+/// The end-of-run record (`fake_hw --summary FILE`), used by the determinism test.
+#[derive(Clone, Debug, Serialize)]
+pub struct Summary {
+    pub ticks: u64,
+    pub time_s: f64,
+    pub state_hash: String,
+    pub base_position_m: [f64; 3],
+    pub counters: Counters,
+}
+
+pub struct FakeHardware {
+    sim: L04Sim,
+    map: MotorMap,
+    mount: ImuMount,
+    damping_kd: Vec<f64>,
+    tick: u64,
+    /// Canonical efforts of the last accepted command.
+    command: Vec<f64>,
+    /// Sim time of the last accepted command.
+    last_command_s: Option<f64>,
+    damping: bool,
+    watchdog_s: f64,
+    pushes: Vec<Push>,
+    pin: Option<([f64; 3], [f64; 4])>,
+    rng: SeededRng,
+    gyro_noise: f64,
+    fault_nan_imu_at_s: f64,
+    q: Vec<f64>,
+    qd: Vec<f64>,
+    applied: Vec<f64>,
+    pub counters: Counters,
+}
+
+impl FakeHardware {
+    pub fn new(mut sim: L04Sim, params: &Params, cfg: &FakeHwParams) -> Result<Self, FakeHwError> {
+        cfg.validate(params)?;
+        let robot = &params.robot;
+        let n = robot.joints().len();
+        let mut rng = SeededRng::new(cfg.seed);
+        sim.reset_to_stand();
+        let mut q0 = robot.default_positions();
+        for (name, &value) in &cfg.initial_joints {
+            q0[robot.joints().iter().position(|j| &j.name == name).expect("validated")] = value;
+        }
+        for (q, joint) in q0.iter_mut().zip(robot.joints()) {
+            *q = joint.position.clamp(*q + rng.symmetric(cfg.initial_joint_noise)).0;
+        }
+        sim.set_joint_positions(&q0);
+        let pin = cfg.fixed_base.then(|| {
+            let mut p = sim.base_position();
+            p[2] += cfg.fixed_base_lift_m;
+            (p, sim.base_quat_wxyz())
+        });
+        if let Some((p, quat)) = pin {
+            sim.pin_base(p, quat);
+        }
+        sim.kinematics();
+        Ok(Self {
+            sim,
+            map: params.hardware.motor_map().clone(),
+            mount: *params.hardware.imu_mount(),
+            damping_kd: robot.joints().iter().map(|j| j.gains.kd * cfg.driver_damping_scale).collect(),
+            tick: 0,
+            command: vec![0.0; n],
+            last_command_s: None,
+            damping: true,
+            watchdog_s: cfg.driver_watchdog_s,
+            pushes: cfg.pushes.clone(),
+            pin,
+            rng,
+            gyro_noise: cfg.imu_gyro_noise_radps,
+            fault_nan_imu_at_s: cfg.fault_nan_imu_at_s,
+            q: vec![0.0; n],
+            qd: vec![0.0; n],
+            applied: vec![0.0; n],
+            counters: Counters::default(),
+        })
+    }
+
+    pub fn tick(&self) -> u64 {
+        self.tick
+    }
+
+    pub fn time_s(&self) -> f64 {
+        self.sim.time_s()
+    }
+
+    pub fn sim(&self) -> &L04Sim {
+        &self.sim
+    }
+
+    /// True while the drivers damp (no valid command within the watchdog time).
+    pub fn damping(&self) -> bool {
+        self.damping
+    }
+
+    /// Has any command ever been accepted (the controller chain is up)?
+    pub fn commanded(&self) -> bool {
+        self.last_command_s.is_some()
+    }
+
+    /// The drivers' report for the current tick, in motor space.
+    pub fn motor_state(&mut self, out: &mut MotorState) {
+        let n = self.map.len();
+        self.sim.joint_positions(&mut self.q);
+        self.sim.joint_velocities(&mut self.qd);
+        out.tick = self.tick;
+        out.header.stamp = l04_ros::stamp(self.time_s());
+        out.position.resize(n, 0.0);
+        out.velocity.resize(n, 0.0);
+        out.effort.resize(n, 0.0);
+        self.map
+            .to_motors((&self.q, &self.qd, &self.applied), (&mut out.position, &mut out.velocity, &mut out.effort))
+            .expect("sized from the same map");
+    }
+
+    /// The IMU's reading for the current tick, in its mounting frame.
+    pub fn imu(&mut self) -> ImuSample {
+        let r = self.sim.imu();
+        let [w, x, y, z] = r.quat_wxyz;
+        let noise = self.gyro_noise;
+        let g = r.gyro_radps.map(|v| v + self.rng.symmetric(noise));
+        let base = ImuSample {
+            orientation: UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(w, x, y, z)),
+            angular_velocity_radps: Vector3::from(g),
+            linear_acceleration_mps2: Vector3::from(r.accel_mps2),
+        };
+        let mut raw = self.mount.to_imu(&base);
+        if self.fault_nan_imu_at_s >= 0.0 && self.time_s() >= self.fault_nan_imu_at_s {
+            raw.angular_velocity_radps.x = f64::NAN;
+        }
+        raw
+    }
+
+    /// Offers a command; only one answering the current tick is kept.
+    pub fn offer(&mut self, cmd: &MotorCommand) -> CommandVerdict {
+        let verdict = if cmd.effort.len() != self.map.len() || cmd.effort.iter().any(|e| !e.is_finite()) {
+            CommandVerdict::Malformed
+        } else if cmd.tick < self.tick {
+            CommandVerdict::Late
+        } else if cmd.tick > self.tick {
+            CommandVerdict::Future
+        } else {
+            self.map.efforts_to_joints(&cmd.effort, &mut self.command).expect("length checked");
+            self.last_command_s = Some(self.time_s());
+            CommandVerdict::Accepted
+        };
+        let c = &mut self.counters;
+        *match verdict {
+            CommandVerdict::Accepted => &mut c.accepted,
+            CommandVerdict::Late => &mut c.late,
+            CommandVerdict::Future => &mut c.future,
+            CommandVerdict::Malformed => &mut c.malformed,
+        } += 1;
+        verdict
+    }
+
+    /// Advances one timestep: the last command (or the watchdog's damping), pushes, physics.
+    pub fn step(&mut self) -> Result<(), FakeHwError> {
+        let t = self.time_s();
+        // The command of the last accepted tick stays applied until the watchdog expires
+        // (drivers hold their last setpoint); a tick's worth of slack for the float time.
+        let fresh = self.last_command_s.is_some_and(|s| t - s < self.watchdog_s + 0.5 * self.sim.timestep_s());
+        if !fresh && !self.damping {
+            self.counters.watchdog_trips += 1;
+            tracing::warn!(time_s = t, "no motor command for {} s: drivers damp", self.watchdog_s);
+        }
+        self.damping = !fresh;
+        if self.damping {
+            self.counters.damped_ticks += 1;
+            self.sim.joint_velocities(&mut self.qd);
+            for ((a, kd), qd) in self.applied.iter_mut().zip(&self.damping_kd).zip(&self.qd) {
+                *a = -kd * qd;
+            }
+        } else {
+            self.applied.copy_from_slice(&self.command);
+        }
+        let force = self
+            .pushes
+            .iter()
+            .filter(|p| t >= p.time_s && t < p.time_s + p.duration_s)
+            .fold([0.0; 3], |acc, p| [acc[0] + p.force_n[0], acc[1] + p.force_n[1], acc[2] + p.force_n[2]]);
+        self.sim.set_base_force(force);
+        self.sim.step(&self.applied)?;
+        if let Some((p, q)) = self.pin {
+            self.sim.pin_base(p, q);
+        }
+        self.tick += 1;
+        Ok(())
+    }
+
+    /// Foot sites (virtual foot points F) in the base frame, FLU, origin at the base point B.
+    pub fn feet_base_flu(&mut self) -> [[f64; 3]; 2] {
+        self.sim.kinematics();
+        Side::BOTH.map(|side| {
+            let [x, y, z_down] = self.sim.foot_site_paper(side);
+            [x, y, -z_down]
+        })
+    }
+
+    pub fn summary(&self) -> Summary {
+        Summary {
+            ticks: self.tick,
+            time_s: self.time_s(),
+            state_hash: format!("{:016x}", self.sim.state_hash()),
+            base_position_m: self.sim.base_position(),
+            counters: self.counters,
+        }
+    }
+}

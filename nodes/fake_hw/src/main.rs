@@ -1,0 +1,189 @@
+//! fake_hw: runs [`l04_fake_hw::FakeHardware`] behind the hardware topics.
+//!
+//! Publishes `hw/motor_state`, `hw/imu` and `/clock` every tick, `sim/odom` and `sim/feet`
+//! every `ground_truth_decimation` ticks, `/diagnostics` once per sim second; subscribes
+//! `hw/motor_command`.
+
+use std::path::PathBuf;
+use std::time::{Duration, Instant};
+
+use clap::Parser;
+use l04_fake_hw::{CommandVerdict, FakeHardware, FakeHwError, FakeHwParams, Pacing};
+use l04_msgs::geometry_msgs::{Point, Pose, PoseArray, Quaternion, Twist, Vector3};
+use l04_msgs::l04_msgs::{MotorCommand, MotorState};
+use l04_msgs::nav_msgs::Odometry;
+use l04_msgs::rosgraph_msgs::Clock;
+use l04_msgs::sensor_msgs::Imu;
+use l04_msgs::std_msgs::Header;
+use l04_params::{Params, ParamsError};
+use l04_ros::{Diagnostics, Level, LoopStats, NodeShell, RosArgs, ShellError, Ticker, qos, stamp};
+use l04_sim::{L04Sim, SimError};
+use thiserror::Error;
+
+/// The L04 in MuJoCo behind the hardware topics. Parameters: params/fake_hw.yaml
+/// (`--ros-args --params-file FILE`, `-p key:=value`).
+#[derive(Parser, Debug)]
+#[command(name = "fake_hw", version)]
+struct Cli {
+    /// Robot description directory (robot.yaml, gait.yaml, hardware.yaml) [default: $L04_PARAMS_DIR or ./params]
+    #[arg(long)]
+    params_dir: Option<PathBuf>,
+    /// Write the end-of-run summary (ticks, state hash, counters) as JSON here.
+    #[arg(long)]
+    summary: Option<PathBuf>,
+}
+
+#[derive(Debug, Error)]
+enum RunError {
+    #[error(transparent)]
+    Cli(#[from] clap::Error),
+    #[error(transparent)]
+    Params(#[from] ParamsError),
+    #[error(transparent)]
+    FakeHw(#[from] FakeHwError),
+    #[error(transparent)]
+    Sim(#[from] SimError),
+    #[error(transparent)]
+    Shell(#[from] ShellError),
+    #[error("writing {path}: {source}")]
+    Summary { path: PathBuf, source: std::io::Error },
+}
+
+fn main() -> std::process::ExitCode {
+    l04_ros::node_main(run)
+}
+
+fn run(argv: Vec<String>, ros: RosArgs) -> Result<(), RunError> {
+    let cli = Cli::try_parse_from(argv)?;
+    let dir = cli.params_dir.unwrap_or_else(l04_params::default_params_dir);
+    let params = Params::load(&dir)?;
+    let cfg: FakeHwParams = l04_params::read_node_params("/", ros.node_name.as_deref().unwrap_or("fake_hw"), &ros.params_source(dir.join("fake_hw.yaml")))?;
+    cfg.validate(&params)?;
+    let sim = L04Sim::load(&cfg.model_file, &params.robot)?;
+    let mut hw = FakeHardware::new(sim, &params, &cfg)?;
+
+    let mut shell = NodeShell::new("fake_hw", ros)?;
+    let state_pub = shell.publisher::<MotorState>("hw/motor_state", qos::control())?;
+    let imu_pub = shell.publisher::<Imu>("hw/imu", qos::control())?;
+    let clock_pub = shell.publisher::<Clock>("/clock", qos::default())?;
+    let odom_pub = shell.publisher::<Odometry>("sim/odom", qos::default())?;
+    let feet_pub = shell.publisher::<PoseArray>("sim/feet", qos::default())?;
+    let diagnostics = Diagnostics::new(shell.publisher("/diagnostics", qos::default())?, shell.name(), "l04/mujoco");
+    let commands = shell.subscription::<MotorCommand>("hw/motor_command", qos::control())?;
+
+    let frame_id = params.hardware.params.imu.frame_id.clone();
+    let timeout = Duration::from_secs_f64(cfg.lockstep_timeout_s);
+    let duration_ticks = (cfg.duration_s / hw.sim().timestep_s()).round() as u64;
+    let mut state = MotorState { header: Header { frame_id: String::new(), ..Header::default() }, ..MotorState::default() };
+    let mut imu = Imu { header: Header { frame_id, ..Header::default() }, ..Imu::default() };
+    let mut stats = LoopStats::new(Duration::from_millis(1));
+    let mut ticker = Ticker::new(Duration::from_secs_f64(hw.sim().timestep_s()));
+    let mut publish_failures = 0u64;
+    tracing::info!(pacing = ?cfg.pacing, fixed_base = cfg.fixed_base, seed = cfg.seed, "fake_hw up: {} motors, model {}", params.hardware.motor_map().len(), cfg.model_file.display());
+
+    while shell.running() && (duration_ticks == 0 || hw.tick() < duration_ticks) {
+        let started = Instant::now();
+        // Publish the state of tick k.
+        hw.motor_state(&mut state);
+        let sample = hw.imu();
+        imu.header.stamp = state.header.stamp;
+        l04_ros::convert::fill_imu(&mut imu, &sample);
+        publish_failures += u64::from(imu_pub.publish(imu.clone()).is_err());
+        publish_failures += u64::from(state_pub.publish(state.clone()).is_err());
+        publish_failures += u64::from(clock_pub.publish(Clock { clock: state.header.stamp }).is_err());
+        if hw.tick() % u64::from(cfg.ground_truth_decimation) == 0 {
+            publish_ground_truth(&mut hw, &odom_pub, &feet_pub);
+        }
+        let busy = started.elapsed();
+
+        // Wait for the command answering tick k.
+        match cfg.pacing {
+            Pacing::Lockstep => {
+                let deadline = Instant::now() + timeout;
+                let mut answered = drain(&commands, &mut hw);
+                while !answered && shell.running() {
+                    let now = Instant::now();
+                    if now >= deadline {
+                        break;
+                    }
+                    shell.wait(deadline - now);
+                    answered = drain(&commands, &mut hw);
+                }
+                if !answered {
+                    if !hw.commanded() {
+                        // Nothing is driving the robot yet: hold tick k and offer it again,
+                        // rather than let the robot fall before the controllers are up.
+                        continue;
+                    }
+                    hw.counters.missed_deadlines += 1;
+                }
+            }
+            Pacing::Realtime => {
+                ticker.wait();
+                drain(&commands, &mut hw);
+            }
+        }
+        hw.step()?;
+        stats.record(hw.time_s(), busy);
+
+        if hw.tick() % 1000 == 0 {
+            let summary = stats.summary();
+            let c = hw.counters;
+            let (level, message) = if hw.damping() {
+                (Level::Warn, "drivers damping: no motor command within the watchdog time")
+            } else if summary.rate_hz > 0.0 && cfg.pacing == Pacing::Realtime && ticker.missed > 0 {
+                (Level::Warn, "missed real-time ticks")
+            } else {
+                (Level::Ok, "commanded")
+            };
+            diagnostics.publish(stamp(hw.time_s()), level, message, &summary, &[
+                ("driver_damping", hw.damping().to_string()),
+                ("commands_accepted", c.accepted.to_string()),
+                ("commands_late", c.late.to_string()),
+                ("commands_malformed", c.malformed.to_string()),
+                ("missed_deadlines", c.missed_deadlines.to_string()),
+                ("watchdog_trips", c.watchdog_trips.to_string()),
+                ("damped_ticks", c.damped_ticks.to_string()),
+                ("realtime_missed_ticks", ticker.missed.to_string()),
+                ("publish_failures", publish_failures.to_string()),
+            ]);
+        }
+    }
+    let summary = hw.summary();
+    tracing::info!(ticks = summary.ticks, state_hash = %summary.state_hash, missed_deadlines = summary.counters.missed_deadlines, "fake_hw stopped");
+    if let Some(path) = cli.summary {
+        let text = serde_json::to_string_pretty(&summary).expect("plain data");
+        std::fs::write(&path, text).map_err(|source| RunError::Summary { path, source })?;
+    }
+    Ok(())
+}
+
+/// Takes every waiting command; true if one answered the current tick.
+fn drain(commands: &ros2_client::Subscription<MotorCommand>, hw: &mut FakeHardware) -> bool {
+    let mut answered = false;
+    while let Ok(Some((cmd, _))) = commands.take() {
+        match hw.offer(&cmd) {
+            CommandVerdict::Accepted => answered = true,
+            CommandVerdict::Malformed => tracing::warn!(tick = cmd.tick, "malformed motor command refused"),
+            CommandVerdict::Late | CommandVerdict::Future => {}
+        }
+    }
+    answered
+}
+
+fn publish_ground_truth(hw: &mut FakeHardware, odom_pub: &ros2_client::Publisher<Odometry>, feet_pub: &ros2_client::Publisher<PoseArray>) {
+    let t = stamp(hw.time_s());
+    let sim = hw.sim();
+    let [x, y, z] = sim.base_position();
+    let [qw, qx, qy, qz] = sim.base_quat_wxyz();
+    let (lin, ang) = sim.base_velocity();
+    let mut odom = Odometry { header: Header { stamp: t, frame_id: "world".into() }, child_frame_id: "base".into(), ..Odometry::default() };
+    odom.pose.pose = Pose { position: Point { x, y, z }, orientation: Quaternion { x: qx, y: qy, z: qz, w: qw } };
+    // nav_msgs/Odometry: twist in the child frame. MuJoCo's free joint gives linear in world.
+    let r = nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(qw, qx, qy, qz));
+    let v = r.inverse() * nalgebra::Vector3::from(lin);
+    odom.twist.twist = Twist { linear: Vector3 { x: v.x, y: v.y, z: v.z }, angular: Vector3 { x: ang[0], y: ang[1], z: ang[2] } };
+    let _ = odom_pub.publish(odom);
+    let feet = hw.feet_base_flu().map(|[x, y, z]| Pose { position: Point { x, y, z }, orientation: Quaternion::default() });
+    let _ = feet_pub.publish(PoseArray { header: Header { stamp: t, frame_id: "base".into() }, poses: feet.to_vec() });
+}
