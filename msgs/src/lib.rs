@@ -300,6 +300,11 @@ pub mod std_srvs {
         const DEFINITION: &'static str = srv_half(TRIGGER_SRV, true);
     }
 
+    #[cfg(feature = "ros2-client")]
+    impl ros2_client::Message for TriggerRequest {}
+    #[cfg(feature = "ros2-client")]
+    impl ros2_client::Message for TriggerResponse {}
+
     impl RosMessage for TriggerResponse {
         const PACKAGE: &'static str = "std_srvs";
         const NAME: &'static str = "Trigger_Response";

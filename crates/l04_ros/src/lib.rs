@@ -25,6 +25,16 @@ pub fn stamp(time_s: f64) -> l04_msgs::builtin_interfaces::Time {
     l04_msgs::builtin_interfaces::Time::from_secs_f64(time_s)
 }
 
+/// The tick slot of a hardware stamp, `round(stamp · hardware_hz)`. The canonical topics are
+/// standard `sensor_msgs/JointState`, which has no tick counter; every node derives the same
+/// slot from the same stamp (in simulation the stamp of tick k is exactly k ms).
+pub fn tick_slot(stamp: &l04_msgs::builtin_interfaces::Time, hardware_hz: u32) -> u64 {
+    let hz = u64::from(hardware_hz);
+    // Integer arithmetic: exact for any stamp, no float rounding at slot boundaries.
+    let ns = u64::try_from(stamp.sec).unwrap_or(0) * 1_000_000_000 + u64::from(stamp.nanosec);
+    (ns * hz + 500_000_000) / 1_000_000_000
+}
+
 /// The common `main`: splits `--ros-args`, installs logging, runs the node and turns an
 /// error into a message on stderr (the whole cause chain) and exit code 1.
 pub fn node_main<E: std::error::Error>(run: impl FnOnce(Vec<String>, RosArgs) -> Result<(), E>) -> ExitCode {

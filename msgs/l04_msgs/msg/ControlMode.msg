@@ -5,6 +5,6 @@ uint8 WALK=2                # follow /joint_targets from the gait node
 uint8 ESTOP=3               # damping, latched until /l04/damp acknowledges it
 
 std_msgs/Header header      # stamp: the tick the mode began
-uint64 tick                 # hardware tick the mode began
+uint64 tick                 # tick slot the mode began, round(stamp * hardware_hz)
 uint8 mode
 string reason               # why the mode changed (service call, watchdog, fall, ...)

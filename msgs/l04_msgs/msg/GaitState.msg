@@ -5,7 +5,7 @@ uint8 STEPPING=1
 uint8 STOPPING=2
 
 std_msgs/Header header      # stamp: the hardware tick's stamp
-uint64 tick                 # hardware tick of this policy step
+uint64 tick                 # tick slot of this policy step, round(stamp * hardware_hz)
 uint8 mode                  # STANDING | STEPPING | STOPPING
 float64 phase               # gait cycle phase in [0, 1)
 float64[6] feedforward      # x_l, x_r, y, z_l, z_r (m), yaw (rad)

@@ -8,12 +8,16 @@
 //! act), a refused command is dropped (the driver watchdog acts).
 
 use l04_math::{ImuMount, MotorMap};
+use l04_msgs::builtin_interfaces::Time;
 use l04_msgs::l04_msgs::{JointEfforts, MotorCommand, MotorState};
 use l04_msgs::sensor_msgs::{Imu, JointState};
 use l04_params::Params;
 use l04_ros::convert::{fill_imu, imu_sample};
 use serde::Deserialize;
 use thiserror::Error;
+
+/// How many recent states an effort message may answer (well beyond command_max_age_s at 1 kHz).
+const RECENT: usize = 64;
 
 /// `params/bridge.yaml`.
 #[derive(Clone, Debug, Deserialize)]
@@ -39,6 +43,8 @@ pub enum Refusal {
     Stale { stream: &'static str, age_s: f64, limit_s: f64 },
     #[error("joint_efforts: no motor state has been received yet")]
     NoState,
+    #[error("joint_efforts: the stamp matches none of the recent motor states (latest tick {latest})")]
+    UnknownStamp { latest: u64 },
 }
 
 /// Counters for `/diagnostics`.
@@ -60,6 +66,9 @@ pub struct Bridge {
     effort_max: Vec<f64>,
     params: BridgeParams,
     latest_state: Option<(u64, f64)>,
+    /// (stamp, hardware tick) of the latest states: efforts name the state they answer by its
+    /// stamp (the canonical topics are standard JointState, which has no tick).
+    recent: [(Time, u64); RECENT],
     scratch: Vec<f64>,
     pub counters: BridgeCounters,
 }
@@ -85,6 +94,7 @@ impl Bridge {
             effort_max: robot.joints().iter().map(|j| j.effort_max).collect(),
             params: cfg,
             latest_state: None,
+            recent: [(Time { sec: -1, nanosec: 0 }, 0); RECENT],
             scratch: vec![0.0; n],
             counters: BridgeCounters::default(),
         }
@@ -132,6 +142,7 @@ impl Bridge {
             .expect("lengths checked");
         out.header.stamp = msg.header.stamp;
         self.latest_state = Some((msg.tick, msg.header.stamp.as_secs_f64()));
+        self.recent[(msg.tick % RECENT as u64) as usize] = (msg.header.stamp, msg.tick);
         Ok(())
     }
 
@@ -189,17 +200,17 @@ impl Bridge {
         let Some((latest, _)) = self.latest_state else {
             return Err(Refusal::NoState);
         };
-        if msg.tick > latest {
-            return Err(Refusal::OutOfOrder { stream: "joint_efforts", tick: msg.tick, latest });
-        }
         self.check_age("joint_efforts", msg.header.stamp.as_secs_f64(), self.params.command_max_age_s)?;
+        let Some(&(_, hw_tick)) = self.recent.iter().find(|(stamp, _)| *stamp == msg.header.stamp) else {
+            return Err(Refusal::UnknownStamp { latest });
+        };
         for ((s, &e), &max) in self.scratch.iter_mut().zip(&msg.effort).zip(&self.effort_max) {
             *s = e.clamp(-max, max);
             self.counters.clamped_efforts += u64::from(*s != e);
         }
         out.effort.resize(n, 0.0);
         self.map.efforts_to_motors(&self.scratch, &mut out.effort).expect("lengths checked");
-        out.tick = msg.tick;
+        out.tick = hw_tick;
         out.header.stamp = msg.header.stamp;
         Ok(())
     }

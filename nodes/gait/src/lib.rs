@@ -1,0 +1,181 @@
+//! # gait — the feedforward prior, IK and filter between the policy and the PD stage
+//!
+//! [`GaitNode`] runs on the hardware tick: every tick it advances the phase clock by the
+//! measured dt (stamp difference) and steps the 1 kHz low-pass filter; every `decimation`-th
+//! tick (40 Hz) it samples the feedforward, adds the latest policy residual (zero without a
+//! policy) and solves the virtual-leg IK for the new held target. Upper-body joints hold the
+//! default stance. Stepping starts when the PD stage enters walk, on a policy-step boundary
+//! a fixed delay later, so lockstep runs start on the same tick every time.
+
+use l04_math::{
+    Feedforward, FeedforwardSample, FootPlacement, GaitMode, LowPass, LowerBodyJoints, SeededRng, VirtualLegModel,
+};
+use l04_msgs::l04_msgs::{ControlMode, GaitState, JointTargets};
+use l04_params::Params;
+use serde::Deserialize;
+
+/// `params/gait_node.yaml`.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GaitNodeParams {
+    pub seed: u64,
+    pub walk_start_delay_ticks: u64,
+}
+
+const N_LOWER: usize = LowerBodyJoints::COUNT;
+
+pub struct GaitNode {
+    model: VirtualLegModel,
+    params: l04_params::Gait,
+    ff: Feedforward,
+    filter: LowPass<N_LOWER>,
+    lower_indices: [usize; N_LOWER],
+    /// Lower-body slots sorted by canonical index (GaitState lists joints in canonical order).
+    canonical_order: [usize; N_LOWER],
+    default_canonical: Vec<f64>,
+    default_lower: [f64; N_LOWER],
+    held: [f64; N_LOWER],
+    ff_joints: [f64; N_LOWER],
+    residual: [f64; 6],
+    decimation: u64,
+    start_delay: u64,
+    rng: SeededRng,
+    /// Tick at which stepping starts (set when pd enters walk).
+    start_at: Option<u64>,
+    walking: bool,
+    last: Option<(u64, f64)>,
+    /// IK solves that had to clamp a target (out of the workspace).
+    pub ik_clamped: u64,
+}
+
+impl GaitNode {
+    pub fn new(params: &Params, cfg: &GaitNodeParams) -> Self {
+        let robot = &params.robot;
+        let default_lower = robot.default_lower().to_array();
+        let ff = Feedforward::new(*params.gait.feedforward()).expect("validated at load");
+        Self {
+            model: robot.leg_model().clone(),
+            params: params.gait.clone(),
+            ff,
+            filter: LowPass::new(params.gait.filter, default_lower).expect("validated at load"),
+            lower_indices: *robot.lower_indices(),
+            canonical_order: {
+                let mut order: [usize; N_LOWER] = std::array::from_fn(|k| k);
+                order.sort_by_key(|&k| robot.lower_indices()[k]);
+                order
+            },
+            default_canonical: robot.default_positions(),
+            default_lower,
+            held: default_lower,
+            ff_joints: default_lower,
+            residual: [0.0; 6],
+            decimation: u64::from(params.gait.decimation),
+            start_delay: cfg.walk_start_delay_ticks,
+            rng: SeededRng::new(cfg.seed),
+            start_at: None,
+            walking: false,
+            last: None,
+            ik_clamped: 0,
+        }
+    }
+
+    /// The PD stage's mode: walk arms the start; anything else stands the gait down at once
+    /// (pd no longer follows the targets, and the next walk must start from the stance).
+    pub fn on_mode(&mut self, mode: &ControlMode) {
+        if mode.mode == ControlMode::WALK {
+            if self.start_at.is_none() && !self.walking {
+                let earliest = mode.tick + self.start_delay;
+                self.start_at = Some(earliest.div_ceil(self.decimation) * self.decimation);
+            }
+        } else if self.walking || self.start_at.is_some() {
+            self.reset();
+        }
+    }
+
+    fn reset(&mut self) {
+        self.ff = Feedforward::new(*self.params.feedforward()).expect("validated at load");
+        self.filter.reset(self.default_lower);
+        self.held = self.default_lower;
+        self.residual = [0.0; 6];
+        self.start_at = None;
+        self.walking = false;
+    }
+
+    /// The policy's residual for the coming policy steps (issue: policy node).
+    pub fn set_residual(&mut self, residual: [f64; 6]) {
+        if residual.iter().all(|v| v.is_finite()) {
+            self.residual = residual;
+        }
+    }
+
+    pub fn walking(&self) -> bool {
+        self.walking
+    }
+
+    pub fn feedforward(&self) -> &Feedforward {
+        &self.ff
+    }
+
+    /// One hardware tick. Fills `targets` (all canonical joints); returns the gait state on
+    /// policy steps. A repeated tick (a re-offered sample) republishes without advancing.
+    pub fn on_tick(&mut self, tick: u64, stamp_s: f64, targets: &mut JointTargets) -> Option<GaitState> {
+        let repeated = self.last.is_some_and(|(t, _)| t == tick);
+        let mut state = None;
+        if !repeated {
+            let dt = self.last.map_or(0.0, |(_, s)| (stamp_s - s).clamp(0.0, 0.1));
+            self.last = Some((tick, stamp_s));
+            if self.start_at.is_some_and(|s| tick >= s) {
+                self.start_at = None;
+                self.walking = true;
+                let first = self.params.feedforward().first_swing.resolve(0.0, 0.0, self.rng.uniform());
+                self.ff.start(first);
+            }
+            let sample = self.ff.step(dt);
+            if tick % self.decimation == 0 {
+                state = Some(self.policy_step(tick, stamp_s, &sample));
+            }
+            self.filter.step(&self.held);
+        }
+        targets.tick = tick;
+        targets.header.stamp = l04_ros::stamp(stamp_s);
+        if targets.position.len() != self.default_canonical.len() {
+            targets.position = self.default_canonical.clone();
+        }
+        for (&i, &v) in self.lower_indices.iter().zip(self.filter.output()) {
+            targets.position[i] = v;
+        }
+        state
+    }
+
+    fn policy_step(&mut self, tick: u64, stamp_s: f64, sample: &FeedforwardSample) -> GaitState {
+        let ff = sample.placement.to_array();
+        // Feedforward alone (observed by the policy) and feedforward + residual (commanded).
+        if let Ok(ik) = self.model.inverse(&sample.placement) {
+            self.ff_joints = ik.joints.to_array();
+        }
+        let mut commanded = ff;
+        for (c, r) in commanded.iter_mut().zip(&self.residual) {
+            *c += r;
+        }
+        match self.model.inverse(&FootPlacement::from_array(commanded)) {
+            Ok(ik) => {
+                self.ik_clamped += u64::from(ik.clamped.any());
+                self.held = ik.joints.to_array();
+            }
+            // Only a non-finite target fails, and residuals are checked finite: keep the last target.
+            Err(e) => tracing::warn!("IK refused the target: {e}"),
+        }
+        GaitState {
+            header: l04_msgs::std_msgs::Header { stamp: l04_ros::stamp(stamp_s), frame_id: String::new() },
+            tick,
+            mode: match sample.mode {
+                GaitMode::Standing => GaitState::STANDING,
+                GaitMode::Stepping => GaitState::STEPPING,
+                GaitMode::Stopping => GaitState::STOPPING,
+            },
+            phase: sample.phase,
+            feedforward: ff,
+            feedforward_joints: self.canonical_order.iter().map(|&k| self.ff_joints[k]).collect(),
+        }
+    }
+}

@@ -1,0 +1,411 @@
+//! # pd — the PD stage and the safety mode machine
+//!
+//! [`PdNode`] is I/O-free: each `/joint_states` sample goes in with the latest IMU sample and
+//! joint targets, efforts come out, and every decision of the mode machine is a plain method:
+//!
+//! ```text
+//!   DAMPING ──stand──▶ STAND (ramp measured → default) ──walk (ramp done)──▶ WALK
+//!      ▲                  ▲  └──────────────stand──────────────────────────────┘
+//!      │ damp / fault     │ stand
+//!      └────────── any mode ◀── estop ── ESTOP (latched: only damp leaves it)
+//! ```
+//! Faults (stale or non-finite state, IMU or targets; a fall) drop to DAMPING with the reason.
+//! Damping is `kp = 0, kd > 0`: the joints are slowed, never driven.
+
+use l04_math::{JointPd, PdGains, PdStats, TargetClamp, smooth_ramp, tilt_rad};
+use l04_math::ImuSample;
+use l04_msgs::l04_msgs::ControlMode;
+use l04_params::Params;
+use serde::Deserialize;
+use thiserror::Error;
+
+/// `params/pd.yaml`.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PdParams {
+    pub startup_mode: StartupMode,
+    pub startup_delay_s: f64,
+    pub stand_ramp_s: f64,
+    pub damping_kd_scale: f64,
+    pub state_timeout_s: f64,
+    pub target_timeout_s: f64,
+    pub target_wait_s: f64,
+    pub tilt_limit_rad: f64,
+    pub torque_feasible_targets: bool,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum StartupMode {
+    Damping,
+    Stand,
+    /// Stand, then walk as soon as the stand ramp is done.
+    Walk,
+}
+
+#[derive(Debug, Error, PartialEq)]
+#[error("pd parameter `{key}`: {problem}")]
+pub struct PdParamError {
+    pub key: &'static str,
+    pub problem: String,
+}
+
+impl PdParams {
+    pub fn validate(&self) -> Result<(), PdParamError> {
+        for (key, v, min_exclusive) in [
+            ("startup_delay_s", self.startup_delay_s, false),
+            ("stand_ramp_s", self.stand_ramp_s, false),
+            ("damping_kd_scale", self.damping_kd_scale, true),
+            ("state_timeout_s", self.state_timeout_s, true),
+            ("target_timeout_s", self.target_timeout_s, true),
+            ("target_wait_s", self.target_wait_s, false),
+            ("tilt_limit_rad", self.tilt_limit_rad, true),
+        ] {
+            let ok = v.is_finite() && if min_exclusive { v > 0.0 } else { v >= 0.0 };
+            if !ok {
+                return Err(PdParamError { key, problem: format!("must be finite and {} 0, got {v}", if min_exclusive { ">" } else { ">=" }) });
+            }
+        }
+        if self.tilt_limit_rad >= std::f64::consts::FRAC_PI_2 {
+            return Err(PdParamError { key: "tilt_limit_rad", problem: "must be below π/2".into() });
+        }
+        Ok(())
+    }
+}
+
+/// The safety mode.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Mode {
+    Damping,
+    Stand,
+    Walk,
+    Estop,
+}
+
+impl Mode {
+    pub fn code(self) -> u8 {
+        match self {
+            Mode::Damping => ControlMode::DAMPING,
+            Mode::Stand => ControlMode::STAND,
+            Mode::Walk => ControlMode::WALK,
+            Mode::Estop => ControlMode::ESTOP,
+        }
+    }
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Mode::Damping => "damping",
+            Mode::Stand => "stand",
+            Mode::Walk => "walk",
+            Mode::Estop => "estop",
+        }
+    }
+}
+
+/// A mode request (one per Trigger service).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Request {
+    Stand,
+    Walk,
+    Damp,
+    Estop,
+}
+
+/// Why a request was refused (returned to the service caller).
+#[derive(Clone, Debug, Error, PartialEq)]
+pub enum Refused {
+    #[error("e-stop is latched: call /l04/damp to acknowledge it first")]
+    EstopLatched,
+    #[error("walk needs stand first (mode is {0})")]
+    NotStanding(&'static str),
+    #[error("walk needs the stand ramp to finish ({remaining_s:.2} s left)")]
+    RampRunning { remaining_s: f64 },
+    #[error("no joint state received yet: the measured pose is unknown")]
+    NoState,
+}
+
+/// A fault the watchdogs raise; each one lands in damping.
+#[derive(Clone, Debug, Error, PartialEq)]
+pub enum Fault {
+    #[error("joint state {field}[{index}] is not finite")]
+    NonFiniteState { field: &'static str, index: usize },
+    #[error("joint state has {found} joints, robot.yaml has {expected}")]
+    StateLength { found: usize, expected: usize },
+    #[error("no IMU sample within {limit_s} s of the joint state")]
+    StaleImu { limit_s: f64 },
+    #[error("no joint target within {limit_s} s (last one {age_s:.4} s old)")]
+    StaleTargets { age_s: f64, limit_s: f64 },
+    #[error("joint target has {found} joints, robot.yaml has {expected}")]
+    TargetLength { found: usize, expected: usize },
+    #[error("fall: tilt {tilt_rad:.3} rad beyond {limit_rad} rad")]
+    Fall { tilt_rad: f64, limit_rad: f64 },
+    #[error("no joint state for {limit_s} s")]
+    StaleState { limit_s: f64 },
+}
+
+/// One IMU sample with its stamp (seconds).
+#[derive(Clone, Copy, Debug)]
+pub struct StampedImu {
+    pub stamp_s: f64,
+    pub sample: ImuSample,
+}
+
+/// Joint targets for one tick slot.
+#[derive(Clone, Debug)]
+pub struct StampedTargets {
+    pub slot: u64,
+    pub stamp_s: f64,
+    pub position: Vec<f64>,
+}
+
+/// One joint-state sample.
+pub struct StateIn<'a> {
+    pub slot: u64,
+    pub stamp_s: f64,
+    pub position: &'a [f64],
+    pub velocity: &'a [f64],
+}
+
+/// A mode change, for `/l04/mode` and the log.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Transition {
+    pub mode: Mode,
+    pub slot: u64,
+    pub stamp_s: f64,
+    pub reason: String,
+}
+
+/// What one tick produced.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct TickReport {
+    pub pd: PdStats,
+    /// The walk target used was not the previous tick's (late or missing).
+    pub late_target: bool,
+}
+
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct PdCounters {
+    pub ticks: u64,
+    pub faults: u64,
+    pub late_targets: u64,
+    pub saturated_joint_ticks: u64,
+}
+
+pub struct PdNode {
+    params: PdParams,
+    drive: JointPd,
+    damp: JointPd,
+    default_pose: Vec<f64>,
+    mode: Mode,
+    /// Stand ramp: start pose and start time.
+    ramp: Option<(Vec<f64>, f64)>,
+    targets: Vec<f64>,
+    last_state: Option<(u64, f64)>,
+    last_q: Vec<f64>,
+    first_state_s: Option<f64>,
+    startup_done: bool,
+    pending: Vec<Transition>,
+    pub counters: PdCounters,
+    pub last_fault: Option<Fault>,
+}
+
+impl PdNode {
+    pub fn new(params: &Params, cfg: PdParams) -> Result<Self, PdParamError> {
+        cfg.validate()?;
+        let robot = &params.robot;
+        let clamp = if cfg.torque_feasible_targets { TargetClamp::TorqueFeasible } else { TargetClamp::PositionOnly };
+        let damp_gains = robot.joints().iter().map(|j| PdGains::damping(j.gains.kd * cfg.damping_kd_scale)).collect();
+        let limits = robot.joints().iter().map(|j| j.pd_limits()).collect();
+        let n = robot.joints().len();
+        Ok(Self {
+            drive: robot.joint_pd(clamp),
+            damp: JointPd::new(damp_gains, limits, TargetClamp::PositionOnly),
+            default_pose: robot.default_positions(),
+            params: cfg,
+            mode: Mode::Damping,
+            ramp: None,
+            targets: vec![0.0; n],
+            last_state: None,
+            last_q: vec![0.0; n],
+            first_state_s: None,
+            startup_done: false,
+            pending: Vec::new(),
+            counters: PdCounters::default(),
+            last_fault: None,
+        })
+    }
+
+    pub fn mode(&self) -> Mode {
+        self.mode
+    }
+
+    pub fn params(&self) -> &PdParams {
+        &self.params
+    }
+
+    /// Mode changes since the last call (to publish on `/l04/mode`).
+    pub fn take_transitions(&mut self) -> Vec<Transition> {
+        std::mem::take(&mut self.pending)
+    }
+
+    fn enter(&mut self, mode: Mode, reason: String) {
+        let (slot, stamp_s) = self.last_state.unwrap_or((0, 0.0));
+        if mode == Mode::Stand {
+            self.ramp = Some((self.last_q.clone(), stamp_s));
+        }
+        if mode != self.mode || mode == Mode::Stand {
+            self.pending.push(Transition { mode, slot, stamp_s, reason });
+        }
+        self.mode = mode;
+    }
+
+    /// Seconds of stand ramp left (0 when done or not standing).
+    pub fn ramp_remaining_s(&self) -> f64 {
+        match (&self.ramp, self.last_state) {
+            (Some((_, t0)), Some((_, now))) if self.mode == Mode::Stand => (self.params.stand_ramp_s - (now - t0)).max(0.0),
+            _ => 0.0,
+        }
+    }
+
+    /// A service request. Returns the mode after it, or why it was refused.
+    pub fn request(&mut self, request: Request, why: &str) -> Result<Mode, Refused> {
+        match request {
+            Request::Estop => self.enter(Mode::Estop, format!("e-stop ({why})")),
+            Request::Damp => self.enter(Mode::Damping, format!("damp requested ({why})")),
+            Request::Stand => match self.mode {
+                Mode::Estop => return Err(Refused::EstopLatched),
+                Mode::Stand => {}
+                _ if self.last_state.is_none() => return Err(Refused::NoState),
+                _ => self.enter(Mode::Stand, format!("stand requested ({why})")),
+            },
+            Request::Walk => match self.mode {
+                Mode::Walk => {}
+                Mode::Stand => {
+                    let remaining_s = self.ramp_remaining_s();
+                    if remaining_s > 0.0 {
+                        return Err(Refused::RampRunning { remaining_s });
+                    }
+                    self.enter(Mode::Walk, format!("walk requested ({why})"));
+                }
+                Mode::Estop => return Err(Refused::EstopLatched),
+                other => return Err(Refused::NotStanding(other.name())),
+            },
+        }
+        Ok(self.mode)
+    }
+
+    fn fault(&mut self, fault: Fault) {
+        self.counters.faults += 1;
+        // A fault ends the automatic start-up: nothing stands the robot up again by itself.
+        self.startup_done = true;
+        if !matches!(self.mode, Mode::Damping | Mode::Estop) {
+            tracing::warn!("fault: {fault}: damping");
+            self.enter(Mode::Damping, format!("fault: {fault}"));
+        }
+        self.last_fault = Some(fault);
+    }
+
+    /// The wall-clock watchdog: no state at all for longer than `state_timeout_s`. Without a
+    /// state there is no tick to answer; the mode drops so that nothing resumes driving when
+    /// states return (the drivers' own watchdog damps meanwhile).
+    pub fn on_state_timeout(&mut self) {
+        self.fault(Fault::StaleState { limit_s: self.params.state_timeout_s });
+    }
+
+    /// One tick: the state, the latest IMU sample and the targets the gait published for the
+    /// previous slot (or the latest it has). Writes efforts into `out` (canonical order).
+    pub fn on_state(&mut self, state: &StateIn<'_>, imu: Option<&StampedImu>, targets: Option<&StampedTargets>, out: &mut [f64]) -> TickReport {
+        self.counters.ticks += 1;
+        let n = self.default_pose.len();
+        let mut report = TickReport::default();
+        if state.position.len() != n || state.velocity.len() != n || out.len() != n {
+            self.fault(Fault::StateLength { found: state.position.len().min(state.velocity.len()), expected: n });
+            out.fill(0.0);
+            return report;
+        }
+        self.last_state = Some((state.slot, state.stamp_s));
+        self.first_state_s.get_or_insert(state.stamp_s);
+        if let Some(index) = state.position.iter().position(|v| !v.is_finite()) {
+            self.fault(Fault::NonFiniteState { field: "position", index });
+        } else if let Some(index) = state.velocity.iter().position(|v| !v.is_finite()) {
+            self.fault(Fault::NonFiniteState { field: "velocity", index });
+        } else {
+            self.last_q.copy_from_slice(state.position);
+        }
+        self.startup();
+
+        match imu {
+            Some(imu) if state.stamp_s - imu.stamp_s <= self.params.state_timeout_s => {
+                let tilt = tilt_rad(&imu.sample.orientation);
+                if tilt > self.params.tilt_limit_rad {
+                    self.fault(Fault::Fall { tilt_rad: tilt, limit_rad: self.params.tilt_limit_rad });
+                }
+            }
+            _ if self.mode != Mode::Damping && self.mode != Mode::Estop => {
+                self.fault(Fault::StaleImu { limit_s: self.params.state_timeout_s })
+            }
+            _ => {}
+        }
+
+        if self.mode == Mode::Walk {
+            match targets {
+                Some(t) if t.position.len() != n => self.fault(Fault::TargetLength { found: t.position.len(), expected: n }),
+                Some(t) if state.stamp_s - t.stamp_s <= self.params.target_timeout_s => {
+                    report.late_target = t.slot + 1 != state.slot;
+                    self.counters.late_targets += u64::from(report.late_target);
+                    self.targets.copy_from_slice(&t.position);
+                }
+                other => {
+                    let age_s = other.map_or(f64::INFINITY, |t| state.stamp_s - t.stamp_s);
+                    self.fault(Fault::StaleTargets { age_s, limit_s: self.params.target_timeout_s });
+                }
+            }
+        }
+
+        let pd = match self.mode {
+            Mode::Damping | Mode::Estop => &self.damp,
+            Mode::Stand => {
+                let (from, t0) = self.ramp.as_ref().expect("stand always has a ramp");
+                let s = smooth_ramp(state.stamp_s - t0, self.params.stand_ramp_s);
+                for ((t, a), b) in self.targets.iter_mut().zip(from).zip(&self.default_pose) {
+                    *t = a + (b - a) * s;
+                }
+                &self.drive
+            }
+            Mode::Walk => &self.drive,
+        };
+        if matches!(self.mode, Mode::Damping | Mode::Estop) {
+            // Damping has kp = 0: the target only matters for the (unused) position term.
+            self.targets.copy_from_slice(&self.last_q);
+        }
+        report.pd = pd.efforts(&self.targets, state.position, state.velocity, out).expect("lengths checked above");
+        self.counters.saturated_joint_ticks += report.pd.saturated as u64;
+        report
+    }
+
+    fn startup(&mut self) {
+        if self.startup_done {
+            return;
+        }
+        let (Some(first), Some((_, now))) = (self.first_state_s, self.last_state) else { return };
+        if now - first < self.params.startup_delay_s {
+            return;
+        }
+        let why = "startup_mode";
+        match self.params.startup_mode {
+            StartupMode::Damping => self.startup_done = true,
+            StartupMode::Stand => {
+                self.startup_done = self.request(Request::Stand, why).is_ok();
+            }
+            StartupMode::Walk => {
+                if self.mode == Mode::Damping {
+                    let _ = self.request(Request::Stand, why);
+                } else if self.mode == Mode::Stand && self.ramp_remaining_s() == 0.0 {
+                    self.startup_done = self.request(Request::Walk, why).is_ok();
+                } else if self.mode != Mode::Stand {
+                    self.startup_done = true;
+                }
+            }
+        }
+    }
+}

@@ -1,0 +1,175 @@
+//! pd: runs [`l04_pd::PdNode`] on every `joint_states` sample.
+//! Subscribes `joint_states`, `imu/data`, `joint_targets`; publishes `joint_efforts`,
+//! `l04/mode` (latched), `/diagnostics`; serves `l04/stand`, `l04/walk`, `l04/damp`,
+//! `l04/estop` (std_srvs/Trigger).
+
+use std::collections::VecDeque;
+use std::path::PathBuf;
+use std::time::{Duration, Instant};
+
+use clap::Parser;
+use l04_msgs::l04_msgs::{ControlMode, JointEfforts, JointTargets};
+use l04_msgs::sensor_msgs::{Imu, JointState};
+use l04_msgs::std_msgs::Header;
+use l04_msgs::std_srvs::{TriggerRequest, TriggerResponse};
+use l04_params::{Params, ParamsError};
+use l04_pd::{Mode, PdNode, PdParamError, PdParams, Request, StampedImu, StampedTargets, StateIn};
+use l04_ros::{Diagnostics, Level, LoopStats, NodeShell, RosArgs, ShellError, qos, stamp, tick_slot};
+use ros2_client::Server;
+use thiserror::Error;
+
+/// The PD stage and the safety mode machine. Parameters: params/pd.yaml.
+#[derive(Parser, Debug)]
+#[command(name = "pd", version)]
+struct Cli {
+    /// Robot description directory [default: $L04_PARAMS_DIR or ./params]
+    #[arg(long)]
+    params_dir: Option<PathBuf>,
+}
+
+#[derive(Debug, Error)]
+enum RunError {
+    #[error(transparent)]
+    Cli(#[from] clap::Error),
+    #[error(transparent)]
+    Params(#[from] ParamsError),
+    #[error(transparent)]
+    PdParam(#[from] PdParamError),
+    #[error(transparent)]
+    Shell(#[from] ShellError),
+}
+
+fn main() -> std::process::ExitCode {
+    l04_ros::node_main(run)
+}
+
+/// Recent targets by slot: pd applies the previous slot's target, whatever arrived since.
+const TARGET_HISTORY: usize = 8;
+
+fn run(argv: Vec<String>, ros: RosArgs) -> Result<(), RunError> {
+    let cli = Cli::try_parse_from(argv)?;
+    let dir = cli.params_dir.unwrap_or_else(l04_params::default_params_dir);
+    let params = Params::load(&dir)?;
+    let cfg: PdParams = l04_params::read_node_params("/", ros.node_name.as_deref().unwrap_or("pd"), &ros.params_source(dir.join("pd.yaml")))?;
+    let hz = params.gait.params.rates.hardware_hz;
+    let mut pd = PdNode::new(&params, cfg)?;
+    let n = params.robot.joints().len();
+
+    let mut shell = NodeShell::new("pd", ros)?;
+    let efforts_pub = shell.publisher::<JointEfforts>("joint_efforts", qos::control())?;
+    let mode_pub = shell.publisher::<ControlMode>("l04/mode", qos::latched())?;
+    let diagnostics = Diagnostics::new(shell.publisher("/diagnostics", qos::default())?, shell.name(), "l04/pd");
+    let imu_sub = shell.subscription::<Imu>("imu/data", qos::control())?;
+    let targets_sub = shell.subscription::<JointTargets>("joint_targets", qos::control())?;
+    let states_sub = shell.subscription::<JointState>("joint_states", qos::control())?;
+    let services: Vec<(Request, Server<TriggerRequest, TriggerResponse>)> = [
+        (Request::Stand, "l04/stand"),
+        (Request::Walk, "l04/walk"),
+        (Request::Damp, "l04/damp"),
+        (Request::Estop, "l04/estop"),
+    ]
+    .into_iter()
+    .map(|(r, name)| Ok((r, shell.server(name, "std_srvs", "Trigger")?)))
+    .collect::<Result<_, ShellError>>()?;
+
+    let publish_mode = |mode: Mode, slot: u64, stamp_s: f64, reason: &str| {
+        let msg = ControlMode { header: Header { stamp: stamp(stamp_s), frame_id: String::new() }, tick: slot, mode: mode.code(), reason: reason.to_owned() };
+        if let Err(e) = mode_pub.publish(msg) {
+            tracing::error!("mode not published: {e:?}");
+        }
+    };
+    publish_mode(pd.mode(), 0, 0.0, "started");
+
+    let target_wait = Duration::from_secs_f64(pd.params().target_wait_s);
+    let state_timeout = Duration::from_secs_f64(pd.params().state_timeout_s);
+    let mut imu: Option<StampedImu> = None;
+    let mut targets: VecDeque<StampedTargets> = VecDeque::with_capacity(TARGET_HISTORY + 1);
+    let mut efforts = JointEfforts { effort: vec![0.0; n], ..JointEfforts::default() };
+    let mut stats = LoopStats::new(Duration::from_micros(200));
+    let mut last_state_at = Instant::now();
+    let mut state_timed_out = false;
+    tracing::info!(startup = ?pd.params().startup_mode, "pd up");
+
+    let drain_targets = |targets: &mut VecDeque<StampedTargets>| {
+        while let Ok(Some((t, _))) = targets_sub.take() {
+            if targets.len() == TARGET_HISTORY {
+                targets.pop_front();
+            }
+            targets.push_back(StampedTargets { slot: t.tick, stamp_s: t.header.stamp.as_secs_f64(), position: t.position });
+        }
+    };
+
+    while shell.running() {
+        shell.wait(Duration::from_millis(5));
+        while let Ok(Some((msg, _))) = imu_sub.take() {
+            // The bridge already refused non-finite samples; refuse again rather than trust.
+            if let Some(sample) = l04_ros::convert::imu_sample(&msg) {
+                imu = Some(StampedImu { stamp_s: msg.header.stamp.as_secs_f64(), sample });
+            }
+        }
+        drain_targets(&mut targets);
+        for (request, server) in &services {
+            while let Ok(Some((id, _))) = server.receive_request() {
+                let response = match pd.request(*request, "service") {
+                    Ok(mode) => TriggerResponse { success: true, message: format!("mode: {}", mode.name()) },
+                    Err(refused) => TriggerResponse { success: false, message: refused.to_string() },
+                };
+                tracing::info!(?request, success = response.success, "{}", response.message);
+                if let Err(e) = server.send_response(id, response) {
+                    tracing::warn!("service response not sent: {e:?}");
+                }
+            }
+        }
+        while let Ok(Some((state, _))) = states_sub.take() {
+            let started = Instant::now();
+            last_state_at = started;
+            state_timed_out = false;
+            let slot = tick_slot(&state.header.stamp, hz);
+            let stamp_s = state.header.stamp.as_secs_f64();
+            if pd.mode() == Mode::Walk {
+                // The gait computed slot k−1's target when slot k−1 arrived: wait briefly
+                // for it so that lockstep runs use the same target every time.
+                let deadline = started + target_wait;
+                while !targets.iter().any(|t| t.slot + 1 >= slot) && Instant::now() < deadline && shell.running() {
+                    shell.wait(deadline.saturating_duration_since(Instant::now()));
+                    drain_targets(&mut targets);
+                }
+            }
+            let target = targets.iter().rev().find(|t| t.slot < slot).or(targets.back());
+            let state_in = StateIn { slot, stamp_s, position: &state.position, velocity: &state.velocity };
+            pd.on_state(&state_in, imu.as_ref(), target, &mut efforts.effort);
+            efforts.header.stamp = state.header.stamp;
+            efforts.tick = slot;
+            efforts.mode = pd.mode().code();
+            if let Err(e) = efforts_pub.publish(efforts.clone()) {
+                tracing::warn!("efforts not published: {e:?}");
+            }
+            stats.record(stamp_s, started.elapsed());
+            if slot % u64::from(hz) == 0 {
+                let c = pd.counters;
+                let level = match pd.mode() {
+                    Mode::Estop => Level::Error,
+                    Mode::Damping if pd.last_fault.is_some() => Level::Warn,
+                    _ => Level::Ok,
+                };
+                let fault = pd.last_fault.as_ref().map_or_else(String::new, ToString::to_string);
+                diagnostics.publish(state.header.stamp, level, pd.mode().name(), &stats.summary(), &[
+                    ("mode", pd.mode().name().to_owned()),
+                    ("faults", c.faults.to_string()),
+                    ("last_fault", fault),
+                    ("late_targets", c.late_targets.to_string()),
+                    ("saturated_joint_ticks", c.saturated_joint_ticks.to_string()),
+                ]);
+            }
+        }
+        if !state_timed_out && last_state_at.elapsed() > state_timeout && pd.mode() != Mode::Damping {
+            state_timed_out = true;
+            pd.on_state_timeout();
+        }
+        for t in pd.take_transitions() {
+            tracing::info!(mode = t.mode.name(), slot = t.slot, "{}", t.reason);
+            publish_mode(t.mode, t.slot, t.stamp_s, &t.reason);
+        }
+    }
+    Ok(())
+}

@@ -1,0 +1,6 @@
+# gait node: its own settings. The gait itself (feedforward shape, filter, rates) is the
+# robot-wide params/gait.yaml, which the policy and the trainer read too.
+gait:
+  ros__parameters:
+    seed: 0                     # draws for first_swing: random
+    walk_start_delay_ticks: 25  # stepping starts this many ticks after pd enters walk, on a policy-step boundary

@@ -1,0 +1,12 @@
+# pd: the 1 kHz PD stage and the safety mode machine. Gains and limits are robot.yaml's.
+pd:
+  ros__parameters:
+    startup_mode: damping       # damping | stand | walk: requested by itself startup_delay_s after the first state
+    startup_delay_s: 0.0        # hardware time after the first state
+    stand_ramp_s: 1.5           # stand: ramp from the measured pose to the default pose over this time
+    damping_kd_scale: 1.0       # damping mode: kp = 0, kd = scale * robot.yaml kd
+    state_timeout_s: 0.02       # no fresh joint state / IMU for this long -> damping
+    target_timeout_s: 0.02      # walk: no fresh joint target for this long -> damping
+    target_wait_s: 0.0005       # walk: wall time to wait for the previous tick's target before using the latest
+    tilt_limit_rad: 0.6         # |roll| or |pitch| beyond this: a fall -> damping
+    torque_feasible_targets: false  # true: pull targets into the band where the PD torque stays within limits
