@@ -6,6 +6,7 @@ pd:
     stand_ramp_s: 1.5           # stand: ramp from the measured pose to the default pose over this time
     damping_kd_scale: 1.0       # damping mode: kp = 0, kd = scale * robot.yaml kd
     state_timeout_s: 0.02       # no fresh joint state / IMU for this long -> damping
+    use_sim_time: false         # true: the state timeout runs on /clock (lockstep sim: a stalled machine is not a fault)
     target_timeout_s: 0.02      # walk: no fresh joint target for this long -> damping
     target_wait_s: 0.0005       # walk: wall time to wait for the previous tick's target before using the latest
     tilt_limit_rad: 0.6         # |roll| or |pitch| beyond this: a fall -> damping

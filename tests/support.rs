@@ -1,4 +1,7 @@
-//! Shared helpers for the integration tests: where the workspace's params/ and models/ are.
+//! Shared helpers for the integration tests: where the workspace's params/ and models/ are,
+//! and [`launch`]: the real node processes and a probe node watching them.
+
+pub mod launch;
 
 use std::path::{Path, PathBuf};
 

@@ -16,7 +16,7 @@ pub mod ticker;
 use std::process::ExitCode;
 
 pub use args::{ArgsError, RosArgs};
-pub use shell::{DiscoveryRange, NodeShell, ShellError, init_logging, open_context};
+pub use shell::{DiscoveryRange, NodeShell, ShellError, init_logging, open_context, open_context_in};
 pub use stats::{Diagnostics, Level, LoopStats, LoopSummary};
 pub use ticker::Ticker;
 

@@ -77,8 +77,12 @@ fn check_rmw() -> Result<(), ShellError> {
 
 /// A ROS 2 context on the domain and discovery range the environment asks for.
 pub fn open_context() -> Result<Context, ShellError> {
+    open_context_in(domain_id_from_env()?)
+}
+
+/// A ROS 2 context on `domain` (tests give each run its own domain).
+pub fn open_context_in(domain: u16) -> Result<Context, ShellError> {
     check_rmw()?;
-    let domain = domain_id_from_env()?;
     let builder = DomainParticipantBuilder::new(domain);
     let builder = match DiscoveryRange::from_env()? {
         DiscoveryRange::Localhost => builder.with_only_networks([Ipv4Addr::LOCALHOST]),
@@ -102,7 +106,11 @@ pub struct NodeShell {
 impl NodeShell {
     /// Opens the context and the node `default_name` (or `__node:=`), starts its spinner.
     pub fn new(default_name: &str, args: RosArgs) -> Result<Self, ShellError> {
-        let context = open_context()?;
+        Self::with_context(open_context()?, default_name, args)
+    }
+
+    /// A node on an already opened context.
+    pub fn with_context(context: Context, default_name: &str, args: RosArgs) -> Result<Self, ShellError> {
         let name = args.node_name.clone().unwrap_or_else(|| default_name.to_owned());
         let namespace = args.namespace.clone().unwrap_or_else(|| "/".to_owned());
         let node_name = NodeName::new(&namespace, &name)
@@ -188,6 +196,21 @@ impl NodeShell {
             .map_err(dds(format!("service {service}")))?;
         self.register(&mut server, service)?;
         Ok(server)
+    }
+
+    /// A service client (`pkg/srv/Type`).
+    pub fn client<Req, Resp>(&mut self, service: &str, package: &str, type_name: &str) -> Result<ros2_client::Client<Req, Resp>, ShellError>
+    where
+        Req: ros2_client::Message + Clone + 'static,
+        Resp: ros2_client::Message + 'static,
+    {
+        let name = self.name_of(service)?;
+        let mut client = self
+            .node
+            .create_client(ServiceMapping::Enhanced, &name, &ServiceTypeName::new(package, type_name), qos::services(), qos::services())
+            .map_err(dds(format!("client {service}")))?;
+        self.register(&mut client, service)?;
+        Ok(client)
     }
 
     /// Sleeps until something arrives, a signal, or `timeout`. The caller then drains every

@@ -28,6 +28,7 @@ pub struct PdParams {
     pub stand_ramp_s: f64,
     pub damping_kd_scale: f64,
     pub state_timeout_s: f64,
+    pub use_sim_time: bool,
     pub target_timeout_s: f64,
     pub target_wait_s: f64,
     pub tilt_limit_rad: f64,

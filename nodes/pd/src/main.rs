@@ -9,6 +9,7 @@ use std::time::{Duration, Instant};
 
 use clap::Parser;
 use l04_msgs::l04_msgs::{ControlMode, JointEfforts, JointTargets};
+use l04_msgs::rosgraph_msgs::Clock;
 use l04_msgs::sensor_msgs::{Imu, JointState};
 use l04_msgs::std_msgs::Header;
 use l04_msgs::std_srvs::{TriggerRequest, TriggerResponse};
@@ -62,6 +63,9 @@ fn run(argv: Vec<String>, ros: RosArgs) -> Result<(), RunError> {
     let imu_sub = shell.subscription::<Imu>("imu/data", qos::control())?;
     let targets_sub = shell.subscription::<JointTargets>("joint_targets", qos::control())?;
     let states_sub = shell.subscription::<JointState>("joint_states", qos::control())?;
+    let clock_sub = if pd.params().use_sim_time { Some(shell.subscription::<Clock>("/clock", qos::default())?) } else { None };
+    let mut sim_now_s: Option<f64> = None;
+    let mut last_state_s = f64::NEG_INFINITY;
     let services: Vec<(Request, Server<TriggerRequest, TriggerResponse>)> = [
         (Request::Stand, "l04/stand"),
         (Request::Walk, "l04/walk"),
@@ -123,6 +127,7 @@ fn run(argv: Vec<String>, ros: RosArgs) -> Result<(), RunError> {
         while let Ok(Some((state, _))) = states_sub.take() {
             let started = Instant::now();
             last_state_at = started;
+            last_state_s = state.header.stamp.as_secs_f64();
             state_timed_out = false;
             let slot = tick_slot(&state.header.stamp, hz);
             let stamp_s = state.header.stamp.as_secs_f64();
@@ -162,7 +167,18 @@ fn run(argv: Vec<String>, ros: RosArgs) -> Result<(), RunError> {
                 ]);
             }
         }
-        if !state_timed_out && last_state_at.elapsed() > state_timeout && pd.mode() != Mode::Damping {
+        // The state watchdog: on /clock with use_sim_time (a lockstep sim that stalls with
+        // the machine is not a fault; a hardware that ticks without states is), else wall time.
+        if let Some(clock) = &clock_sub {
+            while let Ok(Some((c, _))) = clock.take() {
+                sim_now_s = Some(c.clock.as_secs_f64());
+            }
+        }
+        let silent = match clock_sub {
+            Some(_) => sim_now_s.is_some_and(|now| now - last_state_s > pd.params().state_timeout_s),
+            None => last_state_at.elapsed() > state_timeout,
+        };
+        if !state_timed_out && silent && pd.mode() != Mode::Damping {
             state_timed_out = true;
             pd.on_state_timeout();
         }

@@ -1,0 +1,251 @@
+//! Launching the real node processes for a test, and a probe node that watches them.
+//!
+//! Each [`Suite`] gets its own ROS domain (so suites in parallel test binaries do not see
+//! each other), loopback-only discovery, a log file per process, and kills every process
+//! it started when dropped, even when the test fails.
+
+use std::collections::BTreeMap;
+use std::fs::File;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, ExitStatus, Stdio};
+use std::time::{Duration, Instant};
+
+use l04_msgs::RosMessage;
+use l04_msgs::diagnostic_msgs::DiagnosticArray;
+use l04_msgs::std_srvs::{TriggerRequest, TriggerResponse};
+use l04_ros::{NodeShell, RosArgs, open_context_in, qos};
+use ros2_client::Subscription;
+
+use crate::workspace_root;
+
+/// Where the node binaries are: `$L04_BIN_DIR`, else `target/release` (test.sh builds them).
+pub fn bin_dir() -> PathBuf {
+    std::env::var_os("L04_BIN_DIR").map(PathBuf::from).unwrap_or_else(|| workspace_root().join("target/release"))
+}
+
+pub fn binary(name: &str) -> PathBuf {
+    let path = bin_dir().join(name);
+    assert!(
+        path.exists(),
+        "{} is missing: build the nodes first (cargo build --release --workspace, as launch_scripts/test.sh does)",
+        path.display()
+    );
+    path
+}
+
+/// A domain id for this test: derived from its name and the process id, 1..=200.
+pub fn domain_for(test: &str) -> u16 {
+    let mut h: u32 = std::process::id();
+    for b in test.bytes() {
+        h = h.wrapping_mul(31).wrapping_add(u32::from(b));
+    }
+    1 + (h % 200) as u16
+}
+
+pub struct Proc {
+    pub name: String,
+    child: Child,
+    log: PathBuf,
+}
+
+pub struct Suite {
+    pub domain: u16,
+    pub dir: tempfile::TempDir,
+    procs: Vec<Proc>,
+}
+
+impl Suite {
+    pub fn new(test: &str) -> Self {
+        Self { domain: domain_for(test), dir: tempfile::tempdir().expect("temp dir"), procs: Vec::new() }
+    }
+
+    /// Starts `binary` with `args` (ROS arguments included) in the workspace root.
+    pub fn spawn(&mut self, binary_name: &str, args: &[&str]) -> &mut Self {
+        let log = self.dir.path().join(format!("{binary_name}-{}.log", self.procs.len()));
+        let out = File::create(&log).expect("log file");
+        let child = Command::new(binary(binary_name))
+            .args(args)
+            .current_dir(workspace_root())
+            .env("ROS_DOMAIN_ID", self.domain.to_string())
+            .env("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+            .env_remove("RMW_IMPLEMENTATION")
+            .env("RUST_LOG", "info")
+            .env("NO_COLOR", "1")
+            .stdout(out.try_clone().expect("log file"))
+            .stderr(out)
+            .stdin(Stdio::null())
+            .spawn()
+            .unwrap_or_else(|e| panic!("starting {binary_name}: {e}"));
+        self.procs.push(Proc { name: binary_name.to_owned(), child, log });
+        self
+    }
+
+    fn find(&mut self, name: &str) -> &mut Proc {
+        self.procs.iter_mut().find(|p| p.name == name).unwrap_or_else(|| panic!("{name} was not started"))
+    }
+
+    /// SIGKILL one process (a crash, as far as the others can tell).
+    pub fn kill(&mut self, name: &str) {
+        let p = self.find(name);
+        let _ = p.child.kill();
+        let _ = p.child.wait();
+    }
+
+    /// SIGTERM one process and wait for it (a clean stop).
+    pub fn terminate(&mut self, name: &str, timeout: Duration) -> Option<ExitStatus> {
+        let p = self.find(name);
+        // SAFETY: plain kill(2) on a child we own.
+        unsafe { libc::kill(p.child.id() as i32, libc::SIGTERM) };
+        wait_timeout(&mut p.child, timeout)
+    }
+
+    /// Waits for a process to exit by itself.
+    pub fn wait(&mut self, name: &str, timeout: Duration) -> Option<ExitStatus> {
+        wait_timeout(&mut self.find(name).child, timeout)
+    }
+
+    /// Panics (with the logs) if any process but `except` has exited: a node that died early
+    /// would otherwise leave fake_hw waiting for commands forever.
+    pub fn assert_alive(&mut self, except: &str) {
+        let mut dead = Vec::new();
+        for p in &mut self.procs {
+            if p.name != except {
+                if let Ok(Some(status)) = p.child.try_wait() {
+                    dead.push(format!("{} exited with {status}", p.name));
+                }
+            }
+        }
+        assert!(dead.is_empty(), "{}\n{}", dead.join(", "), self.logs());
+    }
+
+    /// The process's output so far.
+    pub fn log(&self, name: &str) -> String {
+        self.procs.iter().filter(|p| p.name == name).map(|p| std::fs::read_to_string(&p.log).unwrap_or_default()).collect()
+    }
+
+    /// Every process's log tail, for a failure message.
+    pub fn logs(&self) -> String {
+        let mut s = String::new();
+        for p in &self.procs {
+            let text = std::fs::read_to_string(&p.log).unwrap_or_default();
+            let tail: Vec<&str> = text.lines().rev().take(15).collect();
+            s.push_str(&format!("--- {} ---\n", p.name));
+            for line in tail.iter().rev() {
+                s.push_str(line);
+                s.push('\n');
+            }
+        }
+        s
+    }
+
+    pub fn path(&self, name: &str) -> PathBuf {
+        self.dir.path().join(name)
+    }
+}
+
+fn wait_timeout(child: &mut Child, timeout: Duration) -> Option<ExitStatus> {
+    let deadline = Instant::now() + timeout;
+    loop {
+        if let Ok(Some(status)) = child.try_wait() {
+            return Some(status);
+        }
+        if Instant::now() >= deadline {
+            return None;
+        }
+        std::thread::sleep(Duration::from_millis(10));
+    }
+}
+
+impl Drop for Suite {
+    fn drop(&mut self) {
+        for p in &mut self.procs {
+            // SAFETY: plain kill(2) on a child we own.
+            unsafe { libc::kill(p.child.id() as i32, libc::SIGTERM) };
+        }
+        for p in &mut self.procs {
+            if wait_timeout(&mut p.child, Duration::from_secs(3)).is_none() {
+                let _ = p.child.kill();
+                let _ = p.child.wait();
+            }
+        }
+    }
+}
+
+/// A ROS node inside the test that watches the suite.
+pub struct Probe {
+    pub shell: NodeShell,
+    pub diagnostics: Subscription<DiagnosticArray>,
+    /// Latest values of every diagnostic status, by status name.
+    pub diag: BTreeMap<String, BTreeMap<String, String>>,
+}
+
+impl Probe {
+    pub fn new(suite: &Suite) -> Self {
+        let context = open_context_in(suite.domain).expect("probe context");
+        let mut shell = NodeShell::with_context(context, "probe", RosArgs::default()).expect("probe node");
+        let diagnostics = shell.subscription("/diagnostics", qos::default()).expect("diagnostics");
+        Self { shell, diagnostics, diag: BTreeMap::new() }
+    }
+
+    pub fn subscribe<M: RosMessage + 'static>(&mut self, topic: &str) -> Subscription<M> {
+        let qos = if topic == "l04/mode" { qos::latched() } else { qos::control() };
+        self.shell.subscription(topic, qos.history(ros2_client::qos::History::KeepLast { depth: 1000 })).expect("subscription")
+    }
+
+    /// Waits up to `timeout`, handing every poll wake-up to `f` until it returns true.
+    pub fn spin_until(&mut self, timeout: Duration, mut f: impl FnMut(&mut Self) -> bool) -> bool {
+        let deadline = Instant::now() + timeout;
+        loop {
+            self.drain_diagnostics();
+            if f(self) {
+                return true;
+            }
+            let now = Instant::now();
+            if now >= deadline {
+                return false;
+            }
+            self.shell.wait((deadline - now).min(Duration::from_millis(20)));
+        }
+    }
+
+    pub fn drain_diagnostics(&mut self) {
+        while let Ok(Some((array, _))) = self.diagnostics.take() {
+            for status in array.status {
+                let values = status.values.into_iter().map(|kv| (kv.key, kv.value)).collect::<BTreeMap<_, _>>();
+                self.diag.insert(status.name, values);
+            }
+        }
+    }
+
+    /// A diagnostic value parsed as a number.
+    pub fn diag_value(&self, status: &str, key: &str) -> Option<f64> {
+        self.diag.get(status)?.get(key)?.parse().ok()
+    }
+
+    /// Calls a std_srvs/Trigger service, retrying until it answers or `timeout` passes.
+    pub fn trigger(&mut self, service: &str, timeout: Duration) -> Option<TriggerResponse> {
+        let client = self.shell.client::<TriggerRequest, TriggerResponse>(service, "std_srvs", "Trigger").expect("client");
+        let deadline = Instant::now() + timeout;
+        while Instant::now() < deadline {
+            // A request sent before the service matched is lost: resend each round.
+            if client.send_request(TriggerRequest::default()).is_err() {
+                std::thread::sleep(Duration::from_millis(50));
+                continue;
+            }
+            let round = Instant::now() + Duration::from_millis(500);
+            while Instant::now() < round {
+                self.shell.wait(Duration::from_millis(20));
+                if let Ok(Some((_, response))) = client.receive_response() {
+                    return Some(response);
+                }
+            }
+        }
+        None
+    }
+}
+
+/// Reads a file the suite wrote (e.g. fake_hw's summary) as JSON.
+pub fn read_json(path: &Path) -> serde_json::Value {
+    let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    serde_json::from_str(&text).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
+}

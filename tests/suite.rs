@@ -1,0 +1,245 @@
+//! The node suite as real processes over real DDS against fake_hw in lockstep: standing,
+//! hanging walk, faults, determinism. Each test starts fake_hw, bridge, gait and pd in its
+//! own ROS domain on loopback (launch_scripts/test.sh also puts the whole run in a fresh
+//! network namespace) and watches them with a probe node. Tests run one at a time: each
+//! suite already loads both cores.
+
+use std::sync::Mutex;
+use std::time::Duration;
+
+use l04_math::Side;
+use l04_msgs::geometry_msgs::PoseArray;
+use l04_msgs::l04_msgs::{ControlMode, GaitState, JointTargets};
+use l04_msgs::nav_msgs::Odometry;
+use l04_msgs::sensor_msgs::JointState;
+use l04_tests::launch::{Probe, Suite, read_json};
+use ros2_client::Subscription;
+
+static SERIAL: Mutex<()> = Mutex::new(());
+
+fn serial() -> std::sync::MutexGuard<'static, ()> {
+    SERIAL.lock().unwrap_or_else(|e| e.into_inner())
+}
+
+fn drain<M: serde::de::DeserializeOwned + 'static>(sub: &Subscription<M>, out: &mut Vec<M>) {
+    while let Ok(Some((m, _))) = sub.take() {
+        out.push(m);
+    }
+}
+
+/// Spins the probe until `name` exits by itself (or `timeout`), calling `each` on every wake-up.
+fn run_until_exit(suite: &mut Suite, probe: &mut Probe, name: &str, timeout: Duration, mut each: impl FnMut(&mut Probe)) {
+    let deadline = std::time::Instant::now() + timeout;
+    while suite.wait(name, Duration::ZERO).is_none() {
+        suite.assert_alive(name);
+        assert!(std::time::Instant::now() < deadline, "{name} did not finish in {timeout:?}\n{}", suite.logs());
+        probe.spin_until(Duration::from_millis(50), |p| {
+            each(p);
+            false
+        });
+    }
+    probe.spin_until(Duration::from_millis(200), |p| {
+        each(p);
+        false
+    });
+}
+
+fn rate_hz(stamps: &[f64]) -> f64 {
+    let span = stamps.last().unwrap() - stamps.first().unwrap();
+    (stamps.len() - 1) as f64 / span
+}
+
+#[test]
+fn damping_then_stand_holds_20_s_with_every_topic_at_rate() {
+    let _serial = serial();
+    let mut suite = Suite::new("stand");
+    let summary = suite.path("summary.json");
+    let summary_arg = summary.to_str().unwrap().to_owned();
+    suite
+        .spawn("fake_hw", &["--summary", &summary_arg, "--ros-args", "-p", "duration_s:=21.0"])
+        .spawn("bridge", &[])
+        .spawn("gait", &[])
+        .spawn("pd", &["--ros-args", "-p", "startup_mode:=stand", "-p", "startup_delay_s:=0.3", "-p", "use_sim_time:=true"]);
+    let mut probe = Probe::new(&suite);
+    let odom_sub = probe.subscribe::<Odometry>("sim/odom");
+    let mode_sub = probe.subscribe::<ControlMode>("l04/mode");
+    let js_sub = probe.subscribe::<JointState>("joint_states");
+    let gs_sub = probe.subscribe::<GaitState>("gait/state");
+    let (mut odom, mut modes, mut js, mut gs) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+    run_until_exit(&mut suite, &mut probe, "fake_hw", Duration::from_secs(240), |_| {
+        drain(&odom_sub, &mut odom);
+        drain(&mode_sub, &mut modes);
+        drain(&js_sub, &mut js);
+        drain(&gs_sub, &mut gs);
+    });
+    let logs = suite.logs();
+
+    // Damping first, then stand from the startup rule, and nothing else.
+    let sequence: Vec<(u8, u64)> = modes.iter().map(|m| (m.mode, m.tick)).collect();
+    assert_eq!(sequence.first().map(|s| s.0), Some(ControlMode::DAMPING), "{sequence:?}\n{logs}");
+    let stand = modes.iter().find(|m| m.mode == ControlMode::STAND).unwrap_or_else(|| panic!("never stood: {sequence:?}\n{logs}"));
+    assert!((295..=305).contains(&stand.tick), "stand began at slot {}", stand.tick);
+    assert!(modes.iter().all(|m| m.mode != ControlMode::DAMPING || m.tick < stand.tick), "fell back to damping: {sequence:?}\n{logs}");
+
+    // The base height: nominal = the keyframe's; after the ramp (0.3 + 1.5 s) within 2 cm, always.
+    let t = |o: &Odometry| o.header.stamp.as_secs_f64();
+    let nominal = odom.first().expect("no ground truth").pose.pose.position.z;
+    let sag = odom.iter().filter(|o| t(o) < 1.8).map(|o| nominal - o.pose.pose.position.z).fold(0.0, f64::max);
+    let standing: Vec<&Odometry> = odom.iter().filter(|o| t(o) >= 1.8).collect();
+    let worst = standing.iter().map(|o| (o.pose.pose.position.z - nominal).abs()).fold(0.0, f64::max);
+    let span = t(standing.last().unwrap()) - t(standing[0]);
+    println!("stand: nominal base height {nominal:.4} m, sag in damping {sag:.4} m, worst deviation over {span:.1} s standing {worst:.4} m");
+    assert!(span >= 19.0, "only {span} s of standing observed");
+    assert!(worst < 0.02, "base height off by {worst} m\n{logs}");
+
+    // Rates, from the stamps the probe received and from each node's own diagnostics.
+    let js_stamps: Vec<f64> = js.iter().map(|m| m.header.stamp.as_secs_f64()).collect();
+    let gs_stamps: Vec<f64> = gs.iter().map(|m| m.header.stamp.as_secs_f64()).collect();
+    let odom_stamps: Vec<f64> = odom.iter().map(t).collect();
+    let (js_hz, gs_hz, odom_hz) = (rate_hz(&js_stamps), rate_hz(&gs_stamps), rate_hz(&odom_stamps));
+    println!("rates over sim time: joint_states {js_hz:.1} Hz ({} msgs), gait/state {gs_hz:.2} Hz, sim/odom {odom_hz:.1} Hz", js.len());
+    assert!(js.len() >= 20_900, "joint_states: {} of 21000 received", js.len());
+    assert!((js_hz - 1000.0).abs() < 1.0, "{js_hz}");
+    assert!((gs_hz - 40.0).abs() < 0.1, "{gs_hz}");
+    assert!((odom_hz - 100.0).abs() < 0.5, "{odom_hz}");
+    for node in ["fake_hw", "bridge", "gait", "pd"] {
+        let status = format!("{node}: loop");
+        let hz = probe.diag_value(&status, "rate_hz").unwrap_or_else(|| panic!("no diagnostics from {node}: {:?}", probe.diag.keys()));
+        println!("{node}: {hz} Hz (diagnostics), loop time mean {:?} us", probe.diag_value(&status, "loop_time_mean_us"));
+        assert!((hz - 1000.0).abs() < 2.0, "{node} runs at {hz} Hz");
+    }
+    let s = read_json(&summary);
+    println!("fake_hw summary: {s}");
+    assert_eq!(s["ticks"], 21_000);
+    assert_eq!(s["counters"]["missed_deadlines"], 0, "{logs}");
+    assert_eq!(s["counters"]["watchdog_trips"], 0);
+}
+
+/// Runs the standing scenario with a push for `seconds` and returns fake_hw's summary.
+fn lockstep_run(test: &str, seed: u64, seconds: f64) -> serde_json::Value {
+    let mut suite = Suite::new(test);
+    let summary = suite.path("summary.json");
+    let (summary_arg, seed_arg, duration_arg) =
+        (summary.to_str().unwrap().to_owned(), format!("seed:={seed}"), format!("duration_s:={seconds}"));
+    suite
+        .spawn("fake_hw", &[
+            "--summary", &summary_arg, "--ros-args", "-p", &duration_arg, "-p", &seed_arg, "-p", "lockstep_timeout_s:=2.0",
+            "-p", "initial_joint_noise:=0.01", "-p", "imu_gyro_noise_radps:=0.01",
+            "-p", "pushes:=[{time_s: 1.0, duration_s: 0.1, force_n: [0.0, 40.0, 0.0]}]",
+        ])
+        .spawn("bridge", &[])
+        .spawn("gait", &[])
+        .spawn("pd", &["--ros-args", "-p", "startup_mode:=stand", "-p", "stand_ramp_s:=0.5", "-p", "use_sim_time:=true"]);
+    let deadline = std::time::Instant::now() + Duration::from_secs(120);
+    let status = loop {
+        if let Some(status) = suite.wait("fake_hw", Duration::from_millis(100)) {
+            break status;
+        }
+        suite.assert_alive("fake_hw");
+        assert!(std::time::Instant::now() < deadline, "fake_hw hung\n{}", suite.logs());
+    };
+    assert!(status.success(), "{}", suite.logs());
+    read_json(&summary)
+}
+
+#[test]
+fn two_lockstep_runs_with_one_seed_end_in_the_same_state() {
+    let _serial = serial();
+    let a = lockstep_run("determinism-a", 7, 2.0);
+    let b = lockstep_run("determinism-b", 7, 2.0);
+    let c = lockstep_run("determinism-c", 8, 2.0);
+    println!("seed 7: {} and {}; seed 8: {}", a["state_hash"], b["state_hash"], c["state_hash"]);
+    assert_eq!(a["counters"]["missed_deadlines"], 0);
+    assert_eq!(a["state_hash"], b["state_hash"], "same seed, different end state");
+    assert_ne!(a["state_hash"], c["state_hash"], "the seed changes nothing: the test could not fail");
+}
+
+#[test]
+fn hanging_walk_alternates_the_feet_and_the_sites_follow_the_filtered_ik() {
+    let _serial = serial();
+    let params = l04_tests::params();
+    let mut suite = Suite::new("hanging-walk");
+    suite
+        .spawn("fake_hw", &["--ros-args", "-p", "fixed_base:=true", "-p", "duration_s:=5.0", "-p", "ground_truth_decimation:=5"])
+        .spawn("bridge", &[])
+        .spawn("gait", &[])
+        .spawn("pd", &["--ros-args", "-p", "startup_mode:=walk", "-p", "stand_ramp_s:=0.5", "-p", "target_wait_s:=0.05", "-p", "use_sim_time:=true"]);
+    let mut probe = Probe::new(&suite);
+    let feet_sub = probe.subscribe::<PoseArray>("sim/feet");
+    let targets_sub = probe.subscribe::<JointTargets>("joint_targets");
+    let mode_sub = probe.subscribe::<ControlMode>("l04/mode");
+    let (mut feet, mut targets, mut modes) = (Vec::new(), Vec::new(), Vec::new());
+    run_until_exit(&mut suite, &mut probe, "fake_hw", Duration::from_secs(120), |_| {
+        drain(&feet_sub, &mut feet);
+        drain(&targets_sub, &mut targets);
+        drain(&mode_sub, &mut modes);
+    });
+    let logs = suite.logs();
+    let walk = modes.iter().find(|m| m.mode == ControlMode::WALK).unwrap_or_else(|| panic!("never walked: {modes:?}\n{logs}"));
+    let walk_s = walk.header.stamp.as_secs_f64();
+    let t = |s: &l04_msgs::builtin_interfaces::Time| s.as_secs_f64();
+
+    // Foot depth below the COM point (paper frame: z down) of each foot, while walking.
+    let ff = params.gait.feedforward();
+    let swing = ff.z_max_m - ff.z_min_m;
+    let walking: Vec<&PoseArray> = feet.iter().filter(|f| t(&f.header.stamp) > walk_s + 0.5).collect();
+    assert!(walking.len() > 300, "{} foot samples\n{logs}", walking.len());
+    for side in Side::BOTH {
+        let i = side as usize;
+        let depth: Vec<f64> = walking.iter().map(|f| -f.poses[i].position.z).collect();
+        let lift = depth.iter().cloned().fold(f64::MIN, f64::max) - depth.iter().cloned().fold(f64::MAX, f64::min);
+        println!("{side:?} foot lift {lift:.4} m of {swing:.3} m commanded");
+        assert!(lift >= 0.75 * swing, "{side:?} foot lifts {lift} m, needs {} m\n{logs}", 0.75 * swing);
+    }
+    // Alternation: when one foot is at its highest the other is on the ground.
+    let mut alternations = 0;
+    let mut last_high: Option<usize> = None;
+    for f in &walking {
+        let depth = [-f.poses[0].position.z, -f.poses[1].position.z];
+        for i in 0..2 {
+            let other = 1 - i;
+            if depth[i] < ff.z_max_m - 0.8 * swing && depth[other] > ff.z_max_m - 0.2 * swing {
+                if last_high.is_some_and(|l| l != i) {
+                    alternations += 1;
+                }
+                last_high = Some(i);
+            }
+        }
+    }
+    let expected = ((5.0 - walk_s - 0.5) / (ff.period_s / 2.0)) as i32;
+    println!("{alternations} alternations of the high foot (≈{expected} half-periods)");
+    assert!(alternations >= expected - 2, "{alternations} alternations\n{logs}");
+
+    // Each site follows the FK of the filtered target the PD stage received one tick earlier,
+    // with the lag the PD law itself implies (τ = kp (q* − q) − kd q̇ trails a moving target
+    // by about kd/kp): find the best lag, then the residual error at that lag is the tracking.
+    let model = params.robot.leg_model();
+    let by_slot: std::collections::HashMap<u64, &JointTargets> = targets.iter().map(|g| (g.tick, g)).collect();
+    let error_at = |lag_ticks: u64| {
+        let (mut sum_sq, mut worst, mut n) = (0.0, 0.0f64, 0usize);
+        for f in &walking {
+            let slot = (t(&f.header.stamp) * 1000.0).round() as u64;
+            let Some(target) = by_slot.get(&(slot - 1 - lag_ticks)) else { continue };
+            let legs = model.forward(&params.robot.lower_from_canonical(&target.position));
+            for side in Side::BOTH {
+                let p = f.poses[side as usize].position;
+                let want = legs[side].foot_m;
+                let err = ((p.x - want[0]).powi(2) + (p.y - want[1]).powi(2) + (-p.z - want[2]).powi(2)).sqrt();
+                worst = worst.max(err);
+                sum_sq += err * err;
+                n += 1;
+            }
+        }
+        ((sum_sq / n.max(1) as f64).sqrt(), worst, n / 2)
+    };
+    let (rms0, worst0, _) = error_at(0);
+    let (lag, (rms, worst, compared)) =
+        (0..=40).map(|lag| (lag, error_at(lag))).min_by(|a, b| a.1.0.total_cmp(&b.1.0)).expect("lags");
+    println!(
+        "foot sites vs FK(filtered IK target): no lag rms {:.2} mm / worst {:.2} mm; best lag {lag} ms: rms {:.2} mm / worst {:.2} mm ({compared} samples)",
+        rms0 * 1e3, worst0 * 1e3, rms * 1e3, worst * 1e3
+    );
+    assert!(compared > 300, "{compared} samples matched by stamp");
+    assert!(lag <= 30, "the sites trail their targets by {lag} ms\n{logs}");
+    assert!(rms < 0.003 && worst < 0.006, "sites {rms} m rms / {worst} m worst from their targets at lag {lag} ms\n{logs}");
+}
