@@ -243,3 +243,152 @@ fn hanging_walk_alternates_the_feet_and_the_sites_follow_the_filtered_ik() {
     assert!(lag <= 30, "the sites trail their targets by {lag} ms\n{logs}");
     assert!(rms < 0.003 && worst < 0.006, "sites {rms} m rms / {worst} m worst from their targets at lag {lag} ms\n{logs}");
 }
+
+/// The hanging rig walking, for the fault tests.
+fn hanging_walk(suite: &mut Suite, extra_fake_hw: &[&str]) {
+    let mut args = vec!["--ros-args", "-p", "fixed_base:=true", "-p", "duration_s:=30.0"];
+    args.extend_from_slice(extra_fake_hw);
+    suite
+        .spawn("fake_hw", &args)
+        .spawn("bridge", &[])
+        .spawn("gait", &[])
+        .spawn("pd", &["--ros-args", "-p", "startup_mode:=walk", "-p", "stand_ramp_s:=0.3", "-p", "target_wait_s:=0.05", "-p", "use_sim_time:=true"]);
+}
+
+fn wait_for_mode(probe: &mut Probe, modes_sub: &Subscription<ControlMode>, modes: &mut Vec<ControlMode>, mode: u8, timeout: Duration) -> bool {
+    probe.spin_until(timeout, |_| {
+        drain(modes_sub, modes);
+        modes.iter().any(|m| m.mode == mode)
+    })
+}
+
+#[test]
+fn killing_gait_while_walking_damps_within_20_ms_of_the_last_target() {
+    let _serial = serial();
+    let mut suite = Suite::new("kill-gait");
+    hanging_walk(&mut suite, &[]);
+    let mut probe = Probe::new(&suite);
+    let mode_sub = probe.subscribe::<ControlMode>("l04/mode");
+    let targets_sub = probe.subscribe::<JointTargets>("joint_targets");
+    let mut modes = Vec::new();
+    assert!(wait_for_mode(&mut probe, &mode_sub, &mut modes, ControlMode::WALK, Duration::from_secs(60)), "never walked\n{}", suite.logs());
+    let mut targets = Vec::new();
+    probe.spin_until(Duration::from_secs(1), |_| {
+        drain(&targets_sub, &mut targets);
+        false
+    });
+    suite.kill("gait");
+    modes.clear();
+    let damped = wait_for_mode(&mut probe, &mode_sub, &mut modes, ControlMode::DAMPING, Duration::from_secs(30));
+    drain(&targets_sub, &mut targets);
+    assert!(damped, "pd never damped after gait died\n{}", suite.logs());
+    let last_target = targets.iter().map(|t| t.tick).max().expect("targets before the kill");
+    let damping = modes.iter().find(|m| m.mode == ControlMode::DAMPING).unwrap();
+    let delay_ms = damping.tick as i64 - last_target as i64;
+    println!("gait killed: last target at slot {last_target}, damping at slot {} ({delay_ms} ms later): {}", damping.tick, damping.reason);
+    assert!(damping.reason.contains("joint target"), "{}", damping.reason);
+    // pd applies slot k−1's target at slot k: the last target is used at last+1, stale 20 ms later.
+    assert!((1..=21).contains(&delay_ms), "damping {delay_ms} ms after the last target");
+}
+
+#[test]
+fn killing_the_bridge_makes_the_drivers_damp() {
+    let _serial = serial();
+    let mut suite = Suite::new("kill-bridge");
+    let summary = suite.path("summary.json");
+    let summary_arg = summary.to_str().unwrap().to_owned();
+    suite
+        .spawn("fake_hw", &["--summary", &summary_arg, "--ros-args", "-p", "duration_s:=30.0", "-p", "lockstep_timeout_s:=0.02"])
+        .spawn("bridge", &[])
+        .spawn("gait", &[])
+        .spawn("pd", &["--ros-args", "-p", "startup_mode:=stand", "-p", "stand_ramp_s:=0.3", "-p", "use_sim_time:=true"]);
+    let mut probe = Probe::new(&suite);
+    let mode_sub = probe.subscribe::<ControlMode>("l04/mode");
+    let mut modes = Vec::new();
+    assert!(wait_for_mode(&mut probe, &mode_sub, &mut modes, ControlMode::STAND, Duration::from_secs(60)), "never stood\n{}", suite.logs());
+    probe.spin_until(Duration::from_secs(1), |_| false);
+    suite.kill("bridge");
+    modes.clear();
+    // With no commands each tick waits out the lockstep timeout; 20 ticks of sim time later
+    // the drivers damp, and pd (on /clock) sees the states stop.
+    let damped = probe.spin_until(Duration::from_secs(30), |_| {
+        drain(&mode_sub, &mut modes);
+        suite.log("fake_hw").contains("drivers damp")
+    });
+    assert!(damped, "fake_hw never damped\n{}", suite.logs());
+    assert!(wait_for_mode(&mut probe, &mode_sub, &mut modes, ControlMode::DAMPING, Duration::from_secs(10)), "pd kept its mode\n{}", suite.logs());
+    assert!(suite.terminate("fake_hw", Duration::from_secs(10)).is_some_and(|s| s.success()), "{}", suite.logs());
+    let s = read_json(&summary);
+    println!("after the bridge died: {}", s["counters"]);
+    assert_eq!(s["counters"]["watchdog_trips"], 1);
+    assert!(s["counters"]["missed_deadlines"].as_u64().unwrap() >= 20);
+    assert!(s["counters"]["damped_ticks"].as_u64().unwrap() >= 1);
+    let pd_reason = &modes.iter().find(|m| m.mode == ControlMode::DAMPING).unwrap().reason;
+    assert!(pd_reason.contains("no joint state"), "{pd_reason}");
+}
+
+#[test]
+fn nan_from_the_imu_never_reaches_a_motor_command() {
+    let _serial = serial();
+    let mut suite = Suite::new("nan-imu");
+    let summary = suite.path("summary.json");
+    let summary_arg = summary.to_str().unwrap().to_owned();
+    suite
+        .spawn("fake_hw", &["--summary", &summary_arg, "--ros-args", "-p", "duration_s:=3.0", "-p", "fault_nan_imu_at_s:=2.0"])
+        .spawn("bridge", &[])
+        .spawn("gait", &[])
+        .spawn("pd", &["--ros-args", "-p", "startup_mode:=stand", "-p", "stand_ramp_s:=0.3", "-p", "use_sim_time:=true"]);
+    let mut probe = Probe::new(&suite);
+    let command_sub = probe.subscribe::<l04_msgs::l04_msgs::MotorCommand>("hw/motor_command");
+    let mode_sub = probe.subscribe::<ControlMode>("l04/mode");
+    let (mut commands, mut modes) = (Vec::new(), Vec::new());
+    run_until_exit(&mut suite, &mut probe, "fake_hw", Duration::from_secs(60), |_| {
+        drain(&command_sub, &mut commands);
+        drain(&mode_sub, &mut modes);
+    });
+    let s = read_json(&summary);
+    let bad = commands.iter().filter(|c| c.effort.iter().any(|e| !e.is_finite())).count();
+    let refused = probe.diag_value("bridge: loop", "refused_imus").unwrap_or(0.0);
+    let damping = modes.iter().find(|m| m.mode == ControlMode::DAMPING && m.tick > 0);
+    println!("NaN IMU from 2.0 s: {} commands seen, {bad} non-finite; bridge refused {refused} IMU samples; pd: {damping:?}", commands.len());
+    assert!(commands.len() >= 2900, "{} commands", commands.len());
+    assert_eq!(bad, 0);
+    assert_eq!(s["counters"]["malformed"], 0, "fake_hw received a non-finite command");
+    assert!(refused >= 900.0, "bridge refused {refused}");
+    let damping = damping.unwrap_or_else(|| panic!("pd did not damp: {modes:?}\n{}", suite.logs()));
+    assert!(damping.reason.contains("IMU") && (2000..=2021).contains(&damping.tick), "{damping:?}");
+}
+
+#[test]
+fn a_bad_param_file_stops_the_node_naming_file_and_key() {
+    let _serial = serial();
+    let mut suite = Suite::new("bad-params");
+    let pd_file = suite.path("pd.yaml");
+    let text = std::fs::read_to_string(l04_tests::params_dir().join("pd.yaml")).unwrap();
+    std::fs::write(&pd_file, text.replacen("tilt_limit_rad: 0.6", "tilt_limit_rad: steep", 1)).unwrap();
+    let pd_arg = pd_file.to_str().unwrap().to_owned();
+    suite.spawn("pd", &["--ros-args", "--params-file", &pd_arg]);
+    let status = suite.wait("pd", Duration::from_secs(20)).expect("pd kept running on a bad params file");
+    let log = suite.log("pd");
+    println!("pd: {status}: {}", log.trim());
+    assert!(!status.success());
+    assert!(log.contains(&pd_arg) && log.contains("tilt_limit_rad"), "{log}");
+
+    // The same for the shared robot description: a motor for a joint that does not exist.
+    let dir = suite.path("params");
+    std::fs::create_dir(&dir).unwrap();
+    for entry in std::fs::read_dir(l04_tests::params_dir()).unwrap() {
+        let entry = entry.unwrap();
+        std::fs::copy(entry.path(), dir.join(entry.file_name())).unwrap();
+    }
+    let hw = dir.join("hardware.yaml");
+    let text = std::fs::read_to_string(&hw).unwrap();
+    std::fs::write(&hw, text.replacen("joint: hip_yaw,", "joint: hip_yew,", 1)).unwrap();
+    let dir_arg = dir.to_str().unwrap().to_owned();
+    suite.spawn("bridge", &["--params-dir", &dir_arg]);
+    let status = suite.wait("bridge", Duration::from_secs(20)).expect("bridge kept running on a bad hardware.yaml");
+    let log = suite.log("bridge");
+    println!("bridge: {status}: {}", log.trim());
+    assert!(!status.success());
+    assert!(log.contains("hardware.yaml") && log.contains("motors[7].joint") && log.contains("hip_yew"), "{log}");
+}

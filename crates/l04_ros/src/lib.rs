@@ -55,7 +55,6 @@ pub fn node_main<E: std::error::Error>(run: impl FnOnce(Vec<String>, RosArgs) ->
                 text.push_str(&format!("\n  caused by: {s}"));
                 source = s.source();
             }
-            tracing::error!("{text}");
             eprintln!("{text}");
             ExitCode::FAILURE
         }
