@@ -1,18 +1,59 @@
 #!/usr/bin/env bash
-# The main job: set-up on a fresh machine, then the L04 bring-up on the simulated robot:
-# params check, model check, one gait period through the IK, and the MuJoCo model standing
-# under PD for 10 s. (The DDS node suite takes this place once it exists.)
+# The main job: set-up on a fresh machine, build, then the whole node suite on the simulated
+# L04 — fake_hw (MuJoCo), bridge, gait, pd — as separate processes over DDS (loopback only
+# unless ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET). pd brings the robot from damping to stand;
+# `l04 watch` prints what it does. Ctrl-C or SIGTERM stops every node.
+#
+#   launch_scripts/sim.sh [--seconds S] [--lockstep] [--hanging] [--walk]
+#     --seconds S  sim seconds to run (default 20; 0 = until Ctrl-C)
+#     --lockstep   step only when the controllers answered (default: real time, 1 kHz)
+#     --hanging    fixed base in the air (bring-up rig)
+#     --walk       after standing, walk (feedforward only until a policy lands: use --hanging)
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 cd "$root"
-"$root/launch_scripts/setup.sh"
-cargo build --release --locked --quiet -p l04 -p l04_sim --bins
-bin="$root/target/release"
+seconds=20 pacing=realtime fixed_base=false startup=stand
+while [[ $# -gt 0 ]]; do
+    case "$1" in
+        --seconds) seconds="$2"; shift 2 ;;
+        --lockstep) pacing=lockstep; shift ;;
+        --hanging) fixed_base=true; shift ;;
+        --walk) startup=walk; shift ;;
+        -h|--help) sed -n '2,12p' "$0"; exit 0 ;;
+        *) echo "unknown option $1 (see --help)" >&2; exit 2 ;;
+    esac
+done
+source "$root/launch_scripts/nodes.sh"
 
-echo "== params =="
+"$root/launch_scripts/setup.sh"
+cargo build --release --locked --quiet --workspace --bins
+bin="$root/target/release"
+params="$root/params"
+require_files "$params"/{robot,gait,hardware,fake_hw,bridge,gait_node,pd}.yaml "$root/models/l04.xml"
 "$bin/l04" check-params
 "$bin/l04" gen-model --check
-echo "== one gait period (40 Hz): feedforward foot targets and their IK joints =="
-"$bin/l04" gait | cut -d, -f1-7,10,11,14,16 | column -t -s,
-echo "== MuJoCo: stand under PD at the default pose =="
-"$bin/l04-sim" stand --seconds "${L04_STAND_SECONDS:-10}"
+
+export L04_LOG_DIR="${L04_LOG_DIR:-$root/log/sim-$(date +%Y%m%d-%H%M%S)}"
+mkdir -p "$L04_LOG_DIR"
+trap stop_nodes EXIT
+trap 'exit 130' INT TERM
+summary="$L04_LOG_DIR/fake_hw-summary.json"
+start_node bridge "$bin/bridge"
+start_node gait "$bin/gait"
+start_node pd "$bin/pd" --ros-args -p "startup_mode:=$startup" -p startup_delay_s:=0.2 -p use_sim_time:=true
+start_node fake_hw "$bin/fake_hw" --summary "$summary" --ros-args \
+    -p "pacing:=$pacing" -p "fixed_base:=$fixed_base" -p "duration_s:=$seconds"
+fake_hw_pid="${L04_PIDS[-1]}"
+
+"$bin/l04" watch &
+watch_pid=$!
+L04_PIDS+=("$watch_pid")
+L04_NAMES+=("watch")
+# Until fake_hw finishes its run (or Ctrl-C), checking that no node died.
+while kill -0 "$fake_hw_pid" 2>/dev/null; do
+    check_nodes || exit 1
+    sleep 0.5
+done
+wait "$fake_hw_pid" || die "fake_hw failed (see $L04_LOG_DIR/fake_hw.log)"
+echo "== fake_hw summary =="
+cat "$summary"

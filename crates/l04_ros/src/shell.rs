@@ -148,9 +148,16 @@ impl NodeShell {
         !self.stop.load(Ordering::Relaxed)
     }
 
+    /// The fully qualified name: remapped, then a relative name put in the node's namespace
+    /// (resolved here, not by ros2-client, which writes `rt//x` for `x` in the root namespace).
     fn name_of(&self, name: &str) -> Result<Name, ShellError> {
         let remapped = self.args.remap(name);
-        Name::parse(remapped).map_err(|e| ShellError::Name { name: remapped.to_owned(), message: format!("{e:?}") })
+        let absolute = match (remapped.starts_with('/'), self.args.namespace.as_deref()) {
+            (true, _) => remapped.to_owned(),
+            (false, None) | (false, Some("/")) => format!("/{remapped}"),
+            (false, Some(ns)) => format!("{}/{remapped}", ns.trim_end_matches('/')),
+        };
+        Name::parse(&absolute).map_err(|e| ShellError::Name { name: absolute.clone(), message: format!("{e:?}") })
     }
 
     fn register(&mut self, source: &mut impl Source, what: &str) -> Result<(), ShellError> {

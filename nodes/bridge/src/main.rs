@@ -56,12 +56,13 @@ fn run(argv: Vec<String>, ros: RosArgs) -> Result<(), RunError> {
     let mut imu = Imu::default();
     let mut command = MotorCommand::default();
     let mut stats = LoopStats::new(Duration::from_micros(200));
-    let mut last_refusal: Option<String> = None;
-    let mut refuse = |what: String| {
-        // One line per kind of refusal change, not one per tick.
-        if last_refusal.as_deref() != Some(what.as_str()) {
-            tracing::warn!("refused: {what}");
-            last_refusal = Some(what);
+    let mut last_refusal = None;
+    let mut refuse = |refusal: l04_bridge::Refusal| {
+        // One line when the kind of refusal changes, not one per tick (counts go to /diagnostics).
+        let kind = std::mem::discriminant(&refusal);
+        if last_refusal != Some(kind) {
+            tracing::warn!("refused: {refusal}");
+            last_refusal = Some(kind);
         }
     };
     tracing::info!("bridge up: {} motors", params.hardware.motor_map().len());
@@ -71,14 +72,14 @@ fn run(argv: Vec<String>, ros: RosArgs) -> Result<(), RunError> {
         while let Ok(Some((msg, _))) = imu_sub.take() {
             match bridge.on_imu(&msg, &mut imu) {
                 Ok(()) => drop(imu_pub.publish(imu.clone())),
-                Err(e) => refuse(e.to_string()),
+                Err(e) => refuse(e),
             }
         }
         while let Ok(Some((msg, _))) = state_sub.take() {
             let started = Instant::now();
             match bridge.on_motor_state(&msg, &mut joint_state) {
                 Ok(()) => drop(joint_states_pub.publish(joint_state.clone())),
-                Err(e) => refuse(e.to_string()),
+                Err(e) => refuse(e),
             }
             stats.record(msg.header.stamp.as_secs_f64(), started.elapsed());
             if bridge.counters.states % 1000 == 0 && bridge.counters.states > 0 {
@@ -97,7 +98,7 @@ fn run(argv: Vec<String>, ros: RosArgs) -> Result<(), RunError> {
         while let Ok(Some((msg, _))) = efforts_sub.take() {
             match bridge.on_efforts(&msg, &mut command) {
                 Ok(()) => drop(command_pub.publish(command.clone())),
-                Err(e) => refuse(e.to_string()),
+                Err(e) => refuse(e),
             }
         }
     }

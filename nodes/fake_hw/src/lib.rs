@@ -111,9 +111,9 @@ impl FakeHwParams {
 /// What happened to one motor command.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum CommandVerdict {
-    /// Answers the current tick: it will be applied.
+    /// Will be applied (answers the current tick; in real time: newer than the last one).
     Accepted,
-    /// Answers an earlier tick: too late, dropped.
+    /// Too old (an earlier tick in lockstep; not newer than the applied one in real time): dropped.
     Late,
     /// Names a tick not reached yet: a confused sender, dropped.
     Future,
@@ -155,6 +155,7 @@ pub struct FakeHardware {
     command: Vec<f64>,
     /// Sim time of the last accepted command.
     last_command_s: Option<f64>,
+    last_command_tick: Option<u64>,
     damping: bool,
     watchdog_s: f64,
     pushes: Vec<Push>,
@@ -200,6 +201,7 @@ impl FakeHardware {
             tick: 0,
             command: vec![0.0; n],
             last_command_s: None,
+            last_command_tick: None,
             damping: true,
             watchdog_s: cfg.driver_watchdog_s,
             pushes: cfg.pushes.clone(),
@@ -269,17 +271,24 @@ impl FakeHardware {
         raw
     }
 
-    /// Offers a command; only one answering the current tick is kept.
-    pub fn offer(&mut self, cmd: &MotorCommand) -> CommandVerdict {
+    /// Offers a command. In lockstep only one answering the current tick is kept; in real
+    /// time, as real drivers do, the newest command is applied even if it answers an earlier
+    /// tick (the watchdog still damps when commands stop).
+    pub fn offer(&mut self, cmd: &MotorCommand, pacing: Pacing) -> CommandVerdict {
+        let oldest = match pacing {
+            Pacing::Lockstep => self.tick,
+            Pacing::Realtime => self.last_command_tick.map_or(0, |t| t + 1),
+        };
         let verdict = if cmd.effort.len() != self.map.len() || cmd.effort.iter().any(|e| !e.is_finite()) {
             CommandVerdict::Malformed
-        } else if cmd.tick < self.tick {
+        } else if cmd.tick < oldest {
             CommandVerdict::Late
         } else if cmd.tick > self.tick {
             CommandVerdict::Future
         } else {
             self.map.efforts_to_joints(&cmd.effort, &mut self.command).expect("length checked");
             self.last_command_s = Some(self.time_s());
+            self.last_command_tick = Some(cmd.tick);
             CommandVerdict::Accepted
         };
         let c = &mut self.counters;

@@ -79,6 +79,7 @@ fn run(argv: Vec<String>, ros: RosArgs) -> Result<(), RunError> {
     let mut stats = LoopStats::new(Duration::from_millis(1));
     let mut ticker = Ticker::new(Duration::from_secs_f64(hw.sim().timestep_s()));
     let mut publish_failures = 0u64;
+    let mut missed_reported = 0u64;
     tracing::info!(pacing = ?cfg.pacing, fixed_base = cfg.fixed_base, seed = cfg.seed, "fake_hw up: {} motors, model {}", params.hardware.motor_map().len(), cfg.model_file.display());
 
     while shell.running() && (duration_ticks == 0 || hw.tick() < duration_ticks) {
@@ -100,14 +101,14 @@ fn run(argv: Vec<String>, ros: RosArgs) -> Result<(), RunError> {
         match cfg.pacing {
             Pacing::Lockstep => {
                 let deadline = Instant::now() + timeout;
-                let mut answered = drain(&commands, &mut hw);
+                let mut answered = drain(&commands, &mut hw, cfg.pacing);
                 while !answered && shell.running() {
                     let now = Instant::now();
                     if now >= deadline {
                         break;
                     }
                     shell.wait(deadline - now);
-                    answered = drain(&commands, &mut hw);
+                    answered = drain(&commands, &mut hw, cfg.pacing);
                 }
                 if !answered {
                     if !hw.commanded() {
@@ -120,7 +121,7 @@ fn run(argv: Vec<String>, ros: RosArgs) -> Result<(), RunError> {
             }
             Pacing::Realtime => {
                 ticker.wait();
-                drain(&commands, &mut hw);
+                drain(&commands, &mut hw, cfg.pacing);
             }
         }
         hw.step()?;
@@ -131,7 +132,7 @@ fn run(argv: Vec<String>, ros: RosArgs) -> Result<(), RunError> {
             let c = hw.counters;
             let (level, message) = if hw.damping() {
                 (Level::Warn, "drivers damping: no motor command within the watchdog time")
-            } else if summary.rate_hz > 0.0 && cfg.pacing == Pacing::Realtime && ticker.missed > 0 {
+            } else if ticker.missed > missed_reported {
                 (Level::Warn, "missed real-time ticks")
             } else {
                 (Level::Ok, "commanded")
@@ -147,6 +148,7 @@ fn run(argv: Vec<String>, ros: RosArgs) -> Result<(), RunError> {
                 ("realtime_missed_ticks", ticker.missed.to_string()),
                 ("publish_failures", publish_failures.to_string()),
             ]);
+            missed_reported = ticker.missed;
         }
     }
     let summary = hw.summary();
@@ -159,10 +161,10 @@ fn run(argv: Vec<String>, ros: RosArgs) -> Result<(), RunError> {
 }
 
 /// Takes every waiting command; true if one answered the current tick.
-fn drain(commands: &ros2_client::Subscription<MotorCommand>, hw: &mut FakeHardware) -> bool {
+fn drain(commands: &ros2_client::Subscription<MotorCommand>, hw: &mut FakeHardware, pacing: Pacing) -> bool {
     let mut answered = false;
     while let Ok(Some((cmd, _))) = commands.take() {
-        match hw.offer(&cmd) {
+        match hw.offer(&cmd, pacing) {
             CommandVerdict::Accepted => answered = true,
             CommandVerdict::Malformed => tracing::warn!(tick = cmd.tick, "malformed motor command refused"),
             CommandVerdict::Late | CommandVerdict::Future => {}

@@ -6,6 +6,8 @@ use std::io::Write as _;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
+mod ros;
+
 use clap::{Args, Parser, Subcommand};
 use l04_math::{Feedforward, FootPlacement, LowerBodyJoints, LowerJoint, PerSide, Side};
 use l04_params::Params;
@@ -33,6 +35,10 @@ enum Command {
     Gait(GaitArgs),
     /// Write the MJCF model generated from robot.yaml (or check the committed one).
     GenModel(GenModelArgs),
+    /// Ask the running suite's pd node for a mode (calls /l04/<mode>, std_srvs/Trigger).
+    Mode(ros::ModeArgs),
+    /// Print the running suite's mode, base height, tilt and node rates once a second.
+    Watch(ros::WatchArgs),
 }
 
 #[derive(Args)]
@@ -109,6 +115,8 @@ enum CliError {
     Rate(f64),
     #[error("writing to stdout: {0}")]
     Stdout(#[from] std::io::Error),
+    #[error(transparent)]
+    Ros(#[from] ros::RosError),
 }
 
 fn parse_assignment(s: &str) -> Result<(String, f64), String> {
@@ -136,6 +144,12 @@ fn main() -> ExitCode {
 }
 
 fn run(cli: Cli) -> Result<(), CliError> {
+    // The ROS commands need no params: they talk to nodes that loaded theirs.
+    match cli.command {
+        Command::Mode(args) => return Ok(ros::mode(args)?),
+        Command::Watch(args) => return Ok(ros::watch(args)?),
+        _ => {}
+    }
     let dir = cli.params.unwrap_or_else(l04_params::default_params_dir);
     let params = Params::load(&dir)?;
     match cli.command {
@@ -157,6 +171,7 @@ fn run(cli: Cli) -> Result<(), CliError> {
         Command::Ik(args) => ik(&params, args),
         Command::Gait(args) => gait(&params, args),
         Command::GenModel(args) => gen_model(&params, args),
+        Command::Mode(_) | Command::Watch(_) => unreachable!("handled above"),
     }
 }
 

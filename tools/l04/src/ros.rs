@@ -1,0 +1,130 @@
+//! The commands that talk to a running suite over ROS 2 (same domain and discovery range
+//! rules as the nodes): `l04 mode` calls the mode services, `l04 watch` prints what the
+//! suite is doing once a second. For machines without a ROS 2 install; with one,
+//! `ros2 service call /l04/stand std_srvs/srv/Trigger` and `ros2 topic echo /diagnostics` do the same.
+
+use std::collections::BTreeMap;
+use std::time::{Duration, Instant};
+
+use clap::{Args, ValueEnum};
+use l04_math::tilt_rad;
+use l04_msgs::diagnostic_msgs::DiagnosticArray;
+use l04_msgs::l04_msgs::ControlMode;
+use l04_msgs::nav_msgs::Odometry;
+use l04_msgs::std_srvs::{TriggerRequest, TriggerResponse};
+use l04_ros::{NodeShell, RosArgs, ShellError, qos};
+use nalgebra::{Quaternion, UnitQuaternion};
+
+#[derive(Clone, Copy, Debug, ValueEnum)]
+pub enum ModeName {
+    Stand,
+    Walk,
+    Damp,
+    Estop,
+}
+
+#[derive(Args)]
+pub struct ModeArgs {
+    /// The mode to ask pd for.
+    mode: ModeName,
+    /// Give up after this many seconds without an answer.
+    #[arg(long, default_value_t = 5.0)]
+    timeout: f64,
+}
+
+#[derive(Args)]
+pub struct WatchArgs {
+    /// Stop after this many seconds (0: until Ctrl-C).
+    #[arg(long, default_value_t = 0.0)]
+    seconds: f64,
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum RosError {
+    #[error(transparent)]
+    Shell(#[from] ShellError),
+    #[error("no answer from {0} (is pd running, on this ROS_DOMAIN_ID?)")]
+    NoAnswer(String),
+    #[error("{service} refused: {message}")]
+    Refused { service: String, message: String },
+}
+
+pub fn mode(args: ModeArgs) -> Result<(), RosError> {
+    let service = match args.mode {
+        ModeName::Stand => "/l04/stand",
+        ModeName::Walk => "/l04/walk",
+        ModeName::Damp => "/l04/damp",
+        ModeName::Estop => "/l04/estop",
+    };
+    let mut shell = NodeShell::new("l04_cli", RosArgs::default())?;
+    let client = shell.client::<TriggerRequest, TriggerResponse>(service, "std_srvs", "Trigger")?;
+    let deadline = Instant::now() + Duration::from_secs_f64(args.timeout.max(0.1));
+    while Instant::now() < deadline && shell.running() {
+        // Requests sent before the service matched are lost: resend until one is answered.
+        let _ = client.send_request(TriggerRequest::default());
+        let round = Instant::now() + Duration::from_millis(300);
+        while Instant::now() < round {
+            shell.wait(Duration::from_millis(20));
+            if let Ok(Some((_, response))) = client.receive_response() {
+                if !response.success {
+                    return Err(RosError::Refused { service: service.into(), message: response.message });
+                }
+                println!("{service}: {}", response.message);
+                return Ok(());
+            }
+        }
+    }
+    Err(RosError::NoAnswer(service.into()))
+}
+
+fn mode_name(code: u8) -> &'static str {
+    match code {
+        ControlMode::DAMPING => "damping",
+        ControlMode::STAND => "stand",
+        ControlMode::WALK => "walk",
+        ControlMode::ESTOP => "estop",
+        _ => "?",
+    }
+}
+
+pub fn watch(args: WatchArgs) -> Result<(), RosError> {
+    let mut shell = NodeShell::new("l04_watch", RosArgs::default())?;
+    let diag_sub = shell.subscription::<DiagnosticArray>("/diagnostics", qos::default())?;
+    let mode_sub = shell.subscription::<ControlMode>("/l04/mode", qos::latched())?;
+    let odom_sub = shell.subscription::<Odometry>("/sim/odom", qos::default())?;
+    let started = Instant::now();
+    let mut next_print = started + Duration::from_secs(1);
+    let mut rates: BTreeMap<String, String> = BTreeMap::new();
+    let mut mode = "unknown".to_owned();
+    let mut odom: Option<Odometry> = None;
+    println!("{:>7}  {:<8} {:>8} {:>7} {:>7}  node rates (Hz)", "sim s", "mode", "height", "tilt°", "x m");
+    while shell.running() && (args.seconds <= 0.0 || started.elapsed().as_secs_f64() < args.seconds) {
+        shell.wait(Duration::from_millis(100));
+        while let Ok(Some((m, _))) = mode_sub.take() {
+            mode = mode_name(m.mode).to_owned();
+            println!("mode -> {mode}: {}", m.reason);
+        }
+        while let Ok(Some((o, _))) = odom_sub.take() {
+            odom = Some(o);
+        }
+        while let Ok(Some((d, _))) = diag_sub.take() {
+            for s in d.status {
+                let node = s.name.trim_end_matches(": loop").to_owned();
+                let hz = s.values.iter().find(|kv| kv.key == "rate_hz").map_or("-".to_owned(), |kv| kv.value.clone());
+                let flag = if s.level > 0 { format!("!{}", s.message) } else { String::new() };
+                rates.insert(node, format!("{hz}{flag}"));
+            }
+        }
+        if Instant::now() >= next_print {
+            next_print += Duration::from_secs(1);
+            let (t, h, tilt, x) = odom.as_ref().map_or((f64::NAN, f64::NAN, f64::NAN, f64::NAN), |o| {
+                let q = &o.pose.pose.orientation;
+                let r = UnitQuaternion::from_quaternion(Quaternion::new(q.w, q.x, q.y, q.z));
+                (o.header.stamp.as_secs_f64(), o.pose.pose.position.z, tilt_rad(&r).to_degrees(), o.pose.pose.position.x)
+            });
+            let nodes: Vec<String> = rates.iter().map(|(n, r)| format!("{n} {r}")).collect();
+            println!("{t:>7.2}  {mode:<8} {h:>8.4} {tilt:>7.2} {x:>7.3}  {}", nodes.join(", "));
+        }
+    }
+    Ok(())
+}
