@@ -6,6 +6,7 @@ set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 cd "$root"
 "$root/launch_scripts/setup.sh"
+"$root/launch_scripts/setup_ros2_peer.sh"
 cargo build --release --locked --workspace --bins --tests
 # Tests stay on this machine: a fresh network namespace with only `lo` where we may create
 # one (root or user namespaces), else loopback-only participants in the default namespace.

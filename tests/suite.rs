@@ -392,3 +392,59 @@ fn a_bad_param_file_stops_the_node_naming_file_and_key() {
     assert!(!status.success());
     assert!(log.contains("hardware.yaml") && log.contains("motors[7].joint") && log.contains("hip_yew"), "{log}");
 }
+
+#[test]
+fn a_real_ros2_peer_sees_the_graph_receives_joint_states_and_calls_stand() {
+    let _serial = serial();
+    let python = l04_tests::workspace_root().join(".venv/ros2-peer/bin/python");
+    assert!(python.exists(), "{} is missing: run launch_scripts/setup_ros2_peer.sh (test.sh does)", python.display());
+    let mut suite = Suite::new("ros2-peer");
+    suite
+        .spawn("fake_hw", &["--ros-args", "-p", "duration_s:=120.0"])
+        .spawn("bridge", &[])
+        .spawn("gait", &[])
+        .spawn("pd", &["--ros-args", "-p", "use_sim_time:=true"]);
+    let output = std::process::Command::new(&python)
+        .arg(l04_tests::workspace_root().join("tests/ros2_peer.py"))
+        .env("ROS_DOMAIN_ID", suite.domain.to_string())
+        .env("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+        .env_remove("RMW_IMPLEMENTATION")
+        .output()
+        .expect("running the rclpy peer");
+    let stdout = String::from_utf8_lossy(&output.stdout);
+    let report: serde_json::Value = serde_json::from_str(stdout.lines().last().unwrap_or("")).unwrap_or_else(|e| {
+        panic!("peer output is not JSON ({e}):\n{stdout}\n{}\n{}", String::from_utf8_lossy(&output.stderr), suite.logs())
+    });
+    println!("rclpy peer saw: nodes {}, {} topics, {} joint_states, stand {}", report["nodes"], report["topics"].as_object().map_or(0, |t| t.len()), report["joint_states"], report["stand"]);
+    let nodes: Vec<&str> = report["nodes"].as_array().unwrap().iter().filter_map(|n| n.as_str()).collect();
+    for node in ["fake_hw", "bridge", "gait", "pd"] {
+        assert!(nodes.contains(&node), "rclpy does not see {node}: {nodes:?}");
+    }
+    for (topic, ty) in [
+        ("/joint_states", "sensor_msgs/msg/JointState"),
+        ("/imu/data", "sensor_msgs/msg/Imu"),
+        ("/hw/imu", "sensor_msgs/msg/Imu"),
+        ("/hw/motor_state", "l04_msgs/msg/MotorState"),
+        ("/hw/motor_command", "l04_msgs/msg/MotorCommand"),
+        ("/joint_targets", "l04_msgs/msg/JointTargets"),
+        ("/joint_efforts", "l04_msgs/msg/JointEfforts"),
+        ("/gait/state", "l04_msgs/msg/GaitState"),
+        ("/l04/mode", "l04_msgs/msg/ControlMode"),
+        ("/clock", "rosgraph_msgs/msg/Clock"),
+        ("/sim/odom", "nav_msgs/msg/Odometry"),
+        ("/diagnostics", "diagnostic_msgs/msg/DiagnosticArray"),
+    ] {
+        let types = &report["topics"][topic];
+        assert!(types.as_array().is_some_and(|t| t.iter().any(|t| t == ty)), "{topic}: rclpy sees {types}, expected {ty}; all: {}", report["topics"]);
+    }
+    assert!(report["services"]["/l04/stand"].as_array().is_some_and(|t| t.iter().any(|t| t == "std_srvs/srv/Trigger")), "services: {}", report["services"]);
+    assert!(report["joint_states"].as_u64().unwrap() >= 200, "{}", report["joint_states"]);
+    let names: Vec<String> = params_joint_names();
+    assert_eq!(report["names"], serde_json::json!(names));
+    assert_eq!(report["stand"]["success"], true, "{}\n{}", report["stand"], suite.logs());
+    assert!(report["stand"]["message"].as_str().unwrap().contains("stand"));
+}
+
+fn params_joint_names() -> Vec<String> {
+    l04_tests::params().robot.joints().iter().map(|j| j.name.clone()).collect()
+}
