@@ -17,7 +17,7 @@ use std::process::ExitCode;
 
 pub use args::{ArgsError, RosArgs};
 pub use shell::{DiscoveryRange, NodeShell, ShellError, init_logging, open_context, open_context_in};
-pub use stats::{Diagnostics, Level, LoopStats, LoopSummary};
+pub use stats::{Diagnostics, LatencyHistogram, Level, LoopStats, LoopSummary};
 pub use ticker::Ticker;
 
 /// Stamp of a tick for messages.

@@ -167,3 +167,69 @@ mod tests {
         assert_eq!((s.total_ticks, s.total_overruns), (1001, 2));
     }
 }
+
+/// Latency histogram with 1 µs buckets up to `max_us` (larger values land in the last
+/// bucket, the exact maximum is kept): exact percentiles, no allocation after `new`.
+#[derive(Clone, Debug)]
+pub struct LatencyHistogram {
+    buckets: Vec<u32>,
+    count: u64,
+    max_us: u64,
+}
+
+impl LatencyHistogram {
+    pub fn new(max_us: usize) -> Self {
+        Self { buckets: vec![0; max_us + 1], count: 0, max_us: 0 }
+    }
+
+    pub fn record(&mut self, latency: Duration) {
+        let us = latency.as_micros().min(u128::from(u64::MAX)) as u64;
+        let i = (us as usize).min(self.buckets.len() - 1);
+        self.buckets[i] = self.buckets[i].saturating_add(1);
+        self.count += 1;
+        self.max_us = self.max_us.max(us);
+    }
+
+    pub fn count(&self) -> u64 {
+        self.count
+    }
+
+    pub fn max_us(&self) -> u64 {
+        self.max_us
+    }
+
+    /// The smallest latency (µs) that at least `p` (0..=1) of the samples do not exceed.
+    pub fn percentile_us(&self, p: f64) -> u64 {
+        if self.count == 0 {
+            return 0;
+        }
+        let rank = ((p.clamp(0.0, 1.0) * self.count as f64).ceil() as u64).max(1);
+        let mut seen = 0u64;
+        for (us, &n) in self.buckets.iter().enumerate() {
+            seen += u64::from(n);
+            if seen >= rank {
+                return if us == self.buckets.len() - 1 { self.max_us } else { us as u64 };
+            }
+        }
+        self.max_us
+    }
+}
+
+#[cfg(test)]
+mod latency_tests {
+    use super::*;
+
+    #[test]
+    fn percentiles_are_exact_at_microsecond_resolution() {
+        let mut h = LatencyHistogram::new(1000);
+        // 1..=100 µs once each: p50 = 50, p99 = 99, max = 100.
+        for us in 1..=100 {
+            h.record(Duration::from_micros(us));
+        }
+        assert_eq!((h.percentile_us(0.5), h.percentile_us(0.99), h.max_us()), (50, 99, 100));
+        // Beyond the range: counted in the last bucket, reported with the exact maximum.
+        h.record(Duration::from_millis(50));
+        assert_eq!(h.percentile_us(1.0), 50_000);
+        assert_eq!(h.count(), 101);
+    }
+}

@@ -4,6 +4,9 @@
 
 use std::time::Duration;
 
+/// How far behind the grid may fall before it restarts: 50 ms.
+const MAX_BEHIND_NS: i64 = 50_000_000;
+
 /// Absolute-deadline ticker.
 pub struct Ticker {
     next: libc::timespec,
@@ -37,16 +40,27 @@ impl Ticker {
         Self { next, period_ns, missed: 0 }
     }
 
-    /// Sleeps until the next deadline. If the deadline has already passed, returns at once
-    /// and counts a miss; after more than one whole period late, the schedule restarts from
-    /// now instead of bursting to catch up.
+    /// Time left until the next deadline (zero if it has passed).
+    pub fn until_next(&self) -> Duration {
+        let t = now();
+        if before(&self.next, &t) {
+            return Duration::ZERO;
+        }
+        let ns = (self.next.tv_sec - t.tv_sec) as i64 * 1_000_000_000 + (self.next.tv_nsec as i64 - t.tv_nsec as i64);
+        Duration::from_nanos(ns.max(0) as u64)
+    }
+
+    /// Sleeps until the next deadline. A deadline already passed returns at once and counts
+    /// a miss; the schedule stays on its absolute grid, so the next ticks catch up and the
+    /// long-run rate stays exact. Only after more than `MAX_BEHIND` the grid restarts from now
+    /// (a stall of the machine must not turn into a burst of hundreds of ticks).
     pub fn wait(&mut self) {
         let t = now();
         if before(&self.next, &t) {
             self.missed += 1;
-            let mut late = self.next;
-            add_ns(&mut late, self.period_ns);
-            if before(&late, &t) {
+            let mut limit = self.next;
+            add_ns(&mut limit, MAX_BEHIND_NS);
+            if before(&limit, &t) {
                 self.next = t;
             }
         } else {
@@ -59,5 +73,28 @@ impl Ticker {
             }
         }
         add_ns(&mut self.next, self.period_ns);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::time::Instant;
+
+    #[test]
+    fn a_late_tick_is_caught_up_on_the_absolute_grid() {
+        // Behaviour, not timing: after a 3.5-period stall the next waits return at once
+        // (missed) until the grid is reached again, so 10 ticks still take ~10 periods.
+        let period = Duration::from_millis(2);
+        let mut ticker = Ticker::new(period);
+        let start = Instant::now();
+        ticker.wait();
+        std::thread::sleep(Duration::from_millis(7));
+        for _ in 0..9 {
+            ticker.wait();
+        }
+        let elapsed = start.elapsed();
+        assert!(ticker.missed >= 2, "missed {}", ticker.missed);
+        assert!(elapsed >= Duration::from_millis(19), "{elapsed:?}: the grid moved");
     }
 }

@@ -48,8 +48,8 @@ fn run(argv: Vec<String>, ros: RosArgs) -> Result<(), RunError> {
     let imu_pub = shell.publisher::<Imu>("imu/data", qos::control())?;
     let command_pub = shell.publisher::<MotorCommand>("hw/motor_command", qos::control())?;
     let diagnostics = Diagnostics::new(shell.publisher("/diagnostics", qos::default())?, shell.name(), "l04/bridge");
-    let imu_sub = shell.subscription::<Imu>("hw/imu", qos::control())?;
     let state_sub = shell.subscription::<MotorState>("hw/motor_state", qos::control())?;
+    let imu_sub = shell.subscription::<Imu>("hw/imu", qos::control())?;
     let efforts_sub = shell.subscription::<JointEfforts>("joint_efforts", qos::control())?;
 
     let mut joint_state = JointState::default();
@@ -69,12 +69,6 @@ fn run(argv: Vec<String>, ros: RosArgs) -> Result<(), RunError> {
 
     while shell.running() {
         shell.wait(Duration::from_millis(100));
-        while let Ok(Some((msg, _))) = imu_sub.take() {
-            match bridge.on_imu(&msg, &mut imu) {
-                Ok(()) => drop(imu_pub.publish(imu.clone())),
-                Err(e) => refuse(e),
-            }
-        }
         while let Ok(Some((msg, _))) = state_sub.take() {
             let started = Instant::now();
             match bridge.on_motor_state(&msg, &mut joint_state) {
@@ -93,6 +87,12 @@ fn run(argv: Vec<String>, ros: RosArgs) -> Result<(), RunError> {
                     ("clamped_efforts", c.clamped_efforts.to_string()),
                     ("commands", c.commands.to_string()),
                 ]);
+            }
+        }
+        while let Ok(Some((msg, _))) = imu_sub.take() {
+            match bridge.on_imu(&msg, &mut imu) {
+                Ok(()) => drop(imu_pub.publish(imu.clone())),
+                Err(e) => refuse(e),
             }
         }
         while let Ok(Some((msg, _))) = efforts_sub.take() {

@@ -143,6 +143,21 @@ pub struct Summary {
     pub state_hash: String,
     pub base_position_m: [f64; 3],
     pub counters: Counters,
+    /// Wall-clock figures of the run (filled by the runtime shell).
+    pub timing: Option<Timing>,
+}
+
+/// The run's timing: the sensor → torque latency (state published → command for that tick
+/// received, through bridge and pd over DDS) and the achieved tick rate.
+#[derive(Clone, Debug, Serialize)]
+pub struct Timing {
+    pub wall_s: f64,
+    pub achieved_rate_hz: f64,
+    pub latency_samples: u64,
+    pub latency_p50_us: u64,
+    pub latency_p99_us: u64,
+    pub latency_max_us: u64,
+    pub realtime_missed_ticks: u64,
 }
 
 pub struct FakeHardware {
@@ -351,6 +366,7 @@ impl FakeHardware {
             state_hash: format!("{:016x}", self.sim.state_hash()),
             base_position_m: self.sim.base_position(),
             counters: self.counters,
+            timing: None,
         }
     }
 }

@@ -16,7 +16,7 @@ use l04_msgs::rosgraph_msgs::Clock;
 use l04_msgs::sensor_msgs::Imu;
 use l04_msgs::std_msgs::Header;
 use l04_params::{Params, ParamsError};
-use l04_ros::{Diagnostics, Level, LoopStats, NodeShell, RosArgs, ShellError, Ticker, qos, stamp};
+use l04_ros::{Diagnostics, LatencyHistogram, Level, LoopStats, NodeShell, RosArgs, ShellError, Ticker, qos, stamp};
 use l04_sim::{L04Sim, SimError};
 use thiserror::Error;
 
@@ -28,9 +28,12 @@ struct Cli {
     /// Robot description directory (robot.yaml, gait.yaml, hardware.yaml) [default: $L04_PARAMS_DIR or ./params]
     #[arg(long)]
     params_dir: Option<PathBuf>,
-    /// Write the end-of-run summary (ticks, state hash, counters) as JSON here.
+    /// Write the end-of-run summary (ticks, state hash, counters, command latency) as JSON here.
     #[arg(long)]
     summary: Option<PathBuf>,
+    /// Ticks to leave out of the latency figures at the start (discovery, first allocations).
+    #[arg(long, default_value_t = 500)]
+    latency_warmup_ticks: u64,
 }
 
 #[derive(Debug, Error)]
@@ -79,6 +82,11 @@ fn run(argv: Vec<String>, ros: RosArgs) -> Result<(), RunError> {
     let mut stats = LoopStats::new(Duration::from_millis(1));
     let mut ticker = Ticker::new(Duration::from_secs_f64(hw.sim().timestep_s()));
     let mut publish_failures = 0u64;
+    // Sensor → torque: from publishing tick k's state to receiving the command for tick k.
+    let mut latency = LatencyHistogram::new(100_000);
+    let mut first_command_at: Option<(Instant, u64)> = None;
+    // When each recent tick's state went out: a command may answer an earlier tick (real time).
+    let mut published_at = [Instant::now(); 64];
     let mut missed_reported = 0u64;
     tracing::info!(pacing = ?cfg.pacing, fixed_base = cfg.fixed_base, seed = cfg.seed, "fake_hw up: {} motors, model {}", params.hardware.motor_map().len(), cfg.model_file.display());
 
@@ -89,26 +97,36 @@ fn run(argv: Vec<String>, ros: RosArgs) -> Result<(), RunError> {
         let sample = hw.imu();
         imu.header.stamp = state.header.stamp;
         l04_ros::convert::fill_imu(&mut imu, &sample);
-        publish_failures += u64::from(imu_pub.publish(imu.clone()).is_err());
+        // The motor state first: it is what the command of this tick waits for.
         publish_failures += u64::from(state_pub.publish(state.clone()).is_err());
+        publish_failures += u64::from(imu_pub.publish(imu.clone()).is_err());
         publish_failures += u64::from(clock_pub.publish(Clock { clock: state.header.stamp }).is_err());
+        published_at[(hw.tick() % 64) as usize] = Instant::now();
         if hw.tick() % u64::from(cfg.ground_truth_decimation) == 0 {
             publish_ground_truth(&mut hw, &odom_pub, &feet_pub);
         }
         let busy = started.elapsed();
+        let current = hw.tick();
+        let mut on_answer = |tick: u64| {
+            let now = Instant::now();
+            first_command_at.get_or_insert((now, tick));
+            if tick >= cli.latency_warmup_ticks && current - tick < 64 {
+                latency.record(now - published_at[(tick % 64) as usize]);
+            }
+        };
 
         // Wait for the command answering tick k.
         match cfg.pacing {
             Pacing::Lockstep => {
                 let deadline = Instant::now() + timeout;
-                let mut answered = drain(&commands, &mut hw, cfg.pacing);
+                let mut answered = drain(&commands, &mut hw, cfg.pacing, &mut on_answer);
                 while !answered && shell.running() {
                     let now = Instant::now();
                     if now >= deadline {
                         break;
                     }
                     shell.wait(deadline - now);
-                    answered = drain(&commands, &mut hw, cfg.pacing);
+                    answered = drain(&commands, &mut hw, cfg.pacing, &mut on_answer);
                 }
                 if !answered {
                     if !hw.commanded() {
@@ -120,8 +138,19 @@ fn run(argv: Vec<String>, ros: RosArgs) -> Result<(), RunError> {
                 }
             }
             Pacing::Realtime => {
+                // Take commands as they arrive (for the latency figure), then sleep to the
+                // absolute deadline of tick k+1.
+                let mut answered = false;
+                while !answered && shell.running() {
+                    let left = ticker.until_next();
+                    if left < REALTIME_WAKE_MARGIN {
+                        break;
+                    }
+                    shell.wait(left - REALTIME_WAKE_MARGIN);
+                    answered = drain(&commands, &mut hw, cfg.pacing, &mut on_answer);
+                }
                 ticker.wait();
-                drain(&commands, &mut hw, cfg.pacing);
+                drain(&commands, &mut hw, cfg.pacing, &mut on_answer);
             }
         }
         hw.step()?;
@@ -151,7 +180,20 @@ fn run(argv: Vec<String>, ros: RosArgs) -> Result<(), RunError> {
             missed_reported = ticker.missed;
         }
     }
-    let summary = hw.summary();
+    let mut summary = hw.summary();
+    if let Some((at, tick)) = first_command_at {
+        let wall_s = at.elapsed().as_secs_f64();
+        let ticks = hw.tick().saturating_sub(tick);
+        summary.timing = Some(l04_fake_hw::Timing {
+            wall_s,
+            achieved_rate_hz: if wall_s > 0.0 { ticks as f64 / wall_s } else { 0.0 },
+            latency_samples: latency.count(),
+            latency_p50_us: latency.percentile_us(0.5),
+            latency_p99_us: latency.percentile_us(0.99),
+            latency_max_us: latency.max_us(),
+            realtime_missed_ticks: ticker.missed,
+        });
+    }
     tracing::info!(ticks = summary.ticks, state_hash = %summary.state_hash, missed_deadlines = summary.counters.missed_deadlines, "fake_hw stopped");
     if let Some(path) = cli.summary {
         let text = serde_json::to_string_pretty(&summary).expect("plain data");
@@ -160,12 +202,19 @@ fn run(argv: Vec<String>, ros: RosArgs) -> Result<(), RunError> {
     Ok(())
 }
 
+/// Poll wake-ups are relative and late by up to ~100 µs here: stop polling this long before
+/// the deadline and let the absolute sleep hit it.
+const REALTIME_WAKE_MARGIN: Duration = Duration::from_micros(150);
+
 /// Takes every waiting command; true if one answered the current tick.
-fn drain(commands: &ros2_client::Subscription<MotorCommand>, hw: &mut FakeHardware, pacing: Pacing) -> bool {
+fn drain(commands: &ros2_client::Subscription<MotorCommand>, hw: &mut FakeHardware, pacing: Pacing, on_answer: &mut impl FnMut(u64)) -> bool {
     let mut answered = false;
     while let Ok(Some((cmd, _))) = commands.take() {
         match hw.offer(&cmd, pacing) {
-            CommandVerdict::Accepted => answered = true,
+            CommandVerdict::Accepted => {
+                answered |= cmd.tick == hw.tick();
+                on_answer(cmd.tick);
+            }
             CommandVerdict::Malformed => tracing::warn!(tick = cmd.tick, "malformed motor command refused"),
             CommandVerdict::Late | CommandVerdict::Future => {}
         }
