@@ -19,6 +19,10 @@ use l04_params::Params;
 use serde::Deserialize;
 use thiserror::Error;
 
+/// Stamps are exact nanoseconds but ages are computed in f64 seconds: an age of exactly the
+/// limit must not read as 1e-17 s over it.
+const STAMP_EPS_S: f64 = 1e-6;
+
 /// `params/pd.yaml`.
 #[derive(Clone, Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -336,7 +340,7 @@ impl PdNode {
         self.startup();
 
         match imu {
-            Some(imu) if state.stamp_s - imu.stamp_s <= self.params.state_timeout_s => {
+            Some(imu) if state.stamp_s - imu.stamp_s <= self.params.state_timeout_s + STAMP_EPS_S => {
                 let tilt = tilt_rad(&imu.sample.orientation);
                 if tilt > self.params.tilt_limit_rad {
                     self.fault(Fault::Fall { tilt_rad: tilt, limit_rad: self.params.tilt_limit_rad });
@@ -351,7 +355,7 @@ impl PdNode {
         if self.mode == Mode::Walk {
             match targets {
                 Some(t) if t.position.len() != n => self.fault(Fault::TargetLength { found: t.position.len(), expected: n }),
-                Some(t) if state.stamp_s - t.stamp_s <= self.params.target_timeout_s => {
+                Some(t) if state.stamp_s - t.stamp_s <= self.params.target_timeout_s + STAMP_EPS_S => {
                     report.late_target = t.slot + 1 != state.slot;
                     self.counters.late_targets += u64::from(report.late_target);
                     self.targets.copy_from_slice(&t.position);

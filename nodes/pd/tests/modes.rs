@@ -1,0 +1,198 @@
+//! The PD stage's mode machine and watchdogs, driven with plain data.
+
+use std::path::Path;
+
+use l04_math::ImuSample;
+use l04_msgs::l04_msgs::ControlMode;
+use l04_params::Params;
+use l04_pd::{Fault, Mode, PdNode, PdParams, Refused, Request, StampedImu, StampedTargets, StartupMode, StateIn};
+use nalgebra::{UnitQuaternion, Vector3};
+
+fn params() -> Params {
+    Params::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("../../params")).unwrap()
+}
+
+fn cfg(startup: StartupMode) -> PdParams {
+    PdParams {
+        startup_mode: startup,
+        startup_delay_s: 0.0,
+        stand_ramp_s: 1.0,
+        damping_kd_scale: 1.0,
+        state_timeout_s: 0.02,
+        use_sim_time: true,
+        target_timeout_s: 0.02,
+        target_wait_s: 0.0,
+        tilt_limit_rad: 0.6,
+        torque_feasible_targets: false,
+    }
+}
+
+fn level_imu(stamp_s: f64) -> StampedImu {
+    StampedImu {
+        stamp_s,
+        sample: ImuSample {
+            orientation: UnitQuaternion::identity(),
+            angular_velocity_radps: Vector3::zeros(),
+            linear_acceleration_mps2: Vector3::new(0.0, 0.0, 9.81),
+        },
+    }
+}
+
+struct Rig {
+    pd: PdNode,
+    q: Vec<f64>,
+    qd: Vec<f64>,
+    out: Vec<f64>,
+    slot: u64,
+}
+
+impl Rig {
+    fn new(startup: StartupMode) -> Self {
+        let p = params();
+        let n = p.robot.joints().len();
+        // A crouched pose: rods 5 cm shorter than the default stance.
+        let mut q = p.robot.default_positions();
+        for j in p.robot.joints().iter().filter(|j| j.name.starts_with("rod_")) {
+            q[j.index] -= 0.05;
+        }
+        Self { pd: PdNode::new(&p, cfg(startup)).unwrap(), q, qd: vec![0.0; n], out: vec![0.0; n], slot: 0 }
+    }
+
+    fn tick(&mut self, targets: Option<&StampedTargets>) -> f64 {
+        self.slot += 1;
+        let t = self.slot as f64 * 1e-3;
+        let state = StateIn { slot: self.slot, stamp_s: t, position: &self.q, velocity: &self.qd };
+        self.pd.on_state(&state, Some(&level_imu(t)), targets, &mut self.out);
+        t
+    }
+}
+
+#[test]
+fn damping_only_slows_the_joints_never_drives_them() {
+    let p = params();
+    let mut rig = Rig::new(StartupMode::Damping);
+    rig.qd.iter_mut().enumerate().for_each(|(i, v)| *v = 0.1 * (i as f64 + 1.0));
+    rig.tick(None);
+    assert_eq!(rig.pd.mode(), Mode::Damping);
+    for (j, (&tau, &qd)) in p.robot.joints().iter().zip(rig.out.iter().zip(&rig.qd)) {
+        // kp = 0 although the rods are 5 cm off their default: τ = −kd·q̇, clamped.
+        let want = (-j.gains.kd * qd).clamp(-j.effort_max, j.effort_max);
+        assert!((tau - want).abs() < 1e-9, "{}: {tau} vs {want}", j.name);
+    }
+}
+
+#[test]
+fn stand_ramps_from_the_measured_pose_to_the_default() {
+    let p = params();
+    let mut rig = Rig::new(StartupMode::Damping);
+    assert_eq!(rig.pd.request(Request::Stand, "test"), Err(Refused::NoState));
+    rig.tick(None);
+    assert_eq!(rig.pd.request(Request::Stand, "test"), Ok(Mode::Stand));
+    // At the start of the ramp the target is the measured pose: no jump. One tick in, the
+    // smoothstep has moved 3e-6 of the way: 0.009 N on a rod, against 3000 N for the full 5 cm.
+    rig.tick(None);
+    assert!(rig.out.iter().all(|t| t.abs() < 0.1), "{:?}", rig.out);
+    // Half-way (t − t0 = 0.5 s of a 1 s ramp): smoothstep(0.5) = 0.5 of the 5 cm → kp·2.5 cm, clamped.
+    while rig.pd.ramp_remaining_s() > 0.5 + 1e-9 {
+        rig.tick(None);
+    }
+    let rod = p.robot.joint("rod_front_l").unwrap();
+    let want = (rod.gains.kp * 0.025).min(rod.effort_max);
+    assert!((rig.out[rod.index] - want).abs() < 1e-6 * rod.gains.kp, "{} vs {want}", rig.out[rod.index]);
+    assert_eq!(rig.pd.take_transitions().iter().map(|t| t.mode).collect::<Vec<_>>(), [Mode::Stand]);
+}
+
+#[test]
+fn walk_needs_a_finished_stand_and_estop_latches() {
+    let mut rig = Rig::new(StartupMode::Damping);
+    rig.tick(None);
+    assert_eq!(rig.pd.request(Request::Walk, "test"), Err(Refused::NotStanding("damping")));
+    rig.pd.request(Request::Stand, "test").unwrap();
+    rig.tick(None);
+    assert!(matches!(rig.pd.request(Request::Walk, "test"), Err(Refused::RampRunning { .. })));
+    for _ in 0..1000 {
+        rig.tick(None);
+    }
+    assert_eq!(rig.pd.request(Request::Walk, "test"), Ok(Mode::Walk));
+    assert_eq!(rig.pd.request(Request::Estop, "test"), Ok(Mode::Estop));
+    assert_eq!(rig.pd.request(Request::Stand, "test"), Err(Refused::EstopLatched));
+    assert_eq!(rig.pd.request(Request::Walk, "test"), Err(Refused::EstopLatched));
+    assert_eq!(rig.pd.request(Request::Damp, "test"), Ok(Mode::Damping));
+    assert_eq!(rig.pd.request(Request::Stand, "test"), Ok(Mode::Stand));
+    let codes: Vec<u8> = rig.pd.take_transitions().iter().map(|t| t.mode.code()).collect();
+    assert_eq!(codes, [ControlMode::STAND, ControlMode::WALK, ControlMode::ESTOP, ControlMode::DAMPING, ControlMode::STAND]);
+}
+
+fn walking_rig() -> Rig {
+    let mut rig = Rig::new(StartupMode::Walk);
+    for _ in 0..1002 {
+        let t = StampedTargets { slot: rig.slot, stamp_s: rig.slot as f64 * 1e-3, position: params().robot.default_positions() };
+        rig.tick(Some(&t));
+    }
+    assert_eq!(rig.pd.mode(), Mode::Walk, "startup walk: stand, then walk when the ramp is done");
+    rig
+}
+
+#[test]
+fn walk_applies_the_previous_slots_target_and_damps_when_targets_stop() {
+    let p = params();
+    let mut rig = walking_rig();
+    rig.q = p.robot.default_positions();
+    let mut target = StampedTargets { slot: rig.slot, stamp_s: rig.slot as f64 * 1e-3, position: p.robot.default_positions() };
+    let hip = p.robot.joint("hip_pitch_l").unwrap();
+    target.position[hip.index] += 0.01;
+    rig.tick(Some(&target));
+    assert!((rig.out[hip.index] - hip.gains.kp * 0.01).abs() < 1e-9, "τ = kp·Δq at rest");
+    assert_eq!(rig.pd.counters.late_targets, 0);
+    // The same target again 20 ms later is still in time, at 21 ms it is stale.
+    for _ in 0..19 {
+        rig.tick(Some(&target));
+    }
+    assert_eq!(rig.pd.mode(), Mode::Walk);
+    rig.tick(Some(&target));
+    assert_eq!(rig.pd.mode(), Mode::Damping);
+    assert!(matches!(rig.pd.last_fault, Some(Fault::StaleTargets { .. })), "{:?}", rig.pd.last_fault);
+    // After a fault the start-up rule does not stand the robot up again by itself.
+    for _ in 0..100 {
+        rig.tick(None);
+    }
+    assert_eq!(rig.pd.mode(), Mode::Damping);
+}
+
+#[test]
+fn non_finite_state_a_fall_or_a_silent_imu_all_damp() {
+    // NaN velocity: damping, every effort finite.
+    let mut rig = walking_rig();
+    rig.qd[3] = f64::NAN;
+    rig.tick(None);
+    assert_eq!(rig.pd.mode(), Mode::Damping);
+    assert!(rig.out.iter().all(|t| t.is_finite()));
+    assert!(matches!(rig.pd.last_fault, Some(Fault::NonFiniteState { field: "velocity", index: 3 })));
+
+    // Tilted 0.7 rad (limit 0.6): a fall.
+    let mut rig = walking_rig();
+    let t = (rig.slot + 1) as f64 * 1e-3;
+    let mut imu = level_imu(t);
+    imu.sample.orientation = UnitQuaternion::from_euler_angles(0.7, 0.0, 0.0);
+    let state = StateIn { slot: rig.slot + 1, stamp_s: t, position: &rig.q, velocity: &rig.qd };
+    rig.pd.on_state(&state, Some(&imu), None, &mut rig.out);
+    assert!(matches!(rig.pd.last_fault, Some(Fault::Fall { .. })), "{:?}", rig.pd.last_fault);
+    assert_eq!(rig.pd.mode(), Mode::Damping);
+
+    // The IMU stops: 21 ms after its last sample.
+    let mut rig = walking_rig();
+    let t = (rig.slot + 21) as f64 * 1e-3;
+    let state = StateIn { slot: rig.slot + 21, stamp_s: t, position: &rig.q, velocity: &rig.qd };
+    rig.pd.on_state(&state, Some(&level_imu(t - 0.021)), None, &mut rig.out);
+    assert!(matches!(rig.pd.last_fault, Some(Fault::StaleImu { .. })), "{:?}", rig.pd.last_fault);
+}
+
+#[test]
+fn bad_parameters_are_refused_by_name() {
+    let mut c = cfg(StartupMode::Stand);
+    c.tilt_limit_rad = 2.0;
+    assert_eq!(PdNode::new(&params(), c).err().map(|e| e.key), Some("tilt_limit_rad"));
+    let mut c = cfg(StartupMode::Stand);
+    c.state_timeout_s = 0.0;
+    assert_eq!(PdNode::new(&params(), c).err().map(|e| e.key), Some("state_timeout_s"));
+}
