@@ -1,0 +1,135 @@
+//! fake_hw's driver behaviour on the real MuJoCo model: hardware-convention reports, the
+//! lockstep command rule, the driver watchdog, the hanging rig and pushes.
+
+use std::path::{Path, PathBuf};
+
+use l04_fake_hw::{CommandVerdict, FakeHardware, FakeHwParams, Pacing, Push};
+use l04_msgs::l04_msgs::{MotorCommand, MotorState};
+use l04_params::Params;
+use l04_sim::L04Sim;
+
+fn root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
+}
+
+fn cfg() -> FakeHwParams {
+    FakeHwParams {
+        model_file: root().join("models/l04.xml"),
+        pacing: Pacing::Lockstep,
+        lockstep_timeout_s: 0.1,
+        driver_watchdog_s: 0.02,
+        driver_damping_scale: 1.0,
+        fixed_base: false,
+        fixed_base_lift_m: 0.15,
+        seed: 0,
+        duration_s: 0.0,
+        initial_joints: Default::default(),
+        initial_joint_noise: 0.0,
+        imu_gyro_noise_radps: 0.0,
+        ground_truth_decimation: 10,
+        pushes: vec![],
+        fault_nan_imu_at_s: -1.0,
+    }
+}
+
+fn hw(cfg: &FakeHwParams) -> (FakeHardware, Params) {
+    let p = Params::load(&root().join("params")).unwrap();
+    let sim = L04Sim::load(&cfg.model_file, &p.robot).unwrap();
+    (FakeHardware::new(sim, &p, cfg).unwrap(), p)
+}
+
+fn command(hw: &FakeHardware, n: usize) -> MotorCommand {
+    MotorCommand { tick: hw.tick(), effort: vec![0.0; n], ..Default::default() }
+}
+
+#[test]
+fn reports_are_in_hardware_conventions() {
+    let mut c = cfg();
+    c.initial_joints.insert("hip_pitch_l".into(), 0.2);
+    let (mut hw, p) = hw(&c);
+    let mut state = MotorState::default();
+    hw.motor_state(&mut state);
+    let map = p.hardware.motor_map();
+    let motor = (0..map.len()).find(|&m| p.robot.joints()[map.joint_of(m)].name == "hip_pitch_l").unwrap();
+    let t = map.transmission(motor);
+    // p_m = sign · gear · q + offset at the motor's bus position, not the joint's.
+    assert!((state.position[motor] - (t.sign * t.gear * 0.2 + t.zero_offset)).abs() < 1e-9, "{}", state.position[motor]);
+    // After settling on the floor (the first step is a free fall: the keyframe floats a hair
+    // above the ground), the upside-down IMU reads gravity on its −z, the base on its +z.
+    for _ in 0..300 {
+        hw.step().unwrap();
+    }
+    let raw = hw.imu();
+    let base = p.hardware.imu_mount().to_base(&raw);
+    assert!(raw.linear_acceleration_mps2.z < -8.0, "{:?}", raw.linear_acceleration_mps2);
+    assert!(base.linear_acceleration_mps2.z > 8.0, "{:?}", base.linear_acceleration_mps2);
+}
+
+#[test]
+fn lockstep_accepts_only_the_current_tick_and_refuses_bad_frames() {
+    let (mut hw, p) = hw(&cfg());
+    let n = p.robot.joints().len();
+    let mut cmd = command(&hw, n);
+    assert_eq!(hw.offer(&cmd, Pacing::Lockstep), CommandVerdict::Accepted);
+    hw.step().unwrap();
+    assert_eq!(hw.offer(&cmd, Pacing::Lockstep), CommandVerdict::Late);
+    cmd.tick = 5;
+    assert_eq!(hw.offer(&cmd, Pacing::Lockstep), CommandVerdict::Future);
+    let mut nan = command(&hw, n);
+    nan.effort[2] = f64::NAN;
+    assert_eq!(hw.offer(&nan, Pacing::Lockstep), CommandVerdict::Malformed);
+    let mut short = command(&hw, n);
+    short.effort.pop();
+    assert_eq!(hw.offer(&short, Pacing::Lockstep), CommandVerdict::Malformed);
+    // Real time applies the newest command even if it answers an earlier tick.
+    let mut earlier = command(&hw, n);
+    earlier.tick = 0;
+    assert_eq!(hw.offer(&earlier, Pacing::Realtime), CommandVerdict::Late, "not newer than the applied one");
+    let c = hw.counters;
+    assert_eq!((c.accepted, c.late, c.future, c.malformed), (1, 2, 1, 2));
+}
+
+#[test]
+fn without_commands_the_drivers_damp_after_the_watchdog_time() {
+    let (mut hw, p) = hw(&cfg());
+    let n = p.robot.joints().len();
+    assert!(hw.damping(), "damping until the first command");
+    for _ in 0..10 {
+        let cmd = command(&hw, n);
+        hw.offer(&cmd, Pacing::Lockstep);
+        hw.step().unwrap();
+    }
+    assert!(!hw.damping());
+    // 20 ms without a command: still holding the last one; the 21st tick damps.
+    for _ in 0..20 {
+        hw.step().unwrap();
+    }
+    assert!(!hw.damping());
+    hw.step().unwrap();
+    assert!(hw.damping());
+    assert_eq!(hw.counters.watchdog_trips, 1);
+}
+
+#[test]
+fn the_hanging_rig_holds_the_base_and_a_push_moves_a_free_one() {
+    let mut c = cfg();
+    c.fixed_base = true;
+    let (mut hanging, _) = hw(&c);
+    let z0 = hanging.sim().base_position()[2];
+    for _ in 0..500 {
+        hanging.step().unwrap();
+    }
+    assert!((hanging.sim().base_position()[2] - z0).abs() < 1e-12, "the pinned base moved");
+
+    let mut c = cfg();
+    c.pushes = vec![Push { time_s: 0.0, duration_s: 0.05, force_n: [0.0, 200.0, 0.0] }];
+    let (mut pushed, _) = hw(&c);
+    let (mut still, _) = hw(&cfg());
+    for _ in 0..100 {
+        pushed.step().unwrap();
+        still.step().unwrap();
+    }
+    let dy = pushed.sim().base_position()[1] - still.sim().base_position()[1];
+    // 200 N for 50 ms on ~31 kg: ≈ 0.3 m/s sideways; after 0.1 s well over 1 cm.
+    assert!(dy > 0.01, "push moved the base {dy} m");
+}

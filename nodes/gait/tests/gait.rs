@@ -1,0 +1,93 @@
+//! The gait node on plain ticks: standing targets, the aligned walk start, the phase clock on
+//! measured dt, the policy residual, and the reset when pd leaves walk.
+
+use std::path::Path;
+
+use l04_gait::{GaitNode, GaitNodeParams};
+use l04_msgs::l04_msgs::{ControlMode, GaitState, JointTargets};
+use l04_params::Params;
+
+fn params() -> Params {
+    Params::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("../../params")).unwrap()
+}
+
+fn node(p: &Params) -> GaitNode {
+    GaitNode::new(p, &GaitNodeParams { seed: 1, walk_start_delay_ticks: 25 })
+}
+
+fn mode(code: u8, tick: u64) -> ControlMode {
+    ControlMode { tick, mode: code, ..Default::default() }
+}
+
+#[test]
+fn standing_targets_are_the_default_pose_and_state_comes_at_40_hz() {
+    let p = params();
+    let mut g = node(&p);
+    let mut targets = JointTargets::default();
+    let mut states = 0;
+    for tick in 0..100u64 {
+        if let Some(s) = g.on_tick(tick, tick as f64 * 1e-3, &mut targets) {
+            assert_eq!(s.tick % 25, 0);
+            assert_eq!(s.mode, GaitState::STANDING);
+            assert_eq!(s.feedforward_joints.len(), 8);
+            states += 1;
+        }
+    }
+    assert_eq!(states, 4);
+    for (t, d) in targets.position.iter().zip(p.robot.default_positions()) {
+        assert!((t - d).abs() < 1e-12);
+    }
+}
+
+#[test]
+fn walking_starts_on_a_policy_step_and_follows_the_measured_dt() {
+    let p = params();
+    let mut g = node(&p);
+    let mut targets = JointTargets::default();
+    for tick in 0..=1000u64 {
+        g.on_tick(tick, tick as f64 * 1e-3, &mut targets);
+    }
+    // pd entered walk at slot 1001: the earliest start is 1026, on the 25-grid → 1050.
+    g.on_mode(&mode(ControlMode::WALK, 1001));
+    for tick in 1001..1050u64 {
+        g.on_tick(tick, tick as f64 * 1e-3, &mut targets);
+        assert!(!g.walking(), "started early at {tick}");
+    }
+    g.on_tick(1050, 1.050, &mut targets);
+    assert!(g.walking());
+    let phase0 = g.feedforward().phase();
+    // Ticks 2 ms apart (a driver running at 500 Hz): the phase advances by the stamps, not by 1 ms.
+    let period = p.gait.feedforward().period_s;
+    for k in 1..=10u64 {
+        g.on_tick(1050 + 2 * k, 1.050 + 0.002 * k as f64, &mut targets);
+    }
+    let advanced = (g.feedforward().phase() - phase0).rem_euclid(1.0);
+    assert!((advanced - 0.020 / period).abs() < 1e-9, "phase moved {advanced}");
+}
+
+#[test]
+fn a_residual_moves_the_target_and_leaving_walk_resets_to_the_stance() {
+    let p = params();
+    let mut g = node(&p);
+    let mut targets = JointTargets::default();
+    g.set_residual([0.05, 0.0, 0.0, 0.0, 0.0, 0.0]); // left foot 5 cm forward
+    for tick in 0..3000u64 {
+        g.on_tick(tick, tick as f64 * 1e-3, &mut targets);
+    }
+    // Standing, after 3 s of the 4 Hz filter: the left foot's FK is 5 cm ahead of the stance.
+    let legs = p.robot.leg_model().forward(&p.robot.lower_from_canonical(&targets.position));
+    assert!((legs.left.foot_m[0] - 0.05).abs() < 1e-6, "left foot x {}", legs.left.foot_m[0]);
+    assert!(legs.right.foot_m[0].abs() < 1e-6);
+    g.set_residual([f64::NAN; 6]); // refused: the last finite residual stays
+    g.on_mode(&mode(ControlMode::WALK, 3000));
+    for tick in 3000..3200u64 {
+        g.on_tick(tick, tick as f64 * 1e-3, &mut targets);
+    }
+    assert!(g.walking());
+    g.on_mode(&mode(ControlMode::DAMPING, 3200));
+    assert!(!g.walking());
+    g.on_tick(3200, 3.2, &mut targets);
+    for (t, d) in targets.position.iter().zip(p.robot.default_positions()) {
+        assert!((t - d).abs() < 1e-3, "after the reset the targets start from the stance");
+    }
+}
