@@ -11,3 +11,5 @@ pd:
     target_wait_s: 0.0005       # walk: wall time to wait for the previous tick's target before using the latest
     tilt_limit_rad: 0.6         # |roll| or |pitch| beyond this: a fall -> damping
     torque_feasible_targets: false  # true: pull targets into the band where the PD torque stays within limits
+    kp_scale: 1.0               # stand/walk stiffness = kp_scale * robot.yaml kp (live: ros2 param set /pd kp_scale 0.8; max 1.5)
+    kd_scale: 1.0               # stand/walk damping = kd_scale * robot.yaml kd (live; max 1.5)

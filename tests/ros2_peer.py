@@ -49,6 +49,26 @@ def main():
         if future.done():
             result = future.result()
             report["stand"] = {"success": result.success, "message": result.message}
+    # Parameters: list and read pd's, tune a gain scale live, and be refused a start-up-only one.
+    from rclpy.parameter import Parameter
+    from rclpy.parameter_client import AsyncParameterClient
+
+    params = AsyncParameterClient(node, "pd")
+    if params.wait_for_services(timeout_sec=10.0):
+        def call(future):
+            rclpy.spin_until_future_complete(node, future, timeout_sec=10.0)
+            return future.result() if future.done() else None
+
+        listed = call(params.list_parameters())
+        report["pd_parameters"] = sorted(listed.result.names) if listed else []
+        got = call(params.get_parameters(["kp_scale", "tilt_limit_rad"]))
+        report["pd_values"] = [v.double_value for v in got.values] if got else []
+        tuned = call(params.set_parameters([Parameter("kp_scale", value=0.8)]))
+        report["set_kp_scale"] = [r.successful for r in tuned.results] if tuned else []
+        refused = call(params.set_parameters([Parameter("state_timeout_s", value=1.0)]))
+        report["set_timeout"] = [{"ok": r.successful, "reason": r.reason} for r in refused.results] if refused else []
+        after = call(params.get_parameters(["kp_scale"]))
+        report["kp_scale_after"] = after.values[0].double_value if after else None
     print(json.dumps(report))
     node.destroy_node()
     rclpy.shutdown()

@@ -431,11 +431,18 @@ fn a_real_ros2_peer_sees_the_graph_receives_joint_states_and_calls_stand() {
         ("/gait/state", "l04_msgs/msg/GaitState"),
         ("/l04/mode", "l04_msgs/msg/ControlMode"),
         ("/clock", "rosgraph_msgs/msg/Clock"),
+        ("/sim/feet", "geometry_msgs/msg/PoseArray"),
         ("/sim/odom", "nav_msgs/msg/Odometry"),
         ("/diagnostics", "diagnostic_msgs/msg/DiagnosticArray"),
     ] {
         let types = &report["topics"][topic];
-        assert!(types.as_array().is_some_and(|t| t.iter().any(|t| t == ty)), "{topic}: rclpy sees {types}, expected {ty}; all: {}", report["topics"]);
+        if topic == "/clock" {
+            // ros2-client 0.12.1's spinner declares its own /clock reader typed
+            // builtin_interfaces/msg/Time (upstream bug; docs/architecture.md): ours is the Clock.
+            assert!(types.as_array().is_some_and(|t| t.iter().any(|t| t == ty)), "{topic}: {types}");
+        } else {
+            assert_eq!(types, &serde_json::json!([ty]), "{topic}: rclpy sees {types}, expected exactly {ty}");
+        }
     }
     assert!(report["services"]["/l04/stand"].as_array().is_some_and(|t| t.iter().any(|t| t == "std_srvs/srv/Trigger")), "services: {}", report["services"]);
     assert!(report["joint_states"].as_u64().unwrap() >= 200, "{}", report["joint_states"]);
@@ -443,6 +450,19 @@ fn a_real_ros2_peer_sees_the_graph_receives_joint_states_and_calls_stand() {
     assert_eq!(report["names"], serde_json::json!(names));
     assert_eq!(report["stand"]["success"], true, "{}\n{}", report["stand"], suite.logs());
     assert!(report["stand"]["message"].as_str().unwrap().contains("stand"));
+
+    // ROS 2 parameter services: pd's parameters are listed and readable, a gain scale is
+    // tuned live (and pd applies it), a start-up-only parameter is refused with the reason.
+    let listed = report["pd_parameters"].as_array().cloned().unwrap_or_default();
+    for name in ["kp_scale", "tilt_limit_rad", "stand_ramp_s", "state_timeout_s"] {
+        assert!(listed.iter().any(|n| n == name), "pd does not list {name}: {listed:?}");
+    }
+    assert_eq!(report["pd_values"], serde_json::json!([1.0, 0.6]));
+    assert_eq!(report["set_kp_scale"], serde_json::json!([true]));
+    assert_eq!(report["kp_scale_after"], 0.8);
+    assert_eq!(report["set_timeout"][0]["ok"], false, "{report}");
+    assert!(report["set_timeout"][0]["reason"].as_str().unwrap().contains("start-up only"), "{}", report["set_timeout"]);
+    assert!(suite.log("pd").contains("parameter kp_scale = Double(0.8)"), "{}", suite.log("pd"));
 }
 
 fn params_joint_names() -> Vec<String> {

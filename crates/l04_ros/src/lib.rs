@@ -8,6 +8,7 @@
 
 pub mod args;
 pub mod convert;
+pub mod params;
 pub mod qos;
 pub mod shell;
 pub mod stats;
@@ -16,6 +17,7 @@ pub mod ticker;
 use std::process::ExitCode;
 
 pub use args::{ArgsError, RosArgs};
+pub use params::{Declared, ParamUpdates};
 pub use shell::{DiscoveryRange, NodeShell, ShellError, init_logging, open_context, open_context_in};
 pub use stats::{Diagnostics, LatencyHistogram, Level, LoopStats, LoopSummary};
 pub use ticker::Ticker;

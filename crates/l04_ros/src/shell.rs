@@ -17,6 +17,8 @@ use ros2_client::{
 use thiserror::Error;
 
 use crate::args::RosArgs;
+use crate::params::Declared;
+use crate::ParamUpdates;
 use crate::qos;
 
 #[derive(Debug, Error)]
@@ -109,14 +111,31 @@ impl NodeShell {
         Self::with_context(open_context()?, default_name, args)
     }
 
+    /// A node serving its parameters (`ros2 param`); sets of the tunable ones arrive on the
+    /// returned [`ParamUpdates`].
+    pub fn with_parameters(default_name: &str, args: RosArgs, declared: Declared) -> Result<(Self, ParamUpdates), ShellError> {
+        let (values, validator, action, updates, started) = declared.into_hooks();
+        let mut options = NodeOptions::new().enable_rosout(true).parameter_validator(validator).parameter_set_action(action);
+        for (name, value) in values {
+            options = options.declare_parameter(&name, value);
+        }
+        let shell = Self::build(open_context()?, default_name, args, options)?;
+        started.store(true, std::sync::atomic::Ordering::SeqCst);
+        Ok((shell, updates))
+    }
+
     /// A node on an already opened context.
     pub fn with_context(context: Context, default_name: &str, args: RosArgs) -> Result<Self, ShellError> {
+        Self::build(context, default_name, args, NodeOptions::new().enable_rosout(true))
+    }
+
+    fn build(context: Context, default_name: &str, args: RosArgs, options: NodeOptions) -> Result<Self, ShellError> {
         let name = args.node_name.clone().unwrap_or_else(|| default_name.to_owned());
         let namespace = args.namespace.clone().unwrap_or_else(|| "/".to_owned());
         let node_name = NodeName::new(&namespace, &name)
             .map_err(|e| ShellError::Name { name: format!("{namespace}/{name}"), message: format!("{e:?}") })?;
         let mut node = context
-            .new_node(node_name, NodeOptions::new().enable_rosout(true))
+            .new_node(node_name, options)
             .map_err(|e| ShellError::Dds { context: "creating the node".into(), message: format!("{e:?}") })?;
         let spinner = node.spinner().map_err(dds("creating the spinner"))?;
         std::thread::Builder::new()

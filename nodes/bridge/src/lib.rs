@@ -13,14 +13,14 @@ use l04_msgs::l04_msgs::{JointEfforts, MotorCommand, MotorState};
 use l04_msgs::sensor_msgs::{Imu, JointState};
 use l04_params::Params;
 use l04_ros::convert::{fill_imu, imu_sample};
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
 /// How many recent states an effort message may answer (well beyond command_max_age_s at 1 kHz).
 const RECENT: usize = 64;
 
 /// `params/bridge.yaml`.
-#[derive(Clone, Debug, Deserialize)]
+#[derive(Clone, Debug, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct BridgeParams {
     pub imu_max_age_s: f64,

@@ -41,9 +41,10 @@ fn run(argv: Vec<String>, ros: RosArgs) -> Result<(), RunError> {
     let dir = cli.params_dir.unwrap_or_else(l04_params::default_params_dir);
     let params = Params::load(&dir)?;
     let cfg: BridgeParams = l04_params::read_node_params("/", ros.node_name.as_deref().unwrap_or("bridge"), &ros.params_source(dir.join("bridge.yaml")))?;
-    let mut bridge = Bridge::new(&params, cfg);
+    let mut bridge = Bridge::new(&params, cfg.clone());
 
-    let mut shell = NodeShell::new("bridge", ros)?;
+    let declared = l04_ros::Declared::read_only(l04_ros::params::flatten(&cfg));
+    let (mut shell, _read_only) = NodeShell::with_parameters("bridge", ros, declared)?;
     let joint_states_pub = shell.publisher::<JointState>("joint_states", qos::control())?;
     let imu_pub = shell.publisher::<Imu>("imu/data", qos::control())?;
     let command_pub = shell.publisher::<MotorCommand>("hw/motor_command", qos::control())?;

@@ -17,7 +17,7 @@ use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
 /// How fake_hw advances time.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize, Serialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Pacing {
     /// Tick k+1 only after the command answering tick k arrived (or the timeout passed):
@@ -27,7 +27,7 @@ pub enum Pacing {
     Realtime,
 }
 
-#[derive(Clone, Debug, Deserialize)]
+#[derive(Clone, Debug, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct Push {
     pub time_s: f64,
@@ -36,7 +36,7 @@ pub struct Push {
 }
 
 /// `params/fake_hw.yaml`.
-#[derive(Clone, Debug, Deserialize)]
+#[derive(Clone, Debug, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct FakeHwParams {
     pub model_file: PathBuf,

@@ -65,7 +65,8 @@ fn run(argv: Vec<String>, ros: RosArgs) -> Result<(), RunError> {
     let sim = L04Sim::load(&cfg.model_file, &params.robot)?;
     let mut hw = FakeHardware::new(sim, &params, &cfg)?;
 
-    let mut shell = NodeShell::new("fake_hw", ros)?;
+    let declared = l04_ros::Declared::read_only(l04_ros::params::flatten(&cfg));
+    let (mut shell, _read_only) = NodeShell::with_parameters("fake_hw", ros, declared)?;
     let state_pub = shell.publisher::<MotorState>("hw/motor_state", qos::control())?;
     let imu_pub = shell.publisher::<Imu>("hw/imu", qos::control())?;
     let clock_pub = shell.publisher::<Clock>("/clock", qos::default())?;

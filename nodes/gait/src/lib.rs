@@ -12,10 +12,10 @@ use l04_math::{
 };
 use l04_msgs::l04_msgs::{ControlMode, GaitState, JointTargets};
 use l04_params::Params;
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 
 /// `params/gait_node.yaml`.
-#[derive(Clone, Debug, Deserialize)]
+#[derive(Clone, Debug, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct GaitNodeParams {
     pub seed: u64,

@@ -45,7 +45,8 @@ fn run(argv: Vec<String>, ros: RosArgs) -> Result<(), RunError> {
     let hz = params.gait.params.rates.hardware_hz;
     let mut gait = GaitNode::new(&params, &cfg);
 
-    let mut shell = NodeShell::new("gait", ros)?;
+    let declared = l04_ros::Declared::read_only(l04_ros::params::flatten(&cfg));
+    let (mut shell, _read_only) = NodeShell::with_parameters("gait", ros, declared)?;
     let targets_pub = shell.publisher::<JointTargets>("joint_targets", qos::control())?;
     let state_pub = shell.publisher::<GaitState>("gait/state", qos::control())?;
     let diagnostics = Diagnostics::new(shell.publisher("/diagnostics", qos::default())?, shell.name(), "l04/gait");

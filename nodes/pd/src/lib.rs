@@ -16,15 +16,21 @@ use l04_math::{JointPd, PdGains, PdStats, TargetClamp, smooth_ramp, tilt_rad};
 use l04_math::ImuSample;
 use l04_msgs::l04_msgs::ControlMode;
 use l04_params::Params;
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
 /// Stamps are exact nanoseconds but ages are computed in f64 seconds: an age of exactly the
 /// limit must not read as 1e-17 s over it.
 const STAMP_EPS_S: f64 = 1e-6;
 
+/// Gain scales above this are refused: a typo must not double the stiffness of a real robot.
+pub const MAX_GAIN_SCALE: f64 = 1.5;
+
+/// The parameters `ros2 param set /pd ...` may change while pd runs.
+pub const TUNABLE: &[&str] = &["kp_scale", "kd_scale", "tilt_limit_rad", "stand_ramp_s"];
+
 /// `params/pd.yaml`.
-#[derive(Clone, Debug, Deserialize)]
+#[derive(Clone, Debug, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct PdParams {
     pub startup_mode: StartupMode,
@@ -37,9 +43,11 @@ pub struct PdParams {
     pub target_wait_s: f64,
     pub tilt_limit_rad: f64,
     pub torque_feasible_targets: bool,
+    pub kp_scale: f64,
+    pub kd_scale: f64,
 }
 
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize, Serialize)]
 #[serde(rename_all = "snake_case")]
 pub enum StartupMode {
     Damping,
@@ -65,6 +73,8 @@ impl PdParams {
             ("target_timeout_s", self.target_timeout_s, true),
             ("target_wait_s", self.target_wait_s, false),
             ("tilt_limit_rad", self.tilt_limit_rad, true),
+            ("kp_scale", self.kp_scale, false),
+            ("kd_scale", self.kd_scale, false),
         ] {
             let ok = v.is_finite() && if min_exclusive { v > 0.0 } else { v >= 0.0 };
             if !ok {
@@ -73,6 +83,11 @@ impl PdParams {
         }
         if self.tilt_limit_rad >= std::f64::consts::FRAC_PI_2 {
             return Err(PdParamError { key: "tilt_limit_rad", problem: "must be below π/2".into() });
+        }
+        for (key, v) in [("kp_scale", self.kp_scale), ("kd_scale", self.kd_scale)] {
+            if v > MAX_GAIN_SCALE {
+                return Err(PdParamError { key, problem: format!("{v} is above {MAX_GAIN_SCALE} (robot.yaml holds the gains; scales only soften or trim them)") });
+            }
         }
         Ok(())
     }
@@ -198,6 +213,9 @@ pub struct PdCounters {
 
 pub struct PdNode {
     params: PdParams,
+    robot_gains: Vec<PdGains>,
+    limits: Vec<l04_math::PdLimits>,
+    clamp: TargetClamp,
     drive: JointPd,
     damp: JointPd,
     default_pose: Vec<f64>,
@@ -219,12 +237,16 @@ impl PdNode {
         cfg.validate()?;
         let robot = &params.robot;
         let clamp = if cfg.torque_feasible_targets { TargetClamp::TorqueFeasible } else { TargetClamp::PositionOnly };
+        let robot_gains = robot.joints().iter().map(|j| j.gains).collect::<Vec<_>>();
         let damp_gains = robot.joints().iter().map(|j| PdGains::damping(j.gains.kd * cfg.damping_kd_scale)).collect();
-        let limits = robot.joints().iter().map(|j| j.pd_limits()).collect();
+        let limits: Vec<l04_math::PdLimits> = robot.joints().iter().map(|j| j.pd_limits()).collect();
         let n = robot.joints().len();
         Ok(Self {
-            drive: robot.joint_pd(clamp),
-            damp: JointPd::new(damp_gains, limits, TargetClamp::PositionOnly),
+            drive: scaled_pd(&robot_gains, &limits, clamp, cfg.kp_scale, cfg.kd_scale),
+            damp: JointPd::new(damp_gains, limits.clone(), TargetClamp::PositionOnly),
+            robot_gains,
+            limits,
+            clamp,
             default_pose: robot.default_positions(),
             params: cfg,
             mode: Mode::Damping,
@@ -242,6 +264,22 @@ impl PdNode {
 
     pub fn mode(&self) -> Mode {
         self.mode
+    }
+
+    /// A live parameter change (`ros2 param set`): validated like the file, applied at once.
+    pub fn set_tunable(&mut self, name: &str, value: f64) -> Result<(), PdParamError> {
+        let mut next = self.params.clone();
+        match name {
+            "kp_scale" => next.kp_scale = value,
+            "kd_scale" => next.kd_scale = value,
+            "tilt_limit_rad" => next.tilt_limit_rad = value,
+            "stand_ramp_s" => next.stand_ramp_s = value,
+            _ => return Err(PdParamError { key: "(unknown)", problem: format!("`{name}` is not tunable") }),
+        }
+        next.validate()?;
+        self.drive = scaled_pd(&self.robot_gains, &self.limits, self.clamp, next.kp_scale, next.kd_scale);
+        self.params = next;
+        Ok(())
     }
 
     pub fn params(&self) -> &PdParams {
@@ -413,4 +451,10 @@ impl PdNode {
             }
         }
     }
+}
+
+/// The stand/walk PD: robot.yaml's gains times the live scales.
+fn scaled_pd(gains: &[PdGains], limits: &[l04_math::PdLimits], clamp: TargetClamp, kp_scale: f64, kd_scale: f64) -> JointPd {
+    let scaled = gains.iter().map(|g| PdGains { kp: g.kp * kp_scale, kd: g.kd * kd_scale }).collect();
+    JointPd::new(scaled, limits.to_vec(), clamp)
 }

@@ -56,7 +56,12 @@ fn run(argv: Vec<String>, ros: RosArgs) -> Result<(), RunError> {
     let mut pd = PdNode::new(&params, cfg)?;
     let n = params.robot.joints().len();
 
-    let mut shell = NodeShell::new("pd", ros)?;
+    // `use_sim_time` is ours (the state watchdog on /clock): declared to ros2-client it would
+    // open its own /clock reader typed builtin_interfaces/Time, a second type on /clock.
+    let mut values = l04_ros::params::flatten(pd.params());
+    values.retain(|(name, _)| name != "use_sim_time");
+    let declared = l04_ros::Declared { values, tunable: l04_pd::TUNABLE };
+    let (mut shell, param_updates) = NodeShell::with_parameters("pd", ros, declared)?;
     let efforts_pub = shell.publisher::<JointEfforts>("joint_efforts", qos::control())?;
     let mode_pub = shell.publisher::<ControlMode>("l04/mode", qos::latched())?;
     let diagnostics = Diagnostics::new(shell.publisher("/diagnostics", qos::default())?, shell.name(), "l04/pd");
@@ -112,6 +117,13 @@ fn run(argv: Vec<String>, ros: RosArgs) -> Result<(), RunError> {
             }
         }
         drain_targets(&mut targets);
+        while let Some((name, value)) = param_updates.next() {
+            match l04_ros::params::as_f64(&value).map(|v| pd.set_tunable(&name, v)) {
+                Some(Ok(())) => tracing::info!("parameter {name} = {value:?}"),
+                Some(Err(e)) => tracing::warn!("parameter {name} = {value:?} refused: {e}"),
+                None => tracing::warn!("parameter {name} = {value:?} refused: not a number"),
+            }
+        }
         for (request, server) in &services {
             while let Ok(Some((id, _))) = server.receive_request() {
                 let response = match pd.request(*request, "service") {

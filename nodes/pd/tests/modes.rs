@@ -24,6 +24,8 @@ fn cfg(startup: StartupMode) -> PdParams {
         target_wait_s: 0.0,
         tilt_limit_rad: 0.6,
         torque_feasible_targets: false,
+        kp_scale: 1.0,
+        kd_scale: 1.0,
     }
 }
 
@@ -195,4 +197,20 @@ fn bad_parameters_are_refused_by_name() {
     let mut c = cfg(StartupMode::Stand);
     c.state_timeout_s = 0.0;
     assert_eq!(PdNode::new(&params(), c).err().map(|e| e.key), Some("state_timeout_s"));
+}
+
+#[test]
+fn live_gain_scales_change_the_torque_and_absurd_ones_are_refused() {
+    let p = params();
+    let mut rig = walking_rig();
+    rig.q = p.robot.default_positions();
+    let hip = p.robot.joint("hip_pitch_l").unwrap();
+    let mut target = StampedTargets { slot: rig.slot, stamp_s: rig.slot as f64 * 1e-3, position: p.robot.default_positions() };
+    target.position[hip.index] += 0.01;
+    rig.pd.set_tunable("kp_scale", 0.5).unwrap();
+    rig.tick(Some(&target));
+    assert!((rig.out[hip.index] - 0.5 * hip.gains.kp * 0.01).abs() < 1e-9, "half the stiffness");
+    assert_eq!(rig.pd.set_tunable("kp_scale", 3.0).unwrap_err().key, "kp_scale");
+    assert!(rig.pd.set_tunable("state_timeout_s", 1.0).is_err(), "not tunable");
+    assert_eq!(rig.pd.params().kp_scale, 0.5, "a refused set changes nothing");
 }
