@@ -22,5 +22,5 @@ run_isolated() {
 }
 run_isolated cargo test --release --locked --offline --workspace "$@"
 # The robot build (default members) must not need MuJoCo: build it with the library hidden.
-MUJOCO_DYNAMIC_LINK_DIR=/nonexistent cargo build --locked --quiet
+MUJOCO_DYNAMIC_LINK_DIR=/nonexistent cargo build --release --locked --quiet
 echo "robot build (no MuJoCo): ok"
