@@ -40,7 +40,10 @@ trap 'exit 130' INT TERM
 summary="$L04_LOG_DIR/fake_hw-summary.json"
 start_node bridge "$bin/bridge"
 start_node gait "$bin/gait"
-start_node pd "$bin/pd" --ros-args -p "startup_mode:=$startup" -p startup_delay_s:=0.2 -p use_sim_time:=true
+# Lockstep: pd may wait longer for each tick's inputs (the sim waits for pd anyway).
+input_wait=0.0005
+[[ $pacing == lockstep ]] && input_wait=0.05
+start_node pd "$bin/pd" --ros-args -p "startup_mode:=$startup" -p startup_delay_s:=0.2 -p use_sim_time:=true -p "input_wait_s:=$input_wait"
 start_node fake_hw "$bin/fake_hw" --summary "$summary" --ros-args \
     -p "pacing:=$pacing" -p "fixed_base:=$fixed_base" -p "duration_s:=$seconds"
 fake_hw_pid="${L04_PIDS[-1]}"

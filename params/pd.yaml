@@ -8,7 +8,7 @@ pd:
     state_timeout_s: 0.02       # no fresh joint state / IMU for this long -> damping
     use_sim_time: false         # true: the state timeout runs on /clock (lockstep sim: a stalled machine is not a fault)
     target_timeout_s: 0.02      # walk: no fresh joint target for this long -> damping
-    target_wait_s: 0.0005       # walk: wall time to wait for the previous tick's target before using the latest
+    input_wait_s: 0.0005        # wall time to wait for this tick's IMU sample (and, walking, the previous tick's target)
     tilt_limit_rad: 0.6         # |roll| or |pitch| beyond this: a fall -> damping
     torque_feasible_targets: false  # true: pull targets into the band where the PD torque stays within limits
     kp_scale: 1.0               # stand/walk stiffness = kp_scale * robot.yaml kp (live: ros2 param set /pd kp_scale 0.8; max 1.5)

@@ -59,7 +59,7 @@ fn damping_then_stand_holds_20_s_with_every_topic_at_rate() {
         .spawn("fake_hw", &["--summary", &summary_arg, "--ros-args", "-p", "duration_s:=21.0"])
         .spawn("bridge", &[])
         .spawn("gait", &[])
-        .spawn("pd", &["--ros-args", "-p", "startup_mode:=stand", "-p", "startup_delay_s:=0.3", "-p", "use_sim_time:=true"]);
+        .spawn("pd", &["--ros-args", "-p", "startup_mode:=stand", "-p", "startup_delay_s:=0.3", "-p", "use_sim_time:=true", "-p", "input_wait_s:=0.05"]);
     let mut probe = Probe::new(&suite);
     let odom_sub = probe.subscribe::<Odometry>("sim/odom");
     let mode_sub = probe.subscribe::<ControlMode>("l04/mode");
@@ -129,7 +129,7 @@ fn lockstep_run(test: &str, seed: u64, seconds: f64) -> serde_json::Value {
         ])
         .spawn("bridge", &[])
         .spawn("gait", &[])
-        .spawn("pd", &["--ros-args", "-p", "startup_mode:=stand", "-p", "stand_ramp_s:=0.5", "-p", "use_sim_time:=true"]);
+        .spawn("pd", &["--ros-args", "-p", "startup_mode:=stand", "-p", "stand_ramp_s:=0.5", "-p", "use_sim_time:=true", "-p", "input_wait_s:=0.05"]);
     let deadline = std::time::Instant::now() + Duration::from_secs(120);
     let status = loop {
         if let Some(status) = suite.wait("fake_hw", Duration::from_millis(100)) {
@@ -163,7 +163,7 @@ fn hanging_walk_alternates_the_feet_and_the_sites_follow_the_filtered_ik() {
         .spawn("fake_hw", &["--ros-args", "-p", "fixed_base:=true", "-p", "duration_s:=5.0", "-p", "ground_truth_decimation:=5"])
         .spawn("bridge", &[])
         .spawn("gait", &[])
-        .spawn("pd", &["--ros-args", "-p", "startup_mode:=walk", "-p", "stand_ramp_s:=0.5", "-p", "target_wait_s:=0.05", "-p", "use_sim_time:=true"]);
+        .spawn("pd", &["--ros-args", "-p", "startup_mode:=walk", "-p", "stand_ramp_s:=0.5", "-p", "input_wait_s:=0.05", "-p", "use_sim_time:=true"]);
     let mut probe = Probe::new(&suite);
     let feet_sub = probe.subscribe::<PoseArray>("sim/feet");
     let targets_sub = probe.subscribe::<JointTargets>("joint_targets");
@@ -252,7 +252,7 @@ fn hanging_walk(suite: &mut Suite, extra_fake_hw: &[&str]) {
         .spawn("fake_hw", &args)
         .spawn("bridge", &[])
         .spawn("gait", &[])
-        .spawn("pd", &["--ros-args", "-p", "startup_mode:=walk", "-p", "stand_ramp_s:=0.3", "-p", "target_wait_s:=0.05", "-p", "use_sim_time:=true"]);
+        .spawn("pd", &["--ros-args", "-p", "startup_mode:=walk", "-p", "stand_ramp_s:=0.3", "-p", "input_wait_s:=0.05", "-p", "use_sim_time:=true"]);
 }
 
 fn wait_for_mode(probe: &mut Probe, modes_sub: &Subscription<ControlMode>, modes: &mut Vec<ControlMode>, mode: u8, timeout: Duration) -> bool {
@@ -301,7 +301,7 @@ fn killing_the_bridge_makes_the_drivers_damp() {
         .spawn("fake_hw", &["--summary", &summary_arg, "--ros-args", "-p", "duration_s:=30.0", "-p", "lockstep_timeout_s:=0.02"])
         .spawn("bridge", &[])
         .spawn("gait", &[])
-        .spawn("pd", &["--ros-args", "-p", "startup_mode:=stand", "-p", "stand_ramp_s:=0.3", "-p", "use_sim_time:=true"]);
+        .spawn("pd", &["--ros-args", "-p", "startup_mode:=stand", "-p", "stand_ramp_s:=0.3", "-p", "use_sim_time:=true", "-p", "input_wait_s:=0.05"]);
     let mut probe = Probe::new(&suite);
     let mode_sub = probe.subscribe::<ControlMode>("l04/mode");
     let mut modes = Vec::new();
@@ -337,7 +337,7 @@ fn nan_from_the_imu_never_reaches_a_motor_command() {
         .spawn("fake_hw", &["--summary", &summary_arg, "--ros-args", "-p", "duration_s:=3.0", "-p", "fault_nan_imu_at_s:=2.0"])
         .spawn("bridge", &[])
         .spawn("gait", &[])
-        .spawn("pd", &["--ros-args", "-p", "startup_mode:=stand", "-p", "stand_ramp_s:=0.3", "-p", "use_sim_time:=true"]);
+        .spawn("pd", &["--ros-args", "-p", "startup_mode:=stand", "-p", "stand_ramp_s:=0.3", "-p", "use_sim_time:=true", "-p", "input_wait_s:=0.05"]);
     let mut probe = Probe::new(&suite);
     let command_sub = probe.subscribe::<l04_msgs::l04_msgs::MotorCommand>("hw/motor_command");
     let mode_sub = probe.subscribe::<ControlMode>("l04/mode");
@@ -403,7 +403,7 @@ fn a_real_ros2_peer_sees_the_graph_receives_joint_states_and_calls_stand() {
         .spawn("fake_hw", &["--ros-args", "-p", "duration_s:=120.0"])
         .spawn("bridge", &[])
         .spawn("gait", &[])
-        .spawn("pd", &["--ros-args", "-p", "use_sim_time:=true"]);
+        .spawn("pd", &["--ros-args", "-p", "use_sim_time:=true", "-p", "input_wait_s:=0.05"]);
     let output = std::process::Command::new(&python)
         .arg(l04_tests::workspace_root().join("tests/ros2_peer.py"))
         .env("ROS_DOMAIN_ID", suite.domain.to_string())

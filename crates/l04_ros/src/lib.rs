@@ -4,19 +4,20 @@
 //! [`RosArgs`] (`--ros-args` as ROS 2 users type them), [`NodeShell`] (a ROS 2 node on a
 //! loopback-only DDS participant unless `ROS_AUTOMATIC_DISCOVERY_RANGE` opens it, one poll,
 //! SIGINT/SIGTERM), the [`qos`] presets, [`LoopStats`]/[`Diagnostics`] for `/diagnostics`,
-//! the absolute-deadline [`Ticker`], and [`node_main`] for a uniform exit code and error text.
+//! the absolute-deadline [`Ticker`], and [`node_main`]/[`setup`]: the start and the end every
+//! node binary shares (flags, logging, params, exit code and error text).
 
 pub mod args;
 pub mod convert;
+pub mod node;
 pub mod params;
 pub mod qos;
 pub mod shell;
 pub mod stats;
 pub mod ticker;
 
-use std::process::ExitCode;
-
 pub use args::{ArgsError, RosArgs};
+pub use node::{CommonArgs, NodeError, Setup, node_main, setup};
 pub use params::{Declared, ParamUpdates};
 pub use shell::{DiscoveryRange, NodeShell, ShellError, init_logging, open_context, open_context_in};
 pub use stats::{Diagnostics, LatencyHistogram, Level, LoopStats, LoopSummary};
@@ -35,30 +36,4 @@ pub fn tick_slot(stamp: &l04_msgs::builtin_interfaces::Time, hardware_hz: u32) -
     // Integer arithmetic: exact for any stamp, no float rounding at slot boundaries.
     let ns = u64::try_from(stamp.sec).unwrap_or(0) * 1_000_000_000 + u64::from(stamp.nanosec);
     (ns * hz + 500_000_000) / 1_000_000_000
-}
-
-/// The common `main`: splits `--ros-args`, installs logging, runs the node and turns an
-/// error into a message on stderr (the whole cause chain) and exit code 1.
-pub fn node_main<E: std::error::Error>(run: impl FnOnce(Vec<String>, RosArgs) -> Result<(), E>) -> ExitCode {
-    let (own, ros) = match RosArgs::split(std::env::args()) {
-        Ok(split) => split,
-        Err(e) => {
-            eprintln!("error: {e}");
-            return ExitCode::from(2);
-        }
-    };
-    init_logging(&ros);
-    match run(own, ros) {
-        Ok(()) => ExitCode::SUCCESS,
-        Err(e) => {
-            let mut text = format!("error: {e}");
-            let mut source = e.source();
-            while let Some(s) = source {
-                text.push_str(&format!("\n  caused by: {s}"));
-                source = s.source();
-            }
-            eprintln!("{text}");
-            ExitCode::FAILURE
-        }
-    }
 }

@@ -2,45 +2,29 @@
 //! Subscribes `hw/motor_state`, `hw/imu`, `joint_efforts`; publishes `joint_states`,
 //! `imu/data`, `hw/motor_command`, `/diagnostics` (once per 1000 states).
 
-use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
 use clap::Parser;
 use l04_bridge::{Bridge, BridgeParams};
 use l04_msgs::l04_msgs::{JointEfforts, MotorCommand, MotorState};
 use l04_msgs::sensor_msgs::{Imu, JointState};
-use l04_params::{Params, ParamsError};
-use l04_ros::{Diagnostics, Level, LoopStats, NodeShell, RosArgs, ShellError, qos, stamp};
-use thiserror::Error;
+use l04_ros::{CommonArgs, Diagnostics, Level, LoopStats, NodeError, NodeShell, RosArgs, Setup, qos, stamp};
 
 /// Hardware <-> canonical joints. Parameters: params/bridge.yaml.
 #[derive(Parser, Debug)]
 #[command(name = "bridge", version)]
 struct Cli {
-    /// Robot description directory [default: $L04_PARAMS_DIR or ./params]
-    #[arg(long)]
-    params_dir: Option<PathBuf>,
-}
-
-#[derive(Debug, Error)]
-enum RunError {
-    #[error(transparent)]
-    Cli(#[from] clap::Error),
-    #[error(transparent)]
-    Params(#[from] ParamsError),
-    #[error(transparent)]
-    Shell(#[from] ShellError),
+    #[command(flatten)]
+    common: CommonArgs,
 }
 
 fn main() -> std::process::ExitCode {
     l04_ros::node_main(run)
 }
 
-fn run(argv: Vec<String>, ros: RosArgs) -> Result<(), RunError> {
+fn run(argv: Vec<String>, ros: RosArgs) -> Result<(), NodeError> {
     let cli = Cli::try_parse_from(argv)?;
-    let dir = cli.params_dir.unwrap_or_else(l04_params::default_params_dir);
-    let params = Params::load(&dir)?;
-    let cfg: BridgeParams = l04_params::read_node_params("/", ros.node_name.as_deref().unwrap_or("bridge"), &ros.params_source(dir.join("bridge.yaml")))?;
+    let Setup { params, config: cfg, ros } = l04_ros::setup::<BridgeParams>("bridge", "bridge.yaml", &cli.common, ros)?;
     let mut bridge = Bridge::new(&params, cfg.clone());
 
     let declared = l04_ros::Declared::read_only(l04_ros::params::flatten(&cfg));

@@ -8,26 +8,23 @@ use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
 use clap::Parser;
-use l04_fake_hw::{CommandVerdict, FakeHardware, FakeHwError, FakeHwParams, Pacing};
+use l04_fake_hw::{CommandVerdict, FakeHardware, FakeHwParams, Pacing};
 use l04_msgs::geometry_msgs::{Point, Pose, PoseArray, Quaternion, Twist, Vector3};
 use l04_msgs::l04_msgs::{MotorCommand, MotorState};
 use l04_msgs::nav_msgs::Odometry;
 use l04_msgs::rosgraph_msgs::Clock;
 use l04_msgs::sensor_msgs::Imu;
 use l04_msgs::std_msgs::Header;
-use l04_params::{Params, ParamsError};
-use l04_ros::{Diagnostics, LatencyHistogram, Level, LoopStats, NodeShell, RosArgs, ShellError, Ticker, qos, stamp};
-use l04_sim::{L04Sim, SimError};
-use thiserror::Error;
+use l04_ros::{CommonArgs, Diagnostics, LatencyHistogram, Level, LoopStats, NodeError, NodeShell, RosArgs, Setup, Ticker, qos, stamp};
+use l04_sim::L04Sim;
 
 /// The L04 in MuJoCo behind the hardware topics. Parameters: params/fake_hw.yaml
 /// (`--ros-args --params-file FILE`, `-p key:=value`).
 #[derive(Parser, Debug)]
 #[command(name = "fake_hw", version)]
 struct Cli {
-    /// Robot description directory (robot.yaml, gait.yaml, hardware.yaml) [default: $L04_PARAMS_DIR or ./params]
-    #[arg(long)]
-    params_dir: Option<PathBuf>,
+    #[command(flatten)]
+    common: CommonArgs,
     /// Write the end-of-run summary (ticks, state hash, counters, command latency) as JSON here.
     #[arg(long)]
     summary: Option<PathBuf>,
@@ -36,34 +33,16 @@ struct Cli {
     latency_warmup_ticks: u64,
 }
 
-#[derive(Debug, Error)]
-enum RunError {
-    #[error(transparent)]
-    Cli(#[from] clap::Error),
-    #[error(transparent)]
-    Params(#[from] ParamsError),
-    #[error(transparent)]
-    FakeHw(#[from] FakeHwError),
-    #[error(transparent)]
-    Sim(#[from] SimError),
-    #[error(transparent)]
-    Shell(#[from] ShellError),
-    #[error("writing {path}: {source}")]
-    Summary { path: PathBuf, source: std::io::Error },
-}
-
 fn main() -> std::process::ExitCode {
     l04_ros::node_main(run)
 }
 
-fn run(argv: Vec<String>, ros: RosArgs) -> Result<(), RunError> {
+fn run(argv: Vec<String>, ros: RosArgs) -> Result<(), NodeError> {
     let cli = Cli::try_parse_from(argv)?;
-    let dir = cli.params_dir.unwrap_or_else(l04_params::default_params_dir);
-    let params = Params::load(&dir)?;
-    let cfg: FakeHwParams = l04_params::read_node_params("/", ros.node_name.as_deref().unwrap_or("fake_hw"), &ros.params_source(dir.join("fake_hw.yaml")))?;
-    cfg.validate(&params)?;
-    let sim = L04Sim::load(&cfg.model_file, &params.robot)?;
-    let mut hw = FakeHardware::new(sim, &params, &cfg)?;
+    let Setup { params, config: cfg, ros } = l04_ros::setup::<FakeHwParams>("fake_hw", "fake_hw.yaml", &cli.common, ros)?;
+    cfg.validate(&params).map_err(NodeError::node)?;
+    let sim = L04Sim::load(&cfg.model_file, &params.robot).map_err(NodeError::node)?;
+    let mut hw = FakeHardware::new(sim, &params, &cfg).map_err(NodeError::node)?;
 
     let declared = l04_ros::Declared::read_only(l04_ros::params::flatten(&cfg));
     let (mut shell, _read_only) = NodeShell::with_parameters("fake_hw", ros, declared)?;
@@ -154,7 +133,7 @@ fn run(argv: Vec<String>, ros: RosArgs) -> Result<(), RunError> {
                 drain(&commands, &mut hw, cfg.pacing, &mut on_answer);
             }
         }
-        hw.step()?;
+        hw.step().map_err(NodeError::node)?;
         stats.record(hw.time_s(), busy);
 
         if hw.tick() % 1000 == 0 {
@@ -198,7 +177,7 @@ fn run(argv: Vec<String>, ros: RosArgs) -> Result<(), RunError> {
     tracing::info!(ticks = summary.ticks, state_hash = %summary.state_hash, missed_deadlines = summary.counters.missed_deadlines, "fake_hw stopped");
     if let Some(path) = cli.summary {
         let text = serde_json::to_string_pretty(&summary).expect("plain data");
-        std::fs::write(&path, text).map_err(|source| RunError::Summary { path, source })?;
+        std::fs::write(&path, text).map_err(|e| NodeError::node(std::io::Error::new(e.kind(), format!("writing {}: {e}", path.display()))))?;
     }
     Ok(())
 }

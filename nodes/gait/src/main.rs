@@ -2,46 +2,30 @@
 //! Subscribes `joint_states`, `l04/mode`; publishes `joint_targets` (1 kHz),
 //! `gait/state` (40 Hz), `/diagnostics`.
 
-use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
 use clap::Parser;
 use l04_gait::{GaitNode, GaitNodeParams};
 use l04_msgs::l04_msgs::{ControlMode, GaitState, JointTargets};
 use l04_msgs::sensor_msgs::JointState;
-use l04_params::{Params, ParamsError};
-use l04_ros::{Diagnostics, Level, LoopStats, NodeShell, RosArgs, ShellError, qos, tick_slot};
-use thiserror::Error;
+use l04_ros::{CommonArgs, Diagnostics, Level, LoopStats, NodeError, NodeShell, RosArgs, Setup, qos, tick_slot};
 
 /// Feedforward + residual -> IK (40 Hz) -> low-pass (1 kHz) -> joint_targets.
 /// Parameters: params/gait_node.yaml (the gait itself: params/gait.yaml).
 #[derive(Parser, Debug)]
 #[command(name = "gait", version)]
 struct Cli {
-    /// Robot description directory [default: $L04_PARAMS_DIR or ./params]
-    #[arg(long)]
-    params_dir: Option<PathBuf>,
-}
-
-#[derive(Debug, Error)]
-enum RunError {
-    #[error(transparent)]
-    Cli(#[from] clap::Error),
-    #[error(transparent)]
-    Params(#[from] ParamsError),
-    #[error(transparent)]
-    Shell(#[from] ShellError),
+    #[command(flatten)]
+    common: CommonArgs,
 }
 
 fn main() -> std::process::ExitCode {
     l04_ros::node_main(run)
 }
 
-fn run(argv: Vec<String>, ros: RosArgs) -> Result<(), RunError> {
+fn run(argv: Vec<String>, ros: RosArgs) -> Result<(), NodeError> {
     let cli = Cli::try_parse_from(argv)?;
-    let dir = cli.params_dir.unwrap_or_else(l04_params::default_params_dir);
-    let params = Params::load(&dir)?;
-    let cfg: GaitNodeParams = l04_params::read_node_params("/", ros.node_name.as_deref().unwrap_or("gait"), &ros.params_source(dir.join("gait_node.yaml")))?;
+    let Setup { params, config: cfg, ros } = l04_ros::setup::<GaitNodeParams>("gait", "gait_node.yaml", &cli.common, ros)?;
     let hz = params.gait.params.rates.hardware_hz;
     let mut gait = GaitNode::new(&params, &cfg);
 

@@ -40,7 +40,7 @@ pub struct PdParams {
     pub state_timeout_s: f64,
     pub use_sim_time: bool,
     pub target_timeout_s: f64,
-    pub target_wait_s: f64,
+    pub input_wait_s: f64,
     pub tilt_limit_rad: f64,
     pub torque_feasible_targets: bool,
     pub kp_scale: f64,
@@ -71,7 +71,7 @@ impl PdParams {
             ("damping_kd_scale", self.damping_kd_scale, true),
             ("state_timeout_s", self.state_timeout_s, true),
             ("target_timeout_s", self.target_timeout_s, true),
-            ("target_wait_s", self.target_wait_s, false),
+            ("input_wait_s", self.input_wait_s, false),
             ("tilt_limit_rad", self.tilt_limit_rad, true),
             ("kp_scale", self.kp_scale, false),
             ("kd_scale", self.kd_scale, false),
@@ -375,10 +375,9 @@ impl PdNode {
         } else {
             self.last_q.copy_from_slice(state.position);
         }
-        self.startup();
-
+        let imu_fresh = imu.is_some_and(|imu| state.stamp_s - imu.stamp_s <= self.params.state_timeout_s + STAMP_EPS_S);
         match imu {
-            Some(imu) if state.stamp_s - imu.stamp_s <= self.params.state_timeout_s + STAMP_EPS_S => {
+            Some(imu) if imu_fresh => {
                 let tilt = tilt_rad(&imu.sample.orientation);
                 if tilt > self.params.tilt_limit_rad {
                     self.fault(Fault::Fall { tilt_rad: tilt, limit_rad: self.params.tilt_limit_rad });
@@ -388,6 +387,10 @@ impl PdNode {
                 self.fault(Fault::StaleImu { limit_s: self.params.state_timeout_s })
             }
             _ => {}
+        }
+        // The start-up rule waits for the IMU: standing up without attitude would fault at once.
+        if imu_fresh {
+            self.startup();
         }
 
         if self.mode == Mode::Walk {

@@ -4,7 +4,6 @@
 //! `l04/estop` (std_srvs/Trigger).
 
 use std::collections::VecDeque;
-use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
 use clap::Parser;
@@ -13,31 +12,16 @@ use l04_msgs::rosgraph_msgs::Clock;
 use l04_msgs::sensor_msgs::{Imu, JointState};
 use l04_msgs::std_msgs::Header;
 use l04_msgs::std_srvs::{TriggerRequest, TriggerResponse};
-use l04_params::{Params, ParamsError};
-use l04_pd::{Mode, PdNode, PdParamError, PdParams, Request, StampedImu, StampedTargets, StateIn};
-use l04_ros::{Diagnostics, Level, LoopStats, NodeShell, RosArgs, ShellError, qos, stamp, tick_slot};
+use l04_pd::{Mode, PdNode, PdParams, Request, StampedImu, StampedTargets, StateIn};
+use l04_ros::{CommonArgs, Diagnostics, Level, LoopStats, NodeError, NodeShell, RosArgs, Setup, ShellError, qos, stamp, tick_slot};
 use ros2_client::Server;
-use thiserror::Error;
 
 /// The PD stage and the safety mode machine. Parameters: params/pd.yaml.
 #[derive(Parser, Debug)]
 #[command(name = "pd", version)]
 struct Cli {
-    /// Robot description directory [default: $L04_PARAMS_DIR or ./params]
-    #[arg(long)]
-    params_dir: Option<PathBuf>,
-}
-
-#[derive(Debug, Error)]
-enum RunError {
-    #[error(transparent)]
-    Cli(#[from] clap::Error),
-    #[error(transparent)]
-    Params(#[from] ParamsError),
-    #[error(transparent)]
-    PdParam(#[from] PdParamError),
-    #[error(transparent)]
-    Shell(#[from] ShellError),
+    #[command(flatten)]
+    common: CommonArgs,
 }
 
 fn main() -> std::process::ExitCode {
@@ -47,13 +31,11 @@ fn main() -> std::process::ExitCode {
 /// Recent targets by slot: pd applies the previous slot's target, whatever arrived since.
 const TARGET_HISTORY: usize = 8;
 
-fn run(argv: Vec<String>, ros: RosArgs) -> Result<(), RunError> {
+fn run(argv: Vec<String>, ros: RosArgs) -> Result<(), NodeError> {
     let cli = Cli::try_parse_from(argv)?;
-    let dir = cli.params_dir.unwrap_or_else(l04_params::default_params_dir);
-    let params = Params::load(&dir)?;
-    let cfg: PdParams = l04_params::read_node_params("/", ros.node_name.as_deref().unwrap_or("pd"), &ros.params_source(dir.join("pd.yaml")))?;
+    let Setup { params, config, ros } = l04_ros::setup::<PdParams>("pd", "pd.yaml", &cli.common, ros)?;
     let hz = params.gait.params.rates.hardware_hz;
-    let mut pd = PdNode::new(&params, cfg)?;
+    let mut pd = PdNode::new(&params, config).map_err(NodeError::node)?;
     let n = params.robot.joints().len();
 
     // `use_sim_time` is ours (the state watchdog on /clock): declared to ros2-client it would
@@ -89,7 +71,7 @@ fn run(argv: Vec<String>, ros: RosArgs) -> Result<(), RunError> {
     };
     publish_mode(pd.mode(), 0, 0.0, "started");
 
-    let target_wait = Duration::from_secs_f64(pd.params().target_wait_s);
+    let input_wait = Duration::from_secs_f64(pd.params().input_wait_s);
     let state_timeout = Duration::from_secs_f64(pd.params().state_timeout_s);
     let mut imu: Option<StampedImu> = None;
     let mut targets: VecDeque<StampedTargets> = VecDeque::with_capacity(TARGET_HISTORY + 1);
@@ -99,6 +81,14 @@ fn run(argv: Vec<String>, ros: RosArgs) -> Result<(), RunError> {
     let mut state_timed_out = false;
     tracing::info!(startup = ?pd.params().startup_mode, "pd up");
 
+    let drain_imu = |imu: &mut Option<StampedImu>| {
+        while let Ok(Some((msg, _))) = imu_sub.take() {
+            // The bridge already refused non-finite samples; refuse again rather than trust.
+            if let Some(sample) = l04_ros::convert::imu_sample(&msg) {
+                *imu = Some(StampedImu { stamp_s: msg.header.stamp.as_secs_f64(), sample });
+            }
+        }
+    };
     let drain_targets = |targets: &mut VecDeque<StampedTargets>| {
         while let Ok(Some((t, _))) = targets_sub.take() {
             if targets.len() == TARGET_HISTORY {
@@ -110,12 +100,7 @@ fn run(argv: Vec<String>, ros: RosArgs) -> Result<(), RunError> {
 
     while shell.running() {
         shell.wait(Duration::from_millis(5));
-        while let Ok(Some((msg, _))) = imu_sub.take() {
-            // The bridge already refused non-finite samples; refuse again rather than trust.
-            if let Some(sample) = l04_ros::convert::imu_sample(&msg) {
-                imu = Some(StampedImu { stamp_s: msg.header.stamp.as_secs_f64(), sample });
-            }
-        }
+        drain_imu(&mut imu);
         drain_targets(&mut targets);
         while let Some((name, value)) = param_updates.next() {
             match l04_ros::params::as_f64(&value).map(|v| pd.set_tunable(&name, v)) {
@@ -143,14 +128,17 @@ fn run(argv: Vec<String>, ros: RosArgs) -> Result<(), RunError> {
             state_timed_out = false;
             let slot = tick_slot(&state.header.stamp, hz);
             let stamp_s = state.header.stamp.as_secs_f64();
-            if pd.mode() == Mode::Walk {
-                // The gait computed slot k−1's target when slot k−1 arrived: wait briefly
-                // for it so that lockstep runs use the same target every time.
-                let deadline = started + target_wait;
-                while !targets.iter().any(|t| t.slot + 1 >= slot) && Instant::now() < deadline && shell.running() {
-                    shell.wait(deadline.saturating_duration_since(Instant::now()));
-                    drain_targets(&mut targets);
-                }
+            // This tick's inputs: the IMU sample of the same stamp (bridge sends it right after
+            // the joint state) and, walking, the target gait computed at slot k−1. Wait briefly
+            // for them, so that lockstep runs use the same inputs every time.
+            let deadline = started + input_wait;
+            let ready = |imu: &Option<StampedImu>, targets: &VecDeque<StampedTargets>, walking: bool| {
+                imu.as_ref().is_some_and(|i| i.stamp_s >= stamp_s) && (!walking || targets.iter().any(|t| t.slot + 1 >= slot))
+            };
+            while !ready(&imu, &targets, pd.mode() == Mode::Walk) && Instant::now() < deadline && shell.running() {
+                shell.wait(deadline.saturating_duration_since(Instant::now()));
+                drain_imu(&mut imu);
+                drain_targets(&mut targets);
             }
             let target = targets.iter().rev().find(|t| t.slot < slot).or(targets.back());
             let state_in = StateIn { slot, stamp_s, position: &state.position, velocity: &state.velocity };

@@ -21,7 +21,7 @@ fn cfg(startup: StartupMode) -> PdParams {
         state_timeout_s: 0.02,
         use_sim_time: true,
         target_timeout_s: 0.02,
-        target_wait_s: 0.0,
+        input_wait_s: 0.0,
         tilt_limit_rad: 0.6,
         torque_feasible_targets: false,
         kp_scale: 1.0,
@@ -213,4 +213,15 @@ fn live_gain_scales_change_the_torque_and_absurd_ones_are_refused() {
     assert_eq!(rig.pd.set_tunable("kp_scale", 3.0).unwrap_err().key, "kp_scale");
     assert!(rig.pd.set_tunable("state_timeout_s", 1.0).is_err(), "not tunable");
     assert_eq!(rig.pd.params().kp_scale, 0.5, "a refused set changes nothing");
+}
+
+#[test]
+fn the_startup_rule_waits_for_the_imu() {
+    let mut rig = Rig::new(StartupMode::Stand);
+    let state = StateIn { slot: 1, stamp_s: 0.001, position: &rig.q, velocity: &rig.qd };
+    rig.pd.on_state(&state, None, None, &mut rig.out);
+    assert_eq!(rig.pd.mode(), Mode::Damping, "no attitude yet: standing up would fault at once");
+    assert!(rig.pd.last_fault.is_none(), "waiting is not a fault");
+    rig.tick(None);
+    assert_eq!(rig.pd.mode(), Mode::Stand);
 }
