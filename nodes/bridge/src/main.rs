@@ -42,6 +42,7 @@ fn run(argv: Vec<String>, ros: RosArgs) -> Result<(), NodeError> {
     let mut command = MotorCommand::default();
     let mut stats = LoopStats::new(Duration::from_micros(200));
     let mut last_refusal = None;
+    let mut refused_reported = 0;
     let mut refuse = |refusal: l04_bridge::Refusal| {
         // One line when the kind of refusal changes, not one per tick (counts go to /diagnostics).
         let kind = std::mem::discriminant(&refusal);
@@ -64,7 +65,9 @@ fn run(argv: Vec<String>, ros: RosArgs) -> Result<(), NodeError> {
             if bridge.counters.states % 1000 == 0 && bridge.counters.states > 0 {
                 let c = bridge.counters;
                 let refused = c.refused_states + c.refused_imus + c.refused_commands;
-                let (level, message) = if refused > 0 { (Level::Warn, "refused input") } else { (Level::Ok, "forwarding") };
+                // Warn for a window with refusals; the totals stay in the values.
+                let (level, message) = if refused > refused_reported { (Level::Warn, "refused input") } else { (Level::Ok, "forwarding") };
+                refused_reported = refused;
                 diagnostics.publish(stamp(msg.header.stamp.as_secs_f64()), level, message, &stats.summary(), &[
                     ("refused_states", c.refused_states.to_string()),
                     ("refused_imus", c.refused_imus.to_string()),
