@@ -287,8 +287,8 @@ fn killing_gait_while_walking_damps_within_20_ms_of_the_last_target() {
     let delay_ms = damping.tick as i64 - last_target as i64;
     println!("gait killed: last target at slot {last_target}, damping at slot {} ({delay_ms} ms later): {}", damping.tick, damping.reason);
     assert!(damping.reason.contains("joint target"), "{}", damping.reason);
-    // pd applies slot k−1's target at slot k: the last target is used at last+1, stale 20 ms later.
-    assert!((1..=21).contains(&delay_ms), "damping {delay_ms} ms after the last target");
+    // Stale 20 ms after the last target's stamp (it was applied 1 ms after it).
+    assert!((1..=20).contains(&delay_ms), "damping {delay_ms} ms after the last target");
 }
 
 #[test]
@@ -356,7 +356,7 @@ fn nan_from_the_imu_never_reaches_a_motor_command() {
     assert_eq!(s["counters"]["malformed"], 0, "fake_hw received a non-finite command");
     assert!(refused >= 900.0, "bridge refused {refused}");
     let damping = damping.unwrap_or_else(|| panic!("pd did not damp: {modes:?}\n{}", suite.logs()));
-    assert!(damping.reason.contains("IMU") && (2000..=2021).contains(&damping.tick), "{damping:?}");
+    assert!(damping.reason.contains("IMU") && (2000..=2020).contains(&damping.tick), "{damping:?}");
 }
 
 #[test]

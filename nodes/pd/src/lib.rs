@@ -20,7 +20,8 @@ use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
 /// Stamps are exact nanoseconds but ages are computed in f64 seconds: an age of exactly the
-/// limit must not read as 1e-17 s over it.
+/// limit must read as the limit (stale: "within 20 ms" means the 20th ms already damps),
+/// not as 1e-17 s under it.
 const STAMP_EPS_S: f64 = 1e-6;
 
 /// Gain scales above this are refused: a typo must not double the stiffness of a real robot.
@@ -375,7 +376,7 @@ impl PdNode {
         } else {
             self.last_q.copy_from_slice(state.position);
         }
-        let imu_fresh = imu.is_some_and(|imu| state.stamp_s - imu.stamp_s <= self.params.state_timeout_s + STAMP_EPS_S);
+        let imu_fresh = imu.is_some_and(|imu| state.stamp_s - imu.stamp_s < self.params.state_timeout_s - STAMP_EPS_S);
         match imu {
             Some(imu) if imu_fresh => {
                 let tilt = tilt_rad(&imu.sample.orientation);
@@ -396,7 +397,7 @@ impl PdNode {
         if self.mode == Mode::Walk {
             match targets {
                 Some(t) if t.position.len() != n => self.fault(Fault::TargetLength { found: t.position.len(), expected: n }),
-                Some(t) if state.stamp_s - t.stamp_s <= self.params.target_timeout_s + STAMP_EPS_S => {
+                Some(t) if state.stamp_s - t.stamp_s < self.params.target_timeout_s - STAMP_EPS_S => {
                     report.late_target = t.slot + 1 != state.slot;
                     self.counters.late_targets += u64::from(report.late_target);
                     self.targets.copy_from_slice(&t.position);

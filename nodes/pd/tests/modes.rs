@@ -146,8 +146,8 @@ fn walk_applies_the_previous_slots_target_and_damps_when_targets_stop() {
     rig.tick(Some(&target));
     assert!((rig.out[hip.index] - hip.gains.kp * 0.01).abs() < 1e-9, "τ = kp·Δq at rest");
     assert_eq!(rig.pd.counters.late_targets, 0);
-    // The same target again 20 ms later is still in time, at 21 ms it is stale.
-    for _ in 0..19 {
+    // The same target is still in time 19 ms after its stamp; 20 ms after it, it is stale.
+    for _ in 0..18 {
         rig.tick(Some(&target));
     }
     assert_eq!(rig.pd.mode(), Mode::Walk);
@@ -181,11 +181,11 @@ fn non_finite_state_a_fall_or_a_silent_imu_all_damp() {
     assert!(matches!(rig.pd.last_fault, Some(Fault::Fall { .. })), "{:?}", rig.pd.last_fault);
     assert_eq!(rig.pd.mode(), Mode::Damping);
 
-    // The IMU stops: 21 ms after its last sample.
+    // The IMU stops: 20 ms after its last sample.
     let mut rig = walking_rig();
-    let t = (rig.slot + 21) as f64 * 1e-3;
-    let state = StateIn { slot: rig.slot + 21, stamp_s: t, position: &rig.q, velocity: &rig.qd };
-    rig.pd.on_state(&state, Some(&level_imu(t - 0.021)), None, &mut rig.out);
+    let t = (rig.slot + 20) as f64 * 1e-3;
+    let state = StateIn { slot: rig.slot + 20, stamp_s: t, position: &rig.q, velocity: &rig.qd };
+    rig.pd.on_state(&state, Some(&level_imu(t - 0.020)), None, &mut rig.out);
     assert!(matches!(rig.pd.last_fault, Some(Fault::StaleImu { .. })), "{:?}", rig.pd.last_fault);
 }
 
