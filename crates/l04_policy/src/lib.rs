@@ -1,0 +1,10 @@
+//! # l04_policy — exported policies
+//!
+//! [`Mlp`] loads an ONNX MLP actor (as `torch.onnx.export` and `tools/export_policy.py`
+//! write it) into fixed matrices and runs it without allocating; unsupported graphs are
+//! refused with the operator or shape that is wrong. The ONNX schema subset is [`onnx`].
+
+pub mod mlp;
+pub mod onnx;
+
+pub use mlp::{Activation, Mlp, PolicyError};
