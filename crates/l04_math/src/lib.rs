@@ -10,6 +10,7 @@
 //! | [`feedforward`] | phase clock, foot-height sinusoid with double support, lateral sway, reset rule |
 //! | [`filter`] | 4 Hz low-pass at 1 kHz: exact first order, or second-order Butterworth |
 //! | [`hardware`] | motor order/sign/offset/gear and IMU mounting: hardware ↔ canonical |
+//! | [`observation`] | the policy observation from a layout that is data (terms, scales, offsets, clips, history) |
 //! | [`pd`] | `τ = kp (q* − q) − kd q̇` with effort clamp and optional torque-feasible target clamp |
 //!
 //! ## Conventions (stated once, used everywhere)
@@ -27,6 +28,7 @@ pub mod feedforward;
 pub mod filter;
 pub mod hardware;
 pub mod kinematics;
+pub mod observation;
 pub mod pd;
 pub mod range;
 pub mod rng;
@@ -39,6 +41,7 @@ pub use kinematics::{
     FootPlacement, GeometryError, IkClamps, IkError, IkSolution, LegGeometry, LegLimits, LegPose, LowerBodyJoints,
     LowerJoint, VirtualLegModel,
 };
+pub use observation::{ACTION_SIZE, ObsTerm, ObservationBuilder, ObservationError, ObservationInputs, ObservationLayout, TermLayout};
 pub use pd::{JointPd, smooth_ramp, PdGains, PdLengthError, PdLimits, PdOutput, PdStats, TargetClamp, pd_effort};
 pub use range::Interval;
 pub use rng::SeededRng;
