@@ -11,6 +11,7 @@ mod error;
 mod gait;
 mod hardware;
 mod node;
+mod policy;
 mod robot;
 
 use std::path::{Path, PathBuf};
@@ -22,12 +23,14 @@ pub use error::{ParamsError, Problem};
 pub use gait::{FilterSection, Gait, GaitParams, RatesSection};
 pub use hardware::{Hardware, HardwareParams, ImuParams, MotorParams};
 pub use node::{NodeParamsSource, read_node_params};
+pub use policy::{ActionParams, CmdVelParams, PerElement, Policy, PolicyParams, TermParams};
 pub use robot::{BodyParams, Joint, JointKind, JointParams, Robot, RobotParams, SimulationParams, UpperBodyParams};
 
 /// The file names inside a params directory.
 pub const ROBOT_FILE: &str = "robot.yaml";
 pub const GAIT_FILE: &str = "gait.yaml";
 pub const HARDWARE_FILE: &str = "hardware.yaml";
+pub const POLICY_FILE: &str = "policy.yaml";
 
 /// Environment variable that points the tools and nodes at a params directory.
 pub const PARAMS_DIR_ENV: &str = "L04_PARAMS_DIR";
@@ -112,4 +115,12 @@ pub(crate) fn parse_ros_params<T: DeserializeOwned>(text: &str, path: &Path) -> 
             Err(ParamsError::Parse { path: path.to_owned(), key, message: err.into_inner().to_string() })
         }
     }
+}
+
+/// `params/policy.yaml` (node `policy`), checked against the robot.
+pub fn load_policy(dir: &Path, robot: &Robot) -> Result<Policy, ParamsError> {
+    let path = dir.join(POLICY_FILE);
+    let source = NodeParamsSource { files: vec![path.clone()], overrides: vec![] };
+    let params: PolicyParams = read_node_params("/", "policy", &source)?;
+    Policy::from_params(params, robot, &path)
 }

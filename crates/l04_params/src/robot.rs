@@ -7,11 +7,11 @@ use l04_math::{
     GeometryError, Interval, JointPd, LegGeometry, LegLimits, LowerBodyJoints, LowerJoint, PdGains, PdLimits, TargetClamp,
     VirtualLegModel,
 };
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 
 use crate::error::{ParamsError, Problems};
 
-#[derive(Clone, Debug, Deserialize)]
+#[derive(Clone, Debug, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct GeometryParams {
     pub com_to_o_m: f64,
@@ -24,7 +24,7 @@ pub struct GeometryParams {
     pub rod_tip_radius_m: f64,
 }
 
-#[derive(Clone, Debug, Deserialize)]
+#[derive(Clone, Debug, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct UpperBodyParams {
     pub neck_m: [f64; 3],
@@ -34,14 +34,14 @@ pub struct UpperBodyParams {
     pub forearm_length_m: f64,
 }
 
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize, Serialize)]
 #[serde(rename_all = "snake_case")]
 pub enum JointKind {
     Revolute,
     Prismatic,
 }
 
-#[derive(Clone, Debug, Deserialize)]
+#[derive(Clone, Debug, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct JointParams {
     #[serde(rename = "type")]
@@ -59,7 +59,7 @@ pub struct JointParams {
     pub split_pair: Option<[String; 2]>,
 }
 
-#[derive(Clone, Debug, Deserialize)]
+#[derive(Clone, Debug, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct BodyParams {
     pub mass_kg: f64,
@@ -68,7 +68,7 @@ pub struct BodyParams {
 }
 
 /// One entry per link kind; left/right links share an entry (mirrored in y).
-#[derive(Clone, Debug, Deserialize)]
+#[derive(Clone, Debug, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct Bodies {
     pub torso: BodyParams,
@@ -102,7 +102,7 @@ impl Bodies {
     }
 }
 
-#[derive(Clone, Debug, Deserialize)]
+#[derive(Clone, Debug, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct SimulationParams {
     pub timestep_s: f64,
@@ -112,7 +112,7 @@ pub struct SimulationParams {
 }
 
 /// `robot:` as written in the file.
-#[derive(Clone, Debug, Deserialize)]
+#[derive(Clone, Debug, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct RobotParams {
     pub name: String,
