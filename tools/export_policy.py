@@ -2,7 +2,8 @@
 """Write L04 policies as ONNX the way the suite reads them, with the contract metadata.
 
 Two uses:
-  * from PyTorch (users):  export_torch(actor, obs_size, "policy.onnx", metadata)
+  * from PyTorch (users):  export_torch(actor, obs_size, "policy.onnx", metadata), with
+    metadata = json.load(open("contract.json")) from `l04 policy contract > contract.json`
     runs torch.onnx.export on the trained actor, then stores the contract in metadata_props.
   * without PyTorch (fixtures, tests):  python3 tools/export_policy.py mlp --layers 10,16,16,6
     --activation elu --seed 0 --out m.onnx  writes a seeded MLP in the same graph form
@@ -109,6 +110,7 @@ def main():
     m.add_argument("--normalise", action="store_true", help="bake (obs - mean) / std in front")
     m.add_argument("--matmul", action="store_true", help="MatMul + Add instead of Gemm")
     m.add_argument("--metadata", action="append", default=[], metavar="KEY=VALUE")
+    m.add_argument("--contract", help="JSON from `l04 policy contract`: the l04.* metadata params/ expect")
     m.add_argument("--out", required=True)
     g = sub.add_parser("golden", help="onnxruntime reference outputs")
     g.add_argument("model")
@@ -119,6 +121,9 @@ def main():
     if a.cmd == "mlp":
         layers = [int(x) for x in a.layers.split(",")]
         meta = dict(kv.split("=", 1) for kv in a.metadata)
+        if a.contract:
+            with open(a.contract) as f:
+                meta.update(json.load(f))
         onnx.save(mlp(layers, a.activation, a.seed, a.normalise, a.matmul, meta, a.alpha), a.out)
     else:
         with open(a.out, "w") as f:

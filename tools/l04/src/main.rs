@@ -6,6 +6,7 @@ use std::io::Write as _;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
+mod policy;
 mod ros;
 
 use clap::{Args, Parser, Subcommand};
@@ -39,6 +40,9 @@ enum Command {
     Mode(ros::ModeArgs),
     /// Print the running suite's mode, base height, tilt and node rates once a second.
     Watch(ros::WatchArgs),
+    /// Exported policies: inspect, contract, eval.
+    #[command(subcommand)]
+    Policy(policy::PolicyCommand),
 }
 
 #[derive(Args)]
@@ -117,6 +121,8 @@ enum CliError {
     Stdout(#[from] std::io::Error),
     #[error(transparent)]
     Ros(#[from] ros::RosError),
+    #[error(transparent)]
+    Policy(#[from] policy::PolicyCliError),
 }
 
 fn parse_assignment(s: &str) -> Result<(String, f64), String> {
@@ -171,6 +177,7 @@ fn run(cli: Cli) -> Result<(), CliError> {
         Command::Ik(args) => ik(&params, args),
         Command::Gait(args) => gait(&params, args),
         Command::GenModel(args) => gen_model(&params, args),
+        Command::Policy(command) => Ok(policy::run(&params, &dir, command)?),
         Command::Mode(_) | Command::Watch(_) => unreachable!("handled above"),
     }
 }

@@ -86,3 +86,45 @@ fn gait_prints_one_period_at_the_policy_rate_with_ik_joints() {
     assert!(rows[1][6] < rows[1][5]);
     assert!(rows.iter().all(|r| r[8] == 0.0), "feedforward stays inside the workspace");
 }
+
+fn fixture(name: &str) -> String {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../crates/l04_policy/tests/fixtures").join(name).display().to_string()
+}
+
+#[test]
+fn policy_inspect_warns_without_metadata_and_refuses_a_wrong_size() {
+    let params = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../params");
+    let ok = l04(&["policy", "inspect", &fixture("policy_40x6.onnx")], &params);
+    let text = String::from_utf8_lossy(&ok.stdout);
+    assert!(ok.status.success(), "{text}");
+    assert!(text.contains("input     `obs` [1, 40]") && text.contains("contract  WARNING"), "{text}");
+    let bad = l04(&["policy", "inspect", &fixture("mlp_elu.onnx")], &params);
+    assert!(!bad.status.success());
+    assert!(String::from_utf8_lossy(&bad.stderr).contains("the model takes 10 observations, params/policy.yaml builds 40"));
+}
+
+#[test]
+fn policy_eval_reproduces_the_onnxruntime_golden_rows() {
+    let params = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../params");
+    let golden: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(fixture("mlp_tanh.golden.json")).unwrap()).unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    let csv = dir.path().join("obs.csv");
+    let rows: Vec<String> = golden["observations"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|r| r.as_array().unwrap().iter().map(|v| v.to_string()).collect::<Vec<_>>().join(","))
+        .collect();
+    std::fs::write(&csv, rows.join("\n")).unwrap();
+    let out = l04(&["policy", "eval", &fixture("mlp_tanh.onnx"), "--obs", csv.to_str().unwrap()], &params);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let text = String::from_utf8_lossy(&out.stdout);
+    let got: Vec<Vec<f64>> = text.lines().map(|l| l.split(',').map(|v| v.parse().unwrap()).collect()).collect();
+    assert_eq!(got.len(), rows.len());
+    for (g, w) in got.iter().zip(golden["actions"].as_array().unwrap()) {
+        for (a, b) in g.iter().zip(w.as_array().unwrap()) {
+            assert!((a - b.as_f64().unwrap()).abs() < 1e-5);
+        }
+    }
+}
