@@ -4,3 +4,5 @@ gait:
   ros__parameters:
     seed: 0                     # draws for first_swing: random
     walk_start_delay_ticks: 25  # stepping starts this many ticks after pd enters walk, on a policy-step boundary
+    expect_policy: false        # true (a policy node runs): wait for each policy step's action at the next tick
+    action_wait_s: 0.0009       # how long to wait for it (wall time; lockstep sims use more)

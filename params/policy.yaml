@@ -5,6 +5,8 @@ policy:
   ros__parameters:
     model_file: models/policy.onnx   # the default policy (trained in the training issue)
     sensor_max_age_s: 0.01           # joint state / IMU older than this at a policy step: publish nothing
+    input_wait_s: 0.0005             # wall time to wait for the policy step's own joint state and IMU sample
+    late_after_s: 0.001              # an inference step taking longer than this counts as late (/diagnostics)
     observation:                     # in order; scale/offset: a number, a list (one per element) or `default` (the default stance)
       - {term: feedforward_joints,    scale: 1.0,  offset: default, clip: 100.0, history: 1}
       - {term: base_roll_pitch,       scale: 1.0,  offset: 0.0,     clip: 100.0, history: 1}

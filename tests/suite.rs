@@ -468,3 +468,71 @@ fn a_real_ros2_peer_sees_the_graph_receives_joint_states_and_calls_stand() {
 fn params_joint_names() -> Vec<String> {
     l04_tests::params().robot.joints().iter().map(|j| j.name.clone()).collect()
 }
+
+/// The committed 40 → 6 fixture policy with params/'s contract written into it.
+fn fixture_policy_with_contract(dir: &std::path::Path) -> std::path::PathBuf {
+    use prost::Message;
+    let root = l04_tests::workspace_root();
+    let params = l04_tests::params();
+    let policy = l04_params::load_policy(&root.join("params"), &params.robot).unwrap();
+    let bytes = std::fs::read(root.join("crates/l04_policy/tests/fixtures/policy_40x6.onnx")).unwrap();
+    let mut model = l04_policy::onnx::ModelProto::decode(bytes.as_slice()).unwrap();
+    model.metadata_props = policy
+        .contract(&params.robot, &params.gait)
+        .into_iter()
+        .map(|(key, value)| l04_policy::onnx::StringStringEntryProto { key, value })
+        .collect();
+    let path = dir.join("policy.onnx");
+    std::fs::write(&path, model.encode_to_vec()).unwrap();
+    path
+}
+
+#[test]
+fn with_a_policy_in_the_loop_every_step_is_answered_and_applied_to_its_tick() {
+    let _serial = serial();
+    let mut suite = Suite::new("policy-loop");
+    let model = fixture_policy_with_contract(suite.dir.path());
+    let model_arg = format!("model_file:={}", model.display());
+    let summary = suite.path("summary.json");
+    let summary_arg = summary.to_str().unwrap().to_owned();
+    suite
+        .spawn("fake_hw", &["--summary", &summary_arg, "--ros-args", "-p", "fixed_base:=true", "-p", "duration_s:=4.0"])
+        .spawn("bridge", &[])
+        .spawn("gait", &["--ros-args", "-p", "expect_policy:=true", "-p", "action_wait_s:=0.05"])
+        .spawn("policy", &["--ros-args", "-p", &model_arg, "-p", "input_wait_s:=0.05"])
+        .spawn("pd", &["--ros-args", "-p", "startup_mode:=walk", "-p", "stand_ramp_s:=0.5", "-p", "input_wait_s:=0.05", "-p", "use_sim_time:=true"]);
+    let mut probe = Probe::new(&suite);
+    let gs_sub = probe.subscribe::<GaitState>("gait/state");
+    let action_sub = probe.subscribe::<l04_msgs::l04_msgs::PolicyAction>("policy/action");
+    let (mut states, mut actions) = (Vec::new(), Vec::new());
+    run_until_exit(&mut suite, &mut probe, "fake_hw", Duration::from_secs(120), |_| {
+        drain(&gs_sub, &mut states);
+        drain(&action_sub, &mut actions);
+    });
+    let logs = suite.logs();
+    assert!(suite.log("policy").contains("contract matches params/"), "{logs}");
+    let answered: std::collections::HashMap<u64, [f64; 6]> = actions.iter().map(|a| (a.gait_tick, a.action)).collect();
+    // Every policy step but the last (fake_hw stopped) got its action, stamped with its tick.
+    let steps: Vec<u64> = states.iter().map(|s| s.tick).collect();
+    let unanswered: Vec<u64> = steps[..steps.len() - 1].iter().copied().filter(|t| !answered.contains_key(t)).collect();
+    println!("{} policy steps, {} actions, unanswered: {unanswered:?}", steps.len(), actions.len());
+    assert!(steps.len() >= 155, "{} policy steps in 4 s", steps.len());
+    assert!(unanswered.is_empty(), "steps without an action: {unanswered:?}\n{logs}");
+    for a in &actions {
+        let s = states.iter().find(|s| s.tick == a.gait_tick).expect("an action for a step that was published");
+        assert_eq!(a.header.stamp, s.header.stamp, "the action carries its step's stamp");
+    }
+    // The residual gait reports at step T + 25 is the action that answered step T.
+    let mut checked = 0;
+    for s in states.iter().skip(1) {
+        let Some(action) = answered.get(&s.residual_tick) else { continue };
+        assert_eq!(s.residual_tick + 25, s.tick, "step {} applied the answer to {}", s.tick, s.residual_tick);
+        assert_eq!(&s.residual, action);
+        checked += 1;
+    }
+    assert!(checked >= steps.len() - 3, "{checked} of {} steps carried the previous step's action", steps.len());
+    assert!(actions.iter().any(|a| a.action.iter().any(|v| *v != 0.0)), "the fixture policy must act");
+    let s = read_json(&summary);
+    assert_eq!(s["counters"]["missed_deadlines"], 0, "{logs}");
+    println!("policy in the loop: {checked} steps applied their answer; fake_hw {}", s["counters"]);
+}

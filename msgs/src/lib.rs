@@ -348,6 +348,8 @@ pub mod l04_msgs {
         pub phase: f64,
         pub feedforward: [f64; 6],
         pub feedforward_joints: Vec<f64>,
+        pub residual: [f64; 6],
+        pub residual_tick: u64,
     }
 
     impl GaitState {

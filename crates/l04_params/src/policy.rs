@@ -56,6 +56,8 @@ pub struct CmdVelParams {
 pub struct PolicyParams {
     pub model_file: PathBuf,
     pub sensor_max_age_s: f64,
+    pub input_wait_s: f64,
+    pub late_after_s: f64,
     pub observation: Vec<TermParams>,
     pub action: ActionParams,
     pub cmd_vel: CmdVelParams,
@@ -106,6 +108,8 @@ impl Policy {
         }
         p.non_negative("cmd_vel.timeout_s", params.cmd_vel.timeout_s);
         p.positive("sensor_max_age_s", params.sensor_max_age_s);
+        p.non_negative("input_wait_s", params.input_wait_s);
+        p.positive("late_after_s", params.late_after_s);
         p.into_result(path)?;
         let observation = ObservationLayout::new(terms).map_err(|e| ParamsError::Invalid {
             path: path.to_owned(),

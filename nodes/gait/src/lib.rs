@@ -20,6 +20,8 @@ use serde::{Deserialize, Serialize};
 pub struct GaitNodeParams {
     pub seed: u64,
     pub walk_start_delay_ticks: u64,
+    pub expect_policy: bool,
+    pub action_wait_s: f64,
 }
 
 const N_LOWER: usize = LowerBodyJoints::COUNT;
@@ -37,6 +39,10 @@ pub struct GaitNode {
     held: [f64; N_LOWER],
     ff_joints: [f64; N_LOWER],
     residual: [f64; 6],
+    /// The policy step the applied residual answers (None: feedforward only).
+    residual_tick: Option<u64>,
+    /// The last policy step: its tick and feedforward placement (an action re-solves it).
+    last_step: Option<(u64, [f64; 6])>,
     decimation: u64,
     start_delay: u64,
     rng: SeededRng,
@@ -69,6 +75,8 @@ impl GaitNode {
             held: default_lower,
             ff_joints: default_lower,
             residual: [0.0; 6],
+            residual_tick: None,
+            last_step: None,
             decimation: u64::from(params.gait.decimation),
             start_delay: cfg.walk_start_delay_ticks,
             rng: SeededRng::new(cfg.seed),
@@ -97,15 +105,35 @@ impl GaitNode {
         self.filter.reset(self.default_lower);
         self.held = self.default_lower;
         self.residual = [0.0; 6];
+        self.residual_tick = None;
         self.start_at = None;
         self.walking = false;
     }
 
-    /// The policy's residual for the coming policy steps (issue: policy node).
-    pub fn set_residual(&mut self, residual: [f64; 6]) {
-        if residual.iter().all(|v| v.is_finite()) {
-            self.residual = residual;
+    /// The policy's residual for the policy step `gait_tick` (its answer to that step's
+    /// GaitState): the held target is re-solved as feedforward(that step) + residual and
+    /// stays until the next step. Returns false (nothing applied) for an action that does not
+    /// answer the latest step (late, or for a step this gait never had) or is not finite.
+    pub fn apply_action(&mut self, gait_tick: u64, residual: [f64; 6]) -> bool {
+        let Some((tick, ff)) = self.last_step else { return false };
+        if tick != gait_tick || !residual.iter().all(|v| v.is_finite()) {
+            return false;
         }
+        self.residual = residual;
+        self.residual_tick = Some(gait_tick);
+        self.solve(&ff);
+        true
+    }
+
+    /// Drops the residual (the policy went silent): feedforward only from the next step.
+    pub fn clear_residual(&mut self) {
+        self.residual = [0.0; 6];
+        self.residual_tick = None;
+    }
+
+    /// The policy step whose action is still awaited (the latest step, none applied yet).
+    pub fn awaiting_action(&self) -> Option<u64> {
+        self.last_step.map(|(t, _)| t).filter(|t| self.residual_tick != Some(*t))
     }
 
     pub fn walking(&self) -> bool {
@@ -153,18 +181,10 @@ impl GaitNode {
         if let Ok(ik) = self.model.inverse(&sample.placement) {
             self.ff_joints = ik.joints.to_array();
         }
-        let mut commanded = ff;
-        for (c, r) in commanded.iter_mut().zip(&self.residual) {
-            *c += r;
-        }
-        match self.model.inverse(&FootPlacement::from_array(commanded)) {
-            Ok(ik) => {
-                self.ik_clamped += u64::from(ik.clamped.any());
-                self.held = ik.joints.to_array();
-            }
-            // Only a non-finite target fails, and residuals are checked finite: keep the last target.
-            Err(e) => tracing::warn!("IK refused the target: {e}"),
-        }
+        let (applied, applied_tick) = (self.residual, self.residual_tick.unwrap_or(0));
+        // Until the policy answers this step, the last residual is held on the new feedforward.
+        self.last_step = Some((tick, ff));
+        self.solve(&ff);
         GaitState {
             header: l04_msgs::std_msgs::Header { stamp: l04_ros::stamp(stamp_s), frame_id: String::new() },
             tick,
@@ -176,6 +196,24 @@ impl GaitNode {
             phase: sample.phase,
             feedforward: ff,
             feedforward_joints: self.canonical_order.iter().map(|&k| self.ff_joints[k]).collect(),
+            residual: applied,
+            residual_tick: applied_tick,
+        }
+    }
+
+    /// Held target = IK(feedforward + residual).
+    fn solve(&mut self, ff: &[f64; 6]) {
+        let mut commanded = *ff;
+        for (c, r) in commanded.iter_mut().zip(&self.residual) {
+            *c += r;
+        }
+        match self.model.inverse(&FootPlacement::from_array(commanded)) {
+            Ok(ik) => {
+                self.ik_clamped += u64::from(ik.clamped.any());
+                self.held = ik.joints.to_array();
+            }
+            // Only a non-finite target fails, and residuals are checked finite: keep the last target.
+            Err(e) => tracing::warn!("IK refused the target: {e}"),
         }
     }
 }

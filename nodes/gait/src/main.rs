@@ -6,7 +6,7 @@ use std::time::{Duration, Instant};
 
 use clap::Parser;
 use l04_gait::{GaitNode, GaitNodeParams};
-use l04_msgs::l04_msgs::{ControlMode, GaitState, JointTargets};
+use l04_msgs::l04_msgs::{ControlMode, GaitState, JointTargets, PolicyAction};
 use l04_msgs::sensor_msgs::JointState;
 use l04_ros::{CommonArgs, Diagnostics, Level, LoopStats, NodeError, NodeShell, RosArgs, Setup, qos, tick_slot};
 
@@ -36,6 +36,10 @@ fn run(argv: Vec<String>, ros: RosArgs) -> Result<(), NodeError> {
     let diagnostics = Diagnostics::new(shell.publisher("/diagnostics", qos::default())?, shell.name(), "l04/gait");
     let mode_sub = shell.subscription::<ControlMode>("l04/mode", qos::latched())?;
     let states_sub = shell.subscription::<JointState>("joint_states", qos::control())?;
+    let action_sub = shell.subscription::<PolicyAction>("policy/action", qos::control())?;
+    let action_wait = Duration::from_secs_f64(cfg.action_wait_s.max(0.0));
+    let mut action_counts = (0u64, 0u64);
+    let mut actions_missing = 0u64;
 
     let mut targets = JointTargets::default();
     let mut stats = LoopStats::new(Duration::from_micros(200));
@@ -46,9 +50,30 @@ fn run(argv: Vec<String>, ros: RosArgs) -> Result<(), NodeError> {
         while let Ok(Some((mode, _))) = mode_sub.take() {
             gait.on_mode(&mode);
         }
+        // Applies every waiting action; counts (applied, dropped as late or not finite).
+        let take_actions = |gait: &mut GaitNode, counts: &mut (u64, u64)| {
+            while let Ok(Some((a, _))) = action_sub.take() {
+                if gait.apply_action(a.gait_tick, a.action) {
+                    counts.0 += 1;
+                } else {
+                    counts.1 += 1;
+                }
+            }
+        };
+        take_actions(&mut gait, &mut action_counts);
         while let Ok(Some((state, _))) = states_sub.take() {
             let started = Instant::now();
             let tick = tick_slot(&state.header.stamp, hz);
+            // The tick after a policy step: its action is due (lockstep: wait for it, so
+            // every run applies it on the same tick); none → the held residual stays.
+            if cfg.expect_policy && gait.awaiting_action().is_some_and(|t| t + 1 == tick) {
+                let deadline = started + action_wait;
+                while gait.awaiting_action().is_some() && Instant::now() < deadline && shell.running() {
+                    shell.wait(deadline.saturating_duration_since(Instant::now()));
+                    take_actions(&mut gait, &mut action_counts);
+                }
+                actions_missing += u64::from(gait.awaiting_action().is_some());
+            }
             let stamp_s = state.header.stamp.as_secs_f64();
             let gait_state = gait.on_tick(tick, stamp_s, &mut targets);
             let _ = targets_pub.publish(targets.clone());
@@ -62,6 +87,9 @@ fn run(argv: Vec<String>, ros: RosArgs) -> Result<(), NodeError> {
                 diagnostics.publish(state.header.stamp, level, message, &stats.summary(), &[
                     ("phase", format!("{:.3}", gait.feedforward().phase())),
                     ("ik_clamped", gait.ik_clamped.to_string()),
+                    ("policy_actions_applied", action_counts.0.to_string()),
+                    ("policy_actions_dropped", action_counts.1.to_string()),
+                    ("policy_actions_missing", actions_missing.to_string()),
                 ]);
             }
         }

@@ -12,7 +12,7 @@ fn params() -> Params {
 }
 
 fn node(p: &Params) -> GaitNode {
-    GaitNode::new(p, &GaitNodeParams { seed: 1, walk_start_delay_ticks: 25 })
+    GaitNode::new(p, &GaitNodeParams { seed: 1, walk_start_delay_ticks: 25, expect_policy: false, action_wait_s: 0.0 })
 }
 
 fn mode(code: u8, tick: u64) -> ControlMode {
@@ -66,19 +66,28 @@ fn walking_starts_on_a_policy_step_and_follows_the_measured_dt() {
 }
 
 #[test]
-fn a_residual_moves_the_target_and_leaving_walk_resets_to_the_stance() {
+fn an_action_applies_to_the_step_it_answers_and_leaving_walk_resets_to_the_stance() {
     let p = params();
     let mut g = node(&p);
     let mut targets = JointTargets::default();
-    g.set_residual([0.05, 0.0, 0.0, 0.0, 0.0, 0.0]); // left foot 5 cm forward
-    for tick in 0..3000u64 {
-        g.on_tick(tick, tick as f64 * 1e-3, &mut targets);
+    assert!(!g.apply_action(0, [0.05, 0.0, 0.0, 0.0, 0.0, 0.0]), "no policy step yet");
+    let state = g.on_tick(0, 0.0, &mut targets).expect("tick 0 is a policy step");
+    assert_eq!((state.residual, state.residual_tick), ([0.0; 6], 0));
+    assert_eq!(g.awaiting_action(), Some(0));
+    assert!(g.apply_action(0, [0.05, 0.0, 0.0, 0.0, 0.0, 0.0]), "left foot 5 cm forward, answering step 0");
+    assert_eq!(g.awaiting_action(), None);
+    for tick in 1..3000u64 {
+        if let Some(s) = g.on_tick(tick, tick as f64 * 1e-3, &mut targets) {
+            // The residual is held over later steps and reported with the step it answers.
+            assert_eq!((s.residual[0], s.residual_tick), (0.05, 0));
+        }
     }
     // Standing, after 3 s of the 4 Hz filter: the left foot's FK is 5 cm ahead of the stance.
     let legs = p.robot.leg_model().forward(&p.robot.lower_from_canonical(&targets.position));
     assert!((legs.left.foot_m[0] - 0.05).abs() < 1e-6, "left foot x {}", legs.left.foot_m[0]);
     assert!(legs.right.foot_m[0].abs() < 1e-6);
-    g.set_residual([f64::NAN; 6]); // refused: the last finite residual stays
+    assert!(!g.apply_action(0, [0.0; 6]), "late: step 0 is long past");
+    assert!(!g.apply_action(2975, [f64::NAN; 6]), "non-finite: refused");
     g.on_mode(&mode(ControlMode::WALK, 3000));
     for tick in 3000..3200u64 {
         g.on_tick(tick, tick as f64 * 1e-3, &mut targets);
