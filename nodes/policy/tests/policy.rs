@@ -1,0 +1,79 @@
+//! The policy node's step on plain data: stale inputs publish nothing, the command is
+//! clamped and ramped, the action is scaled and clipped and answers its gait tick.
+
+use std::path::Path;
+
+use l04_math::ImuSample;
+use l04_msgs::builtin_interfaces::Time;
+use l04_msgs::geometry_msgs::{Twist, Vector3};
+use l04_msgs::l04_msgs::GaitState;
+use l04_params::Params;
+use l04_policy::Mlp;
+use l04_policy_node::{PolicyNode, Skip, StampedImu};
+use nalgebra::{UnitQuaternion, Vector3 as V3};
+
+fn root() -> &'static Path {
+    Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../.."))
+}
+
+fn node() -> (PolicyNode, Params) {
+    let params = Params::load(&root().join("params")).unwrap();
+    let policy = l04_params::load_policy(&root().join("params"), &params.robot).unwrap();
+    let mlp = Mlp::load(&root().join("crates/l04_policy/tests/fixtures/policy_40x6.onnx")).unwrap();
+    (PolicyNode::new(&params, policy, mlp), params)
+}
+
+fn gait(tick: u64) -> GaitState {
+    let mut g = GaitState { tick, phase: 0.3, feedforward_joints: vec![0.0, 0.0, 0.0, 0.0, 0.58, 0.58, 0.58, 0.58], ..Default::default() };
+    g.header.stamp = Time::from_secs_f64(tick as f64 * 1e-3);
+    g
+}
+
+fn imu(stamp_s: f64) -> StampedImu {
+    StampedImu { stamp_s, sample: ImuSample { orientation: UnitQuaternion::identity(), angular_velocity_radps: V3::zeros(), linear_acceleration_mps2: V3::new(0.0, 0.0, 9.81) } }
+}
+
+#[test]
+fn an_action_answers_its_tick_within_the_clip() {
+    let (mut n, p) = node();
+    let q = p.robot.default_positions();
+    let qd = vec![0.0; q.len()];
+    let a = n.step(&gait(100), Some((0.1, &q, &qd)), Some(&imu(0.1))).unwrap();
+    assert_eq!(a.gait_tick, 100);
+    let clip = n.policy().params.action.clip;
+    assert!(a.action.iter().zip(clip).all(|(v, c)| v.abs() <= c));
+    assert!(a.action.iter().any(|v| *v != 0.0));
+}
+
+#[test]
+fn stale_or_missing_inputs_publish_nothing() {
+    let (mut n, p) = node();
+    let q = p.robot.default_positions();
+    let qd = vec![0.0; q.len()];
+    // The joint state is 10 ms older than the step (limit 10 ms).
+    let err = n.step(&gait(100), Some((0.09, &q, &qd)), Some(&imu(0.1))).unwrap_err();
+    assert!(matches!(err, Skip::Stale { what: "joint state", .. }), "{err}");
+    assert!(matches!(n.step(&gait(100), Some((0.1, &q, &qd)), None), Err(Skip::Missing("IMU sample"))));
+    let mut nan = qd.clone();
+    nan[4] = f64::NAN;
+    assert!(matches!(n.step(&gait(100), Some((0.1, &q, &nan)), Some(&imu(0.1))), Err(Skip::Observation(_))));
+    assert_eq!((n.counters.published, n.counters.skipped), (0, 3));
+}
+
+#[test]
+fn commands_are_clamped_and_ramp_at_the_accel_limit() {
+    let (mut n, p) = node();
+    let q = p.robot.default_positions();
+    let qd = vec![0.0; q.len()];
+    let twist = Twist { linear: Vector3 { x: 5.0, y: 0.0, z: 0.0 }, angular: Vector3 { x: 0.0, y: 0.0, z: f64::NAN } };
+    assert!(!n.set_command(&twist, 0.0), "a NaN command is refused whole");
+    let twist = Twist { linear: Vector3 { x: 5.0, y: -0.1, z: 0.0 }, angular: Vector3::default() };
+    assert!(n.set_command(&twist, 0.0));
+    // Steps 25 ms apart: vx ramps at 1 m/s² (0.025 per step) toward the 0.6 m/s limit.
+    for k in 0..=40u64 {
+        let t = 0.1 + 0.025 * k as f64;
+        n.step(&gait((t * 1000.0).round() as u64), Some((t, &q, &qd)), Some(&imu(t))).unwrap();
+    }
+    let [vx, vy, _] = n.command();
+    assert!((vx - 0.6).abs() < 1e-9 && (vy + 0.1).abs() < 1e-9, "{vx} {vy}");
+}
