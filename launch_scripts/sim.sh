@@ -38,11 +38,21 @@ mkdir -p "$L04_LOG_DIR"
 trap stop_nodes EXIT
 trap 'exit 130' INT TERM
 summary="$L04_LOG_DIR/fake_hw-summary.json"
-start_node bridge "$bin/bridge"
-start_node gait "$bin/gait"
-# Lockstep: pd may wait longer for each tick's inputs (the sim waits for pd anyway).
+# Lockstep: the nodes may wait longer for each tick's inputs (the sim waits for them anyway).
 input_wait=0.0005
 [[ $pacing == lockstep ]] && input_wait=0.05
+start_node bridge "$bin/bridge"
+# The policy runs when a model is there (the trained default lands with the training issue).
+model="$root/models/policy.onnx"
+if [[ -f "$model" ]]; then
+    action_wait=0.0009
+    [[ $pacing == lockstep ]] && action_wait=0.05
+    start_node policy "$bin/policy" --ros-args -p "model_file:=$model" -p "input_wait_s:=$input_wait"
+    start_node gait "$bin/gait" --ros-args -p expect_policy:=true -p "action_wait_s:=$action_wait"
+else
+    echo "no $model: walking uses the feedforward alone (no policy node)"
+    start_node gait "$bin/gait"
+fi
 start_node pd "$bin/pd" --ros-args -p "startup_mode:=$startup" -p startup_delay_s:=0.2 -p use_sim_time:=true -p "input_wait_s:=$input_wait"
 start_node fake_hw "$bin/fake_hw" --summary "$summary" --ros-args \
     -p "pacing:=$pacing" -p "fixed_base:=$fixed_base" -p "duration_s:=$seconds"
