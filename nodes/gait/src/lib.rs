@@ -125,10 +125,14 @@ impl GaitNode {
         true
     }
 
-    /// Drops the residual (the policy went silent): feedforward only from the next step.
+    /// Drops the residual (the policy did not answer the latest step): the held target is
+    /// re-solved from that step's feedforward alone.
     pub fn clear_residual(&mut self) {
         self.residual = [0.0; 6];
         self.residual_tick = None;
+        if let Some((_, ff)) = self.last_step {
+            self.solve(&ff);
+        }
     }
 
     /// The policy step whose action is still awaited (the latest step, none applied yet).

@@ -72,7 +72,12 @@ fn run(argv: Vec<String>, ros: RosArgs) -> Result<(), NodeError> {
                     shell.wait(deadline.saturating_duration_since(Instant::now()));
                     take_actions(&mut gait, &mut action_counts);
                 }
-                actions_missing += u64::from(gait.awaiting_action().is_some());
+                if gait.awaiting_action().is_some() {
+                    // No answer in time (stale sensors, a non-finite step, a dead policy):
+                    // feedforward only until the policy answers again.
+                    actions_missing += 1;
+                    gait.clear_residual();
+                }
             }
             let stamp_s = state.header.stamp.as_secs_f64();
             let gait_state = gait.on_tick(tick, stamp_s, &mut targets);

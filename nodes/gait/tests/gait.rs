@@ -87,15 +87,22 @@ fn an_action_applies_to_the_step_it_answers_and_leaving_walk_resets_to_the_stanc
     assert!((legs.left.foot_m[0] - 0.05).abs() < 1e-6, "left foot x {}", legs.left.foot_m[0]);
     assert!(legs.right.foot_m[0].abs() < 1e-6);
     assert!(!g.apply_action(0, [0.0; 6]), "late: step 0 is long past");
+    // The policy goes silent: feedforward only — the left foot comes back under the hip.
+    g.clear_residual();
+    for tick in 3000..6000u64 {
+        g.on_tick(tick, tick as f64 * 1e-3, &mut targets);
+    }
+    let legs = p.robot.leg_model().forward(&p.robot.lower_from_canonical(&targets.position));
+    assert!(legs.left.foot_m[0].abs() < 1e-6, "left foot x {} after the fallback", legs.left.foot_m[0]);
     assert!(!g.apply_action(2975, [f64::NAN; 6]), "non-finite: refused");
-    g.on_mode(&mode(ControlMode::WALK, 3000));
-    for tick in 3000..3200u64 {
+    g.on_mode(&mode(ControlMode::WALK, 6000));
+    for tick in 6000..6200u64 {
         g.on_tick(tick, tick as f64 * 1e-3, &mut targets);
     }
     assert!(g.walking());
-    g.on_mode(&mode(ControlMode::DAMPING, 3200));
+    g.on_mode(&mode(ControlMode::DAMPING, 6200));
     assert!(!g.walking());
-    g.on_tick(3200, 3.2, &mut targets);
+    g.on_tick(6200, 6.2, &mut targets);
     for (t, d) in targets.position.iter().zip(p.robot.default_positions()) {
         assert!((t - d).abs() < 1e-3, "after the reset the targets start from the stance");
     }
