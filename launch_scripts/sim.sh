@@ -49,11 +49,13 @@ if [[ -f "$model" ]]; then
     [[ $pacing == lockstep ]] && action_wait=0.05
     start_node policy "$bin/policy" --ros-args -p "model_file:=$model" -p "input_wait_s:=$input_wait"
     start_node gait "$bin/gait" --ros-args -p expect_policy:=true -p "action_wait_s:=$action_wait"
+    policy_timeout=0.5
 else
     echo "no $model: walking uses the feedforward alone (no policy node)"
     start_node gait "$bin/gait"
+    policy_timeout=0.0
 fi
-start_node pd "$bin/pd" --ros-args -p "startup_mode:=$startup" -p startup_delay_s:=0.2 -p use_sim_time:=true -p "input_wait_s:=$input_wait"
+start_node pd "$bin/pd" --ros-args -p "startup_mode:=$startup" -p startup_delay_s:=0.2 -p use_sim_time:=true -p "input_wait_s:=$input_wait" -p "policy_timeout_s:=$policy_timeout"
 start_node fake_hw "$bin/fake_hw" --summary "$summary" --ros-args \
     -p "pacing:=$pacing" -p "fixed_base:=$fixed_base" -p "duration_s:=$seconds"
 fake_hw_pid="${L04_PIDS[-1]}"

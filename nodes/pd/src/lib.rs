@@ -46,6 +46,8 @@ pub struct PdParams {
     pub torque_feasible_targets: bool,
     pub kp_scale: f64,
     pub kd_scale: f64,
+    /// Walking with a policy: no policy action for this long → stand (0: no policy expected).
+    pub policy_timeout_s: f64,
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize, Serialize)]
@@ -75,6 +77,7 @@ impl PdParams {
             ("input_wait_s", self.input_wait_s, false),
             ("tilt_limit_rad", self.tilt_limit_rad, true),
             ("kp_scale", self.kp_scale, false),
+            ("policy_timeout_s", self.policy_timeout_s, false),
             ("kd_scale", self.kd_scale, false),
         ] {
             let ok = v.is_finite() && if min_exclusive { v > 0.0 } else { v >= 0.0 };
@@ -228,6 +231,7 @@ pub struct PdNode {
     last_q: Vec<f64>,
     first_state_s: Option<f64>,
     startup_done: bool,
+    last_policy_action_s: Option<f64>,
     pending: Vec<Transition>,
     pub counters: PdCounters,
     pub last_fault: Option<Fault>,
@@ -257,6 +261,7 @@ impl PdNode {
             last_q: vec![0.0; n],
             first_state_s: None,
             startup_done: false,
+            last_policy_action_s: None,
             pending: Vec::new(),
             counters: PdCounters::default(),
             last_fault: None,
@@ -301,6 +306,11 @@ impl PdNode {
             self.pending.push(Transition { mode, slot, stamp_s, reason });
         }
         self.mode = mode;
+    }
+
+    /// A policy action stamped `stamp_s` arrived (the policy is alive).
+    pub fn on_policy_action(&mut self, stamp_s: f64) {
+        self.last_policy_action_s = Some(stamp_s);
     }
 
     /// Seconds of stand ramp left (0 when done or not standing).
@@ -394,6 +404,15 @@ impl PdNode {
             self.startup();
         }
 
+        if self.mode == Mode::Walk && self.params.policy_timeout_s > 0.0 {
+            // Gait already walks on the feedforward alone when actions stop; after the
+            // timeout the robot stands instead of walking blind.
+            let silent_s = self.last_policy_action_s.map_or(f64::INFINITY, |t| state.stamp_s - t);
+            if silent_s >= self.params.policy_timeout_s - STAMP_EPS_S {
+                tracing::warn!("no policy action for {:.3} s: stand", silent_s.min(1e9));
+                self.enter(Mode::Stand, format!("policy silent for {} s", self.params.policy_timeout_s));
+            }
+        }
         if self.mode == Mode::Walk {
             match targets {
                 Some(t) if t.position.len() != n => self.fault(Fault::TargetLength { found: t.position.len(), expected: n }),

@@ -7,7 +7,7 @@ use std::collections::VecDeque;
 use std::time::{Duration, Instant};
 
 use clap::Parser;
-use l04_msgs::l04_msgs::{ControlMode, JointEfforts, JointTargets};
+use l04_msgs::l04_msgs::{ControlMode, JointEfforts, JointTargets, PolicyAction};
 use l04_msgs::rosgraph_msgs::Clock;
 use l04_msgs::sensor_msgs::{Imu, JointState};
 use l04_msgs::std_msgs::Header;
@@ -50,6 +50,7 @@ fn run(argv: Vec<String>, ros: RosArgs) -> Result<(), NodeError> {
     let imu_sub = shell.subscription::<Imu>("imu/data", qos::control())?;
     let targets_sub = shell.subscription::<JointTargets>("joint_targets", qos::control())?;
     let states_sub = shell.subscription::<JointState>("joint_states", qos::control())?;
+    let action_sub = shell.subscription::<PolicyAction>("policy/action", qos::control())?;
     let clock_sub = if pd.params().use_sim_time { Some(shell.subscription::<Clock>("/clock", qos::default())?) } else { None };
     let mut sim_now_s: Option<f64> = None;
     let mut last_state_s = f64::NEG_INFINITY;
@@ -102,6 +103,9 @@ fn run(argv: Vec<String>, ros: RosArgs) -> Result<(), NodeError> {
         shell.wait(Duration::from_millis(5));
         drain_imu(&mut imu);
         drain_targets(&mut targets);
+        while let Ok(Some((action, _))) = action_sub.take() {
+            pd.on_policy_action(action.header.stamp.as_secs_f64());
+        }
         while let Some((name, value)) = param_updates.next() {
             match l04_ros::params::as_f64(&value).map(|v| pd.set_tunable(&name, v)) {
                 Some(Ok(())) => tracing::info!("parameter {name} = {value:?}"),

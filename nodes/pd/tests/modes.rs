@@ -26,6 +26,7 @@ fn cfg(startup: StartupMode) -> PdParams {
         torque_feasible_targets: false,
         kp_scale: 1.0,
         kd_scale: 1.0,
+        policy_timeout_s: 0.0,
     }
 }
 
@@ -224,4 +225,30 @@ fn the_startup_rule_waits_for_the_imu() {
     assert!(rig.pd.last_fault.is_none(), "waiting is not a fault");
     rig.tick(None);
     assert_eq!(rig.pd.mode(), Mode::Stand);
+}
+
+#[test]
+fn walking_with_a_silent_policy_stands_after_the_timeout() {
+    let p = params();
+    let mut c = cfg(StartupMode::Walk);
+    c.policy_timeout_s = 0.1;
+    let mut rig = Rig::new(StartupMode::Walk);
+    rig.pd = PdNode::new(&p, c).unwrap();
+    let target = |slot: u64| StampedTargets { slot, stamp_s: slot as f64 * 1e-3, position: p.robot.default_positions() };
+    // Actions arrive every 25 ms while walking: stays in walk.
+    for _ in 0..1500 {
+        if rig.slot % 25 == 0 {
+            rig.pd.on_policy_action(rig.slot as f64 * 1e-3);
+        }
+        let t = target(rig.slot);
+        rig.tick(Some(&t));
+    }
+    assert_eq!(rig.pd.mode(), Mode::Walk);
+    // Then silence: 100 ms later it stands (not damping: the robot is fine, the policy is not).
+    for _ in 0..100 {
+        let t = target(rig.slot);
+        rig.tick(Some(&t));
+    }
+    assert_eq!(rig.pd.mode(), Mode::Stand);
+    assert!(rig.pd.take_transitions().last().unwrap().reason.contains("policy silent"));
 }
