@@ -498,18 +498,37 @@ mod kernel {
     #[target_feature(enable = "avx2,fma")]
     unsafe fn dense_fma(w: &[f32], b: &[f32], x: &[f32], y: &mut [f32]) {
         let k = x.len();
-        for (o, yo) in y.iter_mut().enumerate() {
+        let body = k / 8 * 8;
+        let (xc, xr) = x.split_at(body);
+        // Four rows at a time: each 8-wide chunk of x is loaded once for four FMAs.
+        let mut o = 0;
+        while o + 4 <= y.len() {
+            let rows: [&[f32]; 4] = std::array::from_fn(|r| &w[(o + r) * k..(o + r + 1) * k]);
+            let mut acc = [[0.0f32; 8]; 4];
+            for (c, v) in xc.chunks_exact(8).enumerate() {
+                for r in 0..4 {
+                    let row = &rows[r][c * 8..c * 8 + 8];
+                    for l in 0..8 {
+                        acc[r][l] = row[l].mul_add(v[l], acc[r][l]);
+                    }
+                }
+            }
+            for r in 0..4 {
+                let tail: f32 = rows[r][body..].iter().zip(xr).map(|(a, b)| a * b).sum();
+                y[o + r] = b[o + r] + acc[r].iter().sum::<f32>() + tail;
+            }
+            o += 4;
+        }
+        for o in o..y.len() {
             let row = &w[o * k..(o + 1) * k];
             let mut acc = [0.0f32; 8];
-            let (rc, rr) = row.split_at(k / 8 * 8);
-            let (xc, xr) = x.split_at(rc.len());
-            for (r, v) in rc.chunks_exact(8).zip(xc.chunks_exact(8)) {
+            for (r, v) in row[..body].chunks_exact(8).zip(xc.chunks_exact(8)) {
                 for l in 0..8 {
                     acc[l] = r[l].mul_add(v[l], acc[l]);
                 }
             }
-            let tail: f32 = rr.iter().zip(xr).map(|(a, b)| a * b).sum();
-            *yo = b[o] + acc.iter().sum::<f32>() + tail;
+            let tail: f32 = row[body..].iter().zip(xr).map(|(a, b)| a * b).sum();
+            y[o] = b[o] + acc.iter().sum::<f32>() + tail;
         }
     }
 }
