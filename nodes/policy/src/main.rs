@@ -63,6 +63,7 @@ fn run(argv: Vec<String>, ros: RosArgs) -> Result<(), NodeError> {
     let mut last_stamp_s = 0.0;
     let mut stats = LoopStats::new(late_after);
     let mut last_skip = None;
+    let mut skipped_reported = 0;
     let drain = |joint: &mut Option<JointState>, imu: &mut Option<StampedImu>| {
         while let Ok(Some((m, _))) = js_sub.take() {
             *joint = Some(m);
@@ -122,7 +123,9 @@ fn run(argv: Vec<String>, ros: RosArgs) -> Result<(), NodeError> {
             if node.counters.steps % 40 == 0 {
                 let c = node.counters;
                 let summary = stats.summary();
-                let level = if summary.overruns > 0 || c.skipped > 0 { Level::Warn } else { Level::Ok };
+                // Warn for a window with late or skipped steps; the totals stay in the values.
+                let level = if summary.overruns > 0 || c.skipped > skipped_reported { Level::Warn } else { Level::Ok };
+                skipped_reported = c.skipped;
                 diagnostics.publish(gait.header.stamp, level, "inferring", &summary, &[
                     ("published", c.published.to_string()),
                     ("skipped", c.skipped.to_string()),

@@ -77,3 +77,27 @@ fn commands_are_clamped_and_ramp_at_the_accel_limit() {
     let [vx, vy, _] = n.command();
     assert!((vx - 0.6).abs() < 1e-9 && (vy + 0.1).abs() < 1e-9, "{vx} {vy}");
 }
+
+#[test]
+fn an_unrenewed_command_is_zeroed_after_the_timeout_when_one_is_set() {
+    let (mut n, p) = node();
+    let q = p.robot.default_positions();
+    let qd = vec![0.0; q.len()];
+    let mut policy = n.policy().clone();
+    policy.params.cmd_vel.timeout_s = 0.5;
+    let mlp = Mlp::load(&root().join("crates/l04_policy/tests/fixtures/policy_40x6.onnx")).unwrap();
+    n = PolicyNode::new(&p, policy, mlp);
+    let forward = Twist { linear: Vector3 { x: 0.3, y: 0.0, z: 0.0 }, angular: Vector3::default() };
+    n.set_command(&forward, 0.1);
+    let mut step = |n: &mut PolicyNode, t: f64| n.step(&gait((t * 1000.0).round() as u64), Some((t, &q, &qd)), Some(&imu(t))).unwrap();
+    // 1 m/s² reaches 0.3 m/s in 12 steps of 25 ms; at 0.55 s the command is 0.45 s old.
+    for k in 0..=18u64 {
+        step(&mut n, 0.1 + 0.025 * k as f64);
+    }
+    assert!((n.command()[0] - 0.3).abs() < 1e-9, "reached the command: {:?}", n.command());
+    // Nobody renews it: past 0.5 s the target is zero and the command ramps down to it.
+    for k in 19..=60u64 {
+        step(&mut n, 0.1 + 0.025 * k as f64);
+    }
+    assert_eq!(n.command()[0], 0.0);
+}
