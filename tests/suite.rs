@@ -504,13 +504,29 @@ fn with_a_policy_in_the_loop_every_step_is_answered_and_applied_to_its_tick() {
     let mut probe = Probe::new(&suite);
     let gs_sub = probe.subscribe::<GaitState>("gait/state");
     let action_sub = probe.subscribe::<l04_msgs::l04_msgs::PolicyAction>("policy/action");
+    // A user steering as `ros2 topic pub -r 10 /cmd_vel ...` would: 0.3 m/s forward, 2 m/s asked sideways (clamped).
+    let cmd_pub = probe.shell.publisher::<l04_msgs::geometry_msgs::Twist>("cmd_vel", l04_ros::qos::default()).unwrap();
+    let twist = l04_msgs::geometry_msgs::Twist {
+        linear: l04_msgs::geometry_msgs::Vector3 { x: 0.3, y: 2.0, z: 0.0 },
+        angular: l04_msgs::geometry_msgs::Vector3::default(),
+    };
     let (mut states, mut actions) = (Vec::new(), Vec::new());
+    let mut last_sent = std::time::Instant::now();
     run_until_exit(&mut suite, &mut probe, "fake_hw", Duration::from_secs(120), |_| {
         drain(&gs_sub, &mut states);
         drain(&action_sub, &mut actions);
+        if last_sent.elapsed() > Duration::from_millis(100) {
+            let _ = cmd_pub.publish(twist);
+            last_sent = std::time::Instant::now();
+        }
     });
     let logs = suite.logs();
     assert!(suite.log("policy").contains("contract matches params/"), "{logs}");
+    let command = probe.diag.get("policy: loop").and_then(|d| d.get("command")).cloned().unwrap_or_default();
+    println!("policy's smoothed command at the end: {command}");
+    let values: Vec<f64> = command.trim_matches(['[', ']']).split(',').filter_map(|v| v.trim().parse().ok()).collect();
+    let want = [0.3, 0.3, 0.0]; // vx as sent; vy clamped to cmd_vel.max[1] = 0.3; wz 0
+    assert!(values.len() == 3 && values.iter().zip(want).all(|(v, w)| (v - w).abs() < 1e-9), "command {command}");
     let answered: std::collections::HashMap<u64, [f64; 6]> = actions.iter().map(|a| (a.gait_tick, a.action)).collect();
     // Every policy step but the last (fake_hw stopped) got its action, stamped with its tick.
     let steps: Vec<u64> = states.iter().map(|s| s.tick).collect();
