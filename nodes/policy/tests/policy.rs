@@ -89,7 +89,7 @@ fn an_unrenewed_command_is_zeroed_after_the_timeout_when_one_is_set() {
     n = PolicyNode::new(&p, policy, mlp);
     let forward = Twist { linear: Vector3 { x: 0.3, y: 0.0, z: 0.0 }, angular: Vector3::default() };
     n.set_command(&forward, 0.1);
-    let mut step = |n: &mut PolicyNode, t: f64| n.step(&gait((t * 1000.0).round() as u64), Some((t, &q, &qd)), Some(&imu(t))).unwrap();
+    let step = |n: &mut PolicyNode, t: f64| n.step(&gait((t * 1000.0).round() as u64), Some((t, &q, &qd)), Some(&imu(t))).unwrap();
     // 1 m/s² reaches 0.3 m/s in 12 steps of 25 ms; at 0.55 s the command is 0.45 s old.
     for k in 0..=18u64 {
         step(&mut n, 0.1 + 0.025 * k as f64);
