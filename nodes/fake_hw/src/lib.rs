@@ -8,7 +8,7 @@
 
 use std::path::PathBuf;
 
-use l04_math::{ImuSample, MotorMap, ImuMount, SeededRng, Side};
+use l04_math::{ImuMount, ImuSample, JointPd, MotorMap, PdGains, SeededRng, Side, TargetClamp};
 use l04_msgs::l04_msgs::{MotorCommand, MotorState};
 use l04_params::Params;
 use l04_sim::{L04Sim, SimError};
@@ -164,7 +164,8 @@ pub struct FakeHardware {
     sim: L04Sim,
     map: MotorMap,
     mount: ImuMount,
-    damping_kd: Vec<f64>,
+    /// The drivers' own damping: kp = 0, kd = scale · robot.yaml kd, robot.yaml effort limits.
+    damping_pd: JointPd,
     tick: u64,
     /// Canonical efforts of the last accepted command.
     command: Vec<f64>,
@@ -212,7 +213,11 @@ impl FakeHardware {
             sim,
             map: params.hardware.motor_map().clone(),
             mount: *params.hardware.imu_mount(),
-            damping_kd: robot.joints().iter().map(|j| j.gains.kd * cfg.driver_damping_scale).collect(),
+            damping_pd: JointPd::new(
+                robot.joints().iter().map(|j| PdGains::damping(j.gains.kd * cfg.driver_damping_scale)).collect(),
+                robot.joints().iter().map(|j| j.pd_limits()).collect(),
+                TargetClamp::PositionOnly,
+            ),
             tick: 0,
             command: vec![0.0; n],
             last_command_s: None,
@@ -329,10 +334,10 @@ impl FakeHardware {
         self.damping = !fresh;
         if self.damping {
             self.counters.damped_ticks += 1;
+            // The shared PD law with kp = 0 (target = measured position): τ = −kd·q̇, clamped.
+            self.sim.joint_positions(&mut self.q);
             self.sim.joint_velocities(&mut self.qd);
-            for ((a, kd), qd) in self.applied.iter_mut().zip(&self.damping_kd).zip(&self.qd) {
-                *a = -kd * qd;
-            }
+            self.damping_pd.efforts(&self.q, &self.q, &self.qd, &mut self.applied).expect("sized from the robot");
         } else {
             self.applied.copy_from_slice(&self.command);
         }
