@@ -12,7 +12,7 @@ use std::time::{Duration, Instant};
 
 use l04_msgs::RosMessage;
 use l04_msgs::diagnostic_msgs::DiagnosticArray;
-use l04_msgs::std_srvs::{TriggerRequest, TriggerResponse};
+use l04_msgs::std_srvs::TriggerResponse;
 use l04_ros::{NodeShell, RosArgs, open_context_in, qos};
 use ros2_client::Subscription;
 
@@ -222,25 +222,9 @@ impl Probe {
         self.diag.get(status)?.get(key)?.parse().ok()
     }
 
-    /// Calls a std_srvs/Trigger service, retrying until it answers or `timeout` passes.
+    /// Calls a std_srvs/Trigger service (l04_ros's call, as `l04 mode` uses it).
     pub fn trigger(&mut self, service: &str, timeout: Duration) -> Option<TriggerResponse> {
-        let client = self.shell.client::<TriggerRequest, TriggerResponse>(service, "std_srvs", "Trigger").expect("client");
-        let deadline = Instant::now() + timeout;
-        while Instant::now() < deadline {
-            // A request sent before the service matched is lost: resend each round.
-            if client.send_request(TriggerRequest::default()).is_err() {
-                std::thread::sleep(Duration::from_millis(50));
-                continue;
-            }
-            let round = Instant::now() + Duration::from_millis(500);
-            while Instant::now() < round {
-                self.shell.wait(Duration::from_millis(20));
-                if let Ok(Some((_, response))) = client.receive_response() {
-                    return Some(response);
-                }
-            }
-        }
-        None
+        self.shell.call_trigger(service, timeout).expect("client")
     }
 }
 

@@ -552,3 +552,34 @@ fn with_a_policy_in_the_loop_every_step_is_answered_and_applied_to_its_tick() {
     assert_eq!(s["counters"]["missed_deadlines"], 0, "{logs}");
     println!("policy in the loop: {checked} steps applied their answer; fake_hw {}", s["counters"]);
 }
+
+#[test]
+fn the_mode_services_latch_estop_until_damp() {
+    let _serial = serial();
+    let mut suite = Suite::new("mode-services");
+    suite
+        // Hanging: damping after the e-stop must not let the robot fall (a fall would damp again).
+        .spawn("fake_hw", &["--ros-args", "-p", "duration_s:=60.0", "-p", "fixed_base:=true"])
+        .spawn("bridge", &[])
+        .spawn("gait", &[])
+        .spawn("pd", &["--ros-args", "-p", "startup_mode:=stand", "-p", "stand_ramp_s:=0.3", "-p", "use_sim_time:=true", "-p", "input_wait_s:=0.05"]);
+    let mut probe = Probe::new(&suite);
+    let mode_sub = probe.subscribe::<ControlMode>("l04/mode");
+    let mut modes = Vec::new();
+    assert!(wait_for_mode(&mut probe, &mode_sub, &mut modes, ControlMode::STAND, Duration::from_secs(60)), "never stood\n{}", suite.logs());
+    let call = |probe: &mut Probe, service: &str| probe.trigger(service, Duration::from_secs(10)).unwrap_or_else(|| panic!("{service} did not answer"));
+    let estop = call(&mut probe, "l04/estop");
+    assert!(estop.success, "{}", estop.message);
+    let refused = call(&mut probe, "l04/stand");
+    assert!(!refused.success && refused.message.contains("e-stop is latched"), "{}", refused.message);
+    assert!(call(&mut probe, "l04/damp").success);
+    let stand = call(&mut probe, "l04/stand");
+    assert!(stand.success && stand.message == "mode: stand", "{}", stand.message);
+    // (Walk gating by the ramp is a unit test: lockstep runs faster than the wall-clock calls.)
+    probe.spin_until(Duration::from_secs(2), |_| false);
+    drain(&mode_sub, &mut modes);
+    let sequence: Vec<u8> = modes.iter().map(|m| m.mode).collect();
+    println!("modes: {sequence:?}");
+    let tail: Vec<u8> = sequence.iter().copied().skip_while(|m| *m != ControlMode::ESTOP).collect();
+    assert_eq!(tail, [ControlMode::ESTOP, ControlMode::DAMPING, ControlMode::STAND], "{sequence:?}\n{}", suite.logs());
+}

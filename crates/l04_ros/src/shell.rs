@@ -8,6 +8,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
 use l04_msgs::RosMessage;
+use l04_msgs::std_srvs::{TriggerRequest, TriggerResponse};
 use ros2_client::dds::rustdds::mio1::{Events, Interest, Poll, Token, event::Source};
 use ros2_client::dds::rustdds::DomainParticipantBuilder;
 use ros2_client::{
@@ -237,6 +238,35 @@ impl NodeShell {
             .map_err(dds(format!("client {service}")))?;
         self.register(&mut client, service)?;
         Ok(client)
+    }
+
+    /// Calls a std_srvs/Trigger service, resending until it answers or `timeout` passes (a
+    /// request sent before the service matched is lost). Only a response to one of this
+    /// call's own requests counts: replies share a topic, and a reply to an earlier client
+    /// (or an earlier resend) must not be taken for this call's. `Ok(None)`: no answer in time.
+    pub fn call_trigger(&mut self, service: &str, timeout: Duration) -> Result<Option<TriggerResponse>, ShellError> {
+        let client = self.client::<TriggerRequest, TriggerResponse>(service, "std_srvs", "Trigger")?;
+        let deadline = std::time::Instant::now() + timeout;
+        let mut sent = Vec::new();
+        while std::time::Instant::now() < deadline && self.running() {
+            match client.send_request(TriggerRequest::default()) {
+                Ok(id) => sent.push(id),
+                Err(_) => {
+                    std::thread::sleep(Duration::from_millis(50));
+                    continue;
+                }
+            }
+            let round = std::time::Instant::now() + Duration::from_millis(300);
+            while std::time::Instant::now() < round {
+                self.wait(Duration::from_millis(20));
+                while let Ok(Some((id, response))) = client.receive_response() {
+                    if sent.contains(&id) {
+                        return Ok(Some(response));
+                    }
+                }
+            }
+        }
+        Ok(None)
     }
 
     /// Sleeps until something arrives, a signal, or `timeout`. The caller then drains every

@@ -11,7 +11,6 @@ use l04_math::tilt_rad;
 use l04_msgs::diagnostic_msgs::DiagnosticArray;
 use l04_msgs::l04_msgs::ControlMode;
 use l04_msgs::nav_msgs::Odometry;
-use l04_msgs::std_srvs::{TriggerRequest, TriggerResponse};
 use l04_ros::{NodeShell, RosArgs, ShellError, qos};
 use nalgebra::{Quaternion, UnitQuaternion};
 
@@ -57,24 +56,14 @@ pub fn mode(args: ModeArgs) -> Result<(), RosError> {
         ModeName::Estop => "/l04/estop",
     };
     let mut shell = NodeShell::new("l04_cli", RosArgs::default())?;
-    let client = shell.client::<TriggerRequest, TriggerResponse>(service, "std_srvs", "Trigger")?;
-    let deadline = Instant::now() + Duration::from_secs_f64(args.timeout.max(0.1));
-    while Instant::now() < deadline && shell.running() {
-        // Requests sent before the service matched are lost: resend until one is answered.
-        let _ = client.send_request(TriggerRequest::default());
-        let round = Instant::now() + Duration::from_millis(300);
-        while Instant::now() < round {
-            shell.wait(Duration::from_millis(20));
-            if let Ok(Some((_, response))) = client.receive_response() {
-                if !response.success {
-                    return Err(RosError::Refused { service: service.into(), message: response.message });
-                }
-                println!("{service}: {}", response.message);
-                return Ok(());
-            }
+    match shell.call_trigger(service, Duration::from_secs_f64(args.timeout.max(0.1)))? {
+        None => Err(RosError::NoAnswer(service.into())),
+        Some(response) if !response.success => Err(RosError::Refused { service: service.into(), message: response.message }),
+        Some(response) => {
+            println!("{service}: {}", response.message);
+            Ok(())
         }
     }
-    Err(RosError::NoAnswer(service.into()))
 }
 
 fn mode_name(code: u8) -> &'static str {
