@@ -27,6 +27,7 @@
 pub mod feedforward;
 pub mod filter;
 pub mod hardware;
+pub mod hash;
 pub mod kinematics;
 pub mod observation;
 pub mod pd;
@@ -36,6 +37,7 @@ pub mod side;
 
 pub use feedforward::{Feedforward, FeedforwardError, FeedforwardParams, FeedforwardSample, FirstSwing, GaitMode};
 pub use filter::{FilterError, FilterKind, LowPass, LowPassDesign};
+pub use hash::fnv1a64;
 pub use hardware::{ImuMount, ImuSample, MotorMap, MotorMapError, Readings, ReadingsMut, Transmission, roll_pitch, tilt_rad};
 pub use kinematics::{
     FootPlacement, GeometryError, IkClamps, IkError, IkSolution, LegGeometry, LegLimits, LegPose, LowerBodyJoints,

@@ -150,9 +150,6 @@ impl Policy {
 /// joints, gains or limits changes it; comments and formatting do not.
 fn robot_hash(robot: &Robot) -> String {
     let text = serde_json::to_string(&robot.params).expect("plain data");
-    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
-    for b in text.bytes() {
-        h = (h ^ u64::from(b)).wrapping_mul(0x0000_0100_0000_01b3);
-    }
+    let h = l04_math::fnv1a64(text.bytes());
     format!("fnv1a64:{h:016x}")
 }

@@ -322,12 +322,6 @@ impl L04Sim {
 
     /// FNV-1a over the bits of `qpos` and `qvel`: equal hashes mean bit-identical states.
     pub fn state_hash(&self) -> u64 {
-        let mut h: u64 = 0xcbf2_9ce4_8422_2325;
-        for v in self.data.qpos().iter().chain(self.data.qvel()) {
-            for b in v.to_bits().to_le_bytes() {
-                h = (h ^ u64::from(b)).wrapping_mul(0x0000_0100_0000_01b3);
-            }
-        }
-        h
+        l04_math::fnv1a64(self.data.qpos().iter().chain(self.data.qvel()).flat_map(|v| v.to_bits().to_le_bytes()))
     }
 }
