@@ -1,6 +1,7 @@
 //! A 1 kHz schedule that sleeps to absolute deadlines (`clock_nanosleep` with TIMER_ABSTIME
 //! on CLOCK_MONOTONIC): a late wake-up does not shift every later tick, as a relative sleep
-//! would (measured here: relative sleeps gave 880 Hz, absolute deadlines 1000.0 Hz).
+//! would (../shared/brief/FACTS.md, measured on a machine like this one: relative sleeps gave
+//! 880 Hz, absolute deadlines 1000.0 Hz; here fake_hw's real-time runs achieve 1000.2–1000.3 Hz).
 
 use std::time::Duration;
 
@@ -83,8 +84,11 @@ mod tests {
 
     #[test]
     fn a_late_tick_is_caught_up_on_the_absolute_grid() {
-        // Behaviour, not timing: after a 3.5-period stall the next waits return at once
-        // (missed) until the grid is reached again, so 10 ticks still take ~10 periods.
+        // Behaviour, not timing: ticks at 2, 4, 6, ... ms. After a 7 ms stall at 2 ms the
+        // deadlines 4, 6 and 8 ms have passed: staying on the grid, those three waits return
+        // at once (three misses) and the ticks catch up. A ticker that restarted its grid
+        // after the stall would count one miss only. Sleeps never end early, so at least
+        // three misses is certain however loaded the machine is.
         let period = Duration::from_millis(2);
         let mut ticker = Ticker::new(period);
         let start = Instant::now();
@@ -93,8 +97,7 @@ mod tests {
         for _ in 0..9 {
             ticker.wait();
         }
-        let elapsed = start.elapsed();
-        assert!(ticker.missed >= 2, "missed {}", ticker.missed);
-        assert!(elapsed >= Duration::from_millis(19), "{elapsed:?}: the grid moved");
+        assert!(ticker.missed >= 3, "missed {}: the grid restarted instead of catching up", ticker.missed);
+        assert!(start.elapsed() >= Duration::from_millis(19), "ten ticks of 2 ms cannot take under 20 ms");
     }
 }
