@@ -256,13 +256,11 @@ impl L04Sim {
         self.data.xquat()[self.base_body]
     }
 
-    /// Roll and pitch of the base (rad, ZYX Euler, FLU).
+    /// Roll and pitch of the base (rad, ZYX Euler, FLU): the math crate's [`l04_math::roll_pitch`]
+    /// of the base orientation, as the fall detector and the policy compute them.
     pub fn base_roll_pitch(&self) -> (f64, f64) {
-        let m = self.data.xmat()[self.base_body];
-        // Row-major rotation matrix: roll = atan2(R32, R33), pitch = −asin(R31).
-        let roll = m[7].atan2(m[8]);
-        let pitch = -m[6].clamp(-1.0, 1.0).asin();
-        (roll, pitch)
+        let [w, x, y, z] = self.base_quat_wxyz();
+        l04_math::roll_pitch(&nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(w, x, y, z)))
     }
 
     pub fn imu(&self) -> ImuReading {
