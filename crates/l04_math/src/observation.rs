@@ -231,3 +231,9 @@ impl ObservationBuilder {
         Ok(())
     }
 }
+
+/// The action mapping shared by deployment and training: residual foot placement
+/// `clip(scale · output, ±clip)` per action term (paper frame; see [`ACTION_SIZE`]).
+pub fn action_residual(output: &[f64; ACTION_SIZE], scale: &[f64; ACTION_SIZE], clip: &[f64; ACTION_SIZE]) -> [f64; ACTION_SIZE] {
+    std::array::from_fn(|k| (scale[k] * output[k]).clamp(-clip[k], clip[k]))
+}

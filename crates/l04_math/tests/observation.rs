@@ -76,3 +76,13 @@ fn non_finite_inputs_and_bad_layouts_are_refused() {
     assert!(ObservationLayout::new(vec![bad]).is_err());
     assert!(ObservationLayout::new(vec![term(ObsTerm::Phase, 1.0, 0.0, 1.0, 0)]).is_err());
 }
+
+#[test]
+fn the_action_is_scaled_then_clipped_per_term() {
+    let scale = [0.05, 0.05, 0.03, 0.03, 0.03, 0.1];
+    let clip = [0.10, 0.10, 0.05, 0.04, 0.04, 0.3];
+    // 1.0 · 0.05 = 0.05 (inside); 3.0 · 0.05 = 0.15 → 0.10; −2.0 · 0.03 = −0.06 → −0.05; …
+    let r = l04_math::observation::action_residual(&[1.0, 3.0, -2.0, 1.0, 0.0, -5.0], &scale, &clip);
+    let want = [0.05, 0.10, -0.05, 0.03, 0.0, -0.3];
+    assert!(r.iter().zip(want).all(|(a, b)| (a - b).abs() < 1e-12), "{r:?}");
+}

@@ -169,7 +169,7 @@ impl PolicyNode {
         }
         self.last_raw = self.raw;
         let a = &self.policy.params.action;
-        let action = std::array::from_fn(|k| (a.scale[k] * self.raw[k]).clamp(-a.clip[k], a.clip[k]));
+        let action = l04_math::observation::action_residual(&self.raw, &a.scale, &a.clip);
         Ok(PolicyAction { header: gait.header.clone(), gait_tick: gait.tick, action })
     }
 
