@@ -4,18 +4,20 @@
 # unless ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET). pd brings the robot from damping to stand;
 # `l04 watch` prints what it does. Ctrl-C or SIGTERM stops every node.
 #
-#   launch_scripts/sim.sh [--seconds S] [--lockstep] [--hanging] [--walk]
+#   launch_scripts/sim.sh [--seconds S] [--realtime] [--hanging] [--walk]
 #     --seconds S  sim seconds to run (default 20; 0 = until Ctrl-C)
-#     --lockstep   step only when the controllers answered (default: real time, 1 kHz)
+#     --realtime   1 kHz on the wall clock (default: lockstep, each tick waits for the
+#                  controllers, so a stall of a loaded machine cannot trip a watchdog)
 #     --hanging    fixed base in the air (bring-up rig)
 #     --walk       after standing, walk (feedforward only until a policy lands: use --hanging)
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 cd "$root"
-seconds=20 pacing=realtime fixed_base=false startup=stand
+seconds=20 pacing=lockstep fixed_base=false startup=stand
 while [[ $# -gt 0 ]]; do
     case "$1" in
         --seconds) seconds="$2"; shift 2 ;;
+        --realtime) pacing=realtime; shift ;;
         --lockstep) pacing=lockstep; shift ;;
         --hanging) fixed_base=true; shift ;;
         --walk) startup=walk; shift ;;
