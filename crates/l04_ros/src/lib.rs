@@ -12,6 +12,7 @@ pub mod convert;
 pub mod node;
 pub mod params;
 pub mod qos;
+pub mod realtime;
 pub mod shell;
 pub mod stats;
 pub mod ticker;
@@ -20,6 +21,7 @@ pub use args::{ArgsError, RosArgs};
 pub use node::{CommonArgs, NodeError, Setup, node_main, setup};
 pub use params::{Declared, ParamUpdates};
 pub use shell::{DiscoveryRange, NodeShell, ShellError, init_logging, open_context, open_context_in};
+pub use realtime::{RealtimeParams, RealtimeReport};
 pub use stats::{Diagnostics, LatencyHistogram, Level, LoopStats, LoopSummary};
 pub use ticker::Ticker;
 

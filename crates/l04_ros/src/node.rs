@@ -57,6 +57,13 @@ pub fn setup<T: DeserializeOwned>(default_name: &str, default_file: &str, common
     Ok(Setup { params, config, ros })
 }
 
+/// Writes a node's end-of-run summary as pretty JSON to `path` (nothing without a path).
+pub fn write_summary(path: Option<&std::path::Path>, summary: &impl serde::Serialize) -> Result<(), std::io::Error> {
+    let Some(path) = path else { return Ok(()) };
+    let text = serde_json::to_string_pretty(summary).map_err(std::io::Error::other)?;
+    std::fs::write(path, text).map_err(|e| std::io::Error::new(e.kind(), format!("writing {}: {e}", path.display())))
+}
+
 /// The common `main`: splits `--ros-args`, installs logging, runs the node. `--help` and
 /// `--version` print and exit 0; an error prints its cause chain and exits 1 (2 for a bad
 /// command line).

@@ -115,12 +115,18 @@ impl NodeShell {
     /// A node serving its parameters (`ros2 param`); sets of the tunable ones arrive on the
     /// returned [`ParamUpdates`].
     pub fn with_parameters(default_name: &str, args: RosArgs, declared: Declared) -> Result<(Self, ParamUpdates), ShellError> {
+        Self::with_parameters_in(open_context()?, default_name, args, declared)
+    }
+
+    /// [`with_parameters`](Self::with_parameters) on an opened context (several nodes in one
+    /// process share one participant, as ROS 2 composition does).
+    pub fn with_parameters_in(context: Context, default_name: &str, args: RosArgs, declared: Declared) -> Result<(Self, ParamUpdates), ShellError> {
         let (values, validator, action, updates, started) = declared.into_hooks();
         let mut options = NodeOptions::new().enable_rosout(true).parameter_validator(validator).parameter_set_action(action);
         for (name, value) in values {
             options = options.declare_parameter(&name, value);
         }
-        let shell = Self::build(open_context()?, default_name, args, options)?;
+        let shell = Self::build(context, default_name, args, options)?;
         started.store(true, std::sync::atomic::Ordering::SeqCst);
         Ok((shell, updates))
     }

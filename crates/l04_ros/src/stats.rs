@@ -20,6 +20,12 @@ pub struct LoopStats {
     busy_sum: Duration,
     busy_max: Duration,
     window_overruns: u64,
+    /// Start of the previous tick (wall) and its stamp: the period and its jitter.
+    last_start: Option<(Instant, f64)>,
+    period_sum_s: f64,
+    periods: u64,
+    jitter_sq_sum_s2: f64,
+    jitter_max_s: f64,
     pub total_ticks: u64,
     pub total_overruns: u64,
 }
@@ -35,6 +41,11 @@ pub struct LoopSummary {
     pub busy_mean_us: f64,
     pub busy_max_us: f64,
     pub overruns: u64,
+    /// Mean wall time between tick starts.
+    pub period_mean_us: f64,
+    /// Deviation of each wall period from its stamp period (the hardware's): rms and worst.
+    pub jitter_rms_us: f64,
+    pub jitter_max_us: f64,
 }
 
 impl LoopStats {
@@ -49,6 +60,11 @@ impl LoopStats {
             busy_sum: Duration::ZERO,
             busy_max: Duration::ZERO,
             window_overruns: 0,
+            last_start: None,
+            period_sum_s: 0.0,
+            periods: 0,
+            jitter_sq_sum_s2: 0.0,
+            jitter_max_s: 0.0,
             total_ticks: 0,
             total_overruns: 0,
         }
@@ -56,6 +72,21 @@ impl LoopStats {
 
     /// One tick stamped `stamp_s` that took `busy` to compute.
     pub fn record(&mut self, stamp_s: f64, busy: Duration) {
+        let started = Instant::now().checked_sub(busy).unwrap_or_else(Instant::now);
+        self.record_started(stamp_s, started, busy);
+    }
+
+    /// [`record`](Self::record) with the tick's wall start given (tests, replays).
+    pub fn record_started(&mut self, stamp_s: f64, started: Instant, busy: Duration) {
+        if let Some((last, last_stamp_s)) = self.last_start {
+            let period_s = started.saturating_duration_since(last).as_secs_f64();
+            let jitter_s = period_s - (stamp_s - last_stamp_s);
+            self.period_sum_s += period_s;
+            self.periods += 1;
+            self.jitter_sq_sum_s2 += jitter_s * jitter_s;
+            self.jitter_max_s = self.jitter_max_s.max(jitter_s.abs());
+        }
+        self.last_start = Some((started, stamp_s));
         self.window_first_stamp_s.get_or_insert(stamp_s);
         self.window_last_stamp_s = stamp_s;
         self.window_ticks += 1;
@@ -87,8 +118,12 @@ impl LoopStats {
             busy_mean_us: if ticks > 0 { self.busy_sum.as_secs_f64() * 1e6 / ticks as f64 } else { 0.0 },
             busy_max_us: self.busy_max.as_secs_f64() * 1e6,
             overruns: self.window_overruns,
+            period_mean_us: if self.periods > 0 { self.period_sum_s * 1e6 / self.periods as f64 } else { 0.0 },
+            jitter_rms_us: if self.periods > 0 { (self.jitter_sq_sum_s2 / self.periods as f64).sqrt() * 1e6 } else { 0.0 },
+            jitter_max_us: self.jitter_max_s * 1e6,
         };
-        *self = Self { total_ticks: self.total_ticks, total_overruns: self.total_overruns, ..Self::new(self.budget) };
+        // The next window's first period runs from this window's last tick.
+        *self = Self { total_ticks: self.total_ticks, total_overruns: self.total_overruns, last_start: self.last_start, ..Self::new(self.budget) };
         s
     }
 }
@@ -121,6 +156,9 @@ impl Diagnostics {
             kv("loop_time_mean_us", format!("{:.1}", loop_summary.busy_mean_us)),
             kv("loop_time_max_us", format!("{:.1}", loop_summary.busy_max_us)),
             kv("overruns", loop_summary.overruns),
+            kv("period_mean_us", format!("{:.1}", loop_summary.period_mean_us)),
+            kv("jitter_rms_us", format!("{:.1}", loop_summary.jitter_rms_us)),
+            kv("jitter_max_us", format!("{:.1}", loop_summary.jitter_max_us)),
         ];
         values.extend(extra.iter().map(|(k, v)| kv(k, v)));
         let status = DiagnosticStatus {
@@ -165,6 +203,22 @@ mod tests {
         // The next window starts empty, the totals carry on.
         assert_eq!(s.summary().ticks, 0);
         assert_eq!((s.total_ticks, s.total_overruns), (1001, 2));
+    }
+
+    #[test]
+    fn jitter_is_the_wall_period_against_the_stamp_period() {
+        let mut s = LoopStats::new(Duration::from_micros(500));
+        let t0 = Instant::now();
+        // Stamps 1 ms apart; wall starts 1 ms apart except one tick 300 µs late (so the next
+        // period is 300 µs short): deviations 0, +300, −300, 0 µs.
+        let wall_us = [0u64, 1000, 2300, 3000, 4000];
+        for (k, us) in wall_us.iter().enumerate() {
+            s.record_started(k as f64 * 1e-3, t0 + Duration::from_micros(*us), Duration::from_micros(50));
+        }
+        let w = s.summary();
+        assert!((w.period_mean_us - 1000.0).abs() < 1e-6, "{w:?}");
+        assert!((w.jitter_max_us - 300.0).abs() < 1e-6, "{w:?}");
+        assert!((w.jitter_rms_us - (2.0f64 * 300.0 * 300.0 / 4.0).sqrt()).abs() < 1e-6, "{w:?}");
     }
 }
 

@@ -16,6 +16,8 @@ use l04_ros::convert::{fill_imu, imu_sample};
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
+pub mod runtime;
+
 /// How many recent states an effort message may answer (well beyond command_max_age_s at 1 kHz).
 const RECENT: usize = 64;
 
@@ -26,6 +28,9 @@ pub struct BridgeParams {
     pub imu_max_age_s: f64,
     pub command_max_age_s: f64,
     pub base_frame_id: String,
+    /// SCHED_FIFO, CPU affinity, mlockall of the loop thread (default: none).
+    #[serde(default)]
+    pub realtime: l04_ros::RealtimeParams,
 }
 
 /// Why an input was not forwarded.

@@ -16,7 +16,7 @@ fn params() -> Params {
 }
 
 fn bridge(p: &Params) -> Bridge {
-    Bridge::new(p, BridgeParams { imu_max_age_s: 0.01, command_max_age_s: 0.005, base_frame_id: "base".into() })
+    Bridge::new(p, BridgeParams { imu_max_age_s: 0.01, command_max_age_s: 0.005, base_frame_id: "base".into(), realtime: Default::default() })
 }
 
 /// What the drivers report for canonical (q, q̇, τ), via the shared motor map.

@@ -175,10 +175,7 @@ fn run(argv: Vec<String>, ros: RosArgs) -> Result<(), NodeError> {
         });
     }
     tracing::info!(ticks = summary.ticks, state_hash = %summary.state_hash, missed_deadlines = summary.counters.missed_deadlines, "fake_hw stopped");
-    if let Some(path) = cli.summary {
-        let text = serde_json::to_string_pretty(&summary).expect("plain data");
-        std::fs::write(&path, text).map_err(|e| NodeError::node(std::io::Error::new(e.kind(), format!("writing {}: {e}", path.display()))))?;
-    }
+    l04_ros::node::write_summary(cli.summary.as_deref(), &summary).map_err(NodeError::node)?;
     Ok(())
 }
 

@@ -14,6 +14,8 @@ use l04_msgs::l04_msgs::{ControlMode, GaitState, JointTargets};
 use l04_params::Params;
 use serde::{Deserialize, Serialize};
 
+pub mod runtime;
+
 /// `params/gait_node.yaml`.
 #[derive(Clone, Debug, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
@@ -22,6 +24,9 @@ pub struct GaitNodeParams {
     pub walk_start_delay_ticks: u64,
     pub expect_policy: bool,
     pub action_wait_s: f64,
+    /// SCHED_FIFO, CPU affinity, mlockall of the loop thread (default: none).
+    #[serde(default)]
+    pub realtime: l04_ros::RealtimeParams,
 }
 
 const N_LOWER: usize = LowerBodyJoints::COUNT;

@@ -12,7 +12,7 @@ fn params() -> Params {
 }
 
 fn node(p: &Params) -> GaitNode {
-    GaitNode::new(p, &GaitNodeParams { seed: 1, walk_start_delay_ticks: 25, expect_policy: false, action_wait_s: 0.0 })
+    GaitNode::new(p, &GaitNodeParams { seed: 1, walk_start_delay_ticks: 25, expect_policy: false, action_wait_s: 0.0, realtime: Default::default() })
 }
 
 fn mode(code: u8, tick: u64) -> ControlMode {

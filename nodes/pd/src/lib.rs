@@ -19,6 +19,8 @@ use l04_params::Params;
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
+pub mod runtime;
+
 /// Stamps are exact nanoseconds but ages are computed in f64 seconds: an age of exactly the
 /// limit must read as the limit (stale: "within 20 ms" means the 20th ms already damps),
 /// not as 1e-17 s under it.
@@ -48,6 +50,9 @@ pub struct PdParams {
     pub kd_scale: f64,
     /// Walking with a policy: no policy action for this long → stand (0: no policy expected).
     pub policy_timeout_s: f64,
+    /// SCHED_FIFO, CPU affinity, mlockall of the loop thread (default: none).
+    #[serde(default)]
+    pub realtime: l04_ros::RealtimeParams,
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize, Serialize)]

@@ -27,6 +27,7 @@ fn cfg(startup: StartupMode) -> PdParams {
         kp_scale: 1.0,
         kd_scale: 1.0,
         policy_timeout_s: 0.0,
+        realtime: Default::default(),
     }
 }
 

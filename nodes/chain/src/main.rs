@@ -1,0 +1,140 @@
+//! chain: bridge, gait and pd composed in one process, the composed low-latency mode.
+//!
+//! The same node types and runtimes as the separate `bridge`, `gait` and `pd` processes, as
+//! three ROS 2 nodes on one participant (so `ros2 node list`, their parameters and pd's
+//! services look the same), but the 1 kHz handoff is a function call: hw/motor_state →
+//! bridge → pd (previous slot's target) → bridge → hw/motor_command, then every canonical
+//! topic (joint_states, imu/data, joint_efforts, joint_targets, gait/state) is published for
+//! observers, and gait computes the next slot's target. Only the hardware link and the
+//! policy stay on DDS. A lockstep run gives the same states, tick for tick, as the separate
+//! processes (tests/suite.rs checks the state hash).
+//!
+//! Parameters: each component reads its own section (`bridge:`, `gait:`, `pd:`) of
+//! params/bridge.yaml, gait_node.yaml and pd.yaml, or of the `--params-file`s given;
+//! `-p` names the component: `-p pd.startup_mode:=stand`. The loop thread takes pd's
+//! `realtime` block.
+
+use std::path::PathBuf;
+use std::time::{Duration, Instant};
+
+use clap::Parser;
+use l04_bridge::BridgeParams;
+use l04_bridge::runtime::BridgeRuntime;
+use l04_gait::GaitNodeParams;
+use l04_gait::runtime::GaitRuntime;
+use l04_msgs::l04_msgs::MotorState;
+use l04_msgs::sensor_msgs::Imu;
+use l04_params::{NodeParamsSource, Params};
+use l04_pd::PdParams;
+use l04_pd::runtime::{PdRuntime, mode_message};
+use l04_ros::{CommonArgs, NodeError, NodeShell, RosArgs, qos};
+use thiserror::Error;
+
+const COMPONENTS: [&str; 3] = ["bridge", "gait", "pd"];
+
+/// The 1 kHz chain in one process (bridge + gait + pd, no DDS between them).
+#[derive(Parser, Debug)]
+#[command(name = "chain", version)]
+struct Cli {
+    #[command(flatten)]
+    common: CommonArgs,
+    /// Write the bridge's counters and the state → command latency as JSON here on exit.
+    #[arg(long)]
+    summary: Option<PathBuf>,
+}
+
+#[derive(Debug, Error)]
+enum ChainArgsError {
+    #[error("-r __node:= would give bridge, gait and pd one name; the chain keeps their own (use __ns:= to move them)")]
+    NodeRename,
+    #[error("-p {key}: name the component, one of bridge, gait, pd (e.g. -p pd.startup_mode:=stand)")]
+    Unqualified { key: String },
+}
+
+fn main() -> std::process::ExitCode {
+    l04_ros::node_main(run)
+}
+
+/// One component's parameter sources: its default file unless `--params-file`s are given
+/// (each component then picks its own section), and the `-p component.key` overrides.
+fn source(ros: &RosArgs, dir: &std::path::Path, component: &str, default_file: &str) -> NodeParamsSource {
+    let prefix = format!("{component}.");
+    let files = if ros.params_files.is_empty() { vec![dir.join(default_file)] } else { ros.params_files.clone() };
+    let overrides = ros.params.iter().filter_map(|(k, v)| Some((k.strip_prefix(&prefix)?.to_owned(), v.clone()))).collect();
+    NodeParamsSource { files, overrides }
+}
+
+fn run(argv: Vec<String>, ros: RosArgs) -> Result<(), NodeError> {
+    let cli = Cli::try_parse_from(argv)?;
+    if ros.node_name.is_some() {
+        return Err(NodeError::node(ChainArgsError::NodeRename));
+    }
+    if let Some((key, _)) = ros.params.iter().find(|(k, _)| !COMPONENTS.iter().any(|c| k.starts_with(&format!("{c}.")))) {
+        return Err(NodeError::node(ChainArgsError::Unqualified { key: key.clone() }));
+    }
+    let dir = cli.common.params_dir.clone().unwrap_or_else(l04_params::default_params_dir);
+    let params = Params::load(&dir)?;
+    let ns = ros.namespace.clone().unwrap_or_else(|| "/".into());
+    let bridge_cfg: BridgeParams = l04_params::read_node_params(&ns, "bridge", &source(&ros, &dir, "bridge", "bridge.yaml"))?;
+    let gait_cfg: GaitNodeParams = l04_params::read_node_params(&ns, "gait", &source(&ros, &dir, "gait", "gait_node.yaml"))?;
+    let pd_cfg: PdParams = l04_params::read_node_params(&ns, "pd", &source(&ros, &dir, "pd", "pd.yaml"))?;
+    let realtime = pd_cfg.realtime.clone();
+    let input_wait = Duration::from_secs_f64(pd_cfg.input_wait_s.max(0.0));
+
+    // One participant for the three nodes; each keeps its name, parameters and topics.
+    let context = l04_ros::open_context()?;
+    let read_only = |values| l04_ros::Declared::read_only(values);
+    let (mut hw_shell, _) = NodeShell::with_parameters_in(context.clone(), "bridge", ros.clone(), read_only(l04_ros::params::flatten(&bridge_cfg)))?;
+    let (mut gait_shell, _) = NodeShell::with_parameters_in(context.clone(), "gait", ros.clone(), read_only(l04_ros::params::flatten(&gait_cfg)))?;
+    let (_pd_shell, mut pd) = PdRuntime::new(context, ros, &params, pd_cfg)?;
+    let mut bridge = BridgeRuntime::new(&mut hw_shell, &params, bridge_cfg)?;
+    let mut gait = GaitRuntime::new(&mut gait_shell, &params, &gait_cfg)?;
+    let state_sub = hw_shell.subscription::<MotorState>("hw/motor_state", qos::control())?;
+    let imu_sub = hw_shell.subscription::<Imu>("hw/imu", qos::control())?;
+    l04_ros::realtime::apply(&realtime);
+    tracing::info!("chain up: bridge → pd → bridge in-process, gait after each command");
+
+    let drain_imu = |bridge: &mut BridgeRuntime, pd: &mut l04_pd::runtime::PdRuntime| {
+        while let Ok(Some((msg, _))) = imu_sub.take() {
+            if let Some(imu) = bridge.on_imu(&msg) {
+                pd.push_imu(imu);
+                bridge.publish_imu();
+            }
+        }
+    };
+    while hw_shell.running() {
+        hw_shell.wait(Duration::from_millis(5));
+        drain_imu(&mut bridge, &mut pd);
+        pd.handle_requests();
+        gait.take_actions();
+        while let Ok(Some((msg, _))) = state_sub.take() {
+            let started = Instant::now();
+            if bridge.on_motor_state(&msg, started).is_none() {
+                bridge.report();
+                continue;
+            }
+            // The IMU sample of this tick comes on its own topic, right behind the state.
+            let deadline = started + input_wait;
+            while !pd.inputs_ready(bridge.joint_state()) && Instant::now() < deadline && hw_shell.running() {
+                hw_shell.wait(deadline.saturating_duration_since(Instant::now()));
+                drain_imu(&mut bridge, &mut pd);
+            }
+            let efforts = pd.on_state(bridge.joint_state(), started);
+            bridge.on_efforts(efforts);
+            // The command is out; now the observers' copies and the next slot's target.
+            bridge.publish_joint_state();
+            pd.publish_efforts();
+            let targets = gait.on_joint_state(&mut gait_shell, bridge.joint_state());
+            pd.push_targets(targets);
+            bridge.report();
+            pd.report();
+        }
+        for t in pd.watch() {
+            gait.gait.on_mode(&mode_message(&t));
+        }
+    }
+    let c = bridge.bridge.counters;
+    tracing::info!(states = c.states, commands = c.commands, "chain stopped");
+    l04_ros::node::write_summary(cli.summary.as_deref(), &bridge.summary()).map_err(NodeError::node)?;
+    Ok(())
+}

@@ -1,0 +1,224 @@
+//! pd's runtime around [`PdNode`]: its publishers, the mode services, live parameters, the
+//! policy's heartbeat, the state watchdog (wall clock or /clock), the recent inputs and
+//! `/diagnostics`. Shared by the `pd` binary (inputs from DDS) and the composed chain
+//! (inputs handed over in-process).
+
+use std::collections::VecDeque;
+use std::time::{Duration, Instant};
+
+use l04_msgs::l04_msgs::{ControlMode, JointEfforts, JointTargets, PolicyAction};
+use l04_msgs::rosgraph_msgs::Clock;
+use l04_msgs::sensor_msgs::{Imu, JointState};
+use l04_msgs::std_msgs::Header;
+use l04_msgs::std_srvs::{TriggerRequest, TriggerResponse};
+use l04_params::Params;
+use l04_ros::{Diagnostics, Level, LoopStats, NodeError, NodeShell, ParamUpdates, RosArgs, ShellError, qos, stamp, tick_slot};
+use ros2_client::{Context, Publisher, Server, Subscription};
+
+use crate::{Mode, PdNode, PdParams, Request, StampedImu, StampedTargets, StateIn, Transition};
+
+/// Recent targets by slot: pd applies the previous slot's target, whatever arrived since.
+const TARGET_HISTORY: usize = 8;
+
+pub struct PdRuntime {
+    pub pd: PdNode,
+    hz: u32,
+    efforts_pub: Publisher<JointEfforts>,
+    mode_pub: Publisher<ControlMode>,
+    diagnostics: Diagnostics,
+    services: Vec<(Request, Server<TriggerRequest, TriggerResponse>)>,
+    param_updates: ParamUpdates,
+    action_sub: Subscription<PolicyAction>,
+    clock_sub: Option<Subscription<Clock>>,
+    sim_now_s: Option<f64>,
+    last_state_s: f64,
+    last_state_at: Instant,
+    state_timed_out: bool,
+    /// The newest IMU sample and the recent joint targets.
+    pub imu: Option<StampedImu>,
+    targets: VecDeque<StampedTargets>,
+    efforts: JointEfforts,
+    stats: LoopStats,
+}
+
+/// `/l04/mode` for a transition.
+pub fn mode_message(t: &Transition) -> ControlMode {
+    ControlMode { header: Header { stamp: stamp(t.stamp_s), frame_id: String::new() }, tick: t.slot, mode: t.mode.code(), reason: t.reason.clone() }
+}
+
+impl PdRuntime {
+    /// The pd node (its parameters served, the tunable ones live) and its runtime.
+    pub fn new(context: Context, ros: RosArgs, params: &Params, config: PdParams) -> Result<(NodeShell, Self), NodeError> {
+        let hz = params.gait.params.rates.hardware_hz;
+        let pd = PdNode::new(params, config).map_err(NodeError::node)?;
+        let n = params.robot.joints().len();
+        // `use_sim_time` is ours (the state watchdog on /clock): declared to ros2-client it
+        // would open its own /clock reader typed builtin_interfaces/Time, a second type on /clock.
+        let mut values = l04_ros::params::flatten(pd.params());
+        values.retain(|(name, _)| name != "use_sim_time");
+        let declared = l04_ros::Declared { values, tunable: crate::TUNABLE };
+        let (mut shell, param_updates) = NodeShell::with_parameters_in(context, "pd", ros, declared)?;
+        let services = [(Request::Stand, "l04/stand"), (Request::Walk, "l04/walk"), (Request::Damp, "l04/damp"), (Request::Estop, "l04/estop")]
+            .into_iter()
+            .map(|(r, name)| Ok((r, shell.server(name, "std_srvs", "Trigger")?)))
+            .collect::<Result<_, ShellError>>()?;
+        let clock_sub = if pd.params().use_sim_time { Some(shell.subscription::<Clock>("/clock", qos::default())?) } else { None };
+        let rt = Self {
+            hz,
+            efforts_pub: shell.publisher("joint_efforts", qos::control())?,
+            mode_pub: shell.publisher("l04/mode", qos::latched())?,
+            diagnostics: Diagnostics::new(shell.publisher("/diagnostics", qos::default())?, shell.name(), "l04/pd"),
+            services,
+            param_updates,
+            action_sub: shell.subscription("policy/action", qos::control())?,
+            clock_sub,
+            sim_now_s: None,
+            last_state_s: f64::NEG_INFINITY,
+            last_state_at: Instant::now(),
+            state_timed_out: false,
+            imu: None,
+            targets: VecDeque::with_capacity(TARGET_HISTORY),
+            efforts: JointEfforts { effort: vec![0.0; n], ..JointEfforts::default() },
+            stats: LoopStats::new(Duration::from_micros(200)),
+            pd,
+        };
+        rt.publish_mode(&Transition { mode: rt.pd.mode(), slot: 0, stamp_s: 0.0, reason: "started".into() });
+        Ok((shell, rt))
+    }
+
+    fn publish_mode(&self, t: &Transition) {
+        if let Err(e) = self.mode_pub.publish(mode_message(t)) {
+            tracing::error!("mode not published: {e:?}");
+        }
+    }
+
+    /// A new IMU sample (from `imu/data` or the bridge in-process).
+    pub fn push_imu(&mut self, msg: &Imu) {
+        // The bridge already refused non-finite samples; refuse again rather than trust.
+        if let Some(sample) = l04_ros::convert::imu_sample(msg) {
+            self.imu = Some(StampedImu { stamp_s: msg.header.stamp.as_secs_f64(), sample });
+        }
+    }
+
+    /// New joint targets (from `joint_targets` or gait in-process); no allocation once the
+    /// history is full.
+    pub fn push_targets(&mut self, t: &JointTargets) {
+        let mut entry = if self.targets.len() == TARGET_HISTORY {
+            self.targets.pop_front().expect("full")
+        } else {
+            StampedTargets { slot: 0, stamp_s: 0.0, position: Vec::with_capacity(t.position.len()) }
+        };
+        entry.slot = t.tick;
+        entry.stamp_s = t.header.stamp.as_secs_f64();
+        entry.position.clear();
+        entry.position.extend_from_slice(&t.position);
+        self.targets.push_back(entry);
+    }
+
+    /// Whether this tick's inputs are in: the IMU sample of the state's stamp and, walking,
+    /// the target of the previous slot.
+    pub fn inputs_ready(&self, state: &JointState) -> bool {
+        let stamp_s = state.header.stamp.as_secs_f64();
+        let slot = tick_slot(&state.header.stamp, self.hz);
+        self.imu.as_ref().is_some_and(|i| i.stamp_s >= stamp_s)
+            && (self.pd.mode() != Mode::Walk || self.targets.iter().any(|t| t.slot + 1 >= slot))
+    }
+
+    /// Policy heartbeats, live parameter sets and mode service calls that are waiting.
+    pub fn handle_requests(&mut self) {
+        while let Ok(Some((action, _))) = self.action_sub.take() {
+            self.pd.on_policy_action(action.header.stamp.as_secs_f64());
+        }
+        while let Some((name, value)) = self.param_updates.next() {
+            match l04_ros::params::as_f64(&value).map(|v| self.pd.set_tunable(&name, v)) {
+                Some(Ok(())) => tracing::info!("parameter {name} = {value:?}"),
+                Some(Err(e)) => tracing::warn!("parameter {name} = {value:?} refused: {e}"),
+                None => tracing::warn!("parameter {name} = {value:?} refused: not a number"),
+            }
+        }
+        for (request, server) in &self.services {
+            while let Ok(Some((id, _))) = server.receive_request() {
+                let response = match self.pd.request(*request, "service") {
+                    Ok(mode) => TriggerResponse { success: true, message: format!("mode: {}", mode.name()) },
+                    Err(refused) => TriggerResponse { success: false, message: refused.to_string() },
+                };
+                tracing::info!(?request, success = response.success, "{}", response.message);
+                if let Err(e) = server.send_response(id, response) {
+                    tracing::warn!("service response not sent: {e:?}");
+                }
+            }
+        }
+    }
+
+    /// One tick: the efforts for `state` from the newest IMU sample and the previous slot's
+    /// target (not yet published).
+    pub fn on_state(&mut self, state: &JointState, started: Instant) -> &JointEfforts {
+        self.last_state_at = started;
+        self.last_state_s = state.header.stamp.as_secs_f64();
+        self.state_timed_out = false;
+        let slot = tick_slot(&state.header.stamp, self.hz);
+        let stamp_s = state.header.stamp.as_secs_f64();
+        let target = self.targets.iter().rev().find(|t| t.slot < slot).or(self.targets.back());
+        let state_in = StateIn { slot, stamp_s, position: &state.position, velocity: &state.velocity };
+        self.pd.on_state(&state_in, self.imu.as_ref(), target, &mut self.efforts.effort);
+        self.efforts.header.stamp = state.header.stamp;
+        self.efforts.tick = slot;
+        self.efforts.mode = self.pd.mode().code();
+        self.stats.record(stamp_s, started.elapsed());
+        &self.efforts
+    }
+
+    /// Publishes the last efforts on `joint_efforts`.
+    pub fn publish_efforts(&self) {
+        if let Err(e) = self.efforts_pub.publish(self.efforts.clone()) {
+            tracing::warn!("efforts not published: {e:?}");
+        }
+    }
+
+    /// Once per second of hardware time: `/diagnostics`.
+    pub fn report(&mut self) {
+        if self.efforts.tick % u64::from(self.hz) != 0 || self.stats.total_ticks == 0 {
+            return;
+        }
+        let c = self.pd.counters;
+        let level = match self.pd.mode() {
+            Mode::Estop => Level::Error,
+            Mode::Damping if self.pd.last_fault.is_some() => Level::Warn,
+            _ => Level::Ok,
+        };
+        let fault = self.pd.last_fault.as_ref().map_or_else(String::new, ToString::to_string);
+        self.diagnostics.publish(self.efforts.header.stamp, level, self.pd.mode().name(), &self.stats.summary(), &[
+            ("mode", self.pd.mode().name().to_owned()),
+            ("faults", c.faults.to_string()),
+            ("last_fault", fault),
+            ("late_targets", c.late_targets.to_string()),
+            ("saturated_joint_ticks", c.saturated_joint_ticks.to_string()),
+        ]);
+    }
+
+    /// The state watchdog (on /clock with use_sim_time: a lockstep sim that stalls with the
+    /// machine is not a fault; a hardware that ticks without states is; else wall time), then
+    /// the mode changes since the last call, published on `l04/mode` and returned.
+    pub fn watch(&mut self) -> Vec<Transition> {
+        if let Some(clock) = &self.clock_sub {
+            while let Ok(Some((c, _))) = clock.take() {
+                self.sim_now_s = Some(c.clock.as_secs_f64());
+            }
+        }
+        let timeout_s = self.pd.params().state_timeout_s;
+        let silent = match self.clock_sub {
+            Some(_) => self.sim_now_s.is_some_and(|now| now - self.last_state_s > timeout_s),
+            None => self.last_state_at.elapsed().as_secs_f64() > timeout_s,
+        };
+        if !self.state_timed_out && silent && self.pd.mode() != Mode::Damping {
+            self.state_timed_out = true;
+            self.pd.on_state_timeout();
+        }
+        let transitions = self.pd.take_transitions();
+        for t in &transitions {
+            tracing::info!(mode = t.mode.name(), slot = t.slot, "{}", t.reason);
+            self.publish_mode(t);
+        }
+        transitions
+    }
+}
