@@ -1,41 +1,116 @@
-//! Sensor → torque latency of the node suite over DDS, as a bench binary that prints figures
+//! Sensor → torque latency of the 1 kHz chain, separate processes over DDS vs composed in
+//! one process (`chain`), as a bench binary that prints a table
 //! (`cargo bench -p l04_tests --bench latency`; build the nodes first: cargo build --release).
 //!
-//! Runs fake_hw in real time (1 kHz, absolute deadlines) with bridge, gait and pd as separate
-//! processes, standing, for 10 000 measured ticks after a warm-up, and prints fake_hw's own
-//! measurement: from publishing tick k's motor state to receiving the motor command for tick k
-//! (hw/motor_state → bridge → joint_states → pd → joint_efforts → bridge → hw/motor_command),
-//! and the achieved tick rate. Goals (issue 3): p99 < 500 µs, 1000.0 Hz.
-//! The second run is lockstep: the same chain as fast as it answers.
+//! Each run stands the robot for 10 000 measured ticks after a 1000-tick warm-up and reads
+//! two measurements from the processes' own `--summary` files:
+//! - hw round trip (fake_hw): from publishing tick k's motor state to receiving the motor
+//!   command for tick k. Separate: 4 DDS hops (hw → bridge → pd → bridge → hw); composed: 2.
+//! - state → command (bridge runtime, the same code in both modes): from taking tick k's
+//!   motor state to handing its motor command to DDS. Separate: includes the two internal
+//!   hops bridge → pd → bridge; composed: the in-process chain. For the composed chain also
+//!   inputs → command: from the tick's state and IMU both in hand to the command sent.
+//! Goals: separate p99 < 500 µs (issue 3), composed p99 state → command < 50 µs (issue 6).
+//! Runs in real time (absolute 1 kHz deadlines), in lockstep (as fast as the chain answers),
+//! and in real time with SCHED_FIFO + mlockall where the machine grants them.
 
 use std::time::Duration;
 
 use l04_tests::launch::{Suite, read_json};
 
-fn run(pacing: &str) -> serde_json::Value {
-    let mut suite = Suite::new(&format!("latency-{pacing}"));
-    let summary = suite.path("summary.json");
-    let summary_arg = summary.to_str().unwrap().to_owned();
-    let pacing_arg = format!("pacing:={pacing}");
-    suite
-        .spawn("bridge", &[])
-        .spawn("gait", &[])
-        .spawn("pd", &["--ros-args", "-p", "startup_mode:=stand", "-p", "use_sim_time:=true"])
-        .spawn("fake_hw", &["--summary", &summary_arg, "--latency-warmup-ticks", "1000", "--ros-args", "-p", &pacing_arg, "-p", "duration_s:=11.0"]);
+#[derive(Clone, Copy, PartialEq)]
+enum Chain {
+    Separate,
+    Composed,
+}
+
+struct Run {
+    hw: serde_json::Value,
+    bridge: serde_json::Value,
+}
+
+fn run(chain: Chain, pacing: &str, fifo: bool) -> Run {
+    let label = format!("latency-{pacing}-{}-{fifo}", chain == Chain::Composed);
+    let mut suite = Suite::new(&label);
+    let (hw_summary, bridge_summary) = (suite.path("hw.json"), suite.path("bridge.json"));
+    let (hw_arg, bridge_arg) = (hw_summary.to_str().unwrap().to_owned(), bridge_summary.to_str().unwrap().to_owned());
+    // The torque loop above the simulator's: fake_hw 70, the chain 80 (as params/robot_rt.yaml).
+    let rt = |prefix: &str, prio: u8| -> Vec<String> {
+        if fifo {
+            vec!["-p".into(), format!("{prefix}realtime.fifo_priority:={prio}"), "-p".into(), format!("{prefix}realtime.lock_memory:=true")]
+        } else {
+            vec![]
+        }
+    };
+    let pd_args = ["startup_mode:=stand", "use_sim_time:=true"];
+    let chain_name = match chain {
+        Chain::Separate => {
+            let mut pd: Vec<String> = vec!["--ros-args".into()];
+            for a in pd_args {
+                pd.extend(["-p".into(), a.into()]);
+            }
+            pd.extend(rt("", 80));
+            let mut bridge = vec!["--summary".to_owned(), bridge_arg.clone(), "--ros-args".into()];
+            bridge.extend(rt("", 80));
+            let mut gait = vec!["--ros-args".to_owned()];
+            gait.extend(rt("", 80));
+            suite.spawn("bridge", &strs(&bridge)).spawn("gait", &strs(&gait)).spawn("pd", &strs(&pd));
+            "bridge"
+        }
+        Chain::Composed => {
+            let mut args = vec!["--summary".to_owned(), bridge_arg.clone(), "--ros-args".into()];
+            for a in pd_args {
+                args.extend(["-p".into(), format!("pd.{a}")]);
+            }
+            args.extend(rt("pd.", 80));
+            suite.spawn("chain", &strs(&args));
+            "chain"
+        }
+    };
+    let mut hw = vec!["--summary".to_owned(), hw_arg, "--latency-warmup-ticks".into(), "1000".into(), "--ros-args".into()];
+    hw.extend(["-p".into(), format!("pacing:={pacing}"), "-p".into(), "duration_s:=11.0".into()]);
+    hw.extend(rt("", 70));
+    suite.spawn("fake_hw", &strs(&hw));
     let status = suite.wait("fake_hw", Duration::from_secs(120)).unwrap_or_else(|| panic!("fake_hw hung\n{}", suite.logs()));
     assert!(status.success(), "{}", suite.logs());
-    read_json(&summary)
+    suite.terminate(chain_name, Duration::from_secs(5));
+    let fifo_refused = suite.log(chain_name).contains("SCHED_FIFO") && suite.log(chain_name).contains("refused");
+    if fifo && fifo_refused {
+        println!("  (this machine refused SCHED_FIFO: the FIFO rows ran at normal priority)");
+    }
+    Run { hw: read_json(&hw_summary), bridge: read_json(&bridge_summary) }
+}
+
+fn strs(v: &[String]) -> Vec<&str> {
+    v.iter().map(String::as_str).collect()
+}
+
+fn figures(v: &serde_json::Value) -> String {
+    format!("p50 {:>5} µs  p99 {:>5} µs  max {:>6} µs", v["p50_us"], v["p99_us"], v["max_us"])
 }
 
 fn main() {
-    // `cargo bench` passes --bench; `cargo test --benches` would pass nothing: run either way.
-    for pacing in ["realtime", "lockstep"] {
-        let s = run(pacing);
-        let t = &s["timing"];
-        println!(
-            "{pacing:>8}: sensor→torque over DDS, {} ticks: p50 {} µs, p99 {} µs, max {} µs; achieved {:.1} Hz ({} missed real-time ticks, {} late commands, {} damped ticks)",
-            t["latency_samples"], t["latency_p50_us"], t["latency_p99_us"], t["latency_max_us"], t["achieved_rate_hz"].as_f64().unwrap_or(0.0),
-            t["realtime_missed_ticks"], s["counters"]["late"], s["counters"]["damped_ticks"]
-        );
+    println!("sensor → torque, 10 000 ticks standing after 1000 warm-up (this machine: 2 cores, shared)");
+    for (pacing, fifo) in [("realtime", false), ("lockstep", false), ("realtime", true)] {
+        for chain in [Chain::Separate, Chain::Composed] {
+            let r = run(chain, pacing, fifo);
+            let t = &r.hw["timing"];
+            let name = match chain {
+                Chain::Separate => "separate",
+                Chain::Composed => "composed",
+            };
+            let sched = if fifo { "FIFO" } else { "other" };
+            println!(
+                "{pacing:>8} {sched:>5} {name}: hw round trip {} | state → command {} | {:.1} Hz, {} missed real-time ticks, {} late commands",
+                figures(&serde_json::json!({"p50_us": t["latency_p50_us"], "p99_us": t["latency_p99_us"], "max_us": t["latency_max_us"]})),
+                figures(&r.bridge["state_to_command"]),
+                t["achieved_rate_hz"].as_f64().unwrap_or(0.0),
+                t["realtime_missed_ticks"],
+                r.hw["counters"]["late"],
+            );
+            if chain == Chain::Composed {
+                println!("{:>24} inputs → command {}", "", figures(&r.bridge["inputs_to_command"]));
+            }
+        }
     }
 }

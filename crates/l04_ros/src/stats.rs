@@ -252,6 +252,11 @@ impl LatencyHistogram {
         self.max_us
     }
 
+    /// `{samples, p50_us, p99_us, max_us}` for summaries.
+    pub fn to_json(&self) -> serde_json::Value {
+        serde_json::json!({"samples": self.count, "p50_us": self.percentile_us(0.5), "p99_us": self.percentile_us(0.99), "max_us": self.max_us})
+    }
+
     /// The smallest latency (µs) that at least `p` (0..=1) of the samples do not exceed.
     pub fn percentile_us(&self, p: f64) -> u64 {
         if self.count == 0 {

@@ -31,13 +31,13 @@ fn run(argv: Vec<String>, ros: RosArgs) -> Result<(), NodeError> {
     let cli = Cli::try_parse_from(argv)?;
     let Setup { params, config: cfg, ros } = l04_ros::setup::<BridgeParams>("bridge", "bridge.yaml", &cli.common, ros)?;
     let declared = l04_ros::Declared::read_only(l04_ros::params::flatten(&cfg));
+    // Before the context: the DDS threads it starts inherit the policy (the hand-off is theirs too).
+    l04_ros::realtime::apply(&cfg.realtime);
     let (mut shell, _read_only) = NodeShell::with_parameters("bridge", ros, declared)?;
-    let realtime = cfg.realtime.clone();
     let mut rt = BridgeRuntime::new(&mut shell, &params, cfg)?;
     let state_sub = shell.subscription::<MotorState>("hw/motor_state", qos::control())?;
     let imu_sub = shell.subscription::<Imu>("hw/imu", qos::control())?;
     let efforts_sub = shell.subscription::<JointEfforts>("joint_efforts", qos::control())?;
-    l04_ros::realtime::apply(&realtime);
     tracing::info!("bridge up: {} motors", params.hardware.motor_map().len());
 
     while shell.running() {

@@ -156,7 +156,7 @@ impl BridgeRuntime {
             "states": c.states, "imus": c.imus, "commands": c.commands,
             "refused_states": c.refused_states, "refused_imus": c.refused_imus, "refused_commands": c.refused_commands,
             "clamped_efforts": c.clamped_efforts,
-            "state_to_command": {"samples": l.count(), "p50_us": l.percentile_us(0.5), "p99_us": l.percentile_us(0.99), "max_us": l.max_us()},
+            "state_to_command": l.to_json(),
         })
     }
 }

@@ -19,7 +19,7 @@ use std::time::{Duration, Instant};
 
 use clap::Parser;
 use l04_bridge::BridgeParams;
-use l04_bridge::runtime::BridgeRuntime;
+use l04_bridge::runtime::{BridgeRuntime, LATENCY_WARMUP};
 use l04_gait::GaitNodeParams;
 use l04_gait::runtime::GaitRuntime;
 use l04_msgs::l04_msgs::MotorState;
@@ -27,7 +27,7 @@ use l04_msgs::sensor_msgs::Imu;
 use l04_params::{NodeParamsSource, Params};
 use l04_pd::PdParams;
 use l04_pd::runtime::{PdRuntime, mode_message};
-use l04_ros::{CommonArgs, NodeError, NodeShell, RosArgs, qos};
+use l04_ros::{CommonArgs, LatencyHistogram, NodeError, NodeShell, RosArgs, qos};
 use thiserror::Error;
 
 const COMPONENTS: [&str; 3] = ["bridge", "gait", "pd"];
@@ -78,10 +78,11 @@ fn run(argv: Vec<String>, ros: RosArgs) -> Result<(), NodeError> {
     let bridge_cfg: BridgeParams = l04_params::read_node_params(&ns, "bridge", &source(&ros, &dir, "bridge", "bridge.yaml"))?;
     let gait_cfg: GaitNodeParams = l04_params::read_node_params(&ns, "gait", &source(&ros, &dir, "gait", "gait_node.yaml"))?;
     let pd_cfg: PdParams = l04_params::read_node_params(&ns, "pd", &source(&ros, &dir, "pd", "pd.yaml"))?;
-    let realtime = pd_cfg.realtime.clone();
     let input_wait = Duration::from_secs_f64(pd_cfg.input_wait_s.max(0.0));
 
     // One participant for the three nodes; each keeps its name, parameters and topics.
+    // Before the context: the DDS threads it starts inherit the policy (the hand-off is theirs too).
+    l04_ros::realtime::apply(&pd_cfg.realtime);
     let context = l04_ros::open_context()?;
     let read_only = |values| l04_ros::Declared::read_only(values);
     let (mut hw_shell, _) = NodeShell::with_parameters_in(context.clone(), "bridge", ros.clone(), read_only(l04_ros::params::flatten(&bridge_cfg)))?;
@@ -91,7 +92,6 @@ fn run(argv: Vec<String>, ros: RosArgs) -> Result<(), NodeError> {
     let mut gait = GaitRuntime::new(&mut gait_shell, &params, &gait_cfg)?;
     let state_sub = hw_shell.subscription::<MotorState>("hw/motor_state", qos::control())?;
     let imu_sub = hw_shell.subscription::<Imu>("hw/imu", qos::control())?;
-    l04_ros::realtime::apply(&realtime);
     tracing::info!("chain up: bridge → pd → bridge in-process, gait after each command");
 
     let drain_imu = |bridge: &mut BridgeRuntime, pd: &mut l04_pd::runtime::PdRuntime| {
@@ -102,6 +102,8 @@ fn run(argv: Vec<String>, ros: RosArgs) -> Result<(), NodeError> {
             }
         }
     };
+    // Inputs complete (state and IMU of the tick) → command handed to DDS: the in-process part.
+    let mut compute = LatencyHistogram::new(20_000);
     while hw_shell.running() {
         hw_shell.wait(Duration::from_millis(5));
         drain_imu(&mut bridge, &mut pd);
@@ -119,8 +121,11 @@ fn run(argv: Vec<String>, ros: RosArgs) -> Result<(), NodeError> {
                 hw_shell.wait(deadline.saturating_duration_since(Instant::now()));
                 drain_imu(&mut bridge, &mut pd);
             }
+            let ready_at = Instant::now();
             let efforts = pd.on_state(bridge.joint_state(), started);
-            bridge.on_efforts(efforts);
+            if bridge.on_efforts(efforts) && bridge.bridge.counters.commands > LATENCY_WARMUP {
+                compute.record(ready_at.elapsed());
+            }
             // The command is out; now the observers' copies and the next slot's target.
             bridge.publish_joint_state();
             pd.publish_efforts();
@@ -135,6 +140,8 @@ fn run(argv: Vec<String>, ros: RosArgs) -> Result<(), NodeError> {
     }
     let c = bridge.bridge.counters;
     tracing::info!(states = c.states, commands = c.commands, "chain stopped");
-    l04_ros::node::write_summary(cli.summary.as_deref(), &bridge.summary()).map_err(NodeError::node)?;
+    let mut summary = bridge.summary();
+    summary["inputs_to_command"] = compute.to_json();
+    l04_ros::node::write_summary(cli.summary.as_deref(), &summary).map_err(NodeError::node)?;
     Ok(())
 }

@@ -54,6 +54,9 @@ pub struct FakeHwParams {
     pub ground_truth_decimation: u32,
     pub pushes: Vec<Push>,
     pub fault_nan_imu_at_s: f64,
+    /// SCHED_FIFO, CPU affinity, mlockall of the tick loop (default: none; benches use it).
+    #[serde(default)]
+    pub realtime: l04_ros::RealtimeParams,
 }
 
 #[derive(Debug, Error)]

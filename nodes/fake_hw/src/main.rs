@@ -45,6 +45,8 @@ fn run(argv: Vec<String>, ros: RosArgs) -> Result<(), NodeError> {
     let mut hw = FakeHardware::new(sim, &params, &cfg).map_err(NodeError::node)?;
 
     let declared = l04_ros::Declared::read_only(l04_ros::params::flatten(&cfg));
+    // Before the context: the DDS threads it starts inherit the policy (the hand-off is theirs too).
+    l04_ros::realtime::apply(&cfg.realtime);
     let (mut shell, _read_only) = NodeShell::with_parameters("fake_hw", ros, declared)?;
     let state_pub = shell.publisher::<MotorState>("hw/motor_state", qos::control())?;
     let imu_pub = shell.publisher::<Imu>("hw/imu", qos::control())?;
@@ -77,9 +79,10 @@ fn run(argv: Vec<String>, ros: RosArgs) -> Result<(), NodeError> {
         let sample = hw.imu();
         imu.header.stamp = state.header.stamp;
         l04_ros::convert::fill_imu(&mut imu, &sample);
-        // The motor state first: it is what the command of this tick waits for.
-        publish_failures += u64::from(state_pub.publish(state.clone()).is_err());
+        // The IMU first, the motor state last: the state triggers the tick downstream, so the
+        // tick's IMU sample is usually in by then (the driver contract, docs/hardware.md).
         publish_failures += u64::from(imu_pub.publish(imu.clone()).is_err());
+        publish_failures += u64::from(state_pub.publish(state.clone()).is_err());
         publish_failures += u64::from(clock_pub.publish(Clock { clock: state.header.stamp }).is_err());
         published_at[(hw.tick() % 64) as usize] = Instant::now();
         if hw.tick() % u64::from(cfg.ground_truth_decimation) == 0 {

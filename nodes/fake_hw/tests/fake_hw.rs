@@ -29,6 +29,7 @@ fn cfg() -> FakeHwParams {
         ground_truth_decimation: 10,
         pushes: vec![],
         fault_nan_imu_at_s: -1.0,
+        realtime: Default::default(),
     }
 }
 

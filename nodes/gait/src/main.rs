@@ -28,11 +28,12 @@ fn run(argv: Vec<String>, ros: RosArgs) -> Result<(), NodeError> {
     let cli = Cli::try_parse_from(argv)?;
     let Setup { params, config: cfg, ros } = l04_ros::setup::<GaitNodeParams>("gait", "gait_node.yaml", &cli.common, ros)?;
     let declared = l04_ros::Declared::read_only(l04_ros::params::flatten(&cfg));
+    // Before the context: the DDS threads it starts inherit the policy (the hand-off is theirs too).
+    l04_ros::realtime::apply(&cfg.realtime);
     let (mut shell, _read_only) = NodeShell::with_parameters("gait", ros, declared)?;
     let mut rt = GaitRuntime::new(&mut shell, &params, &cfg)?;
     let mode_sub = shell.subscription::<ControlMode>("l04/mode", qos::latched())?;
     let states_sub = shell.subscription::<JointState>("joint_states", qos::control())?;
-    l04_ros::realtime::apply(&cfg.realtime);
     tracing::info!(decimation = params.gait.decimation, "gait up");
 
     while shell.running() {

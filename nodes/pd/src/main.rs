@@ -27,13 +27,13 @@ fn main() -> std::process::ExitCode {
 fn run(argv: Vec<String>, ros: RosArgs) -> Result<(), NodeError> {
     let cli = Cli::try_parse_from(argv)?;
     let Setup { params, config, ros } = l04_ros::setup::<PdParams>("pd", "pd.yaml", &cli.common, ros)?;
-    let realtime = config.realtime.clone();
+    // Before the context: the DDS threads it starts inherit the policy (the hand-off is theirs too).
+    l04_ros::realtime::apply(&config.realtime);
     let (mut shell, mut rt) = PdRuntime::new(l04_ros::open_context()?, ros, &params, config)?;
     let imu_sub = shell.subscription::<Imu>("imu/data", qos::control())?;
     let targets_sub = shell.subscription::<JointTargets>("joint_targets", qos::control())?;
     let states_sub = shell.subscription::<JointState>("joint_states", qos::control())?;
     let input_wait = Duration::from_secs_f64(rt.pd.params().input_wait_s);
-    l04_ros::realtime::apply(&realtime);
     tracing::info!(startup = ?rt.pd.params().startup_mode, "pd up");
 
     let drain = |rt: &mut PdRuntime| {
