@@ -165,6 +165,11 @@ impl L04Sim {
         self.data.ffi().time
     }
 
+    /// The model's gravity (world frame, m/s²).
+    pub fn gravity_mps2(&self) -> [f64; 3] {
+        self.data.model().opt().gravity
+    }
+
     pub fn timestep_s(&self) -> f64 {
         self.data.model().opt().timestep
     }

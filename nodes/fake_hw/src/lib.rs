@@ -282,11 +282,15 @@ impl FakeHardware {
         let [w, x, y, z] = r.quat_wxyz;
         let noise = self.gyro_noise;
         let g = r.gyro_radps.map(|v| v + self.rng.symmetric(noise));
-        let base = ImuSample {
-            orientation: UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(w, x, y, z)),
-            angular_velocity_radps: Vector3::from(g),
-            linear_acceleration_mps2: Vector3::from(r.accel_mps2),
+        let orientation = UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(w, x, y, z));
+        // Pinned, the rig holds the base still: the accelerometer reads the rig's support,
+        // −gravity in the base frame (the simulated sensor would see the free fall that
+        // the pin undoes after each step).
+        let accel = match self.pin {
+            Some(_) => orientation.inverse() * -Vector3::from(self.sim.gravity_mps2()),
+            None => Vector3::from(r.accel_mps2),
         };
+        let base = ImuSample { orientation, angular_velocity_radps: Vector3::from(g), linear_acceleration_mps2: accel };
         let mut raw = self.mount.to_imu(&base);
         if self.fault_nan_imu_at_s >= 0.0 && self.time_s() >= self.fault_nan_imu_at_s {
             raw.angular_velocity_radps.x = f64::NAN;

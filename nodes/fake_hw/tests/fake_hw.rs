@@ -67,6 +67,19 @@ fn reports_are_in_hardware_conventions() {
 }
 
 #[test]
+fn a_hanging_robot_s_imu_reads_the_rig_holding_it_up() {
+    // Pinned in the air, the base does not fall: its accelerometer reads +g up, as a real
+    // robot's does on the gantry (and as l04 preflight expects before the motors are enabled).
+    let (mut hw, p) = hw(&FakeHwParams { fixed_base: true, ..cfg() });
+    for _ in 0..50 {
+        hw.step().unwrap();
+    }
+    let base = p.hardware.imu_mount().to_base(&hw.imu());
+    let a = base.linear_acceleration_mps2;
+    assert!((a.z - 9.81).abs() < 0.01 && a.x.abs() < 1e-6 && a.y.abs() < 1e-6, "{a:?}");
+}
+
+#[test]
 fn lockstep_accepts_only_the_current_tick_and_refuses_bad_frames() {
     let (mut hw, p) = hw(&cfg());
     let n = p.robot.joints().len();

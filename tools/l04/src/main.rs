@@ -7,6 +7,7 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 mod policy;
+mod preflight;
 mod ros;
 
 use clap::{Args, Parser, Subcommand};
@@ -40,6 +41,9 @@ enum Command {
     Mode(ros::ModeArgs),
     /// Print the running suite's mode, base height, tilt and node rates once a second.
     Watch(ros::WatchArgs),
+    /// Before the motors are enabled: params, policy contract, hardware topics at rate, IMU
+    /// reads gravity, joints in range, e-stop answers. Exit 1 with the list of failures.
+    Preflight(preflight::PreflightArgs),
     /// Exported policies: inspect, contract, eval.
     #[command(subcommand)]
     Policy(policy::PolicyCommand),
@@ -123,6 +127,8 @@ enum CliError {
     Ros(#[from] ros::RosError),
     #[error(transparent)]
     Policy(#[from] policy::PolicyCliError),
+    #[error(transparent)]
+    Preflight(#[from] preflight::PreflightError),
 }
 
 fn parse_assignment(s: &str) -> Result<(String, f64), String> {
@@ -178,6 +184,7 @@ fn run(cli: Cli) -> Result<(), CliError> {
         Command::Gait(args) => gait(&params, args),
         Command::GenModel(args) => gen_model(&params, args),
         Command::Policy(command) => Ok(policy::run(&params, &dir, command)?),
+        Command::Preflight(args) => Ok(preflight::run(&params, &dir, args)?),
         Command::Mode(_) | Command::Watch(_) => unreachable!("handled above"),
     }
 }
