@@ -471,18 +471,24 @@ fn params_joint_names() -> Vec<String> {
 
 /// The committed 40 → 6 fixture policy with params/'s contract written into it.
 fn fixture_policy_with_contract(dir: &std::path::Path) -> std::path::PathBuf {
+    fixture_policy_with_edited_contract(dir, |_| {})
+}
+
+/// The fixture policy with params/'s contract, edited by `edit` before it is written.
+fn fixture_policy_with_edited_contract(dir: &std::path::Path, edit: impl FnOnce(&mut std::collections::BTreeMap<String, String>)) -> std::path::PathBuf {
     use prost::Message;
     let root = l04_tests::workspace_root();
     let params = l04_tests::params();
     let policy = l04_params::load_policy(&root.join("params"), &params.robot).unwrap();
     let bytes = std::fs::read(root.join("crates/l04_policy/tests/fixtures/policy_40x6.onnx")).unwrap();
     let mut model = l04_policy::onnx::ModelProto::decode(bytes.as_slice()).unwrap();
-    model.metadata_props = policy
-        .contract(&params.robot, &params.gait)
+    let mut contract = policy.contract(&params.robot, &params.gait);
+    edit(&mut contract);
+    model.metadata_props = contract
         .into_iter()
         .map(|(key, value)| l04_policy::onnx::StringStringEntryProto { key, value })
         .collect();
-    let path = dir.join("policy.onnx");
+    let path = dir.join(format!("policy-{}.onnx", model.metadata_props.len() + dir.read_dir().map_or(0, Iterator::count)));
     std::fs::write(&path, model.encode_to_vec()).unwrap();
     path
 }
@@ -582,4 +588,151 @@ fn the_mode_services_latch_estop_until_damp() {
     println!("modes: {sequence:?}");
     let tail: Vec<u8> = sequence.iter().copied().skip_while(|m| *m != ControlMode::ESTOP).collect();
     assert_eq!(tail, [ControlMode::ESTOP, ControlMode::DAMPING, ControlMode::STAND], "{sequence:?}\n{}", suite.logs());
+}
+
+/// A copy of params/ with `edit` applied to hardware.yaml's text: the hardware as it really
+/// is, when it differs from what params/ says (for fake_hw, which reports in its conventions).
+fn params_with_hardware(dir: &std::path::Path, edit: impl FnOnce(String) -> String) -> std::path::PathBuf {
+    let src = l04_tests::workspace_root().join("params");
+    let out = dir.join("params-actual");
+    std::fs::create_dir_all(&out).unwrap();
+    for entry in std::fs::read_dir(&src).unwrap() {
+        let path = entry.unwrap().path();
+        std::fs::copy(&path, out.join(path.file_name().unwrap())).unwrap();
+    }
+    let hw = out.join("hardware.yaml");
+    let edited = edit(std::fs::read_to_string(&hw).unwrap());
+    std::fs::write(&hw, edited).unwrap();
+    out
+}
+
+/// fake_hw hanging in real time (as at bring-up), bridge and pd in damping; then
+/// `l04 preflight` with `args`. Returns whether it passed and what it printed.
+fn preflight(test: &str, fake_hw_args: &[&str], preflight_args: &[&str]) -> (bool, String) {
+    let mut suite = Suite::new(test);
+    let mut hw = vec![];
+    hw.extend_from_slice(fake_hw_args);
+    hw.extend_from_slice(&["--ros-args", "-p", "pacing:=realtime", "-p", "fixed_base:=true", "-p", "duration_s:=60.0"]);
+    suite.spawn("fake_hw", &hw).spawn("bridge", &[]).spawn("pd", &[]);
+    let mut args = vec!["preflight"];
+    args.extend_from_slice(preflight_args);
+    suite.spawn("l04", &args);
+    let status = suite.wait("l04", Duration::from_secs(60)).unwrap_or_else(|| panic!("preflight hung\n{}", suite.logs()));
+    let out = suite.log("l04");
+    println!("--- {test} ---\n{out}");
+    (status.success(), out)
+}
+
+#[test]
+fn preflight_passes_a_healthy_robot_and_names_each_fault() {
+    let _serial = serial();
+    let dir = tempfile::tempdir().unwrap();
+    let good = fixture_policy_with_contract(dir.path());
+    let good_arg = good.to_str().unwrap();
+
+    let (ok, out) = preflight("preflight-ok", &[], &["--model", good_arg]);
+    assert!(ok, "a healthy hanging robot failed preflight:\n{out}");
+    assert!(out.contains("ok    e-stop") && out.contains("ok    policy") && out.contains("ok    imu"), "{out}");
+
+    // A hardware topic missing: the IMU's driver publishes elsewhere.
+    let (ok, out) = preflight("preflight-no-imu", &["--ros-args", "-r", "hw/imu:=hw/imu_unplugged"], &["--model", good_arg]);
+    assert!(!ok && out.contains("FAIL  hw/imu") && out.contains("not publishing"), "{out}");
+    assert!(out.contains("ok    hw/motor_state"), "only the IMU is missing:\n{out}");
+    // pd does not wait tick after tick for an IMU that has gone: its e-stop still answers.
+    assert!(out.contains("ok    e-stop"), "{out}");
+
+    // The IMU mounted the other way up from what hardware.yaml says.
+    let flipped = params_with_hardware(dir.path(), |t| t.replace("mount_rpy_deg: [180.0, 0.0, 90.0]", "mount_rpy_deg: [0.0, 0.0, 90.0]"));
+    let flipped_arg = flipped.to_str().unwrap().to_owned();
+    let (ok, out) = preflight("preflight-imu-flipped", &["--params-dir", &flipped_arg], &["--model", good_arg]);
+    assert!(!ok && out.contains("FAIL  imu") && out.contains("upside down"), "{out}");
+    let _ = std::fs::remove_dir_all(&flipped);
+
+    // An encoder zero offset changed (a motor swapped without recalibration): hip_yaw reads
+    // (6.0 − 3.0)/6 = 0.5 rad, beyond its ±0.4 range.
+    let shifted = params_with_hardware(dir.path(), |t| t.replace("gear: 6.0, zero_offset: 3.0", "gear: 6.0, zero_offset: 6.0"));
+    let shifted_arg = shifted.to_str().unwrap().to_owned();
+    let (ok, out) = preflight("preflight-joint-range", &["--params-dir", &shifted_arg], &["--model", good_arg]);
+    assert!(!ok && out.contains("FAIL  joint limits") && out.contains("hip_yaw = 0.5"), "{out}");
+
+    // A policy exported for other action scales.
+    let other = fixture_policy_with_edited_contract(dir.path(), |c| {
+        c.insert("l04.action_scale".into(), "0.1,0.1,0.1,0.1,0.1,0.1".into());
+    });
+    let (ok, out) = preflight("preflight-contract", &[], &["--model", other.to_str().unwrap()]);
+    assert!(!ok && out.contains("FAIL  policy") && out.contains("l04.action_scale"), "{out}");
+    // Every other check of that run passed: the refusal is the policy's alone.
+    assert_eq!(out.matches("FAIL").count(), 2, "the FAIL line and the summary only:\n{out}");
+}
+
+/// The hanging rig walking in lockstep for 3 s with noise, the 1 kHz chain as separate
+/// processes or composed; fake_hw's summary, and the canonical messages a probe counted.
+fn hanging_walk_run(test: &str, composed: bool) -> (serde_json::Value, [usize; 5]) {
+    let mut suite = Suite::new(test);
+    let summary = suite.path("summary.json");
+    let summary_arg = summary.to_str().unwrap().to_owned();
+    let mut probe = Probe::new(&suite);
+    let js = probe.subscribe::<JointState>("/joint_states");
+    let imu = probe.subscribe::<l04_msgs::sensor_msgs::Imu>("/imu/data");
+    let targets = probe.subscribe::<JointTargets>("/joint_targets");
+    let efforts = probe.subscribe::<l04_msgs::l04_msgs::JointEfforts>("/joint_efforts");
+    let gait = probe.subscribe::<GaitState>("/gait/state");
+    let pd_args = ["startup_mode:=walk", "stand_ramp_s:=0.3", "input_wait_s:=0.05", "use_sim_time:=true"];
+    if composed {
+        let mut args = vec!["--ros-args".to_owned()];
+        for a in pd_args {
+            args.extend(["-p".into(), format!("pd.{a}")]);
+        }
+        suite.spawn("chain", &args.iter().map(String::as_str).collect::<Vec<_>>());
+    } else {
+        let mut args = vec!["--ros-args"];
+        for a in &pd_args {
+            args.extend(["-p", a]);
+        }
+        suite.spawn("bridge", &[]).spawn("gait", &[]).spawn("pd", &args);
+    }
+    // Let the observers' subscriptions match before fake_hw's first tick.
+    probe.spin_until(Duration::from_millis(500), |_| false);
+    suite.spawn("fake_hw", &[
+        "--summary", &summary_arg, "--ros-args", "-p", "duration_s:=3.0", "-p", "seed:=7", "-p", "fixed_base:=true",
+        "-p", "lockstep_timeout_s:=2.0", "-p", "initial_joint_noise:=0.01", "-p", "imu_gyro_noise_radps:=0.01",
+    ]);
+    let mut counts = [0usize; 5];
+    run_until_exit(&mut suite, &mut probe, "fake_hw", Duration::from_secs(120), |_| {
+        while let Ok(Some(_)) = js.take() {
+            counts[0] += 1;
+        }
+        while let Ok(Some(_)) = imu.take() {
+            counts[1] += 1;
+        }
+        while let Ok(Some(_)) = targets.take() {
+            counts[2] += 1;
+        }
+        while let Ok(Some(_)) = efforts.take() {
+            counts[3] += 1;
+        }
+        while let Ok(Some(_)) = gait.take() {
+            counts[4] += 1;
+        }
+    });
+    (read_json(&summary), counts)
+}
+
+#[test]
+fn the_composed_chain_walks_tick_for_tick_like_the_separate_processes() {
+    let _serial = serial();
+    let (separate, seen_separate) = hanging_walk_run("walk-separate", false);
+    let (composed, seen_composed) = hanging_walk_run("walk-composed", true);
+    println!(
+        "hanging walk 3 s: separate {} / composed {}; messages seen (joint_states, imu/data, joint_targets, joint_efforts, gait/state): {seen_separate:?} / {seen_composed:?}",
+        separate["state_hash"], composed["state_hash"]
+    );
+    assert_eq!(composed["counters"]["missed_deadlines"], 0);
+    assert_eq!(separate["state_hash"], composed["state_hash"], "the in-process handoff changed what the robot did");
+    // Observers see every canonical topic of the composed chain, at full rate (40 Hz for
+    // gait/state): 3000 ticks, lockstep, reliable QoS.
+    for (i, (&s, &c)) in seen_separate.iter().zip(&seen_composed).enumerate() {
+        let expected = if i == 4 { 120 } else { 3000 };
+        assert!(c + 2 >= expected && s + 2 >= expected, "topic {i}: separate {s}, composed {c} of {expected}");
+    }
 }

@@ -133,6 +133,8 @@ fn run(argv: Vec<String>, ros: RosArgs) -> Result<(), NodeError> {
             pd.push_targets(targets);
             bridge.report();
             pd.report();
+            // Every tick, not only between batches: a backlog of states must not delay an e-stop.
+            pd.handle_requests();
         }
         for t in pd.watch() {
             gait.gait.on_mode(&mode_message(&t));

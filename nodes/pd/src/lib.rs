@@ -172,6 +172,18 @@ pub enum Fault {
     StaleState { limit_s: f64 },
 }
 
+/// Whether a tick stamped `stamp_s` should wait for its own IMU sample: yes while samples
+/// keep coming (the latest is younger than `timeout_s`) and during the first `timeout_s` of
+/// states; no once the IMU has gone silent — waiting for a sample that will not come would
+/// starve the loop (and the e-stop service) while the watchdog damps anyway.
+pub fn imu_expected(latest_imu_s: Option<f64>, first_state_s: Option<f64>, stamp_s: f64, timeout_s: f64) -> bool {
+    match (latest_imu_s, first_state_s) {
+        (Some(imu), _) => stamp_s - imu < timeout_s,
+        (None, Some(first)) => stamp_s - first < timeout_s,
+        (None, None) => true,
+    }
+}
+
 /// One IMU sample with its stamp (seconds).
 #[derive(Clone, Copy, Debug)]
 pub struct StampedImu {

@@ -61,6 +61,8 @@ fn run(argv: Vec<String>, ros: RosArgs) -> Result<(), NodeError> {
             rt.on_state(&state, started);
             rt.publish_efforts();
             rt.report();
+            // Every tick, not only between batches: a backlog of states must not delay an e-stop.
+            rt.handle_requests();
         }
         rt.watch();
     }

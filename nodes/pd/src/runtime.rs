@@ -32,6 +32,7 @@ pub struct PdRuntime {
     clock_sub: Option<Subscription<Clock>>,
     sim_now_s: Option<f64>,
     last_state_s: f64,
+    first_state_s: Option<f64>,
     last_state_at: Instant,
     state_timed_out: bool,
     /// The newest IMU sample and the recent joint targets.
@@ -74,6 +75,7 @@ impl PdRuntime {
             clock_sub,
             sim_now_s: None,
             last_state_s: f64::NEG_INFINITY,
+            first_state_s: None,
             last_state_at: Instant::now(),
             state_timed_out: false,
             imu: None,
@@ -120,8 +122,11 @@ impl PdRuntime {
     pub fn inputs_ready(&self, state: &JointState) -> bool {
         let stamp_s = state.header.stamp.as_secs_f64();
         let slot = tick_slot(&state.header.stamp, self.hz);
-        self.imu.as_ref().is_some_and(|i| i.stamp_s >= stamp_s)
-            && (self.pd.mode() != Mode::Walk || self.targets.iter().any(|t| t.slot + 1 >= slot))
+        let latest_imu_s = self.imu.as_ref().map(|i| i.stamp_s);
+        let imu_ready = latest_imu_s.is_some_and(|s| s >= stamp_s)
+            || !crate::imu_expected(latest_imu_s, self.first_state_s, stamp_s, self.pd.params().state_timeout_s);
+        // Walking without targets ends in damping after target_timeout_s: the wait is bounded.
+        imu_ready && (self.pd.mode() != Mode::Walk || self.targets.iter().any(|t| t.slot + 1 >= slot))
     }
 
     /// Policy heartbeats, live parameter sets and mode service calls that are waiting.
@@ -155,6 +160,7 @@ impl PdRuntime {
     pub fn on_state(&mut self, state: &JointState, started: Instant) -> &JointEfforts {
         self.last_state_at = started;
         self.last_state_s = state.header.stamp.as_secs_f64();
+        self.first_state_s.get_or_insert(self.last_state_s);
         self.state_timed_out = false;
         let slot = tick_slot(&state.header.stamp, self.hz);
         let stamp_s = state.header.stamp.as_secs_f64();

@@ -253,3 +253,16 @@ fn walking_with_a_silent_policy_stands_after_the_timeout() {
     assert_eq!(rig.pd.mode(), Mode::Stand);
     assert!(rig.pd.take_transitions().last().unwrap().reason.contains("policy silent"));
 }
+
+#[test]
+fn a_tick_waits_for_its_imu_only_while_the_imu_is_alive() {
+    use l04_pd::imu_expected;
+    // Start-up: the first state has just come, its IMU sample is on the way.
+    assert!(imu_expected(None, None, 0.0, 0.02));
+    assert!(imu_expected(None, Some(0.0), 0.005, 0.02));
+    // Never an IMU for 20 ms of states: stop waiting (the start-up rule keeps damping).
+    assert!(!imu_expected(None, Some(0.0), 0.02, 0.02));
+    // Samples every tick: wait for this tick's; silent for 20 ms: stop waiting.
+    assert!(imu_expected(Some(1.000), Some(0.0), 1.001, 0.02));
+    assert!(!imu_expected(Some(1.000), Some(0.0), 1.020, 0.02));
+}
