@@ -21,6 +21,13 @@ run_isolated() {
     fi
 }
 run_isolated cargo test --release --locked --offline --workspace "$@"
-# The robot build (default members) must not need MuJoCo: build it with the library hidden.
-MUJOCO_DYNAMIC_LINK_DIR=/nonexistent cargo build --release --locked --quiet
-echo "robot build (no MuJoCo): ok"
+# The robot build (default members) needs neither MuJoCo nor Python: build it with the
+# library hidden and every python on PATH shadowed by one that fails loudly.
+no_python="$(mktemp -d)"
+for py in python python3 python3.11; do
+    printf '#!/bin/sh\necho "robot build must not run $0" >&2\nexit 1\n' >"$no_python/$py"
+    chmod +x "$no_python/$py"
+done
+PATH="$no_python:$PATH" MUJOCO_DYNAMIC_LINK_DIR=/nonexistent cargo build --release --locked --quiet
+rm -rf "$no_python"
+echo "robot build (no MuJoCo, no Python): ok"
