@@ -29,7 +29,7 @@ fn install_lays_out_the_robot_profile_and_its_units_verify() {
     let prefix = tempfile::tempdir().unwrap();
     install(prefix.path());
     let share = prefix.path().join("share/l04");
-    for b in ["bridge", "gait", "pd", "chain", "policy", "l04"] {
+    for b in ["bridge", "gait", "pd", "chain", "policy", "gateway", "l04"] {
         assert!(prefix.path().join("bin").join(b).is_file(), "bin/{b} not installed");
     }
     // No simulator on the robot.
@@ -45,7 +45,7 @@ fn install_lays_out_the_robot_profile_and_its_units_verify() {
     assert!(check.status.success(), "{}", String::from_utf8_lossy(&check.stderr));
 
     let units: Vec<_> = std::fs::read_dir(share.join("systemd")).unwrap().map(|e| e.unwrap().path()).collect();
-    assert_eq!(units.len(), 6, "{units:?}");
+    assert_eq!(units.len(), 7, "{units:?}");
     for unit in &units {
         let text = std::fs::read_to_string(unit).unwrap();
         assert!(!text.contains('@'), "{}: a placeholder was left: {text}", unit.display());

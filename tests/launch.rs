@@ -181,7 +181,12 @@ pub struct Probe {
 
 impl Probe {
     pub fn new(suite: &Suite) -> Self {
-        let context = open_context_in(suite.domain).expect("probe context");
+        Self::on_domain(suite.domain)
+    }
+
+    /// A probe on another domain (the gateway's network side).
+    pub fn on_domain(domain: u16) -> Self {
+        let context = open_context_in(domain).expect("probe context");
         let mut shell = NodeShell::with_context(context, "probe", RosArgs::default()).expect("probe node");
         let diagnostics = shell.subscription("/diagnostics", qos::default()).expect("diagnostics");
         Self { shell, diagnostics, diag: BTreeMap::new() }

@@ -736,3 +736,78 @@ fn the_composed_chain_walks_tick_for_tick_like_the_separate_processes() {
         assert!(c + 2 >= expected && s + 2 >= expected, "topic {i}: separate {s}, composed {c} of {expected}");
     }
 }
+
+#[test]
+fn the_gateway_lets_the_network_steer_and_stop_the_robot_and_nothing_else() {
+    use l04_msgs::geometry_msgs::Twist;
+    let _serial = serial();
+    let mut suite = Suite::new("gateway");
+    // The network side: another domain, on loopback here (the robot's Wi-Fi address there).
+    let remote_domain = suite.domain + 30;
+    let remote_arg = format!("remote_domain_id:={remote_domain}");
+    suite
+        .spawn("fake_hw", &["--ros-args", "-p", "pacing:=realtime", "-p", "fixed_base:=true", "-p", "duration_s:=60.0"])
+        .spawn("bridge", &[])
+        .spawn("gait", &[])
+        .spawn("pd", &[])
+        .spawn("gateway", &["--ros-args", "-p", &remote_arg, "-p", "remote_interfaces:=[127.0.0.1]", "-p", "allow_walk:=false"]);
+    let mut robot = Probe::new(&suite);
+    let cmd_seen = robot.subscribe::<Twist>("/cmd_vel");
+    let mut remote = Probe::on_domain(remote_domain);
+    let js = remote.subscribe::<JointState>("/joint_states");
+    let modes = remote.subscribe::<ControlMode>("/l04/mode");
+    let targets = remote.subscribe::<JointTargets>("/joint_targets");
+    let hw_state = remote.subscribe::<l04_msgs::l04_msgs::MotorState>("/hw/motor_state");
+    let cmd = remote.shell.publisher::<Twist>("/cmd_vel", l04_ros::qos::default()).unwrap();
+
+    // Telemetry: joint states at the telemetry rate, not 1 kHz.
+    let mut stamps = Vec::new();
+    assert!(
+        remote.spin_until(Duration::from_secs(10), |_| {
+            while let Ok(Some((m, _))) = js.take() {
+                stamps.push(m.header.stamp.as_secs_f64());
+            }
+            stamps.len() >= 100
+        }),
+        "{} joint states on the network side\n{}",
+        stamps.len(),
+        suite.logs()
+    );
+    let hz = rate_hz(&stamps);
+    assert!((hz - 50.0).abs() < 2.0, "network-side joint_states at {hz:.1} Hz");
+
+    // Steering: a too-fast command arrives clamped to the remote limits.
+    let mut fast = Twist::default();
+    (fast.linear.x, fast.angular.z) = (1.0, -2.0);
+    let mut seen: Vec<Twist> = Vec::new();
+    let got = robot.spin_until(Duration::from_secs(5), |_| {
+        let _ = cmd.publish(fast.clone());
+        drain(&cmd_seen, &mut seen);
+        !seen.is_empty()
+    });
+    assert!(got, "no remote cmd_vel reached the robot\n{}", suite.logs());
+    assert_eq!((seen[0].linear.x, seen[0].linear.y, seen[0].angular.z), (0.3, 0.0, -0.5));
+    // A non-finite command never reaches the robot.
+    let mut nan = Twist::default();
+    nan.linear.x = f64::NAN;
+    for _ in 0..5 {
+        let _ = cmd.publish(nan.clone());
+    }
+    robot.spin_until(Duration::from_millis(500), |_| {
+        drain(&cmd_seen, &mut seen);
+        false
+    });
+    assert!(seen.iter().all(|t| t.linear.x.is_finite()), "a NaN command was forwarded");
+
+    // Stopping: e-stop and damp answer through the gateway; walk is not offered.
+    let r = remote.trigger("/l04/estop", Duration::from_secs(5)).expect("remote e-stop answered");
+    assert!(r.success, "{}", r.message);
+    let mut mode_msgs = Vec::new();
+    assert!(wait_for_mode(&mut remote, &modes, &mut mode_msgs, ControlMode::ESTOP, Duration::from_secs(3)), "{mode_msgs:?}");
+    assert!(remote.trigger("/l04/damp", Duration::from_secs(5)).is_some_and(|r| r.success));
+    assert!(remote.trigger("/l04/walk", Duration::from_millis(1500)).is_none(), "walk is not allowed from the network");
+
+    // Nothing of the 1 kHz loop crossed.
+    assert!(matches!(targets.take(), Ok(None)) && matches!(hw_state.take(), Ok(None)), "internal topics reached the network side");
+    println!("gateway: joint_states {hz:.1} Hz on the network side, cmd_vel (1.0, -2.0) -> (0.3, -0.5), e-stop and damp answered, walk refused, no internal topic");
+}

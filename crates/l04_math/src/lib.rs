@@ -7,6 +7,7 @@
 //! | module | what |
 //! |---|---|
 //! | [`kinematics`] | virtual-leg FK and IK (flat foot, shared yaw and roll of the split pairs) |
+//! | [`command`] | `/cmd_vel` limits: finite, each component clamped |
 //! | [`feedforward`] | phase clock, foot-height sinusoid with double support, lateral sway, reset rule |
 //! | [`filter`] | 4 Hz low-pass at 1 kHz: exact first order, or second-order Butterworth |
 //! | [`hardware`] | motor order/sign/offset/gear and IMU mounting: hardware ↔ canonical |
@@ -24,6 +25,7 @@
 //! * **Split pairs**: hip yaw and hip roll are each one canonical joint whose value equals
 //!   the left and the right member (`ψ_L = ψ_R`, `φ_L = φ_R`).
 
+pub mod command;
 pub mod feedforward;
 pub mod filter;
 pub mod hardware;
@@ -35,6 +37,7 @@ pub mod range;
 pub mod rng;
 pub mod side;
 
+pub use command::clamp_velocity_command;
 pub use feedforward::{Feedforward, FeedforwardError, FeedforwardParams, FeedforwardSample, FirstSwing, GaitMode};
 pub use filter::{FilterError, FilterKind, LowPass, LowPassDesign};
 pub use hash::fnv1a64;

@@ -20,7 +20,7 @@ pub mod ticker;
 pub use args::{ArgsError, RosArgs};
 pub use node::{CommonArgs, NodeError, Setup, node_main, setup};
 pub use params::{Declared, ParamUpdates};
-pub use shell::{DiscoveryRange, NodeShell, ShellError, init_logging, open_context, open_context_in};
+pub use shell::{DiscoveryRange, NodeShell, ShellError, init_logging, open_context, open_context_in, open_context_on};
 pub use realtime::{RealtimeParams, RealtimeReport};
 pub use stats::{Diagnostics, LatencyHistogram, Level, LoopStats, LoopSummary};
 pub use ticker::Ticker;

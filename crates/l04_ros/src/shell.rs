@@ -85,12 +85,18 @@ pub fn open_context() -> Result<Context, ShellError> {
 
 /// A ROS 2 context on `domain` (tests give each run its own domain).
 pub fn open_context_in(domain: u16) -> Result<Context, ShellError> {
+    match DiscoveryRange::from_env()? {
+        DiscoveryRange::Localhost => open_context_on(domain, &[Ipv4Addr::LOCALHOST]),
+        DiscoveryRange::Subnet => open_context_on(domain, &[]),
+    }
+}
+
+/// A ROS 2 context on `domain` reachable on the interfaces with these addresses only
+/// (empty: every interface). The remote gateway's network side uses it.
+pub fn open_context_on(domain: u16, interfaces: &[Ipv4Addr]) -> Result<Context, ShellError> {
     check_rmw()?;
     let builder = DomainParticipantBuilder::new(domain);
-    let builder = match DiscoveryRange::from_env()? {
-        DiscoveryRange::Localhost => builder.with_only_networks([Ipv4Addr::LOCALHOST]),
-        DiscoveryRange::Subnet => builder,
-    };
+    let builder = if interfaces.is_empty() { builder } else { builder.with_only_networks(interfaces.iter().copied()) };
     let participant = builder.build().map_err(dds("creating the participant"))?;
     Context::from_domain_participant(participant).map_err(dds("creating the context"))
 }

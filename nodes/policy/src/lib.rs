@@ -110,12 +110,11 @@ impl PolicyNode {
     /// non-finite one is refused and the previous target kept.
     pub fn set_command(&mut self, twist: &Twist, now_s: f64) -> bool {
         let v = [twist.linear.x, twist.linear.y, twist.angular.z];
-        if v.iter().any(|x| !x.is_finite()) {
+        let Some(target) = l04_math::clamp_velocity_command(v, self.policy.params.cmd_vel.max) else {
             self.counters.refused_commands += 1;
             return false;
-        }
-        let max = self.policy.params.cmd_vel.max;
-        self.target = std::array::from_fn(|k| v[k].clamp(-max[k], max[k]));
+        };
+        self.target = target;
         self.last_command_s = Some(now_s);
         true
     }

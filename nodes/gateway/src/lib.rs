@@ -1,0 +1,163 @@
+//! # gateway — what the network may reach on the robot
+//!
+//! The suite runs with `ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`: its 1 kHz topics, its
+//! parameters and its services never leave the onboard computer. The gateway is the one
+//! node with a second, network-facing participant, on its own domain (`remote_domain_id`,
+//! the laptop's `ROS_DOMAIN_ID`) and interfaces. It offers there, and only there:
+//! - `/cmd_vel` in: refused if not finite, clamped to `cmd_vel_max` (the remote limits,
+//!   within the policy's own), forwarded to the robot's `/cmd_vel`;
+//! - `/l04/damp`, `/l04/estop` always (a remote may always make the robot safer), and
+//!   `/l04/stand`, `/l04/walk` only if allowed, forwarded to pd with its answer;
+//! - telemetry out: `/l04/mode`, `/diagnostics`, `/gait/state`, and `/joint_states`,
+//!   `/imu/data` decimated to `telemetry_hz`.
+//! Nothing else crosses: no joint targets or efforts, no hardware topics, no parameters.
+
+use std::net::Ipv4Addr;
+
+use serde::{Deserialize, Serialize};
+use thiserror::Error;
+
+/// `params/gateway.yaml`.
+#[derive(Clone, Debug, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct GatewayParams {
+    /// The network side's domain (the laptop's ROS_DOMAIN_ID); must differ from the robot's.
+    pub remote_domain_id: u16,
+    /// IPv4 addresses of the robot's interfaces the network side uses (empty: all).
+    pub remote_interfaces: Vec<String>,
+    /// Remote /cmd_vel limits: |vx| m/s, |vy| m/s, |wz| rad/s.
+    pub cmd_vel_max: [f64; 3],
+    pub allow_stand: bool,
+    pub allow_walk: bool,
+    /// A forwarded service call pd does not answer within this time fails.
+    pub service_timeout_s: f64,
+    /// Rate of the decimated /joint_states and /imu/data on the network side.
+    pub telemetry_hz: f64,
+}
+
+#[derive(Debug, Error, PartialEq)]
+#[error("gateway parameter `{key}`: {problem}")]
+pub struct GatewayParamError {
+    pub key: &'static str,
+    pub problem: String,
+}
+
+impl GatewayParams {
+    /// Checks the values; returns the parsed interface addresses.
+    pub fn validate(&self, robot_domain_id: u16) -> Result<Vec<Ipv4Addr>, GatewayParamError> {
+        let bad = |key, problem: String| Err::<Vec<Ipv4Addr>, _>(GatewayParamError { key, problem });
+        if self.remote_domain_id == robot_domain_id {
+            return bad("remote_domain_id", format!("{} is the robot's own domain: the network side must be a different one", self.remote_domain_id));
+        }
+        if self.remote_domain_id > 232 {
+            return bad("remote_domain_id", format!("{} is not a domain id (0-232)", self.remote_domain_id));
+        }
+        if !self.cmd_vel_max.iter().all(|v| v.is_finite() && *v >= 0.0) {
+            return bad("cmd_vel_max", format!("{:?}: must be finite and >= 0", self.cmd_vel_max));
+        }
+        for (key, v) in [("service_timeout_s", self.service_timeout_s), ("telemetry_hz", self.telemetry_hz)] {
+            if !(v.is_finite() && v > 0.0) {
+                return bad(key, format!("must be finite and > 0, got {v}"));
+            }
+        }
+        self.remote_interfaces
+            .iter()
+            .map(|s| s.parse::<Ipv4Addr>().map_err(|_| GatewayParamError { key: "remote_interfaces", problem: format!("`{s}` is not an IPv4 address") }))
+            .collect()
+    }
+
+    /// The mode services the network side serves.
+    pub fn remote_services(&self) -> Vec<RemoteService> {
+        [RemoteService::Damp, RemoteService::Estop]
+            .into_iter()
+            .chain(self.allow_stand.then_some(RemoteService::Stand))
+            .chain(self.allow_walk.then_some(RemoteService::Walk))
+            .collect()
+    }
+}
+
+/// A pd mode service a remote may call.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum RemoteService {
+    Stand,
+    Walk,
+    Damp,
+    Estop,
+}
+
+impl RemoteService {
+    pub fn service(self) -> &'static str {
+        match self {
+            Self::Stand => "/l04/stand",
+            Self::Walk => "/l04/walk",
+            Self::Damp => "/l04/damp",
+            Self::Estop => "/l04/estop",
+        }
+    }
+}
+
+/// Passes one sample per `1 / rate` of stamp time (a 1 kHz topic → `rate` Hz).
+#[derive(Clone, Debug)]
+pub struct Decimator {
+    period_s: f64,
+    last_s: Option<f64>,
+}
+
+impl Decimator {
+    pub fn new(rate_hz: f64) -> Self {
+        Self { period_s: 1.0 / rate_hz, last_s: None }
+    }
+
+    /// Whether the sample stamped `stamp_s` goes out. Half a tick of slack, so that 1 kHz
+    /// stamps at 50 Hz pass every 20th, not every 21st; a stamp that jumps back restarts.
+    pub fn due(&mut self, stamp_s: f64) -> bool {
+        let due = self.last_s.is_none_or(|last| stamp_s - last >= self.period_s - 5e-4 || stamp_s < last);
+        if due {
+            self.last_s = Some(stamp_s);
+        }
+        due
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn params() -> GatewayParams {
+        GatewayParams {
+            remote_domain_id: 42,
+            remote_interfaces: vec!["127.0.0.1".into()],
+            cmd_vel_max: [0.3, 0.2, 0.5],
+            allow_stand: true,
+            allow_walk: false,
+            service_timeout_s: 2.0,
+            telemetry_hz: 50.0,
+        }
+    }
+
+    #[test]
+    fn damp_and_estop_are_always_served_stand_and_walk_only_if_allowed() {
+        assert_eq!(params().remote_services(), vec![RemoteService::Damp, RemoteService::Estop, RemoteService::Stand]);
+        let none = GatewayParams { allow_stand: false, ..params() };
+        assert_eq!(none.remote_services(), vec![RemoteService::Damp, RemoteService::Estop]);
+    }
+
+    #[test]
+    fn the_network_side_may_not_be_the_robot_s_domain() {
+        assert_eq!(params().validate(0).unwrap(), vec![Ipv4Addr::LOCALHOST]);
+        assert_eq!(params().validate(42).unwrap_err().key, "remote_domain_id");
+        let bad_ip = GatewayParams { remote_interfaces: vec!["wlan0".into()], ..params() };
+        assert!(bad_ip.validate(0).unwrap_err().problem.contains("wlan0"));
+        let nan = GatewayParams { cmd_vel_max: [f64::NAN, 0.0, 0.0], ..params() };
+        assert_eq!(nan.validate(0).unwrap_err().key, "cmd_vel_max");
+    }
+
+    #[test]
+    fn a_1_khz_stream_comes_out_at_the_telemetry_rate() {
+        let mut d = Decimator::new(50.0);
+        let passed = (0..1000).filter(|k| d.due(*k as f64 * 1e-3)).count();
+        assert_eq!(passed, 50);
+        // A restarted stream (stamps back at 0) passes at once.
+        assert!(d.due(0.0));
+    }
+}

@@ -1,0 +1,153 @@
+//! gateway: the robot's door to the network (see the library docs for what crosses).
+//! Robot side (ROS_DOMAIN_ID, loopback unless ROS_AUTOMATIC_DISCOVERY_RANGE opens it):
+//! subscribes `joint_states`, `imu/data`, `gait/state`, `l04/mode`, `/diagnostics`;
+//! publishes `cmd_vel`; calls pd's mode services. Network side (`remote_domain_id` on
+//! `remote_interfaces`): the limited mirror of those. Parameters: params/gateway.yaml.
+
+use std::time::{Duration, Instant};
+
+use clap::Parser;
+use l04_gateway::{Decimator, GatewayParams, RemoteService};
+use l04_msgs::diagnostic_msgs::DiagnosticArray;
+use l04_msgs::geometry_msgs::Twist;
+use l04_msgs::l04_msgs::{ControlMode, GaitState};
+use l04_msgs::sensor_msgs::{Imu, JointState};
+use l04_msgs::std_srvs::{TriggerRequest, TriggerResponse};
+use l04_ros::{CommonArgs, NodeError, NodeShell, RosArgs, Setup, qos};
+use ros2_client::{Client, Server, service::RmwRequestId};
+
+#[derive(Parser, Debug)]
+#[command(name = "gateway", version)]
+struct Cli {
+    #[command(flatten)]
+    common: CommonArgs,
+}
+
+fn main() -> std::process::ExitCode {
+    l04_ros::node_main(run)
+}
+
+/// One remote mode service: the network-side server and the robot-side client to pd.
+struct Door {
+    which: RemoteService,
+    server: Server<TriggerRequest, TriggerResponse>,
+    client: Client<TriggerRequest, TriggerResponse>,
+    /// Remote requests waiting for pd: (remote id, robot-side id, deadline).
+    pending: Vec<(RmwRequestId, RmwRequestId, Instant)>,
+}
+
+fn run(argv: Vec<String>, ros: RosArgs) -> Result<(), NodeError> {
+    let cli = Cli::try_parse_from(argv)?;
+    let Setup { config: cfg, ros, .. } = l04_ros::setup::<GatewayParams>("gateway", "gateway.yaml", &cli.common, ros)?;
+    let robot_domain = l04_ros::shell::domain_id_from_env()?;
+    let interfaces = cfg.validate(robot_domain).map_err(NodeError::node)?;
+    let declared = l04_ros::Declared::read_only(l04_ros::params::flatten(&cfg));
+    let (mut robot, _read_only) = NodeShell::with_parameters("gateway", ros.clone(), declared)?;
+    let remote_args = RosArgs { namespace: ros.namespace.clone(), remaps: ros.remaps.clone(), ..RosArgs::default() };
+    let mut remote = NodeShell::with_context(l04_ros::open_context_on(cfg.remote_domain_id, &interfaces)?, "gateway", remote_args)?;
+
+    let js_in = robot.subscription::<JointState>("joint_states", qos::control())?;
+    let imu_in = robot.subscription::<Imu>("imu/data", qos::control())?;
+    let gait_in = robot.subscription::<GaitState>("gait/state", qos::control())?;
+    let mode_in = robot.subscription::<ControlMode>("l04/mode", qos::latched())?;
+    let diag_in = robot.subscription::<DiagnosticArray>("/diagnostics", qos::default())?;
+    let cmd_out = robot.publisher::<Twist>("cmd_vel", qos::default())?;
+    let js_out = remote.publisher::<JointState>("joint_states", qos::default())?;
+    let imu_out = remote.publisher::<Imu>("imu/data", qos::default())?;
+    let gait_out = remote.publisher::<GaitState>("gait/state", qos::default())?;
+    let mode_out = remote.publisher::<ControlMode>("l04/mode", qos::latched())?;
+    let diag_out = remote.publisher::<DiagnosticArray>("/diagnostics", qos::default())?;
+    let cmd_in = remote.subscription::<Twist>("cmd_vel", qos::default())?;
+    let mut doors = Vec::new();
+    for which in cfg.remote_services() {
+        doors.push(Door {
+            which,
+            server: remote.server(which.service(), "std_srvs", "Trigger")?,
+            client: robot.client(which.service(), "std_srvs", "Trigger")?,
+            pending: Vec::new(),
+        });
+    }
+    let timeout = Duration::from_secs_f64(cfg.service_timeout_s);
+    let (mut js_rate, mut imu_rate) = (Decimator::new(cfg.telemetry_hz), Decimator::new(cfg.telemetry_hz));
+    let (mut forwarded, mut refused) = (0u64, 0u64);
+    tracing::info!(
+        remote_domain = cfg.remote_domain_id,
+        interfaces = ?cfg.remote_interfaces,
+        services = ?doors.iter().map(|d| d.which.service()).collect::<Vec<_>>(),
+        "gateway up"
+    );
+
+    while robot.running() {
+        // The robot side's 1 kHz states wake the loop; 5 ms bounds a remote command's wait.
+        robot.wait(Duration::from_millis(5));
+        while let Ok(Some((m, _))) = js_in.take() {
+            if js_rate.due(m.header.stamp.as_secs_f64()) {
+                let _ = js_out.publish(m);
+            }
+        }
+        while let Ok(Some((m, _))) = imu_in.take() {
+            if imu_rate.due(m.header.stamp.as_secs_f64()) {
+                let _ = imu_out.publish(m);
+            }
+        }
+        while let Ok(Some((m, _))) = gait_in.take() {
+            let _ = gait_out.publish(m);
+        }
+        while let Ok(Some((m, _))) = mode_in.take() {
+            let _ = mode_out.publish(m);
+        }
+        while let Ok(Some((m, _))) = diag_in.take() {
+            let _ = diag_out.publish(m);
+        }
+        while let Ok(Some((twist, _))) = cmd_in.take() {
+            let v = [twist.linear.x, twist.linear.y, twist.angular.z];
+            match l04_math::clamp_velocity_command(v, cfg.cmd_vel_max) {
+                Some([vx, vy, wz]) => {
+                    let mut limited = Twist::default();
+                    (limited.linear.x, limited.linear.y, limited.angular.z) = (vx, vy, wz);
+                    if [vx, vy, wz] != v {
+                        tracing::debug!("remote cmd_vel {v:?} limited to {:?}", [vx, vy, wz]);
+                    }
+                    forwarded += u64::from(cmd_out.publish(limited).is_ok());
+                }
+                None => {
+                    refused += 1;
+                    tracing::warn!("remote cmd_vel {v:?} refused: not finite");
+                }
+            }
+        }
+        for door in &mut doors {
+            while let Ok(Some((remote_id, _))) = door.server.receive_request() {
+                match door.client.send_request(TriggerRequest::default()) {
+                    Ok(robot_id) => door.pending.push((remote_id, robot_id, Instant::now() + timeout)),
+                    Err(e) => answer(&door.server, remote_id, false, format!("gateway: pd not reachable ({e:?})")),
+                }
+                tracing::info!("remote {} call forwarded", door.which.service());
+            }
+            while let Ok(Some((robot_id, response))) = door.client.receive_response() {
+                if let Some(i) = door.pending.iter().position(|(_, id, _)| *id == robot_id) {
+                    let (remote_id, _, _) = door.pending.swap_remove(i);
+                    answer(&door.server, remote_id, response.success, response.message);
+                }
+            }
+            let now = Instant::now();
+            door.pending.retain(|(remote_id, _, deadline)| {
+                let expired = now >= *deadline;
+                if expired {
+                    answer(&door.server, *remote_id, false, format!("gateway: pd did not answer {} within {:?}", door.which.service(), timeout));
+                }
+                !expired
+            });
+        }
+        // The network side is never waited on: drain its poll's readiness so it cannot fill.
+        remote.wait(Duration::ZERO);
+    }
+    tracing::info!(forwarded, refused, "gateway stopped");
+    Ok(())
+}
+
+fn answer(server: &Server<TriggerRequest, TriggerResponse>, id: RmwRequestId, success: bool, message: String) {
+    if let Err(e) = server.send_response(id, TriggerResponse { success, message }) {
+        tracing::warn!("remote response not sent: {e:?}");
+    }
+}
