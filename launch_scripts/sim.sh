@@ -4,16 +4,17 @@
 # unless ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET). pd brings the robot from damping to stand;
 # `l04 watch` prints what it does. Ctrl-C or SIGTERM stops every node.
 #
-#   launch_scripts/sim.sh [--seconds S] [--realtime] [--hanging] [--walk]
+#   launch_scripts/sim.sh [--seconds S] [--realtime] [--hanging] [--walk] [--composed]
 #     --seconds S  sim seconds to run (default 20; 0 = until Ctrl-C)
 #     --realtime   1 kHz on the wall clock (default: lockstep, each tick waits for the
 #                  controllers, so a stall of a loaded machine cannot trip a watchdog)
 #     --hanging    fixed base in the air (bring-up rig)
 #     --walk       after standing, walk (feedforward only until a policy lands: use --hanging)
+#     --composed   bridge, gait and pd in one process (chain), the robot's low-latency mode
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 cd "$root"
-seconds=20 pacing=lockstep fixed_base=false startup=stand
+seconds=20 pacing=lockstep fixed_base=false startup=stand composed=0
 while [[ $# -gt 0 ]]; do
     case "$1" in
         --seconds) seconds="$2"; shift 2 ;;
@@ -21,7 +22,8 @@ while [[ $# -gt 0 ]]; do
         --lockstep) pacing=lockstep; shift ;;
         --hanging) fixed_base=true; shift ;;
         --walk) startup=walk; shift ;;
-        -h|--help) sed -n '2,12p' "$0"; exit 0 ;;
+        --composed) composed=1; shift ;;
+        -h|--help) sed -n '2,13p' "$0"; exit 0 ;;
         *) echo "unknown option $1 (see --help)" >&2; exit 2 ;;
     esac
 done
@@ -43,21 +45,35 @@ summary="$L04_LOG_DIR/fake_hw-summary.json"
 # Lockstep: the nodes may wait longer for each tick's inputs (the sim waits for them anyway).
 input_wait=0.0005
 [[ $pacing == lockstep ]] && input_wait=0.05
-start_node bridge "$bin/bridge"
 # The policy runs when a model is there (the trained default lands with the training issue).
 model="$root/models/policy.onnx"
+gait_args=() policy_timeout=0.0
 if [[ -f "$model" ]]; then
     action_wait=0.0009
     [[ $pacing == lockstep ]] && action_wait=0.05
     start_node policy "$bin/policy" --ros-args -p "model_file:=$model" -p "input_wait_s:=$input_wait"
-    start_node gait "$bin/gait" --ros-args -p expect_policy:=true -p "action_wait_s:=$action_wait"
+    gait_args=(expect_policy:=true "action_wait_s:=$action_wait")
     policy_timeout=0.5
 else
     echo "no $model: walking uses the feedforward alone (no policy node)"
-    start_node gait "$bin/gait"
-    policy_timeout=0.0
 fi
-start_node pd "$bin/pd" --ros-args -p "startup_mode:=$startup" -p startup_delay_s:=0.2 -p use_sim_time:=true -p "input_wait_s:=$input_wait" -p "policy_timeout_s:=$policy_timeout"
+pd_args=("startup_mode:=$startup" startup_delay_s:=0.2 use_sim_time:=true "input_wait_s:=$input_wait" "policy_timeout_s:=$policy_timeout")
+# -p for each assignment, prefixed with the component's name in the composed chain.
+params_of() {
+    local prefix="$1" a
+    shift
+    for a in "$@"; do printf -- '-p\n%s%s\n' "$prefix" "$a"; done
+}
+if [[ $composed == 1 ]]; then
+    mapfile -t chain_params < <(params_of gait. "${gait_args[@]}"; params_of pd. "${pd_args[@]}")
+    start_node chain "$bin/chain" --ros-args "${chain_params[@]}"
+else
+    mapfile -t gait_params < <(params_of "" "${gait_args[@]}")
+    mapfile -t pd_params < <(params_of "" "${pd_args[@]}")
+    start_node bridge "$bin/bridge"
+    start_node gait "$bin/gait" --ros-args "${gait_params[@]}"
+    start_node pd "$bin/pd" --ros-args "${pd_params[@]}"
+fi
 start_node fake_hw "$bin/fake_hw" --summary "$summary" --ros-args \
     -p "pacing:=$pacing" -p "fixed_base:=$fixed_base" -p "duration_s:=$seconds"
 fake_hw_pid="${L04_PIDS[-1]}"
