@@ -7,6 +7,7 @@
 //! the absolute-deadline [`Ticker`], and [`node_main`]/[`setup`]: the start and the end every
 //! node binary shares (flags, logging, params, exit code and error text).
 
+pub mod alloc;
 pub mod args;
 pub mod convert;
 pub mod node;

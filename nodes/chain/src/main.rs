@@ -32,6 +32,10 @@ use thiserror::Error;
 
 const COMPONENTS: [&str; 3] = ["bridge", "gait", "pd"];
 
+// Counts the loop thread's allocations (reported on exit and in the summary).
+#[global_allocator]
+static ALLOC: l04_ros::alloc::Counting = l04_ros::alloc::Counting;
+
 /// The 1 kHz chain in one process (bridge + gait + pd, no DDS between them).
 #[derive(Parser, Debug)]
 #[command(name = "chain", version)]
@@ -104,6 +108,8 @@ fn run(argv: Vec<String>, ros: RosArgs) -> Result<(), NodeError> {
     };
     // Inputs complete (state and IMU of the tick) → command handed to DDS: the in-process part.
     let mut compute = LatencyHistogram::new(20_000);
+    // Allocations of the loop thread after the warm-up: (compute → command, whole tick, ticks).
+    let mut allocs = (0u64, 0u64, 0u64);
     while hw_shell.running() {
         hw_shell.wait(Duration::from_millis(5));
         drain_imu(&mut bridge, &mut pd);
@@ -111,6 +117,7 @@ fn run(argv: Vec<String>, ros: RosArgs) -> Result<(), NodeError> {
         gait.take_actions();
         while let Ok(Some((msg, _))) = state_sub.take() {
             let started = Instant::now();
+            let tick_allocs = l04_ros::alloc::thread_allocations();
             if bridge.on_motor_state(&msg, started).is_none() {
                 bridge.report();
                 continue;
@@ -122,9 +129,13 @@ fn run(argv: Vec<String>, ros: RosArgs) -> Result<(), NodeError> {
                 drain_imu(&mut bridge, &mut pd);
             }
             let ready_at = Instant::now();
+            let allocs_before = l04_ros::alloc::thread_allocations();
             let efforts = pd.on_state(bridge.joint_state(), started);
-            if bridge.on_efforts(efforts) && bridge.bridge.counters.commands > LATENCY_WARMUP {
+            let sent = bridge.on_efforts(efforts);
+            let allocs_compute = l04_ros::alloc::thread_allocations() - allocs_before;
+            if sent && bridge.bridge.counters.commands > LATENCY_WARMUP {
                 compute.record(ready_at.elapsed());
+                allocs.0 += allocs_compute;
             }
             // The command is out; now the observers' copies and the next slot's target.
             bridge.publish_joint_state();
@@ -135,6 +146,10 @@ fn run(argv: Vec<String>, ros: RosArgs) -> Result<(), NodeError> {
             pd.report();
             // Every tick, not only between batches: a backlog of states must not delay an e-stop.
             pd.handle_requests();
+            if bridge.bridge.counters.commands > LATENCY_WARMUP {
+                allocs.1 += l04_ros::alloc::thread_allocations() - tick_allocs;
+                allocs.2 += 1;
+            }
         }
         for t in pd.watch() {
             gait.gait.on_mode(&mode_message(&t));
@@ -144,6 +159,9 @@ fn run(argv: Vec<String>, ros: RosArgs) -> Result<(), NodeError> {
     tracing::info!(states = c.states, commands = c.commands, "chain stopped");
     let mut summary = bridge.summary();
     summary["inputs_to_command"] = compute.to_json();
+    let per_tick = |n: u64| if allocs.2 > 0 { n as f64 / allocs.2 as f64 } else { 0.0 };
+    summary["allocations_per_tick"] = serde_json::json!({"state_to_command": per_tick(allocs.0), "whole_tick": per_tick(allocs.1), "ticks": allocs.2});
+    tracing::info!("allocations per tick: {:.2} from state to command, {:.2} in the whole tick (publishing included)", per_tick(allocs.0), per_tick(allocs.1));
     l04_ros::node::write_summary(cli.summary.as_deref(), &summary).map_err(NodeError::node)?;
     Ok(())
 }
