@@ -47,8 +47,11 @@ pub struct StampedImu {
     pub sample: ImuSample,
 }
 
-pub struct PolicyNode {
-    mlp: Mlp,
+/// One policy step's observation and its action mapping, exactly as params/policy.yaml
+/// says: the deployed [`PolicyNode`] and the trainer (`l04_train`) both use this type, so
+/// the observation the policy learns on is the one it sees on the robot, bit for bit.
+#[derive(Clone, Debug)]
+pub struct Observer {
     builder: ObservationBuilder,
     policy: Policy,
     lower_indices: [usize; N],
@@ -57,17 +60,16 @@ pub struct PolicyNode {
     ff_slot: [usize; N],
     joints: usize,
     obs: Vec<f64>,
-    raw: [f64; ACTION_SIZE],
     last_raw: [f64; ACTION_SIZE],
     command: [f64; 3],
     target: [f64; 3],
     last_command_s: Option<f64>,
     last_step_s: Option<f64>,
-    pub counters: PolicyCounters,
+    pub refused_commands: u64,
 }
 
-impl PolicyNode {
-    pub fn new(params: &Params, policy: Policy, mlp: Mlp) -> Self {
+impl Observer {
+    pub fn new(params: &Params, policy: Policy) -> Self {
         let lower_indices = *params.robot.lower_indices();
         let mut sorted = lower_indices;
         sorted.sort_unstable();
@@ -75,19 +77,17 @@ impl PolicyNode {
         let n = policy.observation.size();
         Self {
             builder: ObservationBuilder::new(policy.observation.clone()),
-            mlp,
             policy,
             lower_indices,
             ff_slot,
             joints: params.robot.joints().len(),
             obs: vec![0.0; n],
-            raw: [0.0; ACTION_SIZE],
             last_raw: [0.0; ACTION_SIZE],
             command: [0.0; 3],
             target: [0.0; 3],
             last_command_s: None,
             last_step_s: None,
-            counters: PolicyCounters::default(),
+            refused_commands: 0,
         }
     }
 
@@ -106,12 +106,11 @@ impl PolicyNode {
         self.last_raw = [0.0; ACTION_SIZE];
     }
 
-    /// A `/cmd_vel` message received at `now_s` (hardware time): clamped to the limits; a
-    /// non-finite one is refused and the previous target kept.
-    pub fn set_command(&mut self, twist: &Twist, now_s: f64) -> bool {
-        let v = [twist.linear.x, twist.linear.y, twist.angular.z];
+    /// A velocity command `[vx, vy, wz]` received at `now_s` (hardware time): clamped to the
+    /// limits; a non-finite one is refused and the previous target kept.
+    pub fn set_command(&mut self, v: [f64; 3], now_s: f64) -> bool {
         let Some(target) = l04_math::clamp_velocity_command(v, self.policy.params.cmd_vel.max) else {
-            self.counters.refused_commands += 1;
+            self.refused_commands += 1;
             return false;
         };
         self.target = target;
@@ -119,19 +118,9 @@ impl PolicyNode {
         true
     }
 
-    /// One policy step. `gait` is step T's state, `joint` the joint state (canonical order)
-    /// with its stamp, `imu` the latest base-frame IMU sample.
-    pub fn step(&mut self, gait: &GaitState, joint: Option<(f64, &[f64], &[f64])>, imu: Option<&StampedImu>) -> Result<PolicyAction, Skip> {
-        self.counters.steps += 1;
-        let result = self.try_step(gait, joint, imu);
-        match &result {
-            Ok(_) => self.counters.published += 1,
-            Err(_) => self.counters.skipped += 1,
-        }
-        result
-    }
-
-    fn try_step(&mut self, gait: &GaitState, joint: Option<(f64, &[f64], &[f64])>, imu: Option<&StampedImu>) -> Result<PolicyAction, Skip> {
+    /// Step T's observation from its gait state, the joint state `(stamp, q, q̇)` (canonical
+    /// order) and the base-frame IMU sample; stale or malformed inputs are refused.
+    pub fn observe(&mut self, gait: &GaitState, joint: Option<(f64, &[f64], &[f64])>, imu: Option<&StampedImu>) -> Result<&[f64], Skip> {
         let now = gait.header.stamp.as_secs_f64();
         let limit_s = self.policy.params.sensor_max_age_s;
         let (js_s, q, qd) = joint.ok_or(Skip::Missing("joint state"))?;
@@ -162,14 +151,18 @@ impl PolicyNode {
             command: self.command,
         };
         self.builder.build(&inputs, &mut self.obs)?;
-        self.mlp.run_f64(&self.obs, &mut self.raw)?;
-        if let Some(index) = self.raw.iter().position(|v| !v.is_finite()) {
+        Ok(&self.obs)
+    }
+
+    /// The network's raw output for the last observation → the residual foot placement
+    /// (`clip(scale · raw)`); a non-finite output is refused and not remembered.
+    pub fn act(&mut self, raw: &[f64; ACTION_SIZE]) -> Result<[f64; ACTION_SIZE], Skip> {
+        if let Some(index) = raw.iter().position(|v| !v.is_finite()) {
             return Err(Skip::NonFiniteAction { index });
         }
-        self.last_raw = self.raw;
+        self.last_raw = *raw;
         let a = &self.policy.params.action;
-        let action = l04_math::observation::action_residual(&self.raw, &a.scale, &a.clip);
-        Ok(PolicyAction { header: gait.header.clone(), gait_tick: gait.tick, action })
+        Ok(l04_math::observation::action_residual(raw, &a.scale, &a.clip))
     }
 
     /// The command moves toward its target at most `max_accel · dt` per step; an unrenewed
@@ -185,5 +178,59 @@ impl PolicyNode {
             let step = cmd.max_accel[k] * dt;
             self.command[k] += (self.target[k] - self.command[k]).clamp(-step, step);
         }
+    }
+}
+
+pub struct PolicyNode {
+    mlp: Mlp,
+    observer: Observer,
+    raw: [f64; ACTION_SIZE],
+    pub counters: PolicyCounters,
+}
+
+impl PolicyNode {
+    pub fn new(params: &Params, policy: Policy, mlp: Mlp) -> Self {
+        Self { mlp, observer: Observer::new(params, policy), raw: [0.0; ACTION_SIZE], counters: PolicyCounters::default() }
+    }
+
+    pub fn policy(&self) -> &Policy {
+        self.observer.policy()
+    }
+
+    /// The smoothed command the next observation uses.
+    pub fn command(&self) -> [f64; 3] {
+        self.observer.command()
+    }
+
+    /// Episode start (pd entered walk): history and last action from the current values.
+    pub fn reset(&mut self) {
+        self.observer.reset();
+    }
+
+    /// A `/cmd_vel` message received at `now_s` (hardware time): clamped to the limits; a
+    /// non-finite one is refused and the previous target kept.
+    pub fn set_command(&mut self, twist: &Twist, now_s: f64) -> bool {
+        let ok = self.observer.set_command([twist.linear.x, twist.linear.y, twist.angular.z], now_s);
+        self.counters.refused_commands = self.observer.refused_commands;
+        ok
+    }
+
+    /// One policy step. `gait` is step T's state, `joint` the joint state (canonical order)
+    /// with its stamp, `imu` the latest base-frame IMU sample.
+    pub fn step(&mut self, gait: &GaitState, joint: Option<(f64, &[f64], &[f64])>, imu: Option<&StampedImu>) -> Result<PolicyAction, Skip> {
+        self.counters.steps += 1;
+        let result = self.try_step(gait, joint, imu);
+        match &result {
+            Ok(_) => self.counters.published += 1,
+            Err(_) => self.counters.skipped += 1,
+        }
+        result
+    }
+
+    fn try_step(&mut self, gait: &GaitState, joint: Option<(f64, &[f64], &[f64])>, imu: Option<&StampedImu>) -> Result<PolicyAction, Skip> {
+        let obs = self.observer.observe(gait, joint, imu)?;
+        self.mlp.run_f64(obs, &mut self.raw)?;
+        let action = self.observer.act(&self.raw)?;
+        Ok(PolicyAction { header: gait.header.clone(), gait_tick: gait.tick, action })
     }
 }
