@@ -1,0 +1,265 @@
+//! One training environment on the deployment code (see the crate docs).
+
+use std::path::Path;
+
+use l04_gait::{GaitNode, GaitNodeParams};
+use l04_math::{ACTION_SIZE, ImuSample, roll_pitch};
+use l04_msgs::l04_msgs::{GaitState, JointTargets};
+use l04_params::{NodeParamsSource, Params, Policy};
+use l04_pd::runtime::mode_message;
+use l04_pd::{Mode, PdNode, PdParams, StampedImu, StampedTargets, StartupMode, StateIn};
+use l04_policy_node::{Observer, StampedImu as PolicyImu};
+use l04_sim::L04Sim;
+use nalgebra::{Quaternion, UnitQuaternion, Vector3};
+use thiserror::Error;
+
+#[derive(Debug, Error)]
+pub enum EnvError {
+    #[error(transparent)]
+    Params(#[from] l04_params::ParamsError),
+    #[error(transparent)]
+    Sim(#[from] l04_sim::SimError),
+    #[error("pd: {0}")]
+    Pd(#[from] l04_pd::PdParamError),
+    #[error("the walk did not start within {0} ticks of the reset")]
+    NoWalk(u64),
+    #[error("observation: {0}")]
+    Observation(#[from] l04_policy_node::Skip),
+}
+
+/// Why an episode ended.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Termination {
+    /// pd left walk (its tilt watchdog: a fall) or the base dropped below the limit.
+    Fall,
+    /// The episode's time is up (not a failure: the value bootstraps).
+    TimeLimit,
+}
+
+/// The state after one policy step, for the rewards.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct StepState {
+    /// Base linear velocity in the heading frame (x forward, y left), m/s.
+    pub velocity_xy_mps: [f64; 2],
+    pub yaw_rate_radps: f64,
+    pub roll_pitch_rad: [f64; 2],
+    pub base_height_m: f64,
+    /// Measured virtual-leg lengths (left, right) and the feedforward's at this step.
+    pub leg_length_m: [f64; 2],
+    pub leg_length_ff_m: [f64; 2],
+    /// The smoothed command the observation holds (vx, vy, wz).
+    pub command: [f64; 3],
+}
+
+pub struct L04Env {
+    params: Params,
+    policy: Policy,
+    gait_cfg: GaitNodeParams,
+    pd_cfg: PdParams,
+    sim: L04Sim,
+    gait: GaitNode,
+    pd: PdNode,
+    observer: Observer,
+    tick: u64,
+    dt_s: f64,
+    q: Vec<f64>,
+    qd: Vec<f64>,
+    efforts: Vec<f64>,
+    targets: JointTargets,
+    last_target: Option<StampedTargets>,
+    imu: Option<StampedImu>,
+    gait_state: Option<GaitState>,
+    /// Minimum base height before the episode counts as a fall (m).
+    pub min_base_height_m: f64,
+}
+
+impl L04Env {
+    /// The env for the params in `params_dir` (robot, gait, the nodes' own files, policy.yaml)
+    /// and the MJCF `model`. pd starts walking at once (stand ramp of one tick); gait and
+    /// pd keep every other setting of their files.
+    pub fn new(params_dir: &Path, model: &Path) -> Result<Self, EnvError> {
+        let params = Params::load(params_dir)?;
+        let policy = l04_params::load_policy(params_dir, &params.robot)?;
+        let source = |file: &str| NodeParamsSource { files: vec![params_dir.join(file)], overrides: vec![] };
+        let mut gait_cfg: GaitNodeParams = l04_params::read_node_params("/", "gait", &source("gait_node.yaml"))?;
+        gait_cfg.expect_policy = true;
+        let mut pd_cfg: PdParams = l04_params::read_node_params("/", "pd", &source("pd.yaml"))?;
+        pd_cfg.startup_mode = StartupMode::Walk;
+        pd_cfg.startup_delay_s = 0.0;
+        pd_cfg.stand_ramp_s = 0.0;
+        pd_cfg.policy_timeout_s = 0.0;
+        let sim = L04Sim::load(model, &params.robot)?;
+        let n = params.robot.joints().len();
+        let gait = GaitNode::new(&params, &gait_cfg);
+        let pd = PdNode::new(&params, pd_cfg.clone())?;
+        let observer = Observer::new(&params, policy.clone());
+        let dt_s = sim.timestep_s();
+        Ok(Self {
+            gait,
+            pd,
+            observer,
+            sim,
+            tick: 0,
+            dt_s,
+            q: vec![0.0; n],
+            qd: vec![0.0; n],
+            efforts: vec![0.0; n],
+            targets: JointTargets::default(),
+            last_target: None,
+            imu: None,
+            gait_state: None,
+            min_base_height_m: 0.55,
+            params,
+            policy,
+            gait_cfg,
+            pd_cfg,
+        })
+    }
+
+    pub fn params(&self) -> &Params {
+        &self.params
+    }
+
+    pub fn observation_size(&self) -> usize {
+        self.policy.observation.size()
+    }
+
+    /// Starts an episode from the stand keyframe with `seed` (gait's first swing draw);
+    /// runs until the first policy step of the walk and returns its observation.
+    pub fn reset(&mut self, seed: u64, command: [f64; 3]) -> Result<&[f64], EnvError> {
+        self.sim.reset_to_stand();
+        self.gait = GaitNode::new(&self.params, &GaitNodeParams { seed, ..self.gait_cfg.clone() });
+        self.pd = PdNode::new(&self.params, self.pd_cfg.clone())?;
+        self.observer = Observer::new(&self.params, self.policy.clone());
+        self.tick = 0;
+        self.last_target = None;
+        self.imu = None;
+        self.gait_state = None;
+        self.observer.set_command(command, 0.0);
+        self.observer.reset();
+        const MAX_WARMUP: u64 = 500;
+        while self.tick < MAX_WARMUP {
+            if let Some(gs) = self.tick_once()? {
+                if self.gait.walking() {
+                    self.gait_state = Some(gs);
+                    return self.observe();
+                }
+            }
+        }
+        Err(EnvError::NoWalk(MAX_WARMUP))
+    }
+
+    /// A new command target (the observation's command ramps to it at policy.yaml's rate).
+    pub fn set_command(&mut self, command: [f64; 3]) {
+        let now = self.tick as f64 * self.dt_s;
+        self.observer.set_command(command, now);
+    }
+
+    /// One policy step: the network's raw output `raw` for the last observation is mapped
+    /// (clip(scale · raw)), applied from the next tick, and the 1 kHz chain runs to the next
+    /// policy step. Returns the next observation and the state for the rewards, or why the
+    /// episode ended.
+    pub fn step(&mut self, raw: &[f64; ACTION_SIZE]) -> Result<(StepState, Option<Termination>), EnvError> {
+        let gait_tick = self.gait_state.as_ref().map_or(0, |g| g.tick);
+        match self.observer.act(raw) {
+            Ok(action) => {
+                self.gait.apply_action(gait_tick, action);
+            }
+            // A non-finite output: feedforward only, as the deployed gait does; the episode ends.
+            Err(_) => return Ok((self.step_state(), Some(Termination::Fall))),
+        }
+        loop {
+            let gs = self.tick_once()?;
+            if self.pd.mode() != Mode::Walk || self.sim.base_position()[2] < self.min_base_height_m {
+                return Ok((self.step_state(), Some(Termination::Fall)));
+            }
+            if let Some(gs) = gs {
+                self.gait_state = Some(gs);
+                return Ok((self.step_state(), None));
+            }
+        }
+    }
+
+    /// The observation of the current policy step (after [`reset`](Self::reset) or [`step`](Self::step)).
+    pub fn observe(&mut self) -> Result<&[f64], EnvError> {
+        let gs = self.gait_state.as_ref().expect("reset first");
+        let stamp_s = gs.header.stamp.as_secs_f64();
+        let imu = self.imu.map(|i| PolicyImu { stamp_s: i.stamp_s, sample: i.sample });
+        Ok(self.observer.observe(gs, Some((stamp_s, &self.q, &self.qd)), imu.as_ref())?)
+    }
+
+    /// The simulator's state hash (bit-identical states, equal hashes; fake_hw reports the same).
+    pub fn state_hash(&self) -> u64 {
+        self.sim.state_hash()
+    }
+
+    /// Ticks stepped since the reset.
+    pub fn tick(&self) -> u64 {
+        self.tick
+    }
+
+    /// Simulated time of the current tick (s).
+    pub fn time_s(&self) -> f64 {
+        self.tick as f64 * self.dt_s
+    }
+
+    /// One 1 kHz tick as the composed chain runs it; gait's state on policy steps.
+    fn tick_once(&mut self) -> Result<Option<GaitState>, EnvError> {
+        let stamp_s = self.tick as f64 * self.dt_s;
+        self.sim.joint_positions(&mut self.q);
+        self.sim.joint_velocities(&mut self.qd);
+        let r = self.sim.imu();
+        let [w, x, y, z] = r.quat_wxyz;
+        let sample = ImuSample {
+            orientation: UnitQuaternion::from_quaternion(Quaternion::new(w, x, y, z)),
+            angular_velocity_radps: Vector3::from(r.gyro_radps),
+            linear_acceleration_mps2: Vector3::from(r.accel_mps2),
+        };
+        self.imu = Some(StampedImu { stamp_s, sample });
+        let state = StateIn { slot: self.tick, stamp_s, position: &self.q, velocity: &self.qd };
+        self.pd.on_state(&state, self.imu.as_ref(), self.last_target.as_ref(), &mut self.efforts);
+        for t in self.pd.take_transitions() {
+            self.gait.on_mode(&mode_message(&t));
+        }
+        let gs = self.gait.on_tick(self.tick, stamp_s, &mut self.targets);
+        let entry = self.last_target.get_or_insert_with(|| StampedTargets { slot: 0, stamp_s: 0.0, position: Vec::new() });
+        entry.slot = self.targets.tick;
+        entry.stamp_s = stamp_s;
+        entry.position.clear();
+        entry.position.extend_from_slice(&self.targets.position);
+        self.sim.step(&self.efforts)?;
+        self.tick += 1;
+        Ok(gs)
+    }
+
+    fn step_state(&self) -> StepState {
+        let (v_world, w_body) = self.sim.base_velocity();
+        let q = self.sim.base_quat_wxyz();
+        let orientation = UnitQuaternion::from_quaternion(Quaternion::new(q[0], q[1], q[2], q[3]));
+        let (roll, pitch) = roll_pitch(&orientation);
+        let yaw = orientation.euler_angles().2;
+        let (c, s) = (yaw.cos(), yaw.sin());
+        let model = self.params.robot.leg_model();
+        let measured = model.forward(&self.params.robot.lower_from_canonical(&self.q));
+        let ff = self.gait_state.as_ref().map(|g| {
+            let mut canonical = vec![0.0; self.q.len()];
+            // feedforward_joints lists the lower body in canonical order.
+            let mut sorted = *self.params.robot.lower_indices();
+            sorted.sort_unstable();
+            for (slot, &i) in sorted.iter().enumerate() {
+                canonical[i] = g.feedforward_joints[slot];
+            }
+            model.forward(&self.params.robot.lower_from_canonical(&canonical))
+        });
+        let lengths = |p: &l04_math::PerSide<l04_math::LegPose>| [p[l04_math::Side::Left].leg_length_m, p[l04_math::Side::Right].leg_length_m];
+        StepState {
+            velocity_xy_mps: [c * v_world[0] + s * v_world[1], -s * v_world[0] + c * v_world[1]],
+            yaw_rate_radps: (orientation * Vector3::from(w_body)).z,
+            roll_pitch_rad: [roll, pitch],
+            base_height_m: self.sim.base_position()[2],
+            leg_length_m: lengths(&measured),
+            leg_length_ff_m: ff.as_ref().map_or([0.0; 2], lengths),
+            command: self.observer.command(),
+        }
+    }
+}
