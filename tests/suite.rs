@@ -811,3 +811,39 @@ fn the_gateway_lets_the_network_steer_and_stop_the_robot_and_nothing_else() {
     assert!(matches!(targets.take(), Ok(None)) && matches!(hw_state.take(), Ok(None)), "internal topics reached the network side");
     println!("gateway: joint_states {hz:.1} Hz on the network side, cmd_vel (1.0, -2.0) -> (0.3, -0.5), e-stop and damp answered, walk refused, no internal topic");
 }
+
+#[test]
+fn the_training_env_steps_the_robot_exactly_as_the_deployed_suite_does() {
+    // The trainer's env (crates/l04_train) against fake_hw + bridge + gait + pd over DDS,
+    // lockstep, from the same start, walking with a zero residual for 0.801 s: the same
+    // simulator state, bit for bit. The policy learns on exactly what the robot runs.
+    let _serial = serial();
+    let mut suite = Suite::new("env-vs-suite");
+    let summary = suite.path("summary.json");
+    let summary_arg = summary.to_str().unwrap().to_owned();
+    suite
+        .spawn("fake_hw", &["--summary", &summary_arg, "--ros-args", "-p", "duration_s:=0.801", "-p", "lockstep_timeout_s:=2.0"])
+        .spawn("bridge", &[])
+        .spawn("gait", &[])
+        .spawn("pd", &[
+            "--ros-args", "-p", "startup_mode:=walk", "-p", "stand_ramp_s:=0.0", "-p", "startup_delay_s:=0.0",
+            "-p", "use_sim_time:=true", "-p", "input_wait_s:=0.05",
+        ]);
+    let status = suite.wait("fake_hw", Duration::from_secs(120)).unwrap_or_else(|| panic!("fake_hw hung\n{}", suite.logs()));
+    assert!(status.success(), "{}", suite.logs());
+    let deployed = read_json(&summary);
+    assert_eq!(deployed["counters"]["missed_deadlines"], 0);
+
+    let root = l04_tests::workspace_root();
+    let mut env = l04_train::env::L04Env::new(&root.join("params"), &root.join("models/l04.xml")).unwrap();
+    env.reset(0, [0.0; 3]).unwrap();
+    // A policy step at tick 800 leaves 801 simulator steps behind it, as fake_hw's 0.801 s.
+    while env.tick() < 801 {
+        let (_, done) = env.step(&[0.0; 6]).unwrap();
+        assert!(done.is_none(), "the env ended its episode at tick {}", env.tick());
+    }
+    assert_eq!(env.tick(), 801);
+    let trained_on = format!("{:016x}", env.state_hash());
+    println!("state after 801 ticks: deployed suite {} / training env {trained_on}", deployed["state_hash"]);
+    assert_eq!(deployed["state_hash"].as_str(), Some(trained_on.as_str()), "the training env and the deployed suite diverged");
+}

@@ -156,6 +156,23 @@ impl L04Sim {
     }
 
     /// Back to the default stance on the floor, at rest, time 0.
+    /// The stand keyframe with the joints at `robot.yaml`'s default stance, `overrides` by
+    /// name, plus uniform ±`noise` (clamped to the joint ranges): the start of every run of
+    /// fake_hw and every training episode. Call [`kinematics`](Self::kinematics) after any pin.
+    pub fn reset_to_initial_pose(&mut self, robot: &Robot, overrides: &std::collections::BTreeMap<String, f64>, noise: f64, rng: &mut l04_math::SeededRng) {
+        self.reset_to_stand();
+        let mut q0 = robot.default_positions();
+        for (name, &value) in overrides {
+            if let Some(i) = robot.joints().iter().position(|j| &j.name == name) {
+                q0[i] = value;
+            }
+        }
+        for (q, joint) in q0.iter_mut().zip(robot.joints()) {
+            *q = joint.position.clamp(*q + rng.symmetric(noise)).0;
+        }
+        self.set_joint_positions(&q0);
+    }
+
     pub fn reset_to_stand(&mut self) {
         self.data.reset_keyframe(self.stand_key).expect("keyframe id was checked at load");
         self.data.forward();

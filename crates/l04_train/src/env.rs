@@ -2,9 +2,12 @@
 
 use std::path::Path;
 
+use l04_bridge::{Bridge, BridgeParams};
+use l04_fake_hw::{FakeHardware, FakeHwParams, Pacing};
 use l04_gait::{GaitNode, GaitNodeParams};
-use l04_math::{ACTION_SIZE, ImuSample, roll_pitch};
-use l04_msgs::l04_msgs::{GaitState, JointTargets};
+use l04_math::{ACTION_SIZE, roll_pitch};
+use l04_msgs::l04_msgs::{GaitState, JointEfforts, JointTargets, MotorCommand, MotorState};
+use l04_msgs::sensor_msgs::{Imu, JointState};
 use l04_params::{NodeParamsSource, Params, Policy};
 use l04_pd::runtime::mode_message;
 use l04_pd::{Mode, PdNode, PdParams, StampedImu, StampedTargets, StartupMode, StateIn};
@@ -19,6 +22,8 @@ pub enum EnvError {
     Params(#[from] l04_params::ParamsError),
     #[error(transparent)]
     Sim(#[from] l04_sim::SimError),
+    #[error(transparent)]
+    Hardware(#[from] l04_fake_hw::FakeHwError),
     #[error("pd: {0}")]
     Pd(#[from] l04_pd::PdParamError),
     #[error("the walk did not start within {0} ticks of the reset")]
@@ -54,20 +59,27 @@ pub struct StepState {
 pub struct L04Env {
     params: Params,
     policy: Policy,
+    hw_cfg: FakeHwParams,
+    bridge_cfg: BridgeParams,
     gait_cfg: GaitNodeParams,
     pd_cfg: PdParams,
-    sim: L04Sim,
+    /// None only while a reset swaps it.
+    hw: Option<FakeHardware>,
+    bridge: Bridge,
     gait: GaitNode,
     pd: PdNode,
     observer: Observer,
-    tick: u64,
-    dt_s: f64,
-    q: Vec<f64>,
-    qd: Vec<f64>,
-    efforts: Vec<f64>,
+    hz: u32,
+    // The messages of one tick, as they pass between the nodes on the robot.
+    motor_state: MotorState,
+    hw_imu: Imu,
+    joint_state: JointState,
+    imu: Imu,
+    efforts: JointEfforts,
+    command: MotorCommand,
     targets: JointTargets,
     last_target: Option<StampedTargets>,
-    imu: Option<StampedImu>,
+    pd_imu: Option<StampedImu>,
     gait_state: Option<GaitState>,
     /// Minimum base height before the episode counts as a fall (m).
     pub min_base_height_m: f64,
@@ -81,6 +93,10 @@ impl L04Env {
         let params = Params::load(params_dir)?;
         let policy = l04_params::load_policy(params_dir, &params.robot)?;
         let source = |file: &str| NodeParamsSource { files: vec![params_dir.join(file)], overrides: vec![] };
+        let mut hw_cfg: FakeHwParams = l04_params::read_node_params("/", "fake_hw", &source("fake_hw.yaml"))?;
+        hw_cfg.pacing = Pacing::Lockstep;
+        hw_cfg.model_file = model.to_path_buf();
+        let bridge_cfg: BridgeParams = l04_params::read_node_params("/", "bridge", &source("bridge.yaml"))?;
         let mut gait_cfg: GaitNodeParams = l04_params::read_node_params("/", "gait", &source("gait_node.yaml"))?;
         gait_cfg.expect_policy = true;
         let mut pd_cfg: PdParams = l04_params::read_node_params("/", "pd", &source("pd.yaml"))?;
@@ -89,31 +105,37 @@ impl L04Env {
         pd_cfg.stand_ramp_s = 0.0;
         pd_cfg.policy_timeout_s = 0.0;
         let sim = L04Sim::load(model, &params.robot)?;
+        let hw = FakeHardware::new(sim, &params, &hw_cfg)?;
         let n = params.robot.joints().len();
-        let gait = GaitNode::new(&params, &gait_cfg);
-        let pd = PdNode::new(&params, pd_cfg.clone())?;
-        let observer = Observer::new(&params, policy.clone());
-        let dt_s = sim.timestep_s();
         Ok(Self {
-            gait,
-            pd,
-            observer,
-            sim,
-            tick: 0,
-            dt_s,
-            q: vec![0.0; n],
-            qd: vec![0.0; n],
-            efforts: vec![0.0; n],
+            hw: Some(hw),
+            bridge: Bridge::new(&params, bridge_cfg.clone()),
+            gait: GaitNode::new(&params, &gait_cfg),
+            pd: PdNode::new(&params, pd_cfg.clone())?,
+            observer: Observer::new(&params, policy.clone()),
+            hz: params.gait.params.rates.hardware_hz,
+            motor_state: MotorState::default(),
+            hw_imu: Imu { header: l04_msgs::std_msgs::Header { frame_id: params.hardware.params.imu.frame_id.clone(), ..Default::default() }, ..Imu::default() },
+            joint_state: JointState::default(),
+            imu: Imu::default(),
+            efforts: JointEfforts { effort: vec![0.0; n], ..JointEfforts::default() },
+            command: MotorCommand::default(),
             targets: JointTargets::default(),
             last_target: None,
-            imu: None,
+            pd_imu: None,
             gait_state: None,
             min_base_height_m: 0.55,
             params,
             policy,
+            hw_cfg,
+            bridge_cfg,
             gait_cfg,
             pd_cfg,
         })
+    }
+
+    fn hw(&self) -> &FakeHardware {
+        self.hw.as_ref().expect("present outside reset")
     }
 
     pub fn params(&self) -> &Params {
@@ -127,18 +149,20 @@ impl L04Env {
     /// Starts an episode from the stand keyframe with `seed` (gait's first swing draw);
     /// runs until the first policy step of the walk and returns its observation.
     pub fn reset(&mut self, seed: u64, command: [f64; 3]) -> Result<&[f64], EnvError> {
-        self.sim.reset_to_stand();
+        // fake_hw's start (its own reset of the simulator), then fresh nodes.
+        let sim = self.hw.take().expect("present outside reset").into_sim();
+        self.hw = Some(FakeHardware::new(sim, &self.params, &self.hw_cfg)?);
+        self.bridge = Bridge::new(&self.params, self.bridge_cfg.clone());
         self.gait = GaitNode::new(&self.params, &GaitNodeParams { seed, ..self.gait_cfg.clone() });
         self.pd = PdNode::new(&self.params, self.pd_cfg.clone())?;
         self.observer = Observer::new(&self.params, self.policy.clone());
-        self.tick = 0;
         self.last_target = None;
-        self.imu = None;
+        self.pd_imu = None;
         self.gait_state = None;
         self.observer.set_command(command, 0.0);
         self.observer.reset();
         const MAX_WARMUP: u64 = 500;
-        while self.tick < MAX_WARMUP {
+        while self.hw().tick() < MAX_WARMUP {
             if let Some(gs) = self.tick_once()? {
                 if self.gait.walking() {
                     self.gait_state = Some(gs);
@@ -151,7 +175,7 @@ impl L04Env {
 
     /// A new command target (the observation's command ramps to it at policy.yaml's rate).
     pub fn set_command(&mut self, command: [f64; 3]) {
-        let now = self.tick as f64 * self.dt_s;
+        let now = self.hw().time_s();
         self.observer.set_command(command, now);
     }
 
@@ -170,7 +194,7 @@ impl L04Env {
         }
         loop {
             let gs = self.tick_once()?;
-            if self.pd.mode() != Mode::Walk || self.sim.base_position()[2] < self.min_base_height_m {
+            if self.pd.mode() != Mode::Walk || self.hw().sim().base_position()[2] < self.min_base_height_m {
                 return Ok((self.step_state(), Some(Termination::Fall)));
             }
             if let Some(gs) = gs {
@@ -183,66 +207,82 @@ impl L04Env {
     /// The observation of the current policy step (after [`reset`](Self::reset) or [`step`](Self::step)).
     pub fn observe(&mut self) -> Result<&[f64], EnvError> {
         let gs = self.gait_state.as_ref().expect("reset first");
-        let stamp_s = gs.header.stamp.as_secs_f64();
-        let imu = self.imu.map(|i| PolicyImu { stamp_s: i.stamp_s, sample: i.sample });
-        Ok(self.observer.observe(gs, Some((stamp_s, &self.q, &self.qd)), imu.as_ref())?)
+        // As the policy node gets them: joint_states and imu/data of this tick, from the bridge.
+        let js = &self.joint_state;
+        let imu = l04_ros::convert::imu_sample(&self.imu).map(|sample| PolicyImu { stamp_s: self.imu.header.stamp.as_secs_f64(), sample });
+        Ok(self.observer.observe(gs, Some((js.header.stamp.as_secs_f64(), &js.position, &js.velocity)), imu.as_ref())?)
     }
 
     /// The simulator's state hash (bit-identical states, equal hashes; fake_hw reports the same).
     pub fn state_hash(&self) -> u64 {
-        self.sim.state_hash()
+        self.hw().sim().state_hash()
     }
 
-    /// Ticks stepped since the reset.
+    /// Simulator steps since the reset.
     pub fn tick(&self) -> u64 {
-        self.tick
+        self.hw().tick()
     }
 
-    /// Simulated time of the current tick (s).
+    /// Simulated time (s).
     pub fn time_s(&self) -> f64 {
-        self.tick as f64 * self.dt_s
+        self.hw().time_s()
     }
 
-    /// One 1 kHz tick as the composed chain runs it; gait's state on policy steps.
+    /// One 1 kHz tick as fake_hw and the composed chain run it in lockstep, with the same
+    /// messages and conversions; gait's state on policy steps.
     fn tick_once(&mut self) -> Result<Option<GaitState>, EnvError> {
-        let stamp_s = self.tick as f64 * self.dt_s;
-        self.sim.joint_positions(&mut self.q);
-        self.sim.joint_velocities(&mut self.qd);
-        let r = self.sim.imu();
-        let [w, x, y, z] = r.quat_wxyz;
-        let sample = ImuSample {
-            orientation: UnitQuaternion::from_quaternion(Quaternion::new(w, x, y, z)),
-            angular_velocity_radps: Vector3::from(r.gyro_radps),
-            linear_acceleration_mps2: Vector3::from(r.accel_mps2),
-        };
-        self.imu = Some(StampedImu { stamp_s, sample });
-        let state = StateIn { slot: self.tick, stamp_s, position: &self.q, velocity: &self.qd };
-        self.pd.on_state(&state, self.imu.as_ref(), self.last_target.as_ref(), &mut self.efforts);
-        for t in self.pd.take_transitions() {
-            self.gait.on_mode(&mode_message(&t));
+        let hw = self.hw.as_mut().expect("present outside reset");
+        hw.motor_state(&mut self.motor_state);
+        let raw = hw.imu();
+        self.hw_imu.header.stamp = self.motor_state.header.stamp;
+        l04_ros::convert::fill_imu(&mut self.hw_imu, &raw);
+        // bridge: IMU first, then the state (the driver's order); refusals leave the last value.
+        if self.bridge.on_imu(&self.hw_imu, &mut self.imu).is_ok() {
+            if let Some(sample) = l04_ros::convert::imu_sample(&self.imu) {
+                self.pd_imu = Some(StampedImu { stamp_s: self.imu.header.stamp.as_secs_f64(), sample });
+            }
         }
-        let gs = self.gait.on_tick(self.tick, stamp_s, &mut self.targets);
-        let entry = self.last_target.get_or_insert_with(|| StampedTargets { slot: 0, stamp_s: 0.0, position: Vec::new() });
-        entry.slot = self.targets.tick;
-        entry.stamp_s = stamp_s;
-        entry.position.clear();
-        entry.position.extend_from_slice(&self.targets.position);
-        self.sim.step(&self.efforts)?;
-        self.tick += 1;
+        let state_ok = self.bridge.on_motor_state(&self.motor_state, &mut self.joint_state).is_ok();
+        let stamp = self.joint_state.header.stamp;
+        let slot = l04_ros::tick_slot(&stamp, self.hz);
+        let stamp_s = stamp.as_secs_f64();
+        let mut gs = None;
+        if state_ok {
+            let state = StateIn { slot, stamp_s, position: &self.joint_state.position, velocity: &self.joint_state.velocity };
+            self.pd.on_state(&state, self.pd_imu.as_ref(), self.last_target.as_ref(), &mut self.efforts.effort);
+            self.efforts.header.stamp = stamp;
+            self.efforts.tick = slot;
+            self.efforts.mode = self.pd.mode().code();
+            if self.bridge.on_efforts(&self.efforts, &mut self.command).is_ok() {
+                hw.offer(&self.command, Pacing::Lockstep);
+            }
+            for t in self.pd.take_transitions() {
+                self.gait.on_mode(&mode_message(&t));
+            }
+            gs = self.gait.on_tick(slot, stamp_s, &mut self.targets);
+            let entry = self.last_target.get_or_insert_with(|| StampedTargets { slot: 0, stamp_s: 0.0, position: Vec::new() });
+            entry.slot = self.targets.tick;
+            entry.stamp_s = self.targets.header.stamp.as_secs_f64();
+            entry.position.clear();
+            entry.position.extend_from_slice(&self.targets.position);
+        }
+        hw.step()?;
         Ok(gs)
     }
 
     fn step_state(&self) -> StepState {
-        let (v_world, w_body) = self.sim.base_velocity();
-        let q = self.sim.base_quat_wxyz();
+        let sim = self.hw().sim();
+        let (v_world, w_body) = sim.base_velocity();
+        let q = sim.base_quat_wxyz();
         let orientation = UnitQuaternion::from_quaternion(Quaternion::new(q[0], q[1], q[2], q[3]));
         let (roll, pitch) = roll_pitch(&orientation);
         let yaw = orientation.euler_angles().2;
         let (c, s) = (yaw.cos(), yaw.sin());
         let model = self.params.robot.leg_model();
-        let measured = model.forward(&self.params.robot.lower_from_canonical(&self.q));
+        let q_now = &self.joint_state.position;
+        let measured = model.forward(&self.params.robot.lower_from_canonical(q_now));
         let ff = self.gait_state.as_ref().map(|g| {
-            let mut canonical = vec![0.0; self.q.len()];
+            let mut canonical = vec![0.0; q_now.len()];
             // feedforward_joints lists the lower body in canonical order.
             let mut sorted = *self.params.robot.lower_indices();
             sorted.sort_unstable();
@@ -256,7 +296,7 @@ impl L04Env {
             velocity_xy_mps: [c * v_world[0] + s * v_world[1], -s * v_world[0] + c * v_world[1]],
             yaw_rate_radps: (orientation * Vector3::from(w_body)).z,
             roll_pitch_rad: [roll, pitch],
-            base_height_m: self.sim.base_position()[2],
+            base_height_m: sim.base_position()[2],
             leg_length_m: lengths(&measured),
             leg_length_ff_m: ff.as_ref().map_or([0.0; 2], lengths),
             command: self.observer.command(),

@@ -194,15 +194,7 @@ impl FakeHardware {
         let robot = &params.robot;
         let n = robot.joints().len();
         let mut rng = SeededRng::new(cfg.seed);
-        sim.reset_to_stand();
-        let mut q0 = robot.default_positions();
-        for (name, &value) in &cfg.initial_joints {
-            q0[robot.joints().iter().position(|j| &j.name == name).expect("validated")] = value;
-        }
-        for (q, joint) in q0.iter_mut().zip(robot.joints()) {
-            *q = joint.position.clamp(*q + rng.symmetric(cfg.initial_joint_noise)).0;
-        }
-        sim.set_joint_positions(&q0);
+        sim.reset_to_initial_pose(robot, &cfg.initial_joints, cfg.initial_joint_noise, &mut rng);
         let pin = cfg.fixed_base.then(|| {
             let mut p = sim.base_position();
             p[2] += cfg.fixed_base_lift_m;
@@ -249,6 +241,11 @@ impl FakeHardware {
 
     pub fn sim(&self) -> &L04Sim {
         &self.sim
+    }
+
+    /// The simulator back (to start a new run on it without reloading the model).
+    pub fn into_sim(self) -> L04Sim {
+        self.sim
     }
 
     /// True while the drivers damp (no valid command within the watchdog time).
