@@ -6,6 +6,7 @@
 //! `l04.*` metadata with the deployment's params. The ONNX schema subset is [`onnx`].
 
 pub mod contract;
+pub mod export;
 pub mod mlp;
 pub mod onnx;
 

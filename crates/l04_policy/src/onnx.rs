@@ -80,7 +80,14 @@ pub struct AttributeProto {
     pub floats: Vec<f32>,
     #[prost(int64, repeated, tag = "8")]
     pub ints: Vec<i64>,
+    /// AttributeProto.AttributeType (FLOAT = 1, INT = 2, ...): readers such as onnxruntime
+    /// require it; ours ignores it.
+    #[prost(int32, tag = "20")]
+    pub r#type: i32,
 }
+
+pub const ATTRIBUTE_FLOAT: i32 = 1;
+pub const ATTRIBUTE_INT: i32 = 2;
 
 /// `TensorProto.DataType`: the ones an MLP export carries.
 pub const DATA_TYPE_FLOAT: i32 = 1;

@@ -1,0 +1,152 @@
+//! Writing an MLP policy as ONNX, in the graph form the loader reads (and onnxruntime runs):
+//! `obs → Sub(mean) → Div(std) → Gemm(W, b, transB=1) → Elu → … → Gemm → action`, opset 13,
+//! with the contract metadata of params/. The trainer exports through this; the policy node
+//! loads the file unchanged.
+
+use std::collections::BTreeMap;
+
+use prost::Message;
+
+use crate::onnx::{
+    ATTRIBUTE_FLOAT, ATTRIBUTE_INT, AttributeProto, DATA_TYPE_FLOAT, Dimension, GraphProto, ModelProto, NodeProto, OperatorSetIdProto,
+    StringStringEntryProto, TensorProto, TensorShapeProto, TensorTypeProto, TypeProto, ValueInfoProto,
+};
+
+/// One dense layer, `y = W x + b`, `W` row-major `[outputs][inputs]` (PyTorch's layout).
+#[derive(Clone, Debug, PartialEq)]
+pub struct DenseLayer {
+    pub inputs: usize,
+    pub outputs: usize,
+    pub weight: Vec<f32>,
+    pub bias: Vec<f32>,
+}
+
+/// What to write.
+pub struct MlpExport<'a> {
+    pub layers: &'a [DenseLayer],
+    /// ELU's alpha between the layers (none after the last).
+    pub elu_alpha: f32,
+    /// Observation normalisation baked in front: `(x − mean) / std`.
+    pub normalize: Option<(&'a [f32], &'a [f32])>,
+    pub metadata: &'a BTreeMap<String, String>,
+    pub producer: &'a str,
+}
+
+fn tensor(name: &str, dims: &[usize], values: &[f32]) -> TensorProto {
+    TensorProto {
+        name: name.to_owned(),
+        dims: dims.iter().map(|&d| d as i64).collect(),
+        data_type: DATA_TYPE_FLOAT,
+        float_data: values.to_vec(),
+        ..TensorProto::default()
+    }
+}
+
+fn io(name: &str, width: usize) -> ValueInfoProto {
+    let dim = |v: Option<i64>, p: Option<&str>| Dimension { dim_value: v, dim_param: p.map(str::to_owned) };
+    ValueInfoProto {
+        name: name.to_owned(),
+        r#type: Some(TypeProto {
+            tensor_type: Some(TensorTypeProto {
+                elem_type: DATA_TYPE_FLOAT,
+                shape: Some(TensorShapeProto { dim: vec![dim(None, Some("batch")), dim(Some(width as i64), None)] }),
+            }),
+        }),
+    }
+}
+
+fn node(op: &str, name: &str, inputs: &[&str], output: &str, attribute: Vec<AttributeProto>) -> NodeProto {
+    NodeProto {
+        input: inputs.iter().map(|s| (*s).to_owned()).collect(),
+        output: vec![output.to_owned()],
+        name: name.to_owned(),
+        op_type: op.to_owned(),
+        attribute,
+        domain: String::new(),
+    }
+}
+
+/// The ONNX bytes of `export`. Panics if the layers do not chain (a programming error).
+pub fn mlp_to_onnx(export: &MlpExport<'_>) -> Vec<u8> {
+    let layers = export.layers;
+    assert!(!layers.is_empty() && layers.windows(2).all(|w| w[0].outputs == w[1].inputs), "layers must chain");
+    let (n_in, n_out) = (layers[0].inputs, layers[layers.len() - 1].outputs);
+    let mut nodes = Vec::new();
+    let mut init = Vec::new();
+    let mut current = "obs".to_owned();
+    if let Some((mean, std)) = export.normalize {
+        assert!(mean.len() == n_in && std.len() == n_in, "normalisation has the input's width");
+        init.push(tensor("obs_mean", &[n_in], mean));
+        init.push(tensor("obs_std", &[n_in], std));
+        nodes.push(node("Sub", "normalize_sub", &[&current, "obs_mean"], "obs_centred", vec![]));
+        nodes.push(node("Div", "normalize_div", &["obs_centred", "obs_std"], "obs_normalized", vec![]));
+        current = "obs_normalized".into();
+    }
+    for (k, l) in layers.iter().enumerate() {
+        assert!(l.weight.len() == l.inputs * l.outputs && l.bias.len() == l.outputs, "layer {k} sizes");
+        let (w, b) = (format!("w{k}"), format!("b{k}"));
+        init.push(tensor(&w, &[l.outputs, l.inputs], &l.weight));
+        init.push(tensor(&b, &[l.outputs], &l.bias));
+        let last = k + 1 == layers.len();
+        let out = if last { "action".to_owned() } else { format!("h{k}") };
+        let trans_b = AttributeProto { name: "transB".into(), i: 1, r#type: ATTRIBUTE_INT, ..AttributeProto::default() };
+        nodes.push(node("Gemm", &format!("gemm{k}"), &[&current, &w, &b], &out, vec![trans_b]));
+        current = out;
+        if !last {
+            let out = format!("a{k}");
+            let alpha = AttributeProto { name: "alpha".into(), f: export.elu_alpha, r#type: ATTRIBUTE_FLOAT, ..AttributeProto::default() };
+            nodes.push(node("Elu", &format!("elu{k}"), &[&current], &out, vec![alpha]));
+            current = out;
+        }
+    }
+    let model = ModelProto {
+        ir_version: 8,
+        producer_name: export.producer.to_owned(),
+        producer_version: env!("CARGO_PKG_VERSION").to_owned(),
+        graph: Some(GraphProto { node: nodes, name: "l04_policy".into(), initializer: init, input: vec![io("obs", n_in)], output: vec![io("action", n_out)] }),
+        opset_import: vec![OperatorSetIdProto { domain: String::new(), version: 13 }],
+        metadata_props: export.metadata.iter().map(|(k, v)| StringStringEntryProto { key: k.clone(), value: v.clone() }).collect(),
+    };
+    model.encode_to_vec()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::Mlp;
+
+    fn layer(inputs: usize, outputs: usize, seed: u32) -> DenseLayer {
+        // A small deterministic pseudo-random fill (no rng dependency here).
+        let v = |k: usize| ((k as u32).wrapping_mul(2654435761).wrapping_add(seed) % 1000) as f32 / 1000.0 - 0.5;
+        DenseLayer { inputs, outputs, weight: (0..inputs * outputs).map(v).collect(), bias: (0..outputs).map(|k| v(k + 7777)).collect() }
+    }
+
+    #[test]
+    fn an_exported_mlp_loads_and_computes_what_its_layers_say() {
+        let layers = [layer(5, 8, 1), layer(8, 8, 2), layer(8, 3, 3)];
+        let (mean, std) = ([0.1f32, -0.2, 0.3, 0.0, 1.0], [1.0f32, 2.0, 0.5, 1.0, 4.0]);
+        let mut meta = BTreeMap::new();
+        meta.insert("l04.contract_version".to_owned(), "1".to_owned());
+        let bytes = mlp_to_onnx(&MlpExport { layers: &layers, elu_alpha: 1.0, normalize: Some((&mean, &std)), metadata: &meta, producer: "test" });
+        let mut mlp = Mlp::from_bytes(&bytes).unwrap();
+        assert_eq!((mlp.input_size, mlp.output_size), (5, 3));
+        assert_eq!(mlp.metadata.get("l04.contract_version").map(String::as_str), Some("1"));
+        let x = [0.4f64, -1.0, 0.25, 2.0, -3.0];
+        // The reference, in f64, straight from the layers.
+        let mut h: Vec<f64> = x.iter().zip(mean.iter().zip(&std)).map(|(x, (m, s))| (x - f64::from(*m)) / f64::from(*s)).collect();
+        for (k, l) in layers.iter().enumerate() {
+            let mut y: Vec<f64> = (0..l.outputs)
+                .map(|o| f64::from(l.bias[o]) + (0..l.inputs).map(|i| f64::from(l.weight[o * l.inputs + i]) * h[i]).sum::<f64>())
+                .collect();
+            if k + 1 < layers.len() {
+                y.iter_mut().for_each(|v| *v = if *v > 0.0 { *v } else { v.exp() - 1.0 });
+            }
+            h = y;
+        }
+        let mut out = [0.0f64; 3];
+        mlp.run_f64(&x, &mut out).unwrap();
+        for (a, b) in out.iter().zip(&h) {
+            assert!((a - b).abs() < 1e-4, "{out:?} vs {h:?}");
+        }
+    }
+}
