@@ -9,3 +9,4 @@
 //! of k−1. Nothing of the control path is re-implemented here.
 
 pub mod env;
+pub mod reward;
