@@ -29,4 +29,25 @@ impl SeededRng {
     pub fn symmetric(&mut self, half_width: f64) -> f64 {
         (2.0 * self.uniform() - 1.0) * half_width
     }
+
+    /// Standard normal (Box–Muller): the policy's exploration noise.
+    pub fn normal(&mut self) -> f64 {
+        let u = 1.0 - self.uniform(); // (0, 1]: ln is finite
+        let v = self.uniform();
+        (-2.0 * u.ln()).sqrt() * (std::f64::consts::TAU * v).cos()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn normal_draws_have_zero_mean_and_unit_variance() {
+        let mut rng = SeededRng::new(3);
+        let xs: Vec<f64> = (0..100_000).map(|_| rng.normal()).collect();
+        let mean = xs.iter().sum::<f64>() / xs.len() as f64;
+        let var = xs.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / xs.len() as f64;
+        assert!(mean.abs() < 0.01 && (var - 1.0).abs() < 0.02, "mean {mean}, var {var}");
+    }
 }

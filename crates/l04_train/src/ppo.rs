@@ -1,0 +1,429 @@
+//! PPO with the paper's smooth regularisation, on candle tensors (CPU).
+//!
+//! The actor is an MLP giving the mean of a Gaussian over the raw action (the policy node
+//! maps it with clip(scale · raw)), with a learned, state-independent log-std; the critic is
+//! a second MLP. Observations are normalised with running statistics that are baked into the
+//! exported ONNX. Rollouts are collected by the *exported* actor, evaluated by the deployed
+//! evaluator (`l04_policy::Mlp`), one thread per share of the environments.
+
+use candle_core::{D, DType, Device, Tensor, Var};
+use candle_nn::{AdamW, Linear, Module, Optimizer, ParamsAdamW, VarBuilder, VarMap, linear};
+use l04_math::SeededRng;
+use l04_policy::export::{DenseLayer, MlpExport, mlp_to_onnx};
+
+use crate::config::{PpoParams, SmoothnessParams};
+
+type Result<T> = std::result::Result<T, candle_core::Error>;
+
+/// Running mean and variance of the observations (Chan's parallel update).
+#[derive(Clone, Debug)]
+pub struct Normalizer {
+    pub mean: Vec<f64>,
+    pub var: Vec<f64>,
+    pub count: f64,
+}
+
+impl Normalizer {
+    pub fn new(n: usize) -> Self {
+        Self { mean: vec![0.0; n], var: vec![1.0; n], count: 1e-4 }
+    }
+
+    /// Folds in a batch of rows (`rows.len()` a multiple of the width).
+    pub fn update(&mut self, rows: &[f32]) {
+        let n = self.mean.len();
+        let m = (rows.len() / n) as f64;
+        if m == 0.0 {
+            return;
+        }
+        for k in 0..n {
+            let col = rows.iter().skip(k).step_by(n).map(|&v| f64::from(v));
+            let mean_b = col.clone().sum::<f64>() / m;
+            let var_b = col.map(|v| (v - mean_b).powi(2)).sum::<f64>() / m;
+            let total = self.count + m;
+            let delta = mean_b - self.mean[k];
+            self.mean[k] += delta * m / total;
+            self.var[k] = (self.var[k] * self.count + var_b * m + delta * delta * self.count * m / total) / total;
+        }
+        self.count += m;
+    }
+
+    /// Standard deviations, floored so that a constant input does not blow up.
+    pub fn std(&self) -> Vec<f64> {
+        self.var.iter().map(|v| v.sqrt().max(1e-2)).collect()
+    }
+
+    pub fn apply(&self, rows: &[f32]) -> Vec<f32> {
+        let n = self.mean.len();
+        let std = self.std();
+        rows.iter().enumerate().map(|(i, &v)| ((f64::from(v) - self.mean[i % n]) / std[i % n]) as f32).collect()
+    }
+}
+
+struct Mlp {
+    layers: Vec<Linear>,
+    elu_alpha: f64,
+}
+
+impl Mlp {
+    fn new(vb: VarBuilder, sizes: &[usize], elu_alpha: f64) -> Result<Self> {
+        let layers = sizes.windows(2).enumerate().map(|(i, w)| linear(w[0], w[1], vb.pp(format!("l{i}")))).collect::<Result<_>>()?;
+        Ok(Self { layers, elu_alpha })
+    }
+
+    fn forward(&self, x: &Tensor) -> Result<Tensor> {
+        let mut h = x.clone();
+        for (i, l) in self.layers.iter().enumerate() {
+            h = l.forward(&h)?;
+            if i + 1 < self.layers.len() {
+                h = h.elu(self.elu_alpha)?;
+            }
+        }
+        Ok(h)
+    }
+
+    fn dense_layers(&self) -> Result<Vec<DenseLayer>> {
+        self.layers
+            .iter()
+            .map(|l| {
+                let w = l.weight().to_vec2::<f32>()?;
+                let bias = l.bias().map(|b| b.to_vec1::<f32>()).transpose()?.unwrap_or_else(|| vec![0.0; w.len()]);
+                Ok(DenseLayer { inputs: w[0].len(), outputs: w.len(), weight: w.concat(), bias })
+            })
+            .collect()
+    }
+}
+
+/// PyTorch's `nn.Linear` initialisation, U(±1/√fan_in) for weights and biases, drawn from
+/// `seed` in the order of the variables' names.
+fn seed_weights(varmap: &VarMap, seed: u64) -> Result<()> {
+    let mut rng = SeededRng::new(seed);
+    let data = varmap.data().lock().expect("varmap lock");
+    let mut names: Vec<&String> = data.keys().collect();
+    names.sort();
+    for name in names {
+        let var = &data[name];
+        let dims = var.dims().to_vec();
+        // weight: (out, in); bias: (out,) of a layer whose weight is named alike.
+        let fan_in = if dims.len() == 2 { dims[1] } else { data[&name.replace(".bias", ".weight")].dims()[1] };
+        let bound = 1.0 / (fan_in as f64).sqrt();
+        let values: Vec<f32> = (0..var.elem_count()).map(|_| rng.symmetric(bound) as f32).collect();
+        var.set(&Tensor::from_vec(values, dims, var.device())?)?;
+    }
+    Ok(())
+}
+
+/// One iteration's samples, env-major: sample `e * steps + t` is env `e`'s step `t`.
+#[derive(Clone, Debug, Default)]
+pub struct Batch {
+    pub obs: Vec<f32>,
+    pub actions: Vec<f32>,
+    pub logp: Vec<f32>,
+    pub rewards: Vec<f32>,
+    /// The step ended in a fall (no bootstrap).
+    pub terminal: Vec<bool>,
+    /// The step ended the episode for any reason (the next sample starts a new one).
+    pub episode_end: Vec<bool>,
+    /// Observation after each env's last step (bootstrap).
+    pub last_obs: Vec<f32>,
+    /// For time-limit ends: the observation they bootstrap from, by sample index.
+    pub truncated: Vec<(usize, Vec<f32>)>,
+    pub envs: usize,
+    pub steps: usize,
+}
+
+/// Losses and statistics of one update.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct UpdateStats {
+    pub surrogate: f64,
+    pub value: f64,
+    pub entropy: f64,
+    pub smooth_temporal: f64,
+    pub smooth_spatial: f64,
+    pub smooth_three: f64,
+    pub smooth_value: f64,
+    pub kl: f64,
+    pub learning_rate: f64,
+}
+
+pub struct Learner {
+    varmap: VarMap,
+    actor: Mlp,
+    critic: Mlp,
+    log_std: Var,
+    opt: AdamW,
+    pub normalizer: Normalizer,
+    obs_size: usize,
+    act_size: usize,
+    device: Device,
+    lr: f64,
+}
+
+const LN_2PI: f64 = 1.837_877_066_409_345_3;
+
+impl Learner {
+    /// Networks initialised from `seed` (candle cannot seed its CPU generator: the weights are
+    /// drawn here, so that a run is reproducible).
+    pub fn new(obs_size: usize, act_size: usize, hidden: &[usize], elu_alpha: f64, init_log_std: f64, learning_rate: f64, seed: u64) -> Result<Self> {
+        let device = Device::Cpu;
+        let varmap = VarMap::new();
+        let vb = VarBuilder::from_varmap(&varmap, DType::F32, &device);
+        let sizes = |out: usize| std::iter::once(obs_size).chain(hidden.iter().copied()).chain(std::iter::once(out)).collect::<Vec<_>>();
+        let actor = Mlp::new(vb.pp("actor"), &sizes(act_size), elu_alpha)?;
+        let critic = Mlp::new(vb.pp("critic"), &sizes(1), elu_alpha)?;
+        let log_std = Var::from_tensor(&Tensor::full(init_log_std as f32, act_size, &device)?)?;
+        let mut vars = varmap.all_vars();
+        vars.push(log_std.clone());
+        let opt = AdamW::new(vars, ParamsAdamW { lr: learning_rate, weight_decay: 0.0, ..ParamsAdamW::default() })?;
+        seed_weights(&varmap, seed)?;
+        Ok(Self { varmap, actor, critic, log_std, opt, normalizer: Normalizer::new(obs_size), obs_size, act_size, device, lr: learning_rate })
+    }
+
+    pub fn log_std(&self) -> Result<Vec<f32>> {
+        self.log_std.as_tensor().to_vec1::<f32>()
+    }
+
+    /// The actor as ONNX (normalisation baked in), with `metadata` (the contract).
+    pub fn export_actor(&self, metadata: &std::collections::BTreeMap<String, String>) -> Result<Vec<u8>> {
+        let layers = self.actor.dense_layers()?;
+        let mean: Vec<f32> = self.normalizer.mean.iter().map(|&v| v as f32).collect();
+        let std: Vec<f32> = self.normalizer.std().iter().map(|&v| v as f32).collect();
+        Ok(mlp_to_onnx(&MlpExport { layers: &layers, elu_alpha: self.actor.elu_alpha as f32, normalize: Some((&mean, &std)), metadata, producer: "l04_train" }))
+    }
+
+    fn tensor(&self, rows: &[f32], width: usize) -> Result<Tensor> {
+        Tensor::from_slice(rows, (rows.len() / width, width), &self.device)
+    }
+
+    /// V(s) of raw observations (normalised here).
+    pub fn values(&self, raw_obs: &[f32]) -> Result<Vec<f32>> {
+        if raw_obs.is_empty() {
+            return Ok(Vec::new());
+        }
+        let x = self.tensor(&self.normalizer.apply(raw_obs), self.obs_size)?;
+        self.critic.forward(&x)?.flatten_all()?.to_vec1::<f32>()
+    }
+
+    fn log_prob(&self, mean: &Tensor, actions: &Tensor) -> Result<Tensor> {
+        let log_std = self.log_std.as_tensor().unsqueeze(0)?;
+        let z = actions.sub(mean)?.broadcast_div(&log_std.exp()?)?;
+        let per = (z.sqr()? * -0.5)?.broadcast_sub(&log_std)?;
+        per.sum(D::Minus1)? - 0.5 * LN_2PI * self.act_size as f64
+    }
+
+    /// GAE advantages and returns for `batch` (values from the critic before the update).
+    pub fn advantages(&self, batch: &Batch, ppo: &PpoParams) -> Result<(Vec<f32>, Vec<f32>)> {
+        let values = self.values(&batch.obs)?;
+        let last = self.values(&batch.last_obs)?;
+        let mut rewards = batch.rewards.clone();
+        // A time-limit end is not a failure: bootstrap it from the state it ended in.
+        let trunc_obs: Vec<f32> = batch.truncated.iter().flat_map(|(_, o)| o.iter().copied()).collect();
+        for ((i, _), v) in batch.truncated.iter().zip(self.values(&trunc_obs)?) {
+            rewards[*i] += (ppo.gamma as f32) * v;
+        }
+        let (g, l) = (ppo.gamma as f32, ppo.lambda as f32);
+        let mut adv = vec![0.0f32; rewards.len()];
+        for e in 0..batch.envs {
+            let mut next_adv = 0.0;
+            let mut next_value = last[e];
+            for t in (0..batch.steps).rev() {
+                let i = e * batch.steps + t;
+                let cont = if batch.episode_end[i] { 0.0 } else { 1.0 };
+                let delta = rewards[i] + g * next_value * cont - values[i];
+                next_adv = delta + g * l * cont * next_adv;
+                adv[i] = next_adv;
+                next_value = values[i];
+            }
+        }
+        let returns = adv.iter().zip(&values).map(|(a, v)| a + v).collect();
+        Ok((adv, returns))
+    }
+
+    /// PPO epochs over `batch` with the smooth regularisation; adapts the learning rate by KL.
+    pub fn update(&mut self, batch: &Batch, ppo: &PpoParams, smooth: &SmoothnessParams, rng: &mut SeededRng) -> Result<UpdateStats> {
+        let (adv, returns) = self.advantages(batch, ppo)?;
+        let n = adv.len();
+        let mean = adv.iter().sum::<f32>() / n as f32;
+        let std = (adv.iter().map(|a| (a - mean).powi(2)).sum::<f32>() / n as f32).sqrt().max(1e-6);
+        let adv: Vec<f32> = adv.iter().map(|a| (a - mean) / std).collect();
+        let obs_n = self.normalizer.apply(&batch.obs);
+        // Neighbours in time: the next and previous sample of the same episode (or itself).
+        let same_episode_next = |i: usize| i % batch.steps + 1 < batch.steps && !batch.episode_end[i];
+        let next: Vec<usize> = (0..n).map(|i| if same_episode_next(i) { i + 1 } else { i }).collect();
+        let prev: Vec<usize> = (0..n).map(|i| if i % batch.steps > 0 && !batch.episode_end[i - 1] { i - 1 } else { i }).collect();
+        let mut stats = UpdateStats::default();
+        let mut count = 0.0;
+        let mb = (n / ppo.minibatches.max(1)).max(1);
+        for _ in 0..ppo.epochs {
+            let mut order: Vec<usize> = (0..n).collect();
+            for i in (1..n).rev() {
+                order.swap(i, (rng.uniform() * (i + 1) as f64) as usize);
+            }
+            for chunk in order.chunks(mb) {
+                let gather = |src: &[f32], width: usize, idx: &mut dyn Iterator<Item = usize>| -> Vec<f32> {
+                    idx.flat_map(|i| src[i * width..(i + 1) * width].iter().copied()).collect()
+                };
+                let m = chunk.len();
+                let o = self.tensor(&gather(&obs_n, self.obs_size, &mut chunk.iter().copied()), self.obs_size)?;
+                let o_next = self.tensor(&gather(&obs_n, self.obs_size, &mut chunk.iter().map(|&i| next[i])), self.obs_size)?;
+                let o_prev = self.tensor(&gather(&obs_n, self.obs_size, &mut chunk.iter().map(|&i| prev[i])), self.obs_size)?;
+                let a = self.tensor(&gather(&batch.actions, self.act_size, &mut chunk.iter().copied()), self.act_size)?;
+                let lp_old = Tensor::from_iter(chunk.iter().map(|&i| batch.logp[i]), &self.device)?;
+                let ad = Tensor::from_iter(chunk.iter().map(|&i| adv[i]), &self.device)?;
+                let ret = Tensor::from_iter(chunk.iter().map(|&i| returns[i]), &self.device)?;
+
+                let mu = self.actor.forward(&o)?;
+                let lp = self.log_prob(&mu, &a)?;
+                let ratio = (&lp - &lp_old)?.exp()?;
+                let clipped = ratio.clamp(1.0 - ppo.clip, 1.0 + ppo.clip)?;
+                let surrogate = ratio.mul(&ad)?.minimum(&clipped.mul(&ad)?)?.mean_all()?.neg()?;
+                let v = self.critic.forward(&o)?.flatten_all()?;
+                let value_loss = (&v - &ret)?.sqr()?.mean_all()?;
+                let entropy = (self.log_std.as_tensor().sum_all()? + 0.5 * (1.0 + LN_2PI) * self.act_size as f64)?;
+
+                // Smooth regularisation (paper 4.3).
+                let mu_next = self.actor.forward(&o_next)?;
+                let mu_prev = self.actor.forward(&o_prev)?;
+                let temporal = (&mu - &mu_next)?.sqr()?.sum(D::Minus1)?.mean_all()?;
+                let three = ((&mu_next - (&mu * 2.0)?)? + &mu_prev)?.sqr()?.sum(D::Minus1)?.mean_all()?;
+                let (spatial, value_smooth) = self.spatial_terms(&o, &mu, &v, m, smooth, rng)?;
+
+                let loss = (&surrogate
+                    + (&value_loss * ppo.value)?
+                    - (&entropy * ppo.entropy)?
+                    + (&temporal * smooth.temporal)?
+                    + (&spatial * smooth.spatial)?
+                    + (&three * smooth.three_policy)?
+                    + (&value_smooth * smooth.value)?)?;
+                self.opt.backward_step(&loss)?;
+
+                let kl = (&lp_old - &lp)?.mean_all()?.to_scalar::<f32>()? as f64;
+                if kl > 2.0 * ppo.desired_kl {
+                    self.lr = (self.lr / 1.5).max(1e-5);
+                } else if kl < 0.5 * ppo.desired_kl {
+                    self.lr = (self.lr * 1.5).min(1e-2);
+                }
+                self.opt.set_learning_rate(self.lr);
+                let s = |t: &Tensor| t.to_scalar::<f32>().map(f64::from);
+                stats.surrogate += s(&surrogate)?;
+                stats.value += s(&value_loss)?;
+                stats.entropy += s(&entropy)?;
+                stats.smooth_temporal += s(&temporal)?;
+                stats.smooth_spatial += s(&spatial)?;
+                stats.smooth_three += s(&three)?;
+                stats.smooth_value += s(&value_smooth)?;
+                stats.kl += kl;
+                count += 1.0;
+            }
+        }
+        for x in [
+            &mut stats.surrogate,
+            &mut stats.value,
+            &mut stats.entropy,
+            &mut stats.smooth_temporal,
+            &mut stats.smooth_spatial,
+            &mut stats.smooth_three,
+            &mut stats.smooth_value,
+            &mut stats.kl,
+        ] {
+            *x /= count;
+        }
+        stats.learning_rate = self.lr;
+        let _ = &self.varmap;
+        Ok(stats)
+    }
+
+    /// The worst of `samples` states drawn uniformly in the L2 ball of radius ε around each
+    /// state (not a Gaussian, as the paper changes CAPS): ‖π(s) − π(s̃*)‖² and ‖V(s) − V(s̃*)‖².
+    fn spatial_terms(&self, o: &Tensor, mu: &Tensor, v: &Tensor, m: usize, smooth: &SmoothnessParams, rng: &mut SeededRng) -> Result<(Tensor, Tensor)> {
+        let k = smooth.samples.max(1);
+        let d = self.obs_size;
+        let mut noise = vec![0.0f32; k * m * d];
+        for row in noise.chunks_mut(d) {
+            let dir: Vec<f64> = (0..d).map(|_| rng.normal()).collect();
+            let norm = dir.iter().map(|x| x * x).sum::<f64>().sqrt().max(1e-12);
+            // Uniform in the ball: radius ε·u^(1/d).
+            let r = smooth.epsilon * rng.uniform().powf(1.0 / d as f64);
+            for (x, y) in row.iter_mut().zip(&dir) {
+                *x = (r * y / norm) as f32;
+            }
+        }
+        let noise = Tensor::from_vec(noise, (k, m, d), &self.device)?;
+        let perturbed = noise.broadcast_add(&o.unsqueeze(0)?)?.reshape((k * m, d))?;
+        let mu_p = self.actor.forward(&perturbed)?.reshape((k, m, self.act_size))?;
+        let v_p = self.critic.forward(&perturbed)?.reshape((k, m))?;
+        let dist = mu_p.broadcast_sub(&mu.unsqueeze(0)?)?.sqr()?.sum(D::Minus1)?; // (k, m)
+        // The worst sample of each state, chosen without a gradient through the choice.
+        let worst = dist.detach().argmax_keepdim(0)?; // (1, m)
+        let dist_worst = dist.gather(&worst, 0)?.squeeze(0)?;
+        let v_worst = v_p.gather(&worst, 0)?.squeeze(0)?;
+        let spatial = dist_worst.mean_all()?;
+        let value = (v_worst - v)?.sqr()?.mean_all()?;
+        Ok((spatial, value))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn one_seed_one_network() {
+        let export = |seed| Learner::new(4, 2, &[8], 1.0, -1.0, 1e-3, seed).unwrap().export_actor(&Default::default()).unwrap();
+        assert_eq!(export(5), export(5));
+        assert_ne!(export(5), export(6));
+    }
+
+    #[test]
+    fn the_normalizer_learns_mean_and_variance_in_batches() {
+        let mut n = Normalizer::new(2);
+        // Column 0: 1..=100, column 1: constant 5.
+        let rows: Vec<f32> = (1..=100).flat_map(|i| [i as f32, 5.0]).collect();
+        n.update(&rows[..100]);
+        n.update(&rows[100..]);
+        assert!((n.mean[0] - 50.5).abs() < 1e-3, "{:?}", n.mean);
+        assert!((n.var[0] - 833.25).abs() < 0.5, "{:?}", n.var);
+        assert!((n.mean[1] - 5.0).abs() < 1e-3 && n.std()[1] == 1e-2);
+    }
+
+    #[test]
+    fn the_exported_actor_is_what_the_learner_computes() {
+        let mut l = Learner::new(6, 2, &[8, 8], 1.0, -1.0, 1e-3, 7).unwrap();
+        l.normalizer.update(&[0.0, 1.0, 2.0, 3.0, 4.0, 5.0, 2.0, 3.0, 4.0, 5.0, 6.0, 9.0]);
+        let bytes = l.export_actor(&Default::default()).unwrap();
+        let mut mlp = l04_policy::Mlp::from_bytes(&bytes).unwrap();
+        let x = [1.0f32, 2.0, 3.0, 4.0, 5.0, 6.0];
+        let mut out = [0.0f32; 2];
+        mlp.run(&x, &mut out).unwrap();
+        let t = l.tensor(&l.normalizer.apply(&x), 6).unwrap();
+        let mu = l.actor.forward(&t).unwrap().flatten_all().unwrap().to_vec1::<f32>().unwrap();
+        for (a, b) in out.iter().zip(&mu) {
+            assert!((a - b).abs() < 1e-4, "{out:?} vs {mu:?}");
+        }
+    }
+
+    #[test]
+    fn ppo_raises_the_probability_of_advantaged_actions() {
+        // One state, two actions tried: +1 (rewarded) and −1 (not). After updates the mean moves to +.
+        let mut l = Learner::new(3, 1, &[8], 1.0, 0.0, 3e-3, 3).unwrap();
+        let s = [0.1f32, 0.2, 0.3];
+        let mean_now = |l: &Learner| l.actor.forward(&l.tensor(&s, 3).unwrap()).unwrap().flatten_all().unwrap().to_vec1::<f32>().unwrap()[0];
+        let before = mean_now(&l);
+        let steps = 64;
+        let mut batch = Batch { envs: 1, steps, last_obs: s.to_vec(), ..Batch::default() };
+        for t in 0..steps {
+            let a = if t % 2 == 0 { 1.0f32 } else { -1.0 };
+            batch.obs.extend(s);
+            batch.actions.push(a);
+            // log N(a; mean, 1) under the policy that acted.
+            batch.logp.push((-0.5 * f64::from((a - before).powi(2)) - 0.5 * LN_2PI) as f32);
+            batch.rewards.push(if a > 0.0 { 1.0 } else { 0.0 });
+            batch.terminal.push(true);
+            batch.episode_end.push(true);
+        }
+        let ppo = PpoParams { gamma: 0.99, lambda: 0.95, clip: 0.2, epochs: 20, minibatches: 1, learning_rate: 3e-3, desired_kl: 1.0, entropy: 0.0, value: 1.0 };
+        let smooth = SmoothnessParams { temporal: 0.0, spatial: 0.0, three_policy: 0.0, value: 0.0, epsilon: 0.1, samples: 2 };
+        l.update(&batch, &ppo, &smooth, &mut SeededRng::new(1)).unwrap();
+        let after = mean_now(&l);
+        assert!(after > before + 0.1, "mean {before} -> {after}");
+    }
+}
