@@ -4,9 +4,9 @@ l04_train:
   ros__parameters:
     seed: 1
     iterations: 400
-    envs: 16                      # split over the threads, one MuJoCo MjData each
+    envs: 32                      # split over the threads, one MuJoCo MjData each
     threads: 2
-    steps_per_env: 48             # policy steps per env per iteration (1.2 s at 40 Hz)
+    steps_per_env: 32             # policy steps per env per iteration (0.8 s at 40 Hz)
     episode_s: 20.0
     commands:
       vx_mps: [-0.2, 0.5]
@@ -22,8 +22,8 @@ l04_train:
       gamma: 0.99
       lambda: 0.95
       clip: 0.2
-      epochs: 5
-      minibatches: 4
+      epochs: 4
+      minibatches: 2
       learning_rate: 0.0003
       desired_kl: 0.01
       entropy: 0.002
@@ -39,4 +39,4 @@ l04_train:
       three_policy: 0.01
       value: 0.01
       epsilon: 0.1                # L2 ball radius in normalised observation units
-      samples: 4
+      samples: 2

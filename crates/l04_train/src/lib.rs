@@ -12,3 +12,4 @@ pub mod config;
 pub mod env;
 pub mod ppo;
 pub mod reward;
+pub mod trainer;

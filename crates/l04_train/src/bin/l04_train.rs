@@ -1,0 +1,81 @@
+//! `l04-train` (also `l04 train`): PFRL training with params/train.yaml. One progress line
+//! per iteration; `OUT/progress.csv` (the learning curve) and `OUT/policy.onnx` (the
+//! deployable actor, contract included) written as it goes.
+
+use std::io::Write;
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use clap::Parser;
+use l04_train::config::TrainConfig;
+use l04_train::trainer::Trainer;
+
+#[derive(Parser)]
+#[command(name = "l04-train", version, about = "PFRL training on the deployment code (MuJoCo, gait, pd, the policy's observation)")]
+struct Cli {
+    /// Training configuration.
+    #[arg(long, default_value = "params/train.yaml")]
+    config: PathBuf,
+    /// Robot description directory.
+    #[arg(long, default_value = "params")]
+    params_dir: PathBuf,
+    /// MJCF model.
+    #[arg(long, default_value = "models/l04.xml")]
+    model: PathBuf,
+    /// Output directory (progress.csv, policy.onnx).
+    #[arg(long, default_value = "runs/latest")]
+    out: PathBuf,
+    /// Override train.yaml's iteration count.
+    #[arg(long)]
+    iterations: Option<u32>,
+    /// Export policy.onnx every N iterations (and at the end).
+    #[arg(long, default_value_t = 25)]
+    export_every: u32,
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    match run(cli) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+fn run(cli: Cli) -> Result<(), Box<dyn std::error::Error>> {
+    let mut cfg = TrainConfig::load(&cli.config)?;
+    if let Some(n) = cli.iterations {
+        cfg.iterations = n;
+    }
+    std::fs::create_dir_all(&cli.out)?;
+    let iterations = cfg.iterations;
+    let mut trainer = Trainer::new(cfg, &cli.params_dir, &cli.model)?;
+    let mut csv = std::fs::File::create(cli.out.join("progress.csv"))?;
+    writeln!(csv, "iteration,steps_total,wall_s,steps_per_s,reward,r_linear_velocity,r_yaw_rate,r_stability,r_leg_length,episodes,falls,episode_steps,surrogate,value_loss,entropy,smooth_temporal,smooth_spatial,smooth_three,smooth_value,kl,learning_rate")?;
+    let started = std::time::Instant::now();
+    let mut total = 0usize;
+    println!("{:>5} {:>9} {:>7} {:>11} {:>7}  {:>6} {:>6} {:>6} {:>6}  {:>6} {:>5}  {:>8} {:>8} {:>7}", "iter", "steps", "st/s", "collect/upd", "reward", "r_lin", "r_yaw", "r_stab", "r_leg", "ep_len", "falls", "surr", "v_loss", "kl");
+    for _ in 0..iterations {
+        let s = trainer.iterate()?;
+        total += s.steps;
+        let t = &s.step_terms;
+        let u = &s.update;
+        println!(
+            "{:>5} {:>9} {:>7.0} {:>5.1}/{:<5.1} {:>7.3}  {:>6.3} {:>6.3} {:>6.3} {:>6.3}  {:>6.1} {:>5}  {:>8.4} {:>8.4} {:>7.4}",
+            trainer.iteration, total, s.steps_per_s, s.collect_s, s.update_s, t.total(), t.linear_velocity, t.yaw_rate, t.stability, t.leg_length, s.mean_episode_steps, s.falls, u.surrogate, u.value, u.kl
+        );
+        writeln!(
+            csv,
+            "{},{},{:.1},{:.1},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
+            trainer.iteration, total, started.elapsed().as_secs_f64(), s.steps_per_s, t.total(), t.linear_velocity, t.yaw_rate, t.stability, t.leg_length,
+            s.episodes, s.falls, s.mean_episode_steps, u.surrogate, u.value, u.entropy, u.smooth_temporal, u.smooth_spatial, u.smooth_three, u.smooth_value, u.kl, u.learning_rate
+        )?;
+        if trainer.iteration % cli.export_every == 0 || trainer.iteration == iterations {
+            std::fs::write(cli.out.join("policy.onnx"), trainer.export()?)?;
+        }
+    }
+    println!("done: {total} steps in {:.0} s; {}", started.elapsed().as_secs_f64(), cli.out.join("policy.onnx").display());
+    Ok(())
+}

@@ -1,0 +1,261 @@
+//! The training loop: environments on every core collect with the exported actor (the
+//! deployed evaluator), the learner updates, repeat.
+
+use std::path::Path;
+
+use l04_math::{ACTION_SIZE, Interval, SeededRng};
+use l04_policy::Mlp;
+
+use crate::config::TrainConfig;
+use crate::env::{EnvError, L04Env, Termination};
+use crate::ppo::{Batch, Learner, UpdateStats};
+use crate::reward::{RewardTerms, rewards};
+
+#[derive(Debug, thiserror::Error)]
+pub enum TrainError {
+    #[error(transparent)]
+    Env(#[from] EnvError),
+    #[error("tensors: {0}")]
+    Tensor(#[from] candle_core::Error),
+    #[error("the exported actor does not load: {0}")]
+    Export(#[from] l04_policy::PolicyError),
+    #[error("train.yaml: {0}")]
+    Config(String),
+}
+
+/// One environment and its episode bookkeeping.
+struct Slot {
+    env: L04Env,
+    obs: Vec<f32>,
+    episode_start_s: f64,
+    next_resample_s: f64,
+    terms: RewardTerms,
+    steps: usize,
+}
+
+/// The environments of one thread.
+struct Worker {
+    slots: Vec<Slot>,
+    rng: SeededRng,
+    seed: u64,
+}
+
+/// What one iteration's completed episodes and steps looked like.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct IterationStats {
+    pub steps: usize,
+    pub steps_per_s: f64,
+    /// Mean per-step reward of each term over all steps.
+    pub step_terms: RewardTerms,
+    pub episodes: usize,
+    pub falls: usize,
+    pub mean_episode_steps: f64,
+    pub update: UpdateStats,
+    /// Wall time of the collection and of the update (s).
+    pub collect_s: f64,
+    pub update_s: f64,
+}
+
+fn sample_command(rng: &mut SeededRng, cfg: &TrainConfig) -> [f64; 3] {
+    let c = &cfg.commands;
+    if rng.uniform() < c.zero_fraction {
+        return [0.0; 3];
+    }
+    let pick = |rng: &mut SeededRng, r: [f64; 2]| rng.in_interval(Interval::new(r[0], r[1]));
+    [pick(rng, c.vx_mps), pick(rng, c.vy_mps), pick(rng, c.wz_radps)]
+}
+
+impl Worker {
+    fn reset_slot(slot: &mut Slot, rng: &mut SeededRng, seed: &mut u64, cfg: &TrainConfig) -> Result<(), EnvError> {
+        *seed += 1;
+        let command = sample_command(rng, cfg);
+        let obs = slot.env.reset(*seed, command)?;
+        slot.obs = obs.iter().map(|&v| v as f32).collect();
+        slot.episode_start_s = slot.env.time_s();
+        slot.next_resample_s = slot.episode_start_s + cfg.commands.resample_s;
+        slot.terms = RewardTerms::default();
+        slot.steps = 0;
+        Ok(())
+    }
+
+    /// `steps` policy steps of every env with the actor `mlp` and exploration `std`.
+    fn collect(&mut self, mlp: &mut Mlp, std: &[f32], cfg: &TrainConfig, leg_range: Interval) -> Result<(Batch, RewardTerms, Vec<(usize, bool)>), TrainError> {
+        let steps = cfg.steps_per_env;
+        let obs_size = self.slots[0].obs.len();
+        let mut b = Batch { envs: self.slots.len(), steps, ..Batch::default() };
+        let mut per_env: Vec<Batch> = (0..self.slots.len()).map(|_| Batch::default()).collect();
+        let mut step_terms = RewardTerms::default();
+        let mut episodes = Vec::new();
+        let mut mean = [0.0f32; ACTION_SIZE];
+        for _ in 0..steps {
+            for (slot, out) in self.slots.iter_mut().zip(per_env.iter_mut()) {
+                mlp.run(&slot.obs, &mut mean)?;
+                let mut raw = [0.0f64; ACTION_SIZE];
+                let mut logp = 0.0f64;
+                for k in 0..ACTION_SIZE {
+                    let z = self.rng.normal();
+                    raw[k] = f64::from(mean[k]) + f64::from(std[k]) * z;
+                    logp += -0.5 * z * z - f64::from(std[k]).ln() - 0.5 * std::f64::consts::TAU.ln();
+                }
+                if slot.env.time_s() >= slot.next_resample_s {
+                    slot.env.set_command(sample_command(&mut self.rng, cfg));
+                    slot.next_resample_s += cfg.commands.resample_s;
+                }
+                let (state, mut done) = slot.env.step(&raw)?;
+                let terms = rewards(&state, &cfg.rewards, leg_range);
+                step_terms.add(&terms);
+                slot.terms.add(&terms);
+                slot.steps += 1;
+                if done.is_none() && slot.env.time_s() - slot.episode_start_s >= cfg.episode_s {
+                    done = Some(Termination::TimeLimit);
+                }
+                out.obs.extend_from_slice(&slot.obs);
+                out.actions.extend(raw.iter().map(|&v| v as f32));
+                out.logp.push(logp as f32);
+                out.rewards.push(terms.total() as f32);
+                out.terminal.push(done == Some(Termination::Fall));
+                out.episode_end.push(done.is_some());
+                match done {
+                    None => {
+                        let obs = slot.env.observe()?;
+                        slot.obs = obs.iter().map(|&v| v as f32).collect();
+                    }
+                    Some(why) => {
+                        if why == Termination::TimeLimit {
+                            let obs = slot.env.observe()?;
+                            out.truncated.push((out.rewards.len() - 1, obs.iter().map(|&v| v as f32).collect()));
+                        }
+                        episodes.push((slot.steps, why == Termination::Fall));
+                        Self::reset_slot(slot, &mut self.rng, &mut self.seed, cfg)?;
+                    }
+                }
+            }
+        }
+        // Env-major, with sample indices of the truncations shifted to their env's block.
+        for (e, (slot, part)) in self.slots.iter().zip(per_env).enumerate() {
+            b.obs.extend(part.obs);
+            b.actions.extend(part.actions);
+            b.logp.extend(part.logp);
+            b.rewards.extend(part.rewards);
+            b.terminal.extend(part.terminal);
+            b.episode_end.extend(part.episode_end);
+            b.truncated.extend(part.truncated.into_iter().map(|(i, o)| (e * steps + i, o)));
+            b.last_obs.extend_from_slice(&slot.obs);
+        }
+        debug_assert_eq!(b.obs.len(), self.slots.len() * steps * obs_size);
+        Ok((b, step_terms, episodes))
+    }
+}
+
+pub struct Trainer {
+    pub cfg: TrainConfig,
+    pub learner: Learner,
+    workers: Vec<Worker>,
+    rng: SeededRng,
+    leg_range: Interval,
+    contract: std::collections::BTreeMap<String, String>,
+    pub iteration: u32,
+}
+
+fn merge(parts: Vec<Batch>) -> Batch {
+    let mut b = Batch::default();
+    let mut offset = 0;
+    for p in parts {
+        b.envs += p.envs;
+        b.steps = p.steps;
+        b.obs.extend(p.obs);
+        b.actions.extend(p.actions);
+        b.logp.extend(p.logp);
+        b.rewards.extend(p.rewards);
+        b.terminal.extend(p.terminal);
+        b.episode_end.extend(p.episode_end);
+        b.last_obs.extend(p.last_obs);
+        b.truncated.extend(p.truncated.into_iter().map(|(i, o)| (i + offset, o)));
+        offset = b.rewards.len();
+    }
+    b
+}
+
+impl Trainer {
+    pub fn new(cfg: TrainConfig, params_dir: &Path, model: &Path) -> Result<Self, TrainError> {
+        if cfg.threads == 0 || cfg.envs < cfg.threads || cfg.steps_per_env == 0 {
+            return Err(TrainError::Config(format!("need threads >= 1, envs >= threads, steps_per_env >= 1 (got {}, {}, {})", cfg.threads, cfg.envs, cfg.steps_per_env)));
+        }
+        let mut rng = SeededRng::new(cfg.seed);
+        let mut workers = Vec::new();
+        for t in 0..cfg.threads {
+            let n = cfg.envs / cfg.threads + usize::from(t < cfg.envs % cfg.threads);
+            let mut w = Worker { slots: Vec::new(), rng: SeededRng::new(cfg.seed.wrapping_mul(1000).wrapping_add(t as u64 + 1)), seed: cfg.seed * 1_000_000 + t as u64 * 100_000 };
+            for _ in 0..n {
+                let env = L04Env::new(params_dir, model)?;
+                let mut slot = Slot { env, obs: Vec::new(), episode_start_s: 0.0, next_resample_s: 0.0, terms: RewardTerms::default(), steps: 0 };
+                Worker::reset_slot(&mut slot, &mut w.rng, &mut w.seed, &cfg)?;
+                w.slots.push(slot);
+            }
+            workers.push(w);
+        }
+        let env0 = &workers[0].slots[0].env;
+        let params = env0.params();
+        let policy = l04_params::load_policy(params_dir, &params.robot).map_err(EnvError::from)?;
+        let contract = policy.contract(&params.robot, &params.gait);
+        let leg_range = params.robot.leg_model().limits().leg_length_m;
+        let obs_size = env0.observation_size();
+        let n = &cfg.network;
+        let learner = Learner::new(obs_size, ACTION_SIZE, &n.hidden, n.elu_alpha, n.init_log_std, cfg.ppo.learning_rate, rng.uniform().to_bits())?;
+        Ok(Self { cfg, learner, workers, rng, leg_range, contract, iteration: 0 })
+    }
+
+    /// The current actor as the deployable ONNX (contract metadata of params/).
+    pub fn export(&self) -> Result<Vec<u8>, TrainError> {
+        Ok(self.learner.export_actor(&self.contract)?)
+    }
+
+    /// One collect + update.
+    pub fn iterate(&mut self) -> Result<IterationStats, TrainError> {
+        let started = std::time::Instant::now();
+        let bytes = self.export()?;
+        let std: Vec<f32> = self.learner.log_std()?.iter().map(|v| v.exp()).collect();
+        let (cfg, leg_range) = (&self.cfg, self.leg_range);
+        let results: Vec<Result<_, TrainError>> = std::thread::scope(|scope| {
+            let handles: Vec<_> = self
+                .workers
+                .iter_mut()
+                .map(|w| {
+                    let (bytes, std) = (&bytes, &std);
+                    scope.spawn(move || {
+                        let mut mlp = Mlp::from_bytes(bytes)?;
+                        w.collect(&mut mlp, std, cfg, leg_range)
+                    })
+                })
+                .collect();
+            handles.into_iter().map(|h| h.join().expect("collector thread")).collect()
+        });
+        let mut parts = Vec::new();
+        let mut stats = IterationStats::default();
+        let mut episode_steps = 0usize;
+        for r in results {
+            let (batch, terms, episodes) = r?;
+            stats.step_terms.add(&terms);
+            for (len, fell) in episodes {
+                stats.episodes += 1;
+                stats.falls += usize::from(fell);
+                episode_steps += len;
+            }
+            parts.push(batch);
+        }
+        let batch = merge(parts);
+        stats.steps = batch.rewards.len();
+        stats.collect_s = started.elapsed().as_secs_f64();
+        stats.update = self.learner.update(&batch, &self.cfg.ppo, &self.cfg.smoothness, &mut self.rng)?;
+        stats.update_s = started.elapsed().as_secs_f64() - stats.collect_s;
+        self.learner.normalizer.update(&batch.obs);
+        let n = stats.steps as f64;
+        for v in [&mut stats.step_terms.linear_velocity, &mut stats.step_terms.yaw_rate, &mut stats.step_terms.stability, &mut stats.step_terms.leg_length] {
+            *v /= n;
+        }
+        stats.mean_episode_steps = if stats.episodes > 0 { episode_steps as f64 / stats.episodes as f64 } else { f64::NAN };
+        stats.steps_per_s = n / started.elapsed().as_secs_f64();
+        self.iteration += 1;
+        Ok(stats)
+    }
+}
