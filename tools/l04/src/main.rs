@@ -44,6 +44,13 @@ enum Command {
     /// Before the motors are enabled: params, policy contract, hardware topics at rate, IMU
     /// reads gravity, joints in range, e-stop answers. Exit 1 with the list of failures.
     Preflight(preflight::PreflightArgs),
+    /// PFRL training (runs `l04-train`, built with the simulator: cargo build --release -p l04_train).
+    #[command(disable_help_flag = true)]
+    Train {
+        /// Passed to l04-train (--config params/train.yaml, --out DIR, --iterations N, --help).
+        #[arg(trailing_var_arg = true, allow_hyphen_values = true)]
+        args: Vec<String>,
+    },
     /// Exported policies: inspect, contract, eval.
     #[command(subcommand)]
     Policy(policy::PolicyCommand),
@@ -129,6 +136,8 @@ enum CliError {
     Policy(#[from] policy::PolicyCliError),
     #[error(transparent)]
     Preflight(#[from] preflight::PreflightError),
+    #[error("l04-train exited with {0}")]
+    Train(i32),
 }
 
 fn parse_assignment(s: &str) -> Result<(String, f64), String> {
@@ -158,6 +167,7 @@ fn main() -> ExitCode {
 fn run(cli: Cli) -> Result<(), CliError> {
     // The ROS commands need no params: they talk to nodes that loaded theirs.
     match cli.command {
+        Command::Train { args } => return train(&args),
         Command::Mode(args) => return Ok(ros::mode(args)?),
         Command::Watch(args) => return Ok(ros::watch(args)?),
         _ => {}
@@ -185,8 +195,20 @@ fn run(cli: Cli) -> Result<(), CliError> {
         Command::GenModel(args) => gen_model(&params, args),
         Command::Policy(command) => Ok(policy::run(&params, &dir, command)?),
         Command::Preflight(args) => Ok(preflight::run(&params, &dir, args)?),
-        Command::Mode(_) | Command::Watch(_) => unreachable!("handled above"),
+        Command::Mode(_) | Command::Watch(_) | Command::Train { .. } => unreachable!("handled above"),
     }
+}
+
+/// `l04 train ...` runs `l04-train ...`: the trainer links MuJoCo, which the robot build of
+/// this CLI must not; it sits next to `l04` in target/release (or on PATH).
+fn train(args: &[String]) -> Result<(), CliError> {
+    let sibling = std::env::current_exe().ok().and_then(|p| p.parent().map(|d| d.join("l04-train"))).filter(|p| p.exists());
+    let program = sibling.unwrap_or_else(|| PathBuf::from("l04-train"));
+    let status = std::process::Command::new(&program).args(args).status().map_err(|source| CliError::Io {
+        path: program.clone(),
+        source: std::io::Error::new(source.kind(), format!("{source} (build it: cargo build --release -p l04_train)")),
+    })?;
+    if status.success() { Ok(()) } else { Err(CliError::Train(status.code().unwrap_or(1))) }
 }
 
 fn print_json(value: &Value) -> Result<(), CliError> {
