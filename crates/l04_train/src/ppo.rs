@@ -131,6 +131,23 @@ pub struct Batch {
     pub steps: usize,
 }
 
+impl Batch {
+    /// Appends `other`'s envs after this batch's (same `steps`), shifting its truncation indices.
+    pub fn append(&mut self, other: Batch) {
+        let offset = self.rewards.len();
+        self.envs += other.envs;
+        self.steps = other.steps;
+        self.obs.extend(other.obs);
+        self.actions.extend(other.actions);
+        self.logp.extend(other.logp);
+        self.rewards.extend(other.rewards);
+        self.terminal.extend(other.terminal);
+        self.episode_end.extend(other.episode_end);
+        self.last_obs.extend(other.last_obs);
+        self.truncated.extend(other.truncated.into_iter().map(|(i, o)| (i + offset, o)));
+    }
+}
+
 /// Losses and statistics of one update.
 #[derive(Clone, Copy, Debug, Default)]
 pub struct UpdateStats {

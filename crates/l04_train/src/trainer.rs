@@ -82,7 +82,7 @@ impl Worker {
     fn collect(&mut self, mlp: &mut Mlp, std: &[f32], cfg: &TrainConfig, leg_range: Interval) -> Result<(Batch, RewardTerms, Vec<(usize, bool)>), TrainError> {
         let steps = cfg.steps_per_env;
         let obs_size = self.slots[0].obs.len();
-        let mut b = Batch { envs: self.slots.len(), steps, ..Batch::default() };
+        let mut b = Batch::default();
         let mut per_env: Vec<Batch> = (0..self.slots.len()).map(|_| Batch::default()).collect();
         let mut step_terms = RewardTerms::default();
         let mut episodes = Vec::new();
@@ -131,16 +131,12 @@ impl Worker {
                 }
             }
         }
-        // Env-major, with sample indices of the truncations shifted to their env's block.
-        for (e, (slot, part)) in self.slots.iter().zip(per_env).enumerate() {
-            b.obs.extend(part.obs);
-            b.actions.extend(part.actions);
-            b.logp.extend(part.logp);
-            b.rewards.extend(part.rewards);
-            b.terminal.extend(part.terminal);
-            b.episode_end.extend(part.episode_end);
-            b.truncated.extend(part.truncated.into_iter().map(|(i, o)| (e * steps + i, o)));
-            b.last_obs.extend_from_slice(&slot.obs);
+        // Env-major: each env's samples are one block; its bootstrap state goes last_obs.
+        for (slot, mut part) in self.slots.iter().zip(per_env) {
+            part.envs = 1;
+            part.steps = steps;
+            part.last_obs = slot.obs.clone();
+            b.append(part);
         }
         debug_assert_eq!(b.obs.len(), self.slots.len() * steps * obs_size);
         Ok((b, step_terms, episodes))
@@ -159,19 +155,8 @@ pub struct Trainer {
 
 fn merge(parts: Vec<Batch>) -> Batch {
     let mut b = Batch::default();
-    let mut offset = 0;
     for p in parts {
-        b.envs += p.envs;
-        b.steps = p.steps;
-        b.obs.extend(p.obs);
-        b.actions.extend(p.actions);
-        b.logp.extend(p.logp);
-        b.rewards.extend(p.rewards);
-        b.terminal.extend(p.terminal);
-        b.episode_end.extend(p.episode_end);
-        b.last_obs.extend(p.last_obs);
-        b.truncated.extend(p.truncated.into_iter().map(|(i, o)| (i + offset, o)));
-        offset = b.rewards.len();
+        b.append(p);
     }
     b
 }
