@@ -17,4 +17,7 @@ fake_hw:
     imu_gyro_noise_radps: 0.0       # uniform +/- noise on the gyro
     ground_truth_decimation: 10     # /sim/odom and /sim/feet every N ticks
     pushes: []                      # [{time_s: 5.0, duration_s: 0.1, force_n: [0.0, 60.0, 0.0]}], world frame
+    actuation_latency_ticks: 0      # ticks from accepting a command to applying it (the trainer randomises 0-20)
+    motor_strength: 1.0             # every applied effort scaled by this
+    imu_gyro_bias_radps: [0.0, 0.0, 0.0]   # constant gyro bias, IMU frame
     fault_nan_imu_at_s: -1.0        # fault injection for tests: from this sim time on the IMU reads NaN (<0: never)

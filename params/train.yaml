@@ -40,3 +40,12 @@ l04_train:
       value: 0.01
       epsilon: 0.1                # L2 ball radius in normalised observation units
       samples: 2
+    randomization:                # per episode, through fake_hw's driver model (friction, masses: not yet)
+      actuation_latency_ticks: [0, 20]   # 0-20 ms from command to torque
+      motor_strength: [0.9, 1.1]
+      imu_gyro_noise_radps: 0.02
+      imu_gyro_bias_radps: 0.02
+      initial_joint_noise: 0.01
+      push_probability: 0.5
+      push_force_n: 40.0
+      push_duration_s: 0.1

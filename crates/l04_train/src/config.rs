@@ -23,6 +23,26 @@ pub struct TrainConfig {
     pub ppo: PpoParams,
     pub rewards: RewardParams,
     pub smoothness: SmoothnessParams,
+    pub randomization: Randomization,
+}
+
+/// Domain randomisation, drawn per episode (fake_hw's driver-side imperfections).
+/// Not yet: friction, link masses and COM (they need per-env model edits in l04_sim).
+#[derive(Clone, Debug, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct Randomization {
+    /// Uniform integer range, ticks (1 ms).
+    pub actuation_latency_ticks: [u32; 2],
+    pub motor_strength: [f64; 2],
+    /// Up to this ± uniform noise on each gyro sample (the episode's level is drawn in [0, max]).
+    pub imu_gyro_noise_radps: f64,
+    /// A constant bias per axis, uniform in ±this.
+    pub imu_gyro_bias_radps: f64,
+    pub initial_joint_noise: f64,
+    /// One lateral or longitudinal push per episode with this probability, at a random time.
+    pub push_probability: f64,
+    pub push_force_n: f64,
+    pub push_duration_s: f64,
 }
 
 /// Command resampling: uniform in each range, zero with `zero_fraction`.

@@ -173,6 +173,29 @@ impl L04Env {
         Err(EnvError::NoWalk(MAX_WARMUP))
     }
 
+    /// Draws this episode's hardware (latency, motor strength, IMU noise and bias, initial
+    /// pose noise, a push) for the next [`reset`](Self::reset); `episode_s` bounds the push time.
+    pub fn randomize(&mut self, r: &crate::config::Randomization, rng: &mut l04_math::SeededRng, episode_s: f64) {
+        use l04_math::Interval;
+        let c = &mut self.hw_cfg;
+        let [lo, hi] = r.actuation_latency_ticks;
+        c.actuation_latency_ticks = lo + ((rng.uniform() * f64::from(hi.saturating_sub(lo) + 1)) as u32).min(hi.saturating_sub(lo));
+        c.motor_strength = rng.in_interval(Interval::new(r.motor_strength[0], r.motor_strength[1]));
+        c.imu_gyro_noise_radps = rng.uniform() * r.imu_gyro_noise_radps;
+        c.imu_gyro_bias_radps = std::array::from_fn(|_| rng.symmetric(r.imu_gyro_bias_radps));
+        c.initial_joint_noise = r.initial_joint_noise;
+        c.seed = (rng.uniform() * 1e9) as u64;
+        c.pushes.clear();
+        if rng.uniform() < r.push_probability {
+            let angle = rng.uniform() * std::f64::consts::TAU;
+            c.pushes.push(l04_fake_hw::Push {
+                time_s: 1.0 + rng.uniform() * (episode_s - 2.0).max(0.0),
+                duration_s: r.push_duration_s,
+                force_n: [r.push_force_n * angle.cos(), r.push_force_n * angle.sin(), 0.0],
+            });
+        }
+    }
+
     /// A new command target (the observation's command ramps to it at policy.yaml's rate).
     pub fn set_command(&mut self, command: [f64; 3]) {
         let now = self.hw().time_s();

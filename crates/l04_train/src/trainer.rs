@@ -68,6 +68,7 @@ fn sample_command(rng: &mut SeededRng, cfg: &TrainConfig) -> [f64; 3] {
 impl Worker {
     fn reset_slot(slot: &mut Slot, rng: &mut SeededRng, seed: &mut u64, cfg: &TrainConfig) -> Result<(), EnvError> {
         *seed += 1;
+        slot.env.randomize(&cfg.randomization, rng, cfg.episode_s);
         let command = sample_command(rng, cfg);
         let obs = slot.env.reset(*seed, command)?;
         slot.obs = obs.iter().map(|&v| v as f32).collect();

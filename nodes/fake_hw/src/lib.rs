@@ -54,6 +54,12 @@ pub struct FakeHwParams {
     pub ground_truth_decimation: u32,
     pub pushes: Vec<Push>,
     pub fault_nan_imu_at_s: f64,
+    /// Ticks between accepting a command and applying it (the bus and the drivers' delay).
+    pub actuation_latency_ticks: u32,
+    /// Every applied effort scaled by this (motor constants off, weak or strong motors).
+    pub motor_strength: f64,
+    /// Constant bias added to the gyro (rad/s, IMU frame).
+    pub imu_gyro_bias_radps: [f64; 3],
     /// SCHED_FIFO, CPU affinity, mlockall of the tick loop (default: none; benches use it).
     #[serde(default)]
     pub realtime: l04_ros::RealtimeParams,
@@ -84,6 +90,7 @@ impl FakeHwParams {
             ("duration_s", self.duration_s),
             ("initial_joint_noise", self.initial_joint_noise),
             ("imu_gyro_noise_radps", self.imu_gyro_noise_radps),
+            ("motor_strength", self.motor_strength),
         ] {
             if !(v.is_finite() && v >= 0.0) {
                 return bad(key, format!("must be finite and >= 0, got {v}"));
@@ -170,8 +177,13 @@ pub struct FakeHardware {
     /// The drivers' own damping: kp = 0, kd = scale · robot.yaml kd, robot.yaml effort limits.
     damping_pd: JointPd,
     tick: u64,
-    /// Canonical efforts of the last accepted command.
+    /// Canonical efforts of the command being applied.
     command: Vec<f64>,
+    /// Accepted commands waiting out the actuation latency: (tick to apply at, efforts).
+    in_flight: std::collections::VecDeque<(u64, Vec<f64>)>,
+    latency_ticks: u64,
+    motor_strength: f64,
+    gyro_bias: [f64; 3],
     /// Sim time of the last accepted command.
     last_command_s: Option<f64>,
     last_command_tick: Option<u64>,
@@ -215,6 +227,10 @@ impl FakeHardware {
             ),
             tick: 0,
             command: vec![0.0; n],
+            in_flight: std::collections::VecDeque::new(),
+            latency_ticks: u64::from(cfg.actuation_latency_ticks),
+            motor_strength: cfg.motor_strength,
+            gyro_bias: cfg.imu_gyro_bias_radps,
             last_command_s: None,
             last_command_tick: None,
             damping: true,
@@ -278,7 +294,12 @@ impl FakeHardware {
         let r = self.sim.imu();
         let [w, x, y, z] = r.quat_wxyz;
         let noise = self.gyro_noise;
-        let g = r.gyro_radps.map(|v| v + self.rng.symmetric(noise));
+        let bias = self.gyro_bias;
+        let mut k = 0;
+        let g = r.gyro_radps.map(|v| {
+            k += 1;
+            v + self.rng.symmetric(noise) + bias[k - 1]
+        });
         let orientation = UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(w, x, y, z));
         // Pinned, the rig holds the base still: the accelerometer reads the rig's support,
         // −gravity in the base frame (the simulated sensor would see the free fall that
@@ -310,7 +331,14 @@ impl FakeHardware {
         } else if cmd.tick > self.tick {
             CommandVerdict::Future
         } else {
-            self.map.efforts_to_joints(&cmd.effort, &mut self.command).expect("length checked");
+            if self.latency_ticks == 0 {
+                self.map.efforts_to_joints(&cmd.effort, &mut self.command).expect("length checked");
+            } else {
+                // Sim only (the trainer's latency randomisation): a buffer per command is fine.
+                let mut efforts = vec![0.0; self.command.len()];
+                self.map.efforts_to_joints(&cmd.effort, &mut efforts).expect("length checked");
+                self.in_flight.push_back((self.tick + self.latency_ticks, efforts));
+            }
             self.last_command_s = Some(self.time_s());
             self.last_command_tick = Some(cmd.tick);
             CommandVerdict::Accepted
@@ -328,6 +356,11 @@ impl FakeHardware {
     /// Advances one timestep: the last command (or the watchdog's damping), pushes, physics.
     pub fn step(&mut self) -> Result<(), FakeHwError> {
         let t = self.time_s();
+        // Commands whose latency has passed take over, the newest last.
+        while self.in_flight.front().is_some_and(|(at, _)| *at <= self.tick) {
+            let (_, efforts) = self.in_flight.pop_front().expect("checked");
+            self.command.copy_from_slice(&efforts);
+        }
         // The command of the last accepted tick stays applied until the watchdog expires
         // (drivers hold their last setpoint); a tick's worth of slack for the float time.
         let fresh = self.last_command_s.is_some_and(|s| t - s < self.watchdog_s + 0.5 * self.sim.timestep_s());
@@ -344,6 +377,9 @@ impl FakeHardware {
             self.damping_pd.efforts(&self.q, &self.q, &self.qd, &mut self.applied).expect("sized from the robot");
         } else {
             self.applied.copy_from_slice(&self.command);
+        }
+        if self.motor_strength != 1.0 {
+            self.applied.iter_mut().for_each(|e| *e *= self.motor_strength);
         }
         let force = self
             .pushes

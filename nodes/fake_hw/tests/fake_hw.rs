@@ -29,6 +29,9 @@ fn cfg() -> FakeHwParams {
         ground_truth_decimation: 10,
         pushes: vec![],
         fault_nan_imu_at_s: -1.0,
+        actuation_latency_ticks: 0,
+        motor_strength: 1.0,
+        imu_gyro_bias_radps: [0.0; 3],
         realtime: Default::default(),
     }
 }
@@ -146,4 +149,44 @@ fn the_hanging_rig_holds_the_base_and_a_push_moves_a_free_one() {
     let dy = pushed.sim().base_position()[1] - still.sim().base_position()[1];
     // 200 N for 50 ms on ~31 kg: ≈ 0.3 m/s sideways; after 0.1 s well over 1 cm.
     assert!(dy > 0.01, "push moved the base {dy} m");
+}
+
+#[test]
+fn a_command_is_applied_after_the_actuation_latency_and_scaled_by_the_motor_strength() {
+    let c = FakeHwParams { actuation_latency_ticks: 3, motor_strength: 0.5, fixed_base: true, ..cfg() };
+    let (mut delayed, p) = hw(&c);
+    let n = p.robot.joints().len();
+    let map = p.hardware.motor_map();
+    // One joint pushed hard; see when its velocity starts to move.
+    let motor = (0..map.len()).find(|&m| p.robot.joints()[map.joint_of(m)].name == "head_yaw").unwrap();
+    let joint = map.joint_of(motor);
+    let mut qd = vec![0.0; n];
+    let mut moved_at = None;
+    for k in 0..8u64 {
+        let mut effort = vec![0.0; n];
+        effort[motor] = 5.0;
+        let cmd = MotorCommand { tick: delayed.tick(), effort, ..MotorCommand::default() };
+        assert_eq!(delayed.offer(&cmd, Pacing::Lockstep), CommandVerdict::Accepted);
+        delayed.step().unwrap();
+        delayed.sim().joint_velocities(&mut qd);
+        if moved_at.is_none() && qd[joint].abs() > 1e-6 {
+            moved_at = Some(k);
+        }
+    }
+    // Offered at tick 0, applied from tick 3 on (the step of tick 3 moves it).
+    assert_eq!(moved_at, Some(3));
+
+    // Strength: from rest, one step's velocity is proportional to the applied torque.
+    let first_step_velocity = |strength: f64| -> f64 {
+        let (mut hw, _) = hw(&FakeHwParams { motor_strength: strength, fixed_base: true, ..cfg() });
+        let mut effort = vec![0.0; n];
+        effort[motor] = 5.0;
+        hw.offer(&MotorCommand { tick: 0, effort, ..MotorCommand::default() }, Pacing::Lockstep);
+        hw.step().unwrap();
+        let mut qd = vec![0.0; n];
+        hw.sim().joint_velocities(&mut qd);
+        qd[joint]
+    };
+    let (full, half) = (first_step_velocity(1.0), first_step_velocity(0.5));
+    assert!(full.abs() > 1e-4 && (half / full - 0.5).abs() < 0.01, "{half} / {full}");
 }
