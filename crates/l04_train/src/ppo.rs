@@ -195,6 +195,39 @@ impl Learner {
         Ok(Self { varmap, actor, critic, log_std, opt, normalizer: Normalizer::new(obs_size), obs_size, act_size, device, lr: learning_rate })
     }
 
+    /// Writes the networks (`networks.safetensors`) and the rest of the learner's state
+    /// (`learner.json`: normaliser, log-std, learning rate) to `dir`. Adam's moments are not
+    /// kept: a resumed run restarts them.
+    pub fn save(&self, dir: &std::path::Path) -> std::result::Result<(), Box<dyn std::error::Error + Send + Sync>> {
+        std::fs::create_dir_all(dir)?;
+        self.varmap.save(dir.join("networks.safetensors"))?;
+        let state = serde_json::json!({
+            "normalizer": {"mean": self.normalizer.mean, "var": self.normalizer.var, "count": self.normalizer.count},
+            "log_std": self.log_std()?,
+            "learning_rate": self.lr,
+        });
+        std::fs::write(dir.join("learner.json"), serde_json::to_string_pretty(&state)?)?;
+        Ok(())
+    }
+
+    /// Restores what [`save`](Self::save) wrote (the networks must have the same shapes).
+    pub fn load(&mut self, dir: &std::path::Path) -> std::result::Result<(), Box<dyn std::error::Error + Send + Sync>> {
+        self.varmap.load(dir.join("networks.safetensors"))?;
+        let state: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(dir.join("learner.json"))?)?;
+        let floats = |v: &serde_json::Value| -> Vec<f64> { v.as_array().map(|a| a.iter().filter_map(serde_json::Value::as_f64).collect()).unwrap_or_default() };
+        let n = &state["normalizer"];
+        let (mean, var) = (floats(&n["mean"]), floats(&n["var"]));
+        let log_std: Vec<f32> = floats(&state["log_std"]).into_iter().map(|v| v as f32).collect();
+        if mean.len() != self.obs_size || var.len() != self.obs_size || log_std.len() != self.act_size {
+            return Err(format!("{}: sizes do not match this network ({} observations, {} actions)", dir.display(), self.obs_size, self.act_size).into());
+        }
+        self.normalizer = Normalizer { mean, var, count: n["count"].as_f64().unwrap_or(1.0) };
+        self.log_std.set(&Tensor::from_vec(log_std, self.act_size, &self.device)?)?;
+        self.lr = state["learning_rate"].as_f64().unwrap_or(self.lr);
+        self.opt.set_learning_rate(self.lr);
+        Ok(())
+    }
+
     pub fn log_std(&self) -> Result<Vec<f32>> {
         self.log_std.as_tensor().to_vec1::<f32>()
     }
@@ -382,6 +415,20 @@ impl Learner {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_saved_learner_loads_back_exactly() {
+        let dir = std::env::temp_dir().join(format!("l04_train_ckpt_{}", std::process::id()));
+        let mut a = Learner::new(4, 2, &[8], 1.0, -0.5, 1e-3, 11).unwrap();
+        a.normalizer.update(&[1.0, 2.0, 3.0, 4.0, 2.0, 2.0, 2.0, 9.0]);
+        a.save(&dir).unwrap();
+        let mut b = Learner::new(4, 2, &[8], 1.0, -1.0, 1e-3, 12).unwrap();
+        assert_ne!(a.export_actor(&Default::default()).unwrap(), b.export_actor(&Default::default()).unwrap());
+        b.load(&dir).unwrap();
+        assert_eq!(a.export_actor(&Default::default()).unwrap(), b.export_actor(&Default::default()).unwrap());
+        assert_eq!(a.log_std().unwrap(), b.log_std().unwrap());
+        let _ = std::fs::remove_dir_all(&dir);
+    }
 
     #[test]
     fn one_seed_one_network() {

@@ -28,9 +28,12 @@ struct Cli {
     /// Override train.yaml's iteration count.
     #[arg(long)]
     iterations: Option<u32>,
-    /// Export policy.onnx every N iterations (and at the end).
+    /// Export policy.onnx and a checkpoint (OUT/checkpoint) every N iterations (and at the end).
     #[arg(long, default_value_t = 25)]
     export_every: u32,
+    /// Continue from a checkpoint directory (networks, normaliser, log-std, iteration).
+    #[arg(long, value_name = "DIR")]
+    resume: Option<PathBuf>,
 }
 
 fn main() -> ExitCode {
@@ -44,7 +47,7 @@ fn main() -> ExitCode {
     }
 }
 
-fn run(cli: Cli) -> Result<(), Box<dyn std::error::Error>> {
+fn run(cli: Cli) -> Result<(), Box<dyn std::error::Error + Send + Sync>> {
     let mut cfg = TrainConfig::load(&cli.config)?;
     if let Some(n) = cli.iterations {
         cfg.iterations = n;
@@ -52,12 +55,21 @@ fn run(cli: Cli) -> Result<(), Box<dyn std::error::Error>> {
     std::fs::create_dir_all(&cli.out)?;
     let iterations = cfg.iterations;
     let mut trainer = Trainer::new(cfg, &cli.params_dir, &cli.model)?;
-    let mut csv = std::fs::File::create(cli.out.join("progress.csv"))?;
-    writeln!(csv, "iteration,steps_total,wall_s,steps_per_s,reward,r_linear_velocity,r_yaw_rate,r_stability,r_leg_length,episodes,falls,episode_steps,surrogate,value_loss,entropy,smooth_temporal,smooth_spatial,smooth_three,smooth_value,kl,learning_rate")?;
+    if let Some(dir) = &cli.resume {
+        trainer.learner.load(dir)?;
+        trainer.iteration = std::fs::read_to_string(dir.join("iteration"))?.trim().parse()?;
+        println!("resumed from {} at iteration {}", dir.display(), trainer.iteration);
+    }
+    let csv_path = cli.out.join("progress.csv");
+    let fresh = cli.resume.is_none() || !csv_path.exists();
+    let mut csv = std::fs::OpenOptions::new().create(true).append(!fresh).write(true).truncate(fresh).open(&csv_path)?;
+    if fresh {
+        write!(csv, "iteration,steps_total,wall_s,steps_per_s,reward,r_linear_velocity,r_yaw_rate,r_stability,r_leg_length,episodes,falls,episode_steps,surrogate,value_loss,entropy,smooth_temporal,smooth_spatial,smooth_three,smooth_value,kl,learning_rate\n")?;
+    }
     let started = std::time::Instant::now();
     let mut total = 0usize;
     println!("{:>5} {:>9} {:>7} {:>11} {:>7}  {:>6} {:>6} {:>6} {:>6}  {:>6} {:>5}  {:>8} {:>8} {:>7}", "iter", "steps", "st/s", "collect/upd", "reward", "r_lin", "r_yaw", "r_stab", "r_leg", "ep_len", "falls", "surr", "v_loss", "kl");
-    for _ in 0..iterations {
+    while trainer.iteration < iterations {
         let s = trainer.iterate()?;
         total += s.steps;
         let t = &s.step_terms;
@@ -74,6 +86,9 @@ fn run(cli: Cli) -> Result<(), Box<dyn std::error::Error>> {
         )?;
         if trainer.iteration % cli.export_every == 0 || trainer.iteration == iterations {
             std::fs::write(cli.out.join("policy.onnx"), trainer.export()?)?;
+            let checkpoint = cli.out.join("checkpoint");
+            trainer.learner.save(&checkpoint)?;
+            std::fs::write(checkpoint.join("iteration"), trainer.iteration.to_string())?;
         }
     }
     println!("done: {total} steps in {:.0} s; {}", started.elapsed().as_secs_f64(), cli.out.join("policy.onnx").display());
