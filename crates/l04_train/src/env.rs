@@ -241,6 +241,12 @@ impl L04Env {
         self.hw().sim().state_hash()
     }
 
+    /// Base position in the world plane (m).
+    pub fn base_xy(&self) -> [f64; 2] {
+        let p = self.hw().sim().base_position();
+        [p[0], p[1]]
+    }
+
     /// Simulator steps since the reset.
     pub fn tick(&self) -> u64 {
         self.hw().tick()

@@ -10,6 +10,7 @@
 
 pub mod config;
 pub mod env;
+pub mod eval;
 pub mod ppo;
 pub mod reward;
 pub mod trainer;

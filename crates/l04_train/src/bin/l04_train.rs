@@ -34,6 +34,25 @@ struct Cli {
     /// Continue from a checkpoint directory (networks, normaliser, log-std, iteration).
     #[arg(long, value_name = "DIR")]
     resume: Option<PathBuf>,
+    /// Do not train: evaluate this exported policy (or `none`: the feedforward alone) for
+    /// 20 s at each of the walking tests' commands and print the figures.
+    #[arg(long, value_name = "ONNX")]
+    eval: Option<PathBuf>,
+}
+
+/// The commands the walking tests use (issue 7): forward, turning, in place.
+const EVAL_COMMANDS: [[f64; 3]; 3] = [[0.3, 0.0, 0.0], [0.0, 0.0, 0.4], [0.0, 0.0, 0.0]];
+
+fn eval(cli: &Cli, model: &std::path::Path) -> Result<(), Box<dyn std::error::Error + Send + Sync>> {
+    let bytes = if model.as_os_str() == "none" { None } else { Some(std::fs::read(model)?) };
+    for command in EVAL_COMMANDS {
+        let e = l04_train::eval::evaluate(&cli.params_dir, &cli.model, bytes.as_deref(), command, 20.0, 1)?;
+        println!(
+            "command {:?}: walked {:.2} s{}, mean vx {:.3} m/s, vy {:.3} m/s, wz {:.3} rad/s, drift {:.2} m",
+            e.command, e.walked_s, if e.fell { " (fell)" } else { "" }, e.mean_velocity[0], e.mean_velocity[1], e.mean_velocity[2], e.drift_m
+        );
+    }
+    Ok(())
 }
 
 fn main() -> ExitCode {
@@ -48,6 +67,9 @@ fn main() -> ExitCode {
 }
 
 fn run(cli: Cli) -> Result<(), Box<dyn std::error::Error + Send + Sync>> {
+    if let Some(model) = &cli.eval {
+        return eval(&cli, model);
+    }
     let mut cfg = TrainConfig::load(&cli.config)?;
     if let Some(n) = cli.iterations {
         cfg.iterations = n;
