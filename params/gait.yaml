@@ -13,6 +13,7 @@
         z_max_m: 0.835             # stance depth = com_to_o + b + default leg length (0.17 + 0.085 + 0.58)
         z_min_m: 0.785             # [A] swing apex: 5 cm foot lift
         sway_m: 0.02               # [A] lateral sway amplitude of the feet relative to the COM
+        sway_lead_fraction: 0.0    # [A] the sway starts this fraction of the cycle before the lift (<= double_support_fraction / 2)
         x_m: 0.0                   # forward offset of both feet
         first_swing: from_command  # left | right | random | from_command
       filter:

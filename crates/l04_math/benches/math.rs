@@ -49,7 +49,7 @@ fn benches(c: &mut Criterion) {
         double_support_fraction: 0.2,
         z_max_m: 0.835,
         z_min_m: 0.785,
-        sway_m: 0.02,
+        sway_m: 0.02, sway_lead_fraction: 0.0,
         x_m: 0.0,
         first_swing: FirstSwing::Left,
     };

@@ -70,6 +70,10 @@ pub struct FeedforwardParams {
     pub z_min_m: f64,
     /// Amplitude of the lateral sway of the feet relative to the COM.
     pub sway_m: f64,
+    /// How far (cycle fraction) the sway leads the lift and outlasts the touch-down: the COM
+    /// starts moving over the support foot this much before a foot leaves the ground. At
+    /// most half the double-support fraction; 0 = the sway is in phase with the lift.
+    pub sway_lead_fraction: f64,
     /// Forward offset of both feet.
     pub x_m: f64,
     /// Reset rule: which foot swings first.
@@ -86,6 +90,8 @@ pub enum FeedforwardError {
     Heights { z_min: f64, z_max: f64 },
     #[error("sway_m = {0} and x_m = {1} must be finite")]
     Offsets(f64, f64),
+    #[error("sway_lead_fraction = {0} must be in [0, double_support_fraction / 2] (double_support_fraction = {1})")]
+    SwayLead(f64, f64),
 }
 
 impl FeedforwardParams {
@@ -101,6 +107,9 @@ impl FeedforwardParams {
         }
         if !(self.sway_m.is_finite() && self.x_m.is_finite()) {
             return Err(FeedforwardError::Offsets(self.sway_m, self.x_m));
+        }
+        if !(self.sway_lead_fraction >= 0.0 && self.sway_lead_fraction <= 0.5 * self.double_support_fraction) {
+            return Err(FeedforwardError::SwayLead(self.sway_lead_fraction, self.double_support_fraction));
         }
         Ok(())
     }
@@ -131,6 +140,15 @@ impl FeedforwardParams {
         if t < s { 0.5 * (1.0 - (std::f64::consts::TAU * t / s).cos()) } else { 0.0 }
     }
 
+    /// Sway weight of a leg in `[0, 1]`: the raised cosine of its swing window widened by
+    /// the lead on both sides (equal to [`swing_weight`](Self::swing_weight) without a lead).
+    pub fn sway_weight(&self, side: Side, phase: f64) -> f64 {
+        let lead = self.sway_lead_fraction;
+        let t = (Self::since_swing_start(side, phase) + lead).rem_euclid(1.0);
+        let s = self.swing_fraction() + 2.0 * lead;
+        if t < s { 0.5 * (1.0 - (std::f64::consts::TAU * t / s).cos()) } else { 0.0 }
+    }
+
     /// The stance placement (stand mode): both feet down, no sway.
     pub fn stance(&self) -> FootPlacement {
         FootPlacement { x_m: PerSide::both(self.x_m), y_m: 0.0, z_m: PerSide::both(self.z_max_m), yaw_rad: 0.0 }
@@ -139,10 +157,11 @@ impl FeedforwardParams {
     /// The stepping placement at a phase (pure function of the phase).
     pub fn placement_at(&self, phase: f64) -> FootPlacement {
         let w = PerSide::from_fn(|side| self.swing_weight(side, phase));
+        let sway = PerSide::from_fn(|side| self.sway_weight(side, phase));
         let lift = self.z_max_m - self.z_min_m;
         FootPlacement {
             x_m: PerSide::both(self.x_m),
-            y_m: self.sway_m * (w.left - w.right),
+            y_m: self.sway_m * (sway.left - sway.right),
             z_m: w.map(|w| self.z_max_m - lift * w),
             yaw_rad: 0.0,
         }
@@ -203,10 +222,12 @@ impl Feedforward {
     pub fn start(&mut self, first: Side) {
         match self.mode {
             GaitMode::Standing => {
-                self.phase = match first {
+                // The sway's lead before the first lift-off (in double support).
+                let start: f64 = match first {
                     Side::Left => 0.0,
                     Side::Right => 0.5,
                 };
+                self.phase = (start - self.params.sway_lead_fraction).rem_euclid(1.0);
                 self.mode = GaitMode::Stepping;
             }
             GaitMode::Stopping => self.mode = GaitMode::Stepping,

@@ -8,7 +8,7 @@ fn params() -> FeedforwardParams {
         double_support_fraction: 0.2,
         z_max_m: 0.83,
         z_min_m: 0.77,
-        sway_m: 0.03,
+        sway_m: 0.03, sway_lead_fraction: 0.0,
         x_m: 0.01,
         first_swing: FirstSwing::FromCommand,
     }
@@ -151,6 +151,7 @@ fn bad_parameters_are_refused() {
     assert!(Feedforward::new(FeedforwardParams { double_support_fraction: 1.0, ..params() }).is_err());
     assert!(Feedforward::new(FeedforwardParams { z_min_m: 0.9, ..params() }).is_err());
     assert!(Feedforward::new(FeedforwardParams { sway_m: f64::NAN, ..params() }).is_err());
+    assert!(Feedforward::new(FeedforwardParams { sway_lead_fraction: 0.2, ..params() }).is_err(), "a lead beyond half the double support");
 }
 
 #[test]

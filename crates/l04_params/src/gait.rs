@@ -114,5 +114,6 @@ fn feedforward_key(e: &l04_math::FeedforwardError) -> &'static str {
         E::DoubleSupport(_) => "double_support_fraction",
         E::Heights { .. } => "z_min_m",
         E::Offsets(..) => "sway_m",
+        E::SwayLead(..) => "sway_lead_fraction",
     }
 }
