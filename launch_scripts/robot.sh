@@ -79,6 +79,9 @@ fi
 preflight=(--params "$params" preflight)
 [[ $with_policy == 0 ]] && preflight+=(--without-policy)
 sleep 0.5
+# A node that could not start (a bad params file) says why in its log: show that, not a
+# pre-flight that cannot find it.
+check_nodes || exit 1
 if ! "$bin/l04" "${preflight[@]}" | tee "$L04_LOG_DIR/preflight.log"; then
     echo "error: pre-flight failed (above, and $L04_LOG_DIR/preflight.log): nothing was enabled" >&2
     exit 1

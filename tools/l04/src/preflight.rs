@@ -302,8 +302,17 @@ fn joints_of(params: &Params, state: Option<&MotorState>) -> Result<Vec<f64>, St
 /// The e-stop answers and latches, and damp releases it. Only from damping: exercising the
 /// e-stop on a robot that stands would drop it.
 fn check_estop(shell: &mut NodeShell, mode_sub: &ros2_client::Subscription<ControlMode>, mut mode: Option<ControlMode>) -> Check {
+    // pd may still be starting (or discovery slow on a loaded machine): its latched mode
+    // arrives as soon as it is matched; give it a few seconds before calling it missing.
+    let until = Instant::now() + Duration::from_secs(5);
+    while mode.is_none() && Instant::now() < until && shell.running() {
+        shell.wait(Duration::from_millis(50));
+        while let Ok(Some((m, _))) = mode_sub.take() {
+            mode = Some(m);
+        }
+    }
     match mode.as_ref().map(|m| m.mode) {
-        None => return Check::fail("e-stop", "no /l04/mode: is pd running?"),
+        None => return Check::fail("e-stop", "no /l04/mode within 5 s: is pd running?"),
         Some(ControlMode::DAMPING) => {}
         Some(other) => return Check::fail("e-stop", format!("pd is not in damping (mode {other}): preflight runs before the motors are enabled")),
     }
