@@ -80,6 +80,12 @@ impl Suite {
         self
     }
 
+    /// The 1 kHz controllers as separate processes: bridge and gait with their params files,
+    /// pd with `pd_args` (its `--ros-args`, if any).
+    pub fn spawn_controllers(&mut self, pd_args: &[&str]) -> &mut Self {
+        self.spawn("bridge", &[]).spawn("gait", &[]).spawn("pd", pd_args)
+    }
+
     fn find(&mut self, name: &str) -> &mut Proc {
         self.procs.iter_mut().find(|p| p.name == name).unwrap_or_else(|| panic!("{name} was not started"))
     }

@@ -57,9 +57,7 @@ fn damping_then_stand_holds_20_s_with_every_topic_at_rate() {
     let summary_arg = summary.to_str().unwrap().to_owned();
     suite
         .spawn("fake_hw", &["--summary", &summary_arg, "--ros-args", "-p", "duration_s:=21.0"])
-        .spawn("bridge", &[])
-        .spawn("gait", &[])
-        .spawn("pd", &["--ros-args", "-p", "startup_mode:=stand", "-p", "startup_delay_s:=0.3", "-p", "use_sim_time:=true", "-p", "input_wait_s:=0.05"]);
+        .spawn_controllers(&["--ros-args", "-p", "startup_mode:=stand", "-p", "startup_delay_s:=0.3", "-p", "use_sim_time:=true", "-p", "input_wait_s:=0.05"]);
     let mut probe = Probe::new(&suite);
     let odom_sub = probe.subscribe::<Odometry>("sim/odom");
     let mode_sub = probe.subscribe::<ControlMode>("l04/mode");
@@ -127,9 +125,7 @@ fn lockstep_run(test: &str, seed: u64, seconds: f64) -> serde_json::Value {
             "-p", "initial_joint_noise:=0.01", "-p", "imu_gyro_noise_radps:=0.01",
             "-p", "pushes:=[{time_s: 1.0, duration_s: 0.1, force_n: [0.0, 40.0, 0.0]}]",
         ])
-        .spawn("bridge", &[])
-        .spawn("gait", &[])
-        .spawn("pd", &["--ros-args", "-p", "startup_mode:=stand", "-p", "stand_ramp_s:=0.5", "-p", "use_sim_time:=true", "-p", "input_wait_s:=0.05"]);
+        .spawn_controllers(&["--ros-args", "-p", "startup_mode:=stand", "-p", "stand_ramp_s:=0.5", "-p", "use_sim_time:=true", "-p", "input_wait_s:=0.05"]);
     let deadline = std::time::Instant::now() + Duration::from_secs(120);
     let status = loop {
         if let Some(status) = suite.wait("fake_hw", Duration::from_millis(100)) {
@@ -161,9 +157,7 @@ fn hanging_walk_alternates_the_feet_and_the_sites_follow_the_filtered_ik() {
     let mut suite = Suite::new("hanging-walk");
     suite
         .spawn("fake_hw", &["--ros-args", "-p", "fixed_base:=true", "-p", "duration_s:=5.0", "-p", "ground_truth_decimation:=5"])
-        .spawn("bridge", &[])
-        .spawn("gait", &[])
-        .spawn("pd", &["--ros-args", "-p", "startup_mode:=walk", "-p", "stand_ramp_s:=0.5", "-p", "input_wait_s:=0.05", "-p", "use_sim_time:=true"]);
+        .spawn_controllers(&["--ros-args", "-p", "startup_mode:=walk", "-p", "stand_ramp_s:=0.5", "-p", "input_wait_s:=0.05", "-p", "use_sim_time:=true"]);
     let mut probe = Probe::new(&suite);
     let feet_sub = probe.subscribe::<PoseArray>("sim/feet");
     let targets_sub = probe.subscribe::<JointTargets>("joint_targets");
@@ -250,9 +244,7 @@ fn hanging_walk(suite: &mut Suite, extra_fake_hw: &[&str]) {
     args.extend_from_slice(extra_fake_hw);
     suite
         .spawn("fake_hw", &args)
-        .spawn("bridge", &[])
-        .spawn("gait", &[])
-        .spawn("pd", &["--ros-args", "-p", "startup_mode:=walk", "-p", "stand_ramp_s:=0.3", "-p", "input_wait_s:=0.05", "-p", "use_sim_time:=true"]);
+        .spawn_controllers(&["--ros-args", "-p", "startup_mode:=walk", "-p", "stand_ramp_s:=0.3", "-p", "input_wait_s:=0.05", "-p", "use_sim_time:=true"]);
 }
 
 fn wait_for_mode(probe: &mut Probe, modes_sub: &Subscription<ControlMode>, modes: &mut Vec<ControlMode>, mode: u8, timeout: Duration) -> bool {
@@ -299,9 +291,7 @@ fn killing_the_bridge_makes_the_drivers_damp() {
     let summary_arg = summary.to_str().unwrap().to_owned();
     suite
         .spawn("fake_hw", &["--summary", &summary_arg, "--ros-args", "-p", "duration_s:=30.0", "-p", "lockstep_timeout_s:=0.02"])
-        .spawn("bridge", &[])
-        .spawn("gait", &[])
-        .spawn("pd", &["--ros-args", "-p", "startup_mode:=stand", "-p", "stand_ramp_s:=0.3", "-p", "use_sim_time:=true", "-p", "input_wait_s:=0.05"]);
+        .spawn_controllers(&["--ros-args", "-p", "startup_mode:=stand", "-p", "stand_ramp_s:=0.3", "-p", "use_sim_time:=true", "-p", "input_wait_s:=0.05"]);
     let mut probe = Probe::new(&suite);
     let mode_sub = probe.subscribe::<ControlMode>("l04/mode");
     let mut modes = Vec::new();
@@ -335,9 +325,7 @@ fn nan_from_the_imu_never_reaches_a_motor_command() {
     let summary_arg = summary.to_str().unwrap().to_owned();
     suite
         .spawn("fake_hw", &["--summary", &summary_arg, "--ros-args", "-p", "duration_s:=3.0", "-p", "fault_nan_imu_at_s:=2.0"])
-        .spawn("bridge", &[])
-        .spawn("gait", &[])
-        .spawn("pd", &["--ros-args", "-p", "startup_mode:=stand", "-p", "stand_ramp_s:=0.3", "-p", "use_sim_time:=true", "-p", "input_wait_s:=0.05"]);
+        .spawn_controllers(&["--ros-args", "-p", "startup_mode:=stand", "-p", "stand_ramp_s:=0.3", "-p", "use_sim_time:=true", "-p", "input_wait_s:=0.05"]);
     let mut probe = Probe::new(&suite);
     let command_sub = probe.subscribe::<l04_msgs::l04_msgs::MotorCommand>("hw/motor_command");
     let mode_sub = probe.subscribe::<ControlMode>("l04/mode");
@@ -401,9 +389,7 @@ fn a_real_ros2_peer_sees_the_graph_receives_joint_states_and_calls_stand() {
     let mut suite = Suite::new("ros2-peer");
     suite
         .spawn("fake_hw", &["--ros-args", "-p", "duration_s:=120.0"])
-        .spawn("bridge", &[])
-        .spawn("gait", &[])
-        .spawn("pd", &["--ros-args", "-p", "use_sim_time:=true", "-p", "input_wait_s:=0.05"]);
+        .spawn_controllers(&["--ros-args", "-p", "use_sim_time:=true", "-p", "input_wait_s:=0.05"]);
     let output = std::process::Command::new(&python)
         .arg(l04_tests::workspace_root().join("tests/ros2_peer.py"))
         .env("ROS_DOMAIN_ID", suite.domain.to_string())
@@ -566,9 +552,7 @@ fn the_mode_services_latch_estop_until_damp() {
     suite
         // Hanging: damping after the e-stop must not let the robot fall (a fall would damp again).
         .spawn("fake_hw", &["--ros-args", "-p", "duration_s:=60.0", "-p", "fixed_base:=true"])
-        .spawn("bridge", &[])
-        .spawn("gait", &[])
-        .spawn("pd", &["--ros-args", "-p", "startup_mode:=stand", "-p", "stand_ramp_s:=0.3", "-p", "use_sim_time:=true", "-p", "input_wait_s:=0.05"]);
+        .spawn_controllers(&["--ros-args", "-p", "startup_mode:=stand", "-p", "stand_ramp_s:=0.3", "-p", "use_sim_time:=true", "-p", "input_wait_s:=0.05"]);
     let mut probe = Probe::new(&suite);
     let mode_sub = probe.subscribe::<ControlMode>("l04/mode");
     let mut modes = Vec::new();
@@ -689,7 +673,7 @@ fn hanging_walk_run(test: &str, composed: bool) -> (serde_json::Value, [usize; 5
         for a in &pd_args {
             args.extend(["-p", a]);
         }
-        suite.spawn("bridge", &[]).spawn("gait", &[]).spawn("pd", &args);
+        suite.spawn_controllers(&args);
     }
     // Let the observers' subscriptions match before fake_hw's first tick.
     probe.spin_until(Duration::from_millis(500), |_| false);
@@ -747,9 +731,7 @@ fn the_gateway_lets_the_network_steer_and_stop_the_robot_and_nothing_else() {
     let remote_arg = format!("remote_domain_id:={remote_domain}");
     suite
         .spawn("fake_hw", &["--ros-args", "-p", "pacing:=realtime", "-p", "fixed_base:=true", "-p", "duration_s:=60.0"])
-        .spawn("bridge", &[])
-        .spawn("gait", &[])
-        .spawn("pd", &[])
+        .spawn_controllers(&[])
         .spawn("gateway", &["--ros-args", "-p", &remote_arg, "-p", "remote_interfaces:=[127.0.0.1]", "-p", "allow_walk:=false"]);
     let mut robot = Probe::new(&suite);
     let cmd_seen = robot.subscribe::<Twist>("/cmd_vel");
@@ -823,9 +805,7 @@ fn the_training_env_steps_the_robot_exactly_as_the_deployed_suite_does() {
     let summary_arg = summary.to_str().unwrap().to_owned();
     suite
         .spawn("fake_hw", &["--summary", &summary_arg, "--ros-args", "-p", "duration_s:=0.801", "-p", "lockstep_timeout_s:=2.0"])
-        .spawn("bridge", &[])
-        .spawn("gait", &[])
-        .spawn("pd", &[
+        .spawn_controllers(&[
             "--ros-args", "-p", "startup_mode:=walk", "-p", "stand_ramp_s:=0.0", "-p", "startup_delay_s:=0.0",
             "-p", "use_sim_time:=true", "-p", "input_wait_s:=0.05",
         ]);

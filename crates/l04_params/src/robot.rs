@@ -243,6 +243,14 @@ impl Robot {
     }
 
     /// Picks the lower-body joints out of a canonical-order vector.
+    /// The lower-body joints' canonical indices, ascending: the order in which messages that
+    /// list the lower body alone (GaitState.feedforward_joints) give them.
+    pub fn lower_canonical_order(&self) -> [usize; LowerBodyJoints::COUNT] {
+        let mut sorted = self.lower;
+        sorted.sort_unstable();
+        sorted
+    }
+
     pub fn lower_from_canonical(&self, canonical: &[f64]) -> LowerBodyJoints {
         LowerBodyJoints::from_array(self.lower.map(|i| canonical[i]))
     }

@@ -312,10 +312,7 @@ impl L04Env {
         let measured = model.forward(&self.params.robot.lower_from_canonical(q_now));
         let ff = self.gait_state.as_ref().map(|g| {
             let mut canonical = vec![0.0; q_now.len()];
-            // feedforward_joints lists the lower body in canonical order.
-            let mut sorted = *self.params.robot.lower_indices();
-            sorted.sort_unstable();
-            for (slot, &i) in sorted.iter().enumerate() {
+            for (slot, &i) in self.params.robot.lower_canonical_order().iter().enumerate() {
                 canonical[i] = g.feedforward_joints[slot];
             }
             model.forward(&self.params.robot.lower_from_canonical(&canonical))

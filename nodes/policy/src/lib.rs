@@ -71,8 +71,7 @@ pub struct Observer {
 impl Observer {
     pub fn new(params: &Params, policy: Policy) -> Self {
         let lower_indices = *params.robot.lower_indices();
-        let mut sorted = lower_indices;
-        sorted.sort_unstable();
+        let sorted = params.robot.lower_canonical_order();
         let ff_slot = lower_indices.map(|i| sorted.iter().position(|&s| s == i).expect("same set"));
         let n = policy.observation.size();
         Self {
