@@ -1,20 +1,25 @@
 #!/usr/bin/env bash
 # The main job: set-up on a fresh machine, build, then the whole node suite on the simulated
-# L04 — fake_hw (MuJoCo), bridge, gait, pd — as separate processes over DDS (loopback only
-# unless ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET). pd brings the robot from damping to stand;
+# L04 — fake_hw (MuJoCo), bridge, gait, pd and the policy (models/policy.onnx) — as separate
+# processes over DDS (loopback only unless ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET). pd brings
+# the robot from damping to stand, then walk; the robot walks on /cmd_vel (this script sends
+# --cmd; steer it yourself with `ros2 topic pub -r 10 /cmd_vel ...` or `l04 cmd-vel`).
 # `l04 watch` prints what it does. Ctrl-C or SIGTERM stops every node.
 #
-#   launch_scripts/sim.sh [--seconds S] [--realtime] [--hanging] [--walk] [--composed]
+#   launch_scripts/sim.sh [--seconds S] [--cmd "VX VY WZ" | --cmd none] [--stand]
+#                         [--realtime] [--hanging] [--composed]
 #     --seconds S  sim seconds to run (default 20; 0 = until Ctrl-C)
+#     --cmd "..."  the velocity command sent on /cmd_vel from the start (default "0.3 0 0":
+#                  0.3 m/s forward); none = send nothing (zero: stepping in place)
+#     --stand      stand only, do not walk
 #     --realtime   1 kHz on the wall clock (default: lockstep, each tick waits for the
 #                  controllers, so a stall of a loaded machine cannot trip a watchdog)
 #     --hanging    fixed base in the air (bring-up rig)
-#     --walk       after standing, walk (feedforward only until a policy lands: use --hanging)
 #     --composed   bridge, gait and pd in one process (chain), the robot's low-latency mode
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 cd "$root"
-seconds=20 pacing=lockstep fixed_base=false startup=stand composed=0
+seconds=20 pacing=lockstep fixed_base=false startup=walk composed=0 cmd="0.3 0 0"
 while [[ $# -gt 0 ]]; do
     case "$1" in
         --seconds) seconds="$2"; shift 2 ;;
@@ -22,8 +27,10 @@ while [[ $# -gt 0 ]]; do
         --lockstep) pacing=lockstep; shift ;;
         --hanging) fixed_base=true; shift ;;
         --walk) startup=walk; shift ;;
+        --stand) startup=stand; shift ;;
+        --cmd) cmd="$2"; shift 2 ;;
         --composed) composed=1; shift ;;
-        -h|--help) sed -n '2,13p' "$0"; exit 0 ;;
+        -h|--help) sed -n '2,19p' "$0"; exit 0 ;;
         *) echo "unknown option $1 (see --help)" >&2; exit 2 ;;
     esac
 done
@@ -55,7 +62,8 @@ if [[ -f "$model" ]]; then
     gait_args=(expect_policy:=true "action_wait_s:=$action_wait")
     policy_timeout=0.5
 else
-    echo "no $model: walking uses the feedforward alone (no policy node)"
+    echo "no $model: no policy node; the robot stands (walking needs the policy)"
+    startup=stand
 fi
 pd_args=("startup_mode:=$startup" startup_delay_s:=0.2 use_sim_time:=true "input_wait_s:=$input_wait" "policy_timeout_s:=$policy_timeout")
 # -p for each assignment, prefixed with the component's name in the composed chain.
@@ -79,9 +87,14 @@ start_node fake_hw "$bin/fake_hw" --summary "$summary" --ros-args \
 fake_hw_pid="${L04_PIDS[-1]}"
 
 "$bin/l04" watch &
-watch_pid=$!
-L04_PIDS+=("$watch_pid")
+L04_PIDS+=("$!")
 L04_NAMES+=("watch")
+if [[ $startup == walk && $cmd != none ]]; then
+    read -r vx vy wz <<<"$cmd"
+    "$bin/l04" cmd-vel "$vx" "${vy:-0}" "${wz:-0}" >"$L04_LOG_DIR/cmd_vel.log" 2>&1 &
+    L04_PIDS+=("$!")
+    L04_NAMES+=("cmd_vel")
+fi
 # Until fake_hw finishes its run (or Ctrl-C), checking that no node died.
 while kill -0 "$fake_hw_pid" 2>/dev/null; do
     check_nodes || exit 1

@@ -9,13 +9,14 @@
         policy_hz: 40              # policy and IK (paper: 40 Hz); must divide hardware_hz
       feedforward:
         period_s: 0.6              # [A] one left + one right step
-        double_support_fraction: 0.2   # [A] fraction of the cycle with both feet down
+        double_support_fraction: 0.4   # [A] fraction of the cycle with both feet down (0.2 fell sideways: docs/training.md)
         z_max_m: 0.835             # stance depth = com_to_o + b + default leg length (0.17 + 0.085 + 0.58)
         z_min_m: 0.785             # [A] swing apex: 5 cm foot lift
-        sway_m: 0.02               # [A] lateral sway amplitude of the feet relative to the COM
+        sway_m: 0.10               # [A] lateral sway of the feet relative to the COM (each foot is 0.10 m off the midline)
         sway_lead_fraction: 0.0    # [A] the sway starts this fraction of the cycle before the lift (<= double_support_fraction / 2)
         x_m: 0.0                   # forward offset of both feet
         first_swing: from_command  # left | right | random | from_command
+        apply_prior: true          # false: the phase runs, the feet stay at the stance (training's no-prior baseline)
       filter:
         kind: first_order          # first_order (exact discretisation) | butterworth2
         cutoff_hz: 4.0             # paper: 4 Hz; sample period is 1/hardware_hz

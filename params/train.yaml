@@ -3,8 +3,9 @@
 l04_train:
   ros__parameters:
     seed: 1
-    iterations: 400
-    envs: 32                      # split over the threads, one MuJoCo MjData each
+    iterations: 800
+    envs: 128                     # split over the threads, one MuJoCo MjData each (4096 samples per iteration:
+                                  # at 1024 the gradient was too noisy to learn balance in 200 k steps)
     threads: 2
     steps_per_env: 32             # policy steps per env per iteration (0.8 s at 40 Hz)
     episode_s: 20.0
@@ -18,16 +19,18 @@ l04_train:
       hidden: [128, 128]
       elu_alpha: 1.0
       init_log_std: -1.0          # exploration noise on the raw action (policy.yaml scales it)
+      output_gain: 0.01           # the first policy is ~ a zero residual: the prior alone
     ppo:
       gamma: 0.99
-      lambda: 0.95
+      lambda: 0.98
       clip: 0.2
-      epochs: 4
-      minibatches: 2
-      learning_rate: 0.0003
-      desired_kl: 0.01
+      epochs: 5
+      minibatches: 4
+      learning_rate: 0.001
+      desired_kl: 0.03            # at 0.01 the mean moved too little per iteration: balance took > 1 M steps
       entropy: 0.002
       value: 1.0
+      reward_scale: 0.01          # 1 - gamma: returns of order 1 (at 1.0 the critic lagged: value loss ~100)
     rewards:                      # weight * exp(-error^2 / sigma), the paper's three rewards
       linear_velocity: {weight: 1.0, sigma: 0.05}   # (m/s)^2
       yaw_rate: {weight: 0.5, sigma: 0.1}           # (rad/s)^2
@@ -40,7 +43,11 @@ l04_train:
       value: 0.01
       epsilon: 0.1                # L2 ball radius in normalised observation units
       samples: 2
-    randomization:                # per episode, through fake_hw's driver model (friction, masses: not yet)
+    randomization:                # per episode: the simulator's physics and fake_hw's driver model
+      curriculum_iterations: [150, 450]  # nominal until the first, full ranges from the second
+      friction: [0.5, 1.25]
+      link_mass: [0.9, 1.1]       # each body's mass and inertia, independently
+      base_com_offset_m: 0.02     # ± per axis
       actuation_latency_ticks: [0, 20]   # 0-20 ms from command to torque
       motor_strength: [0.9, 1.1]
       imu_gyro_noise_radps: 0.02

@@ -125,3 +125,55 @@ fn non_finite_efforts_are_refused_before_stepping() {
     assert!(matches!(sim.step_pd(&pd, &[0.0; 8]), Err(l04_sim::SimError::Pd(_))), "lower body only: refused, no panic");
     assert_eq!(sim.time_s(), t0);
 }
+
+/// Standing under PD for 1 s with a 60 N forward push on the base for its first 0.3 s:
+/// how far the base slid (m).
+fn slide_under_push(p: &l04_params::Params, sim: &mut L04Sim) -> f64 {
+    let pd = p.robot.joint_pd(TargetClamp::PositionOnly);
+    let target = p.robot.default_positions();
+    sim.reset_to_stand();
+    let x0 = sim.base_position()[0];
+    for k in 0..1000 {
+        sim.set_base_force(if k < 300 { [60.0, 0.0, 0.0] } else { [0.0; 3] });
+        sim.step_pd(&pd, &target).unwrap();
+    }
+    sim.base_position()[0] - x0
+}
+
+#[test]
+fn physics_variations_change_masses_com_and_friction_and_the_identity_restores_the_model() {
+    use l04_sim::PhysicsVariation;
+    let (p, mut sim) = sim();
+    let total = sim.model().body_subtreemass()[0];
+    let masses = sim.model().body_mass().to_vec();
+    let ipos = sim.model().body_ipos().to_vec();
+
+    let heavier = PhysicsVariation { mass_scale: vec![1.2; sim.body_count()], base_com_offset_m: [0.02, 0.0, -0.01], ..Default::default() };
+    sim.set_physics(&heavier).unwrap();
+    // set_const ran: the derived subtree mass follows the new masses.
+    assert!((sim.model().body_subtreemass()[0] - 1.2 * total).abs() < 1e-9 * total);
+    // Exactly one body's COM moved, by the offset.
+    let moved: Vec<[f64; 3]> = sim.model().body_ipos().iter().zip(&ipos).filter(|(a, b)| a != b).map(|(a, b)| std::array::from_fn(|k| a[k] - b[k])).collect();
+    assert_eq!(moved.len(), 1);
+    assert!((moved[0][0] - 0.02).abs() < 1e-12 && (moved[0][2] + 0.01).abs() < 1e-12, "{moved:?}");
+    // A variation applies to the loaded model, never on top of the previous one.
+    sim.set_physics(&heavier).unwrap();
+    assert!((sim.model().body_subtreemass()[0] - 1.2 * total).abs() < 1e-9 * total);
+    sim.set_physics(&PhysicsVariation::default()).unwrap();
+    assert_eq!(sim.model().body_mass(), &masses[..]);
+    assert_eq!(sim.model().body_ipos(), &ipos[..]);
+
+    let grip = slide_under_push(&p, &mut sim);
+    sim.set_physics(&PhysicsVariation { friction_scale: 0.05, ..Default::default() }).unwrap();
+    let ice = slide_under_push(&p, &mut sim);
+    println!("60 N for 0.3 s while standing: slid {grip:.4} m at friction 1, {ice:.4} m at 0.05");
+    assert!(ice > 3.0 * grip.abs().max(0.01), "low friction slid {ice} m, nominal {grip} m");
+
+    for bad in [
+        PhysicsVariation { friction_scale: f64::NAN, ..Default::default() },
+        PhysicsVariation { mass_scale: vec![1.0, -1.0], ..Default::default() },
+        PhysicsVariation { base_com_offset_m: [f64::INFINITY, 0.0, 0.0], ..Default::default() },
+    ] {
+        assert!(matches!(sim.set_physics(&bad), Err(l04_sim::SimError::Physics(_))), "{bad:?}");
+    }
+}

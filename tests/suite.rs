@@ -827,3 +827,131 @@ fn the_training_env_steps_the_robot_exactly_as_the_deployed_suite_does() {
     println!("state after 801 ticks: deployed suite {} / training env {trained_on}", deployed["state_hash"]);
     assert_eq!(deployed["state_hash"].as_str(), Some(trained_on.as_str()), "the training env and the deployed suite diverged");
 }
+
+// ---- The committed policy walking (issue 7): the full chain over DDS, lockstep, on fake_hw.
+
+/// What one walk with `models/policy.onnx` looked like, from fake_hw's ground truth.
+struct Walk {
+    /// `sim/odom` from the moment pd entered walk plus `settle_s`, for `seconds`.
+    odom: Vec<Odometry>,
+    /// pd left walk (its fall detector) before the end.
+    fell: bool,
+    logs: String,
+}
+
+/// Yaw of an odometry pose (rad).
+fn yaw(o: &Odometry) -> f64 {
+    let q = &o.pose.pose.orientation;
+    (2.0 * (q.w * q.z + q.x * q.y)).atan2(1.0 - 2.0 * (q.y * q.y + q.z * q.z))
+}
+
+impl Walk {
+    fn span_s(&self) -> f64 {
+        self.odom.last().unwrap().header.stamp.as_secs_f64() - self.odom[0].header.stamp.as_secs_f64()
+    }
+
+    /// Mean speed along the mean heading and mean yaw rate over the window (world frame).
+    fn mean_forward_and_yaw_rate(&self) -> (f64, f64) {
+        let mut yaw_total = 0.0;
+        let mut forward = 0.0;
+        for w in self.odom.windows(2) {
+            let (a, b) = (&w[0].pose.pose.position, &w[1].pose.pose.position);
+            let heading = yaw(&w[0]);
+            forward += (b.x - a.x) * heading.cos() + (b.y - a.y) * heading.sin();
+            yaw_total += (yaw(&w[1]) - yaw(&w[0]) + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI;
+        }
+        (forward / self.span_s(), yaw_total / self.span_s())
+    }
+
+    /// Horizontal distance between the window's first and last base position (m).
+    fn drift_m(&self) -> f64 {
+        let (a, b) = (&self.odom[0].pose.pose.position, &self.odom.last().unwrap().pose.pose.position);
+        (b.x - a.x).hypot(b.y - a.y)
+    }
+}
+
+/// Starts the whole suite (fake_hw, bridge, gait, policy with the committed model, pd
+/// starting into walk), publishes `command` on /cmd_vel at 10 Hz as `ros2 topic pub -r 10`
+/// would, and keeps the ground truth of `seconds` of walking after `settle_s`.
+fn walk_with_the_committed_policy(test: &str, command: [f64; 3], settle_s: f64, seconds: f64, fake_hw_extra: &[&str]) -> Walk {
+    let model = l04_tests::workspace_root().join("models/policy.onnx");
+    assert!(model.exists(), "{} is the suite's default policy", model.display());
+    let model_arg = format!("model_file:={}", model.display());
+    let mut suite = Suite::new(test);
+    // pd: 0.2 s damping, 0.5 s stand ramp, then walk; fake_hw runs a little past the window.
+    let walk_start_s = 0.7;
+    let duration_arg = format!("duration_s:={}", walk_start_s + settle_s + seconds + 0.5);
+    let mut fake_hw_args = vec!["--ros-args", "-p", &duration_arg, "-p", "lockstep_timeout_s:=2.0"];
+    fake_hw_args.extend_from_slice(fake_hw_extra);
+    suite
+        .spawn("fake_hw", &fake_hw_args)
+        .spawn("bridge", &[])
+        .spawn("gait", &["--ros-args", "-p", "expect_policy:=true", "-p", "action_wait_s:=0.05"])
+        .spawn("policy", &["--ros-args", "-p", &model_arg, "-p", "input_wait_s:=0.05"])
+        .spawn("pd", &[
+            "--ros-args", "-p", "startup_mode:=walk", "-p", "startup_delay_s:=0.2", "-p", "stand_ramp_s:=0.5",
+            "-p", "input_wait_s:=0.05", "-p", "use_sim_time:=true", "-p", "policy_timeout_s:=0.5",
+        ]);
+    let mut probe = Probe::new(&suite);
+    let odom_sub = probe.subscribe::<Odometry>("sim/odom");
+    let mode_sub = probe.subscribe::<ControlMode>("l04/mode");
+    let cmd_pub = probe.shell.publisher::<l04_msgs::geometry_msgs::Twist>("cmd_vel", l04_ros::qos::default()).unwrap();
+    let twist = l04_msgs::geometry_msgs::Twist {
+        linear: l04_msgs::geometry_msgs::Vector3 { x: command[0], y: command[1], z: 0.0 },
+        angular: l04_msgs::geometry_msgs::Vector3 { x: 0.0, y: 0.0, z: command[2] },
+    };
+    let (mut odom, mut modes) = (Vec::new(), Vec::new());
+    let mut last_sent = std::time::Instant::now() - Duration::from_secs(1);
+    run_until_exit(&mut suite, &mut probe, "fake_hw", Duration::from_secs(300), |_| {
+        drain(&odom_sub, &mut odom);
+        drain(&mode_sub, &mut modes);
+        if last_sent.elapsed() > Duration::from_millis(100) {
+            let _ = cmd_pub.publish(twist);
+            last_sent = std::time::Instant::now();
+        }
+    });
+    let logs = suite.logs();
+    assert!(suite.log("policy").contains("contract matches params/"), "{logs}");
+    let walk = modes.iter().find(|m| m.mode == ControlMode::WALK).unwrap_or_else(|| panic!("never walked: {modes:?}\n{logs}"));
+    let fell = modes.iter().any(|m| m.tick > walk.tick && m.mode != ControlMode::WALK);
+    let from = walk.header.stamp.as_secs_f64() + settle_s;
+    let odom: Vec<Odometry> = odom.into_iter().filter(|o| (from..=from + seconds).contains(&o.header.stamp.as_secs_f64())).collect();
+    assert!(fell || odom.len() as f64 >= 0.99 * 100.0 * seconds, "{} ground-truth samples for {seconds} s\n{logs}", odom.len());
+    Walk { odom, fell, logs }
+}
+
+#[test]
+fn the_committed_policy_walks_forward_at_0_3_m_per_s_for_20_s() {
+    let _serial = serial();
+    let walk = walk_with_the_committed_policy("walk-forward", [0.3, 0.0, 0.0], 2.0, 20.0, &[]);
+    assert!(!walk.fell, "fell while walking forward\n{}", walk.logs);
+    let (vx, wz) = walk.mean_forward_and_yaw_rate();
+    println!("cmd 0.3 m/s: mean forward {vx:.3} m/s, yaw rate {wz:.3} rad/s over {:.1} s", walk.span_s());
+    assert!((vx - 0.3).abs() <= 0.2 * 0.3, "mean forward speed {vx} m/s for 0.3 asked");
+}
+
+#[test]
+fn the_committed_policy_turns_at_0_4_rad_per_s() {
+    let _serial = serial();
+    let walk = walk_with_the_committed_policy("walk-turn", [0.0, 0.0, 0.4], 2.0, 20.0, &[]);
+    assert!(!walk.fell, "fell while turning\n{}", walk.logs);
+    let (vx, wz) = walk.mean_forward_and_yaw_rate();
+    println!("cmd 0.4 rad/s: yaw rate {wz:.3} rad/s, forward {vx:.3} m/s over {:.1} s", walk.span_s());
+    assert!((wz - 0.4).abs() <= 0.3 * 0.4, "mean yaw rate {wz} rad/s for 0.4 asked");
+}
+
+#[test]
+fn the_committed_policy_steps_in_place_on_a_zero_command_and_survives_a_push() {
+    let _serial = serial();
+    // 20 s in place, then (same run) a 0.1 s lateral push of PUSH_N at 21 s, watched for 4 s.
+    const PUSH_N: f64 = 40.0;
+    let push = format!("pushes:=[{{time_s: 21.7, duration_s: 0.1, force_n: [0.0, {PUSH_N}, 0.0]}}]");
+    let walk = walk_with_the_committed_policy("walk-in-place", [0.0; 3], 1.0, 24.0, &["-p", &push]);
+    assert!(!walk.fell, "fell stepping in place or after the {PUSH_N} N push\n{}", walk.logs);
+    let in_place = Walk { odom: walk.odom.iter().filter(|o| o.header.stamp.as_secs_f64() <= walk.odom[0].header.stamp.as_secs_f64() + 20.0).cloned().collect(), fell: false, logs: String::new() };
+    let drift = in_place.drift_m();
+    let heights: Vec<f64> = walk.odom.iter().map(|o| o.pose.pose.position.z).collect();
+    let lowest = heights.iter().copied().fold(f64::INFINITY, f64::min);
+    println!("zero command: drift {drift:.3} m in {:.1} s; {PUSH_N} N lateral push for 0.1 s survived, lowest base {lowest:.3} m", in_place.span_s());
+    assert!(drift < 0.3, "drifted {drift} m in 20 s on a zero command");
+}

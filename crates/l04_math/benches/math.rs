@@ -52,6 +52,7 @@ fn benches(c: &mut Criterion) {
         sway_m: 0.02, sway_lead_fraction: 0.0,
         x_m: 0.0,
         first_swing: FirstSwing::Left,
+        apply_prior: true,
     };
     let mut ff = Feedforward::new(ff_params).unwrap();
     ff.start(Side::Left);

@@ -78,6 +78,10 @@ pub struct FeedforwardParams {
     pub x_m: f64,
     /// Reset rule: which foot swings first.
     pub first_swing: FirstSwing,
+    /// False: the clock runs (phase for the observation and the rewards' pattern) but the
+    /// placement stays at the stance — the policy alone makes the robot step (the paper's
+    /// baseline without the prior; a policy trained so must be deployed so).
+    pub apply_prior: bool,
 }
 
 #[derive(Debug, Error, Clone, PartialEq)]
@@ -246,7 +250,8 @@ impl Feedforward {
     pub fn sample(&self) -> FeedforwardSample {
         let placement = match self.mode {
             GaitMode::Standing => self.params.stance(),
-            GaitMode::Stepping | GaitMode::Stopping => self.params.placement_at(self.phase),
+            GaitMode::Stepping | GaitMode::Stopping if self.params.apply_prior => self.params.placement_at(self.phase),
+            GaitMode::Stepping | GaitMode::Stopping => self.params.stance(),
         };
         FeedforwardSample { phase: self.phase, mode: self.mode, placement }
     }

@@ -11,6 +11,7 @@ fn params() -> FeedforwardParams {
         sway_m: 0.03, sway_lead_fraction: 0.0,
         x_m: 0.01,
         first_swing: FirstSwing::FromCommand,
+        apply_prior: true,
     }
 }
 
@@ -172,4 +173,20 @@ fn a_stop_request_is_honoured_even_when_ticks_jump_over_double_support() {
         assert_eq!(ff.sample().placement, p.stance(), "D={ds}: both feet down");
         assert!(!p.in_swing(Side::Left, ff.phase()) || p.swing_weight(Side::Left, ff.phase()) == 0.0);
     }
+}
+
+#[test]
+fn without_the_prior_the_clock_runs_and_the_feet_stay_at_the_stance() {
+    let p = FeedforwardParams { apply_prior: false, ..params() };
+    let (mut with, mut without) = (Feedforward::new(params()).unwrap(), Feedforward::new(p).unwrap());
+    with.start(Side::Left);
+    without.start(Side::Left);
+    let mut moved = false;
+    for _ in 0..700 {
+        let (a, b) = (with.step(DT), without.step(DT));
+        assert_eq!(a.phase, b.phase, "one clock");
+        assert_eq!(b.placement, p.stance());
+        moved |= a.placement != p.stance();
+    }
+    assert!(moved, "the prior does move the feet: the comparison could not fail");
 }

@@ -36,6 +36,27 @@ pub enum SimError {
     Pd(#[from] PdLengthError),
     #[error("effort for joint {index} is not finite ({value}); refusing to step")]
     NonFinite { index: usize, value: f64 },
+    #[error("physics variation refused: {0}")]
+    Physics(String),
+}
+
+/// Physics of one training episode relative to the loaded model (domain randomisation of
+/// the things the params cannot know exactly: ground friction, link masses, the base's COM).
+#[derive(Clone, Debug, PartialEq)]
+pub struct PhysicsVariation {
+    /// Multiplies every geom's sliding friction (MuJoCo takes the larger of a contact pair's).
+    pub friction_scale: f64,
+    /// Multiplies each body's mass and inertia (uniform density), by MuJoCo body id; bodies
+    /// past the end keep theirs.
+    pub mass_scale: Vec<f64>,
+    /// Added to the base body's centre of mass (base frame, m).
+    pub base_com_offset_m: [f64; 3],
+}
+
+impl Default for PhysicsVariation {
+    fn default() -> Self {
+        Self { friction_scale: 1.0, mass_scale: Vec::new(), base_com_offset_m: [0.0; 3] }
+    }
 }
 
 /// Where one canonical joint lives in `qpos`/`qvel` (a split pair has two members).
@@ -66,6 +87,8 @@ pub struct L04Sim {
     root_dof: usize,
     imu: [usize; 3],
     stand_key: usize,
+    /// The model as loaded: every [`PhysicsVariation`] applies to it, never to a variation.
+    pristine: Arc<MjModel>,
     /// Scratch for [`L04Sim::step_pd`], sized once at load.
     scratch: [Vec<f64>; 3],
 }
@@ -146,13 +169,42 @@ impl L04Sim {
         let data = MjData::new(model.clone());
         let n = joints.len();
         let scratch = [vec![0.0; n], vec![0.0; n], vec![0.0; n]];
-        let mut sim = Self { data, joints, virtual_legs, foot_sites, rod_tips, base_body, root_qpos, root_dof, imu, stand_key, scratch };
+        let mut sim = Self { data, joints, virtual_legs, foot_sites, rod_tips, base_body, root_qpos, root_dof, imu, stand_key, pristine: model, scratch };
         sim.reset_to_stand();
         Ok(sim)
     }
 
     pub fn model(&self) -> &MjModel {
         self.data.model()
+    }
+
+    /// Number of bodies (world included), the length a full [`PhysicsVariation::mass_scale`] has.
+    pub fn body_count(&self) -> usize {
+        self.pristine.ffi().nbody as usize
+    }
+
+    /// Simulates the loaded model changed by `v` from now on (the identity variation restores
+    /// it). Takes effect for the state as it is; call before a reset for a clean episode.
+    pub fn set_physics(&mut self, v: &PhysicsVariation) -> Result<(), SimError> {
+        let valid = |x: f64| x.is_finite() && x > 0.0;
+        if !valid(v.friction_scale) || !v.mass_scale.iter().all(|&s| valid(s)) || !v.base_com_offset_m.iter().all(|x| x.is_finite()) {
+            return Err(SimError::Physics(format!("scales must be finite and positive, offsets finite: {v:?}")));
+        }
+        let mut m = (*self.pristine).clone();
+        for f in m.geom_friction_mut() {
+            f[0] *= v.friction_scale;
+        }
+        for (body, &scale) in v.mass_scale.iter().enumerate().take(self.body_count()) {
+            m.body_mass_mut()[body] *= scale;
+            m.body_inertia_mut()[body].iter_mut().for_each(|i| *i *= scale);
+        }
+        for (c, d) in m.body_ipos_mut()[self.base_body].iter_mut().zip(v.base_com_offset_m) {
+            *c += d;
+        }
+        // Derived constants (subtree masses, the solver's inverse weights) follow the masses.
+        MjData::new(&mut m).set_const();
+        self.data.try_swap_model(Arc::new(m)).map_err(|e| SimError::Physics(e.to_string()))?;
+        Ok(())
     }
 
     /// Back to the default stance on the floor, at rest, time 0.

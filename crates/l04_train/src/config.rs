@@ -26,11 +26,21 @@ pub struct TrainConfig {
     pub randomization: Randomization,
 }
 
-/// Domain randomisation, drawn per episode (fake_hw's driver-side imperfections).
-/// Not yet: friction, link masses and COM (they need per-env model edits in l04_sim).
-#[derive(Clone, Debug, Deserialize, Serialize)]
+/// Domain randomisation, drawn per episode: the simulator's physics (friction, link masses,
+/// the base's COM) and fake_hw's driver-side imperfections (latency, strength, IMU, pushes).
+/// Every range contains the nominal value; the curriculum scales each one towards it.
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct Randomization {
+    /// `[start, full]`: nominal physics before iteration `start`, the full ranges from `full`
+    /// on, linear in between (a start from the hardest ranges plateaus at ~1 s episodes).
+    pub curriculum_iterations: [u32; 2],
+    /// Scale of every geom's sliding friction.
+    pub friction: [f64; 2],
+    /// Scale of each link's mass and inertia, drawn independently per body.
+    pub link_mass: [f64; 2],
+    /// ± this per axis on the base's COM (m).
+    pub base_com_offset_m: f64,
     /// Uniform integer range, ticks (1 ms).
     pub actuation_latency_ticks: [u32; 2],
     pub motor_strength: [f64; 2],
@@ -43,6 +53,64 @@ pub struct Randomization {
     pub push_probability: f64,
     pub push_force_n: f64,
     pub push_duration_s: f64,
+}
+
+impl Randomization {
+    /// The curriculum's level at `iteration`, in `[0, 1]`.
+    pub fn level(&self, iteration: u32) -> f64 {
+        let [start, full] = self.curriculum_iterations;
+        if iteration >= full {
+            1.0
+        } else if iteration <= start {
+            0.0
+        } else {
+            f64::from(iteration - start) / f64::from(full - start)
+        }
+    }
+
+    /// Every range shrunk towards its nominal value (1 for scales, 0 otherwise) by `level`
+    /// (0: nominal, 1: as configured). Initial joint noise and push duration stay as they are.
+    pub fn at_level(&self, level: f64) -> Self {
+        let level = level.clamp(0.0, 1.0);
+        let towards = |r: [f64; 2], nominal: f64| r.map(|v| nominal + level * (v - nominal));
+        let ticks = self.actuation_latency_ticks.map(|t| (level * f64::from(t)).round() as u32);
+        Self {
+            curriculum_iterations: self.curriculum_iterations,
+            friction: towards(self.friction, 1.0),
+            link_mass: towards(self.link_mass, 1.0),
+            base_com_offset_m: level * self.base_com_offset_m,
+            actuation_latency_ticks: ticks,
+            motor_strength: towards(self.motor_strength, 1.0),
+            imu_gyro_noise_radps: level * self.imu_gyro_noise_radps,
+            imu_gyro_bias_radps: level * self.imu_gyro_bias_radps,
+            initial_joint_noise: self.initial_joint_noise,
+            push_probability: level * self.push_probability,
+            push_force_n: level * self.push_force_n,
+            push_duration_s: self.push_duration_s,
+        }
+    }
+
+    /// Ranges that are ordered, contain their nominal value and are finite.
+    pub fn validate(&self) -> Result<(), String> {
+        let [start, full] = self.curriculum_iterations;
+        if start > full {
+            return Err(format!("curriculum_iterations {start} > {full}"));
+        }
+        for (name, r) in [("friction", self.friction), ("link_mass", self.link_mass), ("motor_strength", self.motor_strength)] {
+            if !(r[0].is_finite() && r[1].is_finite() && r[0] > 0.0 && r[0] <= 1.0 && 1.0 <= r[1]) {
+                return Err(format!("{name} {r:?} must be positive and contain 1"));
+            }
+        }
+        let [lo, hi] = self.actuation_latency_ticks;
+        if lo > hi {
+            return Err(format!("actuation_latency_ticks [{lo}, {hi}] is not ordered"));
+        }
+        let nonneg = [self.base_com_offset_m, self.imu_gyro_noise_radps, self.imu_gyro_bias_radps, self.initial_joint_noise, self.push_force_n, self.push_duration_s];
+        if !nonneg.iter().all(|v| v.is_finite() && *v >= 0.0) || !(0.0..=1.0).contains(&self.push_probability) {
+            return Err("noise, offsets, push force and duration must be finite and >= 0, push_probability in [0, 1]".into());
+        }
+        Ok(())
+    }
 }
 
 /// Command resampling: uniform in each range, zero with `zero_fraction`.
@@ -62,6 +130,9 @@ pub struct NetworkParams {
     pub hidden: Vec<usize>,
     pub elu_alpha: f64,
     pub init_log_std: f64,
+    /// The actor's output layer starts at this fraction of the default initialisation, so
+    /// the first policy is close to a zero residual: the feedforward prior alone.
+    pub output_gain: f64,
 }
 
 #[derive(Clone, Debug, Deserialize, Serialize)]
@@ -77,6 +148,9 @@ pub struct PpoParams {
     pub desired_kl: f64,
     pub entropy: f64,
     pub value: f64,
+    /// Rewards are multiplied by this for the critic and the advantages (the policy's optimum
+    /// is unchanged): with 1 − gamma the returns are of order 1, a scale Adam's steps suit.
+    pub reward_scale: f64,
 }
 
 /// The paper's smooth regularisation (section 4.3), each with its weight.
@@ -99,6 +173,33 @@ pub struct SmoothnessParams {
 impl TrainConfig {
     pub fn load(path: &Path) -> Result<Self, l04_params::ParamsError> {
         let source = l04_params::NodeParamsSource { files: vec![path.to_path_buf()], overrides: vec![] };
-        l04_params::read_node_params("/", "l04_train", &source)
+        let cfg: Self = l04_params::read_node_params("/", "l04_train", &source)?;
+        cfg.randomization.validate().map_err(|why| l04_params::ParamsError::Invalid { path: path.to_path_buf(), problems: vec![l04_params::Problem::new("randomization", why)] })?;
+        Ok(cfg)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_curriculum_ramps_every_range_from_nominal_to_configured() {
+        let root = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..");
+        let r = TrainConfig::load(&root.join("params/train.yaml")).unwrap().randomization;
+        let [start, full] = r.curriculum_iterations;
+        assert!(start < full);
+        assert_eq!(r.level(0), 0.0);
+        assert_eq!(r.level(full + 1), 1.0);
+        assert!((r.level((start + full) / 2) - 0.5).abs() < 0.01);
+        let nominal = r.at_level(0.0);
+        assert_eq!((nominal.friction, nominal.link_mass, nominal.motor_strength), ([1.0; 2], [1.0; 2], [1.0; 2]));
+        assert_eq!((nominal.actuation_latency_ticks, nominal.push_probability, nominal.base_com_offset_m), ([0, 0], 0.0, 0.0));
+        assert_eq!(r.at_level(1.0), r);
+        let half = r.at_level(0.5);
+        assert!((half.friction[0] - 0.5 * (1.0 + r.friction[0])).abs() < 1e-12);
+        assert_eq!(half.actuation_latency_ticks[1], (r.actuation_latency_ticks[1] as f64 / 2.0).round() as u32);
+        assert!(Randomization { friction: [1.1, 1.3], ..r.clone() }.validate().is_err(), "a range without the nominal value");
+        assert!(Randomization { curriculum_iterations: [5, 4], ..r }.validate().is_err());
     }
 }

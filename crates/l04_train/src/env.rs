@@ -32,6 +32,9 @@ pub enum EnvError {
     Observation(#[from] l04_policy_node::Skip),
 }
 
+/// Width of [`L04Env::privileged`].
+pub const PRIVILEGED_SIZE: usize = 9;
+
 /// Why an episode ended.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Termination {
@@ -60,6 +63,8 @@ pub struct L04Env {
     params: Params,
     policy: Policy,
     hw_cfg: FakeHwParams,
+    /// The physics of the next reset (see [`L04Env::randomize`]).
+    physics: l04_sim::PhysicsVariation,
     bridge_cfg: BridgeParams,
     gait_cfg: GaitNodeParams,
     pd_cfg: PdParams,
@@ -83,6 +88,8 @@ pub struct L04Env {
     gait_state: Option<GaitState>,
     /// Minimum base height before the episode counts as a fall (m).
     pub min_base_height_m: f64,
+    /// Every tick's joint targets (pd's input), row after row, while logging (evaluation).
+    target_log: Option<Vec<f64>>,
 }
 
 impl L04Env {
@@ -125,9 +132,11 @@ impl L04Env {
             pd_imu: None,
             gait_state: None,
             min_base_height_m: 0.55,
+            target_log: None,
             params,
             policy,
             hw_cfg,
+            physics: l04_sim::PhysicsVariation::default(),
             bridge_cfg,
             gait_cfg,
             pd_cfg,
@@ -150,7 +159,8 @@ impl L04Env {
     /// runs until the first policy step of the walk and returns its observation.
     pub fn reset(&mut self, seed: u64, command: [f64; 3]) -> Result<&[f64], EnvError> {
         // fake_hw's start (its own reset of the simulator), then fresh nodes.
-        let sim = self.hw.take().expect("present outside reset").into_sim();
+        let mut sim = self.hw.take().expect("present outside reset").into_sim();
+        sim.set_physics(&self.physics)?;
         self.hw = Some(FakeHardware::new(sim, &self.params, &self.hw_cfg)?);
         self.bridge = Bridge::new(&self.params, self.bridge_cfg.clone());
         self.gait = GaitNode::new(&self.params, &GaitNodeParams { seed, ..self.gait_cfg.clone() });
@@ -173,14 +183,21 @@ impl L04Env {
         Err(EnvError::NoWalk(MAX_WARMUP))
     }
 
-    /// Draws this episode's hardware (latency, motor strength, IMU noise and bias, initial
-    /// pose noise, a push) for the next [`reset`](Self::reset); `episode_s` bounds the push time.
+    /// Draws this episode's physics (friction, link masses, base COM) and hardware (latency,
+    /// motor strength, IMU noise and bias, initial pose noise, a push) for the next
+    /// [`reset`](Self::reset); `episode_s` bounds the push time.
     pub fn randomize(&mut self, r: &crate::config::Randomization, rng: &mut l04_math::SeededRng, episode_s: f64) {
         use l04_math::Interval;
+        let range = |r: [f64; 2]| Interval::new(r[0], r[1]);
+        self.physics = l04_sim::PhysicsVariation {
+            friction_scale: rng.in_interval(range(r.friction)),
+            mass_scale: (0..self.hw().sim().body_count()).map(|_| rng.in_interval(range(r.link_mass))).collect(),
+            base_com_offset_m: std::array::from_fn(|_| rng.symmetric(r.base_com_offset_m)),
+        };
         let c = &mut self.hw_cfg;
         let [lo, hi] = r.actuation_latency_ticks;
         c.actuation_latency_ticks = lo + ((rng.uniform() * f64::from(hi.saturating_sub(lo) + 1)) as u32).min(hi.saturating_sub(lo));
-        c.motor_strength = rng.in_interval(Interval::new(r.motor_strength[0], r.motor_strength[1]));
+        c.motor_strength = rng.in_interval(range(r.motor_strength));
         c.imu_gyro_noise_radps = rng.uniform() * r.imu_gyro_noise_radps;
         c.imu_gyro_bias_radps = std::array::from_fn(|_| rng.symmetric(r.imu_gyro_bias_radps));
         c.initial_joint_noise = r.initial_joint_noise;
@@ -247,6 +264,17 @@ impl L04Env {
         [p[0], p[1]]
     }
 
+    /// Starts (or restarts) logging every tick's joint targets, canonical order.
+    pub fn log_targets(&mut self) {
+        self.target_log = Some(Vec::new());
+    }
+
+    /// The targets logged since [`log_targets`](Self::log_targets), one row of
+    /// `joint count` values per tick; logging stops.
+    pub fn take_target_log(&mut self) -> Vec<f64> {
+        self.target_log.take().unwrap_or_default()
+    }
+
     /// Simulator steps since the reset.
     pub fn tick(&self) -> u64 {
         self.hw().tick()
@@ -294,9 +322,37 @@ impl L04Env {
             entry.stamp_s = self.targets.header.stamp.as_secs_f64();
             entry.position.clear();
             entry.position.extend_from_slice(&self.targets.position);
+            if let Some(log) = self.target_log.as_mut() {
+                log.extend_from_slice(&self.targets.position);
+            }
         }
         hw.step()?;
         Ok(gs)
+    }
+
+    /// The critic's privileged inputs (training only; the deployed actor never sees them):
+    /// the simulator's base linear velocity in the heading frame (3, m/s) and height (m),
+    /// this episode's friction and motor-strength scales, its actuation latency (s), and the
+    /// push acting now (world x, y, in 100 N).
+    pub fn privileged(&self) -> [f64; PRIVILEGED_SIZE] {
+        let sim = self.hw().sim();
+        let (v, _) = sim.base_velocity();
+        let q = sim.base_quat_wxyz();
+        let yaw = UnitQuaternion::from_quaternion(Quaternion::new(q[0], q[1], q[2], q[3])).euler_angles().2;
+        let (c, s) = (yaw.cos(), yaw.sin());
+        let t = self.time_s();
+        let push = self.hw_cfg.pushes.iter().find(|p| (p.time_s..p.time_s + p.duration_s).contains(&t)).map_or([0.0; 3], |p| p.force_n);
+        [
+            c * v[0] + s * v[1],
+            -s * v[0] + c * v[1],
+            v[2],
+            sim.base_position()[2],
+            self.physics.friction_scale,
+            self.hw_cfg.motor_strength,
+            f64::from(self.hw_cfg.actuation_latency_ticks) / f64::from(self.hz),
+            push[0] / 100.0,
+            push[1] / 100.0,
+        ]
     }
 
     fn step_state(&self) -> StepState {
@@ -310,12 +366,11 @@ impl L04Env {
         let model = self.params.robot.leg_model();
         let q_now = &self.joint_state.position;
         let measured = model.forward(&self.params.robot.lower_from_canonical(q_now));
-        let ff = self.gait_state.as_ref().map(|g| {
-            let mut canonical = vec![0.0; q_now.len()];
-            for (slot, &i) in self.params.robot.lower_canonical_order().iter().enumerate() {
-                canonical[i] = g.feedforward_joints[slot];
-            }
-            model.forward(&self.params.robot.lower_from_canonical(&canonical))
+        // The periodic reward's pattern: the feedforward's placement at this step's phase,
+        // through the IK — also when the prior is not applied (the no-prior baseline).
+        let ff = self.gait_state.as_ref().and_then(|g| {
+            let placement = self.params.gait.feedforward().placement_at(g.phase);
+            model.inverse(&placement).ok().map(|ik| model.forward(&ik.joints))
         });
         let lengths = |p: &l04_math::PerSide<l04_math::LegPose>| [p[l04_math::Side::Left].leg_length_m, p[l04_math::Side::Right].leg_length_m];
         StepState {

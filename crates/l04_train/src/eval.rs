@@ -1,5 +1,6 @@
 //! Evaluating an exported policy in the training env (deterministic: the mean action, no
-//! randomisation): what the walking tests will check over DDS, here fast and in-process.
+//! randomisation): what the walking tests check over DDS, here fast and in-process, plus
+//! the paper's smoothness figures (section 4.3).
 
 use std::path::Path;
 
@@ -20,6 +21,34 @@ pub struct Evaluation {
     pub mean_velocity: [f64; 3],
     /// Base displacement in the world plane from the start (m).
     pub drift_m: f64,
+    /// Mean |a_t − a_t−1| of the network's output over steps and action dimensions.
+    pub mean_action_change: f64,
+    /// Share of the joint targets' signal energy above [`HIGH_FREQUENCY_HZ`] (1 kHz targets,
+    /// mean removed, mean over the joints that move).
+    pub high_frequency_energy: f64,
+}
+
+/// The paper's smoothness cut-off.
+pub const HIGH_FREQUENCY_HZ: f64 = 10.0;
+
+/// Share of `signal`'s energy (sampled at `rate_hz`, mean removed) above `cutoff_hz`, or
+/// None for a constant signal.
+pub fn energy_above(signal: &[f64], rate_hz: f64, cutoff_hz: f64) -> Option<f64> {
+    use rustfft::num_complex::Complex;
+    let n = signal.len();
+    let mean = signal.iter().sum::<f64>() / n.max(1) as f64;
+    let mut buf: Vec<Complex<f64>> = signal.iter().map(|&x| Complex::new(x - mean, 0.0)).collect();
+    rustfft::FftPlanner::new().plan_fft_forward(n).process(&mut buf);
+    // One-sided: bins 1..=n/2 (the negative frequencies mirror them).
+    let (mut total, mut high) = (0.0, 0.0);
+    for (k, c) in buf.iter().enumerate().take(n / 2 + 1).skip(1) {
+        let e = c.norm_sqr();
+        total += e;
+        if k as f64 * rate_hz / n as f64 > cutoff_hz {
+            high += e;
+        }
+    }
+    (total > 1e-18 * n as f64).then(|| high / total)
 }
 
 /// Runs `model` for `seconds` with `command` (zero residual if `model` is None: the
@@ -28,14 +57,21 @@ pub fn evaluate(params_dir: &Path, mjcf: &Path, model: Option<&[u8]>, command: [
     let mut env = L04Env::new(params_dir, mjcf)?;
     let mut mlp = model.map(Mlp::from_bytes).transpose()?;
     let mut obs: Vec<f32> = env.reset(seed, command)?.iter().map(|&v| v as f32).collect();
+    env.log_targets();
     let start = env.base_xy();
     let t0 = env.time_s();
     let (mut sum, mut n, mut fell) = ([0.0f64; 3], 0usize, false);
     let mut out = [0.0f32; ACTION_SIZE];
+    let mut previous: Option<[f32; ACTION_SIZE]> = None;
+    let mut change = 0.0f64;
     while env.time_s() - t0 < seconds {
         if let Some(m) = mlp.as_mut() {
             m.run(&obs, &mut out)?;
         }
+        if let Some(p) = previous {
+            change += out.iter().zip(&p).map(|(a, b)| f64::from((a - b).abs())).sum::<f64>() / ACTION_SIZE as f64;
+        }
+        previous = Some(out);
         let raw: [f64; ACTION_SIZE] = std::array::from_fn(|k| f64::from(out[k]));
         let (s, done) = env.step(&raw)?;
         sum[0] += s.velocity_xy_mps[0];
@@ -50,11 +86,38 @@ pub fn evaluate(params_dir: &Path, mjcf: &Path, model: Option<&[u8]>, command: [
     }
     let end = env.base_xy();
     let k = n.max(1) as f64;
+    let joints = env.params().robot.joints().len();
+    let log = env.take_target_log();
+    let rate = f64::from(env.params().gait.params.rates.hardware_hz);
+    let shares: Vec<f64> = (0..joints)
+        .filter_map(|j| energy_above(&log.iter().skip(j).step_by(joints).copied().collect::<Vec<_>>(), rate, HIGH_FREQUENCY_HZ))
+        .collect();
     Ok(Evaluation {
         command,
         walked_s: env.time_s() - t0,
         fell,
         mean_velocity: [sum[0] / k, sum[1] / k, sum[2] / k],
         drift_m: ((end[0] - start[0]).powi(2) + (end[1] - start[1]).powi(2)).sqrt(),
+        mean_action_change: change / (n.max(2) - 1) as f64,
+        high_frequency_energy: shares.iter().sum::<f64>() / shares.len().max(1) as f64,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn energy_above_a_cutoff_separates_a_slow_and_a_fast_sine() {
+        let rate = 1000.0;
+        let sine = |f: f64, a: f64| (0..4000).map(move |i| a * (std::f64::consts::TAU * f * i as f64 / rate).sin());
+        let slow: Vec<f64> = sine(2.0, 1.0).collect();
+        let fast: Vec<f64> = sine(30.0, 1.0).collect();
+        assert!(energy_above(&slow, rate, 10.0).unwrap() < 1e-6);
+        assert!(energy_above(&fast, rate, 10.0).unwrap() > 0.999);
+        // Equal amplitudes: half the energy each; a constant has no spectrum.
+        let both: Vec<f64> = sine(2.0, 1.0).zip(sine(30.0, 1.0)).map(|(a, b)| a + b + 5.0).collect();
+        assert!((energy_above(&both, rate, 10.0).unwrap() - 0.5).abs() < 1e-6);
+        assert_eq!(energy_above(&[0.3; 100], rate, 10.0), None);
+    }
 }

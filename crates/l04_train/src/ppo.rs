@@ -11,7 +11,7 @@ use candle_nn::{AdamW, Linear, Module, Optimizer, ParamsAdamW, VarBuilder, VarMa
 use l04_math::SeededRng;
 use l04_policy::export::{DenseLayer, MlpExport, mlp_to_onnx};
 
-use crate::config::{PpoParams, SmoothnessParams};
+use crate::config::{NetworkParams, PpoParams, SmoothnessParams};
 
 type Result<T> = std::result::Result<T, candle_core::Error>;
 
@@ -125,8 +125,13 @@ pub struct Batch {
     pub episode_end: Vec<bool>,
     /// Observation after each env's last step (bootstrap).
     pub last_obs: Vec<f32>,
-    /// For time-limit ends: the observation they bootstrap from, by sample index.
-    pub truncated: Vec<(usize, Vec<f32>)>,
+    /// The critic's extra inputs of each sample (simulator truth, training only) and after
+    /// each env's last step.
+    pub privileged: Vec<f32>,
+    pub last_privileged: Vec<f32>,
+    /// For time-limit ends: the observation and privileged inputs they bootstrap from, by
+    /// sample index.
+    pub truncated: Vec<(usize, Vec<f32>, Vec<f32>)>,
     pub envs: usize,
     pub steps: usize,
 }
@@ -144,7 +149,9 @@ impl Batch {
         self.terminal.extend(other.terminal);
         self.episode_end.extend(other.episode_end);
         self.last_obs.extend(other.last_obs);
-        self.truncated.extend(other.truncated.into_iter().map(|(i, o)| (i + offset, o)));
+        self.privileged.extend(other.privileged);
+        self.last_privileged.extend(other.last_privileged);
+        self.truncated.extend(other.truncated.into_iter().map(|(i, o, p)| (i + offset, o, p)));
     }
 }
 
@@ -169,7 +176,10 @@ pub struct Learner {
     log_std: Var,
     opt: AdamW,
     pub normalizer: Normalizer,
+    /// The critic's privileged inputs, normalised on their own.
+    pub privileged_normalizer: Normalizer,
     obs_size: usize,
+    privileged_size: usize,
     act_size: usize,
     device: Device,
     lr: f64,
@@ -180,19 +190,36 @@ const LN_2PI: f64 = 1.837_877_066_409_345_3;
 impl Learner {
     /// Networks initialised from `seed` (candle cannot seed its CPU generator: the weights are
     /// drawn here, so that a run is reproducible).
-    pub fn new(obs_size: usize, act_size: usize, hidden: &[usize], elu_alpha: f64, init_log_std: f64, learning_rate: f64, seed: u64) -> Result<Self> {
+    /// The critic sees the observation and `privileged_size` more inputs (asymmetric
+    /// actor-critic: the simulator's truth the robot does not measure, e.g. the base's
+    /// linear velocity); the actor, which is deployed, sees the observation only.
+    pub fn new(obs_size: usize, privileged_size: usize, act_size: usize, net: &NetworkParams, learning_rate: f64, seed: u64) -> Result<Self> {
+        let (hidden, elu_alpha) = (&net.hidden, net.elu_alpha);
         let device = Device::Cpu;
         let varmap = VarMap::new();
         let vb = VarBuilder::from_varmap(&varmap, DType::F32, &device);
-        let sizes = |out: usize| std::iter::once(obs_size).chain(hidden.iter().copied()).chain(std::iter::once(out)).collect::<Vec<_>>();
-        let actor = Mlp::new(vb.pp("actor"), &sizes(act_size), elu_alpha)?;
-        let critic = Mlp::new(vb.pp("critic"), &sizes(1), elu_alpha)?;
-        let log_std = Var::from_tensor(&Tensor::full(init_log_std as f32, act_size, &device)?)?;
+        let sizes = |inputs: usize, out: usize| std::iter::once(inputs).chain(hidden.iter().copied()).chain(std::iter::once(out)).collect::<Vec<_>>();
+        let actor = Mlp::new(vb.pp("actor"), &sizes(obs_size, act_size), elu_alpha)?;
+        let critic = Mlp::new(vb.pp("critic"), &sizes(obs_size + privileged_size, 1), elu_alpha)?;
+        let log_std = Var::from_tensor(&Tensor::full(net.init_log_std as f32, act_size, &device)?)?;
         let mut vars = varmap.all_vars();
         vars.push(log_std.clone());
         let opt = AdamW::new(vars, ParamsAdamW { lr: learning_rate, weight_decay: 0.0, ..ParamsAdamW::default() })?;
         seed_weights(&varmap, seed)?;
-        Ok(Self { varmap, actor, critic, log_std, opt, normalizer: Normalizer::new(obs_size), obs_size, act_size, device, lr: learning_rate })
+        let out = format!("actor.l{}", hidden.len());
+        for (name, var) in varmap.data().lock().expect("varmap lock").iter() {
+            if name.starts_with(&format!("{out}.")) {
+                var.set(&(var.as_tensor() * net.output_gain)?)?;
+            }
+        }
+        Ok(Self { varmap, actor, critic, log_std, opt, normalizer: Normalizer::new(obs_size),
+            privileged_normalizer: Normalizer::new(privileged_size),
+            obs_size,
+            privileged_size,
+            act_size,
+            device,
+            lr: learning_rate,
+        })
     }
 
     /// Writes the networks (`networks.safetensors`) and the rest of the learner's state
@@ -203,6 +230,7 @@ impl Learner {
         self.varmap.save(dir.join("networks.safetensors"))?;
         let state = serde_json::json!({
             "normalizer": {"mean": self.normalizer.mean, "var": self.normalizer.var, "count": self.normalizer.count},
+            "privileged_normalizer": {"mean": self.privileged_normalizer.mean, "var": self.privileged_normalizer.var, "count": self.privileged_normalizer.count},
             "log_std": self.log_std()?,
             "learning_rate": self.lr,
         });
@@ -215,13 +243,19 @@ impl Learner {
         self.varmap.load(dir.join("networks.safetensors"))?;
         let state: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(dir.join("learner.json"))?)?;
         let floats = |v: &serde_json::Value| -> Vec<f64> { v.as_array().map(|a| a.iter().filter_map(serde_json::Value::as_f64).collect()).unwrap_or_default() };
-        let n = &state["normalizer"];
-        let (mean, var) = (floats(&n["mean"]), floats(&n["var"]));
+        let normalizer = |key: &str, size: usize| -> Option<Normalizer> {
+            let n = &state[key];
+            let (mean, var) = (floats(&n["mean"]), floats(&n["var"]));
+            (mean.len() == size && var.len() == size).then(|| Normalizer { mean, var, count: n["count"].as_f64().unwrap_or(1.0) })
+        };
         let log_std: Vec<f32> = floats(&state["log_std"]).into_iter().map(|v| v as f32).collect();
-        if mean.len() != self.obs_size || var.len() != self.obs_size || log_std.len() != self.act_size {
-            return Err(format!("{}: sizes do not match this network ({} observations, {} actions)", dir.display(), self.obs_size, self.act_size).into());
+        let (Some(obs), Some(privileged)) = (normalizer("normalizer", self.obs_size), normalizer("privileged_normalizer", self.privileged_size)) else {
+            return Err(format!("{}: sizes do not match this network ({} observations, {} privileged)", dir.display(), self.obs_size, self.privileged_size).into());
+        };
+        if log_std.len() != self.act_size {
+            return Err(format!("{}: {} actions saved, this network has {}", dir.display(), log_std.len(), self.act_size).into());
         }
-        self.normalizer = Normalizer { mean, var, count: n["count"].as_f64().unwrap_or(1.0) };
+        (self.normalizer, self.privileged_normalizer) = (obs, privileged);
         self.log_std.set(&Tensor::from_vec(log_std, self.act_size, &self.device)?)?;
         self.lr = state["learning_rate"].as_f64().unwrap_or(self.lr);
         self.opt.set_learning_rate(self.lr);
@@ -244,13 +278,23 @@ impl Learner {
         Tensor::from_slice(rows, (rows.len() / width, width), &self.device)
     }
 
-    /// V(s) of raw observations (normalised here).
-    pub fn values(&self, raw_obs: &[f32]) -> Result<Vec<f32>> {
+    /// The critic's input: normalised observations `obs_n` (rows) beside the normalised
+    /// privileged inputs of the raw rows `privileged`.
+    fn critic_input(&self, obs_n: &Tensor, privileged: &[f32]) -> Result<Tensor> {
+        if self.privileged_size == 0 {
+            return Ok(obs_n.clone());
+        }
+        let p = self.tensor(&self.privileged_normalizer.apply(privileged), self.privileged_size)?;
+        Tensor::cat(&[obs_n, &p], 1)
+    }
+
+    /// V(s) of raw observations and privileged inputs (normalised here).
+    pub fn values(&self, raw_obs: &[f32], privileged: &[f32]) -> Result<Vec<f32>> {
         if raw_obs.is_empty() {
             return Ok(Vec::new());
         }
         let x = self.tensor(&self.normalizer.apply(raw_obs), self.obs_size)?;
-        self.critic.forward(&x)?.flatten_all()?.to_vec1::<f32>()
+        self.critic.forward(&self.critic_input(&x, privileged)?)?.flatten_all()?.to_vec1::<f32>()
     }
 
     fn log_prob(&self, mean: &Tensor, actions: &Tensor) -> Result<Tensor> {
@@ -262,12 +306,14 @@ impl Learner {
 
     /// GAE advantages and returns for `batch` (values from the critic before the update).
     pub fn advantages(&self, batch: &Batch, ppo: &PpoParams) -> Result<(Vec<f32>, Vec<f32>)> {
-        let values = self.values(&batch.obs)?;
-        let last = self.values(&batch.last_obs)?;
-        let mut rewards = batch.rewards.clone();
+        let values = self.values(&batch.obs, &batch.privileged)?;
+        let last = self.values(&batch.last_obs, &batch.last_privileged)?;
+        let scale = ppo.reward_scale as f32;
+        let mut rewards: Vec<f32> = batch.rewards.iter().map(|r| r * scale).collect();
         // A time-limit end is not a failure: bootstrap it from the state it ended in.
-        let trunc_obs: Vec<f32> = batch.truncated.iter().flat_map(|(_, o)| o.iter().copied()).collect();
-        for ((i, _), v) in batch.truncated.iter().zip(self.values(&trunc_obs)?) {
+        let trunc_obs: Vec<f32> = batch.truncated.iter().flat_map(|(_, o, _)| o.iter().copied()).collect();
+        let trunc_priv: Vec<f32> = batch.truncated.iter().flat_map(|(_, _, p)| p.iter().copied()).collect();
+        for ((i, _, _), v) in batch.truncated.iter().zip(self.values(&trunc_obs, &trunc_priv)?) {
             rewards[*i] += (ppo.gamma as f32) * v;
         }
         let (g, l) = (ppo.gamma as f32, ppo.lambda as f32);
@@ -326,16 +372,24 @@ impl Learner {
                 let ratio = (&lp - &lp_old)?.exp()?;
                 let clipped = ratio.clamp(1.0 - ppo.clip, 1.0 + ppo.clip)?;
                 let surrogate = ratio.mul(&ad)?.minimum(&clipped.mul(&ad)?)?.mean_all()?.neg()?;
-                let v = self.critic.forward(&o)?.flatten_all()?;
+                let privileged = gather(&batch.privileged, self.privileged_size, &mut chunk.iter().copied());
+                let v = self.critic.forward(&self.critic_input(&o, &privileged)?)?.flatten_all()?;
                 let value_loss = (&v - &ret)?.sqr()?.mean_all()?;
                 let entropy = (self.log_std.as_tensor().sum_all()? + 0.5 * (1.0 + LN_2PI) * self.act_size as f64)?;
 
-                // Smooth regularisation (paper 4.3).
-                let mu_next = self.actor.forward(&o_next)?;
-                let mu_prev = self.actor.forward(&o_prev)?;
-                let temporal = (&mu - &mu_next)?.sqr()?.sum(D::Minus1)?.mean_all()?;
-                let three = ((&mu_next - (&mu * 2.0)?)? + &mu_prev)?.sqr()?.sum(D::Minus1)?.mean_all()?;
-                let (spatial, value_smooth) = self.spatial_terms(&o, &mu, &v, m, smooth, rng)?;
+                // Smooth regularisation (paper 4.3); a term weighted 0 is not computed.
+                let zero = Tensor::new(0.0f32, &self.device)?;
+                let (temporal, three) = if smooth.temporal != 0.0 || smooth.three_policy != 0.0 {
+                    let mu_next = self.actor.forward(&o_next)?;
+                    let mu_prev = self.actor.forward(&o_prev)?;
+                    let temporal = (&mu - &mu_next)?.sqr()?.sum(D::Minus1)?.mean_all()?;
+                    let three = ((&mu_next - (&mu * 2.0)?)? + &mu_prev)?.sqr()?.sum(D::Minus1)?.mean_all()?;
+                    (temporal, three)
+                } else {
+                    (zero.clone(), zero.clone())
+                };
+                let (spatial, value_smooth) =
+                    if smooth.spatial != 0.0 || smooth.value != 0.0 { self.spatial_terms(&o, &privileged, &mu, &v, m, smooth, rng)? } else { (zero.clone(), zero) };
 
                 let loss = (&surrogate
                     + (&value_loss * ppo.value)?
@@ -384,7 +438,9 @@ impl Learner {
 
     /// The worst of `samples` states drawn uniformly in the L2 ball of radius ε around each
     /// state (not a Gaussian, as the paper changes CAPS): ‖π(s) − π(s̃*)‖² and ‖V(s) − V(s̃*)‖².
-    fn spatial_terms(&self, o: &Tensor, mu: &Tensor, v: &Tensor, m: usize, smooth: &SmoothnessParams, rng: &mut SeededRng) -> Result<(Tensor, Tensor)> {
+    /// The privileged inputs are not perturbed (the robot does not measure them).
+    #[allow(clippy::too_many_arguments)]
+    fn spatial_terms(&self, o: &Tensor, privileged: &[f32], mu: &Tensor, v: &Tensor, m: usize, smooth: &SmoothnessParams, rng: &mut SeededRng) -> Result<(Tensor, Tensor)> {
         let k = smooth.samples.max(1);
         let d = self.obs_size;
         let mut noise = vec![0.0f32; k * m * d];
@@ -400,7 +456,8 @@ impl Learner {
         let noise = Tensor::from_vec(noise, (k, m, d), &self.device)?;
         let perturbed = noise.broadcast_add(&o.unsqueeze(0)?)?.reshape((k * m, d))?;
         let mu_p = self.actor.forward(&perturbed)?.reshape((k, m, self.act_size))?;
-        let v_p = self.critic.forward(&perturbed)?.reshape((k, m))?;
+        let privileged_k: Vec<f32> = (0..k).flat_map(|_| privileged.iter().copied()).collect();
+        let v_p = self.critic.forward(&self.critic_input(&perturbed, &privileged_k)?)?.reshape((k, m))?;
         let dist = mu_p.broadcast_sub(&mu.unsqueeze(0)?)?.sqr()?.sum(D::Minus1)?; // (k, m)
         // The worst sample of each state, chosen without a gradient through the choice.
         let worst = dist.detach().argmax_keepdim(0)?; // (1, m)
@@ -416,13 +473,17 @@ impl Learner {
 mod tests {
     use super::*;
 
+    fn net(hidden: &[usize], init_log_std: f64, output_gain: f64) -> NetworkParams {
+        NetworkParams { hidden: hidden.to_vec(), elu_alpha: 1.0, init_log_std, output_gain }
+    }
+
     #[test]
     fn a_saved_learner_loads_back_exactly() {
         let dir = std::env::temp_dir().join(format!("l04_train_ckpt_{}", std::process::id()));
-        let mut a = Learner::new(4, 2, &[8], 1.0, -0.5, 1e-3, 11).unwrap();
+        let mut a = Learner::new(4, 0, 2, &net(&[8], -0.5, 1.0), 1e-3, 11).unwrap();
         a.normalizer.update(&[1.0, 2.0, 3.0, 4.0, 2.0, 2.0, 2.0, 9.0]);
         a.save(&dir).unwrap();
-        let mut b = Learner::new(4, 2, &[8], 1.0, -1.0, 1e-3, 12).unwrap();
+        let mut b = Learner::new(4, 0, 2, &net(&[8], -1.0, 1.0), 1e-3, 12).unwrap();
         assert_ne!(a.export_actor(&Default::default()).unwrap(), b.export_actor(&Default::default()).unwrap());
         b.load(&dir).unwrap();
         assert_eq!(a.export_actor(&Default::default()).unwrap(), b.export_actor(&Default::default()).unwrap());
@@ -432,9 +493,25 @@ mod tests {
 
     #[test]
     fn one_seed_one_network() {
-        let export = |seed| Learner::new(4, 2, &[8], 1.0, -1.0, 1e-3, seed).unwrap().export_actor(&Default::default()).unwrap();
+        let export = |seed| Learner::new(4, 0, 2, &net(&[8], -1.0, 1.0), 1e-3, seed).unwrap().export_actor(&Default::default()).unwrap();
         assert_eq!(export(5), export(5));
         assert_ne!(export(5), export(6));
+    }
+
+    #[test]
+    fn the_output_gain_scales_only_the_actors_last_layer() {
+        let x = [0.3f32, -1.0, 2.0, 0.5];
+        let out = |gain| {
+            let l = Learner::new(4, 0, 2, &net(&[8], -1.0, gain), 1e-3, 9).unwrap();
+            let mu = l.actor.forward(&l.tensor(&x, 4).unwrap()).unwrap().flatten_all().unwrap().to_vec1::<f32>().unwrap();
+            let v = l.critic.forward(&l.tensor(&x, 4).unwrap()).unwrap().flatten_all().unwrap().to_vec1::<f32>().unwrap();
+            (mu, v)
+        };
+        let ((mu1, v1), (mu_small, v_small)) = (out(1.0), out(0.01));
+        assert_eq!(v1, v_small, "the critic is not scaled");
+        for (a, b) in mu1.iter().zip(&mu_small) {
+            assert!((a * 0.01 - b).abs() < 1e-6, "{mu1:?} vs {mu_small:?}");
+        }
     }
 
     #[test]
@@ -451,7 +528,7 @@ mod tests {
 
     #[test]
     fn the_exported_actor_is_what_the_learner_computes() {
-        let mut l = Learner::new(6, 2, &[8, 8], 1.0, -1.0, 1e-3, 7).unwrap();
+        let mut l = Learner::new(6, 0, 2, &net(&[8, 8], -1.0, 1.0), 1e-3, 7).unwrap();
         l.normalizer.update(&[0.0, 1.0, 2.0, 3.0, 4.0, 5.0, 2.0, 3.0, 4.0, 5.0, 6.0, 9.0]);
         let bytes = l.export_actor(&Default::default()).unwrap();
         let mut mlp = l04_policy::Mlp::from_bytes(&bytes).unwrap();
@@ -468,7 +545,7 @@ mod tests {
     #[test]
     fn ppo_raises_the_probability_of_advantaged_actions() {
         // One state, two actions tried: +1 (rewarded) and −1 (not). After updates the mean moves to +.
-        let mut l = Learner::new(3, 1, &[8], 1.0, 0.0, 3e-3, 3).unwrap();
+        let mut l = Learner::new(3, 0, 1, &net(&[8], 0.0, 1.0), 3e-3, 3).unwrap();
         let s = [0.1f32, 0.2, 0.3];
         let mean_now = |l: &Learner| l.actor.forward(&l.tensor(&s, 3).unwrap()).unwrap().flatten_all().unwrap().to_vec1::<f32>().unwrap()[0];
         let before = mean_now(&l);
@@ -484,7 +561,7 @@ mod tests {
             batch.terminal.push(true);
             batch.episode_end.push(true);
         }
-        let ppo = PpoParams { gamma: 0.99, lambda: 0.95, clip: 0.2, epochs: 20, minibatches: 1, learning_rate: 3e-3, desired_kl: 1.0, entropy: 0.0, value: 1.0 };
+        let ppo = PpoParams { gamma: 0.99, lambda: 0.95, clip: 0.2, epochs: 20, minibatches: 1, learning_rate: 3e-3, desired_kl: 1.0, entropy: 0.0, value: 1.0, reward_scale: 1.0 };
         let smooth = SmoothnessParams { temporal: 0.0, spatial: 0.0, three_policy: 0.0, value: 0.0, epsilon: 0.1, samples: 2 };
         l.update(&batch, &ppo, &smooth, &mut SeededRng::new(1)).unwrap();
         let after = mean_now(&l);

@@ -7,7 +7,7 @@ use l04_math::{ACTION_SIZE, Interval, SeededRng};
 use l04_policy::Mlp;
 
 use crate::config::TrainConfig;
-use crate::env::{EnvError, L04Env, Termination};
+use crate::env::{EnvError, L04Env, PRIVILEGED_SIZE, Termination};
 use crate::ppo::{Batch, Learner, UpdateStats};
 use crate::reward::{RewardTerms, rewards};
 
@@ -27,6 +27,8 @@ pub enum TrainError {
 struct Slot {
     env: L04Env,
     obs: Vec<f32>,
+    /// The critic's privileged inputs at `obs`.
+    privileged: Vec<f32>,
     episode_start_s: f64,
     next_resample_s: f64,
     terms: RewardTerms,
@@ -54,6 +56,12 @@ pub struct IterationStats {
     /// Wall time of the collection and of the update (s).
     pub collect_s: f64,
     pub update_s: f64,
+    /// The randomisation curriculum's level this iteration collected at (0 nominal, 1 full).
+    pub randomization_level: f64,
+}
+
+fn to_f32(v: &[f64]) -> Vec<f32> {
+    v.iter().map(|&x| x as f32).collect()
 }
 
 fn sample_command(rng: &mut SeededRng, cfg: &TrainConfig) -> [f64; 3] {
@@ -66,12 +74,14 @@ fn sample_command(rng: &mut SeededRng, cfg: &TrainConfig) -> [f64; 3] {
 }
 
 impl Worker {
-    fn reset_slot(slot: &mut Slot, rng: &mut SeededRng, seed: &mut u64, cfg: &TrainConfig) -> Result<(), EnvError> {
+    /// A new episode in `slot`, randomised at the curriculum's `level`.
+    fn reset_slot(slot: &mut Slot, rng: &mut SeededRng, seed: &mut u64, cfg: &TrainConfig, level: f64) -> Result<(), EnvError> {
         *seed += 1;
-        slot.env.randomize(&cfg.randomization, rng, cfg.episode_s);
+        slot.env.randomize(&cfg.randomization.at_level(level), rng, cfg.episode_s);
         let command = sample_command(rng, cfg);
         let obs = slot.env.reset(*seed, command)?;
-        slot.obs = obs.iter().map(|&v| v as f32).collect();
+        slot.obs = to_f32(obs);
+        slot.privileged = to_f32(&slot.env.privileged());
         slot.episode_start_s = slot.env.time_s();
         slot.next_resample_s = slot.episode_start_s + cfg.commands.resample_s;
         slot.terms = RewardTerms::default();
@@ -80,7 +90,7 @@ impl Worker {
     }
 
     /// `steps` policy steps of every env with the actor `mlp` and exploration `std`.
-    fn collect(&mut self, mlp: &mut Mlp, std: &[f32], cfg: &TrainConfig, leg_range: Interval) -> Result<(Batch, RewardTerms, Vec<(usize, bool)>), TrainError> {
+    fn collect(&mut self, mlp: &mut Mlp, std: &[f32], cfg: &TrainConfig, leg_range: Interval, level: f64) -> Result<(Batch, RewardTerms, Vec<(usize, bool)>), TrainError> {
         let steps = cfg.steps_per_env;
         let obs_size = self.slots[0].obs.len();
         let mut b = Batch::default();
@@ -111,6 +121,7 @@ impl Worker {
                     done = Some(Termination::TimeLimit);
                 }
                 out.obs.extend_from_slice(&slot.obs);
+                out.privileged.extend_from_slice(&slot.privileged);
                 out.actions.extend(raw.iter().map(|&v| v as f32));
                 out.logp.push(logp as f32);
                 out.rewards.push(terms.total() as f32);
@@ -118,16 +129,16 @@ impl Worker {
                 out.episode_end.push(done.is_some());
                 match done {
                     None => {
-                        let obs = slot.env.observe()?;
-                        slot.obs = obs.iter().map(|&v| v as f32).collect();
+                        slot.obs = to_f32(slot.env.observe()?);
+                        slot.privileged = to_f32(&slot.env.privileged());
                     }
                     Some(why) => {
                         if why == Termination::TimeLimit {
-                            let obs = slot.env.observe()?;
-                            out.truncated.push((out.rewards.len() - 1, obs.iter().map(|&v| v as f32).collect()));
+                            let obs = to_f32(slot.env.observe()?);
+                            out.truncated.push((out.rewards.len() - 1, obs, to_f32(&slot.env.privileged())));
                         }
                         episodes.push((slot.steps, why == Termination::Fall));
-                        Self::reset_slot(slot, &mut self.rng, &mut self.seed, cfg)?;
+                        Self::reset_slot(slot, &mut self.rng, &mut self.seed, cfg, level)?;
                     }
                 }
             }
@@ -137,6 +148,7 @@ impl Worker {
             part.envs = 1;
             part.steps = steps;
             part.last_obs = slot.obs.clone();
+            part.last_privileged = slot.privileged.clone();
             b.append(part);
         }
         debug_assert_eq!(b.obs.len(), self.slots.len() * steps * obs_size);
@@ -174,8 +186,8 @@ impl Trainer {
             let mut w = Worker { slots: Vec::new(), rng: SeededRng::new(cfg.seed.wrapping_mul(1000).wrapping_add(t as u64 + 1)), seed: cfg.seed * 1_000_000 + t as u64 * 100_000 };
             for _ in 0..n {
                 let env = L04Env::new(params_dir, model)?;
-                let mut slot = Slot { env, obs: Vec::new(), episode_start_s: 0.0, next_resample_s: 0.0, terms: RewardTerms::default(), steps: 0 };
-                Worker::reset_slot(&mut slot, &mut w.rng, &mut w.seed, &cfg)?;
+                let mut slot = Slot { env, obs: Vec::new(), privileged: Vec::new(), episode_start_s: 0.0, next_resample_s: 0.0, terms: RewardTerms::default(), steps: 0 };
+                Worker::reset_slot(&mut slot, &mut w.rng, &mut w.seed, &cfg, cfg.randomization.level(0))?;
                 w.slots.push(slot);
             }
             workers.push(w);
@@ -186,8 +198,7 @@ impl Trainer {
         let contract = policy.contract(&params.robot, &params.gait);
         let leg_range = params.robot.leg_model().limits().leg_length_m;
         let obs_size = env0.observation_size();
-        let n = &cfg.network;
-        let learner = Learner::new(obs_size, ACTION_SIZE, &n.hidden, n.elu_alpha, n.init_log_std, cfg.ppo.learning_rate, rng.uniform().to_bits())?;
+        let learner = Learner::new(obs_size, PRIVILEGED_SIZE, ACTION_SIZE, &cfg.network, cfg.ppo.learning_rate, rng.uniform().to_bits())?;
         Ok(Self { cfg, learner, workers, rng, leg_range, contract, iteration: 0 })
     }
 
@@ -202,6 +213,7 @@ impl Trainer {
         let bytes = self.export()?;
         let std: Vec<f32> = self.learner.log_std()?.iter().map(|v| v.exp()).collect();
         let (cfg, leg_range) = (&self.cfg, self.leg_range);
+        let level = cfg.randomization.level(self.iteration);
         let results: Vec<Result<_, TrainError>> = std::thread::scope(|scope| {
             let handles: Vec<_> = self
                 .workers
@@ -210,14 +222,14 @@ impl Trainer {
                     let (bytes, std) = (&bytes, &std);
                     scope.spawn(move || {
                         let mut mlp = Mlp::from_bytes(bytes)?;
-                        w.collect(&mut mlp, std, cfg, leg_range)
+                        w.collect(&mut mlp, std, cfg, leg_range, level)
                     })
                 })
                 .collect();
             handles.into_iter().map(|h| h.join().expect("collector thread")).collect()
         });
         let mut parts = Vec::new();
-        let mut stats = IterationStats::default();
+        let mut stats = IterationStats { randomization_level: level, ..IterationStats::default() };
         let mut episode_steps = 0usize;
         for r in results {
             let (batch, terms, episodes) = r?;
@@ -235,6 +247,7 @@ impl Trainer {
         stats.update = self.learner.update(&batch, &self.cfg.ppo, &self.cfg.smoothness, &mut self.rng)?;
         stats.update_s = started.elapsed().as_secs_f64() - stats.collect_s;
         self.learner.normalizer.update(&batch.obs);
+        self.learner.privileged_normalizer.update(&batch.privileged);
         let n = stats.steps as f64;
         for v in [&mut stats.step_terms.linear_velocity, &mut stats.step_terms.yaw_rate, &mut stats.step_terms.stability, &mut stats.step_terms.leg_length] {
             *v /= n;

@@ -39,8 +39,10 @@ enum Command {
     GenModel(GenModelArgs),
     /// Ask the running suite's pd node for a mode (calls /l04/<mode>, std_srvs/Trigger).
     Mode(ros::ModeArgs),
-    /// Print the running suite's mode, base height, tilt and node rates once a second.
+    /// Print the running suite's mode, base height, tilt, speed and node rates once a second.
     Watch(ros::WatchArgs),
+    /// Publish a velocity command on /cmd_vel at a rate (as `ros2 topic pub -r 10 /cmd_vel ...`).
+    CmdVel(ros::CmdVelArgs),
     /// Before the motors are enabled: params, policy contract, hardware topics at rate, IMU
     /// reads gravity, joints in range, e-stop answers. Exit 1 with the list of failures.
     Preflight(preflight::PreflightArgs),
@@ -170,6 +172,7 @@ fn run(cli: Cli) -> Result<(), CliError> {
         Command::Train { args } => return train(&args),
         Command::Mode(args) => return Ok(ros::mode(args)?),
         Command::Watch(args) => return Ok(ros::watch(args)?),
+        Command::CmdVel(args) => return Ok(ros::cmd_vel(args)?),
         _ => {}
     }
     let dir = cli.params.unwrap_or_else(l04_params::default_params_dir);
@@ -195,7 +198,7 @@ fn run(cli: Cli) -> Result<(), CliError> {
         Command::GenModel(args) => gen_model(&params, args),
         Command::Policy(command) => Ok(policy::run(&params, &dir, command)?),
         Command::Preflight(args) => Ok(preflight::run(&params, &dir, args)?),
-        Command::Mode(_) | Command::Watch(_) | Command::Train { .. } => unreachable!("handled above"),
+        Command::Mode(_) | Command::Watch(_) | Command::CmdVel(_) | Command::Train { .. } => unreachable!("handled above"),
     }
 }
 

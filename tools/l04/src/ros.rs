@@ -38,6 +38,25 @@ pub struct WatchArgs {
     seconds: f64,
 }
 
+#[derive(Args)]
+pub struct CmdVelArgs {
+    /// Forward speed (m/s, base frame x).
+    #[arg(allow_hyphen_values = true)]
+    vx: f64,
+    /// Lateral speed (m/s, +y left).
+    #[arg(allow_hyphen_values = true)]
+    vy: f64,
+    /// Yaw rate (rad/s, +z counter-clockwise).
+    #[arg(allow_hyphen_values = true)]
+    wz: f64,
+    /// Messages per second (the policy node holds the last command; see cmd_vel.timeout_s).
+    #[arg(long, default_value_t = 10.0)]
+    rate: f64,
+    /// Stop after this many seconds (0: until Ctrl-C).
+    #[arg(long, default_value_t = 0.0)]
+    seconds: f64,
+}
+
 #[derive(Debug, thiserror::Error)]
 pub enum RosError {
     #[error(transparent)]
@@ -66,6 +85,23 @@ pub fn mode(args: ModeArgs) -> Result<(), RosError> {
     }
 }
 
+/// `/cmd_vel` at a rate, as `ros2 topic pub -r 10 /cmd_vel geometry_msgs/msg/Twist ...` does.
+pub fn cmd_vel(args: CmdVelArgs) -> Result<(), RosError> {
+    use l04_msgs::geometry_msgs::{Twist, Vector3};
+    let mut shell = NodeShell::new("l04_cmd_vel", RosArgs::default())?;
+    let publisher = shell.publisher::<Twist>("/cmd_vel", qos::default())?;
+    let twist = Twist { linear: Vector3 { x: args.vx, y: args.vy, z: 0.0 }, angular: Vector3 { x: 0.0, y: 0.0, z: args.wz } };
+    let period = Duration::from_secs_f64(1.0 / args.rate.clamp(0.1, 1000.0));
+    let started = Instant::now();
+    println!("/cmd_vel: vx {} m/s, vy {} m/s, wz {} rad/s at {} Hz", args.vx, args.vy, args.wz, args.rate);
+    while shell.running() && (args.seconds <= 0.0 || started.elapsed().as_secs_f64() < args.seconds) {
+        // A lost message is replaced by the next one, as with ros2 topic pub.
+        let _ = publisher.publish(twist);
+        shell.wait(period);
+    }
+    Ok(())
+}
+
 fn mode_name(code: u8) -> &'static str {
     match code {
         ControlMode::DAMPING => "damping",
@@ -86,7 +122,7 @@ pub fn watch(args: WatchArgs) -> Result<(), RosError> {
     let mut rates: BTreeMap<String, String> = BTreeMap::new();
     let mut mode = "unknown".to_owned();
     let mut odom: Option<Odometry> = None;
-    println!("{:>7}  {:<8} {:>8} {:>7} {:>7}  node rates (Hz)", "sim s", "mode", "height", "tilt°", "x m");
+    println!("{:>7}  {:<8} {:>8} {:>7} {:>7} {:>7} {:>7}  node rates (Hz)", "sim s", "mode", "height", "tilt°", "x m", "vx m/s", "wz r/s");
     while shell.running() && (args.seconds <= 0.0 || started.elapsed().as_secs_f64() < args.seconds) {
         shell.wait(Duration::from_millis(100));
         while let Ok(Some((m, _))) = mode_sub.take() {
@@ -106,13 +142,15 @@ pub fn watch(args: WatchArgs) -> Result<(), RosError> {
         }
         if Instant::now() >= next_print {
             next_print += Duration::from_secs(1);
-            let (t, h, tilt, x) = odom.as_ref().map_or((f64::NAN, f64::NAN, f64::NAN, f64::NAN), |o| {
+            let nan = f64::NAN;
+            let (t, h, tilt, x, vx, wz) = odom.as_ref().map_or((nan, nan, nan, nan, nan, nan), |o| {
                 let q = &o.pose.pose.orientation;
                 let r = UnitQuaternion::from_quaternion(Quaternion::new(q.w, q.x, q.y, q.z));
-                (o.header.stamp.as_secs_f64(), o.pose.pose.position.z, tilt_rad(&r).to_degrees(), o.pose.pose.position.x)
+                let v = &o.twist.twist;
+                (o.header.stamp.as_secs_f64(), o.pose.pose.position.z, tilt_rad(&r).to_degrees(), o.pose.pose.position.x, v.linear.x, v.angular.z)
             });
             let nodes: Vec<String> = rates.iter().map(|(n, r)| format!("{n} {r}")).collect();
-            println!("{t:>7.2}  {mode:<8} {h:>8.4} {tilt:>7.2} {x:>7.3}  {}", nodes.join(", "));
+            println!("{t:>7.2}  {mode:<8} {h:>8.4} {tilt:>7.2} {x:>7.3} {vx:>7.3} {wz:>7.3}  {}", nodes.join(", "));
         }
     }
     Ok(())

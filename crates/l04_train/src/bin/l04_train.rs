@@ -1,6 +1,6 @@
 //! `l04-train` (also `l04 train`): PFRL training with params/train.yaml. One progress line
-//! per iteration; `OUT/progress.csv` (the learning curve) and `OUT/policy.onnx` (the
-//! deployable actor, contract included) written as it goes.
+//! per iteration; `OUT/progress.csv` (the learning curve), `OUT/curves.png` (it, plotted) and
+//! `OUT/policy.onnx` (the deployable actor, contract included) written as it goes.
 
 use std::io::Write;
 use std::path::PathBuf;
@@ -28,7 +28,8 @@ struct Cli {
     /// Override train.yaml's iteration count.
     #[arg(long)]
     iterations: Option<u32>,
-    /// Export policy.onnx and a checkpoint (OUT/checkpoint) every N iterations (and at the end).
+    /// Export policy.onnx (also kept as OUT/exports/policy_NNNNN.onnx) and a checkpoint
+    /// (OUT/checkpoint) every N iterations and at the end.
     #[arg(long, default_value_t = 25)]
     export_every: u32,
     /// Continue from a checkpoint directory (networks, normaliser, log-std, iteration).
@@ -48,8 +49,9 @@ fn eval(cli: &Cli, model: &std::path::Path) -> Result<(), Box<dyn std::error::Er
     for command in EVAL_COMMANDS {
         let e = l04_train::eval::evaluate(&cli.params_dir, &cli.model, bytes.as_deref(), command, 20.0, 1)?;
         println!(
-            "command {:?}: walked {:.2} s{}, mean vx {:.3} m/s, vy {:.3} m/s, wz {:.3} rad/s, drift {:.2} m",
-            e.command, e.walked_s, if e.fell { " (fell)" } else { "" }, e.mean_velocity[0], e.mean_velocity[1], e.mean_velocity[2], e.drift_m
+            "command {:?}: walked {:.2} s{}, mean vx {:.3} m/s, vy {:.3} m/s, wz {:.3} rad/s, drift {:.2} m, mean |a_t - a_t-1| {:.4}, joint-target energy > {} Hz {:.2e}",
+            e.command, e.walked_s, if e.fell { " (fell)" } else { "" }, e.mean_velocity[0], e.mean_velocity[1], e.mean_velocity[2], e.drift_m,
+            e.mean_action_change, l04_train::eval::HIGH_FREQUENCY_HZ, e.high_frequency_energy
         );
     }
     Ok(())
@@ -86,28 +88,36 @@ fn run(cli: Cli) -> Result<(), Box<dyn std::error::Error + Send + Sync>> {
     let fresh = cli.resume.is_none() || !csv_path.exists();
     let mut csv = std::fs::OpenOptions::new().create(true).append(!fresh).write(true).truncate(fresh).open(&csv_path)?;
     if fresh {
-        write!(csv, "iteration,steps_total,wall_s,steps_per_s,reward,r_linear_velocity,r_yaw_rate,r_stability,r_leg_length,episodes,falls,episode_steps,surrogate,value_loss,entropy,smooth_temporal,smooth_spatial,smooth_three,smooth_value,kl,learning_rate\n")?;
+        write!(csv, "iteration,steps_total,wall_s,steps_per_s,reward,r_linear_velocity,r_yaw_rate,r_stability,r_leg_length,episodes,falls,episode_steps,surrogate,value_loss,entropy,smooth_temporal,smooth_spatial,smooth_three,smooth_value,kl,learning_rate,randomization_level\n")?;
     }
     let started = std::time::Instant::now();
     let mut total = 0usize;
-    println!("{:>5} {:>9} {:>7} {:>11} {:>7}  {:>6} {:>6} {:>6} {:>6}  {:>6} {:>5}  {:>8} {:>8} {:>7}", "iter", "steps", "st/s", "collect/upd", "reward", "r_lin", "r_yaw", "r_stab", "r_leg", "ep_len", "falls", "surr", "v_loss", "kl");
+    println!("{:>5} {:>9} {:>7} {:>11} {:>7}  {:>6} {:>6} {:>6} {:>6}  {:>6} {:>5}  {:>8} {:>8} {:>7} {:>5}", "iter", "steps", "st/s", "collect/upd", "reward", "r_lin", "r_yaw", "r_stab", "r_leg", "ep_len", "falls", "surr", "v_loss", "kl", "dr");
     while trainer.iteration < iterations {
         let s = trainer.iterate()?;
         total += s.steps;
         let t = &s.step_terms;
         let u = &s.update;
         println!(
-            "{:>5} {:>9} {:>7.0} {:>5.1}/{:<5.1} {:>7.3}  {:>6.3} {:>6.3} {:>6.3} {:>6.3}  {:>6.1} {:>5}  {:>8.4} {:>8.4} {:>7.4}",
-            trainer.iteration, total, s.steps_per_s, s.collect_s, s.update_s, t.total(), t.linear_velocity, t.yaw_rate, t.stability, t.leg_length, s.mean_episode_steps, s.falls, u.surrogate, u.value, u.kl
+            "{:>5} {:>9} {:>7.0} {:>5.1}/{:<5.1} {:>7.3}  {:>6.3} {:>6.3} {:>6.3} {:>6.3}  {:>6.1} {:>5}  {:>8.4} {:>8.4} {:>7.4} {:>5.2}",
+            trainer.iteration, total, s.steps_per_s, s.collect_s, s.update_s, t.total(), t.linear_velocity, t.yaw_rate, t.stability, t.leg_length, s.mean_episode_steps, s.falls, u.surrogate, u.value, u.kl, s.randomization_level
         );
         writeln!(
             csv,
-            "{},{},{:.1},{:.1},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
+            "{},{},{:.1},{:.1},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
             trainer.iteration, total, started.elapsed().as_secs_f64(), s.steps_per_s, t.total(), t.linear_velocity, t.yaw_rate, t.stability, t.leg_length,
-            s.episodes, s.falls, s.mean_episode_steps, u.surrogate, u.value, u.entropy, u.smooth_temporal, u.smooth_spatial, u.smooth_three, u.smooth_value, u.kl, u.learning_rate
+            s.episodes, s.falls, s.mean_episode_steps, u.surrogate, u.value, u.entropy, u.smooth_temporal, u.smooth_spatial, u.smooth_three, u.smooth_value, u.kl, u.learning_rate, s.randomization_level
         )?;
         if trainer.iteration % cli.export_every == 0 || trainer.iteration == iterations {
-            std::fs::write(cli.out.join("policy.onnx"), trainer.export()?)?;
+            let bytes = trainer.export()?;
+            std::fs::write(cli.out.join("policy.onnx"), &bytes)?;
+            // Every export is kept (a few hundred kB each): comparisons at equal budgets need them.
+            let exports = cli.out.join("exports");
+            std::fs::create_dir_all(&exports)?;
+            std::fs::write(exports.join(format!("policy_{:05}.onnx", trainer.iteration)), &bytes)?;
+            csv.flush()?;
+            let progress = l04_train::curves::Progress::read(&csv_path, "run")?;
+            l04_train::curves::write(&[progress], &cli.out.join("curves.png"))?;
             let checkpoint = cli.out.join("checkpoint");
             trainer.learner.save(&checkpoint)?;
             std::fs::write(checkpoint.join("iteration"), trainer.iteration.to_string())?;
