@@ -2,15 +2,16 @@
 # The main job: set-up on a fresh machine, build, then the whole node suite on the simulated
 # L04 — fake_hw (MuJoCo), bridge, gait, pd and the policy (models/policy.onnx) — as separate
 # processes over DDS (loopback only unless ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET). pd brings
-# the robot from damping to stand, then walk; the robot walks on /cmd_vel (this script sends
-# --cmd; steer it yourself with `ros2 topic pub -r 10 /cmd_vel ...` or `l04 cmd-vel`).
+# the robot from damping to stand, then walk: the policy steps in place and answers /cmd_vel
+# (--cmd sends one; or `ros2 topic pub -r 10 /cmd_vel ...`, `l04 cmd-vel`). The committed
+# policy does not track velocity commands yet (docs/training.md).
 # `l04 watch` prints what it does. Ctrl-C or SIGTERM stops every node.
 #
 #   launch_scripts/sim.sh [--seconds S] [--cmd "VX VY WZ" | --cmd none] [--stand]
 #                         [--realtime] [--hanging] [--composed]
 #     --seconds S  sim seconds to run (default 20; 0 = until Ctrl-C)
-#     --cmd "..."  the velocity command sent on /cmd_vel from the start (default "0.3 0 0":
-#                  0.3 m/s forward); none = send nothing (zero: stepping in place)
+#     --cmd "..."  a velocity command "VX VY WZ" sent on /cmd_vel at 10 Hz from the start
+#                  (default none: zero, stepping in place)
 #     --stand      stand only, do not walk
 #     --realtime   1 kHz on the wall clock (default: lockstep, each tick waits for the
 #                  controllers, so a stall of a loaded machine cannot trip a watchdog)
@@ -19,7 +20,7 @@
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 cd "$root"
-seconds=20 pacing=lockstep fixed_base=false startup=walk composed=0 cmd="0.3 0 0"
+seconds=20 pacing=lockstep fixed_base=false startup=walk composed=0 cmd=none
 while [[ $# -gt 0 ]]; do
     case "$1" in
         --seconds) seconds="$2"; shift 2 ;;

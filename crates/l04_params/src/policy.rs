@@ -141,6 +141,8 @@ impl Policy {
         c.insert("l04.action_clip".into(), list(&self.params.action.clip));
         let r = gait.params.rates;
         c.insert("l04.rates_hz".into(), format!("{}/{}", r.hardware_hz, r.policy_hz));
+        // The prior the residual was learned on: another gait shape needs another policy.
+        c.insert("l04.feedforward".into(), serde_json::to_string(&gait.params.feedforward).expect("plain data"));
         c.insert("l04.robot_params_hash".into(), robot_hash(robot));
         c
     }

@@ -59,6 +59,20 @@ fn range(values: impl Iterator<Item = f64>) -> Option<(f64, f64)> {
     Some((lo - pad, hi + pad))
 }
 
+/// Axis numbers without a float's noise: 1.2M, 250k, 0.035.
+fn short_number(v: f64) -> String {
+    let a = v.abs();
+    if a >= 1e6 {
+        format!("{:.1}M", v / 1e6)
+    } else if a >= 1e4 {
+        format!("{:.0}k", v / 1e3)
+    } else if a >= 100.0 || a == 0.0 {
+        format!("{v:.0}")
+    } else {
+        format!("{v:.3}").trim_end_matches('0').trim_end_matches('.').to_owned()
+    }
+}
+
 /// Writes `panels` as a grid of `columns` to the PNG `path`.
 pub fn write_panels(path: &Path, panels: &[Panel], columns: usize) -> Result<(), PlotError> {
     if panels.is_empty() {
@@ -92,6 +106,8 @@ fn draw_panel<DB: DrawingBackend>(area: &DrawingArea<DB, plotters::coord::Shift>
         .build_cartesian_2d(xr.0..xr.1, yr.0..yr.1)?;
     chart
         .configure_mesh()
+        .x_label_formatter(&|v| short_number(*v))
+        .y_label_formatter(&|v| short_number(*v))
         .x_desc(panel.x_label.as_str())
         .y_desc(panel.y_label.as_str())
         .label_style(("sans-serif", 13))
@@ -135,6 +151,7 @@ mod tests {
         let h = u32::from_be_bytes(bytes[20..24].try_into().unwrap());
         assert_eq!((w, h), (2 * PANEL_W, 2 * PANEL_H));
         assert!(matches!(write_panels(&path, &[], 1), Err(PlotError::Empty(_))));
+        assert_eq!([short_number(1.3e6), short_number(250_000.0), short_number(0.0350), short_number(12.0)], ["1.3M", "250k", "0.035", "12"]);
         let _ = std::fs::remove_dir_all(&dir);
     }
 }

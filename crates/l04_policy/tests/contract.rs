@@ -71,3 +71,15 @@ fn a_wrong_shape_model_is_refused_before_any_metadata() {
     let small = Mlp::load(&root().join("crates/l04_policy/tests/fixtures/mlp_elu.onnx")).unwrap();
     assert_eq!(check(&small, &contract, n, 6), Err(ContractError::ObservationSize { found: 10, expected: 40 }));
 }
+
+#[test]
+fn a_policy_trained_on_another_prior_is_refused() {
+    let (contract, n) = expected();
+    // The same params with the feedforward switched off (the no-prior baseline's policy).
+    let mut params = l04_params::Params::load(&root().join("params")).unwrap();
+    let policy = l04_params::load_policy(&root().join("params"), &params.robot).unwrap();
+    params.gait.params.feedforward.apply_prior = false;
+    let other = policy.contract(&params.robot, &params.gait);
+    let err = check(&model_with(&other), &contract, n, 6).unwrap_err();
+    assert!(matches!(&err, ContractError::Mismatch { key, .. } if key == "l04.feedforward"), "{err}");
+}

@@ -123,6 +123,11 @@ fn run(cli: Cli) -> Result<(), Box<dyn std::error::Error + Send + Sync>> {
             std::fs::write(checkpoint.join("iteration"), trainer.iteration.to_string())?;
         }
     }
+    if total == 0 {
+        // Nothing trained (a resume at its last iteration): export the checkpoint's actor
+        // with the contract of today's params/.
+        std::fs::write(cli.out.join("policy.onnx"), trainer.export()?)?;
+    }
     println!("done: {total} steps in {:.0} s; {}", started.elapsed().as_secs_f64(), cli.out.join("policy.onnx").display());
     Ok(())
 }
