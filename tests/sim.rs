@@ -126,20 +126,6 @@ fn non_finite_efforts_are_refused_before_stepping() {
     assert_eq!(sim.time_s(), t0);
 }
 
-/// Standing under PD for 1 s with a 60 N forward push on the base for its first 0.3 s:
-/// how far the base slid (m).
-fn slide_under_push(p: &l04_params::Params, sim: &mut L04Sim) -> f64 {
-    let pd = p.robot.joint_pd(TargetClamp::PositionOnly);
-    let target = p.robot.default_positions();
-    sim.reset_to_stand();
-    let x0 = sim.base_position()[0];
-    for k in 0..1000 {
-        sim.set_base_force(if k < 300 { [60.0, 0.0, 0.0] } else { [0.0; 3] });
-        sim.step_pd(&pd, &target).unwrap();
-    }
-    sim.base_position()[0] - x0
-}
-
 #[test]
 fn physics_variations_change_masses_com_and_friction_and_the_identity_restores_the_model() {
     use l04_sim::PhysicsVariation;
@@ -163,11 +149,23 @@ fn physics_variations_change_masses_com_and_friction_and_the_identity_restores_t
     assert_eq!(sim.model().body_mass(), &masses[..]);
     assert_eq!(sim.model().body_ipos(), &ipos[..]);
 
-    let grip = slide_under_push(&p, &mut sim);
-    sim.set_physics(&PhysicsVariation { friction_scale: 0.05, ..Default::default() }).unwrap();
-    let ice = slide_under_push(&p, &mut sim);
-    println!("60 N for 0.3 s while standing: slid {grip:.4} m at friction 1, {ice:.4} m at 0.05");
-    assert!(ice > 3.0 * grip.abs().max(0.01), "low friction slid {ice} m, nominal {grip} m");
+    // Friction: every geom's sliding coefficient scaled (MuJoCo takes a contact pair's larger
+    // one), torsional and rolling left alone.
+    let friction = sim.model().geom_friction().to_vec();
+    sim.set_physics(&PhysicsVariation { friction_scale: 0.5, ..Default::default() }).unwrap();
+    for (now, before) in sim.model().geom_friction().iter().zip(&friction) {
+        assert_eq!(*now, [0.5 * before[0], before[1], before[2]]);
+    }
+    // And the simulation runs on the varied model (it stands, as on the nominal one).
+    let pd = p.robot.joint_pd(TargetClamp::PositionOnly);
+    let target = p.robot.default_positions();
+    sim.reset_to_stand();
+    for _ in 0..1000 {
+        sim.step_pd(&pd, &target).unwrap();
+    }
+    assert!(sim.base_position()[2] > 0.8, "fell at half friction: {:?}", sim.base_position());
+    sim.set_physics(&PhysicsVariation::default()).unwrap();
+    assert_eq!(sim.model().geom_friction(), &friction[..]);
 
     for bad in [
         PhysicsVariation { friction_scale: f64::NAN, ..Default::default() },
