@@ -185,14 +185,15 @@ fn hanging_walk_alternates_the_feet_and_the_sites_follow_the_filtered_ik() {
         println!("{side:?} foot lift {lift:.4} m of {swing:.3} m commanded");
         assert!(lift >= 0.75 * swing, "{side:?} foot lifts {lift} m, needs {} m\n{logs}", 0.75 * swing);
     }
-    // Alternation: when one foot is at its highest the other is on the ground.
+    // Alternation: when one foot is high (above 0.7 of the lift; the 4 Hz filter keeps a
+    // 0.18 s swing from reaching all of it) the other is on the ground.
     let mut alternations = 0;
     let mut last_high: Option<usize> = None;
     for f in &walking {
         let depth = [-f.poses[0].position.z, -f.poses[1].position.z];
         for i in 0..2 {
             let other = 1 - i;
-            if depth[i] < ff.z_max_m - 0.8 * swing && depth[other] > ff.z_max_m - 0.2 * swing {
+            if depth[i] < ff.z_max_m - 0.7 * swing && depth[other] > ff.z_max_m - 0.2 * swing {
                 if last_high.is_some_and(|l| l != i) {
                     alternations += 1;
                 }
