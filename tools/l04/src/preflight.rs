@@ -189,23 +189,35 @@ pub fn check_imu(base_samples: &[ImuSample], tolerance_mps2: f64, max_tilt_rad: 
     if problems.is_empty() { Check::pass("imu", detail) } else { Check::fail("imu", problems.join("; ")) }
 }
 
-/// Every joint inside its robot.yaml range.
+/// A joint resting on its end stop reads up to this share of its range beyond the limit
+/// (a leg hanging in damping: the rods slide out onto their stops).
+const END_STOP_TOLERANCE: f64 = 0.01;
+
+/// Every joint inside its robot.yaml range (end-stop contact included).
 pub fn check_joint_limits(robot: &l04_params::Robot, q: &[f64]) -> Check {
+    let inside = |r: &l04_math::Interval, v: f64| {
+        let tol = END_STOP_TOLERANCE * (r.max - r.min);
+        v >= r.min - tol && v <= r.max + tol
+    };
     let out: Vec<String> = robot
         .joints()
         .iter()
         .zip(q)
-        .filter(|(j, v)| !j.position.contains(**v))
+        .filter(|(j, v)| !inside(&j.position, **v))
         .map(|(j, v)| format!("{} = {v:.4} outside [{}, {}]", j.name, j.position.min, j.position.max))
         .collect();
     if out.is_empty() { Check::pass("joint limits", format!("{} joints inside their ranges", q.len())) } else { Check::fail("joint limits", out.join("; ")) }
 }
 
-/// The coupled rods of each leg form a virtual leg inside its length range.
+/// The coupled rods of each leg form a virtual leg no shorter than its range and no longer
+/// than the rods reach (a hanging leg in damping rests fully extended, beyond the range the
+/// gait commands).
 pub fn check_coupled_rods(robot: &l04_params::Robot, q: &[f64]) -> Check {
     let model = robot.leg_model();
     let poses = model.forward(&robot.lower_from_canonical(q));
-    let range = model.limits().leg_length_m;
+    let control = model.limits().leg_length_m;
+    let rod_max = robot.joints().iter().filter(|j| j.name.starts_with("rod_")).map(|j| j.position.max).fold(control.max, f64::max);
+    let range = l04_math::Interval::new(control.min, rod_max + END_STOP_TOLERANCE * (rod_max - control.min));
     let mut out = Vec::new();
     let mut lengths = Vec::new();
     for side in [l04_math::Side::Left, l04_math::Side::Right] {
@@ -418,6 +430,11 @@ mod tests {
         assert_eq!(check_joint_limits(robot, &q).outcome, Outcome::Pass);
         let c = check_coupled_rods(robot, &q);
         assert!(c.outcome == Outcome::Fail && c.detail.contains("Left leg"), "{}", c.detail);
+        // A leg hanging in damping: both rods on their upper stop (a hair beyond) passes.
+        let top = robot.joint("rod_front_l").unwrap().position.max;
+        (q[f], q[b]) = (top + 1e-6, top + 1e-6);
+        assert_eq!(check_joint_limits(robot, &q).outcome, Outcome::Pass);
+        assert_eq!(check_coupled_rods(robot, &q).outcome, Outcome::Pass, "{}", check_coupled_rods(robot, &q).detail);
     }
 
     #[test]
