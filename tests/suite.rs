@@ -236,7 +236,9 @@ fn hanging_walk_alternates_the_feet_and_the_sites_follow_the_filtered_ik() {
     );
     assert!(compared > 300, "{compared} samples matched by stamp");
     assert!(lag <= 30, "the sites trail their targets by {lag} ms\n{logs}");
-    assert!(rms < 0.003 && worst < 0.006, "sites {rms} m rms / {worst} m worst from their targets at lag {lag} ms\n{logs}");
+    // PD tracking error grows with the gait's speed: the 0.18 s swing and 0.10 m sway of
+    // gait.yaml measure 5.4 mm rms / 10.4 mm worst (the 0.32 s swing and 0.02 m sway before: < 3 / 6).
+    assert!(rms < 0.008 && worst < 0.015, "sites {rms} m rms / {worst} m worst from their targets at lag {lag} ms\n{logs}");
 }
 
 /// The hanging rig walking, for the fault tests.
