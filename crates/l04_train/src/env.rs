@@ -32,6 +32,13 @@ pub enum EnvError {
     Observation(#[from] l04_policy_node::Skip),
 }
 
+/// A world-frame velocity's x/y in the heading frame of `orientation` (yaw only: x forward
+/// along the heading, y left), what the velocity command means.
+fn heading_frame_xy(orientation: &UnitQuaternion<f64>, v_world: [f64; 3]) -> [f64; 2] {
+    let (s, c) = orientation.euler_angles().2.sin_cos();
+    [c * v_world[0] + s * v_world[1], -s * v_world[0] + c * v_world[1]]
+}
+
 /// Width of [`L04Env::privileged`].
 pub const PRIVILEGED_SIZE: usize = 9;
 
@@ -337,14 +344,12 @@ impl L04Env {
     pub fn privileged(&self) -> [f64; PRIVILEGED_SIZE] {
         let sim = self.hw().sim();
         let (v, _) = sim.base_velocity();
-        let q = sim.base_quat_wxyz();
-        let yaw = UnitQuaternion::from_quaternion(Quaternion::new(q[0], q[1], q[2], q[3])).euler_angles().2;
-        let (c, s) = (yaw.cos(), yaw.sin());
+        let [vx, vy] = heading_frame_xy(&self.base_orientation(), v);
         let t = self.time_s();
         let push = self.hw_cfg.pushes.iter().find(|p| (p.time_s..p.time_s + p.duration_s).contains(&t)).map_or([0.0; 3], |p| p.force_n);
         [
-            c * v[0] + s * v[1],
-            -s * v[0] + c * v[1],
+            vx,
+            vy,
             v[2],
             sim.base_position()[2],
             self.physics.friction_scale,
@@ -355,14 +360,17 @@ impl L04Env {
         ]
     }
 
+    /// The simulator's base orientation in the world.
+    fn base_orientation(&self) -> UnitQuaternion<f64> {
+        let q = self.hw().sim().base_quat_wxyz();
+        UnitQuaternion::from_quaternion(Quaternion::new(q[0], q[1], q[2], q[3]))
+    }
+
     fn step_state(&self) -> StepState {
         let sim = self.hw().sim();
         let (v_world, w_body) = sim.base_velocity();
-        let q = sim.base_quat_wxyz();
-        let orientation = UnitQuaternion::from_quaternion(Quaternion::new(q[0], q[1], q[2], q[3]));
+        let orientation = self.base_orientation();
         let (roll, pitch) = roll_pitch(&orientation);
-        let yaw = orientation.euler_angles().2;
-        let (c, s) = (yaw.cos(), yaw.sin());
         let model = self.params.robot.leg_model();
         let q_now = &self.joint_state.position;
         let measured = model.forward(&self.params.robot.lower_from_canonical(q_now));
@@ -374,7 +382,7 @@ impl L04Env {
         });
         let lengths = |p: &l04_math::PerSide<l04_math::LegPose>| [p[l04_math::Side::Left].leg_length_m, p[l04_math::Side::Right].leg_length_m];
         StepState {
-            velocity_xy_mps: [c * v_world[0] + s * v_world[1], -s * v_world[0] + c * v_world[1]],
+            velocity_xy_mps: heading_frame_xy(&orientation, v_world),
             yaw_rate_radps: (orientation * Vector3::from(w_body)).z,
             roll_pitch_rad: [roll, pitch],
             base_height_m: sim.base_position()[2],
