@@ -17,6 +17,9 @@
         x_m: 0.0                   # forward offset of both feet
         first_swing: from_command  # left | right | random | from_command
         apply_prior: true          # false: the phase runs, the feet stay at the stance (training's no-prior baseline)
+        stride_gain: 1.0           # share of the command's kinematic stride added to the feet's x (0 = the paper's
+                                   # prior, z and y only: 2 M steps of training did not find the forward step, docs/training.md);
+                                   # added by the policy node, which has the command (l04_math::FeedforwardParams::stride_at)
       filter:
         kind: first_order          # first_order (exact discretisation) | butterworth2
         cutoff_hz: 4.0             # paper: 4 Hz; sample period is 1/hardware_hz

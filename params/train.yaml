@@ -48,7 +48,9 @@ l04_train:
       friction: [0.5, 1.25]
       link_mass: [0.9, 1.1]       # each body's mass and inertia, independently
       base_com_offset_m: 0.02     # ± per axis
-      actuation_latency_ticks: [0, 20]   # 0-20 ms from command to torque
+      actuation_latency_ticks: [0, 2]    # ms from command to torque. Not the issue's 0-20: with robot.yaml's PD gains
+                                         # >= 4 ms fell with any policy (0/16 pushed 10 s episodes; 0-2 ms: 16/16),
+                                         # docs/training.md. Measure the real driver's delay before widening it.
       motor_strength: [0.9, 1.1]
       imu_gyro_noise_radps: 0.02
       imu_gyro_bias_radps: 0.02

@@ -53,6 +53,7 @@ fn benches(c: &mut Criterion) {
         x_m: 0.0,
         first_swing: FirstSwing::Left,
         apply_prior: true,
+        stride_gain: 1.0,
     };
     let mut ff = Feedforward::new(ff_params).unwrap();
     ff.start(Side::Left);

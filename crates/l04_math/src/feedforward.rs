@@ -12,6 +12,14 @@
 //!                                                   the COM moves over the support foot, and
 //!                                                   return to 0 in double support)
 //! ```
+//! The command's stride (`stride_gain`, 0 = the paper's prior, z and y only) moves each foot
+//! along x as walking at the foot's speed `u` needs: back from `+A` to `−A` at `u` through
+//! its stance (the foot stays on the ground while the COM passes over it), forward on a
+//! half cosine through its swing, with `A = stride_gain · u · T_stance / 2`. The speed of a
+//! foot is the forward command less the yaw rate times its lateral lever (turning = a
+//! shorter stride inside the turn). The stride needs the command, so the party that has it
+//! adds it: the policy node's action mapping ([`FeedforwardParams::stride_at`]).
+//!
 //! In stand mode nothing moves: both feet at `z_max`, `y = 0`, the phase frozen. A stop
 //! request takes effect at the next instant with both feet down, so a swing never snaps.
 
@@ -82,6 +90,9 @@ pub struct FeedforwardParams {
     /// placement stays at the stance — the policy alone makes the robot step (the paper's
     /// baseline without the prior; a policy trained so must be deployed so).
     pub apply_prior: bool,
+    /// Share of the kinematic stride the command asks for that the prior adds to x (0: the
+    /// paper's prior, the policy must find the forward step itself; 1: the full stride).
+    pub stride_gain: f64,
 }
 
 #[derive(Debug, Error, Clone, PartialEq)]
@@ -92,6 +103,8 @@ pub enum FeedforwardError {
     DoubleSupport(f64),
     #[error("z_min_m = {z_min} must be finite and not above z_max_m = {z_max} (Z points down: the apex is the smaller value)")]
     Heights { z_min: f64, z_max: f64 },
+    #[error("stride_gain = {0} must be finite and in [0, 2]")]
+    StrideGain(f64),
     #[error("sway_m = {0} and x_m = {1} must be finite")]
     Offsets(f64, f64),
     #[error("sway_lead_fraction = {0} must be in [0, double_support_fraction / 2] (double_support_fraction = {1})")]
@@ -111,6 +124,9 @@ impl FeedforwardParams {
         }
         if !(self.sway_m.is_finite() && self.x_m.is_finite()) {
             return Err(FeedforwardError::Offsets(self.sway_m, self.x_m));
+        }
+        if !(0.0..=2.0).contains(&self.stride_gain) {
+            return Err(FeedforwardError::StrideGain(self.stride_gain));
         }
         if !(self.sway_lead_fraction >= 0.0 && self.sway_lead_fraction <= 0.5 * self.double_support_fraction) {
             return Err(FeedforwardError::SwayLead(self.sway_lead_fraction, self.double_support_fraction));
@@ -169,6 +185,24 @@ impl FeedforwardParams {
             z_m: w.map(|w| self.z_max_m - lift * w),
             yaw_rad: 0.0,
         }
+    }
+
+    /// The command's stride: each foot's x offset (paper frame, forward positive) at `phase`
+    /// for the forward speed `vx_mps` and yaw rate `wz_radps` (FLU, +yaw left), with the feet
+    /// `lever_m` either side of the midline. Zero with `stride_gain` 0 or no prior.
+    pub fn stride_at(&self, phase: f64, vx_mps: f64, wz_radps: f64, lever_m: f64) -> PerSide<f64> {
+        if !self.apply_prior || self.stride_gain == 0.0 {
+            return PerSide::both(0.0);
+        }
+        let s = self.swing_fraction();
+        let stance_s = (1.0 - s) * self.period_s;
+        PerSide::from_fn(|side| {
+            // The left foot is on the outside of a right turn: it walks faster.
+            let speed = vx_mps - wz_radps * side.sign() * lever_m;
+            let half = 0.5 * self.stride_gain * speed * stance_s;
+            let t = Self::since_swing_start(side, phase);
+            if t < s { -half * (std::f64::consts::PI * t / s).cos() } else { half * (1.0 - 2.0 * (t - s) / (1.0 - s)) }
+        })
     }
 
     /// True when both feet are down at this phase.

@@ -70,6 +70,14 @@ pub struct LegGeometry {
     pub rod_spacing_m: f64,
 }
 
+impl LegGeometry {
+    /// Lateral distance of each foot from the midline at zero hip roll (`a + c`): the lever a
+    /// yaw rate acts on.
+    pub fn foot_lateral_offset_m(&self) -> f64 {
+        self.hip_a_m + self.hip_c_m
+    }
+}
+
 /// Joint-space limits the IK respects (a subset of the full joint limits in `params/`).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]

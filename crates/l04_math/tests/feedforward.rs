@@ -12,6 +12,7 @@ fn params() -> FeedforwardParams {
         x_m: 0.01,
         first_swing: FirstSwing::FromCommand,
         apply_prior: true,
+        stride_gain: 1.0,
     }
 }
 
@@ -189,4 +190,49 @@ fn without_the_prior_the_clock_runs_and_the_feet_stay_at_the_stance() {
         moved |= a.placement != p.stance();
     }
     assert!(moved, "the prior does move the feet: the comparison could not fail");
+}
+
+#[test]
+fn the_stride_carries_each_stance_foot_back_at_the_commanded_speed_and_lands_the_swing_ahead() {
+    let p = FeedforwardParams { stride_gain: 0.8, ..params() };
+    let (vx, wz, lever) = (0.3, 0.4, 0.1);
+    let s = p.swing_fraction();
+    let stance_s = (1.0 - s) * p.period_s;
+    let n = 6000;
+    let mut worst_jump: f64 = 0.0;
+    for side in Side::BOTH {
+        let speed = vx - wz * side.sign() * lever;
+        let half = 0.5 * 0.8 * speed * stance_s;
+        let start = if side == Side::Left { 0.0 } else { 0.5 };
+        let at = |t: f64| p.stride_at((start + t).rem_euclid(1.0), vx, wz, lever)[side];
+        assert!((at(0.0) + half).abs() < 1e-12, "{side:?} lifts off behind the COM");
+        assert!((at(s) - half).abs() < 1e-12, "{side:?} touches down ahead of the COM");
+        for k in 0..n {
+            let (t0, t1) = (k as f64 / n as f64, (k + 1) as f64 / n as f64);
+            let (x0, x1) = (at(t0), at(t1 % 1.0));
+            worst_jump = worst_jump.max((x1 - x0).abs());
+            if t0 > s {
+                // In stance the foot is still on the ground: relative to the COM it moves back at
+                // gain · speed.
+                let v = (x1 - x0) / ((t1 - t0) * p.period_s);
+                assert!((v + 0.8 * speed).abs() < 1e-9, "{side:?} at {t0}: {v} m/s");
+            }
+        }
+    }
+    assert!(worst_jump < 0.05 * 0.3 * stance_s, "continuous: {worst_jump}");
+    // Turning left: the left (inner) foot takes the shorter stride.
+    let mid = p.swing_fraction();
+    assert!(p.stride_at(mid, vx, wz, lever).left.abs() < p.stride_at(0.5 + mid, vx, wz, lever).right.abs());
+}
+
+#[test]
+fn no_stride_without_a_command_a_gain_or_the_prior() {
+    for phase in [0.0, 0.1, 0.37, 0.5, 0.81] {
+        assert_eq!(params().stride_at(phase, 0.0, 0.0, 0.1).to_array_pair(), [0.0; 2]);
+        for p in [FeedforwardParams { stride_gain: 0.0, ..params() }, FeedforwardParams { apply_prior: false, ..params() }] {
+            assert_eq!(p.stride_at(phase, 0.4, 0.5, 0.1).to_array_pair(), [0.0; 2]);
+        }
+    }
+    let bad = FeedforwardParams { stride_gain: f64::NAN, ..params() };
+    assert!(bad.validate().is_err());
 }

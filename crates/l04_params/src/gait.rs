@@ -115,5 +115,6 @@ fn feedforward_key(e: &l04_math::FeedforwardError) -> &'static str {
         E::Heights { .. } => "z_min_m",
         E::Offsets(..) => "sway_m",
         E::SwayLead(..) => "sway_lead_fraction",
+        E::StrideGain(_) => "stride_gain",
     }
 }

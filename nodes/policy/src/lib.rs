@@ -65,6 +65,11 @@ pub struct Observer {
     target: [f64; 3],
     last_command_s: Option<f64>,
     last_step_s: Option<f64>,
+    /// The prior's shape (the command's stride is added in [`act`](Self::act)).
+    feedforward: l04_math::FeedforwardParams,
+    foot_lever_m: f64,
+    /// The observed step's phase while stepping (None standing: no stride).
+    stepping_phase: Option<f64>,
     pub refused_commands: u64,
 }
 
@@ -86,6 +91,9 @@ impl Observer {
             target: [0.0; 3],
             last_command_s: None,
             last_step_s: None,
+            feedforward: *params.gait.feedforward(),
+            foot_lever_m: params.robot.leg_model().geometry().foot_lateral_offset_m(),
+            stepping_phase: None,
             refused_commands: 0,
         }
     }
@@ -134,6 +142,7 @@ impl Observer {
             return Err(Skip::JointCount { found: q.len().min(qd.len()), expected: self.joints });
         }
         self.advance_command(now);
+        self.stepping_phase = (gait.mode != GaitState::STANDING).then_some(gait.phase);
         let ff: [f64; N] = std::array::from_fn(|k| gait.feedforward_joints[self.ff_slot[k]]);
         let q_lower: [f64; N] = self.lower_indices.map(|i| q[i]);
         let qd_lower: [f64; N] = self.lower_indices.map(|i| qd[i]);
@@ -154,14 +163,22 @@ impl Observer {
     }
 
     /// The network's raw output for the last observation → the residual foot placement
-    /// (`clip(scale · raw)`); a non-finite output is refused and not remembered.
+    /// (`clip(scale · raw)`) plus the command's stride at the observed phase (gait.yaml's
+    /// `stride_gain`); a non-finite output is refused and not remembered.
     pub fn act(&mut self, raw: &[f64; ACTION_SIZE]) -> Result<[f64; ACTION_SIZE], Skip> {
         if let Some(index) = raw.iter().position(|v| !v.is_finite()) {
             return Err(Skip::NonFiniteAction { index });
         }
         self.last_raw = *raw;
         let a = &self.policy.params.action;
-        Ok(l04_math::observation::action_residual(raw, &a.scale, &a.clip))
+        let mut residual = l04_math::observation::action_residual(raw, &a.scale, &a.clip);
+        if let Some(phase) = self.stepping_phase {
+            let [vx, _, wz] = self.command;
+            let stride = self.feedforward.stride_at(phase, vx, wz, self.foot_lever_m);
+            residual[0] += stride.left;
+            residual[1] += stride.right;
+        }
+        Ok(residual)
     }
 
     /// The command moves toward its target at most `max_accel · dt` per step; an unrenewed

@@ -101,3 +101,34 @@ fn an_unrenewed_command_is_zeroed_after_the_timeout_when_one_is_set() {
     }
     assert_eq!(n.command()[0], 0.0);
 }
+
+#[test]
+fn while_stepping_the_action_adds_the_commands_stride_at_the_observed_phase() {
+    let (mut standing, p) = node();
+    let (mut stepping, _) = node();
+    let q = p.robot.default_positions();
+    let qd = vec![0.0; q.len()];
+    let forward = Twist { linear: Vector3 { x: 0.3, y: 0.0, z: 0.0 }, angular: Vector3 { x: 0.0, y: 0.0, z: 0.2 } };
+    for n in [&mut standing, &mut stepping] {
+        n.set_command(&forward, 0.0);
+    }
+    let ff = *p.gait.feedforward();
+    let lever = p.robot.leg_model().geometry().foot_lateral_offset_m();
+    assert!(ff.stride_gain > 0.0, "gait.yaml's stride is on: the comparison could fail");
+    let mut largest: f64 = 0.0;
+    for k in 1..=20u64 {
+        let t = 0.025 * k as f64;
+        // The same observation (the phase is one of its terms), standing vs stepping.
+        let mut g = GaitState { phase: 0.05 * k as f64, ..gait((t * 1000.0).round() as u64) };
+        let a = standing.step(&g, Some((t, &q, &qd)), Some(&imu(t))).unwrap();
+        g.mode = GaitState::STEPPING;
+        let b = stepping.step(&g, Some((t, &q, &qd)), Some(&imu(t))).unwrap();
+        let [vx, _, wz] = stepping.command();
+        let stride = ff.stride_at(g.phase, vx, wz, lever);
+        assert_eq!(b.action[0], a.action[0] + stride.left, "step {k}");
+        assert_eq!(b.action[1], a.action[1] + stride.right, "step {k}");
+        largest = largest.max(stride.left.abs()).max(stride.right.abs());
+        assert_eq!(b.action[2..], a.action[2..], "only x carries the stride");
+    }
+    assert!(largest > 0.01, "the ramped command makes a stride of {largest} m");
+}
