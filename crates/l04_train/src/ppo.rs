@@ -187,6 +187,21 @@ pub struct Learner {
 
 const LN_2PI: f64 = 1.837_877_066_409_345_3;
 
+/// `log N(action; mean, diag(std²))`, summed over the dimensions: what collection records
+/// for an action it sampled (plain f64, no tensors on the collector threads). The update's
+/// `Learner::log_prob` is the same density on tensors; a test holds them equal.
+pub fn gaussian_log_prob(action: &[f64], mean: &[f64], std: &[f64]) -> f64 {
+    action
+        .iter()
+        .zip(mean)
+        .zip(std)
+        .map(|((a, m), s)| {
+            let z = (a - m) / s;
+            -0.5 * z * z - s.ln() - 0.5 * LN_2PI
+        })
+        .sum()
+}
+
 impl Learner {
     /// Networks initialised from `seed` (candle cannot seed its CPU generator: the weights are
     /// drawn here, so that a run is reproducible).
@@ -543,6 +558,24 @@ mod tests {
     }
 
     #[test]
+    fn collection_and_update_compute_the_same_log_probability() {
+        let l = Learner::new(3, 0, 4, &net(&[8], -0.7, 1.0), 1e-3, 5).unwrap();
+        let std: Vec<f64> = l.log_std().unwrap().iter().map(|v| f64::from(v.exp())).collect();
+        let mut rng = SeededRng::new(11);
+        let rows = 5;
+        let mean: Vec<f64> = (0..rows * 4).map(|_| rng.normal()).collect();
+        let actions: Vec<f64> = mean.iter().zip(std.iter().cycle()).map(|(m, s)| m + s * rng.normal()).collect();
+        let f32s = |v: &[f64]| v.iter().map(|&x| x as f32).collect::<Vec<f32>>();
+        let tensor = l.log_prob(&l.tensor(&f32s(&mean), 4).unwrap(), &l.tensor(&f32s(&actions), 4).unwrap()).unwrap();
+        let on_tensors = tensor.to_vec1::<f32>().unwrap();
+        for r in 0..rows {
+            let k = r * 4..r * 4 + 4;
+            let plain = gaussian_log_prob(&actions[k.clone()], &mean[k], &std);
+            assert!((plain - f64::from(on_tensors[r])).abs() < 1e-4, "row {r}: {plain} vs {}", on_tensors[r]);
+        }
+    }
+
+    #[test]
     fn ppo_raises_the_probability_of_advantaged_actions() {
         // One state, two actions tried: +1 (rewarded) and −1 (not). After updates the mean moves to +.
         let mut l = Learner::new(3, 0, 1, &net(&[8], 0.0, 1.0), 3e-3, 3).unwrap();
@@ -556,7 +589,7 @@ mod tests {
             batch.obs.extend(s);
             batch.actions.push(a);
             // log N(a; mean, 1) under the policy that acted.
-            batch.logp.push((-0.5 * f64::from((a - before).powi(2)) - 0.5 * LN_2PI) as f32);
+            batch.logp.push(gaussian_log_prob(&[f64::from(a)], &[f64::from(before)], &[1.0]) as f32);
             batch.rewards.push(if a > 0.0 { 1.0 } else { 0.0 });
             batch.terminal.push(true);
             batch.episode_end.push(true);

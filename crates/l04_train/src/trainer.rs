@@ -8,7 +8,7 @@ use l04_policy::Mlp;
 
 use crate::config::TrainConfig;
 use crate::env::{EnvError, L04Env, PRIVILEGED_SIZE, Termination};
-use crate::ppo::{Batch, Learner, UpdateStats};
+use crate::ppo::{Batch, Learner, UpdateStats, gaussian_log_prob};
 use crate::reward::{RewardTerms, rewards};
 
 #[derive(Debug, thiserror::Error)]
@@ -97,17 +97,14 @@ impl Worker {
         let mut per_env: Vec<Batch> = (0..self.slots.len()).map(|_| Batch::default()).collect();
         let mut step_terms = RewardTerms::default();
         let mut episodes = Vec::new();
-        let mut mean = [0.0f32; ACTION_SIZE];
+        let mut mean_f32 = [0.0f32; ACTION_SIZE];
+        let sd: [f64; ACTION_SIZE] = std::array::from_fn(|k| f64::from(std[k]));
         for _ in 0..steps {
             for (slot, out) in self.slots.iter_mut().zip(per_env.iter_mut()) {
-                mlp.run(&slot.obs, &mut mean)?;
-                let mut raw = [0.0f64; ACTION_SIZE];
-                let mut logp = 0.0f64;
-                for k in 0..ACTION_SIZE {
-                    let z = self.rng.normal();
-                    raw[k] = f64::from(mean[k]) + f64::from(std[k]) * z;
-                    logp += -0.5 * z * z - f64::from(std[k]).ln() - 0.5 * std::f64::consts::TAU.ln();
-                }
+                mlp.run(&slot.obs, &mut mean_f32)?;
+                let mean = mean_f32.map(f64::from);
+                let raw: [f64; ACTION_SIZE] = std::array::from_fn(|k| mean[k] + sd[k] * self.rng.normal());
+                let logp = gaussian_log_prob(&raw, &mean, &sd);
                 if slot.env.time_s() >= slot.next_resample_s {
                     slot.env.set_command(sample_command(&mut self.rng, cfg));
                     slot.next_resample_s += cfg.commands.resample_s;
