@@ -11,9 +11,17 @@
 //!
 //! Empty ROS messages (a service request with no fields) carry the one-byte member
 //! `structure_needs_at_least_one_member`, as the ROS 2 C/C++ type support adds it on the wire.
+//!
+//! [`RosMessage::type_hash`] is the type's RIHS01 hash, as ROS 2 (Iron and later) computes it
+//! from the same texts; [`type_description::Registry`] holds every definition the crate
+//! carries, for nested types and for look-ups by name (services included).
 
 use serde::{Deserialize, Serialize};
 use serde_big_array::BigArray;
+
+pub mod type_description;
+
+use type_description::{Registry, TypeDescription, TypeHashError};
 
 /// A ROS 2 message type: its package, name and `.msg` definition text.
 pub trait RosMessage: Serialize + for<'de> Deserialize<'de> {
@@ -30,7 +38,57 @@ pub trait RosMessage: Serialize + for<'de> Deserialize<'de> {
     fn type_name() -> String {
         format!("{}/{}/{}", Self::PACKAGE, Self::KIND, Self::NAME)
     }
+
+    /// The type's `TypeDescription` from [`Self::DEFINITION`], nested types taken from the
+    /// crate's definitions ([`Registry::builtin`]).
+    fn type_description() -> Result<TypeDescription, TypeHashError> {
+        Registry::builtin().describe_text(&Self::type_name(), Self::DEFINITION)
+    }
+
+    /// `RIHS01_<hex>`, the type hash ROS 2 advertises for this type.
+    fn type_hash() -> Result<String, TypeHashError> {
+        Ok(Self::type_description()?.type_hash())
+    }
 }
+
+/// (package, name, text) of a message type, for the definition tables below.
+const fn definition<T: RosMessage>() -> (&'static str, &'static str, &'static str) {
+    (T::PACKAGE, T::NAME, T::DEFINITION)
+}
+
+/// Every `.msg` the crate carries, as (package, name, text): the look-up for nested types.
+/// A test holds it equal to the files under `msgs/`.
+pub const MESSAGE_DEFINITIONS: &[(&str, &str, &str)] = &[
+    definition::<builtin_interfaces::Time>(),
+    definition::<std_msgs::Header>(),
+    definition::<geometry_msgs::Vector3>(),
+    definition::<geometry_msgs::Point>(),
+    definition::<geometry_msgs::Quaternion>(),
+    definition::<geometry_msgs::Pose>(),
+    definition::<geometry_msgs::PoseArray>(),
+    definition::<geometry_msgs::PoseWithCovariance>(),
+    definition::<geometry_msgs::Twist>(),
+    definition::<geometry_msgs::TwistWithCovariance>(),
+    definition::<sensor_msgs::Imu>(),
+    definition::<sensor_msgs::JointState>(),
+    definition::<nav_msgs::Odometry>(),
+    definition::<rosgraph_msgs::Clock>(),
+    definition::<diagnostic_msgs::KeyValue>(),
+    definition::<diagnostic_msgs::DiagnosticStatus>(),
+    definition::<diagnostic_msgs::DiagnosticArray>(),
+    // No Rust type: only the service event types (`pkg/srv/Name_Event`) refer to it.
+    ("service_msgs", "ServiceEventInfo", include_str!("../definitions/service_msgs/msg/ServiceEventInfo.msg")),
+    definition::<l04_msgs::MotorState>(),
+    definition::<l04_msgs::MotorCommand>(),
+    definition::<l04_msgs::JointTargets>(),
+    definition::<l04_msgs::GaitState>(),
+    definition::<l04_msgs::PolicyAction>(),
+    definition::<l04_msgs::JointEfforts>(),
+    definition::<l04_msgs::ControlMode>(),
+];
+
+/// Every `.srv` the crate carries, as (package, name, text).
+pub const SERVICE_DEFINITIONS: &[(&str, &str, &str)] = &[("std_srvs", "Trigger", std_srvs::TRIGGER_SRV)];
 
 macro_rules! ros_message {
     ($ty:ty, $pkg:literal, $name:literal, $file:literal) => {
@@ -263,7 +321,7 @@ pub mod diagnostic_msgs {
 pub mod std_srvs {
     use super::*;
 
-    const TRIGGER_SRV: &str = include_str!("../definitions/std_srvs/srv/Trigger.srv");
+    pub(crate) const TRIGGER_SRV: &str = include_str!("../definitions/std_srvs/srv/Trigger.srv");
 
     /// The part of a `.srv` text before (`request`) or after (`!request`) the `---` line.
     pub const fn srv_half(srv: &'static str, request: bool) -> &'static str {
