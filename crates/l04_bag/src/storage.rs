@@ -1,0 +1,103 @@
+//! MCAP file helpers shared by the reader and the repair.
+
+use std::fs::{self, File};
+use std::io::{Read, Seek, SeekFrom};
+use std::path::{Path, PathBuf};
+
+use mcap::McapError;
+use mcap::records::Record;
+use mcap::sans_io::{SummaryReadEvent, SummaryReader, SummaryReaderOptions};
+
+use crate::error::{BagError, Context, Result};
+use crate::metadata::{CDR, TopicMetadata};
+use crate::qos;
+use crate::writer::{QOS_KEY, ROSBAG2_RECORD, SERIALIZED_METADATA_KEY, TYPE_HASH_KEY};
+
+/// The summary of a finished MCAP file, `None` when the file has none or its footer is
+/// damaged (an unfinished recording). Only an I/O error is an error.
+pub(crate) fn read_summary(path: &Path, file: &mut File) -> Result<Option<mcap::Summary>> {
+    let size = file.metadata().at(path)?.len();
+    let mut reader = SummaryReader::new_with_options(SummaryReaderOptions::default().with_file_size(size));
+    while let Some(event) = reader.next_event() {
+        match event {
+            Ok(SummaryReadEvent::ReadRequest(n)) => {
+                let read = file.read(reader.insert(n)).at(path)?;
+                reader.notify_read(read);
+            }
+            Ok(SummaryReadEvent::SeekRequest(to)) => {
+                let at = file.seek(to).at(path)?;
+                reader.notify_seeked(at);
+            }
+            Err(McapError::Io(e)) => return Err(BagError::Io { path: path.to_owned(), source: e }),
+            Err(e) => {
+                tracing::debug!(file = %path.display(), error = %e, "no readable summary");
+                return Ok(None);
+            }
+        }
+    }
+    Ok(reader.finish())
+}
+
+/// The `serialized_metadata` of the last `rosbag2` record the summary indexes.
+pub(crate) fn rosbag2_metadata(path: &Path, file: &mut File, summary: &mcap::Summary) -> Result<Option<String>> {
+    let Some(index) = summary.metadata_indexes.iter().rev().find(|m| m.name == ROSBAG2_RECORD) else { return Ok(None) };
+    let mut buf = vec![0; usize::try_from(index.length).unwrap_or(0)];
+    file.seek(SeekFrom::Start(index.offset)).at(path)?;
+    file.read_exact(&mut buf).at(path)?;
+    // The index covers the whole record: opcode and length, then the body.
+    let parsed = match buf.split_first() {
+        Some((&op, rest)) if rest.len() >= 8 => mcap::parse_record(op, &rest[8..]),
+        _ => Err(McapError::BadIndex),
+    };
+    match parsed {
+        Ok(Record::Metadata(m)) => Ok(m.metadata.get(SERIALIZED_METADATA_KEY).cloned()),
+        Ok(_) | Err(_) => {
+            tracing::warn!(file = %path.display(), "the rosbag2 metadata index points at no metadata record");
+            Ok(None)
+        }
+    }
+}
+
+/// A topic's metadata from its channel; QoS that does not parse is logged and left empty.
+pub(crate) fn topic_from_channel(path: &Path, channel: &mcap::Channel) -> TopicMetadata {
+    let offered_qos_profiles = match channel.metadata.get(QOS_KEY).map(|y| qos::profiles_from_yaml(y)) {
+        Some(Ok(profiles)) => profiles,
+        Some(Err(e)) => {
+            tracing::warn!(file = %path.display(), topic = %channel.topic, error = %e, "unreadable offered_qos_profiles");
+            Vec::new()
+        }
+        None => Vec::new(),
+    };
+    let serialization_format =
+        if channel.message_encoding.is_empty() { CDR.to_owned() } else { channel.message_encoding.clone() };
+    TopicMetadata {
+        name: channel.topic.clone(),
+        type_name: channel.schema.as_ref().map(|s| s.name.clone()).unwrap_or_default(),
+        serialization_format,
+        offered_qos_profiles,
+        type_description_hash: channel.metadata.get(TYPE_HASH_KEY).cloned().unwrap_or_default(),
+    }
+}
+
+/// The `.mcap` files of a bag directory in split order: by the number after the last `_`
+/// (`bag_10` after `bag_9`), then by name.
+pub(crate) fn mcap_files(dir: &Path) -> Result<Vec<PathBuf>> {
+    let mut files = Vec::new();
+    for entry in fs::read_dir(dir).at(dir)? {
+        let path = entry.at(dir)?.path();
+        if path.extension().is_some_and(|e| e == "mcap") && path.is_file() {
+            files.push(path);
+        }
+    }
+    files.sort_by_key(|p| {
+        let stem = p.file_stem().and_then(|s| s.to_str()).unwrap_or_default().to_owned();
+        let index = stem.rsplit_once('_').and_then(|(_, n)| n.parse::<u64>().ok()).unwrap_or(u64::MAX);
+        (index, stem)
+    });
+    Ok(files)
+}
+
+/// The file name of `path` as a string (metadata.yaml's relative paths).
+pub(crate) fn file_name(path: &Path) -> String {
+    path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default()
+}
