@@ -32,10 +32,12 @@ l04_train:
       value: 1.0
       reward_scale: 0.01          # 1 - gamma: returns of order 1 (at 1.0 the critic lagged: value loss ~100)
     rewards:                      # weight * exp(-error^2 / sigma), the paper's three rewards
-      linear_velocity: {weight: 1.0, sigma: 0.05}   # (m/s)^2
+      linear_velocity: {weight: 1.0, sigma: 0.01}   # (m/s)^2 (at 0.05: 0.18 m/s for a 0.3 m/s command after 2.4 M steps)
       yaw_rate: {weight: 0.5, sigma: 0.1}           # (rad/s)^2
       stability: {weight: 0.5, sigma: 0.02}         # rad^2, roll^2 + pitch^2
       leg_length: {weight: 0.5, sigma: 0.0004}      # m^2, both legs, and zero outside robot.yaml's range
+      velocity_average_s: 0.6     # track the base velocity averaged over one gait cycle: instantaneous, the sway's
+                                  # swing (0.11 m/s rms error) hid a 0.02 m/s forward drift at zero command
     smoothness:                   # the paper's smooth regularisation (section 4.3)
       temporal: 0.01
       spatial: 0.01

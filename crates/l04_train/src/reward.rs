@@ -2,6 +2,13 @@
 //! policy step: velocity tracking (linear x/y, yaw rate), stability (roll, pitch), and the
 //! periodic virtual-leg-length reward (each leg's measured length follows the feedforward's
 //! periodic pattern and stays in its range). A fall ends the episode; there is no other term.
+//!
+//! Velocity tracking compares the command with the base velocity averaged over the last
+//! gait cycle ([`VelocityWindow`], `velocity_average_s`): the instantaneous velocity swings
+//! with the sway and the steps (0.11 m/s rms error in training), which hid a 0.02 m/s
+//! forward drift from the kernel.
+
+use std::collections::VecDeque;
 
 use l04_math::Interval;
 use serde::{Deserialize, Serialize};
@@ -31,6 +38,40 @@ pub struct RewardParams {
     pub yaw_rate: Kernel,
     pub stability: Kernel,
     pub leg_length: Kernel,
+    /// Velocity tracking uses the base velocity averaged over this window (0: the
+    /// instantaneous one).
+    pub velocity_average_s: f64,
+}
+
+/// The last `len` policy steps' base velocity (heading-frame vx, vy, yaw rate) and their mean.
+#[derive(Clone, Debug)]
+pub struct VelocityWindow {
+    samples: VecDeque<[f64; 3]>,
+    len: usize,
+}
+
+impl VelocityWindow {
+    /// A window of `average_s` at `policy_hz` (at least one step).
+    pub fn new(average_s: f64, policy_hz: f64) -> Self {
+        let len = ((average_s * policy_hz).round() as usize).max(1);
+        Self { samples: VecDeque::with_capacity(len), len }
+    }
+
+    /// Episode start: no history.
+    pub fn clear(&mut self) {
+        self.samples.clear();
+    }
+
+    /// Adds the velocity of `s` and returns the mean over the window (over what the episode
+    /// has so far, shorter than the window at its start).
+    pub fn push(&mut self, s: &StepState) -> [f64; 3] {
+        if self.samples.len() == self.len {
+            self.samples.pop_front();
+        }
+        self.samples.push_back([s.velocity_xy_mps[0], s.velocity_xy_mps[1], s.yaw_rate_radps]);
+        let n = self.samples.len() as f64;
+        std::array::from_fn(|k| self.samples.iter().map(|v| v[k]).sum::<f64>() / n)
+    }
 }
 
 /// Each term of one step (weighted), and their sum.
@@ -55,12 +96,13 @@ impl RewardTerms {
     }
 }
 
-/// The rewards of the state `s` after a step; `leg_range`: robot.yaml's virtual-leg range.
-pub fn rewards(s: &StepState, p: &RewardParams, leg_range: Interval) -> RewardTerms {
-    let [vx, vy] = s.velocity_xy_mps;
+/// The rewards of the state `s` after a step, with `velocity` = (vx, vy, wz) the tracked base
+/// velocity ([`VelocityWindow`]'s mean); `leg_range`: robot.yaml's virtual-leg range.
+pub fn rewards(s: &StepState, velocity: [f64; 3], p: &RewardParams, leg_range: Interval) -> RewardTerms {
+    let [vx, vy, wz] = velocity;
     let [cx, cy, cw] = s.command;
     let lin_err = (vx - cx).powi(2) + (vy - cy).powi(2);
-    let yaw_err = (s.yaw_rate_radps - cw).powi(2);
+    let yaw_err = (wz - cw).powi(2);
     let [roll, pitch] = s.roll_pitch_rad;
     let in_range = s.leg_length_m.iter().all(|l| leg_range.contains(*l));
     let leg_err: f64 = s.leg_length_m.iter().zip(&s.leg_length_ff_m).map(|(l, f)| (l - f).powi(2)).sum();
@@ -78,7 +120,7 @@ mod tests {
 
     fn params() -> RewardParams {
         let k = |weight, sigma| Kernel { weight, sigma };
-        RewardParams { linear_velocity: k(1.0, 0.05), yaw_rate: k(0.5, 0.1), stability: k(0.5, 0.02), leg_length: k(0.5, 1e-4) }
+        RewardParams { linear_velocity: k(1.0, 0.05), yaw_rate: k(0.5, 0.1), stability: k(0.5, 0.02), leg_length: k(0.5, 1e-4), velocity_average_s: 0.0 }
     }
 
     fn perfect() -> StepState {
@@ -96,15 +138,34 @@ mod tests {
     #[test]
     fn a_perfect_step_earns_every_weight_and_errors_cost() {
         let range = Interval::new(0.42, 0.66);
-        let r = rewards(&perfect(), &params(), range);
+        let now = |s: &StepState| [s.velocity_xy_mps[0], s.velocity_xy_mps[1], s.yaw_rate_radps];
+        let r = rewards(&perfect(), now(&perfect()), &params(), range);
         assert!((r.total() - 2.5).abs() < 1e-12, "{r:?}");
         let slow = StepState { velocity_xy_mps: [0.1, 0.0], ..perfect() };
-        let r = rewards(&slow, &params(), range);
+        let r = rewards(&slow, now(&slow), &params(), range);
         assert!((r.linear_velocity - (-0.04f64 / 0.05).exp()).abs() < 1e-12);
+        let turning_slowly = [0.3, 0.0, 0.0];
+        assert!((rewards(&perfect(), turning_slowly, &params(), range).yaw_rate - 0.5 * (-0.04f64 / 0.1).exp()).abs() < 1e-12);
         let tilted = StepState { roll_pitch_rad: [0.1, 0.1], ..perfect() };
-        assert!(rewards(&tilted, &params(), range).stability < 0.5 * (-0.9f64).exp());
+        assert!(rewards(&tilted, now(&tilted), &params(), range).stability < 0.5 * (-0.9f64).exp());
         // A leg outside its range earns nothing for the pattern, however well it tracks.
         let short = StepState { leg_length_m: [0.40, 0.55], leg_length_ff_m: [0.40, 0.55], ..perfect() };
-        assert_eq!(rewards(&short, &params(), range).leg_length, 0.0);
+        assert_eq!(rewards(&short, now(&short), &params(), range).leg_length, 0.0);
+    }
+
+    #[test]
+    fn the_window_averages_the_last_cycle_and_forgets_at_an_episode_start() {
+        // 0.6 s at 40 Hz: 24 steps. A sway-like ±0.1 m/s lateral swing over a 0.3 m/s walk.
+        let mut w = VelocityWindow::new(0.6, 40.0);
+        let step = |k: usize| StepState { velocity_xy_mps: [0.3, 0.1 * (std::f64::consts::TAU * k as f64 / 24.0).sin()], yaw_rate_radps: 0.05, ..perfect() };
+        let first = w.push(&step(6));
+        assert!((first[1] - 0.1).abs() < 1e-12, "one sample: its own value {first:?}");
+        let mut mean = first;
+        for k in 0..48 {
+            mean = w.push(&step(k));
+        }
+        assert!((mean[0] - 0.3).abs() < 1e-12 && mean[1].abs() < 1e-12 && (mean[2] - 0.05).abs() < 1e-12, "{mean:?}");
+        w.clear();
+        assert_eq!(w.push(&StepState { velocity_xy_mps: [0.0, 0.0], ..perfect() })[0], 0.0);
     }
 }

@@ -9,7 +9,7 @@ use l04_policy::Mlp;
 use crate::config::TrainConfig;
 use crate::env::{EnvError, L04Env, PRIVILEGED_SIZE, Termination};
 use crate::ppo::{Batch, Learner, UpdateStats, gaussian_log_prob};
-use crate::reward::{RewardTerms, rewards};
+use crate::reward::{RewardTerms, VelocityWindow, rewards};
 
 #[derive(Debug, thiserror::Error)]
 pub enum TrainError {
@@ -33,6 +33,8 @@ struct Slot {
     next_resample_s: f64,
     terms: RewardTerms,
     steps: usize,
+    /// The tracked base velocity (the rewards' gait-cycle mean).
+    velocity: VelocityWindow,
 }
 
 /// The environments of one thread.
@@ -86,6 +88,7 @@ impl Worker {
         slot.next_resample_s = slot.episode_start_s + cfg.commands.resample_s;
         slot.terms = RewardTerms::default();
         slot.steps = 0;
+        slot.velocity.clear();
         Ok(())
     }
 
@@ -110,7 +113,8 @@ impl Worker {
                     slot.next_resample_s += cfg.commands.resample_s;
                 }
                 let (state, mut done) = slot.env.step(&raw)?;
-                let terms = rewards(&state, &cfg.rewards, leg_range);
+                let velocity = slot.velocity.push(&state);
+                let terms = rewards(&state, velocity, &cfg.rewards, leg_range);
                 step_terms.add(&terms);
                 slot.terms.add(&terms);
                 slot.steps += 1;
@@ -183,7 +187,9 @@ impl Trainer {
             let mut w = Worker { slots: Vec::new(), rng: SeededRng::new(cfg.seed.wrapping_mul(1000).wrapping_add(t as u64 + 1)), seed: cfg.seed * 1_000_000 + t as u64 * 100_000 };
             for _ in 0..n {
                 let env = L04Env::new(params_dir, model)?;
-                let mut slot = Slot { env, obs: Vec::new(), privileged: Vec::new(), episode_start_s: 0.0, next_resample_s: 0.0, terms: RewardTerms::default(), steps: 0 };
+                let policy_hz = f64::from(env.params().gait.params.rates.policy_hz);
+                let velocity = VelocityWindow::new(cfg.rewards.velocity_average_s, policy_hz);
+                let mut slot = Slot { env, obs: Vec::new(), privileged: Vec::new(), episode_start_s: 0.0, next_resample_s: 0.0, terms: RewardTerms::default(), steps: 0, velocity };
                 Worker::reset_slot(&mut slot, &mut w.rng, &mut w.seed, &cfg, cfg.randomization.level(0))?;
                 w.slots.push(slot);
             }
