@@ -14,7 +14,7 @@ l04_train:
       vy_mps: [-0.1, 0.1]
       wz_radps: [-0.6, 0.6]
       resample_s: 5.0
-      zero_fraction: 0.2          # this share of commands is zero (stepping in place)
+      zero_fraction: 0.5          # this share of commands is zero (stepping in place; at 0.2 the policy drifted 0.02 m/s)
     network:
       hidden: [128, 128]
       elu_alpha: 1.0
@@ -32,7 +32,8 @@ l04_train:
       value: 1.0
       reward_scale: 0.01          # 1 - gamma: returns of order 1 (at 1.0 the critic lagged: value loss ~100)
     rewards:                      # weight * exp(-error^2 / sigma), the paper's three rewards
-      linear_velocity: {weight: 1.0, sigma: 0.01}   # (m/s)^2 (at 0.05: 0.18 m/s for a 0.3 m/s command after 2.4 M steps)
+      linear_velocity: {weight: 1.0, sigma: 0.005}  # (m/s)^2; the committed policy's last stage (0.05 -> 0.01 -> 0.005:
+                                                    # launch_scripts/train_policy.sh, docs/training.md)
       yaw_rate: {weight: 0.5, sigma: 0.1}           # (rad/s)^2
       stability: {weight: 0.5, sigma: 0.02}         # rad^2, roll^2 + pitch^2
       leg_length: {weight: 0.5, sigma: 0.0004}      # m^2, both legs, and zero outside robot.yaml's range

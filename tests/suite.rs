@@ -924,7 +924,7 @@ fn walk_with_the_committed_policy(test: &str, command: [f64; 3], settle_s: f64, 
 }
 
 #[test]
-#[ignore = "the committed policy steps in place but does not track velocity commands yet (docs/training.md)"]
+#[ignore = "the committed policy walks at 78 % of the command (0.234 m/s for 0.3, measured here): short of the +-20 % band (docs/training.md)"]
 fn the_committed_policy_walks_forward_at_0_3_m_per_s_for_20_s() {
     let _serial = serial();
     let walk = walk_with_the_committed_policy("walk-forward", [0.3, 0.0, 0.0], 2.0, 20.0, &[]);
@@ -935,7 +935,7 @@ fn the_committed_policy_walks_forward_at_0_3_m_per_s_for_20_s() {
 }
 
 #[test]
-#[ignore = "the committed policy steps in place but does not track velocity commands yet (docs/training.md)"]
+#[ignore = "the committed policy turns at 0.117 rad/s for 0.4 (measured here): one hip-yaw motor turns the body only by foot slip (docs/training.md)"]
 fn the_committed_policy_turns_at_0_4_rad_per_s() {
     let _serial = serial();
     let walk = walk_with_the_committed_policy("walk-turn", [0.0, 0.0, 0.4], 2.0, 20.0, &[]);

@@ -1,0 +1,32 @@
+#!/usr/bin/env bash
+# Trains the suite's default policy the way models/policy.onnx was made: five stages, each
+# resuming the last one's checkpoint with one change of params/train.yaml (docs/training.md,
+# "Training with the stride"). params/train.yaml holds the last stage; the earlier stages
+# are it with the values below. ~75 min on 2 cores. Not bit-identical to the committed file
+# (a resume restarts Adam's moments and the collection RNG, as they did then, but the first
+# two stages ran before a refactor of the log-density's rounding).
+#
+#   launch_scripts/train_policy.sh [OUT]     (default runs/default_policy; policy: OUT/5/policy.onnx)
+set -euo pipefail
+root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+cd "$root"
+out="${1:-runs/default_policy}"
+cargo build --release --locked -p l04_train --bins
+mkdir -p "$out"
+# stage: iterations to reach, linear sigma, velocity average (s), zero-command share
+stages=("600 0.05 0.0 0.2" "725 0.01 0.0 0.2" "875 0.01 0.6 0.2" "1000 0.005 0.6 0.4" "1025 0.005 0.6 0.5")
+previous=""
+for k in "${!stages[@]}"; do
+    read -r iterations sigma average zero <<<"${stages[$k]}"
+    stage="$out/$((k + 1))"
+    config="$out/train_stage$((k + 1)).yaml"
+    sed -E -e "s/(linear_velocity: \{weight: [0-9.]+, sigma: )[0-9.]+/\1$sigma/" \
+           -e "s/(velocity_average_s: )[0-9.]+/\1$average/" \
+           -e "s/(zero_fraction: )[0-9.]+/\1$zero/" params/train.yaml >"$config"
+    resume=()
+    [[ -n "$previous" ]] && resume=(--resume "$previous/checkpoint")
+    echo "== stage $((k + 1)): to iteration $iterations, sigma $sigma, average ${average} s, zero $zero"
+    target/release/l04-train --config "$config" --out "$stage" --iterations "$iterations" "${resume[@]}"
+    previous="$stage"
+done
+echo "done: $out/5/policy.onnx (evaluate: target/release/l04-train --eval $out/5/policy.onnx)"
