@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Builds the robot profile in release (no MuJoCo, no Python) and installs it under PREFIX:
-#   PREFIX/bin/{bridge,gait,pd,chain,policy,gateway,l04}
+#   PREFIX/bin/{bridge,gait,pd,chain,policy,gateway,recorder,l04}
 #   PREFIX/share/l04/{params,models,launch_scripts}   robot.sh runs from there
 #   PREFIX/share/l04/systemd/*.{service,target}        paths filled in; see docs/deploy.md
 # Re-running updates the binaries and scripts; params/ already installed are kept unless
@@ -23,7 +23,7 @@ done
 [[ -n $prefix ]] || { echo "usage: install.sh PREFIX (see --help)" >&2; exit 2; }
 mkdir -p "$prefix"
 prefix="$(cd "$prefix" && pwd)"
-bins=(bridge gait pd chain policy gateway l04)
+bins=(bridge gait pd chain policy gateway recorder l04)
 
 cd "$root"
 # Default members only: the robot profile (fake_hw, l04_sim and the tests are not in it).

@@ -17,10 +17,12 @@
 #                  controllers, so a stall of a loaded machine cannot trip a watchdog)
 #     --hanging    fixed base in the air (bring-up rig)
 #     --composed   bridge, gait and pd in one process (chain), the robot's low-latency mode
+#     --record     record every topic into a rosbag2 bag, $L04_LOG_DIR/bag (params/recorder.yaml;
+#                  fake_hw waits for the recorder before tick 0): `l04 bag info|play DIR`
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 cd "$root"
-seconds=20 pacing=lockstep fixed_base=false startup=walk composed=0 cmd=none
+seconds=20 pacing=lockstep fixed_base=false startup=walk composed=0 cmd=none record=0
 while [[ $# -gt 0 ]]; do
     case "$1" in
         --seconds) seconds="$2"; shift 2 ;;
@@ -31,7 +33,8 @@ while [[ $# -gt 0 ]]; do
         --stand) startup=stand; shift ;;
         --cmd) cmd="$2"; shift 2 ;;
         --composed) composed=1; shift ;;
-        -h|--help) sed -n '2,19p' "$0"; exit 0 ;;
+        --record) record=1; shift ;;
+        -h|--help) sed -n '2,21p' "$0"; exit 0 ;;
         *) echo "unknown option $1 (see --help)" >&2; exit 2 ;;
     esac
 done
@@ -53,6 +56,13 @@ summary="$L04_LOG_DIR/fake_hw-summary.json"
 # Lockstep: the nodes may wait longer for each tick's inputs (the sim waits for them anyway).
 input_wait=0.0005
 [[ $pacing == lockstep ]] && input_wait=0.05
+# The recorder first, so that it has matched every publisher before they send.
+fake_hw_wait=()
+if [[ $record == 1 ]]; then
+    start_node recorder "$bin/recorder" -o "$L04_LOG_DIR/bag"
+    # Subscribers fake_hw waits for before tick 0: the recorder, and bridge (hw/*) / pd (/clock).
+    for w in hw/motor_state=2 hw/imu=2 /clock=2 sim/odom=1 sim/feet=1; do fake_hw_wait+=(--wait-for-subscribers "$w"); done
+fi
 # The policy runs when a model is there (the trained default lands with the training issue).
 model="$root/models/policy.onnx"
 gait_args=() policy_timeout=0.0
@@ -83,7 +93,7 @@ else
     start_node gait "$bin/gait" --ros-args "${gait_params[@]}"
     start_node pd "$bin/pd" --ros-args "${pd_params[@]}"
 fi
-start_node fake_hw "$bin/fake_hw" --summary "$summary" --ros-args \
+start_node fake_hw "$bin/fake_hw" --summary "$summary" "${fake_hw_wait[@]}" --ros-args \
     -p "pacing:=$pacing" -p "fixed_base:=$fixed_base" -p "duration_s:=$seconds"
 fake_hw_pid="${L04_PIDS[-1]}"
 
@@ -104,3 +114,5 @@ done
 wait "$fake_hw_pid" || die "fake_hw failed (see $L04_LOG_DIR/fake_hw.log)"
 echo "== fake_hw summary =="
 cat "$summary"
+[[ $record == 1 ]] && printf "\nrecorded to %s (closed when the nodes stop): %s\n" "$L04_LOG_DIR/bag" "$bin/l04 bag info $L04_LOG_DIR/bag"
+true

@@ -29,7 +29,7 @@ fn install_lays_out_the_robot_profile_and_its_units_verify() {
     let prefix = tempfile::tempdir().unwrap();
     install(prefix.path());
     let share = prefix.path().join("share/l04");
-    for b in ["bridge", "gait", "pd", "chain", "policy", "gateway", "l04"] {
+    for b in ["bridge", "gait", "pd", "chain", "policy", "gateway", "recorder", "l04"] {
         assert!(prefix.path().join("bin").join(b).is_file(), "bin/{b} not installed");
     }
     // No simulator on the robot.

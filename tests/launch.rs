@@ -61,7 +61,13 @@ impl Suite {
 
     /// Starts `binary` with `args` (ROS arguments included) in the workspace root.
     pub fn spawn(&mut self, binary_name: &str, args: &[&str]) -> &mut Self {
-        let log = self.dir.path().join(format!("{binary_name}-{}.log", self.procs.len()));
+        self.spawn_named(binary_name, binary_name, args)
+    }
+
+    /// [`spawn`](Self::spawn) under its own `name` (several processes of one binary, each
+    /// killed, waited for and logged by its name).
+    pub fn spawn_named(&mut self, name: &str, binary_name: &str, args: &[&str]) -> &mut Self {
+        let log = self.dir.path().join(format!("{name}-{}.log", self.procs.len()));
         let out = File::create(&log).expect("log file");
         let child = Command::new(binary(binary_name))
             .args(args)
@@ -76,7 +82,7 @@ impl Suite {
             .stdin(Stdio::null())
             .spawn()
             .unwrap_or_else(|e| panic!("starting {binary_name}: {e}"));
-        self.procs.push(Proc { name: binary_name.to_owned(), child, log });
+        self.procs.push(Proc { name: name.to_owned(), child, log });
         self
     }
 

@@ -13,6 +13,7 @@ pub mod convert;
 pub mod node;
 pub mod params;
 pub mod qos;
+pub mod raw;
 pub mod realtime;
 pub mod shell;
 pub mod stats;

@@ -33,6 +33,25 @@ fn before(a: &libc::timespec, b: &libc::timespec) -> bool {
     (a.tv_sec, a.tv_nsec) < (b.tv_sec, b.tv_nsec)
 }
 
+/// CLOCK_MONOTONIC in ns (the clock of [`sleep_until_monotonic_ns`]; `Instant` reads the same clock on Linux).
+pub fn monotonic_ns() -> i64 {
+    let t = now();
+    t.tv_sec as i64 * 1_000_000_000 + t.tv_nsec as i64
+}
+
+/// Sleeps to an absolute CLOCK_MONOTONIC deadline (returns at once if it has passed): a
+/// schedule of many deadlines does not accumulate the wake-up lateness of each sleep.
+pub fn sleep_until_monotonic_ns(deadline_ns: i64) {
+    let ts = libc::timespec { tv_sec: deadline_ns.div_euclid(1_000_000_000) as libc::time_t, tv_nsec: deadline_ns.rem_euclid(1_000_000_000) as _ };
+    loop {
+        // SAFETY: `ts` is a valid timespec; a null remainder is allowed with TIMER_ABSTIME.
+        let rc = unsafe { libc::clock_nanosleep(libc::CLOCK_MONOTONIC, libc::TIMER_ABSTIME, &ts, std::ptr::null_mut()) };
+        if rc != libc::EINTR {
+            break;
+        }
+    }
+}
+
 impl Ticker {
     pub fn new(period: Duration) -> Self {
         let period_ns = period.as_nanos().min(i64::MAX as u128) as i64;

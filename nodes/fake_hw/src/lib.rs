@@ -153,8 +153,29 @@ pub struct Summary {
     pub state_hash: String,
     pub base_position_m: [f64; 3],
     pub counters: Counters,
+    /// Messages sent per topic (filled by the runtime shell).
+    pub published: Published,
     /// Wall-clock figures of the run (filled by the runtime shell).
     pub timing: Option<Timing>,
+}
+
+/// Successful publishes per topic over the run (tick 0 is published again while lockstep
+/// waits for the first command, so these exceed `ticks`); `/diagnostics` counts attempts
+/// (l04_ros's `Diagnostics` logs a failure instead of returning it).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize)]
+pub struct Published {
+    #[serde(rename = "/hw/motor_state")]
+    pub hw_motor_state: u64,
+    #[serde(rename = "/hw/imu")]
+    pub hw_imu: u64,
+    #[serde(rename = "/clock")]
+    pub clock: u64,
+    #[serde(rename = "/sim/odom")]
+    pub sim_odom: u64,
+    #[serde(rename = "/sim/feet")]
+    pub sim_feet: u64,
+    #[serde(rename = "/diagnostics")]
+    pub diagnostics: u64,
 }
 
 /// The run's timing: the sensor → torque latency (state published → command for that tick
@@ -411,6 +432,7 @@ impl FakeHardware {
             state_hash: format!("{:016x}", self.sim.state_hash()),
             base_position_m: self.sim.base_position(),
             counters: self.counters,
+            published: Published::default(),
             timing: None,
         }
     }

@@ -31,6 +31,20 @@ struct Cli {
     /// Ticks to leave out of the latency figures at the start (discovery, first allocations).
     #[arg(long, default_value_t = 500)]
     latency_warmup_ticks: u64,
+    /// Before tick 0, wait until the publisher of TOPIC has N matched subscriptions
+    /// (repeatable; topics: hw/motor_state, hw/imu, /clock, sim/odom, sim/feet), so that
+    /// observers started first (a recorder) get every message from the first. At most
+    /// --wait-timeout-s, then it starts anyway with a warning.
+    #[arg(long = "wait-for-subscribers", value_name = "TOPIC=N", value_parser = parse_wait)]
+    wait_for_subscribers: Vec<(String, usize)>,
+    #[arg(long, default_value_t = 10.0)]
+    wait_timeout_s: f64,
+}
+
+fn parse_wait(s: &str) -> Result<(String, usize), String> {
+    let (topic, n) = s.split_once('=').ok_or_else(|| format!("`{s}` is not TOPIC=N"))?;
+    let n = n.parse().map_err(|e| format!("`{n}`: {e}"))?;
+    Ok((topic.to_owned(), n))
 }
 
 fn main() -> std::process::ExitCode {
@@ -55,6 +69,43 @@ fn run(argv: Vec<String>, ros: RosArgs) -> Result<(), NodeError> {
     let feet_pub = shell.publisher::<PoseArray>("sim/feet", qos::default())?;
     let diagnostics = Diagnostics::new(shell.publisher("/diagnostics", qos::default())?, shell.name(), "l04/mujoco");
     let commands = shell.subscription::<MotorCommand>("hw/motor_command", qos::control())?;
+    if !cli.wait_for_subscribers.is_empty() {
+        let deadline = Instant::now() + Duration::from_secs_f64(cli.wait_timeout_s.max(0.0));
+        let count = |shell: &NodeShell, topic: &str| -> Option<usize> {
+            let node = shell.node();
+            Some(match topic {
+                "hw/motor_state" => state_pub.get_subscription_count(node),
+                "hw/imu" => imu_pub.get_subscription_count(node),
+                "/clock" => clock_pub.get_subscription_count(node),
+                "sim/odom" => odom_pub.get_subscription_count(node),
+                "sim/feet" => feet_pub.get_subscription_count(node),
+                _ => return None,
+            })
+        };
+        for (topic, _) in &cli.wait_for_subscribers {
+            if count(&shell, topic).is_none() {
+                return Err(NodeError::node(std::io::Error::other(format!(
+                    "--wait-for-subscribers: fake_hw publishes no `{topic}` (hw/motor_state, hw/imu, /clock, sim/odom, sim/feet)"
+                ))));
+            }
+        }
+        let missing = |shell: &NodeShell| -> Vec<String> {
+            cli.wait_for_subscribers
+                .iter()
+                .filter_map(|(topic, n)| {
+                    let have = count(shell, topic).unwrap_or(0);
+                    (have < *n).then(|| format!("{topic} {have}/{n}"))
+                })
+                .collect()
+        };
+        while shell.running() && !missing(&shell).is_empty() && Instant::now() < deadline {
+            shell.wait(Duration::from_millis(10));
+        }
+        match missing(&shell) {
+            m if m.is_empty() => tracing::info!("every awaited subscriber matched"),
+            m => tracing::warn!(missing = ?m, "starting without every awaited subscriber"),
+        }
+    }
 
     let frame_id = params.hardware.params.imu.frame_id.clone();
     let timeout = Duration::from_secs_f64(cfg.lockstep_timeout_s);
@@ -64,6 +115,9 @@ fn run(argv: Vec<String>, ros: RosArgs) -> Result<(), NodeError> {
     let mut stats = LoopStats::new(Duration::from_millis(1));
     let mut ticker = Ticker::new(Duration::from_secs_f64(hw.sim().timestep_s()));
     let mut publish_failures = 0u64;
+    // Messages each publisher sent (successful publishes), for the summary: a recorder's
+    // counts are checked against these.
+    let mut published = l04_fake_hw::Published::default();
     // Sensor → torque: from publishing tick k's state to receiving the command for tick k.
     let mut latency = LatencyHistogram::new(100_000);
     let mut first_command_at: Option<(Instant, u64)> = None;
@@ -81,12 +135,20 @@ fn run(argv: Vec<String>, ros: RosArgs) -> Result<(), NodeError> {
         l04_ros::convert::fill_imu(&mut imu, &sample);
         // The IMU first, the motor state last: the state triggers the tick downstream, so the
         // tick's IMU sample is usually in by then (the driver contract, docs/hardware.md).
-        publish_failures += u64::from(imu_pub.publish(imu.clone()).is_err());
-        publish_failures += u64::from(state_pub.publish(state.clone()).is_err());
-        publish_failures += u64::from(clock_pub.publish(Clock { clock: state.header.stamp }).is_err());
+        let sent = [
+            imu_pub.publish(imu.clone()).is_ok(),
+            state_pub.publish(state.clone()).is_ok(),
+            clock_pub.publish(Clock { clock: state.header.stamp }).is_ok(),
+        ];
+        publish_failures += sent.iter().filter(|ok| !**ok).count() as u64;
+        published.hw_imu += u64::from(sent[0]);
+        published.hw_motor_state += u64::from(sent[1]);
+        published.clock += u64::from(sent[2]);
         published_at[(hw.tick() % 64) as usize] = Instant::now();
         if hw.tick() % u64::from(cfg.ground_truth_decimation) == 0 {
-            publish_ground_truth(&mut hw, &odom_pub, &feet_pub);
+            let (odom_ok, feet_ok) = publish_ground_truth(&mut hw, &odom_pub, &feet_pub);
+            published.sim_odom += u64::from(odom_ok);
+            published.sim_feet += u64::from(feet_ok);
         }
         let busy = started.elapsed();
         let current = hw.tick();
@@ -149,6 +211,7 @@ fn run(argv: Vec<String>, ros: RosArgs) -> Result<(), NodeError> {
             } else {
                 (Level::Ok, "commanded")
             };
+            published.diagnostics += 1;
             diagnostics.publish(stamp(hw.time_s()), level, message, &summary, &[
                 ("driver_damping", hw.damping().to_string()),
                 ("commands_accepted", c.accepted.to_string()),
@@ -164,6 +227,7 @@ fn run(argv: Vec<String>, ros: RosArgs) -> Result<(), NodeError> {
         }
     }
     let mut summary = hw.summary();
+    summary.published = published;
     if let Some((at, tick)) = first_command_at {
         let wall_s = at.elapsed().as_secs_f64();
         let ticks = hw.tick().saturating_sub(tick);
@@ -202,7 +266,8 @@ fn drain(commands: &ros2_client::Subscription<MotorCommand>, hw: &mut FakeHardwa
     answered
 }
 
-fn publish_ground_truth(hw: &mut FakeHardware, odom_pub: &ros2_client::Publisher<Odometry>, feet_pub: &ros2_client::Publisher<PoseArray>) {
+/// Publishes `sim/odom` and `sim/feet`; whether each went out.
+fn publish_ground_truth(hw: &mut FakeHardware, odom_pub: &ros2_client::Publisher<Odometry>, feet_pub: &ros2_client::Publisher<PoseArray>) -> (bool, bool) {
     let t = stamp(hw.time_s());
     let sim = hw.sim();
     let [x, y, z] = sim.base_position();
@@ -214,7 +279,8 @@ fn publish_ground_truth(hw: &mut FakeHardware, odom_pub: &ros2_client::Publisher
     let r = nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(qw, qx, qy, qz));
     let v = r.inverse() * nalgebra::Vector3::from(lin);
     odom.twist.twist = Twist { linear: Vector3 { x: v.x, y: v.y, z: v.z }, angular: Vector3 { x: ang[0], y: ang[1], z: ang[2] } };
-    let _ = odom_pub.publish(odom);
+    let odom_ok = odom_pub.publish(odom).is_ok();
     let feet = hw.feet_base_flu().map(|[x, y, z]| Pose { position: Point { x, y, z }, orientation: Quaternion::default() });
-    let _ = feet_pub.publish(PoseArray { header: Header { stamp: t, frame_id: "base".into() }, poses: feet.to_vec() });
+    let feet_ok = feet_pub.publish(PoseArray { header: Header { stamp: t, frame_id: "base".into() }, poses: feet.to_vec() }).is_ok();
+    (odom_ok, feet_ok)
 }

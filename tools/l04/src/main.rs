@@ -6,6 +6,7 @@ use std::io::Write as _;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
+mod bag;
 mod policy;
 mod preflight;
 mod ros;
@@ -56,6 +57,9 @@ enum Command {
     /// Exported policies: inspect, contract, eval.
     #[command(subcommand)]
     Policy(policy::PolicyCommand),
+    /// rosbag2 bags (the recorder's): info, repair after a kill, play with recorded timing.
+    #[command(subcommand)]
+    Bag(bag::BagCommand),
 }
 
 #[derive(Args)]
@@ -140,6 +144,8 @@ enum CliError {
     Preflight(#[from] preflight::PreflightError),
     #[error("l04-train exited with {0}")]
     Train(i32),
+    #[error(transparent)]
+    Bag(#[from] bag::BagCliError),
 }
 
 fn parse_assignment(s: &str) -> Result<(String, f64), String> {
@@ -173,6 +179,7 @@ fn run(cli: Cli) -> Result<(), CliError> {
         Command::Mode(args) => return Ok(ros::mode(args)?),
         Command::Watch(args) => return Ok(ros::watch(args)?),
         Command::CmdVel(args) => return Ok(ros::cmd_vel(args)?),
+        Command::Bag(command) => return Ok(bag::run(command)?),
         _ => {}
     }
     let dir = cli.params.unwrap_or_else(l04_params::default_params_dir);
@@ -198,7 +205,9 @@ fn run(cli: Cli) -> Result<(), CliError> {
         Command::GenModel(args) => gen_model(&params, args),
         Command::Policy(command) => Ok(policy::run(&params, &dir, command)?),
         Command::Preflight(args) => Ok(preflight::run(&params, &dir, args)?),
-        Command::Mode(_) | Command::Watch(_) | Command::CmdVel(_) | Command::Train { .. } => unreachable!("handled above"),
+        Command::Mode(_) | Command::Watch(_) | Command::CmdVel(_) | Command::Train { .. } | Command::Bag(_) => {
+            unreachable!("handled above")
+        }
     }
 }
 
