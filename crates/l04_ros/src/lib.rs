@@ -4,8 +4,9 @@
 //! [`RosArgs`] (`--ros-args` as ROS 2 users type them), [`NodeShell`] (a ROS 2 node on a
 //! loopback-only DDS participant unless `ROS_AUTOMATIC_DISCOVERY_RANGE` opens it, one poll,
 //! SIGINT/SIGTERM), the [`qos`] presets, [`LoopStats`]/[`Diagnostics`] for `/diagnostics`,
-//! the absolute-deadline [`Ticker`], and [`node_main`]/[`setup`]: the start and the end every
-//! node binary shares (flags, logging, params, exit code and error text).
+//! the absolute-deadline [`Ticker`], [`raw`] (topics as CDR bytes: the recorder and bag
+//! play), and [`node_main`]/[`setup`]: the start and the end every node binary shares
+//! (flags, logging, params, exit code and error text).
 
 pub mod alloc;
 pub mod args;
