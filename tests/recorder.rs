@@ -406,6 +406,33 @@ fn playing_a_bag_drives_a_subscriber_with_the_recorded_timing() {
         errors_us.len(), at(0.5), at(0.99), errors_us[errors_us.len() - 1]
     );
     assert!(at(0.5) < 1000.0 && at(0.99) < 1000.0, "playback timing off: median {} µs, p99 {} µs", at(0.5), at(0.99));
+    // --clock: the bag's time on /clock at the asked rate, instead of the recorded /clock
+    // (fake_hw's sim time, which would go back to 0 s).
+    let md = BagReader::open(&r.bags[0]).unwrap().metadata().clone();
+    let (start, end) = (md.starting_time_ns, md.end_time_ns().unwrap());
+    let offset_s = (md.duration_ns as f64 * 1e-9 - 1.0).max(0.0);
+    let clock_sub = probe.subscribe::<Clock>("/clock");
+    suite.spawn_named("l04_clock", "l04", &[
+        "bag", "play", &bag, "--topics", "/clock", "/l04/mode", "--clock", "100", "--start-offset", &format!("{offset_s:.3}"),
+        "--delay", "0.2", "--wait-for-subscribers", "1",
+    ]);
+    let mut clocks = Vec::new();
+    let deadline = Instant::now() + Duration::from_secs(30);
+    while suite.wait("l04_clock", Duration::ZERO).is_none() {
+        assert!(Instant::now() < deadline, "l04 bag play --clock did not finish\n{}", suite.logs());
+        probe.shell.wait(Duration::from_millis(20));
+        while let Ok(Some((c, _))) = clock_sub.take() {
+            clocks.push(c.clock.sec as u64 * 1_000_000_000 + u64::from(c.clock.nanosec));
+        }
+    }
+    probe.spin_until(Duration::from_millis(300), |_| false);
+    while let Ok(Some((c, _))) = clock_sub.take() {
+        clocks.push(c.clock.sec as u64 * 1_000_000_000 + u64::from(c.clock.nanosec));
+    }
+    println!("bag play --clock 100 over the last {:.2} s: {} /clock messages", md.duration_ns as f64 * 1e-9 - offset_s, clocks.len());
+    assert!((80..=110).contains(&clocks.len()), "{} /clock messages in ~1 s at 100 Hz\n{}", clocks.len(), suite.log("l04_clock"));
+    assert!(clocks.windows(2).all(|w| w[1] > w[0]), "/clock does not advance");
+    assert!(clocks.iter().all(|&c| c >= start && c <= end + 20_000_000), "/clock outside the bag's time [{start}, {end}]: {:?}", (clocks.first(), clocks.last()));
     if rt.fifo_priority.is_some() && !log.contains("SCHED_FIFO") {
         // Both sides real-time: at least 99.5 % within 1 ms. Not every message: this VM is
         // not a real-time kernel (measured here with a training run on both cores: 2996 to

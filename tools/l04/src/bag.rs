@@ -298,6 +298,7 @@ fn play(args: PlayArgs) -> Result<(), BagCliError> {
         let qos = playback_qos(&t.topic.offered_qos_profiles, 100);
         played.push(Played { name: t.topic.name.clone(), publisher: raw.publisher(&t.topic.name, &t.topic.type_name, &qos)? });
     }
+    let clock_name = "/clock".to_owned();
     let clock_pub = match args.clock {
         Some(_) => Some(raw.publisher("/clock", "rosgraph_msgs/msg/Clock", &playback_qos(&[], 10))?),
         None => None,
@@ -310,11 +311,19 @@ fn play(args: PlayArgs) -> Result<(), BagCliError> {
     }
     if args.wait_for_subscribers > 0 {
         let deadline = std::time::Instant::now() + Duration::from_secs(10);
-        let short = |p: &[Played]| p.iter().filter(|p| p.publisher.matched_subscriptions() < args.wait_for_subscribers).map(|p| p.name.clone()).collect::<Vec<_>>();
-        while shell.running() && !short(&played).is_empty() && std::time::Instant::now() < deadline {
+        let short = || {
+            played
+                .iter()
+                .map(|p| (&p.name, &p.publisher))
+                .chain(clock_pub.as_ref().map(|c| (&clock_name, c)))
+                .filter(|(_, p)| p.matched_subscriptions() < args.wait_for_subscribers)
+                .map(|(name, _)| name.clone())
+                .collect::<Vec<_>>()
+        };
+        while shell.running() && !short().is_empty() && std::time::Instant::now() < deadline {
             shell.wait(Duration::from_millis(20));
         }
-        let missing = short(&played);
+        let missing = short();
         if !missing.is_empty() {
             tracing::warn!(topics = ?missing, "playing without every awaited subscriber");
         }
@@ -365,13 +374,22 @@ fn play(args: PlayArgs) -> Result<(), BagCliError> {
                 }
             }
         }
+        // /clock runs on to the bag's end (the last messages may be long before it).
+        if let (Some(period), Some(clock), Some(end)) = (clock_period_ns, &clock_pub, md.end_time_ns()) {
+            let end_deadline = schedule.deadline(end);
+            while next_clock <= end_deadline && shell.running() {
+                wait_until(next_clock, spin_ns);
+                publish_clock(clock, schedule.bag_time(next_clock));
+                next_clock += period;
+            }
+        }
         if !args.looped || !shell.running() {
             break;
         }
     }
     // Let reliable subscribers acknowledge the tail before the writers go away.
-    for p in &played {
-        p.publisher.wait_for_acknowledgments(Duration::from_secs(1));
+    for p in played.iter().map(|p| &p.publisher).chain(clock_pub.as_ref()) {
+        p.wait_for_acknowledgments(Duration::from_secs(1));
     }
     let (median, p99, worst) = lateness.figures();
     println!("published {sent} messages ({failed} failed); lateness against the schedule: median {median} µs, p99 {p99} µs, worst {worst} µs");
