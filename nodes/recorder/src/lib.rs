@@ -776,6 +776,35 @@ mod tests {
     }
 
     #[test]
+    fn the_split_and_compression_options_reach_the_bag() {
+        let dir = tempfile::tempdir().unwrap();
+        let bag = dir.path().join("bag");
+        let mut p = params();
+        p.compression = "zstd".into();
+        p.max_bag_size_bytes = 64 * 1024;
+        p.chunk_size_bytes = 16 * 1024;
+        let cfg = p.validate().unwrap();
+        let handle = WriterHandle::spawn(&bag, cfg.writer, cfg.flush_interval, cfg.queue_capacity).unwrap();
+        let topic = Arc::new(TopicMetadata {
+            name: "/joint_states".into(),
+            type_name: "sensor_msgs/msg/JointState".into(),
+            serialization_format: "cdr".into(),
+            offered_qos_profiles: vec![QosProfile::default()],
+            type_description_hash: String::new(),
+        });
+        for k in 0..3000u64 {
+            let state = l04_msgs::sensor_msgs::JointState { position: (0..16).map(|j| (k * 16 + j) as f64).collect(), ..Default::default() };
+            let meta = MessageMeta { log_time: 1_000_000_000 + k * 1_000_000, publish_time: 0, sequence: k as u32 + 1 };
+            handle.send(QueuedMessage { topic: Arc::clone(&topic), meta, data: l04_bag::cdr::serialize(&state).unwrap() }).unwrap();
+        }
+        let report = handle.finish().unwrap();
+        assert!(report.metadata.files.len() > 1, "no split: {:?}", report.metadata.files);
+        let reader = l04_bag::BagReader::open(&bag).unwrap();
+        assert!(reader.files().iter().all(|f| f.compressions == ["zstd"]), "{:?}", reader.files());
+        assert_eq!(reader.messages().unwrap().count(), 3000);
+    }
+
+    #[test]
     fn a_full_queue_drops_instead_of_blocking() {
         let dir = tempfile::tempdir().unwrap();
         // A queue of 1 that nobody drains fast: some try_send calls must report Full, none may block.

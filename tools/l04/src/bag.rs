@@ -345,9 +345,13 @@ fn play(args: PlayArgs) -> Result<(), BagCliError> {
         if args.looped { ", looped" } else { "" }
     );
     'passes: loop {
+        // The pass's clock starts once its first message is read (opening the files and
+        // reading the first chunk must not make the first messages late).
+        let mut messages = reader.messages_with(&filter)?.peekable();
+        let _ = messages.peek();
         let schedule = Schedule { start_mono_ns: monotonic_ns(), first_ns, rate: args.rate };
         let mut next_clock = schedule.start_mono_ns;
-        for message in reader.messages_with(&filter)? {
+        for message in messages {
             let message = message?;
             let deadline = schedule.deadline(message.log_time);
             // /clock ticks due before this message.
