@@ -740,27 +740,35 @@ mod tests {
         assert_eq!(t.counts, TopicCounts { received: 5, dropped: 1, gaps: 2, before_match: 3, publishers: 2 });
     }
 
-    #[test]
-    fn the_writer_thread_writes_every_queued_message_and_closes_the_bag() {
-        let dir = tempfile::tempdir().unwrap();
-        let bag = dir.path().join("bag");
-        let handle = WriterHandle::spawn(&bag, WriterOptions::default(), Some(Duration::from_millis(10)), 1000).unwrap();
-        let topic = Arc::new(TopicMetadata {
+    fn joint_states_topic() -> Arc<TopicMetadata> {
+        Arc::new(TopicMetadata {
             name: "/joint_states".into(),
             type_name: "sensor_msgs/msg/JointState".into(),
             serialization_format: "cdr".into(),
             offered_qos_profiles: vec![QosProfile::default()],
             type_description_hash: String::new(),
-        });
+        })
+    }
+
+    #[test]
+    fn the_writer_thread_writes_every_queued_message_and_closes_the_bag() {
+        let dir = tempfile::tempdir().unwrap();
+        let bag = dir.path().join("bag");
+        let handle = WriterHandle::spawn(&bag, WriterOptions::default(), Some(Duration::from_millis(10)), 1000).unwrap();
+        let topic = joint_states_topic();
         let state = l04_msgs::sensor_msgs::JointState { position: vec![0.5; 16], ..Default::default() };
         let data = l04_bag::cdr::serialize(&state).unwrap();
         for k in 0..500u64 {
             let meta = MessageMeta { log_time: 1_000_000 + k * 1_000_000, publish_time: 1_000_000 + k, sequence: k as u32 + 1 };
             handle.try_send(QueuedMessage { topic: Arc::clone(&topic), meta, data: data.clone() }).unwrap();
         }
-        std::thread::sleep(Duration::from_millis(50));
+        // The periodic flush (10 ms) puts everything in finished chunks; waited for, not timed
+        // (a loaded machine may run the writer thread late).
+        let deadline = std::time::Instant::now() + Duration::from_secs(10);
+        while handle.shared.on_disk.load(Ordering::Relaxed) < 500 && std::time::Instant::now() < deadline {
+            std::thread::sleep(Duration::from_millis(5));
+        }
         assert_eq!(handle.shared.written.load(Ordering::Relaxed), 500);
-        // The periodic flush put everything in finished chunks.
         assert_eq!(handle.shared.on_disk.load(Ordering::Relaxed), 500);
         let report = handle.finish().unwrap();
         assert_eq!(report.metadata.message_count, 500);
@@ -785,13 +793,7 @@ mod tests {
         p.chunk_size_bytes = 16 * 1024;
         let cfg = p.validate().unwrap();
         let handle = WriterHandle::spawn(&bag, cfg.writer, cfg.flush_interval, cfg.queue_capacity).unwrap();
-        let topic = Arc::new(TopicMetadata {
-            name: "/joint_states".into(),
-            type_name: "sensor_msgs/msg/JointState".into(),
-            serialization_format: "cdr".into(),
-            offered_qos_profiles: vec![QosProfile::default()],
-            type_description_hash: String::new(),
-        });
+        let topic = joint_states_topic();
         for k in 0..3000u64 {
             let state = l04_msgs::sensor_msgs::JointState { position: (0..16).map(|j| (k * 16 + j) as f64).collect(), ..Default::default() };
             let meta = MessageMeta { log_time: 1_000_000_000 + k * 1_000_000, publish_time: 0, sequence: k as u32 + 1 };
