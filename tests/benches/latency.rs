@@ -12,7 +12,9 @@
 //!   inputs → command: from the tick's state and IMU both in hand to the command sent.
 //! Goals: separate p99 < 500 µs (issue 3), composed p99 state → command < 50 µs (issue 6).
 //! Runs in real time (absolute 1 kHz deadlines), in lockstep (as fast as the chain answers),
-//! and in real time with SCHED_FIFO + mlockall where the machine grants them.
+//! and in real time with SCHED_FIFO + mlockall where the machine grants them; the separate
+//! chain in real time also with the recorder writing every topic to a bag (issue 5: the
+//! recorder must not slow the control loop).
 
 use std::time::Duration;
 
@@ -29,9 +31,14 @@ struct Run {
     bridge: serde_json::Value,
 }
 
-fn run(chain: Chain, pacing: &str, fifo: bool) -> Run {
-    let label = format!("latency-{pacing}-{}-{fifo}", chain == Chain::Composed);
+fn run(chain: Chain, pacing: &str, fifo: bool, record: bool) -> Run {
+    let label = format!("latency-{pacing}-{}-{fifo}-{record}", chain == Chain::Composed);
     let mut suite = Suite::new(&label);
+    if record {
+        // Started first, as a user starts `ros2 bag record` before the robot.
+        let bag = suite.path("bag");
+        suite.spawn("recorder", &["-o", bag.to_str().unwrap()]);
+    }
     let (hw_summary, bridge_summary) = (suite.path("hw.json"), suite.path("bridge.json"));
     let (hw_arg, bridge_arg) = (hw_summary.to_str().unwrap().to_owned(), bridge_summary.to_str().unwrap().to_owned());
     // The torque loop above the simulator's: fake_hw 70, the chain 80 (as params/robot_rt.yaml).
@@ -74,6 +81,9 @@ fn run(chain: Chain, pacing: &str, fifo: bool) -> Run {
     let status = suite.wait("fake_hw", Duration::from_secs(120)).unwrap_or_else(|| panic!("fake_hw hung\n{}", suite.logs()));
     assert!(status.success(), "{}", suite.logs());
     suite.terminate(chain_name, Duration::from_secs(5));
+    if record {
+        suite.terminate("recorder", Duration::from_secs(5));
+    }
     let fifo_refused = suite.log(chain_name).contains("SCHED_FIFO") && suite.log(chain_name).contains("refused");
     if fifo && fifo_refused {
         println!("  (this machine refused SCHED_FIFO: the FIFO rows ran at normal priority)");
@@ -91,15 +101,18 @@ fn figures(v: &serde_json::Value) -> String {
 
 fn main() {
     println!("sensor → torque, 10 000 ticks standing after 1000 warm-up (this machine: 2 cores, shared)");
-    for (pacing, fifo) in [("realtime", false), ("lockstep", false), ("realtime", true)] {
-        for chain in [Chain::Separate, Chain::Composed] {
-            let r = run(chain, pacing, fifo);
+    let runs = [("realtime", false, false), ("lockstep", false, false), ("realtime", true, false), ("realtime", false, true), ("realtime", true, true)];
+    for (pacing, fifo, record) in runs {
+        let chains: &[Chain] = if record { &[Chain::Separate] } else { &[Chain::Separate, Chain::Composed] };
+        for &chain in chains {
+            let r = run(chain, pacing, fifo, record);
             let t = &r.hw["timing"];
             let name = match chain {
                 Chain::Separate => "separate",
                 Chain::Composed => "composed",
             };
             let sched = if fifo { "FIFO" } else { "other" };
+            let name = if record { "separate + recorder" } else { name };
             println!(
                 "{pacing:>8} {sched:>5} {name}: hw round trip {} | state → command {} | {:.1} Hz, {} missed real-time ticks, {} late commands",
                 figures(&serde_json::json!({"p50_us": t["latency_p50_us"], "p99_us": t["latency_p99_us"], "max_us": t["latency_max_us"]})),
