@@ -441,3 +441,36 @@ fn playing_a_bag_drives_a_subscriber_with_the_recorded_timing() {
         assert!(late * 200 <= errors_us.len(), "{late} of {} messages more than 1 ms off", errors_us.len());
     }
 }
+
+#[test]
+fn the_python_rosbags_reader_opens_the_bag_and_decodes_every_message() {
+    let _serial = serial();
+    let rec = recording();
+    let python = l04_tests::workspace_root().join(".venv/ros2-peer/bin/python");
+    assert!(python.exists(), "{} is missing: run launch_scripts/setup_ros2_peer.sh (test.sh does)", python.display());
+    let script = l04_tests::workspace_root().join("tests/rosbags_read.py");
+    let out = std::process::Command::new(&python).arg(&script).arg(&rec.bags[0]).output().expect("python runs");
+    assert!(out.status.success(), "rosbags could not read the bag: {}", String::from_utf8_lossy(&out.stderr));
+    let read: serde_json::Value = serde_json::from_slice(&out.stdout).expect("the script prints JSON");
+    // Per topic, what rosbags decoded = what the Rust reader holds (which the other test
+    // holds equal to the publishers' counters).
+    let ours = by_topic(&messages(&rec.bags[0]))
+        .into_iter()
+        .map(|(topic, list)| (topic, (list[0].topic.type_name.clone(), list.len() as u64)))
+        .collect::<BTreeMap<_, _>>();
+    let theirs = read["topics"].as_object().expect("topics").iter().map(|(topic, t)| (topic.clone(), (t["type"].as_str().unwrap().to_owned(), t["count"].as_u64().unwrap()))).collect::<BTreeMap<_, _>>();
+    assert_eq!(theirs, ours, "rosbags decoded other topics or counts");
+    assert_eq!(theirs["/hw/motor_state"].1, rec.fake_hw["published"]["/hw/motor_state"].as_u64().unwrap());
+    // rosbags' own RIHS01 from the recorded schema text equals the suite's hash.
+    assert_eq!(read["hashes"]["sensor_msgs/msg/JointState"], "RIHS01_a13ee3a330e346c9d87b5aa18d24e11690752bd33a0350f11c5882bc9179260e");
+    assert_eq!(read["hashes"]["l04_msgs/msg/GaitState"].as_str().unwrap(), <GaitState as l04_msgs::RosMessage>::type_hash().unwrap());
+    // Field values: the probe's command, and the joint states' names, sizes and stamps.
+    let t = &rec.twist;
+    assert_eq!(read["cmd_vel"], serde_json::json!([[t.linear.x, t.linear.y, t.angular.z]]));
+    let params = l04_params::Params::load(&l04_tests::workspace_root().join("params")).expect("params");
+    let names: Vec<String> = params.robot.joints().iter().map(|j| j.name.clone()).collect();
+    let js = &read["joint_states"];
+    assert_eq!(js["names"], serde_json::json!(names));
+    assert_eq!(js["last_position_len"], names.len());
+    assert_eq!((js["finite"].as_bool(), js["increasing"].as_bool()), (Some(true), Some(true)), "{js}");
+}
