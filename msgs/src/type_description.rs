@@ -211,6 +211,11 @@ impl Registry {
         Ok(())
     }
 
+    /// The `.msg` text of a registered message type (`pkg/msg/Name`).
+    pub fn msg_text(&self, type_name: &str) -> Option<&str> {
+        self.msgs.get(type_name).map(|t| t.as_ref())
+    }
+
     /// Every type name [`Self::describe`] answers for, sorted (a service brings four).
     pub fn type_names(&self) -> Vec<String> {
         let mut names: Vec<String> = self.msgs.keys().cloned().collect();

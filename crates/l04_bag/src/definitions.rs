@@ -8,7 +8,7 @@
 //! `std::set`), a bare `Name` meaning the type's own package.
 
 use std::borrow::Cow;
-use std::collections::{BTreeMap, BTreeSet, HashSet};
+use std::collections::{BTreeSet, HashSet};
 
 use l04_msgs::type_description::Registry;
 
@@ -43,7 +43,7 @@ pub struct MessageDefinition {
 /// others with [`TypeCatalog::insert_msg`].
 #[derive(Clone, Debug)]
 pub struct TypeCatalog {
-    texts: BTreeMap<String, Cow<'static, str>>,
+    /// The texts and their hashes: `l04_msgs`' registry, the one store of definitions.
     registry: Registry,
 }
 
@@ -56,25 +56,19 @@ impl Default for TypeCatalog {
 impl TypeCatalog {
     /// Every message of `l04_msgs::MESSAGE_DEFINITIONS`.
     pub fn builtin() -> Self {
-        let texts = l04_msgs::MESSAGE_DEFINITIONS
-            .iter()
-            .map(|&(pkg, name, text)| (format!("{pkg}/msg/{name}"), Cow::Borrowed(text)))
-            .collect();
-        Self { texts, registry: Registry::builtin() }
+        Self { registry: Registry::builtin() }
     }
 
     /// Adds or replaces a message type (`pkg/msg/Name`) given its `.msg` text.
     pub fn insert_msg(&mut self, type_name: &str, text: impl Into<Cow<'static, str>>) -> Result<(), DefinitionError> {
         split_type_name(type_name)?;
-        let text = text.into();
-        self.registry.insert_msg(type_name, text.clone())?;
-        self.texts.insert(type_name.to_owned(), text);
+        self.registry.insert_msg(type_name, text)?;
         Ok(())
     }
 
     /// The `.msg` text of a known type.
     pub fn text(&self, type_name: &str) -> Option<&str> {
-        self.texts.get(type_name).map(|t| t.as_ref())
+        self.registry.msg_text(type_name)
     }
 
     /// The RIHS01 hash (`RIHS01_<hex>`) of a known type, as rosbag2 writes `topic_type_hash`.
@@ -102,8 +96,8 @@ impl TypeCatalog {
             return Err(DefinitionError::TooDeep(root.to_owned()));
         }
         let text = self
-            .texts
-            .get(type_name)
+            .registry
+            .msg_text(type_name)
             .ok_or_else(|| DefinitionError::NotFound { type_name: type_name.to_owned(), needed_by: root.to_owned() })?;
         let (package, _) = split_type_name(type_name)?;
         let mut out = text.to_string();
