@@ -446,8 +446,7 @@ fn playing_a_bag_drives_a_subscriber_with_the_recorded_timing() {
 fn the_python_rosbags_reader_opens_the_bag_and_decodes_every_message() {
     let _serial = serial();
     let rec = recording();
-    let python = l04_tests::workspace_root().join(".venv/ros2-peer/bin/python");
-    assert!(python.exists(), "{} is missing: run launch_scripts/setup_ros2_peer.sh (test.sh does)", python.display());
+    let python = l04_tests::peer_python();
     let script = l04_tests::workspace_root().join("tests/rosbags_read.py");
     let out = std::process::Command::new(&python).arg(&script).arg(&rec.bags[0]).output().expect("python runs");
     assert!(out.status.success(), "rosbags could not read the bag: {}", String::from_utf8_lossy(&out.stderr));
@@ -467,8 +466,7 @@ fn the_python_rosbags_reader_opens_the_bag_and_decodes_every_message() {
     // Field values: the probe's command, and the joint states' names, sizes and stamps.
     let t = &rec.twist;
     assert_eq!(read["cmd_vel"], serde_json::json!([[t.linear.x, t.linear.y, t.angular.z]]));
-    let params = l04_params::Params::load(&l04_tests::workspace_root().join("params")).expect("params");
-    let names: Vec<String> = params.robot.joints().iter().map(|j| j.name.clone()).collect();
+    let names = l04_tests::joint_names();
     let js = &read["joint_states"];
     assert_eq!(js["names"], serde_json::json!(names));
     assert_eq!(js["last_position_len"], names.len());

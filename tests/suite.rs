@@ -387,8 +387,7 @@ fn a_bad_param_file_stops_the_node_naming_file_and_key() {
 #[test]
 fn a_real_ros2_peer_sees_the_graph_receives_joint_states_and_calls_stand() {
     let _serial = serial();
-    let python = l04_tests::workspace_root().join(".venv/ros2-peer/bin/python");
-    assert!(python.exists(), "{} is missing: run launch_scripts/setup_ros2_peer.sh (test.sh does)", python.display());
+    let python = l04_tests::peer_python();
     let mut suite = Suite::new("ros2-peer");
     suite
         .spawn("fake_hw", &["--ros-args", "-p", "duration_s:=120.0"])
@@ -435,7 +434,7 @@ fn a_real_ros2_peer_sees_the_graph_receives_joint_states_and_calls_stand() {
     }
     assert!(report["services"]["/l04/stand"].as_array().is_some_and(|t| t.iter().any(|t| t == "std_srvs/srv/Trigger")), "services: {}", report["services"]);
     assert!(report["joint_states"].as_u64().unwrap() >= 200, "{}", report["joint_states"]);
-    let names: Vec<String> = params_joint_names();
+    let names: Vec<String> = l04_tests::joint_names();
     assert_eq!(report["names"], serde_json::json!(names));
     assert_eq!(report["stand"]["success"], true, "{}\n{}", report["stand"], suite.logs());
     assert!(report["stand"]["message"].as_str().unwrap().contains("stand"));
@@ -454,9 +453,6 @@ fn a_real_ros2_peer_sees_the_graph_receives_joint_states_and_calls_stand() {
     assert!(suite.log("pd").contains("parameter kp_scale = Double(0.8)"), "{}", suite.log("pd"));
 }
 
-fn params_joint_names() -> Vec<String> {
-    l04_tests::params().robot.joints().iter().map(|j| j.name.clone()).collect()
-}
 
 /// The committed 40 → 6 fixture policy with params/'s contract written into it.
 fn fixture_policy_with_contract(dir: &std::path::Path) -> std::path::PathBuf {

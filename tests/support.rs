@@ -13,12 +13,24 @@ pub fn params_dir() -> PathBuf {
     workspace_root().join("params")
 }
 
+/// The test venv's Python (rclpy peer, rosbags), made by launch_scripts/setup_ros2_peer.sh.
+pub fn peer_python() -> PathBuf {
+    let python = workspace_root().join(".venv/ros2-peer/bin/python");
+    assert!(python.exists(), "{} is missing: run launch_scripts/setup_ros2_peer.sh (test.sh does)", python.display());
+    python
+}
+
 pub fn model_path() -> PathBuf {
     workspace_root().join("models/l04.xml")
 }
 
 pub fn params() -> l04_params::Params {
     l04_params::Params::load(&params_dir()).unwrap_or_else(|e| panic!("{e}"))
+}
+
+/// robot.yaml's joint names in canonical order.
+pub fn joint_names() -> Vec<String> {
+    params().robot.joints().iter().map(|j| j.name.clone()).collect()
 }
 
 pub use l04_math::SeededRng as Rng;
