@@ -472,3 +472,140 @@ fn the_python_rosbags_reader_opens_the_bag_and_decodes_every_message() {
     assert_eq!(js["last_position_len"], names.len());
     assert_eq!((js["finite"].as_bool(), js["increasing"].as_bool()), (Some(true), Some(true)), "{js}");
 }
+
+/// A 60 s lockstep walk of the whole suite with the committed policy, recorded: the bag
+/// holds every message its publishers sent, Python's rosbags reads it, and replaying the
+/// policy offline through the bag gives every recorded action again, bit for bit.
+#[test]
+fn a_60_s_walk_is_recorded_whole_and_the_policy_replays_bit_for_bit() {
+    let _serial = serial();
+    let dir = tempfile::tempdir().expect("temp dir");
+    let bag = dir.path().join("walk");
+    let path = |p: &Path| p.to_str().unwrap().to_owned();
+    let (summary_hw, summary_bridge) = (dir.path().join("fake_hw.json"), dir.path().join("bridge.json"));
+    let model = l04_tests::workspace_root().join("models/policy.onnx");
+    let model_arg = format!("model_file:={}", model.display());
+    let mut suite = Suite::new("recorder-walk");
+    suite.spawn("recorder", &["-o", &path(&bag)]);
+    wait_for_log(&suite, "recorder", &[" recorder: recording bag="], Duration::from_secs(20));
+    let mut probe = Probe::new(&suite);
+    let cmd_pub = probe.shell.publisher::<Twist>("/cmd_vel", l04_ros::qos::default()).expect("cmd_vel publisher");
+    suite
+        .spawn("bridge", &["--summary", &path(&summary_bridge)])
+        .spawn("gait", &["--ros-args", "-p", "expect_policy:=true", "-p", "action_wait_s:=0.05"])
+        .spawn("policy", &["--ros-args", "-p", &model_arg, "-p", "input_wait_s:=0.05"])
+        .spawn("pd", &[
+            "--ros-args", "-p", "startup_mode:=walk", "-p", "startup_delay_s:=0.2", "-p", "stand_ramp_s:=0.5",
+            "-p", "input_wait_s:=0.05", "-p", "use_sim_time:=true", "-p", "policy_timeout_s:=0.5",
+        ]);
+    let topics = ["/joint_states", "/imu/data", "/joint_targets", "/gait/state", "/policy/action", "/l04/mode", "/cmd_vel"];
+    let deadline = Instant::now() + Duration::from_secs(30);
+    while !topics.iter().all(|t| suite.log("recorder").contains(&format!("topic={t} publishers=1"))) {
+        assert!(Instant::now() < deadline, "the recorder never saw every controller publisher\n{}", suite.logs());
+        probe.spin_until(Duration::from_millis(100), |_| false);
+    }
+    let mut args = vec!["--summary".to_owned(), path(&summary_hw)];
+    for w in ["hw/motor_state=2", "hw/imu=2", "/clock=2", "sim/odom=1", "sim/feet=1"] {
+        args.extend(["--wait-for-subscribers".to_owned(), w.to_owned()]);
+    }
+    args.extend(["--ros-args", "-p", "duration_s:=60.0", "-p", "lockstep_timeout_s:=2.0", "-p", "seed:=5"].map(String::from));
+    suite.spawn("fake_hw", &args.iter().map(String::as_str).collect::<Vec<_>>());
+    // A user steering: forward, then turning, then stop (by wall clock, 10 Hz).
+    let started = Instant::now();
+    let mut last_sent = started - Duration::from_secs(1);
+    let deadline = started + Duration::from_secs(400);
+    let status = loop {
+        if let Some(status) = suite.wait("fake_hw", Duration::ZERO) {
+            break status;
+        }
+        suite.assert_alive("fake_hw");
+        assert!(Instant::now() < deadline, "fake_hw did not finish\n{}", suite.logs());
+        if last_sent.elapsed() > Duration::from_millis(100) {
+            let (vx, wz) = match started.elapsed().as_secs() {
+                0..25 => (0.3, 0.0),
+                25..50 => (0.0, 0.4),
+                _ => (0.0, 0.0),
+            };
+            let twist = Twist { linear: Vector3 { x: vx, y: 0.0, z: 0.0 }, angular: Vector3 { x: 0.0, y: 0.0, z: wz } };
+            cmd_pub.publish(twist).expect("cmd_vel published");
+            last_sent = Instant::now();
+        }
+        probe.spin_until(Duration::from_millis(20), |_| false);
+    };
+    assert!(status.success(), "fake_hw failed\n{}", suite.logs());
+    for name in ["pd", "policy", "gait", "bridge"] {
+        assert!(suite.terminate(name, Duration::from_secs(10)).is_some_and(|s| s.success()), "{name} did not stop\n{}", suite.logs());
+    }
+    drop(cmd_pub);
+    probe.spin_until(Duration::from_millis(1000), |_| false);
+    assert!(suite.terminate("recorder", Duration::from_secs(30)).is_some_and(|s| s.success()), "recorder did not stop\n{}", suite.logs());
+    let logs = suite.logs();
+    let (fake_hw, bridge) = (read_json(&summary_hw), read_json(&summary_bridge));
+
+    // Zero loss: the publishers' own counters, and every single-publisher topic's sequence numbers.
+    let all = messages(&bag);
+    let topics = by_topic(&all);
+    let count = |t: &str| topics.get(t).map_or(0, Vec::len) as u64;
+    assert_eq!(fake_hw["ticks"].as_u64(), Some(60_000), "{fake_hw}");
+    for (topic, sent) in [
+        ("/hw/motor_state", fake_hw["published"]["/hw/motor_state"].as_u64()),
+        ("/hw/imu", fake_hw["published"]["/hw/imu"].as_u64()),
+        ("/sim/odom", fake_hw["published"]["/sim/odom"].as_u64()),
+        ("/joint_states", bridge["states"].as_u64()),
+        ("/imu/data", bridge["imus"].as_u64()),
+        ("/hw/motor_command", bridge["commands"].as_u64()),
+    ] {
+        assert_eq!(Some(count(topic)), sent, "{topic}: {} in the bag\n{logs}", count(topic));
+    }
+    assert_eq!(count("/joint_targets"), 60_000);
+    assert_eq!(count("/gait/state"), 60_000 / 25);
+    for (topic, list) in &topics {
+        if !["/diagnostics", "/cmd_vel"].contains(&topic.as_str()) {
+            assert_sequences_complete(topic, list);
+        }
+    }
+    // The robot walked the whole minute (no fall: pd never left walk).
+    let modes: Vec<ControlMode> = decode_all(&topics["/l04/mode"]);
+    assert_eq!(modes.iter().filter(|m| m.mode == ControlMode::WALK).count(), 1, "{modes:?}");
+    assert_eq!(modes.last().map(|m| m.mode), Some(ControlMode::WALK), "{modes:?}");
+    let actions = count("/policy/action");
+    println!("60 s walk: {} messages, {actions} policy actions, {} commands", all.len(), count("/cmd_vel"));
+
+    // Python's rosbags decodes every message; its counts are ours.
+    let out = std::process::Command::new(l04_tests::peer_python()).arg(l04_tests::workspace_root().join("tests/rosbags_read.py")).arg(&bag).output().expect("python runs");
+    assert!(out.status.success(), "rosbags could not read the bag: {}", String::from_utf8_lossy(&out.stderr));
+    let read: serde_json::Value = serde_json::from_slice(&out.stdout).expect("the script prints JSON");
+    let theirs: BTreeMap<String, u64> = read["topics"].as_object().unwrap().iter().map(|(t, v)| (t.clone(), v["count"].as_u64().unwrap())).collect();
+    let ours: BTreeMap<String, u64> = topics.iter().map(|(t, l)| (t.clone(), l.len() as u64)).collect();
+    assert_eq!(theirs, ours, "rosbags' counts per topic");
+    assert_eq!(read["joint_states"]["increasing"].as_bool(), Some(true));
+
+    // Offline replay: every recorded action again, bit for bit.
+    let replay = |model: &Path| {
+        let out = std::process::Command::new(l04_tests::launch::binary("l04")).arg("--params").arg(l04_tests::params_dir()).args(["bag", "replay-policy"]).arg(&bag).arg(model).output().expect("l04 runs");
+        (out.status.success(), String::from_utf8_lossy(&out.stdout).into_owned() + &String::from_utf8_lossy(&out.stderr))
+    };
+    let (ok, text) = replay(&model);
+    println!("{text}");
+    let warnings: Vec<&str> = logs.lines().filter(|l| l.contains("policy") && l.contains("WARN")).collect();
+    assert!(ok, "the replay differs from the recording:\n{text}\npolicy's warnings:\n{}", warnings.join("\n"));
+    let identical: u64 = text.split("identical bit for bit ").nth(1).and_then(|s| s.split(',').next()).and_then(|s| s.parse().ok()).expect(&text);
+    assert!(identical == actions && actions >= 2300, "{identical} identical of {actions} recorded actions\n{text}");
+    // A model with the same contract but other weights (a constant answer) is caught.
+    let params = l04_tests::params();
+    let policy = l04_params::load_policy(&l04_tests::params_dir(), &params.robot).unwrap();
+    let contract = policy.contract(&params.robot, &params.gait);
+    let layer = l04_policy::export::DenseLayer {
+        inputs: policy.observation.size(),
+        outputs: l04_math::ACTION_SIZE,
+        weight: vec![0.0; policy.observation.size() * l04_math::ACTION_SIZE],
+        bias: vec![0.001; l04_math::ACTION_SIZE],
+    };
+    let other = dir.path().join("other.onnx");
+    let bytes = l04_policy::export::mlp_to_onnx(&l04_policy::export::MlpExport {
+        layers: &[layer], elu_alpha: 1.0, normalize: None, metadata: &contract, producer: "recorder test",
+    });
+    std::fs::write(&other, bytes).unwrap();
+    let (ok, text) = replay(&other);
+    assert!(!ok && text.contains(&format!("{actions} steps differ")), "another model's answers were not all reported:\n{text}");
+}

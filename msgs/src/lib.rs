@@ -444,6 +444,7 @@ pub mod l04_msgs {
         pub header: std_msgs::Header,
         pub gait_tick: u64,
         pub action: [f64; 6],
+        pub command: [f64; 3],
     }
 
     ros_message!(MotorState, "l04_msgs", "MotorState", "../l04_msgs/msg/MotorState.msg");

@@ -41,7 +41,7 @@ const KNOWN: &[(&str, &str)] = &[
     ("l04_msgs/msg/JointTargets", "RIHS01_6527db454ffd41cfb134aa7cb737f6c3e542e7605467db99bd24518d249e023d"),
     ("l04_msgs/msg/MotorCommand", "RIHS01_3d3d162a1d1978e8c40065fd5adbd7687f2096180745259b3171dc5757bbca4f"),
     ("l04_msgs/msg/MotorState", "RIHS01_919c4659bc08ebc77c4fab827ba47b25a52c9a2440e6818d49f7782922e96425"),
-    ("l04_msgs/msg/PolicyAction", "RIHS01_b5e61a46d4f0eb56d95cc6e674e54617ad54ee805232081d74ec27d94c4643a4"),
+    ("l04_msgs/msg/PolicyAction", "RIHS01_ca5c6352ed62c3c489ad8943d04492891b45cc266951f70a2d584e2efd79fe42"),
     ("nav_msgs/msg/Odometry", "RIHS01_3cc97dc7fb7502f8714462c526d369e35b603cfc34d946e3f2eda2766dfec6e0"),
     ("rosgraph_msgs/msg/Clock", "RIHS01_692f7a66e93a3c83e71765d033b60349ba68023a8c689a79e48078bcb5c58564"),
     ("sensor_msgs/msg/Imu", "RIHS01_7d9a00ff131080897a5ec7e26e315954b8eae3353c3f995c55faf71574000b5b"),

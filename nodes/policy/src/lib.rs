@@ -9,9 +9,13 @@
 use l04_math::{ACTION_SIZE, ImuSample, LowerBodyJoints, ObservationBuilder, ObservationInputs, roll_pitch};
 use l04_msgs::geometry_msgs::Twist;
 use l04_msgs::l04_msgs::{GaitState, PolicyAction};
+use l04_msgs::sensor_msgs::{Imu, JointState};
+use std::collections::VecDeque;
 use l04_params::{Params, Policy};
-use l04_policy::Mlp;
+use l04_policy::{ContractStatus, Mlp};
 use thiserror::Error;
+
+pub mod replay;
 
 const N: usize = LowerBodyJoints::COUNT;
 
@@ -32,6 +36,26 @@ pub enum Skip {
     NonFiniteAction { index: usize },
 }
 
+/// Why the model could not be used.
+#[derive(Debug, Error)]
+pub enum LoadError {
+    #[error("{path}: {source}")]
+    Model { path: std::path::PathBuf, source: l04_policy::PolicyError },
+    #[error("{path}: {source}")]
+    Contract { path: std::path::PathBuf, source: l04_policy::ContractError },
+}
+
+/// Loads policy.yaml's `model_file` and checks its contract against params/ (the first
+/// difference named), as the node does before it starts and the offline replay before it runs.
+pub fn load_checked(params: &Params, policy: &Policy) -> Result<(Mlp, ContractStatus), LoadError> {
+    let path = &policy.params.model_file;
+    let mlp = Mlp::load(path).map_err(|source| LoadError::Model { path: path.clone(), source })?;
+    let contract = policy.contract(&params.robot, &params.gait);
+    let status = l04_policy::contract::check(&mlp, &contract, policy.observation.size(), ACTION_SIZE)
+        .map_err(|source| LoadError::Contract { path: path.clone(), source })?;
+    Ok((mlp, status))
+}
+
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub struct PolicyCounters {
     pub steps: u64,
@@ -45,6 +69,56 @@ pub struct PolicyCounters {
 pub struct StampedImu {
     pub stamp_s: f64,
     pub sample: ImuSample,
+}
+
+/// The recent joint states and IMU samples a policy step picks its inputs from: its own
+/// (stamped with the gait state's stamp: bridge publishes them with the stamp gait computed
+/// the step from), else the newest. Keeping only the newest would hand a step the next
+/// tick's sample whenever the hardware ticked again before the step ran (found by
+/// `l04 bag replay-policy`); the trainer observes the step's own tick.
+#[derive(Clone, Debug, Default)]
+pub struct RecentInputs {
+    joints: VecDeque<(f64, JointState)>,
+    imus: VecDeque<StampedImu>,
+}
+
+/// Samples kept per input: the 1 kHz samples of the few ms a step waits at most.
+const KEEP_SAMPLES: usize = 64;
+
+impl RecentInputs {
+    pub fn push_joint_state(&mut self, js: JointState) {
+        push_bounded(&mut self.joints, (js.header.stamp.as_secs_f64(), js));
+    }
+
+    /// False (and nothing kept) for an orientation that cannot be normalised.
+    pub fn push_imu(&mut self, imu: &Imu) -> bool {
+        let Some(sample) = l04_ros::convert::imu_sample(imu) else { return false };
+        push_bounded(&mut self.imus, StampedImu { stamp_s: imu.header.stamp.as_secs_f64(), sample });
+        true
+    }
+
+    /// Both inputs have reached the step stamped `stamp_s`.
+    pub fn ready(&self, stamp_s: f64) -> bool {
+        self.joints.back().is_some_and(|j| j.0 >= stamp_s) && self.imus.back().is_some_and(|i| i.stamp_s >= stamp_s)
+    }
+
+    /// The step's joint state `(stamp, q, q̇)` and IMU sample.
+    pub fn for_step(&self, stamp_s: f64) -> (Option<(f64, &[f64], &[f64])>, Option<&StampedImu>) {
+        let joint = own_or_newest(&self.joints, stamp_s, |j| j.0).map(|(s, j)| (*s, j.position.as_slice(), j.velocity.as_slice()));
+        (joint, own_or_newest(&self.imus, stamp_s, |i| i.stamp_s))
+    }
+}
+
+fn push_bounded<T>(queue: &mut VecDeque<T>, item: T) {
+    if queue.len() == KEEP_SAMPLES {
+        queue.pop_front();
+    }
+    queue.push_back(item);
+}
+
+/// The sample stamped `stamp_s`, else the newest one.
+fn own_or_newest<T>(queue: &VecDeque<T>, stamp_s: f64, stamp: impl Fn(&T) -> f64) -> Option<&T> {
+    queue.iter().rev().find(|x| stamp(x) == stamp_s).or_else(|| queue.back())
 }
 
 /// One policy step's observation and its action mapping, exactly as params/policy.yaml
@@ -125,6 +199,14 @@ impl Observer {
         true
     }
 
+    /// Holds `command` as the smoothed command from `now_s` on (target and value alike): the
+    /// offline replay gives each step the command its recorded action says it used.
+    pub fn hold_command(&mut self, command: [f64; 3], now_s: f64) {
+        self.command = command;
+        self.target = command;
+        self.last_command_s = Some(now_s);
+    }
+
     /// Step T's observation from its gait state, the joint state `(stamp, q, q̇)` (canonical
     /// order) and the base-frame IMU sample; stale or malformed inputs are refused.
     pub fn observe(&mut self, gait: &GaitState, joint: Option<(f64, &[f64], &[f64])>, imu: Option<&StampedImu>) -> Result<&[f64], Skip> {
@@ -201,12 +283,14 @@ pub struct PolicyNode {
     mlp: Mlp,
     observer: Observer,
     raw: [f64; ACTION_SIZE],
+    /// The last step's gait mode: the episode starts at the first stepping step.
+    last_gait_mode: Option<u8>,
     pub counters: PolicyCounters,
 }
 
 impl PolicyNode {
     pub fn new(params: &Params, policy: Policy, mlp: Mlp) -> Self {
-        Self { mlp, observer: Observer::new(params, policy), raw: [0.0; ACTION_SIZE], counters: PolicyCounters::default() }
+        Self { mlp, observer: Observer::new(params, policy), raw: [0.0; ACTION_SIZE], last_gait_mode: None, counters: PolicyCounters::default() }
     }
 
     pub fn policy(&self) -> &Policy {
@@ -221,6 +305,11 @@ impl PolicyNode {
     /// Episode start (pd entered walk): history and last action from the current values.
     pub fn reset(&mut self) {
         self.observer.reset();
+    }
+
+    /// The offline replay: the step stamped `now_s` uses `command` (its recorded one).
+    pub fn hold_command(&mut self, command: [f64; 3], now_s: f64) {
+        self.observer.hold_command(command, now_s);
     }
 
     /// A `/cmd_vel` message received at `now_s` (hardware time): clamped to the limits; a
@@ -244,9 +333,46 @@ impl PolicyNode {
     }
 
     fn try_step(&mut self, gait: &GaitState, joint: Option<(f64, &[f64], &[f64])>, imu: Option<&StampedImu>) -> Result<PolicyAction, Skip> {
+        // The episode starts where the trainer's does: at the first stepping step, with a
+        // fresh history. Keyed on the gait state itself, so a run and its replay agree.
+        let starts = gait.mode != GaitState::STANDING && self.last_gait_mode.is_none_or(|m| m == GaitState::STANDING);
+        self.last_gait_mode = Some(gait.mode);
+        if starts {
+            self.observer.reset();
+        }
         let obs = self.observer.observe(gait, joint, imu)?;
         self.mlp.run_f64(obs, &mut self.raw)?;
         let action = self.observer.act(&self.raw)?;
-        Ok(PolicyAction { header: gait.header.clone(), gait_tick: gait.tick, action })
+        Ok(PolicyAction { header: gait.header.clone(), gait_tick: gait.tick, action, command: self.observer.command() })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use l04_msgs::builtin_interfaces::Time;
+
+    fn js(ms: u32, q0: f64) -> JointState {
+        let mut j = JointState::default();
+        j.header.stamp = Time { sec: 0, nanosec: ms * 1_000_000 };
+        j.position = vec![q0];
+        j.velocity = vec![0.0];
+        j
+    }
+
+    #[test]
+    fn a_step_takes_its_own_samples_else_the_newest() {
+        let mut inputs = RecentInputs::default();
+        for ms in 1..=3 {
+            inputs.push_joint_state(js(ms, f64::from(ms)));
+        }
+        let own = |i: &RecentInputs, s: f64| i.for_step(s).0.map(|(_, q, _)| q[0]);
+        assert_eq!(own(&inputs, 0.002), Some(2.0), "tick 3 arrived before the step of tick 2 ran");
+        assert_eq!(own(&inputs, 0.0025), Some(3.0));
+        assert!(inputs.for_step(0.002).1.is_none() && !inputs.ready(0.002), "no IMU yet");
+        for ms in 0..(KEEP_SAMPLES as u32 + 5) {
+            inputs.push_joint_state(js(10 + ms, 0.0));
+        }
+        assert_eq!(inputs.joints.len(), KEEP_SAMPLES);
     }
 }

@@ -1,5 +1,5 @@
 //! policy: runs [`l04_policy_node::PolicyNode`] on every `gait/state` (40 Hz).
-//! Subscribes `gait/state`, `joint_states`, `imu/data`, `cmd_vel`, `l04/mode`; publishes
+//! Subscribes `gait/state`, `joint_states`, `imu/data`, `cmd_vel`; publishes
 //! `policy/action`, `/diagnostics`. Refuses to start on a model whose contract differs from
 //! params/ (naming the first difference); a model without contract metadata starts with a
 //! loud warning after the size check.
@@ -9,11 +9,11 @@ use std::time::{Duration, Instant};
 use clap::Parser;
 use l04_math::ACTION_SIZE;
 use l04_msgs::geometry_msgs::Twist;
-use l04_msgs::l04_msgs::{ControlMode, GaitState, PolicyAction};
+use l04_msgs::l04_msgs::{GaitState, PolicyAction};
 use l04_msgs::sensor_msgs::{Imu, JointState};
 use l04_params::PolicyParams;
-use l04_policy::{ContractStatus, Mlp};
-use l04_policy_node::{PolicyNode, StampedImu};
+use l04_policy::ContractStatus;
+use l04_policy_node::{PolicyNode, RecentInputs};
 use l04_ros::{CommonArgs, Diagnostics, Level, LoopStats, NodeError, NodeShell, RosArgs, Setup, qos};
 
 /// The exported policy at 40 Hz. Parameters: params/policy.yaml.
@@ -33,9 +33,8 @@ fn run(argv: Vec<String>, ros: RosArgs) -> Result<(), NodeError> {
     let dir = cli.common.params_dir.clone().unwrap_or_else(l04_params::default_params_dir);
     let Setup { params, config, ros } = l04_ros::setup::<PolicyParams>("policy", "policy.yaml", &cli.common, ros)?;
     let policy = l04_params::Policy::from_params(config, &params.robot, &dir.join(l04_params::POLICY_FILE))?;
-    let mlp = Mlp::load(&policy.params.model_file).map_err(NodeError::node)?;
-    let contract = policy.contract(&params.robot, &params.gait);
-    match l04_policy::contract::check(&mlp, &contract, policy.observation.size(), ACTION_SIZE).map_err(NodeError::node)? {
+    let (mlp, status) = l04_policy_node::load_checked(&params, &policy).map_err(NodeError::node)?;
+    match status {
         ContractStatus::Matches => tracing::info!("{}: contract matches params/", policy.params.model_file.display()),
         ContractStatus::SizesOnly => tracing::warn!(
             "{}: NO CONTRACT METADATA — only the sizes ({} -> {}) were checked; observation order, scales and joint order are unverified",
@@ -56,34 +55,26 @@ fn run(argv: Vec<String>, ros: RosArgs) -> Result<(), NodeError> {
     let js_sub = shell.subscription::<JointState>("joint_states", qos::control())?;
     let imu_sub = shell.subscription::<Imu>("imu/data", qos::control())?;
     let cmd_sub = shell.subscription::<Twist>("cmd_vel", qos::default())?;
-    let mode_sub = shell.subscription::<ControlMode>("l04/mode", qos::latched())?;
 
-    let mut joint: Option<JointState> = None;
-    let mut imu: Option<StampedImu> = None;
+    let mut inputs = RecentInputs::default();
+    let mut not_own: u64 = 0;
     let mut last_stamp_s = 0.0;
     let mut stats = LoopStats::new(late_after);
     let mut last_skip = None;
     let mut skipped_reported = 0;
-    let drain = |joint: &mut Option<JointState>, imu: &mut Option<StampedImu>| {
+    let drain = |inputs: &mut RecentInputs| {
         while let Ok(Some((m, _))) = js_sub.take() {
-            *joint = Some(m);
+            inputs.push_joint_state(m);
         }
         while let Ok(Some((m, _))) = imu_sub.take() {
-            if let Some(sample) = l04_ros::convert::imu_sample(&m) {
-                *imu = Some(StampedImu { stamp_s: m.header.stamp.as_secs_f64(), sample });
-            }
+            inputs.push_imu(&m);
         }
     };
     tracing::info!("policy up: {} observations -> {} actions", node.policy().observation.size(), ACTION_SIZE);
 
     while shell.running() {
         shell.wait(Duration::from_millis(100));
-        drain(&mut joint, &mut imu);
-        while let Ok(Some((mode, _))) = mode_sub.take() {
-            if mode.mode == ControlMode::WALK {
-                node.reset();
-            }
-        }
+        drain(&mut inputs);
         while let Ok(Some((twist, _))) = cmd_sub.take() {
             if !node.set_command(&twist, last_stamp_s) {
                 tracing::warn!("cmd_vel with a non-finite value refused");
@@ -95,16 +86,22 @@ fn run(argv: Vec<String>, ros: RosArgs) -> Result<(), NodeError> {
             last_stamp_s = stamp_s;
             // The step's own joint state and IMU sample (bridge publishes them with the stamp
             // gait computed this step from): wait briefly, so lockstep runs see the same inputs.
-            let ready = |j: &Option<JointState>, i: &Option<StampedImu>| {
-                j.as_ref().is_some_and(|j| j.header.stamp.as_secs_f64() >= stamp_s) && i.as_ref().is_some_and(|i| i.stamp_s >= stamp_s)
-            };
             let deadline = started + input_wait;
-            while !ready(&joint, &imu) && Instant::now() < deadline && shell.running() {
+            while !inputs.ready(stamp_s) && Instant::now() < deadline && shell.running() {
                 shell.wait(deadline.saturating_duration_since(Instant::now()));
-                drain(&mut joint, &mut imu);
+                drain(&mut inputs);
             }
-            let js = joint.as_ref().map(|j| (j.header.stamp.as_secs_f64(), j.position.as_slice(), j.velocity.as_slice()));
-            match node.step(&gait, js, imu.as_ref()) {
+            let (js, imu) = inputs.for_step(stamp_s);
+            if js.is_some_and(|j| j.0 != stamp_s) || imu.is_some_and(|i| i.stamp_s != stamp_s) {
+                not_own += 1;
+                if not_own.is_power_of_two() {
+                    tracing::warn!(
+                        "policy step {}: its own joint state / IMU sample had not arrived within input_wait_s; observed the stamps {:?} / {:?} ({not_own} such steps)",
+                        gait.tick, js.map(|j| j.0), imu.map(|i| i.stamp_s)
+                    );
+                }
+            }
+            match node.step(&gait, js, imu) {
                 Ok(action) => {
                     if let Err(e) = action_pub.publish(action) {
                         tracing::warn!("action not published: {e:?}");

@@ -1,4 +1,4 @@
-//! `l04 bag info | repair | play`: the recorder's bags (rosbag2, MCAP storage), as
+//! `l04 bag info | repair | play | replay-policy` (the last in [`crate::replay`]): the recorder's bags (rosbag2, MCAP storage), as
 //! `ros2 bag info`, `ros2 bag reindex` and `ros2 bag play` do for a ROS 2 install.
 //!
 //! Playback publishes each message's recorded CDR bytes as they are, through raw DDS
@@ -33,6 +33,9 @@ pub enum BagCommand {
     },
     /// Publish the bag's messages with their recorded timing (like `ros2 bag play`).
     Play(PlayArgs),
+    /// Feed a recorded run's policy inputs through MODEL again and compare every answer with
+    /// the recorded /policy/action (bit for bit unless --tolerance). Exit 1 on a difference.
+    ReplayPolicy(crate::replay::ReplayArgs),
 }
 
 #[derive(Args)]
@@ -93,9 +96,16 @@ pub enum BagCliError {
     Arg(&'static str, &'static str, f64),
     #[error("topic {0} is not in the bag (its topics: {1})")]
     NoSuchTopic(String, String),
+    #[error(transparent)]
+    Params(#[from] l04_params::ParamsError),
+    #[error(transparent)]
+    Model(#[from] l04_policy_node::LoadError),
+    #[error("{differing} policy steps differ from the recording ({compared} compared)")]
+    ReplayDiffers { differing: usize, compared: usize },
 }
 
-pub fn run(command: BagCommand) -> Result<(), BagCliError> {
+/// `params_dir`: the robot description replay-policy builds the observation from.
+pub fn run(command: BagCommand, params_dir: PathBuf) -> Result<(), BagCliError> {
     match command {
         BagCommand::Info { bag } => {
             let reader = open(&bag)?;
@@ -108,6 +118,7 @@ pub fn run(command: BagCommand) -> Result<(), BagCliError> {
             Ok(())
         }
         BagCommand::Play(args) => play(args),
+        BagCommand::ReplayPolicy(args) => crate::replay::replay_policy(args, params_dir),
     }
 }
 

@@ -9,6 +9,7 @@ use std::process::ExitCode;
 mod bag;
 mod policy;
 mod preflight;
+mod replay;
 mod ros;
 
 use clap::{Args, Parser, Subcommand};
@@ -57,7 +58,8 @@ enum Command {
     /// Exported policies: inspect, contract, eval.
     #[command(subcommand)]
     Policy(policy::PolicyCommand),
-    /// rosbag2 bags (the recorder's): info, repair after a kill, play with recorded timing.
+    /// rosbag2 bags (the recorder's): info, repair after a kill, play with recorded timing,
+    /// replay the policy offline against its recorded actions.
     #[command(subcommand)]
     Bag(bag::BagCommand),
 }
@@ -179,7 +181,7 @@ fn run(cli: Cli) -> Result<(), CliError> {
         Command::Mode(args) => return Ok(ros::mode(args)?),
         Command::Watch(args) => return Ok(ros::watch(args)?),
         Command::CmdVel(args) => return Ok(ros::cmd_vel(args)?),
-        Command::Bag(command) => return Ok(bag::run(command)?),
+        Command::Bag(command) => return Ok(bag::run(command, cli.params.unwrap_or_else(l04_params::default_params_dir))?),
         _ => {}
     }
     let dir = cli.params.unwrap_or_else(l04_params::default_params_dir);
