@@ -474,8 +474,9 @@ fn the_python_rosbags_reader_opens_the_bag_and_decodes_every_message() {
 }
 
 /// A 60 s lockstep walk of the whole suite with the committed policy, recorded: the bag
-/// holds every message its publishers sent, Python's rosbags reads it, and replaying the
-/// policy offline through the bag gives every recorded action again, bit for bit.
+/// holds every message its publishers sent, Python's rosbags reads it, `l04 plot` draws it,
+/// and replaying the policy offline through the bag gives every recorded action again, bit
+/// for bit.
 #[test]
 fn a_60_s_walk_is_recorded_whole_and_the_policy_replays_bit_for_bit() {
     let _serial = serial();
@@ -579,6 +580,17 @@ fn a_60_s_walk_is_recorded_whole_and_the_policy_replays_bit_for_bit() {
     let ours: BTreeMap<String, u64> = topics.iter().map(|(t, l)| (t.clone(), l.len() as u64)).collect();
     assert_eq!(theirs, ours, "rosbags' counts per topic");
     assert_eq!(read["joint_states"]["increasing"].as_bool(), Some(true));
+
+    // `l04 plot` draws the run's figures from the bag.
+    let plots = dir.path().join("plots");
+    let out = std::process::Command::new(l04_tests::launch::binary("l04"))
+        .arg("--params").arg(l04_tests::params_dir()).arg("plot").arg(&bag).arg("--out").arg(&plots).output().expect("l04 runs");
+    assert!(out.status.success(), "l04 plot failed: {}", String::from_utf8_lossy(&out.stderr));
+    for (file, panels) in [("base.png", 4), ("joints.png", 8), ("torques.png", 8), ("timing.png", 3)] {
+        let png = std::fs::read(plots.join(file)).unwrap_or_else(|e| panic!("{file}: {e}"));
+        assert!(png.starts_with(b"\x89PNG\r\n\x1a\n") && png.len() > 50_000, "{file}: {} bytes", png.len());
+        assert!(String::from_utf8_lossy(&out.stdout).contains(&format!("{file} ({panels} panels)")), "{}", String::from_utf8_lossy(&out.stdout));
+    }
 
     // Offline replay: every recorded action again, bit for bit.
     let replay = |model: &Path| {

@@ -928,6 +928,8 @@ fn the_committed_policy_walks_forward_at_0_3_m_per_s_for_20_s() {
     let (vx, wz) = walk.mean_forward_and_yaw_rate();
     println!("cmd 0.3 m/s: mean forward {vx:.3} m/s, yaw rate {wz:.3} rad/s over {:.1} s", walk.span_s());
     assert!((vx - 0.3).abs() <= 0.2 * 0.3, "mean forward speed {vx} m/s for 0.3 asked");
+    // Asked straight ahead, it walks straight (a fine-tune that made the speed turned 0.2 rad/s).
+    assert!(wz.abs() <= 0.1, "turned {wz} rad/s walking forward unasked");
 }
 
 #[test]

@@ -100,6 +100,10 @@ pub enum BagCliError {
     Params(#[from] l04_params::ParamsError),
     #[error(transparent)]
     Model(#[from] l04_policy_node::LoadError),
+    #[error("{path}: {source}")]
+    Io { path: PathBuf, source: std::io::Error },
+    #[error("plot: {0}")]
+    Plot(String),
     #[error("{differing} policy steps differ from the recording ({compared} compared)")]
     ReplayDiffers { differing: usize, compared: usize },
 }

@@ -7,6 +7,7 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 mod bag;
+mod plot;
 mod policy;
 mod preflight;
 mod replay;
@@ -62,6 +63,9 @@ enum Command {
     /// replay the policy offline against its recorded actions.
     #[command(subcommand)]
     Bag(bag::BagCommand),
+    /// PNG figures of a recorded run: commanded vs measured velocity, height, roll/pitch,
+    /// joint targets vs measured, torques vs limits, loop period and per-hop latency.
+    Plot(plot::PlotArgs),
 }
 
 #[derive(Args)]
@@ -182,6 +186,7 @@ fn run(cli: Cli) -> Result<(), CliError> {
         Command::Watch(args) => return Ok(ros::watch(args)?),
         Command::CmdVel(args) => return Ok(ros::cmd_vel(args)?),
         Command::Bag(command) => return Ok(bag::run(command, cli.params.unwrap_or_else(l04_params::default_params_dir))?),
+        Command::Plot(args) => return Ok(plot::plot(args, cli.params.unwrap_or_else(l04_params::default_params_dir))?),
         _ => {}
     }
     let dir = cli.params.unwrap_or_else(l04_params::default_params_dir);
@@ -207,7 +212,7 @@ fn run(cli: Cli) -> Result<(), CliError> {
         Command::GenModel(args) => gen_model(&params, args),
         Command::Policy(command) => Ok(policy::run(&params, &dir, command)?),
         Command::Preflight(args) => Ok(preflight::run(&params, &dir, args)?),
-        Command::Mode(_) | Command::Watch(_) | Command::CmdVel(_) | Command::Train { .. } | Command::Bag(_) => {
+        Command::Mode(_) | Command::Watch(_) | Command::CmdVel(_) | Command::Train { .. } | Command::Bag(_) | Command::Plot(_) => {
             unreachable!("handled above")
         }
     }
