@@ -39,6 +39,17 @@ struct Cli {
     /// 20 s at each of the walking tests' commands and print the figures.
     #[arg(long, value_name = "ONNX")]
     eval: Option<PathBuf>,
+    /// With --eval: these commands "VX VY WZ" instead of the walking tests' (repeatable).
+    #[arg(long = "command", value_name = "\"VX VY WZ\"", value_parser = parse_command)]
+    commands: Vec<[f64; 3]>,
+}
+
+fn parse_command(s: &str) -> Result<[f64; 3], String> {
+    let v: Vec<f64> = s.split_whitespace().map(|x| x.parse::<f64>().map_err(|e| format!("`{x}`: {e}"))).collect::<Result<_, _>>()?;
+    match v[..] {
+        [vx, vy, wz] if v.iter().all(|x| x.is_finite()) => Ok([vx, vy, wz]),
+        _ => Err(format!("`{s}`: three finite numbers \"VX VY WZ\" expected")),
+    }
 }
 
 /// The commands the walking tests use (issue 7): forward, turning, in place.
@@ -46,7 +57,8 @@ const EVAL_COMMANDS: [[f64; 3]; 3] = [[0.3, 0.0, 0.0], [0.0, 0.0, 0.4], [0.0, 0.
 
 fn eval(cli: &Cli, model: &std::path::Path) -> Result<(), Box<dyn std::error::Error + Send + Sync>> {
     let bytes = if model.as_os_str() == "none" { None } else { Some(std::fs::read(model)?) };
-    for command in EVAL_COMMANDS {
+    let commands = if cli.commands.is_empty() { EVAL_COMMANDS.to_vec() } else { cli.commands.clone() };
+    for command in commands {
         let e = l04_train::eval::evaluate(&cli.params_dir, &cli.model, bytes.as_deref(), command, 20.0, 1)?;
         println!(
             "command {:?}: walked {:.2} s{}, mean vx {:.3} m/s, vy {:.3} m/s, wz {:.3} rad/s, drift {:.2} m, mean |a_t - a_t-1| {:.4}, joint-target energy > {} Hz {:.2e}",
