@@ -524,7 +524,12 @@ fn with_a_policy_in_the_loop_every_step_is_answered_and_applied_to_its_tick() {
     let unanswered: Vec<u64> = steps[..steps.len() - 1].iter().copied().filter(|t| !answered.contains_key(t)).collect();
     println!("{} policy steps, {} actions, unanswered: {unanswered:?}", steps.len(), actions.len());
     assert!(steps.len() >= 155, "{} policy steps in 4 s", steps.len());
-    assert!(unanswered.is_empty(), "steps without an action: {unanswered:?}\n{logs}");
+    // fake_hw does not wait for the policy: gait's very first state can go out before DDS
+    // matched the policy's subscription (seen once in a .ci/run: tick 0 unanswered, no skip logged).
+    // What the policy received it answered: none skipped, and at most the first step missing.
+    let skipped = probe.diag.get("policy: loop").and_then(|d| d.get("skipped")).cloned().unwrap_or_default();
+    assert_eq!(skipped, "0", "the policy skipped steps\n{logs}");
+    assert!(unanswered.is_empty() || unanswered == [steps[0]], "steps without an action: {unanswered:?}\n{logs}");
     for a in &actions {
         let s = states.iter().find(|s| s.tick == a.gait_tick).expect("an action for a step that was published");
         assert_eq!(a.header.stamp, s.header.stamp, "the action carries its step's stamp");
