@@ -92,6 +92,19 @@ impl Suite {
         self.spawn("bridge", &[]).spawn("gait", &[]).spawn("pd", pd_args)
     }
 
+    /// bridge (with `bridge_args`), gait expecting a policy, the policy with `model`, and pd
+    /// going damping 0.2 s → stand 0.5 s → walk on sim time: the walking suite minus fake_hw.
+    pub fn spawn_walking_controllers(&mut self, bridge_args: &[&str], model: &std::path::Path) -> &mut Self {
+        let model_arg = format!("model_file:={}", model.display());
+        self.spawn("bridge", bridge_args)
+            .spawn("gait", &["--ros-args", "-p", "expect_policy:=true", "-p", "action_wait_s:=0.05"])
+            .spawn("policy", &["--ros-args", "-p", &model_arg, "-p", "input_wait_s:=0.05"])
+            .spawn("pd", &[
+                "--ros-args", "-p", "startup_mode:=walk", "-p", "startup_delay_s:=0.2", "-p", "stand_ramp_s:=0.5",
+                "-p", "input_wait_s:=0.05", "-p", "use_sim_time:=true", "-p", "policy_timeout_s:=0.5",
+            ])
+    }
+
     fn find(&mut self, name: &str) -> &mut Proc {
         self.procs.iter_mut().find(|p| p.name == name).unwrap_or_else(|| panic!("{name} was not started"))
     }

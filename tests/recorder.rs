@@ -485,20 +485,12 @@ fn a_60_s_walk_is_recorded_whole_and_the_policy_replays_bit_for_bit() {
     let path = |p: &Path| p.to_str().unwrap().to_owned();
     let (summary_hw, summary_bridge) = (dir.path().join("fake_hw.json"), dir.path().join("bridge.json"));
     let model = l04_tests::workspace_root().join("models/policy.onnx");
-    let model_arg = format!("model_file:={}", model.display());
     let mut suite = Suite::new("recorder-walk");
     suite.spawn("recorder", &["-o", &path(&bag)]);
     wait_for_log(&suite, "recorder", &[" recorder: recording bag="], Duration::from_secs(20));
     let mut probe = Probe::new(&suite);
     let cmd_pub = probe.shell.publisher::<Twist>("/cmd_vel", l04_ros::qos::default()).expect("cmd_vel publisher");
-    suite
-        .spawn("bridge", &["--summary", &path(&summary_bridge)])
-        .spawn("gait", &["--ros-args", "-p", "expect_policy:=true", "-p", "action_wait_s:=0.05"])
-        .spawn("policy", &["--ros-args", "-p", &model_arg, "-p", "input_wait_s:=0.05"])
-        .spawn("pd", &[
-            "--ros-args", "-p", "startup_mode:=walk", "-p", "startup_delay_s:=0.2", "-p", "stand_ramp_s:=0.5",
-            "-p", "input_wait_s:=0.05", "-p", "use_sim_time:=true", "-p", "policy_timeout_s:=0.5",
-        ]);
+    suite.spawn_walking_controllers(&["--summary", &path(&summary_bridge)], &model);
     let topics = ["/joint_states", "/imu/data", "/joint_targets", "/gait/state", "/policy/action", "/l04/mode", "/cmd_vel"];
     let deadline = Instant::now() + Duration::from_secs(30);
     while !topics.iter().all(|t| suite.log("recorder").contains(&format!("topic={t} publishers=1"))) {

@@ -880,22 +880,13 @@ impl Walk {
 fn walk_with_the_committed_policy(test: &str, command: [f64; 3], settle_s: f64, seconds: f64, fake_hw_extra: &[&str]) -> Walk {
     let model = l04_tests::workspace_root().join("models/policy.onnx");
     assert!(model.exists(), "{} is the suite's default policy", model.display());
-    let model_arg = format!("model_file:={}", model.display());
     let mut suite = Suite::new(test);
     // pd: 0.2 s damping, 0.5 s stand ramp, then walk; fake_hw runs a little past the window.
     let walk_start_s = 0.7;
     let duration_arg = format!("duration_s:={}", walk_start_s + settle_s + seconds + 0.5);
     let mut fake_hw_args = vec!["--ros-args", "-p", &duration_arg, "-p", "lockstep_timeout_s:=2.0"];
     fake_hw_args.extend_from_slice(fake_hw_extra);
-    suite
-        .spawn("fake_hw", &fake_hw_args)
-        .spawn("bridge", &[])
-        .spawn("gait", &["--ros-args", "-p", "expect_policy:=true", "-p", "action_wait_s:=0.05"])
-        .spawn("policy", &["--ros-args", "-p", &model_arg, "-p", "input_wait_s:=0.05"])
-        .spawn("pd", &[
-            "--ros-args", "-p", "startup_mode:=walk", "-p", "startup_delay_s:=0.2", "-p", "stand_ramp_s:=0.5",
-            "-p", "input_wait_s:=0.05", "-p", "use_sim_time:=true", "-p", "policy_timeout_s:=0.5",
-        ]);
+    suite.spawn("fake_hw", &fake_hw_args).spawn_walking_controllers(&[], &model);
     let mut probe = Probe::new(&suite);
     let odom_sub = probe.subscribe::<Odometry>("sim/odom");
     let mode_sub = probe.subscribe::<ControlMode>("l04/mode");
