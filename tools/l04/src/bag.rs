@@ -238,26 +238,29 @@ impl Schedule {
     }
 }
 
-/// Lateness of each publish against its deadline (µs), for the end-of-playback line.
-#[derive(Debug, Default)]
-pub struct Lateness {
-    samples: Vec<u32>,
+/// Lateness of each publish against its deadline, for the end-of-playback line: the
+/// suite's 1 µs latency histogram (bounded memory however long a `--loop` plays).
+#[derive(Debug)]
+pub struct Lateness(l04_ros::stats::LatencyHistogram);
+
+impl Default for Lateness {
+    fn default() -> Self {
+        // 1 µs buckets to 100 ms; later publishes land in the last one (the worst stays exact).
+        Self(l04_ros::stats::LatencyHistogram::new(100_000))
+    }
 }
 
 impl Lateness {
     pub fn record(&mut self, late_ns: i64) {
-        self.samples.push((late_ns.max(0) / 1000).min(i64::from(u32::MAX)) as u32);
+        self.0.record(Duration::from_nanos(late_ns.max(0) as u64));
     }
 
     /// (median, p99, worst) in µs.
-    pub fn figures(&self) -> (u32, u32, u32) {
-        if self.samples.is_empty() {
+    pub fn figures(&self) -> (u64, u64, u64) {
+        if self.0.count() == 0 {
             return (0, 0, 0);
         }
-        let mut s = self.samples.clone();
-        s.sort_unstable();
-        let at = |p: f64| s[((p * s.len() as f64).ceil() as usize).clamp(1, s.len()) - 1];
-        (at(0.5), at(0.99), s[s.len() - 1])
+        (self.0.percentile_us(0.5), self.0.percentile_us(0.99), self.0.max_us())
     }
 }
 
