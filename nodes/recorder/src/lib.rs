@@ -391,12 +391,19 @@ impl TopicTracker {
         if !queued {
             self.counts.dropped += 1;
         }
-        match self.last_sequence.insert(writer, sequence) {
+        match self.last_sequence.get(&writer).copied() {
             None => {
+                self.last_sequence.insert(writer, sequence);
                 self.counts.publishers += 1;
                 self.counts.before_match += sequence.saturating_sub(1).max(0) as u64;
             }
-            Some(last) if sequence > last + 1 => self.counts.gaps += (sequence - last - 1) as u64,
+            Some(last) if sequence > last => {
+                self.last_sequence.insert(writer, sequence);
+                self.counts.gaps += (sequence - last - 1) as u64;
+            }
+            // Out of order (best effort may reorder): one counted missing has arrived. The
+            // newest number stays, so the ones after it are not counted again.
+            Some(last) if sequence < last => self.counts.gaps = self.counts.gaps.saturating_sub(1),
             Some(_) => {}
         }
     }
@@ -738,6 +745,17 @@ mod tests {
         t.record(b, 4, true); // a publisher matched after its third message
         t.record(b, 5, true);
         assert_eq!(t.counts, TopicCounts { received: 5, dropped: 1, gaps: 2, before_match: 3, publishers: 2 });
+    }
+
+    #[test]
+    fn a_late_message_is_not_a_gap() {
+        let mut t = TopicTracker::default();
+        let a = [1u8; 16];
+        for seq in [1, 2, 4, 3, 5, 7] {
+            t.record(a, seq, true);
+        }
+        // 3 came after 4: not missing; 6 never came.
+        assert_eq!((t.counts.received, t.counts.gaps), (6, 1));
     }
 
     fn joint_states_topic() -> Arc<TopicMetadata> {

@@ -154,7 +154,7 @@ fn run(argv: Vec<String>, ros: RosArgs) -> Result<(), NodeError> {
                     }
                     continue;
                 }
-                if !cfg.discover || !cfg.selection.selects(name) {
+                if !cfg.discover || !cfg.selection.selects(name) || refused_types.contains(name) {
                     continue;
                 }
                 let Some(type_name) = list.iter().find_map(|p| p.type_name.clone()) else { continue };
@@ -169,7 +169,11 @@ fn run(argv: Vec<String>, ros: RosArgs) -> Result<(), NodeError> {
                 let Some((reliable, latched)) = adapt_to_offers(&offered) else { continue };
                 let qos = subscription_qos(reliable, latched, cfg.reader_depth);
                 tracing::info!(topic = %name, %type_name, reliable, latched, "discovered: recording");
-                subscribe(&raw, &mut poll, &mut topics, name, &type_name, &qos, latched)?;
+                // One odd topic on the graph must not end the recording of the others.
+                if let Err(e) = subscribe(&raw, &mut poll, &mut topics, name, &type_name, &qos, latched) {
+                    tracing::warn!(topic = %name, %type_name, "not recorded: {e}");
+                    refused_types.push(name.clone());
+                }
             }
         }
         if let Some(period) = cfg.diagnostics_period
