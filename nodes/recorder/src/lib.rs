@@ -711,6 +711,17 @@ mod tests {
     }
 
     #[test]
+    fn the_subscription_asks_for_the_adapted_reliability_durability_and_depth() {
+        use ros2_client::qos::{Durability as D, History as H, Reliability as R};
+        let q = subscription_qos(true, true, 7);
+        assert!(matches!(q.reliability, R::Reliable { .. }), "{q:?}");
+        assert_eq!((q.durability, q.history), (D::TransientLocal, H::KeepLast { depth: 7 }));
+        let q = subscription_qos(false, false, 3);
+        assert!(matches!(q.reliability, R::BestEffort), "{q:?}");
+        assert_eq!((q.durability, q.history), (D::Volatile, H::KeepLast { depth: 3 }));
+    }
+
+    #[test]
     fn qos_adapts_to_the_offers_like_ros2_bag_record() {
         assert_eq!(adapt_to_offers(&[]), None);
         assert_eq!(adapt_to_offers(&[(true, true), (true, true)]), Some((true, true)));
