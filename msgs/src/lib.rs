@@ -113,6 +113,12 @@ pub mod builtin_interfaces {
     }
 
     impl Time {
+        /// From nanoseconds since the epoch, exactly (an f64 of epoch seconds loses ~200 ns);
+        /// beyond 2038's i32 seconds it saturates.
+        pub fn from_nanos(ns: u64) -> Self {
+            Self { sec: (ns / 1_000_000_000).min(i32::MAX as u64) as i32, nanosec: (ns % 1_000_000_000) as u32 }
+        }
+
         /// From seconds since the epoch (or since sim start); non-finite or negative → 0.
         pub fn from_secs_f64(secs: f64) -> Self {
             if !(secs.is_finite() && secs >= 0.0) {

@@ -146,6 +146,13 @@ fn time_conversion_round_trips_and_is_safe() {
 }
 
 #[test]
+fn time_from_nanoseconds_is_exact_at_epoch_scale_and_saturates() {
+    let t = builtin_interfaces::Time::from_nanos(1_765_674_123_123_456_789);
+    assert_eq!((t.sec, t.nanosec), (1_765_674_123, 123_456_789));
+    assert_eq!(builtin_interfaces::Time::from_nanos(u64::MAX).sec, i32::MAX);
+}
+
+#[test]
 fn type_names_are_what_ros_2_prints() {
     assert_eq!(sensor_msgs::JointState::type_name(), "sensor_msgs/msg/JointState");
     assert_eq!(suite::PolicyAction::type_name(), "l04_msgs/msg/PolicyAction");

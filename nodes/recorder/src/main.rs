@@ -327,7 +327,7 @@ fn publish_diagnostics(publisher: &Publisher<DiagnosticArray>, cfg: &RecorderCon
         values,
     };
     let ns = now_ns();
-    let stamp = Time { sec: (ns / 1_000_000_000) as i32, nanosec: (ns % 1_000_000_000) as u32 };
+    let stamp = Time::from_nanos(ns);
     let msg = DiagnosticArray { header: Header { stamp, frame_id: String::new() }, status: vec![status] };
     if let Err(e) = publisher.publish(msg) {
         tracing::warn!("diagnostics not published: {e:?}");

@@ -420,7 +420,7 @@ fn play(args: PlayArgs) -> Result<(), BagCliError> {
 
 fn publish_clock(publisher: &RawPublisher, bag_ns: u64) {
     let clock = l04_msgs::rosgraph_msgs::Clock {
-        clock: l04_msgs::builtin_interfaces::Time { sec: (bag_ns / 1_000_000_000) as i32, nanosec: (bag_ns % 1_000_000_000) as u32 },
+        clock: l04_msgs::builtin_interfaces::Time::from_nanos(bag_ns),
     };
     match l04_bag::cdr::serialize(&clock) {
         Ok(bytes) => {

@@ -20,7 +20,7 @@ pub const PERIOD_NS: u64 = 1_000_000;
 pub const JOINTS: [&str; 4] = ["hip_yaw", "hip_roll", "left_hip_pitch", "right_hip_pitch"];
 
 pub fn stamp(t_ns: u64) -> Time {
-    Time { sec: (t_ns / 1_000_000_000) as i32, nanosec: (t_ns % 1_000_000_000) as u32 }
+    Time::from_nanos(t_ns)
 }
 
 pub fn joint_state(i: u64) -> JointState {
