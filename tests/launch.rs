@@ -3,6 +3,10 @@
 //! Each [`Suite`] gets its own ROS domain (so suites in parallel test binaries do not see
 //! each other), loopback-only discovery, a log file per process, and kills every process
 //! it started when dropped, even when the test fails.
+//!
+//! The middleware is the test process's `RMW_IMPLEMENTATION`: unset → DDS; `rmw_zenoh_cpp` →
+//! Zenoh, with a router of the suite's own on a loopback port derived from its domain, and
+//! every process (nodes and probe) connected to it.
 
 use std::collections::BTreeMap;
 use std::fs::File;
@@ -13,8 +17,8 @@ use std::time::{Duration, Instant};
 use l04_msgs::RosMessage;
 use l04_msgs::diagnostic_msgs::DiagnosticArray;
 use l04_msgs::std_srvs::TriggerResponse;
-use l04_ros::{NodeShell, RosArgs, open_context_in, qos};
-use ros2_client::Subscription;
+use l04_ros::{Context, Middleware, NodeShell, RosArgs, open_context_in, qos};
+use l04_ros::Subscription;
 
 use crate::workspace_root;
 
@@ -52,11 +56,50 @@ pub struct Suite {
     pub domain: u16,
     pub dir: tempfile::TempDir,
     procs: Vec<Proc>,
+    middleware: Middleware,
+    /// On Zenoh: the suite's router (in this process), dropped with the suite.
+    _router: Option<zenoh::Session>,
+}
+
+/// The middleware the tests run on: the test process's `RMW_IMPLEMENTATION`.
+pub fn middleware() -> Middleware {
+    Middleware::from_env().expect("RMW_IMPLEMENTATION")
+}
+
+/// The loopback endpoint of the Zenoh router of the suite on `domain`.
+pub fn router_endpoint(domain: u16) -> String {
+    format!("tcp/127.0.0.1:{}", 17_000 + domain)
+}
+
+/// `ZENOH_CONFIG_OVERRIDE` that points a session at the suite's router.
+fn zenoh_override(domain: u16) -> String {
+    format!("connect/endpoints=[\"{}\"]", router_endpoint(domain))
+}
+
+/// A context for a test's own node on `domain`: DDS, or Zenoh connected to the suite's router.
+pub fn test_context(domain: u16) -> Context {
+    match middleware() {
+        Middleware::Dds => open_context_in(domain).expect("DDS context"),
+        Middleware::Zenoh => {
+            let mut config = l04_ros::middleware::zenoh_config(&workspace_root().join("params"), false).expect("zenoh.yaml");
+            config.insert_json5("connect/endpoints", &format!("[\"{}\"]", router_endpoint(domain))).expect("endpoint");
+            Context::Zenoh(l04_ros::rmw_zenoh::ZenohContext::open(domain, config).expect("zenoh session"))
+        }
+    }
 }
 
 impl Suite {
     pub fn new(test: &str) -> Self {
-        Self { domain: domain_for(test), dir: tempfile::tempdir().expect("temp dir"), procs: Vec::new() }
+        let domain = domain_for(test);
+        let middleware = middleware();
+        let router = (middleware == Middleware::Zenoh).then(|| {
+            l04_ros::middleware::open_router(&workspace_root().join("params"), &[router_endpoint(domain)]).expect("zenoh router")
+        });
+        Self { domain, dir: tempfile::tempdir().expect("temp dir"), procs: Vec::new(), middleware, _router: router }
+    }
+
+    pub fn middleware(&self) -> Middleware {
+        self.middleware
     }
 
     /// Starts `binary` with `args` (ROS arguments included) in the workspace root.
@@ -69,12 +112,13 @@ impl Suite {
     pub fn spawn_named(&mut self, name: &str, binary_name: &str, args: &[&str]) -> &mut Self {
         let log = self.dir.path().join(format!("{name}-{}.log", self.procs.len()));
         let out = File::create(&log).expect("log file");
-        let child = Command::new(binary(binary_name))
-            .args(args)
-            .current_dir(workspace_root())
-            .env("ROS_DOMAIN_ID", self.domain.to_string())
-            .env("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-            .env_remove("RMW_IMPLEMENTATION")
+        let mut command = Command::new(binary(binary_name));
+        command.args(args).current_dir(workspace_root()).env("ROS_DOMAIN_ID", self.domain.to_string()).env("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST");
+        match self.middleware {
+            Middleware::Dds => command.env_remove("RMW_IMPLEMENTATION").env_remove("ZENOH_CONFIG_OVERRIDE"),
+            Middleware::Zenoh => command.env("RMW_IMPLEMENTATION", l04_ros::middleware::RMW_ZENOH).env("ZENOH_CONFIG_OVERRIDE", zenoh_override(self.domain)),
+        };
+        let child = command
             .env("RUST_LOG", "info")
             .env("NO_COLOR", "1")
             .stdout(out.try_clone().expect("log file"))
@@ -211,7 +255,7 @@ impl Probe {
 
     /// A probe on another domain (the gateway's network side).
     pub fn on_domain(domain: u16) -> Self {
-        let context = open_context_in(domain).expect("probe context");
+        let context = test_context(domain);
         let mut shell = NodeShell::with_context(context, "probe", RosArgs::default()).expect("probe node");
         let diagnostics = shell.subscription("/diagnostics", qos::default()).expect("diagnostics");
         Self { shell, diagnostics, diag: BTreeMap::new() }
@@ -239,7 +283,7 @@ impl Probe {
     }
 
     pub fn drain_diagnostics(&mut self) {
-        while let Ok(Some((array, _))) = self.diagnostics.take() {
+        while let Ok(Some(array)) = self.diagnostics.take() {
             for status in array.status {
                 let values = status.values.into_iter().map(|kv| (kv.key, kv.value)).collect::<BTreeMap<_, _>>();
                 self.diag.insert(status.name, values);

@@ -13,7 +13,7 @@ use l04_msgs::l04_msgs::{ControlMode, GaitState, JointTargets};
 use l04_msgs::nav_msgs::Odometry;
 use l04_msgs::sensor_msgs::JointState;
 use l04_tests::launch::{Probe, Suite, read_json};
-use ros2_client::Subscription;
+use l04_ros::Subscription;
 
 static SERIAL: Mutex<()> = Mutex::new(());
 
@@ -21,8 +21,8 @@ fn serial() -> std::sync::MutexGuard<'static, ()> {
     SERIAL.lock().unwrap_or_else(|e| e.into_inner())
 }
 
-fn drain<M: serde::de::DeserializeOwned + 'static>(sub: &Subscription<M>, out: &mut Vec<M>) {
-    while let Ok(Some((m, _))) = sub.take() {
+fn drain<M: l04_msgs::RosMessage + 'static>(sub: &Subscription<M>, out: &mut Vec<M>) {
+    while let Ok(Some(m)) = sub.take() {
         out.push(m);
     }
 }
@@ -750,7 +750,7 @@ fn the_gateway_lets_the_network_steer_and_stop_the_robot_and_nothing_else() {
     let mut stamps = Vec::new();
     assert!(
         remote.spin_until(Duration::from_secs(10), |_| {
-            while let Ok(Some((m, _))) = js.take() {
+            while let Ok(Some(m)) = js.take() {
                 stamps.push(m.header.stamp.as_secs_f64());
             }
             stamps.len() >= 100

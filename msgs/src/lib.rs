@@ -19,6 +19,7 @@
 use serde::{Deserialize, Serialize};
 use serde_big_array::BigArray;
 
+pub mod cdr;
 pub mod type_description;
 
 use type_description::{Registry, TypeDescription, TypeHashError};

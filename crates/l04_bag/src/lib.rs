@@ -51,7 +51,8 @@
 //! # }
 //! ```
 
-pub mod cdr;
+/// CDR as ROS 2 sends it (the same code every node publishes with), from l04_msgs.
+pub use l04_msgs::cdr;
 pub mod definitions;
 mod error;
 pub mod metadata;

@@ -13,6 +13,7 @@ mod hardware;
 mod node;
 mod policy;
 mod robot;
+mod zenoh;
 
 use std::path::{Path, PathBuf};
 
@@ -24,6 +25,7 @@ pub use gait::{FilterSection, Gait, GaitParams, RatesSection};
 pub use hardware::{Hardware, HardwareParams, ImuParams, MotorParams};
 pub use node::{NodeParamsSource, read_node_params};
 pub use policy::{ActionParams, CmdVelParams, PerElement, Policy, PolicyParams, TermParams};
+pub use zenoh::{RouterParams, SessionParams, ZENOH_FILE, ZenohParams};
 pub use robot::{BodyParams, Joint, JointKind, JointParams, Robot, RobotParams, SimulationParams, UpperBodyParams};
 
 /// The file names inside a params directory.

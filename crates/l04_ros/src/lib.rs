@@ -2,7 +2,8 @@
 //!
 //! Everything a node binary needs around its pure logic type, and nothing more:
 //! [`RosArgs`] (`--ros-args` as ROS 2 users type them), [`NodeShell`] (a ROS 2 node on a
-//! loopback-only DDS participant unless `ROS_AUTOMATIC_DISCOVERY_RANGE` opens it, one poll,
+//! loopback-only DDS participant unless `ROS_AUTOMATIC_DISCOVERY_RANGE` opens it, or on Zenoh
+//! when `RMW_IMPLEMENTATION=rmw_zenoh_cpp`: [`middleware`], [`rmw_zenoh`]; one poll,
 //! SIGINT/SIGTERM), the [`qos`] presets, [`LoopStats`]/[`Diagnostics`] for `/diagnostics`,
 //! the absolute-deadline [`Ticker`], [`raw`] (topics as CDR bytes: the recorder and bag
 //! play), and [`node_main`]/[`setup`]: the start and the end every node binary shares
@@ -12,18 +13,21 @@ pub mod alloc;
 pub mod args;
 pub mod convert;
 pub mod node;
+pub mod middleware;
 pub mod params;
 pub mod qos;
 pub mod raw;
 pub mod realtime;
+pub mod rmw_zenoh;
 pub mod shell;
 pub mod stats;
 pub mod ticker;
 
 pub use args::{ArgsError, RosArgs};
 pub use node::{CommonArgs, NodeError, Setup, node_main, setup};
+pub use middleware::{Client, Context, Middleware, PublishError, Publisher, RequestId, Server, Subscription, TakeError};
 pub use params::{Declared, ParamUpdates};
-pub use shell::{DiscoveryRange, NodeShell, ShellError, init_logging, open_context, open_context_in, open_context_on};
+pub use shell::{DiscoveryRange, NodeShell, ShellError, init_logging, open_context, open_context_in, open_dds_context_on};
 pub use realtime::{RealtimeParams, RealtimeReport};
 pub use stats::{Diagnostics, LatencyHistogram, Level, LoopStats, LoopSummary};
 pub use ticker::Ticker;

@@ -25,6 +25,8 @@ use ros2_client::dds::rustdds::{
     no_key::{DataWriter, Decode, DefaultDecoder, DeserializerAdapter, SerializerAdapter, SimpleDataReader},
 };
 use ros2_client::{Context, MessageTypeName, QosProfile};
+
+use crate::ShellError;
 use thiserror::Error;
 
 /// One serialized message: the encapsulation header then the CDR body.
@@ -260,7 +262,13 @@ pub struct RawEndpoints {
 }
 
 impl RawEndpoints {
-    pub fn new(context: &Context) -> Result<Self, RawError> {
+    /// The raw endpoints of a DDS context (on Zenoh: an error naming `what` needs DDS).
+    pub fn new(context: &crate::Context, what: &str) -> Result<Self, ShellError> {
+        let context = context.dds().ok_or_else(|| ShellError::DdsOnly { what: what.to_owned() })?;
+        Self::on(context).map_err(|e| ShellError::Dds { context: what.to_owned(), message: e.to_string() })
+    }
+
+    fn on(context: &Context) -> Result<Self, RawError> {
         let participant = context.domain_participant();
         let group_qos = QosPolicies::from(&QosProfile::publisher_default());
         Ok(Self {
@@ -340,8 +348,8 @@ pub fn now_ns() -> u64 {
 
 /// Loopback helper for tests and tools that need no node: a context on `domain` like
 /// [`crate::open_context_in`].
-pub fn loopback_context(domain: u16) -> Result<Context, crate::ShellError> {
-    crate::open_context_on(domain, &[Ipv4Addr::LOCALHOST])
+pub fn loopback_context(domain: u16) -> Result<crate::Context, ShellError> {
+    crate::open_dds_context_on(domain, &[Ipv4Addr::LOCALHOST])
 }
 
 /// How long DDS keeps unacknowledged raw samples for a slow reader before a publish fails

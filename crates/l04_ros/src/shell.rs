@@ -1,6 +1,6 @@
 //! The thin runtime every node shares: a ROS 2 node on a loopback-only DDS participant (unless
-//! the environment opens it), its spinner thread, one `mio` poll for every subscription and
-//! service, and SIGINT/SIGTERM turned into a clean stop.
+//! the environment opens it) or on a Zenoh session (`RMW_IMPLEMENTATION=rmw_zenoh_cpp`), one
+//! `mio` poll for every subscription and service, and SIGINT/SIGTERM turned into a clean stop.
 
 use std::net::Ipv4Addr;
 use std::sync::Arc;
@@ -9,13 +9,13 @@ use std::time::Duration;
 
 use l04_msgs::RosMessage;
 use l04_msgs::std_srvs::{TriggerRequest, TriggerResponse};
-use ros2_client::dds::rustdds::mio1::{Events, Interest, Poll, Token, event::Source};
+use ros2_client::dds::rustdds::mio1::{Events, Interest, Poll, Token, Waker, event::Source};
 use ros2_client::dds::rustdds::DomainParticipantBuilder;
-use ros2_client::{
-    Context, MessageTypeName, Name, Node, NodeName, NodeOptions, Publisher, QosProfile, Server, ServiceMapping,
-    ServiceTypeName, Subscription,
-};
+use ros2_client::{MessageTypeName, Name, Node, NodeName, NodeOptions, QosProfile, ServiceMapping, ServiceTypeName};
 use thiserror::Error;
+
+use crate::middleware::{Client, Context, Middleware, Publisher, Server, Subscription};
+use crate::rmw_zenoh::{ZenohContext, ZenohError, ZenohNode};
 
 use crate::args::RosArgs;
 use crate::params::Declared;
@@ -28,8 +28,14 @@ pub enum ShellError {
     DomainId(String),
     #[error("ROS_AUTOMATIC_DISCOVERY_RANGE=`{0}` is not LOCALHOST, SUBNET, OFF or SYSTEM_DEFAULT")]
     DiscoveryRange(String),
-    #[error("RMW_IMPLEMENTATION=`{0}`: this build speaks DDS only (rmw_fastrtps_cpp, rmw_cyclonedds_cpp); Zenoh lands with the recording issue")]
+    #[error("RMW_IMPLEMENTATION=`{0}`: this build speaks DDS (unset, rmw_fastrtps_cpp, rmw_cyclonedds_cpp, rmw_connextdds) or Zenoh (rmw_zenoh_cpp)")]
     Rmw(String),
+    #[error("Zenoh configuration: {0}")]
+    Zenoh(String),
+    #[error(transparent)]
+    ZenohEntity(#[from] ZenohError),
+    #[error("{what} needs DDS; RMW_IMPLEMENTATION=rmw_zenoh_cpp asks for Zenoh")]
+    DdsOnly { what: String },
     #[error("`{name}` is not a valid ROS 2 name: {message}")]
     Name { name: String, message: String },
     #[error("DDS: {context}: {message}")]
@@ -71,39 +77,46 @@ pub fn domain_id_from_env() -> Result<u16, ShellError> {
     }
 }
 
-fn check_rmw() -> Result<(), ShellError> {
-    match std::env::var("RMW_IMPLEMENTATION").as_deref() {
-        Err(_) | Ok("") | Ok("rmw_fastrtps_cpp") | Ok("rmw_cyclonedds_cpp") | Ok("rmw_connextdds") => Ok(()),
-        Ok(other) => Err(ShellError::Rmw(other.to_owned())),
-    }
-}
-
-/// A ROS 2 context on the domain and discovery range the environment asks for.
+/// A ROS 2 context on the middleware, domain and discovery range the environment asks for.
 pub fn open_context() -> Result<Context, ShellError> {
     open_context_in(domain_id_from_env()?)
 }
 
-/// A ROS 2 context on `domain` (tests give each run its own domain).
+/// A ROS 2 context on `domain` (tests give each run its own domain): DDS, or Zenoh with the
+/// session of `$L04_PARAMS_DIR/zenoh.yaml` (see [`crate::middleware::zenoh_config`]).
 pub fn open_context_in(domain: u16) -> Result<Context, ShellError> {
-    match DiscoveryRange::from_env()? {
-        DiscoveryRange::Localhost => open_context_on(domain, &[Ipv4Addr::LOCALHOST]),
-        DiscoveryRange::Subnet => open_context_on(domain, &[]),
+    match Middleware::from_env()? {
+        Middleware::Zenoh => {
+            let config = crate::middleware::zenoh_config(&l04_params::default_params_dir(), false)?;
+            Ok(Context::Zenoh(ZenohContext::open(domain, config)?))
+        }
+        Middleware::Dds => match DiscoveryRange::from_env()? {
+            DiscoveryRange::Localhost => open_dds_context_on(domain, &[Ipv4Addr::LOCALHOST]),
+            DiscoveryRange::Subnet => open_dds_context_on(domain, &[]),
+        },
     }
 }
 
-/// A ROS 2 context on `domain` reachable on the interfaces with these addresses only
-/// (empty: every interface). The remote gateway's network side uses it.
-pub fn open_context_on(domain: u16, interfaces: &[Ipv4Addr]) -> Result<Context, ShellError> {
-    check_rmw()?;
+/// A DDS context on `domain` reachable on the interfaces with these addresses only (empty:
+/// every interface), whatever `RMW_IMPLEMENTATION` says. The remote gateway's network side.
+pub fn open_dds_context_on(domain: u16, interfaces: &[Ipv4Addr]) -> Result<Context, ShellError> {
     let builder = DomainParticipantBuilder::new(domain);
     let builder = if interfaces.is_empty() { builder } else { builder.with_only_networks(interfaces.iter().copied()) };
     let participant = builder.build().map_err(dds("creating the participant"))?;
-    Context::from_domain_participant(participant).map_err(dds("creating the context"))
+    Ok(Context::Dds(ros2_client::Context::from_domain_participant(participant).map_err(dds("creating the context"))?))
+}
+
+/// The node on its middleware.
+enum Backend {
+    Dds(Node),
+    Zenoh(ZenohNode),
 }
 
 /// A running node: publishers, subscriptions and services registered on one poll.
 pub struct NodeShell {
-    node: Node,
+    backend: Backend,
+    /// Zenoh's arrivals come from its threads, not from a pollable source: they wake the poll.
+    waker: Arc<Waker>,
     args: RosArgs,
     poll: Poll,
     events: Events,
@@ -128,6 +141,9 @@ impl NodeShell {
     /// process share one participant, as ROS 2 composition does).
     pub fn with_parameters_in(context: Context, default_name: &str, args: RosArgs, declared: Declared) -> Result<(Self, ParamUpdates), ShellError> {
         let (values, validator, action, updates, started) = declared.into_hooks();
+        if context.middleware() == Middleware::Zenoh {
+            tracing::info!("on Zenoh the parameter services are not served: `ros2 param` does not reach this node (docs/zenoh.md)");
+        }
         let mut options = NodeOptions::new().enable_rosout(true).parameter_validator(validator).parameter_set_action(action);
         for (name, value) in values {
             options = options.declare_parameter(&name, value);
@@ -147,20 +163,28 @@ impl NodeShell {
         let namespace = args.namespace.clone().unwrap_or_else(|| "/".to_owned());
         let node_name = NodeName::new(&namespace, &name)
             .map_err(|e| ShellError::Name { name: format!("{namespace}/{name}"), message: format!("{e:?}") })?;
-        let mut node = context
-            .new_node(node_name, options)
-            .map_err(|e| ShellError::Dds { context: "creating the node".into(), message: format!("{e:?}") })?;
-        let spinner = node.spinner().map_err(dds("creating the spinner"))?;
-        std::thread::Builder::new()
-            .name(format!("{name}-spin"))
-            .spawn(move || futures::executor::block_on(spinner.spin()))
-            .map_err(|e| ShellError::Dds { context: "spawning the spinner".into(), message: e.to_string() })?;
+        let backend = match context {
+            Context::Dds(context) => {
+                let mut node = context
+                    .new_node(node_name, options)
+                    .map_err(|e| ShellError::Dds { context: "creating the node".into(), message: format!("{e:?}") })?;
+                let spinner = node.spinner().map_err(dds("creating the spinner"))?;
+                std::thread::Builder::new()
+                    .name(format!("{name}-spin"))
+                    .spawn(move || futures::executor::block_on(spinner.spin()))
+                    .map_err(|e| ShellError::Dds { context: "spawning the spinner".into(), message: e.to_string() })?;
+                Backend::Dds(node)
+            }
+            Context::Zenoh(context) => Backend::Zenoh(ZenohNode::new(context, &namespace, &name)?),
+        };
         let stop = Arc::new(AtomicBool::new(false));
         for signal in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
             signal_hook::flag::register(signal, Arc::clone(&stop)).map_err(ShellError::Signal)?;
         }
         let poll = Poll::new().map_err(|e| ShellError::Dds { context: "creating the poll".into(), message: e.to_string() })?;
-        Ok(Self { node, args, poll, events: Events::with_capacity(64), next_token: 0, stop, name })
+        let waker = Waker::new(poll.registry(), Token(usize::MAX))
+            .map_err(|e| ShellError::Dds { context: "creating the waker".into(), message: e.to_string() })?;
+        Ok(Self { backend, waker: Arc::new(waker), args, poll, events: Events::with_capacity(64), next_token: 0, stop, name })
     }
 
     pub fn name(&self) -> &str {
@@ -171,8 +195,20 @@ impl NodeShell {
         &self.args
     }
 
-    pub fn node(&self) -> &Node {
-        &self.node
+    pub fn middleware(&self) -> Middleware {
+        match self.backend {
+            Backend::Dds(_) => Middleware::Dds,
+            Backend::Zenoh(_) => Middleware::Zenoh,
+        }
+    }
+
+    /// Subscriptions matched with `publisher` (DDS) or on its topic in the graph (Zenoh).
+    pub fn subscription_count<M: RosMessage>(&self, publisher: &Publisher<M>) -> usize {
+        match (&self.backend, publisher) {
+            (Backend::Dds(node), Publisher::Dds(p)) => p.get_subscription_count(node),
+            (Backend::Zenoh(node), Publisher::Zenoh(p)) => node.context().subscription_count(p.name()),
+            _ => 0,
+        }
     }
 
     /// False once SIGINT or SIGTERM arrived.
@@ -203,53 +239,71 @@ impl NodeShell {
 
     pub fn publisher<M: RosMessage>(&mut self, topic: &str, qos: QosProfile) -> Result<Publisher<M>, ShellError> {
         let name = self.name_of(topic)?;
-        let topic = self
-            .node
-            .create_topic(&name, MessageTypeName::new(M::PACKAGE, M::NAME), &qos)
-            .map_err(dds(format!("topic {topic}")))?;
-        self.node.create_publisher(&topic, Some(qos)).map_err(dds("publisher"))
+        match &mut self.backend {
+            Backend::Dds(node) => {
+                let t = node.create_topic(&name, MessageTypeName::new(M::PACKAGE, M::NAME), &qos).map_err(dds(format!("topic {topic}")))?;
+                Ok(Publisher::Dds(node.create_publisher(&t, Some(qos)).map_err(dds("publisher"))?))
+            }
+            Backend::Zenoh(node) => Ok(Publisher::Zenoh(node.publisher(&name.to_string(), &qos)?)),
+        }
     }
 
     /// A subscription whose arrivals wake [`NodeShell::wait`].
     pub fn subscription<M: RosMessage + 'static>(&mut self, topic: &str, qos: QosProfile) -> Result<Subscription<M>, ShellError> {
         let name = self.name_of(topic)?;
-        let t = self
-            .node
-            .create_topic(&name, MessageTypeName::new(M::PACKAGE, M::NAME), &qos)
-            .map_err(dds(format!("topic {topic}")))?;
-        let mut sub = self.node.create_subscription(&t, Some(qos)).map_err(dds("subscription"))?;
-        self.register(&mut sub, topic)?;
-        Ok(sub)
+        let mut subscription = match &mut self.backend {
+            Backend::Dds(node) => {
+                let t = node.create_topic(&name, MessageTypeName::new(M::PACKAGE, M::NAME), &qos).map_err(dds(format!("topic {topic}")))?;
+                Subscription::Dds(node.create_subscription(&t, Some(qos)).map_err(dds("subscription"))?)
+            }
+            Backend::Zenoh(node) => Subscription::Zenoh(node.subscription(&name.to_string(), &qos, Arc::clone(&self.waker))?),
+        };
+        if let Subscription::Dds(s) = &mut subscription {
+            self.register(s, topic)?;
+        }
+        Ok(subscription)
     }
 
     /// A service server (`pkg/srv/Type`) whose requests wake [`NodeShell::wait`].
     pub fn server<Req, Resp>(&mut self, service: &str, package: &str, type_name: &str) -> Result<Server<Req, Resp>, ShellError>
     where
-        Req: ros2_client::Message + Clone + 'static,
-        Resp: ros2_client::Message + 'static,
+        Req: RosMessage + ros2_client::Message + Clone + 'static,
+        Resp: RosMessage + ros2_client::Message + 'static,
     {
         let name = self.name_of(service)?;
-        let mut server = self
-            .node
-            .create_server(ServiceMapping::Enhanced, &name, &ServiceTypeName::new(package, type_name), qos::services(), qos::services())
-            .map_err(dds(format!("service {service}")))?;
-        self.register(&mut server, service)?;
-        Ok(server)
+        let mut entity = match &mut self.backend {
+            Backend::Dds(node) => {
+                Server::Dds(node
+                    .create_server(ServiceMapping::Enhanced, &name, &ServiceTypeName::new(package, type_name), qos::services(), qos::services())
+                    .map_err(dds(format!("service {service}")))?)
+            }
+            Backend::Zenoh(node) => Server::Zenoh(node.server(&name.to_string(), package, type_name, Arc::clone(&self.waker))?),
+        };
+        if let Server::Dds(e) = &mut entity {
+            self.register(e, service)?;
+        }
+        Ok(entity)
     }
 
-    /// A service client (`pkg/srv/Type`).
-    pub fn client<Req, Resp>(&mut self, service: &str, package: &str, type_name: &str) -> Result<ros2_client::Client<Req, Resp>, ShellError>
+    /// A service client (`pkg/srv/Type`) whose responses wake [`NodeShell::wait`].
+    pub fn client<Req, Resp>(&mut self, service: &str, package: &str, type_name: &str) -> Result<Client<Req, Resp>, ShellError>
     where
-        Req: ros2_client::Message + Clone + 'static,
-        Resp: ros2_client::Message + 'static,
+        Req: RosMessage + ros2_client::Message + Clone + 'static,
+        Resp: RosMessage + ros2_client::Message + 'static,
     {
         let name = self.name_of(service)?;
-        let mut client = self
-            .node
-            .create_client(ServiceMapping::Enhanced, &name, &ServiceTypeName::new(package, type_name), qos::services(), qos::services())
-            .map_err(dds(format!("client {service}")))?;
-        self.register(&mut client, service)?;
-        Ok(client)
+        let mut entity = match &mut self.backend {
+            Backend::Dds(node) => {
+                Client::Dds(node
+                    .create_client(ServiceMapping::Enhanced, &name, &ServiceTypeName::new(package, type_name), qos::services(), qos::services())
+                    .map_err(dds(format!("client {service}")))?)
+            }
+            Backend::Zenoh(node) => Client::Zenoh(node.client(&name.to_string(), package, type_name, Arc::clone(&self.waker))?),
+        };
+        if let Client::Dds(e) = &mut entity {
+            self.register(e, service)?;
+        }
+        Ok(entity)
     }
 
     /// Calls a std_srvs/Trigger service, resending until it answers or `timeout` passes (a

@@ -7,7 +7,7 @@ use std::time::{Duration, Instant};
 use l04_msgs::builtin_interfaces::Time;
 use l04_msgs::diagnostic_msgs::{DiagnosticArray, DiagnosticStatus, KeyValue};
 use l04_msgs::std_msgs::Header;
-use ros2_client::Publisher;
+use crate::Publisher;
 
 /// Per-window tick statistics. `record` is allocation-free; `summary` is called once a window.
 #[derive(Clone, Debug)]

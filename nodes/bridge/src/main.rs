@@ -42,18 +42,18 @@ fn run(argv: Vec<String>, ros: RosArgs) -> Result<(), NodeError> {
 
     while shell.running() {
         shell.wait(Duration::from_millis(100));
-        while let Ok(Some((msg, _))) = state_sub.take() {
+        while let Ok(Some(msg)) = state_sub.take() {
             if rt.on_motor_state(&msg, Instant::now()).is_some() {
                 rt.publish_joint_state();
             }
             rt.report();
         }
-        while let Ok(Some((msg, _))) = imu_sub.take() {
+        while let Ok(Some(msg)) = imu_sub.take() {
             if rt.on_imu(&msg).is_some() {
                 rt.publish_imu();
             }
         }
-        while let Ok(Some((msg, _))) = efforts_sub.take() {
+        while let Ok(Some(msg)) = efforts_sub.take() {
             rt.on_efforts(&msg);
         }
     }

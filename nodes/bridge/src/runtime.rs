@@ -9,7 +9,7 @@ use l04_msgs::l04_msgs::{JointEfforts, MotorCommand, MotorState};
 use l04_msgs::sensor_msgs::{Imu, JointState};
 use l04_params::Params;
 use l04_ros::{Diagnostics, LatencyHistogram, Level, LoopStats, NodeShell, ShellError, qos, stamp};
-use ros2_client::Publisher;
+use l04_ros::Publisher;
 
 use crate::{Bridge, BridgeParams, Refusal};
 

@@ -72,13 +72,12 @@ fn run(argv: Vec<String>, ros: RosArgs) -> Result<(), NodeError> {
     if !cli.wait_for_subscribers.is_empty() {
         let deadline = Instant::now() + Duration::from_secs_f64(cli.wait_timeout_s.max(0.0));
         let count = |shell: &NodeShell, topic: &str| -> Option<usize> {
-            let node = shell.node();
             Some(match topic {
-                "hw/motor_state" => state_pub.get_subscription_count(node),
-                "hw/imu" => imu_pub.get_subscription_count(node),
-                "/clock" => clock_pub.get_subscription_count(node),
-                "sim/odom" => odom_pub.get_subscription_count(node),
-                "sim/feet" => feet_pub.get_subscription_count(node),
+                "hw/motor_state" => shell.subscription_count(&state_pub),
+                "hw/imu" => shell.subscription_count(&imu_pub),
+                "/clock" => shell.subscription_count(&clock_pub),
+                "sim/odom" => shell.subscription_count(&odom_pub),
+                "sim/feet" => shell.subscription_count(&feet_pub),
                 _ => return None,
             })
         };
@@ -251,9 +250,9 @@ fn run(argv: Vec<String>, ros: RosArgs) -> Result<(), NodeError> {
 const REALTIME_WAKE_MARGIN: Duration = Duration::from_micros(150);
 
 /// Takes every waiting command; true if one answered the current tick.
-fn drain(commands: &ros2_client::Subscription<MotorCommand>, hw: &mut FakeHardware, pacing: Pacing, on_answer: &mut impl FnMut(u64)) -> bool {
+fn drain(commands: &l04_ros::Subscription<MotorCommand>, hw: &mut FakeHardware, pacing: Pacing, on_answer: &mut impl FnMut(u64)) -> bool {
     let mut answered = false;
-    while let Ok(Some((cmd, _))) = commands.take() {
+    while let Ok(Some(cmd)) = commands.take() {
         match hw.offer(&cmd, pacing) {
             CommandVerdict::Accepted => {
                 answered |= cmd.tick == hw.tick();
@@ -267,7 +266,7 @@ fn drain(commands: &ros2_client::Subscription<MotorCommand>, hw: &mut FakeHardwa
 }
 
 /// Publishes `sim/odom` and `sim/feet`; whether each went out.
-fn publish_ground_truth(hw: &mut FakeHardware, odom_pub: &ros2_client::Publisher<Odometry>, feet_pub: &ros2_client::Publisher<PoseArray>) -> (bool, bool) {
+fn publish_ground_truth(hw: &mut FakeHardware, odom_pub: &l04_ros::Publisher<Odometry>, feet_pub: &l04_ros::Publisher<PoseArray>) -> (bool, bool) {
     let t = stamp(hw.time_s());
     let sim = hw.sim();
     let [x, y, z] = sim.base_position();

@@ -38,11 +38,11 @@ fn run(argv: Vec<String>, ros: RosArgs) -> Result<(), NodeError> {
 
     while shell.running() {
         shell.wait(Duration::from_millis(100));
-        while let Ok(Some((mode, _))) = mode_sub.take() {
+        while let Ok(Some(mode)) = mode_sub.take() {
             rt.gait.on_mode(&mode);
         }
         rt.take_actions();
-        while let Ok(Some((state, _))) = states_sub.take() {
+        while let Ok(Some(state)) = states_sub.take() {
             rt.on_joint_state(&mut shell, &state);
         }
     }

@@ -7,7 +7,7 @@ use l04_msgs::l04_msgs::{GaitState, JointTargets, PolicyAction};
 use l04_msgs::sensor_msgs::JointState;
 use l04_params::Params;
 use l04_ros::{Diagnostics, Level, LoopStats, NodeShell, ShellError, qos, tick_slot};
-use ros2_client::{Publisher, Subscription};
+use l04_ros::{Publisher, Subscription};
 
 use crate::{GaitNode, GaitNodeParams};
 
@@ -54,7 +54,7 @@ impl GaitRuntime {
 
     /// Applies every waiting policy action.
     pub fn take_actions(&mut self) {
-        while let Ok(Some((a, _))) = self.action_sub.take() {
+        while let Ok(Some(a)) = self.action_sub.take() {
             if self.gait.apply_action(a.gait_tick, a.action) {
                 self.actions.applied += 1;
             } else {

@@ -14,7 +14,7 @@ use l04_msgs::l04_msgs::{ControlMode, GaitState};
 use l04_msgs::sensor_msgs::{Imu, JointState};
 use l04_msgs::std_srvs::{TriggerRequest, TriggerResponse};
 use l04_ros::{CommonArgs, NodeError, NodeShell, RosArgs, Setup, qos};
-use ros2_client::{Client, Server, service::RmwRequestId};
+use l04_ros::{Client, RequestId, Server};
 
 #[derive(Parser, Debug)]
 #[command(name = "gateway", version)]
@@ -33,7 +33,7 @@ struct Door {
     server: Server<TriggerRequest, TriggerResponse>,
     client: Client<TriggerRequest, TriggerResponse>,
     /// Remote requests waiting for pd: (remote id, robot-side id, deadline).
-    pending: Vec<(RmwRequestId, RmwRequestId, Instant)>,
+    pending: Vec<(RequestId, RequestId, Instant)>,
 }
 
 fn run(argv: Vec<String>, ros: RosArgs) -> Result<(), NodeError> {
@@ -44,7 +44,7 @@ fn run(argv: Vec<String>, ros: RosArgs) -> Result<(), NodeError> {
     let declared = l04_ros::Declared::read_only(l04_ros::params::flatten(&cfg));
     let (mut robot, _read_only) = NodeShell::with_parameters("gateway", ros.clone(), declared)?;
     let remote_args = RosArgs { namespace: ros.namespace.clone(), remaps: ros.remaps.clone(), ..RosArgs::default() };
-    let mut remote = NodeShell::with_context(l04_ros::open_context_on(cfg.remote_domain_id, &interfaces)?, "gateway", remote_args)?;
+    let mut remote = NodeShell::with_context(l04_ros::open_dds_context_on(cfg.remote_domain_id, &interfaces)?, "gateway", remote_args)?;
 
     let js_in = robot.subscription::<JointState>("joint_states", qos::control())?;
     let imu_in = robot.subscription::<Imu>("imu/data", qos::control())?;
@@ -80,26 +80,26 @@ fn run(argv: Vec<String>, ros: RosArgs) -> Result<(), NodeError> {
     while robot.running() {
         // The robot side's 1 kHz states wake the loop; 5 ms bounds a remote command's wait.
         robot.wait(Duration::from_millis(5));
-        while let Ok(Some((m, _))) = js_in.take() {
+        while let Ok(Some(m)) = js_in.take() {
             if js_rate.due(m.header.stamp.as_secs_f64()) {
                 let _ = js_out.publish(m);
             }
         }
-        while let Ok(Some((m, _))) = imu_in.take() {
+        while let Ok(Some(m)) = imu_in.take() {
             if imu_rate.due(m.header.stamp.as_secs_f64()) {
                 let _ = imu_out.publish(m);
             }
         }
-        while let Ok(Some((m, _))) = gait_in.take() {
+        while let Ok(Some(m)) = gait_in.take() {
             let _ = gait_out.publish(m);
         }
-        while let Ok(Some((m, _))) = mode_in.take() {
+        while let Ok(Some(m)) = mode_in.take() {
             let _ = mode_out.publish(m);
         }
-        while let Ok(Some((m, _))) = diag_in.take() {
+        while let Ok(Some(m)) = diag_in.take() {
             let _ = diag_out.publish(m);
         }
-        while let Ok(Some((twist, _))) = cmd_in.take() {
+        while let Ok(Some(twist)) = cmd_in.take() {
             let v = [twist.linear.x, twist.linear.y, twist.angular.z];
             match l04_math::clamp_velocity_command(v, cfg.cmd_vel_max) {
                 Some([vx, vy, wz]) => {
@@ -146,7 +146,7 @@ fn run(argv: Vec<String>, ros: RosArgs) -> Result<(), NodeError> {
     Ok(())
 }
 
-fn answer(server: &Server<TriggerRequest, TriggerResponse>, id: RmwRequestId, success: bool, message: String) {
+fn answer(server: &Server<TriggerRequest, TriggerResponse>, id: RequestId, success: bool, message: String) {
     if let Err(e) = server.send_response(id, TriggerResponse { success, message }) {
         tracing::warn!("remote response not sent: {e:?}");
     }

@@ -13,7 +13,7 @@ use l04_msgs::std_msgs::Header;
 use l04_msgs::std_srvs::{TriggerRequest, TriggerResponse};
 use l04_params::Params;
 use l04_ros::{Diagnostics, Level, LoopStats, NodeError, NodeShell, ParamUpdates, RosArgs, ShellError, qos, stamp, tick_slot};
-use ros2_client::{Context, Publisher, Server, Subscription};
+use l04_ros::{Context, Publisher, Server, Subscription};
 
 use crate::{Mode, PdNode, PdParams, Request, StampedImu, StampedTargets, StateIn, Transition};
 
@@ -131,7 +131,7 @@ impl PdRuntime {
 
     /// Policy heartbeats, live parameter sets and mode service calls that are waiting.
     pub fn handle_requests(&mut self) {
-        while let Ok(Some((action, _))) = self.action_sub.take() {
+        while let Ok(Some(action)) = self.action_sub.take() {
             self.pd.on_policy_action(action.header.stamp.as_secs_f64());
         }
         while let Some((name, value)) = self.param_updates.next() {
@@ -207,7 +207,7 @@ impl PdRuntime {
     /// the mode changes since the last call, published on `l04/mode` and returned.
     pub fn watch(&mut self) -> Vec<Transition> {
         if let Some(clock) = &self.clock_sub {
-            while let Ok(Some((c, _))) = clock.take() {
+            while let Ok(Some(c)) = clock.take() {
                 self.sim_now_s = Some(c.clock.as_secs_f64());
             }
         }

@@ -63,10 +63,10 @@ fn run(argv: Vec<String>, ros: RosArgs) -> Result<(), NodeError> {
     let mut last_skip = None;
     let mut skipped_reported = 0;
     let drain = |inputs: &mut RecentInputs| {
-        while let Ok(Some((m, _))) = js_sub.take() {
+        while let Ok(Some(m)) = js_sub.take() {
             inputs.push_joint_state(m);
         }
-        while let Ok(Some((m, _))) = imu_sub.take() {
+        while let Ok(Some(m)) = imu_sub.take() {
             inputs.push_imu(&m);
         }
     };
@@ -75,12 +75,12 @@ fn run(argv: Vec<String>, ros: RosArgs) -> Result<(), NodeError> {
     while shell.running() {
         shell.wait(Duration::from_millis(100));
         drain(&mut inputs);
-        while let Ok(Some((twist, _))) = cmd_sub.take() {
+        while let Ok(Some(twist)) = cmd_sub.take() {
             if !node.set_command(&twist, last_stamp_s) {
                 tracing::warn!("cmd_vel with a non-finite value refused");
             }
         }
-        while let Ok(Some((gait, _))) = gait_sub.take() {
+        while let Ok(Some(gait)) = gait_sub.take() {
             let started = Instant::now();
             let stamp_s = gait.header.stamp.as_secs_f64();
             last_stamp_s = stamp_s;

@@ -20,7 +20,7 @@ use l04_recorder::{
 };
 use l04_ros::raw::{DiscoveredPublisher, RawEndpoints, RawSubscription, now_ns};
 use l04_ros::{CommonArgs, NodeError, NodeShell, RosArgs, Setup, qos};
-use ros2_client::Publisher;
+use l04_ros::Publisher;
 use ros2_client::dds::rustdds::mio1::{Events, Interest, Poll, Token};
 
 /// Records topics into a rosbag2 bag (MCAP). Parameters: params/recorder.yaml.
@@ -60,7 +60,7 @@ fn run(argv: Vec<String>, ros: RosArgs) -> Result<(), NodeError> {
     let declared = l04_ros::Declared::read_only(l04_ros::params::flatten(&params));
     let context = l04_ros::open_context()?;
     let (mut shell, _read_only) = NodeShell::with_parameters_in(context.clone(), "recorder", ros, declared)?;
-    let raw = RawEndpoints::new(&context).map_err(NodeError::node)?;
+    let raw = RawEndpoints::new(&context, "the recorder (raw CDR subscriptions)")?;
     let diagnostics = shell.publisher::<DiagnosticArray>("/diagnostics", qos::default())?;
 
     let started = Instant::now();

@@ -12,6 +12,7 @@ mod policy;
 mod preflight;
 mod replay;
 mod ros;
+mod router;
 
 use clap::{Args, Parser, Subcommand};
 use l04_math::{Feedforward, FootPlacement, LowerBodyJoints, LowerJoint, PerSide, Side};
@@ -66,6 +67,8 @@ enum Command {
     /// PNG figures of a recorded run: commanded vs measured velocity, height, roll/pitch,
     /// joint targets vs measured, torques vs limits, loop period and per-hop latency.
     Plot(plot::PlotArgs),
+    /// The Zenoh router for RMW_IMPLEMENTATION=rmw_zenoh_cpp (params/zenoh.yaml's router.listen).
+    Router(router::RouterArgs),
 }
 
 #[derive(Args)]
@@ -152,6 +155,8 @@ enum CliError {
     Train(i32),
     #[error(transparent)]
     Bag(#[from] bag::BagCliError),
+    #[error(transparent)]
+    Router(#[from] l04_ros::ShellError),
 }
 
 fn parse_assignment(s: &str) -> Result<(String, f64), String> {
@@ -187,6 +192,7 @@ fn run(cli: Cli) -> Result<(), CliError> {
         Command::CmdVel(args) => return Ok(ros::cmd_vel(args)?),
         Command::Bag(command) => return Ok(bag::run(command, cli.params.unwrap_or_else(l04_params::default_params_dir))?),
         Command::Plot(args) => return Ok(plot::plot(args, cli.params.unwrap_or_else(l04_params::default_params_dir))?),
+        Command::Router(args) => return Ok(router::router(args, &cli.params.unwrap_or_else(l04_params::default_params_dir))?),
         _ => {}
     }
     let dir = cli.params.unwrap_or_else(l04_params::default_params_dir);
@@ -212,7 +218,7 @@ fn run(cli: Cli) -> Result<(), CliError> {
         Command::GenModel(args) => gen_model(&params, args),
         Command::Policy(command) => Ok(policy::run(&params, &dir, command)?),
         Command::Preflight(args) => Ok(preflight::run(&params, &dir, args)?),
-        Command::Mode(_) | Command::Watch(_) | Command::CmdVel(_) | Command::Train { .. } | Command::Bag(_) | Command::Plot(_) => {
+        Command::Mode(_) | Command::Watch(_) | Command::CmdVel(_) | Command::Train { .. } | Command::Bag(_) | Command::Plot(_) | Command::Router(_) => {
             unreachable!("handled above")
         }
     }

@@ -125,14 +125,14 @@ pub fn watch(args: WatchArgs) -> Result<(), RosError> {
     println!("{:>7}  {:<8} {:>8} {:>7} {:>7} {:>7} {:>7}  node rates (Hz)", "sim s", "mode", "height", "tilt°", "x m", "vx m/s", "wz r/s");
     while shell.running() && (args.seconds <= 0.0 || started.elapsed().as_secs_f64() < args.seconds) {
         shell.wait(Duration::from_millis(100));
-        while let Ok(Some((m, _))) = mode_sub.take() {
+        while let Ok(Some(m)) = mode_sub.take() {
             mode = mode_name(m.mode).to_owned();
             println!("mode -> {mode}: {}", m.reason);
         }
-        while let Ok(Some((o, _))) = odom_sub.take() {
+        while let Ok(Some(o)) = odom_sub.take() {
             odom = Some(o);
         }
-        while let Ok(Some((d, _))) = diag_sub.take() {
+        while let Ok(Some(d)) = diag_sub.take() {
             for s in d.status {
                 let node = s.name.trim_end_matches(": loop").to_owned();
                 let hz = s.values.iter().find(|kv| kv.key == "rate_hz").map_or("-".to_owned(), |kv| kv.value.clone());

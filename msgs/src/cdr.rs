@@ -43,8 +43,8 @@ pub fn deserialize<T: DeserializeOwned>(data: &[u8]) -> Result<T, CdrError> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use l04_msgs::builtin_interfaces::Time;
-    use l04_msgs::std_msgs::Header;
+    use crate::builtin_interfaces::Time;
+    use crate::std_msgs::Header;
 
     #[test]
     fn header_layout_is_ros_cdr() {
