@@ -77,8 +77,8 @@ fn zenoh_override(domain: u16) -> String {
 }
 
 /// A context for a test's own node on `domain`: DDS, or Zenoh connected to the suite's router.
-pub fn test_context(domain: u16) -> Context {
-    match middleware() {
+pub fn test_context(domain: u16, middleware: Middleware) -> Context {
+    match middleware {
         Middleware::Dds => open_context_in(domain).expect("DDS context"),
         Middleware::Zenoh => {
             let mut config = l04_ros::middleware::zenoh_config(&workspace_root().join("params"), false).expect("zenoh.yaml");
@@ -90,8 +90,12 @@ pub fn test_context(domain: u16) -> Context {
 
 impl Suite {
     pub fn new(test: &str) -> Self {
+        Self::on(test, middleware())
+    }
+
+    /// A suite on `middleware` whatever the environment says (the Zenoh interop tests).
+    pub fn on(test: &str, middleware: Middleware) -> Self {
         let domain = domain_for(test);
-        let middleware = middleware();
         let router = (middleware == Middleware::Zenoh).then(|| {
             l04_ros::middleware::open_router(&workspace_root().join("params"), &[router_endpoint(domain)]).expect("zenoh router")
         });
@@ -250,12 +254,15 @@ pub struct Probe {
 
 impl Probe {
     pub fn new(suite: &Suite) -> Self {
-        Self::on_domain(suite.domain)
+        Self::with_context(test_context(suite.domain, suite.middleware))
     }
 
-    /// A probe on another domain (the gateway's network side).
-    pub fn on_domain(domain: u16) -> Self {
-        let context = test_context(domain);
+    /// A probe on another DDS domain (the gateway's network side, DDS on either middleware).
+    pub fn on_dds_domain(domain: u16) -> Self {
+        Self::with_context(l04_ros::open_dds_context_on(domain, &[std::net::Ipv4Addr::LOCALHOST]).expect("DDS context"))
+    }
+
+    fn with_context(context: Context) -> Self {
         let mut shell = NodeShell::with_context(context, "probe", RosArgs::default()).expect("probe node");
         let diagnostics = shell.subscription("/diagnostics", qos::default()).expect("diagnostics");
         Self { shell, diagnostics, diag: BTreeMap::new() }

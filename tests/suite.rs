@@ -2,18 +2,19 @@
 //! hanging walk, faults, determinism. Each test starts fake_hw, bridge, gait and pd in its
 //! own ROS domain on loopback (launch_scripts/test.sh also puts the whole run in a fresh
 //! network namespace) and watches them with a probe node. Tests run one at a time: each
-//! suite already loads both cores.
+//! suite already loads both cores. With `RMW_IMPLEMENTATION=rmw_zenoh_cpp` the same tests
+//! run over Zenoh (launch.rs); the DDS- and Zenoh-interop tests pin their middleware.
 
 use std::sync::Mutex;
 use std::time::Duration;
 
 use l04_math::Side;
-use l04_msgs::geometry_msgs::PoseArray;
+use l04_msgs::geometry_msgs::{PoseArray, Twist};
 use l04_msgs::l04_msgs::{ControlMode, GaitState, JointTargets};
 use l04_msgs::nav_msgs::Odometry;
 use l04_msgs::sensor_msgs::JointState;
 use l04_tests::launch::{Probe, Suite, read_json};
-use l04_ros::Subscription;
+use l04_ros::{Middleware, Subscription};
 
 static SERIAL: Mutex<()> = Mutex::new(());
 
@@ -388,7 +389,8 @@ fn a_bad_param_file_stops_the_node_naming_file_and_key() {
 fn a_real_ros2_peer_sees_the_graph_receives_joint_states_and_calls_stand() {
     let _serial = serial();
     let python = l04_tests::peer_python();
-    let mut suite = Suite::new("ros2-peer");
+    // DDS whatever the environment says: the rclpy peer speaks Fast DDS.
+    let mut suite = Suite::on("ros2-peer", Middleware::Dds);
     suite
         .spawn("fake_hw", &["--ros-args", "-p", "duration_s:=120.0"])
         .spawn_controllers(&["--ros-args", "-p", "use_sim_time:=true", "-p", "input_wait_s:=0.05"]);
@@ -453,6 +455,59 @@ fn a_real_ros2_peer_sees_the_graph_receives_joint_states_and_calls_stand() {
     assert!(suite.log("pd").contains("parameter kp_scale = Double(0.8)"), "{}", suite.log("pd"));
 }
 
+
+#[test]
+fn a_plain_zenoh_peer_reads_joint_states_on_the_exact_rmw_zenoh_key_and_is_heard() {
+    // Zenoh whatever the environment says: this is the rmw_zenoh interop check.
+    let _serial = serial();
+    let python = l04_tests::peer_python();
+    let mut suite = Suite::on("zenoh-peer", Middleware::Zenoh);
+    suite
+        .spawn("fake_hw", &["--ros-args", "-p", "duration_s:=120.0"])
+        .spawn_controllers(&["--ros-args", "-p", "use_sim_time:=true", "-p", "input_wait_s:=0.05"]);
+    let mut probe = Probe::new(&suite);
+    let twists = probe.subscribe::<Twist>("/zenoh_peer/cmd_vel");
+    let output = std::process::Command::new(&python)
+        .arg(l04_tests::workspace_root().join("tests/zenoh_peer.py"))
+        .arg(l04_tests::launch::router_endpoint(suite.domain))
+        .arg(suite.domain.to_string())
+        .output()
+        .expect("running the zenoh peer");
+    let stdout = String::from_utf8_lossy(&output.stdout);
+    let report: serde_json::Value = serde_json::from_str(stdout.lines().last().unwrap_or("")).unwrap_or_else(|e| {
+        panic!("peer output is not JSON ({e}):\n{stdout}\n{}\n{}", String::from_utf8_lossy(&output.stderr), suite.logs())
+    });
+    println!("zenoh peer saw: {report}");
+    // The key carries the real hash (rosbags computed it, not our code).
+    assert_eq!(
+        report["joint_states_key"],
+        format!("{}/joint_states/sensor_msgs::msg::dds_::JointState_/RIHS01_a13ee3a330e346c9d87b5aa18d24e11690752bd33a0350f11c5882bc9179260e", suite.domain)
+    );
+    let publishers = report["joint_states_publishers"].as_array().expect("tokens");
+    assert_eq!(publishers.len(), 1, "{publishers:?}");
+    let token = publishers[0].as_str().unwrap();
+    assert!(token.contains("/bridge/%joint_states/sensor_msgs::msg::dds_::JointState_/RIHS01_a13ee3a3"), "{token}");
+    let nodes: Vec<&str> = report["nodes"].as_array().unwrap().iter().filter_map(|n| n.as_str()).collect();
+    for node in ["fake_hw", "bridge", "gait", "pd"] {
+        assert!(nodes.contains(&node), "the peer does not see {node}: {nodes:?}");
+    }
+    assert!(report["joint_states"].as_u64().unwrap() >= 300, "{report}\n{}", suite.logs());
+    assert_eq!(report["names"], serde_json::json!(l04_tests::joint_names()));
+    assert_eq!(report["positions_finite"], true);
+    assert_eq!(report["stamps_increase"], true);
+    assert_eq!(report["attachment_sizes"], serde_json::json!([33]));
+    assert_eq!(report["sequence_increases"], true);
+    // And the other way: our subscription (wildcard hash) hears the plain peer.
+    let mut heard = Vec::new();
+    probe.spin_until(Duration::from_secs(2), |_| {
+        while let Ok(Some(t)) = twists.take() {
+            heard.push(t);
+        }
+        heard.len() >= 20
+    });
+    assert_eq!(heard.len(), 20, "heard {} of the peer's 20 twists", heard.len());
+    assert!(heard.iter().all(|t| t.linear.x == 0.125 && t.angular.z == -0.25));
+}
 
 /// The committed 40 → 6 fixture policy with params/'s contract written into it.
 fn fixture_policy_with_contract(dir: &std::path::Path) -> std::path::PathBuf {
@@ -739,7 +794,7 @@ fn the_gateway_lets_the_network_steer_and_stop_the_robot_and_nothing_else() {
         .spawn("gateway", &["--ros-args", "-p", &remote_arg, "-p", "remote_interfaces:=[127.0.0.1]", "-p", "allow_walk:=false"]);
     let mut robot = Probe::new(&suite);
     let cmd_seen = robot.subscribe::<Twist>("/cmd_vel");
-    let mut remote = Probe::on_domain(remote_domain);
+    let mut remote = Probe::on_dds_domain(remote_domain);
     let js = remote.subscribe::<JointState>("/joint_states");
     let modes = remote.subscribe::<ControlMode>("/l04/mode");
     let targets = remote.subscribe::<JointTargets>("/joint_targets");

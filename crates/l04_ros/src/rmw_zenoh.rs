@@ -140,16 +140,37 @@ fn gid_of(liveliness_key: &str) -> [u8; 16] {
 #[derive(Default)]
 struct Graph {
     tokens: Mutex<HashSet<String>>,
+    /// Transient-local subscriptions, asked again for latched samples whenever a publisher of
+    /// their topic appears: a query sent before the session knew the publisher gets nothing.
+    latched: Mutex<Vec<LatchWatch>>,
+}
+
+struct LatchWatch {
+    /// The topic as it appears in tokens (mangled).
+    topic: String,
+    /// Asks the publishers; false once the subscription is gone.
+    ask: Box<dyn Fn() -> bool + Send + Sync>,
 }
 
 impl Graph {
     fn update(&self, sample: &Sample) {
         let key = sample.key_expr().as_str().to_owned();
-        let mut tokens = lock(&self.tokens);
-        match sample.kind() {
-            SampleKind::Put => tokens.insert(key),
-            SampleKind::Delete => tokens.remove(&key),
-        };
+        let parts: Vec<&str> = key.split('/').collect();
+        let new_publisher = (sample.kind() == SampleKind::Put && parts.len() >= 13 && parts[5] == "MP").then(|| parts[9].to_owned());
+        {
+            let mut tokens = lock(&self.tokens);
+            match sample.kind() {
+                SampleKind::Put => tokens.insert(key),
+                SampleKind::Delete => tokens.remove(&key),
+            };
+        }
+        if let Some(topic) = new_publisher {
+            lock(&self.latched).retain(|watch| watch.topic != topic || (watch.ask)());
+        }
+    }
+
+    fn watch_latched(&self, topic: &str, ask: Box<dyn Fn() -> bool + Send + Sync>) {
+        lock(&self.latched).push(LatchWatch { topic: mangle(topic), ask });
     }
 
     /// Entities of `kind` (MP, MS, SS, SC) on `name` (fully qualified).
@@ -304,11 +325,12 @@ impl ZenohNode {
             .congestion_control(congestion)
             .wait()
             .map_err(zerr(format!("publisher {name}")))?;
-        let (token, gid) = self.announce(Entity::Publisher, name, &dds_type, &hash, qos)?;
+        // The cache answers before the token tells anyone to ask.
         let cache = match qos.durability {
             Durability::TransientLocal => Some(LatchCache::declare(&self.context.session, &key, depth(qos))?),
             Durability::Volatile => None,
         };
+        let (token, gid) = self.announce(Entity::Publisher, name, &dds_type, &hash, qos)?;
         Ok(ZenohPublisher { publisher, sequence: AtomicI64::new(0), gid, cache, name: name.to_owned(), _token: token, _type: PhantomData })
     }
 
@@ -327,19 +349,28 @@ impl ZenohNode {
             .map_err(zerr(format!("subscription {name}")))?;
         let (token, _) = self.announce(Entity::Subscription, name, &dds_type, &hash, qos)?;
         if qos.durability == Durability::TransientLocal {
-            // The latched samples of publishers that were there before us.
-            let late = Arc::clone(&inbox);
-            self.context
-                .session
-                .get(key)
-                .consolidation(ConsolidationMode::None)
-                .callback(move |reply| {
-                    if let Ok(sample) = reply.result() {
-                        late.push(sample.payload().to_bytes().into_owned());
-                    }
-                })
-                .wait()
-                .map_err(zerr(format!("asking {name} for its latched samples")))?;
+            // The latched samples of the publishers there before us: asked now, and again
+            // when a publisher appears (a latched sample may so arrive twice; it is state).
+            let (session, late) = (self.context.session.clone(), Arc::downgrade(&inbox));
+            let ask = move || {
+                let Some(inbox) = late.upgrade() else { return false };
+                let asked = session
+                    .get(key.clone())
+                    .target(QueryTarget::All)
+                    .consolidation(ConsolidationMode::None)
+                    .callback(move |reply| {
+                        if let Ok(sample) = reply.result() {
+                            inbox.push(sample.payload().to_bytes().into_owned());
+                        }
+                    })
+                    .wait();
+                if let Err(e) = asked {
+                    tracing::warn!("asking for latched samples: {e}");
+                }
+                true
+            };
+            ask();
+            self.context.graph.watch_latched(name, Box::new(ask));
         }
         Ok(ZenohSubscription { inbox, _subscriber: subscriber, _token: token, _type: PhantomData })
     }
@@ -353,6 +384,9 @@ impl ZenohNode {
             .context
             .session
             .declare_queryable(key)
+            // Complete: it answers the whole key, so rmw_zenoh clients (which ask complete
+            // queryables only) find it.
+            .complete(true)
             .callback(move |query| {
                 lock(&queue).push_back(query);
                 let _ = waker.wake();

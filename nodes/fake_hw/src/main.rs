@@ -179,6 +179,7 @@ fn run(argv: Vec<String>, ros: RosArgs) -> Result<(), NodeError> {
                         continue;
                     }
                     hw.counters.missed_deadlines += 1;
+                    tracing::warn!(tick = current, "no motor command within lockstep_timeout_s: stepping anyway (a missed deadline)");
                 }
             }
             Pacing::Realtime => {
