@@ -28,6 +28,16 @@ start_node() {
     echo "started $name (pid $!, log $L04_LOG_DIR/$name.log)"
 }
 
+# start_zenoh_router L04_BIN PARAMS_DIR: with RMW_IMPLEMENTATION=rmw_zenoh_cpp the nodes'
+# sessions need the router (params/zenoh.yaml); started first, stopped last. Nothing on DDS.
+start_zenoh_router() {
+    [[ "${RMW_IMPLEMENTATION:-}" == rmw_zenoh_cpp ]] || return 0
+    export L04_PARAMS_DIR="$2"
+    start_node zenoh_router "$1" --params "$2" router
+    sleep 0.3
+    check_nodes || die "the Zenoh router did not start (see $L04_LOG_DIR/zenoh_router.log; is another router on its port?)"
+}
+
 # stop_nodes: SIGTERM everything we started, SIGKILL what is still there after 3 s.
 stop_nodes() {
     local pid i

@@ -9,6 +9,7 @@
 # A failed pre-flight stops everything and exits 1. Stand and walk stay the operator's
 # calls (`l04 mode stand`, or ros2 service call /l04/stand std_srvs/srv/Trigger).
 # Ctrl-C or SIGTERM stops every node; the drivers' own watchdog then damps.
+# RMW_IMPLEMENTATION=rmw_zenoh_cpp runs everything over Zenoh, with `l04 router` started first.
 #
 #   robot.sh [--composed] [--rt] [--without-policy] [--seconds S] [--no-build]
 #     --composed        bridge+gait+pd in one process (chain), the low-latency mode
@@ -59,6 +60,7 @@ files() {
     [[ $rt == 1 ]] && printf -- '--params-file\n%s\n' "$params/robot_rt.yaml"
     return 0
 }
+start_zenoh_router "$bin/l04" "$params"
 mapfile -t bridge_files < <(files bridge.yaml)
 mapfile -t gait_files < <(files gait_node.yaml)
 mapfile -t pd_files < <(files pd.yaml)

@@ -8,7 +8,7 @@
 # `l04 watch` prints what it does. Ctrl-C or SIGTERM stops every node.
 #
 #   launch_scripts/sim.sh [--seconds S] [--cmd "VX VY WZ" | --cmd none] [--stand]
-#                         [--realtime] [--hanging] [--composed]
+#                         [--realtime] [--hanging] [--composed] [--zenoh] [--record]
 #     --seconds S  sim seconds to run (default 20; 0 = until Ctrl-C)
 #     --cmd "..."  a velocity command "VX VY WZ" sent on /cmd_vel at 10 Hz from the start
 #                  (default none: zero, stepping in place)
@@ -17,6 +17,8 @@
 #                  controllers, so a stall of a loaded machine cannot trip a watchdog)
 #     --hanging    fixed base in the air (bring-up rig)
 #     --composed   bridge, gait and pd in one process (chain), the robot's low-latency mode
+#     --zenoh      over Zenoh instead of DDS (as RMW_IMPLEMENTATION=rmw_zenoh_cpp does):
+#                  `l04 router` first, every node's session connects to it (params/zenoh.yaml)
 #     --record     record every topic into a rosbag2 bag, $L04_LOG_DIR/bag (params/recorder.yaml;
 #                  fake_hw waits for the recorder before tick 0): `l04 bag info|play DIR`
 set -euo pipefail
@@ -34,7 +36,8 @@ while [[ $# -gt 0 ]]; do
         --cmd) cmd="$2"; shift 2 ;;
         --composed) composed=1; shift ;;
         --record) record=1; shift ;;
-        -h|--help) sed -n '2,21p' "$0"; exit 0 ;;
+        --zenoh) export RMW_IMPLEMENTATION=rmw_zenoh_cpp; shift ;;
+        -h|--help) sed -n '2,23p' "$0"; exit 0 ;;
         *) echo "unknown option $1 (see --help)" >&2; exit 2 ;;
     esac
 done
@@ -53,6 +56,7 @@ mkdir -p "$L04_LOG_DIR"
 trap stop_nodes EXIT
 trap 'exit 130' INT TERM
 summary="$L04_LOG_DIR/fake_hw-summary.json"
+start_zenoh_router "$bin/l04" "$params"
 # Lockstep: the nodes may wait longer for each tick's inputs (the sim waits for them anyway).
 input_wait=0.0005
 [[ $pacing == lockstep ]] && input_wait=0.05

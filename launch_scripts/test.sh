@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # The test command (README, .ci/run): set-up on a fresh machine, then every test of the
-# workspace — unit tests, MuJoCo sim tests, and the node suite as real processes over DDS.
+# workspace — unit tests, MuJoCo sim tests, and the node suite as real processes over DDS,
+# then the suite's walking, fault and service tests again over Zenoh.
 # Uses only pip and cargo. One release build serves the tests and the node binaries.
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
@@ -21,6 +22,14 @@ run_isolated() {
     fi
 }
 run_isolated cargo test --release --locked --offline --workspace "$@"
+# The node suite again over Zenoh (RMW_IMPLEMENTATION=rmw_zenoh_cpp, a router per suite),
+# the tests whose middleware is not pinned: lockstep walking, faults, services, latched mode.
+# Skipped when a test filter is given.
+if [[ $# -eq 0 ]]; then
+    run_isolated env RMW_IMPLEMENTATION=rmw_zenoh_cpp cargo test --release --locked --offline --workspace --test suite -- \
+        --skip a_real_ros2_peer --skip a_plain_zenoh_peer --skip the_training_env --skip a_bad_param_file \
+        --skip two_lockstep_runs --skip the_composed_chain --skip the_gateway
+fi
 # The robot build (default members) needs neither MuJoCo nor Python: build it with the
 # library hidden and every python on PATH shadowed by one that fails loudly.
 no_python="$(mktemp -d)"

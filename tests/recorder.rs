@@ -171,11 +171,14 @@ fn by_topic(messages: &[BagMessage]) -> BTreeMap<String, Vec<&BagMessage>> {
     out
 }
 
-/// The CDR bytes a ros2-client publisher puts on the wire for `value`: the encoding, padded
-/// with zeros to a multiple of 4 bytes (the RTPS payload alignment the receiver gets too).
+/// The CDR bytes a publisher puts on the wire for `value`: the encoding; on DDS padded with
+/// zeros to a multiple of 4 bytes (the RTPS payload alignment the receiver gets too), on
+/// Zenoh as it is (rmw_zenoh's payload has no RTPS padding).
 fn wire_bytes<M: Serialize>(value: &M) -> Vec<u8> {
     let mut bytes = l04_bag::cdr::serialize(value).unwrap();
-    bytes.resize(bytes.len().next_multiple_of(4), 0);
+    if l04_tests::launch::middleware() == l04_ros::Middleware::Dds {
+        bytes.resize(bytes.len().next_multiple_of(4), 0);
+    }
     bytes
 }
 

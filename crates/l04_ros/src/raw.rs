@@ -1,5 +1,6 @@
 //! Topics as serialized CDR bytes: what a recorder takes and a bag player sends, without a
-//! Rust type per message.
+//! Rust type per message, on DDS or on Zenoh (the node's middleware; on Zenoh the payload is
+//! already these bytes, see [`crate::rmw_zenoh`]).
 //!
 //! ros2-client 0.12.1 has no raw (serialized) subscription or publisher in its public API —
 //! its readers and writers with a custom (de)serializer adapter are `pub(crate)`. It does
@@ -24,9 +25,13 @@ use ros2_client::dds::rustdds::{
     mio1::{self, event::Source},
     no_key::{DataWriter, Decode, DefaultDecoder, DeserializerAdapter, SerializerAdapter, SimpleDataReader},
 };
+use std::sync::Arc;
+
 use ros2_client::{Context, MessageTypeName, QosProfile};
 
-use crate::ShellError;
+use crate::rmw_zenoh::{ZenohContext, ZenohNode, ZenohRawPublisher, ZenohRawSubscription};
+use crate::shell::Backend;
+use crate::{NodeShell, ShellError};
 use thiserror::Error;
 
 /// One serialized message: the encapsulation header then the CDR body.
@@ -47,6 +52,8 @@ pub enum RawError {
     Encapsulation([u8; 2]),
     #[error("publish on {topic}: the reliable send window stayed full (no subscriber acknowledged in time)")]
     WouldBlock { topic: String },
+    #[error(transparent)]
+    Zenoh(#[from] crate::rmw_zenoh::ZenohError),
 }
 
 fn dds<E: std::fmt::Debug>(context: impl Into<String>) -> impl FnOnce(E) -> RawError {
@@ -166,7 +173,12 @@ pub fn timestamp_ns(t: Timestamp) -> Option<u64> {
 /// A subscription delivering [`RawSample`]s; register it on a poll (it is a mio `Source`).
 pub struct RawSubscription {
     topic: String,
-    reader: SimpleDataReader<RawCdr, RawAdapter>,
+    inner: RawReader,
+}
+
+enum RawReader {
+    Dds(SimpleDataReader<RawCdr, RawAdapter>),
+    Zenoh(ZenohRawSubscription),
 }
 
 impl RawSubscription {
@@ -177,8 +189,24 @@ impl RawSubscription {
     /// The next waiting message, if any. A read error (a sample RustDDS could not hand over)
     /// is returned as `Err`, and the next call goes on with the next sample.
     pub fn take(&self) -> Result<Option<RawSample>, String> {
-        self.reader.drain_read_notifications();
-        match self.reader.try_take_one() {
+        let reader = match &self.inner {
+            RawReader::Dds(reader) => reader,
+            RawReader::Zenoh(sub) => {
+                return Ok(sub.take().map(|arrival| {
+                    let attachment = arrival.attachment;
+                    RawSample {
+                        // No rmw_zenoh attachment: no sequence (0), no writer, no source time.
+                        sequence: attachment.map_or(0, |a| a.sequence_number),
+                        writer: attachment.map_or([0; 16], |a| a.gid),
+                        received_ns: arrival.received_ns,
+                        source_ns: attachment.and_then(|a| u64::try_from(a.source_timestamp_ns).ok()),
+                        data: arrival.payload,
+                    }
+                }));
+            }
+        };
+        reader.drain_read_notifications();
+        match reader.try_take_one() {
             Ok(None) => Ok(None),
             Ok(Some(dcc)) => Ok(Some(RawSample {
                 sequence: i64::from(dcc.sequence_number),
@@ -192,25 +220,46 @@ impl RawSubscription {
     }
 }
 
+/// On Zenoh the arrivals come from Zenoh's threads: each subscription wakes the poll through
+/// a waker of its own (an eventfd on Linux, one per token).
 impl Source for RawSubscription {
     fn register(&mut self, registry: &mio1::Registry, token: mio1::Token, interests: mio1::Interest) -> std::io::Result<()> {
-        self.reader.register(registry, token, interests)
+        match &mut self.inner {
+            RawReader::Dds(reader) => reader.register(registry, token, interests),
+            RawReader::Zenoh(sub) => {
+                sub.set_waker(Some(Arc::new(mio1::Waker::new(registry, token)?)));
+                Ok(())
+            }
+        }
     }
 
     fn reregister(&mut self, registry: &mio1::Registry, token: mio1::Token, interests: mio1::Interest) -> std::io::Result<()> {
-        self.reader.reregister(registry, token, interests)
+        match &mut self.inner {
+            RawReader::Dds(reader) => reader.reregister(registry, token, interests),
+            RawReader::Zenoh(_) => self.register(registry, token, interests),
+        }
     }
 
     fn deregister(&mut self, registry: &mio1::Registry) -> std::io::Result<()> {
-        self.reader.deregister(registry)
+        match &mut self.inner {
+            RawReader::Dds(reader) => reader.deregister(registry),
+            RawReader::Zenoh(sub) => {
+                sub.set_waker(None);
+                Ok(())
+            }
+        }
     }
 }
 
 /// A publisher of serialized messages.
 pub struct RawPublisher {
     topic: String,
-    writer: DataWriter<RawCdr, RawAdapter>,
-    matched: std::cell::Cell<usize>,
+    inner: RawWriter,
+}
+
+enum RawWriter {
+    Dds { writer: DataWriter<RawCdr, RawAdapter>, matched: std::cell::Cell<usize> },
+    Zenoh { publisher: ZenohRawPublisher, context: Arc<ZenohContext> },
 }
 
 impl RawPublisher {
@@ -228,61 +277,95 @@ impl RawPublisher {
         if header != RepresentationIdentifier::CDR_LE.to_bytes() {
             return Err(RawError::Encapsulation([header[0], header[1]]));
         }
-        self.writer.write(RawCdr(data.to_vec()), Some(Timestamp::now())).map_err(|e| match e {
+        let writer = match &self.inner {
+            RawWriter::Dds { writer, .. } => writer,
+            RawWriter::Zenoh { publisher, .. } => return Ok(publisher.put(data.to_vec())?),
+        };
+        writer.write(RawCdr(data.to_vec()), Some(Timestamp::now())).map_err(|e| match e {
             rustdds::dds::result::WriteError::WouldBlock { .. } => RawError::WouldBlock { topic: self.topic.clone() },
             other => RawError::Dds { context: format!("publish on {}", self.topic), message: format!("{other:?}") },
         })
     }
 
-    /// Matched subscriptions (DDS-level, from the writer's match events), for waiting
-    /// before the first message.
+    /// Matched subscriptions (DDS: from the writer's match events; Zenoh: subscriptions of
+    /// the topic on the graph), for waiting before the first message.
     pub fn matched_subscriptions(&self) -> usize {
         use rustdds::{DataWriterStatus, StatusEvented};
-        while let Some(status) = self.writer.try_recv_status() {
-            if let DataWriterStatus::PublicationMatched { current, .. } = status {
-                self.matched.set(current.count().max(0) as usize);
+        match &self.inner {
+            RawWriter::Dds { writer, matched } => {
+                while let Some(status) = writer.try_recv_status() {
+                    if let DataWriterStatus::PublicationMatched { current, .. } = status {
+                        matched.set(current.count().max(0) as usize);
+                    }
+                }
+                matched.get()
             }
+            RawWriter::Zenoh { context, .. } => context.subscription_count(&self.topic),
         }
-        self.matched.get()
     }
 
     /// Waits up to `timeout` until every subscriber has acknowledged what was published
     /// (before exiting: the last messages of a playback reach the subscribers). False if
-    /// some did not in time.
+    /// some did not in time. Zenoh has no acknowledgments: the samples are given time to
+    /// leave, and it says true.
     pub fn wait_for_acknowledgments(&self, timeout: Duration) -> bool {
-        self.writer.wait_for_acknowledgments(timeout).unwrap_or(false)
+        match &self.inner {
+            RawWriter::Dds { writer, .. } => writer.wait_for_acknowledgments(timeout).unwrap_or(false),
+            RawWriter::Zenoh { .. } => {
+                std::thread::sleep(timeout.min(Duration::from_millis(100)));
+                true
+            }
+        }
     }
 }
 
-/// The participant's raw endpoints: one DDS Subscriber and one Publisher for all of them.
+/// A node's raw endpoints. DDS: one DDS Subscriber and one Publisher on the node's
+/// participant for all of them; Zenoh: entities of the node itself.
 pub struct RawEndpoints {
-    context: Context,
-    subscriber: rustdds::Subscriber,
-    publisher: rustdds::Publisher,
+    inner: Endpoints,
+}
+
+enum Endpoints {
+    Dds { context: Context, subscriber: rustdds::Subscriber, publisher: rustdds::Publisher },
+    Zenoh(Arc<ZenohNode>),
 }
 
 impl RawEndpoints {
-    /// The raw endpoints of a DDS context (on Zenoh: an error naming `what` needs DDS).
-    pub fn new(context: &crate::Context, what: &str) -> Result<Self, ShellError> {
-        let context = context.dds().ok_or_else(|| ShellError::DdsOnly { what: what.to_owned() })?;
-        Self::on(context).map_err(|e| ShellError::Dds { context: what.to_owned(), message: e.to_string() })
+    /// The raw endpoints of `shell`'s node, on its middleware.
+    pub fn new(shell: &NodeShell) -> Result<Self, ShellError> {
+        match shell.backend() {
+            Backend::Dds { context, .. } => {
+                Self::dds(context).map_err(|e| ShellError::Dds { context: "raw endpoints".into(), message: e.to_string() })
+            }
+            Backend::Zenoh(node) => Ok(Self { inner: Endpoints::Zenoh(Arc::clone(node)) }),
+        }
     }
 
-    fn on(context: &Context) -> Result<Self, RawError> {
+    fn dds(context: &Context) -> Result<Self, RawError> {
         let participant = context.domain_participant();
         let group_qos = QosPolicies::from(&QosProfile::publisher_default());
         Ok(Self {
-            context: context.clone(),
-            subscriber: participant.create_subscriber(&group_qos).map_err(dds("creating the raw subscriber"))?,
-            publisher: participant.create_publisher(&group_qos).map_err(dds("creating the raw publisher"))?,
+            inner: Endpoints::Dds {
+                context: context.clone(),
+                subscriber: participant.create_subscriber(&group_qos).map_err(dds("creating the raw subscriber"))?,
+                publisher: participant.create_publisher(&group_qos).map_err(dds("creating the raw publisher"))?,
+            },
         })
+    }
+
+    fn dds_parts(&self) -> Result<(&Context, &rustdds::Subscriber, &rustdds::Publisher), RawError> {
+        match &self.inner {
+            Endpoints::Dds { context, subscriber, publisher } => Ok((context, subscriber, publisher)),
+            Endpoints::Zenoh(_) => unreachable!("callers match Zenoh first"),
+        }
     }
 
     fn topic(&self, name: &str, type_name: &str, qos: &QosProfile) -> Result<rustdds::Topic, RawError> {
         let (pkg, ty) = split_type_name(type_name)?;
         let dds_name = dds_topic_name(name)?;
         let dds_type = MessageTypeName::new(pkg, ty).dds_msg_type();
-        self.context
+        let (context, _, _) = self.dds_parts()?;
+        context
             .domain_participant()
             .create_topic(dds_name, dds_type, &QosPolicies::from(qos), TopicKind::NoKey)
             .map_err(dds(format!("topic {name}")))
@@ -290,27 +373,58 @@ impl RawEndpoints {
 
     /// Subscribes `name` (absolute) of type `pkg/msg/Name` with `qos`.
     pub fn subscribe(&self, name: &str, type_name: &str, qos: &QosProfile) -> Result<RawSubscription, RawError> {
+        if let Endpoints::Zenoh(node) = &self.inner {
+            split_type_name(type_name)?;
+            dds_topic_name(name)?;
+            return Ok(RawSubscription { topic: name.to_owned(), inner: RawReader::Zenoh(node.raw_subscription(name, type_name, qos)?) });
+        }
         let topic = self.topic(name, type_name, qos)?;
-        let reader = self
-            .subscriber
+        let (_, subscriber, _) = self.dds_parts()?;
+        let reader = subscriber
             .create_simple_datareader_no_key::<RawCdr, RawAdapter>(&topic, Some(QosPolicies::from(qos)))
             .map_err(dds(format!("subscription {name}")))?;
-        Ok(RawSubscription { topic: name.to_owned(), reader })
+        Ok(RawSubscription { topic: name.to_owned(), inner: RawReader::Dds(reader) })
     }
 
     /// A publisher on `name` (absolute) of type `pkg/msg/Name` with `qos`.
     pub fn publisher(&self, name: &str, type_name: &str, qos: &QosProfile) -> Result<RawPublisher, RawError> {
+        if let Endpoints::Zenoh(node) = &self.inner {
+            split_type_name(type_name)?;
+            dds_topic_name(name)?;
+            let publisher = node.raw_publisher(name, type_name, qos)?;
+            return Ok(RawPublisher { topic: name.to_owned(), inner: RawWriter::Zenoh { publisher, context: Arc::clone(node.context()) } });
+        }
         let topic = self.topic(name, type_name, qos)?;
-        let writer = self
-            .publisher
+        let (_, _, publisher) = self.dds_parts()?;
+        let writer = publisher
             .create_datawriter_no_key::<RawCdr, RawAdapter>(&topic, Some(QosPolicies::from(qos)))
             .map_err(dds(format!("publisher {name}")))?;
-        Ok(RawPublisher { topic: name.to_owned(), writer, matched: std::cell::Cell::new(0) })
+        Ok(RawPublisher { topic: name.to_owned(), inner: RawWriter::Dds { writer, matched: std::cell::Cell::new(0) } })
     }
 
-    /// Every publisher DDS discovery knows on ROS 2 topics (this participant's own included).
+    /// Every publisher discovery knows on ROS 2 topics (this node's own included): DDS
+    /// discovery, or the Zenoh graph's liveliness tokens.
     pub fn discovered_publishers(&self) -> Vec<DiscoveredPublisher> {
-        self.context
+        let context = match &self.inner {
+            Endpoints::Dds { context, .. } => context,
+            Endpoints::Zenoh(node) => {
+                return node
+                    .context()
+                    .publishers()
+                    .into_iter()
+                    .map(|p| {
+                        let qos = QosProfile::publisher_default().durability(if p.transient_local {
+                            ros2_client::qos::Durability::TransientLocal
+                        } else {
+                            ros2_client::qos::Durability::Volatile
+                        });
+                        let qos = if p.reliable { qos } else { qos.reliability_best_effort() };
+                        DiscoveredPublisher { topic: p.topic, type_name: p.type_name, dds_type_name: p.dds_type_name, qos, writer: p.gid }
+                    })
+                    .collect();
+            }
+        };
+        context
             .domain_participant()
             .discovered_writers()
             .into_iter()

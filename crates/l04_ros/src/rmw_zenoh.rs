@@ -191,6 +191,50 @@ fn lock<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
     m.lock().unwrap_or_else(|poisoned| poisoned.into_inner())
 }
 
+/// A publisher as its liveliness token describes it.
+#[derive(Clone, Debug, PartialEq)]
+pub struct GraphPublisher {
+    /// The fully qualified topic, `/joint_states`.
+    pub topic: String,
+    /// `pkg/msg/Name`.
+    pub type_name: Option<String>,
+    pub dds_type_name: String,
+    pub type_hash: String,
+    pub reliable: bool,
+    pub transient_local: bool,
+    /// The GID its samples carry in their attachments (derived from the token, as ours are).
+    pub gid: [u8; 16],
+}
+
+impl GraphPublisher {
+    fn parse(key: &str) -> Option<Self> {
+        let parts: Vec<&str> = key.split('/').collect();
+        if parts.len() < 13 || parts[0] != ADMIN_SPACE || parts[5] != "MP" {
+            return None;
+        }
+        let dds_type_name = parts[10].to_owned();
+        let type_name = dds_type_name.strip_suffix('_').and_then(|t| {
+            let mut it = t.split("::");
+            match (it.next(), it.next(), it.next(), it.next(), it.next()) {
+                (Some(pkg), Some(kind), Some("dds_"), Some(name), None) => Some(format!("{pkg}/{kind}/{name}")),
+                _ => None,
+            }
+        });
+        let mut qos = parts[12].split(':');
+        let reliable = qos.next() != Some("2");
+        let transient_local = qos.next() == Some("1");
+        Some(Self {
+            topic: parts[9].replace('%', "/"),
+            type_name,
+            dds_type_name,
+            type_hash: parts[11].to_owned(),
+            reliable,
+            transient_local,
+            gid: gid_of(key),
+        })
+    }
+}
+
 /// One Zenoh session per process (a ROS 2 context), shared by its nodes.
 pub struct ZenohContext {
     session: zenoh::Session,
@@ -234,6 +278,11 @@ impl ZenohContext {
     /// Publishers on the graph for the fully qualified topic `name`.
     pub fn publisher_count(&self, name: &str) -> usize {
         self.graph.count("MP", name)
+    }
+
+    /// Every publisher on the graph, from its liveliness token.
+    pub fn publishers(&self) -> Vec<GraphPublisher> {
+        lock(&self.graph.tokens).iter().filter_map(|key| GraphPublisher::parse(key)).collect()
     }
 
     /// Service servers on the graph for the fully qualified service `name`.
@@ -309,8 +358,13 @@ impl ZenohNode {
     }
 
     pub fn publisher<M: RosMessage>(&self, name: &str, qos: &QosProfile) -> Result<ZenohPublisher<M>, ZenohError> {
-        let hash = type_hash::<M>()?;
-        let dds_type = dds_type_name(M::PACKAGE, M::KIND, M::NAME);
+        Ok(ZenohPublisher { raw: self.raw_publisher(name, &M::type_name(), qos)?, _type: PhantomData })
+    }
+
+    /// A publisher of serialized messages (CDR with the encapsulation header) of `type_name`
+    /// (`pkg/msg/Name`, a type l04_msgs knows: its hash goes into the key).
+    pub fn raw_publisher(&self, name: &str, type_name: &str, qos: &QosProfile) -> Result<ZenohRawPublisher, ZenohError> {
+        let (dds_type, hash) = message_type(type_name)?;
         let key = data_key(self.context.domain, name, &dds_type, &hash);
         // A reliable keep-all topic blocks the sender when the network is congested, as in
         // rmw_zenoh; everything else drops the sample rather than stall a control loop.
@@ -331,26 +385,33 @@ impl ZenohNode {
             Durability::Volatile => None,
         };
         let (token, gid) = self.announce(Entity::Publisher, name, &dds_type, &hash, qos)?;
-        Ok(ZenohPublisher { publisher, sequence: AtomicI64::new(0), gid, cache, name: name.to_owned(), _token: token, _type: PhantomData })
+        Ok(ZenohRawPublisher { publisher, sequence: AtomicI64::new(0), gid, cache, name: name.to_owned(), _token: token })
     }
 
     pub fn subscription<M: RosMessage>(&self, name: &str, qos: &QosProfile, waker: Arc<Waker>) -> Result<ZenohSubscription<M>, ZenohError> {
-        let hash = type_hash::<M>()?;
-        let dds_type = dds_type_name(M::PACKAGE, M::KIND, M::NAME);
+        let raw = self.raw_subscription(name, &M::type_name(), qos)?;
+        raw.inbox.set_waker(Some(waker));
+        Ok(ZenohSubscription { raw, _type: PhantomData })
+    }
+
+    /// A subscription keeping what arrives as serialized messages with their attachments
+    /// (the recorder's). Nothing wakes a poll until [`ZenohRawSubscription::set_waker`].
+    pub fn raw_subscription(&self, name: &str, type_name: &str, qos: &QosProfile) -> Result<ZenohRawSubscription, ZenohError> {
+        let (dds_type, hash) = message_type(type_name)?;
         let key = data_key(self.context.domain, name, &dds_type, "*");
-        let inbox = Arc::new(Inbox::new(depth(qos), waker));
+        let inbox = Arc::new(Inbox::new(depth(qos)));
         let arrivals = Arc::clone(&inbox);
         let subscriber = self
             .context
             .session
             .declare_subscriber(key.clone())
-            .callback(move |sample| arrivals.push(sample.payload().to_bytes().into_owned()))
+            .callback(move |sample| arrivals.push(Arrival::of(&sample)))
             .wait()
             .map_err(zerr(format!("subscription {name}")))?;
         let (token, _) = self.announce(Entity::Subscription, name, &dds_type, &hash, qos)?;
         if qos.durability == Durability::TransientLocal {
             // The latched samples of the publishers there before us: asked now, and again
-            // when a publisher appears (a latched sample may so arrive twice; it is state).
+            // when a publisher appears (what was already delivered is not delivered again).
             let (session, late) = (self.context.session.clone(), Arc::downgrade(&inbox));
             let ask = move || {
                 let Some(inbox) = late.upgrade() else { return false };
@@ -360,7 +421,7 @@ impl ZenohNode {
                     .consolidation(ConsolidationMode::None)
                     .callback(move |reply| {
                         if let Ok(sample) = reply.result() {
-                            inbox.push(sample.payload().to_bytes().into_owned());
+                            inbox.push_latched(Arrival::of(sample));
                         }
                     })
                     .wait();
@@ -372,7 +433,7 @@ impl ZenohNode {
             ask();
             self.context.graph.watch_latched(name, Box::new(ask));
         }
-        Ok(ZenohSubscription { inbox, _subscriber: subscriber, _token: token, _type: PhantomData })
+        Ok(ZenohRawSubscription { inbox, _subscriber: subscriber, _token: token })
     }
 
     pub fn server<Req: RosMessage, Resp: RosMessage>(&self, name: &str, package: &str, type_name: &str, waker: Arc<Waker>) -> Result<ZenohServer<Req, Resp>, ZenohError> {
@@ -414,8 +475,15 @@ impl ZenohNode {
     }
 }
 
-fn type_hash<M: RosMessage>() -> Result<String, ZenohError> {
-    M::type_hash().map_err(|e| ZenohError::TypeHash { type_name: M::type_name(), message: e.to_string() })
+/// The key's type name and hash of message type `pkg/msg/Name`.
+fn message_type(type_name: &str) -> Result<(String, String), ZenohError> {
+    let bad = |message: String| ZenohError::TypeHash { type_name: type_name.to_owned(), message };
+    let hash = l04_msgs::type_description::Registry::builtin().type_hash(type_name).map_err(|e| bad(e.to_string()))?;
+    let mut parts = type_name.split('/');
+    match (parts.next(), parts.next(), parts.next(), parts.next()) {
+        (Some(package), Some(kind), Some(name), None) => Ok((dds_type_name(package, kind, name), hash)),
+        _ => Err(bad("not pkg/msg/Name".into())),
+    }
 }
 
 /// The key's type name and hash of service `package/srv/type_name`.
@@ -434,30 +502,77 @@ fn depth(qos: &QosProfile) -> usize {
     }
 }
 
-/// Received payloads waiting for `take`, keep-last `depth`; every arrival wakes the poll.
+/// One received sample: the payload (CDR with its header), when it arrived, and what its
+/// attachment says (sequence number, source time, publisher GID) if it had rmw_zenoh's.
+#[derive(Clone, Debug)]
+pub struct Arrival {
+    pub payload: Vec<u8>,
+    pub received_ns: u64,
+    pub attachment: Option<Attachment>,
+}
+
+impl Arrival {
+    fn of(sample: &Sample) -> Self {
+        Self {
+            payload: sample.payload().to_bytes().into_owned(),
+            received_ns: now_ns().max(0) as u64,
+            attachment: sample.attachment().and_then(|a| Attachment::from_bytes(&a.to_bytes()).ok()),
+        }
+    }
+}
+
+/// Arrivals waiting for `take`, keep-last `depth`; each one wakes the poll if there is one.
 struct Inbox {
-    queue: Mutex<VecDeque<Vec<u8>>>,
+    queue: Mutex<VecDeque<Arrival>>,
     depth: usize,
-    waker: Arc<Waker>,
+    waker: Mutex<Option<Arc<Waker>>>,
+    /// The newest sequence number seen from each publisher (by GID): a latched sample that
+    /// was asked for twice, or that also arrived live, is delivered once.
+    newest: Mutex<HashMap<[u8; 16], i64>>,
 }
 
 impl Inbox {
-    fn new(depth: usize, waker: Arc<Waker>) -> Self {
-        Self { queue: Mutex::new(VecDeque::new()), depth, waker }
+    fn new(depth: usize) -> Self {
+        Self { queue: Mutex::new(VecDeque::new()), depth, waker: Mutex::new(None), newest: Mutex::default() }
     }
 
-    fn push(&self, payload: Vec<u8>) {
+    fn set_waker(&self, waker: Option<Arc<Waker>>) {
+        *lock(&self.waker) = waker;
+    }
+
+    /// A latched sample from a publisher's cache: dropped if that publisher's sample with
+    /// this or a later sequence number already came.
+    fn push_latched(&self, arrival: Arrival) {
+        self.deliver(arrival, true);
+    }
+
+    fn push(&self, arrival: Arrival) {
+        self.deliver(arrival, false);
+    }
+
+    fn deliver(&self, arrival: Arrival, latched: bool) {
+        if let Some(a) = arrival.attachment {
+            // Checked and updated under one lock: a live sample and its cached copy racing.
+            let mut newest = lock(&self.newest);
+            let seen = newest.entry(a.gid).or_insert(i64::MIN);
+            if latched && *seen >= a.sequence_number {
+                return;
+            }
+            *seen = (*seen).max(a.sequence_number);
+        }
         {
             let mut queue = lock(&self.queue);
             if queue.len() == self.depth {
                 queue.pop_front();
             }
-            queue.push_back(payload);
+            queue.push_back(arrival);
         }
-        let _ = self.waker.wake();
+        if let Some(waker) = lock(&self.waker).as_ref() {
+            let _ = waker.wake();
+        }
     }
 
-    fn pop(&self) -> Option<Vec<u8>> {
+    fn pop(&self) -> Option<Arrival> {
         lock(&self.queue).pop_front()
     }
 }
@@ -495,19 +610,18 @@ impl LatchCache {
     }
 }
 
-pub struct ZenohPublisher<M> {
+pub struct ZenohRawPublisher {
     publisher: zenoh::pubsub::Publisher<'static>,
     sequence: AtomicI64,
     gid: [u8; 16],
     cache: Option<LatchCache>,
     name: String,
     _token: LivelinessToken,
-    _type: PhantomData<fn(M)>,
 }
 
-impl<M: RosMessage> ZenohPublisher<M> {
-    pub fn publish(&self, message: &M) -> Result<(), ZenohError> {
-        let payload = cdr::serialize(message)?;
+impl ZenohRawPublisher {
+    /// Sends one serialized message (CDR with its encapsulation header).
+    pub fn put(&self, payload: Vec<u8>) -> Result<(), ZenohError> {
         let sequence_number = self.sequence.fetch_add(1, Ordering::Relaxed) + 1;
         let attachment = Attachment { sequence_number, source_timestamp_ns: now_ns(), gid: self.gid }.to_bytes();
         if let Some(cache) = &self.cache {
@@ -522,19 +636,50 @@ impl<M: RosMessage> ZenohPublisher<M> {
     }
 }
 
-pub struct ZenohSubscription<M> {
+pub struct ZenohPublisher<M> {
+    raw: ZenohRawPublisher,
+    _type: PhantomData<fn(M)>,
+}
+
+impl<M: RosMessage> ZenohPublisher<M> {
+    pub fn publish(&self, message: &M) -> Result<(), ZenohError> {
+        self.raw.put(cdr::serialize(message)?)
+    }
+
+    /// The topic's fully qualified name.
+    pub fn name(&self) -> &str {
+        self.raw.name()
+    }
+}
+
+pub struct ZenohRawSubscription {
     inbox: Arc<Inbox>,
     _subscriber: Subscriber<()>,
     _token: LivelinessToken,
+}
+
+impl ZenohRawSubscription {
+    pub fn take(&self) -> Option<Arrival> {
+        self.inbox.pop()
+    }
+
+    /// Who to wake at each arrival (`None`: nobody).
+    pub fn set_waker(&self, waker: Option<Arc<Waker>>) {
+        self.inbox.set_waker(waker);
+    }
+}
+
+pub struct ZenohSubscription<M> {
+    raw: ZenohRawSubscription,
     _type: PhantomData<fn() -> M>,
 }
 
 impl<M: RosMessage> ZenohSubscription<M> {
     /// The oldest unread message; an undecodable one is an error (and is gone).
     pub fn take(&self) -> Result<Option<M>, ZenohError> {
-        match self.inbox.pop() {
+        match self.raw.take() {
             None => Ok(None),
-            Some(payload) => Ok(Some(cdr::deserialize(&payload)?)),
+            Some(arrival) => Ok(Some(cdr::deserialize(&arrival.payload)?)),
         }
     }
 }
@@ -661,6 +806,40 @@ mod tests {
         let (srv, srv_hash) = service_type("std_srvs", "Trigger").unwrap();
         assert_eq!(srv, "std_srvs::srv::dds_::Trigger_");
         assert_eq!(srv_hash, "RIHS01_eeff2cd6fa5ad9d27cdf4dec64818317839b62f212a91e6b5304b634b2062c5f");
+    }
+
+    fn arrival(gid: u8, sequence_number: i64) -> Arrival {
+        Arrival { payload: vec![sequence_number as u8], received_ns: 0, attachment: Some(Attachment { sequence_number, source_timestamp_ns: 0, gid: [gid; 16] }) }
+    }
+
+    #[test]
+    fn a_latched_sample_is_delivered_once_and_keep_last_drops_the_oldest() {
+        let inbox = Inbox::new(3);
+        inbox.push(arrival(1, 1));
+        inbox.push_latched(arrival(1, 1)); // the cached copy of what came live
+        inbox.push_latched(arrival(2, 5)); // another publisher's latched sample: new
+        inbox.push_latched(arrival(2, 5)); // asked twice
+        inbox.push_latched(arrival(1, 2)); // newer than what came from publisher 1
+        let got: Vec<(u8, i64)> = std::iter::from_fn(|| inbox.pop()).map(|a| (a.attachment.unwrap().gid[0], a.attachment.unwrap().sequence_number)).collect();
+        assert_eq!(got, [(1, 1), (2, 5), (1, 2)]);
+        for seq in 10..15 {
+            inbox.push(arrival(3, seq));
+        }
+        let kept: Vec<i64> = std::iter::from_fn(|| inbox.pop()).map(|a| a.attachment.unwrap().sequence_number).collect();
+        assert_eq!(kept, [12, 13, 14]);
+    }
+
+    #[test]
+    fn a_publisher_token_is_read_back() {
+        let key = "@ros2_lv/7/zid1/0/3/MP/%/%/bridge/%joint_states/sensor_msgs::msg::dds_::JointState_/RIHS01_ab/2:1:,10:,:,:,,";
+        let p = GraphPublisher::parse(key).unwrap();
+        assert_eq!(p.topic, "/joint_states");
+        assert_eq!(p.type_name.as_deref(), Some("sensor_msgs/msg/JointState"));
+        assert_eq!(p.type_hash, "RIHS01_ab");
+        assert!(!p.reliable && p.transient_local);
+        assert_eq!(p.gid, gid_of(key));
+        assert!(GraphPublisher::parse(&key.replace("/MP/", "/MS/")).is_none());
+        assert!(GraphPublisher::parse("@ros2_lv/7/zid1/0/0/NN/%/%/bridge").is_none());
     }
 
     #[test]

@@ -107,9 +107,9 @@ pub fn open_dds_context_on(domain: u16, interfaces: &[Ipv4Addr]) -> Result<Conte
 }
 
 /// The node on its middleware.
-enum Backend {
-    Dds(Node),
-    Zenoh(ZenohNode),
+pub(crate) enum Backend {
+    Dds { node: Node, context: ros2_client::Context },
+    Zenoh(Arc<ZenohNode>),
 }
 
 /// A running node: publishers, subscriptions and services registered on one poll.
@@ -173,9 +173,9 @@ impl NodeShell {
                     .name(format!("{name}-spin"))
                     .spawn(move || futures::executor::block_on(spinner.spin()))
                     .map_err(|e| ShellError::Dds { context: "spawning the spinner".into(), message: e.to_string() })?;
-                Backend::Dds(node)
+                Backend::Dds { node, context }
             }
-            Context::Zenoh(context) => Backend::Zenoh(ZenohNode::new(context, &namespace, &name)?),
+            Context::Zenoh(context) => Backend::Zenoh(Arc::new(ZenohNode::new(context, &namespace, &name)?)),
         };
         let stop = Arc::new(AtomicBool::new(false));
         for signal in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
@@ -195,9 +195,13 @@ impl NodeShell {
         &self.args
     }
 
+    pub(crate) fn backend(&self) -> &Backend {
+        &self.backend
+    }
+
     pub fn middleware(&self) -> Middleware {
         match self.backend {
-            Backend::Dds(_) => Middleware::Dds,
+            Backend::Dds { .. } => Middleware::Dds,
             Backend::Zenoh(_) => Middleware::Zenoh,
         }
     }
@@ -205,7 +209,7 @@ impl NodeShell {
     /// Subscriptions matched with `publisher` (DDS) or on its topic in the graph (Zenoh).
     pub fn subscription_count<M: RosMessage>(&self, publisher: &Publisher<M>) -> usize {
         match (&self.backend, publisher) {
-            (Backend::Dds(node), Publisher::Dds(p)) => p.get_subscription_count(node),
+            (Backend::Dds { node, .. }, Publisher::Dds(p)) => p.get_subscription_count(node),
             (Backend::Zenoh(node), Publisher::Zenoh(p)) => node.context().subscription_count(p.name()),
             _ => 0,
         }
@@ -240,7 +244,7 @@ impl NodeShell {
     pub fn publisher<M: RosMessage>(&mut self, topic: &str, qos: QosProfile) -> Result<Publisher<M>, ShellError> {
         let name = self.name_of(topic)?;
         match &mut self.backend {
-            Backend::Dds(node) => {
+            Backend::Dds { node, .. } => {
                 let t = node.create_topic(&name, MessageTypeName::new(M::PACKAGE, M::NAME), &qos).map_err(dds(format!("topic {topic}")))?;
                 Ok(Publisher::Dds(node.create_publisher(&t, Some(qos)).map_err(dds("publisher"))?))
             }
@@ -252,7 +256,7 @@ impl NodeShell {
     pub fn subscription<M: RosMessage + 'static>(&mut self, topic: &str, qos: QosProfile) -> Result<Subscription<M>, ShellError> {
         let name = self.name_of(topic)?;
         let mut subscription = match &mut self.backend {
-            Backend::Dds(node) => {
+            Backend::Dds { node, .. } => {
                 let t = node.create_topic(&name, MessageTypeName::new(M::PACKAGE, M::NAME), &qos).map_err(dds(format!("topic {topic}")))?;
                 Subscription::Dds(node.create_subscription(&t, Some(qos)).map_err(dds("subscription"))?)
             }
@@ -272,7 +276,7 @@ impl NodeShell {
     {
         let name = self.name_of(service)?;
         let mut entity = match &mut self.backend {
-            Backend::Dds(node) => {
+            Backend::Dds { node, .. } => {
                 Server::Dds(node
                     .create_server(ServiceMapping::Enhanced, &name, &ServiceTypeName::new(package, type_name), qos::services(), qos::services())
                     .map_err(dds(format!("service {service}")))?)
@@ -293,7 +297,7 @@ impl NodeShell {
     {
         let name = self.name_of(service)?;
         let mut entity = match &mut self.backend {
-            Backend::Dds(node) => {
+            Backend::Dds { node, .. } => {
                 Client::Dds(node
                     .create_client(ServiceMapping::Enhanced, &name, &ServiceTypeName::new(package, type_name), qos::services(), qos::services())
                     .map_err(dds(format!("client {service}")))?)

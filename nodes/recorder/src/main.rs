@@ -60,7 +60,7 @@ fn run(argv: Vec<String>, ros: RosArgs) -> Result<(), NodeError> {
     let declared = l04_ros::Declared::read_only(l04_ros::params::flatten(&params));
     let context = l04_ros::open_context()?;
     let (mut shell, _read_only) = NodeShell::with_parameters_in(context.clone(), "recorder", ros, declared)?;
-    let raw = RawEndpoints::new(&context, "the recorder (raw CDR subscriptions)")?;
+    let raw = RawEndpoints::new(&shell)?;
     let diagnostics = shell.publisher::<DiagnosticArray>("/diagnostics", qos::default())?;
 
     let started = Instant::now();
