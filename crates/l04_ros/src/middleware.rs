@@ -141,6 +141,10 @@ impl<M: RosMessage + 'static> Subscription<M> {
     }
 }
 
+/// A service's request or response type, as both middlewares carry it.
+pub trait ServiceHalf: RosMessage + ros2_client::Message + Clone + 'static {}
+impl<T: RosMessage + ros2_client::Message + Clone + 'static> ServiceHalf for T {}
+
 /// Names one received request, for its answer.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum RequestId {
@@ -155,8 +159,8 @@ pub enum Server<Req: ros2_client::Message, Resp: ros2_client::Message> {
 
 impl<Req, Resp> Server<Req, Resp>
 where
-    Req: RosMessage + ros2_client::Message + Clone + 'static,
-    Resp: RosMessage + ros2_client::Message + 'static,
+    Req: ServiceHalf,
+    Resp: ServiceHalf,
 {
     pub fn receive_request(&self) -> Result<Option<(RequestId, Req)>, TakeError> {
         match self {
@@ -181,8 +185,8 @@ pub enum Client<Req: ros2_client::Message, Resp: ros2_client::Message> {
 
 impl<Req, Resp> Client<Req, Resp>
 where
-    Req: RosMessage + ros2_client::Message + Clone + 'static,
-    Resp: RosMessage + ros2_client::Message + 'static,
+    Req: ServiceHalf,
+    Resp: ServiceHalf,
 {
     pub fn send_request(&self, request: Req) -> Result<RequestId, PublishError> {
         match self {

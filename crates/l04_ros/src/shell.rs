@@ -14,7 +14,7 @@ use ros2_client::dds::rustdds::DomainParticipantBuilder;
 use ros2_client::{MessageTypeName, Name, Node, NodeName, NodeOptions, QosProfile, ServiceMapping, ServiceTypeName};
 use thiserror::Error;
 
-use crate::middleware::{Client, Context, Middleware, Publisher, Server, Subscription};
+use crate::middleware::{Client, Context, Middleware, Publisher, Server, ServiceHalf, Subscription};
 use crate::rmw_zenoh::{ZenohContext, ZenohError, ZenohNode};
 
 use crate::args::RosArgs;
@@ -271,8 +271,8 @@ impl NodeShell {
     /// A service server (`pkg/srv/Type`) whose requests wake [`NodeShell::wait`].
     pub fn server<Req, Resp>(&mut self, service: &str, package: &str, type_name: &str) -> Result<Server<Req, Resp>, ShellError>
     where
-        Req: RosMessage + ros2_client::Message + Clone + 'static,
-        Resp: RosMessage + ros2_client::Message + 'static,
+        Req: ServiceHalf,
+        Resp: ServiceHalf,
     {
         let name = self.name_of(service)?;
         let mut entity = match &mut self.backend {
@@ -292,8 +292,8 @@ impl NodeShell {
     /// A service client (`pkg/srv/Type`) whose responses wake [`NodeShell::wait`].
     pub fn client<Req, Resp>(&mut self, service: &str, package: &str, type_name: &str) -> Result<Client<Req, Resp>, ShellError>
     where
-        Req: RosMessage + ros2_client::Message + Clone + 'static,
-        Resp: RosMessage + ros2_client::Message + 'static,
+        Req: ServiceHalf,
+        Resp: ServiceHalf,
     {
         let name = self.name_of(service)?;
         let mut entity = match &mut self.backend {
