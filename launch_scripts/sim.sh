@@ -97,8 +97,10 @@ else
     start_node gait "$bin/gait" --ros-args "${gait_params[@]}"
     start_node pd "$bin/pd" --ros-args "${pd_params[@]}"
 fi
+# Lockstep waits up to 1 s for each command: a stall of a loaded machine is not a missed
+# deadline (a node that died is caught by check_nodes below).
 start_node fake_hw "$bin/fake_hw" --summary "$summary" "${fake_hw_wait[@]}" --ros-args \
-    -p "pacing:=$pacing" -p "fixed_base:=$fixed_base" -p "duration_s:=$seconds"
+    -p "pacing:=$pacing" -p "fixed_base:=$fixed_base" -p "duration_s:=$seconds" -p lockstep_timeout_s:=1.0
 fake_hw_pid="${L04_PIDS[-1]}"
 
 "$bin/l04" watch &

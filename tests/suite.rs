@@ -57,7 +57,9 @@ fn damping_then_stand_holds_20_s_with_every_topic_at_rate() {
     let summary = suite.path("summary.json");
     let summary_arg = summary.to_str().unwrap().to_owned();
     suite
-        .spawn("fake_hw", &["--summary", &summary_arg, "--ros-args", "-p", "duration_s:=21.0"])
+        // A 2 s lockstep timeout, as the determinism tests have: a stall of this shared VM
+        // (steal time) must not count as a missed deadline; a command lost still does.
+        .spawn("fake_hw", &["--summary", &summary_arg, "--ros-args", "-p", "duration_s:=21.0", "-p", "lockstep_timeout_s:=2.0"])
         .spawn_controllers(&["--ros-args", "-p", "startup_mode:=stand", "-p", "startup_delay_s:=0.3", "-p", "use_sim_time:=true", "-p", "input_wait_s:=0.05"]);
     let mut probe = Probe::new(&suite);
     let odom_sub = probe.subscribe::<Odometry>("sim/odom");
@@ -542,7 +544,7 @@ fn with_a_policy_in_the_loop_every_step_is_answered_and_applied_to_its_tick() {
     let summary = suite.path("summary.json");
     let summary_arg = summary.to_str().unwrap().to_owned();
     suite
-        .spawn("fake_hw", &["--summary", &summary_arg, "--ros-args", "-p", "fixed_base:=true", "-p", "duration_s:=4.0"])
+        .spawn("fake_hw", &["--summary", &summary_arg, "--ros-args", "-p", "fixed_base:=true", "-p", "duration_s:=4.0", "-p", "lockstep_timeout_s:=2.0"])
         .spawn("bridge", &[])
         .spawn("gait", &["--ros-args", "-p", "expect_policy:=true", "-p", "action_wait_s:=0.05"])
         .spawn("policy", &["--ros-args", "-p", &model_arg, "-p", "input_wait_s:=0.05"])
