@@ -45,12 +45,15 @@ fn install_lays_out_the_robot_profile_and_its_units_verify() {
     assert!(check.status.success(), "{}", String::from_utf8_lossy(&check.stderr));
 
     let units: Vec<_> = std::fs::read_dir(share.join("systemd")).unwrap().map(|e| e.unwrap().path()).collect();
-    assert_eq!(units.len(), 7, "{units:?}");
+    assert_eq!(units.len(), 8, "{units:?}");
     for unit in &units {
         let text = std::fs::read_to_string(unit).unwrap();
         assert!(!text.contains('@'), "{}: a placeholder was left: {text}", unit.display());
         assert!(!text.contains("startup_mode:=walk") && !text.contains("startup_mode:=stand"), "{}: a unit may only start pd in damping", unit.display());
     }
+    // The Zenoh router runs only when l04.env picks Zenoh, and before the nodes.
+    let router = std::fs::read_to_string(share.join("systemd/l04-zenoh-router.service")).unwrap();
+    assert!(router.contains("ExecCondition=/bin/sh -c 'test \"$RMW_IMPLEMENTATION\" = rmw_zenoh_cpp'") && router.contains("Before=l04-bridge.service"), "{router}");
     let pd = std::fs::read_to_string(share.join("systemd/l04-pd.service")).unwrap();
     assert!(pd.contains("-p startup_mode:=damping") && pd.contains("Restart=on-failure"), "{pd}");
     for rt in ["l04-bridge.service", "l04-gait.service", "l04-pd.service"] {
