@@ -109,17 +109,18 @@ impl RecorderParams {
         if self.max_bag_size_bytes != 0 && self.max_bag_size_bytes < 1024 {
             return Err(bad("max_bag_size_bytes", format!("{} is below 1024 (0: no split)", self.max_bag_size_bytes)));
         }
+        // At most a day: a Duration (and a deadline `now + period`) must exist for it.
         for (key, v) in [
             ("max_bag_duration_s", self.max_bag_duration_s),
             ("flush_interval_s", self.flush_interval_s),
             ("diagnostics_period_s", self.diagnostics_period_s),
         ] {
-            if !(v.is_finite() && v >= 0.0) {
-                return Err(bad(key, format!("must be finite and >= 0, got {v}")));
+            if !(0.0..=MAX_PERIOD_S).contains(&v) {
+                return Err(bad(key, format!("must be 0..={MAX_PERIOD_S} s, got {v}")));
             }
         }
-        if !(self.discovery_period_s.is_finite() && self.discovery_period_s > 0.0) {
-            return Err(bad("discovery_period_s", format!("must be finite and > 0, got {}", self.discovery_period_s)));
+        if !(self.discovery_period_s > 0.0 && self.discovery_period_s <= MAX_PERIOD_S) {
+            return Err(bad("discovery_period_s", format!("must be > 0 and <= {MAX_PERIOD_S} s, got {}", self.discovery_period_s)));
         }
         if self.queue_capacity < 1000 {
             return Err(bad("queue_capacity", format!("{} is too small for bursts of the 1 kHz topics (at least 1000)", self.queue_capacity)));
@@ -149,6 +150,9 @@ impl RecorderParams {
         })
     }
 }
+
+/// The longest period or duration a parameter may give (one day).
+pub const MAX_PERIOD_S: f64 = 86_400.0;
 
 /// `none | zstd | lz4`.
 pub fn parse_compression(name: &str) -> Option<Compression> {
@@ -682,6 +686,10 @@ mod tests {
         assert_eq!(key(|p| p.queue_capacity = 10), "queue_capacity");
         assert_eq!(key(|p| p.reader_depth = 0), "reader_depth");
         assert_eq!(key(|p| p.discovery_period_s = 0.0), "discovery_period_s");
+        // Absurdly large values are refused, not a panic when the Duration is made.
+        assert_eq!(key(|p| p.flush_interval_s = 1e300), "flush_interval_s");
+        assert_eq!(key(|p| p.diagnostics_period_s = f64::INFINITY), "diagnostics_period_s");
+        assert_eq!(key(|p| p.discovery_period_s = 1e300), "discovery_period_s");
         let mut p = params();
         p.compression = "zstd".into();
         p.max_bag_size_bytes = 1 << 20;

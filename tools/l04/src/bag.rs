@@ -276,8 +276,8 @@ fn play(args: PlayArgs) -> Result<(), BagCliError> {
     if !(args.start_offset.is_finite() && args.start_offset >= 0.0) {
         return Err(BagCliError::Arg("start-offset", ">= 0", args.start_offset));
     }
-    if !(args.delay.is_finite() && args.delay >= 0.0) {
-        return Err(BagCliError::Arg("delay", ">= 0", args.delay));
+    if !(0.0..=l04_recorder::MAX_PERIOD_S).contains(&args.delay) {
+        return Err(BagCliError::Arg("delay", "0..=86400", args.delay));
     }
     if let Some(hz) = args.clock
         && !(hz.is_finite() && hz > 0.0)
