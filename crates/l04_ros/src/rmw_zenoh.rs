@@ -152,11 +152,34 @@ struct LatchWatch {
     ask: Box<dyn Fn() -> bool + Send + Sync>,
 }
 
+/// The fields of an entity's liveliness token (`@ros2_lv/<domain>/<zid>/<node id>/<entity
+/// id>/<kind>/<enclave>/<namespace>/<node>/<name>/<type>/<hash>/<qos>`); `None` for a node's
+/// token or anything else.
+struct EntityToken<'a> {
+    kind: &'a str,
+    /// The topic or service, mangled (`%joint_states`).
+    name: &'a str,
+    dds_type: &'a str,
+    hash: &'a str,
+    qos: &'a str,
+}
+
+impl<'a> EntityToken<'a> {
+    fn parse(key: &'a str) -> Option<Self> {
+        let parts: Vec<&str> = key.split('/').collect();
+        if parts.len() < 13 || parts[0] != ADMIN_SPACE || parts[5] == "NN" {
+            return None;
+        }
+        Some(Self { kind: parts[5], name: parts[9], dds_type: parts[10], hash: parts[11], qos: parts[12] })
+    }
+}
+
 impl Graph {
     fn update(&self, sample: &Sample) {
         let key = sample.key_expr().as_str().to_owned();
-        let parts: Vec<&str> = key.split('/').collect();
-        let new_publisher = (sample.kind() == SampleKind::Put && parts.len() >= 13 && parts[5] == "MP").then(|| parts[9].to_owned());
+        let new_publisher = EntityToken::parse(&key)
+            .filter(|t| sample.kind() == SampleKind::Put && t.kind == "MP")
+            .map(|t| t.name.to_owned());
         {
             let mut tokens = lock(&self.tokens);
             match sample.kind() {
@@ -178,10 +201,7 @@ impl Graph {
         let mangled = mangle(name);
         lock(&self.tokens)
             .iter()
-            .filter(|key| {
-                let parts: Vec<&str> = key.split('/').collect();
-                parts.len() >= 13 && parts[5] == kind && parts[9] == mangled
-            })
+            .filter(|key| EntityToken::parse(key).is_some_and(|t| t.kind == kind && t.name == mangled))
             .count()
     }
 }
@@ -208,26 +228,15 @@ pub struct GraphPublisher {
 
 impl GraphPublisher {
     fn parse(key: &str) -> Option<Self> {
-        let parts: Vec<&str> = key.split('/').collect();
-        if parts.len() < 13 || parts[0] != ADMIN_SPACE || parts[5] != "MP" {
-            return None;
-        }
-        let dds_type_name = parts[10].to_owned();
-        let type_name = dds_type_name.strip_suffix('_').and_then(|t| {
-            let mut it = t.split("::");
-            match (it.next(), it.next(), it.next(), it.next(), it.next()) {
-                (Some(pkg), Some(kind), Some("dds_"), Some(name), None) => Some(format!("{pkg}/{kind}/{name}")),
-                _ => None,
-            }
-        });
-        let mut qos = parts[12].split(':');
+        let token = EntityToken::parse(key).filter(|t| t.kind == "MP")?;
+        let mut qos = token.qos.split(':');
         let reliable = qos.next() != Some("2");
         let transient_local = qos.next() == Some("1");
         Some(Self {
-            topic: parts[9].replace('%', "/"),
-            type_name,
-            dds_type_name,
-            type_hash: parts[11].to_owned(),
+            topic: token.name.replace('%', "/"),
+            type_name: crate::raw::ros_type_name(token.dds_type),
+            dds_type_name: token.dds_type.to_owned(),
+            type_hash: token.hash.to_owned(),
             reliable,
             transient_local,
             gid: gid_of(key),
@@ -475,24 +484,20 @@ impl ZenohNode {
     }
 }
 
-/// The key's type name and hash of message type `pkg/msg/Name`.
+/// The key's type name and hash of interface type `pkg/msg/Name` (or `pkg/srv/Name`).
 fn message_type(type_name: &str) -> Result<(String, String), ZenohError> {
     let bad = |message: String| ZenohError::TypeHash { type_name: type_name.to_owned(), message };
     let hash = l04_msgs::type_description::Registry::builtin().type_hash(type_name).map_err(|e| bad(e.to_string()))?;
     let mut parts = type_name.split('/');
     match (parts.next(), parts.next(), parts.next(), parts.next()) {
         (Some(package), Some(kind), Some(name), None) => Ok((dds_type_name(package, kind, name), hash)),
-        _ => Err(bad("not pkg/msg/Name".into())),
+        _ => Err(bad("not pkg/msg/Name or pkg/srv/Name".into())),
     }
 }
 
 /// The key's type name and hash of service `package/srv/type_name`.
 fn service_type(package: &str, type_name: &str) -> Result<(String, String), ZenohError> {
-    let full = format!("{package}/srv/{type_name}");
-    let hash = l04_msgs::type_description::Registry::builtin()
-        .type_hash(&full)
-        .map_err(|e| ZenohError::TypeHash { type_name: full.clone(), message: e.to_string() })?;
-    Ok((dds_type_name(package, "srv", type_name), hash))
+    message_type(&format!("{package}/srv/{type_name}"))
 }
 
 fn depth(qos: &QosProfile) -> usize {
