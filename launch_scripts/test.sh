@@ -1,8 +1,9 @@
 #!/usr/bin/env bash
 # The test command (README, .ci/run): set-up on a fresh machine, then every test of the
 # workspace — unit tests, MuJoCo sim tests, and the node suite as real processes over DDS,
-# then the suite's walking, fault and service tests again over Zenoh.
-# Uses only pip and cargo. One release build serves the tests and the node binaries.
+# then the suite's walking, fault and service tests again over Zenoh, then the offscreen
+# renderer (the one step that uses apt: GL libraries).
+# Uses pip and cargo, and apt for the renderer's GL libraries. One release build serves the tests and the node binaries.
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 cd "$root"
@@ -29,6 +30,13 @@ if [[ $# -eq 0 ]]; then
     run_isolated env RMW_IMPLEMENTATION=rmw_zenoh_cpp cargo test --release --locked --offline --workspace --test suite -- \
         --skip a_real_ros2_peer --skip a_plain_zenoh_peer --skip the_training_env --skip a_bad_param_file \
         --skip two_lockstep_runs --skip the_composed_chain --skip the_gateway
+fi
+# Offscreen rendering (l04 render), a build option of its own: the GL libraries from apt,
+# then the renderer's tests on real MuJoCo frames. Skipped when a test filter is given.
+if [[ $# -eq 0 ]]; then
+    "$root/launch_scripts/setup_render.sh"
+    cargo build --release --locked -p l04_render --features render --bins --tests
+    run_isolated cargo test --release --locked --offline -p l04_render --features render
 fi
 # The robot build (default members) needs neither MuJoCo nor Python: build it with the
 # library hidden and every python on PATH shadowed by one that fails loudly.

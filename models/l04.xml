@@ -3,12 +3,21 @@
   <compiler angle="radian" autolimits="true"/>
   <option timestep="0.001" integrator="implicitfast"/>
   <default>
-    <geom contype="0" conaffinity="0" rgba="0.6 0.62 0.68 1"/>
+    <geom contype="0" conaffinity="0" rgba="0.42 0.52 0.72 1"/>
     <equality solref="0.002 1" solimp="0.99 0.999 0.0001 0.5 2"/>
   </default>
+  <statistic center="0 0 0.55" extent="1.73"/>
+  <visual>
+    <global azimuth="135" elevation="-15"/>
+  </visual>
+  <asset>
+    <texture name="sky" type="skybox" builtin="gradient" rgb1="0.55 0.7 0.85" rgb2="0.12 0.16 0.22" width="32" height="192"/>
+    <texture name="floor" type="2d" builtin="checker" rgb1="0.9 0.9 0.86" rgb2="0.74 0.74 0.7" width="64" height="64"/>
+    <material name="floor" texture="floor" texrepeat="1 1" texuniform="true"/>
+  </asset>
   <worldbody>
     <light name="sun" pos="0 0 4" dir="0 0 -1" directional="true"/>
-    <geom name="floor" type="plane" size="0 0 0.05" contype="1" conaffinity="0" friction="1 0.005 0.0001" rgba="0.85 0.85 0.82 1"/>
+    <geom name="floor" type="plane" size="0 0 0.05" contype="1" conaffinity="0" friction="1 0.005 0.0001" material="floor" rgba="1 1 1 1"/>
     <body name="base" pos="0 0 0.855">
       <freejoint name="root"/>
       <inertial pos="0 0 0.12" mass="13" diaginertia="0.32 0.26 0.14"/>

@@ -146,7 +146,7 @@ impl<'a> Generator<'a> {
         self.line(r#"<compiler angle="radian" autolimits="true"/>"#);
         self.line(&format!(r#"<option timestep="{}" integrator="implicitfast"/>"#, sim.timestep_s));
         self.open("<default>");
-        self.line(r#"<geom contype="0" conaffinity="0" rgba="0.6 0.62 0.68 1"/>"#);
+        self.line(r#"<geom contype="0" conaffinity="0" rgba="0.42 0.52 0.72 1"/>"#);
         self.line(&format!(
             r#"<equality solref="{} {}" solimp="{}"/>"#,
             sim.equality_solref[0],
@@ -154,10 +154,23 @@ impl<'a> Generator<'a> {
             sim.equality_solimp.map(|v| v.to_string()).join(" ")
         ));
         self.close("default");
+        // Where the viewer's free camera starts: on the robot, 2.6 m away (1.5 × extent), from
+        // the front left and slightly above. Visual only.
+        self.line(r#"<statistic center="0 0 0.55" extent="1.73"/>"#);
+        self.open("<visual>");
+        self.line(r#"<global azimuth="135" elevation="-15"/>"#);
+        self.close("visual");
+        // A checkered floor (0.5 m squares) for the renderer and the viewer: without it a
+        // walk seen by a camera that follows the base shows no motion. Visual only.
+        self.open("<asset>");
+        self.line(r#"<texture name="sky" type="skybox" builtin="gradient" rgb1="0.55 0.7 0.85" rgb2="0.12 0.16 0.22" width="32" height="192"/>"#);
+        self.line(r#"<texture name="floor" type="2d" builtin="checker" rgb1="0.9 0.9 0.86" rgb2="0.74 0.74 0.7" width="64" height="64"/>"#);
+        self.line(r#"<material name="floor" texture="floor" texrepeat="1 1" texuniform="true"/>"#);
+        self.close("asset");
         self.open("<worldbody>");
         self.line(r#"<light name="sun" pos="0 0 4" dir="0 0 -1" directional="true"/>"#);
         self.line(&format!(
-            r#"<geom name="floor" type="plane" size="0 0 0.05" contype="1" conaffinity="0" friction="{} 0.005 0.0001" rgba="0.85 0.85 0.82 1"/>"#,
+            r#"<geom name="floor" type="plane" size="0 0 0.05" contype="1" conaffinity="0" friction="{} 0.005 0.0001" material="floor" rgba="1 1 1 1"/>"#,
             sim.foot_friction
         ));
         self.open(&format!(r#"<body name="{BASE_BODY}" pos="0 0 {base_z}">"#));

@@ -15,6 +15,11 @@ use l04_params::Robot;
 use mujoco_rs::prelude::{MjData, MjModel, MjtObjBase};
 use thiserror::Error;
 
+#[cfg(feature = "render")]
+pub mod render;
+#[cfg(feature = "viewer")]
+pub mod viewer;
+
 /// The MuJoCo release the model and the bindings are pinned to.
 pub const MUJOCO_VERSION: &str = "3.17.0";
 

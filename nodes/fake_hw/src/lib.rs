@@ -280,6 +280,12 @@ impl FakeHardware {
         &self.sim
     }
 
+    /// The simulator for a viewer (`fake_hw --viewer`), which may apply the user's mouse
+    /// pushes to it; the control path never uses this.
+    pub fn sim_mut(&mut self) -> &mut L04Sim {
+        &mut self.sim
+    }
+
     /// The simulator back (to start a new run on it without reloading the model).
     pub fn into_sim(self) -> L04Sim {
         self.sim

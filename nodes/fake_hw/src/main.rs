@@ -39,6 +39,10 @@ struct Cli {
     wait_for_subscribers: Vec<(String, usize)>,
     #[arg(long, default_value_t = 10.0)]
     wait_timeout_s: f64,
+    /// Show the sim in MuJoCo's viewer window (needs a desktop and a build with
+    /// `--features viewer`). Redraws take time from the loop: expect missed ticks in real time.
+    #[arg(long)]
+    viewer: bool,
 }
 
 fn parse_wait(s: &str) -> Result<(String, usize), String> {
@@ -57,6 +61,7 @@ fn run(argv: Vec<String>, ros: RosArgs) -> Result<(), NodeError> {
     cfg.validate(&params).map_err(NodeError::node)?;
     let sim = L04Sim::load(&cfg.model_file, &params.robot).map_err(NodeError::node)?;
     let mut hw = FakeHardware::new(sim, &params, &cfg).map_err(NodeError::node)?;
+    let mut window = window::Window::open(cli.viewer, hw.sim())?;
 
     let declared = l04_ros::Declared::read_only(l04_ros::params::flatten(&cfg));
     // Before the context: the DDS threads it starts inherit the policy (the hand-off is theirs too).
@@ -200,6 +205,7 @@ fn run(argv: Vec<String>, ros: RosArgs) -> Result<(), NodeError> {
         }
         hw.step().map_err(NodeError::node)?;
         stats.record(hw.time_s(), busy);
+        window.show(hw.sim_mut());
 
         if hw.tick() % 1000 == 0 {
             let summary = stats.summary();
@@ -283,4 +289,54 @@ fn publish_ground_truth(hw: &mut FakeHardware, odom_pub: &l04_ros::Publisher<Odo
     let feet = hw.feet_base_flu().map(|[x, y, z]| Pose { position: Point { x, y, z }, orientation: Quaternion::default() });
     let feet_ok = feet_pub.publish(PoseArray { header: Header { stamp: t, frame_id: "base".into() }, poses: feet.to_vec() }).is_ok();
     (odom_ok, feet_ok)
+}
+
+/// `--viewer`: MuJoCo's window when built with the `viewer` feature, a clear refusal without.
+mod window {
+    use l04_ros::NodeError;
+    use l04_sim::L04Sim;
+
+    #[cfg(feature = "viewer")]
+    pub struct Window(Option<l04_sim::viewer::SimViewer>);
+
+    #[cfg(feature = "viewer")]
+    impl Window {
+        pub fn open(wanted: bool, sim: &L04Sim) -> Result<Self, NodeError> {
+            if !wanted {
+                return Ok(Self(None));
+            }
+            let viewer = l04_sim::viewer::SimViewer::open(sim).map_err(NodeError::node)?;
+            tracing::info!("viewer open (F1: help; double-click a body, then Ctrl+Alt+drag to push it)");
+            Ok(Self(Some(viewer)))
+        }
+
+        /// A failing or closed window ends the viewing, never the sim.
+        pub fn show(&mut self, sim: &mut L04Sim) {
+            let Some(viewer) = self.0.as_mut() else { return };
+            if let Err(e) = viewer.show(sim) {
+                tracing::warn!("{e}: closing the viewer, the sim runs on");
+                self.0 = None;
+            } else if !viewer.running() {
+                tracing::info!("viewer closed, the sim runs on");
+                self.0 = None;
+            }
+        }
+    }
+
+    #[cfg(not(feature = "viewer"))]
+    pub struct Window;
+
+    #[cfg(not(feature = "viewer"))]
+    impl Window {
+        pub fn open(wanted: bool, _sim: &L04Sim) -> Result<Self, NodeError> {
+            if wanted {
+                return Err(NodeError::node(std::io::Error::other(
+                    "--viewer: this fake_hw was built without its `viewer` feature (cargo build --release -p l04_fake_hw --features viewer)",
+                )));
+            }
+            Ok(Self)
+        }
+
+        pub fn show(&mut self, _sim: &mut L04Sim) {}
+    }
 }

@@ -67,6 +67,14 @@ enum Command {
     /// PNG figures of a recorded run: commanded vs measured velocity, height, roll/pitch,
     /// joint targets vs measured, torques vs limits, loop period and per-hop latency.
     Plot(plot::PlotArgs),
+    /// PNG frames of a recorded run drawn by MuJoCo, and a contact sheet (runs `l04-render`,
+    /// built with GL: cargo build --release -p l04_render --features render).
+    #[command(disable_help_flag = true)]
+    Render {
+        /// Passed to l04-render (BAG --out DIR --fps F --start-s S --duration-s D, --help).
+        #[arg(trailing_var_arg = true, allow_hyphen_values = true)]
+        args: Vec<String>,
+    },
     /// The Zenoh router for RMW_IMPLEMENTATION=rmw_zenoh_cpp (params/zenoh.yaml's router.listen).
     Router(router::RouterArgs),
 }
@@ -151,8 +159,8 @@ enum CliError {
     Policy(#[from] policy::PolicyCliError),
     #[error(transparent)]
     Preflight(#[from] preflight::PreflightError),
-    #[error("l04-train exited with {0}")]
-    Train(i32),
+    #[error("{program} exited with {code}")]
+    Sibling { program: &'static str, code: i32 },
     #[error(transparent)]
     Bag(#[from] bag::BagCliError),
     #[error(transparent)]
@@ -186,7 +194,8 @@ fn main() -> ExitCode {
 fn run(cli: Cli) -> Result<(), CliError> {
     // The ROS commands need no params: they talk to nodes that loaded theirs.
     match cli.command {
-        Command::Train { args } => return train(&args),
+        Command::Train { args } => return sibling("l04-train", "cargo build --release -p l04_train", &args),
+        Command::Render { args } => return sibling("l04-render", "cargo build --release -p l04_render --features render", &args),
         Command::Mode(args) => return Ok(ros::mode(args)?),
         Command::Watch(args) => return Ok(ros::watch(args)?),
         Command::CmdVel(args) => return Ok(ros::cmd_vel(args)?),
@@ -218,22 +227,30 @@ fn run(cli: Cli) -> Result<(), CliError> {
         Command::GenModel(args) => gen_model(&params, args),
         Command::Policy(command) => Ok(policy::run(&params, &dir, command)?),
         Command::Preflight(args) => Ok(preflight::run(&params, &dir, args)?),
-        Command::Mode(_) | Command::Watch(_) | Command::CmdVel(_) | Command::Train { .. } | Command::Bag(_) | Command::Plot(_) | Command::Router(_) => {
+        Command::Mode(_)
+        | Command::Watch(_)
+        | Command::CmdVel(_)
+        | Command::Train { .. }
+        | Command::Render { .. }
+        | Command::Bag(_)
+        | Command::Plot(_)
+        | Command::Router(_) => {
             unreachable!("handled above")
         }
     }
 }
 
-/// `l04 train ...` runs `l04-train ...`: the trainer links MuJoCo, which the robot build of
-/// this CLI must not; it sits next to `l04` in target/release (or on PATH).
-fn train(args: &[String]) -> Result<(), CliError> {
-    let sibling = std::env::current_exe().ok().and_then(|p| p.parent().map(|d| d.join("l04-train"))).filter(|p| p.exists());
-    let program = sibling.unwrap_or_else(|| PathBuf::from("l04-train"));
-    let status = std::process::Command::new(&program).args(args).status().map_err(|source| CliError::Io {
-        path: program.clone(),
-        source: std::io::Error::new(source.kind(), format!("{source} (build it: cargo build --release -p l04_train)")),
+/// `l04 train ...` runs `l04-train ...`, `l04 render ...` runs `l04-render ...`: they link
+/// MuJoCo (and GL), which the robot build of this CLI must not; they sit next to `l04` in
+/// target/release (or on PATH).
+fn sibling(program: &'static str, build: &str, args: &[String]) -> Result<(), CliError> {
+    let next_to_us = std::env::current_exe().ok().and_then(|p| p.parent().map(|d| d.join(program))).filter(|p| p.exists());
+    let path = next_to_us.unwrap_or_else(|| PathBuf::from(program));
+    let status = std::process::Command::new(&path).args(args).status().map_err(|source| CliError::Io {
+        path: path.clone(),
+        source: std::io::Error::new(source.kind(), format!("{source} (build it: {build})")),
     })?;
-    if status.success() { Ok(()) } else { Err(CliError::Train(status.code().unwrap_or(1))) }
+    if status.success() { Ok(()) } else { Err(CliError::Sibling { program, code: status.code().unwrap_or(1) }) }
 }
 
 fn print_json(value: &Value) -> Result<(), CliError> {

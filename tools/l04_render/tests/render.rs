@@ -1,0 +1,145 @@
+//! The offscreen renderer on real MuJoCo and a real bag (feature `render`; needs EGL, which
+//! launch_scripts/setup_render.sh installs). `launch_scripts/test.sh` runs these with
+//! `cargo test -p l04_render --features render`.
+#![cfg(feature = "render")]
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+use l04_bag::{BagWriter, QosProfile, WriterOptions};
+use l04_msgs::builtin_interfaces::Time;
+use l04_msgs::geometry_msgs::{Point, Pose, Quaternion};
+use l04_msgs::nav_msgs::Odometry;
+use l04_msgs::sensor_msgs::JointState;
+use l04_msgs::std_msgs::Header;
+use l04_sim::L04Sim;
+use l04_sim::render::{CameraView, RgbImage, SimRenderer};
+
+fn root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
+}
+
+fn load() -> (l04_params::Params, L04Sim) {
+    let params = l04_params::Params::load(&root().join("params")).unwrap();
+    let sim = L04Sim::load(&root().join("models/l04.xml"), &params.robot).unwrap();
+    (params, sim)
+}
+
+/// Mean difference of the central box (a third of each side), where the camera centres the base.
+fn centre_diff(a: &RgbImage, b: &RgbImage) -> f64 {
+    let crop = |i: &RgbImage| {
+        let (x0, y0, w, h) = (i.width / 3, i.height / 3, i.width / 3, i.height / 3);
+        let pixels = (y0..y0 + h).flat_map(|y| (x0..x0 + w).flat_map(move |x| i.pixel(x, y))).collect();
+        RgbImage { width: w, height: h, pixels }
+    };
+    crop(a).mean_abs_diff(&crop(b))
+}
+
+#[test]
+fn a_frame_shows_the_robot_and_a_moved_base_moves_the_floor_under_the_camera() {
+    let (_, mut sim) = load();
+    let mut renderer = SimRenderer::new(&sim, 160, 120, CameraView::default()).unwrap();
+    let standing = renderer.frame(&mut sim).unwrap();
+    assert_eq!((standing.width, standing.height, standing.pixels.len()), (160, 120, 160 * 120 * 3));
+    assert_eq!(renderer.frame(&mut sim).unwrap(), standing, "one state, one picture");
+
+    // The same camera with the robot sunk below the floor: only floor and sky remain.
+    let (position, quat) = (sim.base_position(), sim.base_quat_wxyz());
+    sim.set_base_pose([position[0], position[1], -3.0], quat);
+    sim.kinematics();
+    let empty = renderer.frame(&mut sim).unwrap();
+    let robot = centre_diff(&standing, &empty);
+    assert!(robot > 20.0, "the robot should fill the centre of the frame (mean difference {robot:.1} of 255)");
+
+    // A quarter metre forward: the camera follows, the checkered floor slides under it.
+    sim.set_base_pose([position[0] + 0.25, position[1], position[2]], quat);
+    sim.kinematics();
+    let moved = renderer.frame(&mut sim).unwrap();
+    let floor = standing.mean_abs_diff(&moved);
+    assert!(floor > 2.0, "the floor should move under a following camera (mean difference {floor:.2})");
+}
+
+fn stamp(t: f64) -> Time {
+    Time { sec: t.floor() as i32, nanosec: ((t - t.floor()) * 1e9).round() as u32 }
+}
+
+/// A 2 s walk-like run at 100 Hz: the base goes 1 m forward, the left hip swings.
+fn write_run(dir: &Path, robot: &l04_params::Robot, with_joint_states: bool) {
+    let mut bag = BagWriter::create(dir, WriterOptions::default()).unwrap();
+    let joints = bag.add_topic::<JointState>("/joint_states", &[QosProfile::default()]).unwrap();
+    let odom = bag.add_topic::<Odometry>("/sim/odom", &[QosProfile::default()]).unwrap();
+    let names: Vec<String> = robot.joints().iter().map(|j| j.name.clone()).collect();
+    let swing = robot.joints().iter().position(|j| j.name == "hip_pitch_l").unwrap();
+    let t0 = 1000.0;
+    for k in 0..=200 {
+        let t = 0.01 * f64::from(k);
+        let log_time = ((t0 + t) * 1e9) as u64;
+        let header = Header { stamp: stamp(t0 + t), frame_id: String::new() };
+        if with_joint_states {
+            let mut position = robot.default_positions();
+            position[swing] = robot.joints()[swing].position.clamp(position[swing] + 0.3 * (std::f64::consts::PI * t).sin()).0;
+            bag.write_message(joints, log_time, &JointState { header: header.clone(), name: names.clone(), position, ..JointState::default() }).unwrap();
+        }
+        let mut o = Odometry { header: Header { frame_id: "world".into(), ..header }, child_frame_id: "base".into(), ..Odometry::default() };
+        o.pose.pose = Pose { position: Point { x: 0.5 * t, y: 0.0, z: 0.85 }, orientation: Quaternion { x: 0.0, y: 0.0, z: 0.0, w: 1.0 } };
+        bag.write_message(odom, log_time, &o).unwrap();
+    }
+    bag.close().unwrap();
+}
+
+fn read_png(path: &Path) -> RgbImage {
+    let decoder = png::Decoder::new(std::io::BufReader::new(std::fs::File::open(path).unwrap()));
+    let mut reader = decoder.read_info().unwrap();
+    let mut pixels = vec![0; reader.output_buffer_size().unwrap()];
+    let info = reader.next_frame(&mut pixels).unwrap();
+    assert_eq!(info.color_type, png::ColorType::Rgb, "{}", path.display());
+    pixels.truncate(info.buffer_size());
+    RgbImage { width: info.width as usize, height: info.height as usize, pixels }
+}
+
+fn render(bag: &Path, out: &Path, extra: &[&str]) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_l04-render"))
+        .current_dir(root())
+        .arg(bag)
+        .arg("--out")
+        .arg(out)
+        .args(["--width", "160", "--height", "120"])
+        .args(extra)
+        .output()
+        .unwrap()
+}
+
+#[test]
+fn l04_render_writes_a_frame_per_period_of_robot_time_and_a_contact_sheet() {
+    let (params, _) = load();
+    let tmp = tempfile::tempdir().unwrap();
+    let bag = tmp.path().join("run");
+    write_run(&bag, &params.robot, true);
+    let out = tmp.path().join("frames");
+    let run = render(&bag, &out, &["--fps", "5", "--sheet", "4"]);
+    assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
+    let stdout = String::from_utf8_lossy(&run.stdout);
+    assert!(stdout.contains("base pose from sim/odom"), "{stdout}");
+
+    // 2 s at 5 fps: frames at 0, 0.2, ..., 2.0 s.
+    let frames: Vec<RgbImage> = (0..11).map(|k| read_png(&out.join(format!("frame_{k:05}.png")))).collect();
+    assert!(!out.join("frame_00011.png").exists(), "one frame too many");
+    assert!(frames.iter().all(|f| (f.width, f.height) == (160, 120)));
+    let first_to_last = frames[0].mean_abs_diff(&frames[10]);
+    assert!(first_to_last > 2.0, "a 1 m walk should change the picture (mean difference {first_to_last:.2})");
+    let sheet = read_png(&out.join("contact_sheet.png"));
+    assert_eq!((sheet.width, sheet.height), (4 * 80, 60), "four half-size thumbnails in a row");
+    assert_eq!(sheet.pixel(0, 0), frames[0].downscaled(2).pixel(0, 0), "the sheet starts with the first frame");
+}
+
+#[test]
+fn a_bag_without_joint_states_is_refused_by_name() {
+    let (params, _) = load();
+    let tmp = tempfile::tempdir().unwrap();
+    let bag = tmp.path().join("odom_only");
+    write_run(&bag, &params.robot, false);
+    let run = render(&bag, &tmp.path().join("frames"), &[]);
+    assert!(!run.status.success());
+    let stderr = String::from_utf8_lossy(&run.stderr);
+    assert!(stderr.contains("no `/joint_states` messages"), "{stderr}");
+}
