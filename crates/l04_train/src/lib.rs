@@ -8,6 +8,7 @@
 //! per-tick order is the composed chain's: pd at slot k uses the IMU of k and gait's target
 //! of k−1. Nothing of the control path is re-implemented here.
 
+pub mod adam;
 pub mod config;
 pub mod curves;
 pub mod env;

@@ -7,10 +7,11 @@
 //! evaluator (`l04_policy::Mlp`), one thread per share of the environments.
 
 use candle_core::{D, DType, Device, Tensor, Var};
-use candle_nn::{AdamW, Linear, Module, Optimizer, ParamsAdamW, VarBuilder, VarMap, linear};
+use candle_nn::{Linear, Module, VarBuilder, VarMap, linear};
 use l04_math::SeededRng;
 use l04_policy::export::{DenseLayer, MlpExport, mlp_to_onnx};
 
+use crate::adam::Adam;
 use crate::config::{NetworkParams, PpoParams, SmoothnessParams};
 
 type Result<T> = std::result::Result<T, candle_core::Error>;
@@ -169,12 +170,21 @@ pub struct UpdateStats {
     pub learning_rate: f64,
 }
 
+/// What [`Learner::load`] found in a checkpoint.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Restored {
+    /// Everything, Adam's moments included: the updates continue as if never stopped.
+    WithOptimizer,
+    /// An older checkpoint without the optimiser's state: Adam's moments restart.
+    WithoutOptimizer,
+}
+
 pub struct Learner {
     varmap: VarMap,
     actor: Mlp,
     critic: Mlp,
     log_std: Var,
-    opt: AdamW,
+    opt: Adam,
     pub normalizer: Normalizer,
     /// The critic's privileged inputs, normalised on their own.
     pub privileged_normalizer: Normalizer,
@@ -217,9 +227,9 @@ impl Learner {
         let actor = Mlp::new(vb.pp("actor"), &sizes(obs_size, act_size), elu_alpha)?;
         let critic = Mlp::new(vb.pp("critic"), &sizes(obs_size + privileged_size, 1), elu_alpha)?;
         let log_std = Var::from_tensor(&Tensor::full(net.init_log_std as f32, act_size, &device)?)?;
-        let mut vars = varmap.all_vars();
-        vars.push(log_std.clone());
-        let opt = AdamW::new(vars, ParamsAdamW { lr: learning_rate, weight_decay: 0.0, ..ParamsAdamW::default() })?;
+        let mut vars: Vec<(String, Var)> = varmap.data().lock().expect("varmap lock").iter().map(|(n, v)| (n.clone(), v.clone())).collect();
+        vars.push(("log_std".to_owned(), log_std.clone()));
+        let opt = Adam::new(vars, learning_rate)?;
         seed_weights(&varmap, seed)?;
         let out = format!("actor.l{}", hidden.len());
         for (name, var) in varmap.data().lock().expect("varmap lock").iter() {
@@ -237,13 +247,15 @@ impl Learner {
         })
     }
 
-    /// Writes the networks (`networks.safetensors`) and the rest of the learner's state
-    /// (`learner.json`: normaliser, log-std, learning rate) to `dir`. Adam's moments are not
-    /// kept: a resumed run restarts them.
+    /// Writes the networks (`networks.safetensors`), Adam's moments (`optimizer.safetensors`)
+    /// and the rest of the learner's state (`learner.json`: normalisers, log-std, learning
+    /// rate, Adam's step count) to `dir`.
     pub fn save(&self, dir: &std::path::Path) -> std::result::Result<(), Box<dyn std::error::Error + Send + Sync>> {
         std::fs::create_dir_all(dir)?;
         self.varmap.save(dir.join("networks.safetensors"))?;
+        self.opt.save(&dir.join("optimizer.safetensors"))?;
         let state = serde_json::json!({
+            "adam_steps": self.opt.steps(),
             "normalizer": {"mean": self.normalizer.mean, "var": self.normalizer.var, "count": self.normalizer.count},
             "privileged_normalizer": {"mean": self.privileged_normalizer.mean, "var": self.privileged_normalizer.var, "count": self.privileged_normalizer.count},
             "log_std": self.log_std()?,
@@ -254,7 +266,7 @@ impl Learner {
     }
 
     /// Restores what [`save`](Self::save) wrote (the networks must have the same shapes).
-    pub fn load(&mut self, dir: &std::path::Path) -> std::result::Result<(), Box<dyn std::error::Error + Send + Sync>> {
+    pub fn load(&mut self, dir: &std::path::Path) -> std::result::Result<Restored, Box<dyn std::error::Error + Send + Sync>> {
         self.varmap.load(dir.join("networks.safetensors"))?;
         let state: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(dir.join("learner.json"))?)?;
         let floats = |v: &serde_json::Value| -> Vec<f64> { v.as_array().map(|a| a.iter().filter_map(serde_json::Value::as_f64).collect()).unwrap_or_default() };
@@ -274,7 +286,14 @@ impl Learner {
         self.log_std.set(&Tensor::from_vec(log_std, self.act_size, &self.device)?)?;
         self.lr = state["learning_rate"].as_f64().unwrap_or(self.lr);
         self.opt.set_learning_rate(self.lr);
-        Ok(())
+        // A checkpoint from before the moments were kept restarts them (the caller says so).
+        match state["adam_steps"].as_u64() {
+            Some(steps) => {
+                self.opt.load(&dir.join("optimizer.safetensors"), steps as usize)?;
+                Ok(Restored::WithOptimizer)
+            }
+            None => Ok(Restored::WithoutOptimizer),
+        }
     }
 
     pub fn log_std(&self) -> Result<Vec<f32>> {
@@ -500,9 +519,16 @@ mod tests {
         a.save(&dir).unwrap();
         let mut b = Learner::new(4, 0, 2, &net(&[8], -1.0, 1.0), 1e-3, 12).unwrap();
         assert_ne!(a.export_actor(&Default::default()).unwrap(), b.export_actor(&Default::default()).unwrap());
-        b.load(&dir).unwrap();
+        assert_eq!(b.load(&dir).unwrap(), Restored::WithOptimizer);
         assert_eq!(a.export_actor(&Default::default()).unwrap(), b.export_actor(&Default::default()).unwrap());
         assert_eq!(a.log_std().unwrap(), b.log_std().unwrap());
+        // A checkpoint written before the optimiser's state was kept still loads, and says so.
+        let json = dir.join("learner.json");
+        let mut state: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+        state.as_object_mut().unwrap().remove("adam_steps");
+        std::fs::write(&json, state.to_string()).unwrap();
+        std::fs::remove_file(dir.join("optimizer.safetensors")).unwrap();
+        assert_eq!(b.load(&dir).unwrap(), Restored::WithoutOptimizer);
         let _ = std::fs::remove_dir_all(&dir);
     }
 

@@ -32,7 +32,8 @@ struct Cli {
     /// (OUT/checkpoint) every N iterations and at the end.
     #[arg(long, default_value_t = 25)]
     export_every: u32,
-    /// Continue from a checkpoint directory (networks, normaliser, log-std, iteration).
+    /// Continue from a checkpoint directory (networks, Adam's moments, normalisers, log-std,
+    /// learning rate, iteration). The environments start fresh episodes.
     #[arg(long, value_name = "DIR")]
     resume: Option<PathBuf>,
     /// Do not train: evaluate this exported policy (or `none`: the feedforward alone) for
@@ -92,9 +93,12 @@ fn run(cli: Cli) -> Result<(), Box<dyn std::error::Error + Send + Sync>> {
     let iterations = cfg.iterations;
     let mut trainer = Trainer::new(cfg, &cli.params_dir, &cli.model)?;
     if let Some(dir) = &cli.resume {
-        trainer.learner.load(dir)?;
+        let restored = trainer.learner.load(dir)?;
         trainer.iteration = std::fs::read_to_string(dir.join("iteration"))?.trim().parse()?;
         println!("resumed from {} at iteration {}", dir.display(), trainer.iteration);
+        if restored == l04_train::ppo::Restored::WithoutOptimizer {
+            eprintln!("warning: {} holds no optimiser state (an older checkpoint): Adam's moments restart", dir.display());
+        }
     }
     let csv_path = cli.out.join("progress.csv");
     let fresh = cli.resume.is_none() || !csv_path.exists();
