@@ -3,6 +3,8 @@
 
 L04_PIDS=()
 L04_NAMES=()
+# The ROS 2 distro the suite speaks (ros2-client is built for Kilted); a sourced ROS setup wins.
+export ROS_DISTRO="${ROS_DISTRO:-kilted}"
 
 die() {
     echo "error: $*" >&2

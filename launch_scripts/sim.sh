@@ -120,5 +120,6 @@ done
 wait "$fake_hw_pid" || die "fake_hw failed (see $L04_LOG_DIR/fake_hw.log)"
 echo "== fake_hw summary =="
 cat "$summary"
-[[ $record == 1 ]] && printf "\nrecorded to %s (closed when the nodes stop): %s\n" "$L04_LOG_DIR/bag" "$bin/l04 bag info $L04_LOG_DIR/bag"
+echo
+[[ $record == 1 ]] && printf "recorded to %s (closed when the nodes stop): %s\n" "$L04_LOG_DIR/bag" "$bin/l04 bag info $L04_LOG_DIR/bag"
 true

@@ -347,12 +347,39 @@ impl NodeShell {
     }
 }
 
-/// Installs the `tracing` subscriber: `--log-level` wins over `RUST_LOG`, default `info`.
-pub fn init_logging(args: &RosArgs) {
+/// What the middleware crates may log unless `RUST_LOG` says otherwise: RustDDS logs every
+/// full wake-up pipe at info and every reader it has no locator for yet at warn (~21 000
+/// lines in a 20 s `sim.sh` run); their errors still show.
+pub const QUIET_MIDDLEWARE: &str = "rustdds=error,ros2_client=warn,zenoh=warn";
+
+/// The log filter of every node and tool: `level` (a node's `--log-level`) wins over
+/// `RUST_LOG`; the default is `info` with the middleware crates quiet ([`QUIET_MIDDLEWARE`]).
+pub fn log_filter(level: Option<&str>) -> tracing_subscriber::EnvFilter {
     use tracing_subscriber::EnvFilter;
-    let filter = match &args.log_level {
-        Some(level) => EnvFilter::new(level),
-        None => EnvFilter::try_from_default_env().unwrap_or_else(|_| EnvFilter::new("info")),
-    };
+    match level {
+        Some(level) => EnvFilter::new(format!("{level},{QUIET_MIDDLEWARE}")),
+        None => EnvFilter::try_from_default_env().unwrap_or_else(|_| EnvFilter::new(format!("info,{QUIET_MIDDLEWARE}"))),
+    }
+}
+
+/// Installs the `tracing` subscriber with [`log_filter`] of `--log-level`.
+pub fn init_logging(args: &RosArgs) {
+    let filter = log_filter(args.log_level.as_deref());
     let _ = tracing_subscriber::fmt().with_env_filter(filter).with_writer(std::io::stderr).try_init();
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_log_level_keeps_the_middleware_crates_quiet() {
+        for level in ["debug", "warn"] {
+            let directives = log_filter(Some(level)).to_string();
+            assert!(directives.split(',').any(|d| d == level), "{directives}");
+            for quiet in QUIET_MIDDLEWARE.split(',') {
+                assert!(directives.split(',').any(|d| d == quiet), "{quiet} missing from {directives}");
+            }
+        }
+    }
 }

@@ -179,7 +179,7 @@ fn parse_assignment(s: &str) -> Result<(String, f64), String> {
 fn main() -> ExitCode {
     tracing_subscriber::fmt()
         .with_writer(std::io::stderr)
-        .with_env_filter(tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "info".into()))
+        .with_env_filter(l04_ros::log_filter(None))
         .init();
     let cli = Cli::parse();
     match run(cli) {
