@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # The test command (README, .ci/run): set-up on a fresh machine, then every test of the
 # workspace — unit tests, MuJoCo sim tests, and the node suite as real processes over DDS,
-# then the suite's walking, fault and service tests again over Zenoh, then the offscreen
+# then every suite test whose middleware is not pinned again over Zenoh, then the offscreen
 # renderer (the one step that uses apt: GL libraries).
 # Uses pip and cargo, and apt for the renderer's GL libraries. One release build serves the tests and the node binaries.
 set -euo pipefail
@@ -23,13 +23,12 @@ run_isolated() {
     fi
 }
 run_isolated cargo test --release --locked --offline --workspace "$@"
-# The node suite again over Zenoh (RMW_IMPLEMENTATION=rmw_zenoh_cpp, a router per suite),
-# the tests whose middleware is not pinned: lockstep walking, faults, services, latched mode.
-# Skipped when a test filter is given.
+# The node suite again over Zenoh (RMW_IMPLEMENTATION=rmw_zenoh_cpp, a router per suite):
+# every test whose middleware is not pinned (the rclpy peer is DDS, the Zenoh peer always
+# Zenoh). Skipped when a test filter is given.
 if [[ $# -eq 0 ]]; then
     run_isolated env RMW_IMPLEMENTATION=rmw_zenoh_cpp cargo test --release --locked --offline --workspace --test suite -- \
-        --skip a_real_ros2_peer --skip a_plain_zenoh_peer --skip the_training_env --skip a_bad_param_file \
-        --skip two_lockstep_runs --skip the_composed_chain --skip the_gateway
+        --skip a_real_ros2_peer --skip a_plain_zenoh_peer
 fi
 # Offscreen rendering (l04 render), a build option of its own: the GL libraries from apt,
 # then the renderer's tests on real MuJoCo frames. Skipped when a test filter is given.
