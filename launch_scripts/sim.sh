@@ -8,7 +8,7 @@
 # `l04 watch` prints what it does. Ctrl-C or SIGTERM stops every node.
 #
 #   launch_scripts/sim.sh [--seconds S] [--cmd "VX VY WZ" | --cmd none] [--stand]
-#                         [--realtime] [--hanging] [--composed] [--zenoh] [--record]
+#                         [--realtime] [--hanging] [--composed] [--zenoh] [--record] [--viewer]
 #     --seconds S  sim seconds to run (default 20; 0 = until Ctrl-C)
 #     --cmd "..."  a velocity command "VX VY WZ" sent on /cmd_vel at 10 Hz from the start
 #                  (default none: zero, stepping in place)
@@ -21,10 +21,13 @@
 #                  `l04 router` first, every node's session connects to it (params/zenoh.yaml)
 #     --record     record every topic into a rosbag2 bag, $L04_LOG_DIR/bag (params/recorder.yaml;
 #                  fake_hw waits for the recorder before tick 0): `l04 bag info|play DIR`
+#     --viewer     MuJoCo's viewer window on this desktop (builds fake_hw with its `viewer`
+#                  feature: winit + OpenGL; the first build takes minutes)
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 cd "$root"
 seconds=20 pacing=lockstep fixed_base=false startup=walk composed=0 cmd=none record=0
+build_features=() fake_hw_viewer=()
 while [[ $# -gt 0 ]]; do
     case "$1" in
         --seconds) seconds="$2"; shift 2 ;;
@@ -37,14 +40,15 @@ while [[ $# -gt 0 ]]; do
         --composed) composed=1; shift ;;
         --record) record=1; shift ;;
         --zenoh) export RMW_IMPLEMENTATION=rmw_zenoh_cpp; shift ;;
-        -h|--help) sed -n '2,23p' "$0"; exit 0 ;;
+        --viewer) build_features=(--features l04_fake_hw/viewer); fake_hw_viewer=(--viewer); shift ;;
+        -h|--help) sed -n '2,25p' "$0"; exit 0 ;;
         *) echo "unknown option $1 (see --help)" >&2; exit 2 ;;
     esac
 done
 source "$root/launch_scripts/nodes.sh"
 
 "$root/launch_scripts/setup.sh"
-cargo build --release --locked --quiet --workspace --bins
+cargo build --release --locked --quiet --workspace --bins "${build_features[@]}"
 bin="$root/target/release"
 params="$root/params"
 require_files "$params"/{robot,gait,hardware,fake_hw,bridge,gait_node,pd}.yaml "$root/models/l04.xml"
@@ -99,7 +103,7 @@ else
 fi
 # Lockstep waits up to 1 s for each command: a stall of a loaded machine is not a missed
 # deadline (a node that died is caught by check_nodes below).
-start_node fake_hw "$bin/fake_hw" --summary "$summary" "${fake_hw_wait[@]}" --ros-args \
+start_node fake_hw "$bin/fake_hw" --summary "$summary" "${fake_hw_wait[@]}" "${fake_hw_viewer[@]}" --ros-args \
     -p "pacing:=$pacing" -p "fixed_base:=$fixed_base" -p "duration_s:=$seconds" -p lockstep_timeout_s:=1.0
 fake_hw_pid="${L04_PIDS[-1]}"
 
