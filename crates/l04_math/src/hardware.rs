@@ -223,6 +223,14 @@ impl ImuMount {
 
 /// Body roll and pitch (rad) of an orientation, FLU, intrinsic z-y-x: the two angles the
 /// policy observes and the fall detector checks. Yaw is irrelevant to both.
+/// An orientation `[w, x, y, z]` as a message carries it: `None` unless finite and of unit
+/// norm within 1e-3 (a sender's rounding passes, a zeroed or garbled quaternion does not).
+pub fn unit_quaternion_wxyz([w, x, y, z]: [f64; 4]) -> Option<UnitQuaternion<f64>> {
+    let raw = nalgebra::Quaternion::new(w, x, y, z);
+    let norm = raw.norm();
+    (norm.is_finite() && (norm - 1.0).abs() <= 1e-3).then(|| UnitQuaternion::from_quaternion(raw))
+}
+
 pub fn roll_pitch(orientation: &UnitQuaternion<f64>) -> (f64, f64) {
     let (roll, pitch, _yaw) = orientation.euler_angles();
     (roll, pitch)

@@ -120,3 +120,12 @@ fn smooth_ramp_starts_and_ends_at_rest() {
     let d = smooth_ramp(0.001, 2.0) - smooth_ramp(0.0, 2.0);
     assert!(d < 1e-5, "{d}");
 }
+
+#[test]
+fn a_message_quaternion_is_taken_only_finite_and_of_unit_norm() {
+    let q = l04_math::unit_quaternion_wxyz([0.9950, 0.0998, 0.0, 0.0]).expect("unit within rounding");
+    assert!((q.w - 0.9950 / 0.9950f64.hypot(0.0998)).abs() < 1e-12, "normalised");
+    for bad in [[0.0; 4], [1.0, 0.0, 0.0, f64::NAN], [2.0, 0.0, 0.0, 0.0], [1.0, 0.0, 0.0, f64::INFINITY]] {
+        assert!(l04_math::unit_quaternion_wxyz(bad).is_none(), "{bad:?}");
+    }
+}

@@ -45,7 +45,7 @@ impl Hardware {
         let mut p = Problems::default();
         let mut joint_of_motor = Vec::with_capacity(params.motors.len());
         for (i, m) in params.motors.iter().enumerate() {
-            match robot.joints().iter().position(|j| j.name == m.joint) {
+            match robot.joint_index(&m.joint) {
                 Some(j) => joint_of_motor.push(j),
                 None => p.push(format!("motors[{i}].joint"), format!("`{}` is not a joint of robot.yaml", m.joint)),
             }

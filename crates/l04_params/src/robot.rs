@@ -214,6 +214,11 @@ impl Robot {
         self.joints.iter().find(|j| j.name == name)
     }
 
+    /// Canonical index of the joint named `name`.
+    pub fn joint_index(&self, name: &str) -> Option<usize> {
+        self.joints.iter().position(|j| j.name == name)
+    }
+
     /// The PD law with every joint's gains and limits from robot.yaml.
     pub fn joint_pd(&self, clamp: TargetClamp) -> JointPd {
         JointPd::new(self.joints.iter().map(|j| j.gains).collect(), self.joints.iter().map(Joint::pd_limits).collect(), clamp)

@@ -3,20 +3,16 @@
 use l04_math::ImuSample;
 use l04_msgs::geometry_msgs::{Quaternion, Vector3};
 use l04_msgs::sensor_msgs::Imu;
-use nalgebra::{Quaternion as NQuaternion, UnitQuaternion, Vector3 as NVector3};
+use nalgebra::Vector3 as NVector3;
 
 /// The IMU message as a sample; `None` if any value is non-finite or the quaternion is not
 /// (close to) unit length — such a sample is refused, never normalised into something plausible.
 pub fn imu_sample(msg: &Imu) -> Option<ImuSample> {
     let q = &msg.orientation;
-    let raw = NQuaternion::new(q.w, q.x, q.y, q.z);
-    let norm = raw.norm();
-    if !norm.is_finite() || (norm - 1.0).abs() > 1e-3 {
-        return None;
-    }
+    let orientation = l04_math::unit_quaternion_wxyz([q.w, q.x, q.y, q.z])?;
     let v = |v: &Vector3| NVector3::new(v.x, v.y, v.z);
     let sample = ImuSample {
-        orientation: UnitQuaternion::from_quaternion(raw),
+        orientation,
         angular_velocity_radps: v(&msg.angular_velocity),
         linear_acceleration_mps2: v(&msg.linear_acceleration),
     };
@@ -34,6 +30,8 @@ pub fn fill_imu(msg: &mut Imu, s: &ImuSample) {
 
 #[cfg(test)]
 mod tests {
+    use nalgebra::UnitQuaternion;
+
     use super::*;
 
     #[test]

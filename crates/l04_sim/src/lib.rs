@@ -220,7 +220,7 @@ impl L04Sim {
         self.reset_to_stand();
         let mut q0 = robot.default_positions();
         for (name, &value) in overrides {
-            if let Some(i) = robot.joints().iter().position(|j| &j.name == name) {
+            if let Some(i) = robot.joint_index(name) {
                 q0[i] = value;
             }
         }

@@ -15,7 +15,6 @@
 use std::path::Path;
 
 use l04_bag::{BagError, BagReader};
-use l04_msgs::builtin_interfaces::Time;
 use l04_msgs::nav_msgs::Odometry;
 use l04_msgs::sensor_msgs::{Imu, JointState};
 use l04_params::Robot;
@@ -80,10 +79,6 @@ pub struct Recording {
     pub imu: Vec<(f64, [f64; 4])>,
 }
 
-fn seconds(t: &Time) -> f64 {
-    f64::from(t.sec) + f64::from(t.nanosec) * 1e-9
-}
-
 fn finite(values: &[f64]) -> bool {
     values.iter().all(|v| v.is_finite())
 }
@@ -102,7 +97,6 @@ impl Recording {
         let ns = namespace.trim_end_matches('/');
         let [joint_states, odom, imu] = ["joint_states", "sim/odom", "imu/data"].map(|t| format!("{ns}/{t}"));
         let mut recording = Recording::default();
-        let index: std::collections::HashMap<&str, usize> = robot.joints().iter().enumerate().map(|(i, j)| (j.name.as_str(), i)).collect();
         let defaults = robot.default_positions();
         for m in reader.messages()? {
             let m = m?;
@@ -111,23 +105,23 @@ impl Recording {
                 let js: JointState = m.decode()?;
                 let mut q = defaults.clone();
                 for (name, &value) in js.name.iter().zip(&js.position) {
-                    if let (Some(&i), true) = (index.get(name.as_str()), value.is_finite()) {
+                    if let (Some(i), true) = (robot.joint_index(name), value.is_finite()) {
                         q[i] = value;
                     }
                 }
-                recording.joint_states.push((seconds(&js.header.stamp), q));
+                recording.joint_states.push((js.header.stamp.as_secs_f64(), q));
             } else if topic == odom {
                 let o: Odometry = m.decode()?;
                 let (p, q) = (&o.pose.pose.position, &o.pose.pose.orientation);
                 let pose = BasePose { position_m: [p.x, p.y, p.z], quat_wxyz: [q.w, q.x, q.y, q.z] };
                 if finite(&pose.position_m) && finite(&pose.quat_wxyz) {
-                    recording.odom.push((seconds(&o.header.stamp), pose));
+                    recording.odom.push((o.header.stamp.as_secs_f64(), pose));
                 }
             } else if topic == imu {
                 let i: Imu = m.decode()?;
-                let q = [i.orientation.w, i.orientation.x, i.orientation.y, i.orientation.z];
-                if finite(&q) && q.iter().map(|c| c * c).sum::<f64>() > 0.5 {
-                    recording.imu.push((seconds(&i.header.stamp), q));
+                let q = &i.orientation;
+                if let Some(q) = l04_math::unit_quaternion_wxyz([q.w, q.x, q.y, q.z]) {
+                    recording.imu.push((i.header.stamp.as_secs_f64(), [q.w, q.i, q.j, q.k]));
                 }
             }
         }

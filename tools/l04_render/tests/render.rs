@@ -59,22 +59,18 @@ fn a_frame_shows_the_robot_and_a_moved_base_moves_the_floor_under_the_camera() {
     assert!(floor > 2.0, "the floor should move under a following camera (mean difference {floor:.2})");
 }
 
-fn stamp(t: f64) -> Time {
-    Time { sec: t.floor() as i32, nanosec: ((t - t.floor()) * 1e9).round() as u32 }
-}
-
 /// A 2 s walk-like run at 100 Hz: the base goes 1 m forward, the left hip swings.
 fn write_run(dir: &Path, robot: &l04_params::Robot, with_joint_states: bool) {
     let mut bag = BagWriter::create(dir, WriterOptions::default()).unwrap();
     let joints = bag.add_topic::<JointState>("/joint_states", &[QosProfile::default()]).unwrap();
     let odom = bag.add_topic::<Odometry>("/sim/odom", &[QosProfile::default()]).unwrap();
     let names: Vec<String> = robot.joints().iter().map(|j| j.name.clone()).collect();
-    let swing = robot.joints().iter().position(|j| j.name == "hip_pitch_l").unwrap();
+    let swing = robot.joint_index("hip_pitch_l").unwrap();
     let t0 = 1000.0;
     for k in 0..=200 {
         let t = 0.01 * f64::from(k);
         let log_time = ((t0 + t) * 1e9) as u64;
-        let header = Header { stamp: stamp(t0 + t), frame_id: String::new() };
+        let header = Header { stamp: Time::from_secs_f64(t0 + t), frame_id: String::new() };
         if with_joint_states {
             let mut position = robot.default_positions();
             position[swing] = robot.joints()[swing].position.clamp(position[swing] + 0.3 * (std::f64::consts::PI * t).sin()).0;
