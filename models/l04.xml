@@ -13,7 +13,7 @@
   <asset>
     <texture name="sky" type="skybox" builtin="gradient" rgb1="0.55 0.7 0.85" rgb2="0.12 0.16 0.22" width="32" height="192"/>
     <texture name="floor" type="2d" builtin="checker" rgb1="0.9 0.9 0.86" rgb2="0.74 0.74 0.7" width="64" height="64"/>
-    <material name="floor" texture="floor" texrepeat="1 1" texuniform="true"/>
+    <material name="floor" texture="floor" texrepeat="2 2" texuniform="true"/>
   </asset>
   <worldbody>
     <light name="sun" pos="0 0 4" dir="0 0 -1" directional="true"/>

@@ -118,6 +118,10 @@ pub struct SimRenderer {
     renderer: MjRenderer,
     view: CameraView,
     size: (usize, usize),
+    /// Whether a scene was drawn: a renderer's first scene update draws a few pixels a few
+    /// levels off every later one (measured: mean 0.016 of 255), so the first frame is drawn
+    /// twice and every frame is the same function of the state.
+    warm: bool,
 }
 
 impl SimRenderer {
@@ -130,10 +134,11 @@ impl SimRenderer {
             .height(height as u32)
             .build(sim.model())
             .map_err(|e| RenderError::Context(e.to_string()))?;
-        Ok(Self { renderer, view, size: (width, height) })
+        Ok(Self { renderer, view, size: (width, height), warm: false })
     }
 
-    /// The scene as the sim's state is now (run [`L04Sim::kinematics`] after setting a pose).
+    /// The scene as the sim's state is now (run [`L04Sim::kinematics`] after setting a pose):
+    /// one state, one picture, whichever frame of the renderer it is.
     pub fn frame(&mut self, sim: &mut L04Sim) -> Result<RgbImage, RenderError> {
         let frame = |e: RendererError| RenderError::Frame(e.to_string());
         let [x, y, _] = sim.base_position();
@@ -144,6 +149,11 @@ impl SimRenderer {
         camera.azimuth = self.view.azimuth_deg;
         camera.elevation = self.view.elevation_deg;
         self.renderer.set_camera(camera);
+        if !self.warm {
+            self.renderer.sync_data(&mut sim.data).map_err(frame)?;
+            self.renderer.render().map_err(frame)?;
+            self.warm = true;
+        }
         self.renderer.sync_data(&mut sim.data).map_err(frame)?;
         self.renderer.render().map_err(frame)?;
         let pixels = self.renderer.rgb_flat().ok_or_else(|| RenderError::Frame("RGB rendering is off".into()))?.to_vec();

@@ -79,8 +79,17 @@ pub struct Recording {
     pub imu: Vec<(f64, [f64; 4])>,
 }
 
-fn finite(values: &[f64]) -> bool {
-    values.iter().all(|v| v.is_finite())
+/// Canonical positions from a joint state: each named joint's value where it is finite, every
+/// other joint as in `previous` (the last state, or the defaults before the first): a NaN
+/// or a missing joint holds its last known value instead of jumping.
+pub fn joint_positions(robot: &Robot, previous: &[f64], js: &JointState) -> Vec<f64> {
+    let mut q = previous.to_vec();
+    for (name, &value) in js.name.iter().zip(&js.position) {
+        if let (Some(i), true) = (robot.joint_index(name), value.is_finite()) {
+            q[i] = value;
+        }
+    }
+    q
 }
 
 /// The last entry stamped at or before `t` (the first if `t` is earlier than all).
@@ -90,32 +99,27 @@ fn at<T>(rows: &[(f64, T)], t: f64) -> Option<&T> {
 }
 
 impl Recording {
-    /// Gathers the run under `namespace` from a bag. Joint values are matched by name
-    /// against robot.yaml; unknown names and non-finite samples are skipped, not guessed.
+    /// Gathers the run under `namespace` from a bag: joint values by name against robot.yaml
+    /// ([`joint_positions`]); base poses and IMU orientations only finite and of unit norm.
     pub fn read(bag: &Path, robot: &Robot, namespace: &str) -> Result<Self, RenderInputError> {
         let reader = BagReader::open(bag)?;
         let ns = namespace.trim_end_matches('/');
         let [joint_states, odom, imu] = ["joint_states", "sim/odom", "imu/data"].map(|t| format!("{ns}/{t}"));
         let mut recording = Recording::default();
-        let defaults = robot.default_positions();
+        let mut latest = robot.default_positions();
         for m in reader.messages()? {
             let m = m?;
             let topic = m.topic.name.as_str();
             if topic == joint_states {
                 let js: JointState = m.decode()?;
-                let mut q = defaults.clone();
-                for (name, &value) in js.name.iter().zip(&js.position) {
-                    if let (Some(i), true) = (robot.joint_index(name), value.is_finite()) {
-                        q[i] = value;
-                    }
-                }
-                recording.joint_states.push((js.header.stamp.as_secs_f64(), q));
+                latest = joint_positions(robot, &latest, &js);
+                recording.joint_states.push((js.header.stamp.as_secs_f64(), latest.clone()));
             } else if topic == odom {
                 let o: Odometry = m.decode()?;
                 let (p, q) = (&o.pose.pose.position, &o.pose.pose.orientation);
-                let pose = BasePose { position_m: [p.x, p.y, p.z], quat_wxyz: [q.w, q.x, q.y, q.z] };
-                if finite(&pose.position_m) && finite(&pose.quat_wxyz) {
-                    recording.odom.push((o.header.stamp.as_secs_f64(), pose));
+                let position_m = [p.x, p.y, p.z];
+                if let (true, Some(q)) = (position_m.iter().all(|v| v.is_finite()), l04_math::unit_quaternion_wxyz([q.w, q.x, q.y, q.z])) {
+                    recording.odom.push((o.header.stamp.as_secs_f64(), BasePose { position_m, quat_wxyz: [q.w, q.i, q.j, q.k] }));
                 }
             } else if topic == imu {
                 let i: Imu = m.decode()?;
@@ -205,18 +209,38 @@ mod tests {
 
     #[test]
     fn a_frame_takes_the_latest_sample_at_or_before_its_time() {
+        // Stamps and frame times exact in binary (eighths of a second), so "at or before" is
+        // tested at its boundary, not blurred by rounding.
         let r = Recording {
-            joint_states: (0..=10).map(|k| (100.0 + 0.1 * k as f64, vec![k as f64])).collect(),
-            odom: vec![(100.0, pose(0.0)), (100.5, pose(0.5)), (100.95, pose(0.95))],
+            joint_states: (0..=8).map(|k| (100.0 + 0.125 * k as f64, vec![k as f64])).collect(),
+            odom: vec![(100.0, pose(0.0)), (100.5, pose(0.5)), (100.875, pose(0.875))],
             imu: Vec::new(),
         };
-        let frames = r.frames(2.0, 0.0, None, STAND).unwrap();
-        assert_eq!(frames.iter().map(|f| f.t_s).collect::<Vec<_>>(), [0.0, 0.5, 1.0]);
-        // 100.5 is not exactly 100.0 + 5 × 0.1 in binary: the frame takes sample 4 or 5.
-        assert!(frames[1].joints == [5.0] || frames[1].joints == [4.0], "{:?}", frames[1].joints);
-        assert_eq!(frames[2].joints, [10.0]);
-        assert_eq!(frames.iter().map(|f| f.base.unwrap().position_m[0]).collect::<Vec<_>>(), [0.0, 0.5, 0.95]);
+        let frames = r.frames(4.0, 0.0, None, STAND).unwrap();
+        assert_eq!(frames.iter().map(|f| f.t_s).collect::<Vec<_>>(), [0.0, 0.25, 0.5, 0.75, 1.0]);
+        assert_eq!(frames.iter().map(|f| f.joints[0]).collect::<Vec<_>>(), [0.0, 2.0, 4.0, 6.0, 8.0]);
+        // Odometry between frames: each frame the latest at or before it (0.5 at 0.5 and 0.75).
+        assert_eq!(frames.iter().map(|f| f.base.unwrap().position_m[0]).collect::<Vec<_>>(), [0.0, 0.0, 0.5, 0.5, 0.875]);
         assert_eq!(r.base_source(), BaseSource::SimOdom);
+    }
+
+    #[test]
+    fn a_nan_or_a_missing_joint_holds_its_last_value_and_unknown_names_are_ignored() {
+        let params = l04_params::Params::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("../../params")).unwrap();
+        let robot = &params.robot;
+        let (a, b) = (robot.joint_index("hip_pitch_l").unwrap(), robot.joint_index("hip_pitch_r").unwrap());
+        let js = |names: &[&str], position: &[f64]| JointState {
+            name: names.iter().map(|n| n.to_string()).collect(),
+            position: position.to_vec(),
+            ..JointState::default()
+        };
+        let first = joint_positions(robot, &robot.default_positions(), &js(&["hip_pitch_l", "hip_pitch_r", "no_such_joint"], &[0.2, -0.1, 9.0]));
+        assert_eq!((first[a], first[b]), (0.2, -0.1));
+        let mut expected = robot.default_positions();
+        (expected[a], expected[b]) = (0.2, -0.1);
+        assert_eq!(first, expected, "the unknown name changed nothing");
+        let second = joint_positions(robot, &first, &js(&["hip_pitch_l"], &[f64::NAN]));
+        assert_eq!(second, first, "NaN and the missing hip_pitch_r hold their last values");
     }
 
     #[test]
