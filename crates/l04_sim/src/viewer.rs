@@ -1,8 +1,8 @@
 //! MuJoCo's interactive viewer on a desktop (feature `viewer`): a window showing the sim as it
 //! runs, redrawn every 1/[`SimViewer::REFRESH_HZ`] s of *sim* time. Rendering runs on the
-//! caller's thread, so a redraw takes time from the sim loop: ~1 ms on a desktop GPU, but
-//! ~100 ms on a software renderer (Mesa llvmpipe), where the sim then runs slower than real
-//! time.
+//! caller's thread, so a redraw takes time from the sim loop: ~115 ms at 1280×800 on Mesa's
+//! llvmpipe (measured under Xvfb), where the sim then runs slower than real time; a GPU's
+//! redraw is far cheaper (not measured here).
 
 use mujoco_rs::viewer::MjViewer;
 use thiserror::Error;
