@@ -40,7 +40,8 @@ struct Cli {
     #[arg(long, default_value_t = 10.0)]
     wait_timeout_s: f64,
     /// Show the sim in MuJoCo's viewer window (needs a desktop and a build with
-    /// `--features viewer`). Redraws take time from the loop: expect missed ticks in real time.
+    /// `--features viewer`). Redraws take time from the loop (30 per sim second): on a
+    /// software renderer the sim runs slower than real time.
     #[arg(long)]
     viewer: bool,
 }
