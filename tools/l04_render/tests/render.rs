@@ -117,26 +117,29 @@ fn read_png(path: &Path) -> RgbImage {
     RgbImage { width: info.width as usize, height: info.height as usize, pixels }
 }
 
-fn render(bag: &Path, out: &Path, extra: &[&str]) -> std::process::Output {
-    Command::new(env!("CARGO_BIN_EXE_l04-render"))
+/// Writes the run (with or without its joint states) to a bag in a new directory and runs
+/// `l04-render` on it at 160×120 with `extra`: the directory (frames in `frames/`) and the run.
+fn render_run(with_joint_states: bool, extra: &[&str]) -> (tempfile::TempDir, std::process::Output) {
+    let (params, _) = load();
+    let tmp = tempfile::tempdir().unwrap();
+    let bag = tmp.path().join("run");
+    write_run(&bag, &params.robot, with_joint_states);
+    let run = Command::new(env!("CARGO_BIN_EXE_l04-render"))
         .current_dir(root())
-        .arg(bag)
+        .arg(&bag)
         .arg("--out")
-        .arg(out)
+        .arg(tmp.path().join("frames"))
         .args(["--width", "160", "--height", "120"])
         .args(extra)
         .output()
-        .unwrap()
+        .unwrap();
+    (tmp, run)
 }
 
 #[test]
 fn l04_render_writes_a_frame_per_period_of_robot_time_and_a_contact_sheet() {
-    let (params, _) = load();
-    let tmp = tempfile::tempdir().unwrap();
-    let bag = tmp.path().join("run");
-    write_run(&bag, &params.robot, true);
+    let (tmp, run) = render_run(true, &["--fps", "5", "--sheet", "4"]);
     let out = tmp.path().join("frames");
-    let run = render(&bag, &out, &["--fps", "5", "--sheet", "4"]);
     assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
     let stdout = String::from_utf8_lossy(&run.stdout);
     assert!(stdout.contains("base pose from sim/odom"), "{stdout}");
@@ -147,7 +150,7 @@ fn l04_render_writes_a_frame_per_period_of_robot_time_and_a_contact_sheet() {
     assert!(frames.iter().all(|f| (f.width, f.height) == (160, 120)));
     // Each frame is the recorded pose at its time, joints and base, drawn as this process
     // draws that pose; and the hip's swing shows (the same base with the hip at rest differs).
-    let (_, mut sim) = load();
+    let (params, mut sim) = load();
     let mut renderer = SimRenderer::new(&sim, 160, 120, CameraView::default()).unwrap();
     for k in [1, 2, 4, 7] {
         let (joints, base) = pose_at(&params.robot, 0.2 * k as f64);
@@ -164,11 +167,7 @@ fn l04_render_writes_a_frame_per_period_of_robot_time_and_a_contact_sheet() {
 
 #[test]
 fn a_bag_without_joint_states_is_refused_by_name() {
-    let (params, _) = load();
-    let tmp = tempfile::tempdir().unwrap();
-    let bag = tmp.path().join("odom_only");
-    write_run(&bag, &params.robot, false);
-    let run = render(&bag, &tmp.path().join("frames"), &[]);
+    let (_tmp, run) = render_run(false, &[]);
     assert!(!run.status.success());
     let stderr = String::from_utf8_lossy(&run.stderr);
     assert!(stderr.contains("no `/joint_states` messages"), "{stderr}");
