@@ -986,7 +986,7 @@ fn the_committed_policy_walks_forward_at_0_3_m_per_s_for_20_s() {
 }
 
 #[test]
-#[ignore = "the committed policy turns at 0.117 rad/s for 0.4 (measured here): one hip-yaw motor turns the body only by foot slip (docs/training.md)"]
+#[ignore = "the committed policy turns at 0.117 rad/s for 0.4 (measured here): it was trained without gait.yaml's yaw ratchet (turn_gain), docs/training.md"]
 fn the_committed_policy_turns_at_0_4_rad_per_s() {
     let _serial = serial();
     let walk = walk_with_the_committed_policy("walk-turn", [0.0, 0.0, 0.4], 2.0, 20.0, &[]);

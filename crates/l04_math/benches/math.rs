@@ -54,6 +54,8 @@ fn benches(c: &mut Criterion) {
         first_swing: FirstSwing::Left,
         apply_prior: true,
         stride_gain: 1.0,
+        turn_gain: 3.0,
+        turn_max_rad: 0.5,
     };
     let mut ff = Feedforward::new(ff_params).unwrap();
     ff.start(Side::Left);

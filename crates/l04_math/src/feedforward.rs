@@ -20,6 +20,17 @@
 //! shorter stride inside the turn). The stride needs the command, so the party that has it
 //! adds it: the policy node's action mapping ([`FeedforwardParams::stride_at`]).
 //!
+//! The command's turn (`turn_gain`) is a ratchet on the hip-yaw motor. That one motor turns
+//! both legs together, so a planted foot's heading is the body's plus the yaw angle and the
+//! swing foot's is the same: without a foot twisting on the ground the body turns only as
+//! far as the yaw range. Per step the yaw swings through `Δ = turn_gain · wz · T/2` (at most
+//! `turn_max_rad`): against the turn through the first half of the single support, held,
+//! and back on a half cosine through the double support. Measured (docs/training.md): in
+//! single support the stance foot, carrying the whole weight, holds and the body turns with
+//! the yaw; in double support the body turns back only about a third of that, the feet
+//! twisting the rest, so the body keeps two thirds per step. The ratchet needs the command,
+//! so the policy node adds it, like the stride ([`FeedforwardParams::turn_at`]).
+//!
 //! In stand mode nothing moves: both feet at `z_max`, `y = 0`, the phase frozen. A stop
 //! request takes effect at the next instant with both feet down, so a swing never snaps.
 
@@ -93,6 +104,18 @@ pub struct FeedforwardParams {
     /// Share of the kinematic stride the command asks for that the prior adds to x (0: the
     /// paper's prior, the policy must find the forward step itself; 1: the full stride).
     pub stride_gain: f64,
+    /// The yaw ratchet's swing per step as a multiple of the commanded turn per step (0: no
+    /// ratchet, the policy must find the turn itself). Absent = 0 and not written when 0, so
+    /// the contract of a policy trained before the ratchet existed still reads "no ratchet".
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub turn_gain: f64,
+    /// Largest swing of the ratchet per step (rad): commands beyond it turn no faster.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub turn_max_rad: f64,
+}
+
+fn is_zero(v: &f64) -> bool {
+    *v == 0.0
 }
 
 #[derive(Debug, Error, Clone, PartialEq)]
@@ -105,6 +128,8 @@ pub enum FeedforwardError {
     Heights { z_min: f64, z_max: f64 },
     #[error("stride_gain = {0} must be finite and in [0, 2]")]
     StrideGain(f64),
+    #[error("turn_gain = {0} must be in [0, 6] and turn_max_rad = {1} in [0, 0.8] (the hip-yaw range is ±0.4 rad)")]
+    Turn(f64, f64),
     #[error("sway_m = {0} and x_m = {1} must be finite")]
     Offsets(f64, f64),
     #[error("sway_lead_fraction = {0} must be in [0, double_support_fraction / 2] (double_support_fraction = {1})")]
@@ -127,6 +152,9 @@ impl FeedforwardParams {
         }
         if !(0.0..=2.0).contains(&self.stride_gain) {
             return Err(FeedforwardError::StrideGain(self.stride_gain));
+        }
+        if !((0.0..=6.0).contains(&self.turn_gain) && (0.0..=0.8).contains(&self.turn_max_rad)) {
+            return Err(FeedforwardError::Turn(self.turn_gain, self.turn_max_rad));
         }
         if !(self.sway_lead_fraction >= 0.0 && self.sway_lead_fraction <= 0.5 * self.double_support_fraction) {
             return Err(FeedforwardError::SwayLead(self.sway_lead_fraction, self.double_support_fraction));
@@ -203,6 +231,30 @@ impl FeedforwardParams {
             let t = Self::since_swing_start(side, phase);
             if t < s { -half * (std::f64::consts::PI * t / s).cos() } else { half * (1.0 - 2.0 * (t - s) / (1.0 - s)) }
         })
+    }
+
+    /// The command's turn: the hip-yaw offset (rad, +left) at `phase` for the yaw rate
+    /// `wz_radps`, in `[−Δ/2, Δ/2]` with `Δ = min(turn_gain · |wz| · T/2, turn_max_rad)`.
+    /// Each half cycle it moves against the turn over the first half of the single support
+    /// (the body turns with it over the loaded stance foot), holds, and returns through the
+    /// double support (the feet give way: the body keeps part of the turn). Continuous; zero
+    /// with `turn_gain` 0, no prior or no turn.
+    pub fn turn_at(&self, phase: f64, wz_radps: f64) -> f64 {
+        if !self.apply_prior || self.turn_gain == 0.0 {
+            return 0.0;
+        }
+        let delta = (self.turn_gain * wz_radps.abs() * 0.5 * self.period_s).min(self.turn_max_rad);
+        let s = self.swing_fraction();
+        let t = phase.rem_euclid(0.5);
+        let progress = if t < s {
+            0.5 * (1.0 - (std::f64::consts::PI * (2.0 * t / s).min(1.0)).cos())
+        } else if s < 0.5 {
+            0.5 * (1.0 + (std::f64::consts::PI * (t - s) / (0.5 - s)).cos())
+        } else {
+            1.0
+        };
+        // Turning left the yaw moves right (negative) in single support: the body turns left.
+        -wz_radps.signum() * delta * (progress - 0.5)
     }
 
     /// True when both feet are down at this phase.

@@ -13,6 +13,8 @@ fn params() -> FeedforwardParams {
         first_swing: FirstSwing::FromCommand,
         apply_prior: true,
         stride_gain: 1.0,
+        turn_gain: 3.0,
+        turn_max_rad: 0.5,
     }
 }
 
@@ -235,4 +237,49 @@ fn no_stride_without_a_command_a_gain_or_the_prior() {
     }
     let bad = FeedforwardParams { stride_gain: f64::NAN, ..params() };
     assert!(bad.validate().is_err());
+}
+
+#[test]
+fn the_turn_moves_the_yaw_against_the_turn_in_single_support_and_back_in_double_support() {
+    let p = params();
+    let s = p.swing_fraction();
+    let wz = 0.3;
+    let delta = p.turn_gain * wz * 0.5 * p.period_s;
+    assert!(delta < p.turn_max_rad, "below the cap: the swing is the gain's");
+    for start in [0.0, 0.5] {
+        let at = |t: f64| p.turn_at((start + t).rem_euclid(1.0), wz);
+        // Turning left, the yaw swings right through the first half of the single support...
+        assert!((at(0.0) - 0.5 * delta).abs() < 1e-12, "at lift-off {}", at(0.0));
+        assert!((at(0.5 * s) + 0.5 * delta).abs() < 1e-12, "half-way through the swing {}", at(0.5 * s));
+        assert!(at(0.25 * s) < at(0.0) && at(0.25 * s) > at(0.5 * s));
+        // ... holds there until the touch-down ...
+        assert!((at(0.9 * s) + 0.5 * delta).abs() < 1e-12);
+        // ... and returns through the double support.
+        let mid_ds = 0.5 * (s + 0.5);
+        assert!(at(mid_ds).abs() < 1e-12, "half-way through the double support {}", at(mid_ds));
+        assert!((at(0.5 - 1e-9) - 0.5 * delta).abs() < 1e-6);
+    }
+    let n = 6000;
+    let worst_jump =
+        (0..n).map(|k| (p.turn_at((k + 1) as f64 / n as f64 % 1.0, wz) - p.turn_at(k as f64 / n as f64, wz)).abs()).fold(0.0, f64::max);
+    assert!(worst_jump < 0.01 * delta, "continuous: {worst_jump}");
+    for phase in [0.03, 0.2, 0.41, 0.66] {
+        assert_eq!(p.turn_at(phase, -wz), -p.turn_at(phase, wz), "a right turn mirrors a left one");
+        // Beyond the cap the swing stops growing.
+        assert!((p.turn_at(phase, 5.0).abs() - p.turn_at(phase, 9.0).abs()).abs() < 1e-15);
+        assert!(p.turn_at(phase, 9.0).abs() <= 0.5 * p.turn_max_rad + 1e-15);
+    }
+}
+
+#[test]
+fn no_turn_without_a_command_a_gain_or_the_prior() {
+    for phase in [0.0, 0.1, 0.37, 0.5, 0.81] {
+        assert_eq!(params().turn_at(phase, 0.0), 0.0);
+        for p in [FeedforwardParams { turn_gain: 0.0, ..params() }, FeedforwardParams { apply_prior: false, ..params() }] {
+            assert_eq!(p.turn_at(phase, 0.5), 0.0);
+        }
+    }
+    for bad in [FeedforwardParams { turn_gain: f64::NAN, ..params() }, FeedforwardParams { turn_max_rad: 1.0, ..params() }] {
+        assert!(bad.validate().is_err());
+    }
 }

@@ -116,5 +116,6 @@ fn feedforward_key(e: &l04_math::FeedforwardError) -> &'static str {
         E::Offsets(..) => "sway_m",
         E::SwayLead(..) => "sway_lead_fraction",
         E::StrideGain(_) => "stride_gain",
+        E::Turn(..) => "turn_gain",
     }
 }

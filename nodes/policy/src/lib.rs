@@ -245,8 +245,9 @@ impl Observer {
     }
 
     /// The network's raw output for the last observation → the residual foot placement
-    /// (`clip(scale · raw)`) plus the command's stride at the observed phase (gait.yaml's
-    /// `stride_gain`); a non-finite output is refused and not remembered.
+    /// (`clip(scale · raw)`) plus the command's stride and turn at the observed phase
+    /// (gait.yaml's `stride_gain`, `turn_gain`); a non-finite output is refused and not
+    /// remembered.
     pub fn act(&mut self, raw: &[f64; ACTION_SIZE]) -> Result<[f64; ACTION_SIZE], Skip> {
         if let Some(index) = raw.iter().position(|v| !v.is_finite()) {
             return Err(Skip::NonFiniteAction { index });
@@ -259,6 +260,7 @@ impl Observer {
             let stride = self.feedforward.stride_at(phase, vx, wz, self.foot_lever_m);
             residual[0] += stride.left;
             residual[1] += stride.right;
+            residual[5] += self.feedforward.turn_at(phase, wz);
         }
         Ok(residual)
     }

@@ -17,7 +17,10 @@ fn root() -> &'static Path {
 }
 
 fn node() -> (PolicyNode, Params) {
-    let params = Params::load(&root().join("params")).unwrap();
+    node_with(Params::load(&root().join("params")).unwrap())
+}
+
+fn node_with(params: Params) -> (PolicyNode, Params) {
     let policy = l04_params::load_policy(&root().join("params"), &params.robot).unwrap();
     let mlp = Mlp::load(&root().join("crates/l04_policy/tests/fixtures/policy_40x6.onnx")).unwrap();
     (PolicyNode::new(&params, policy, mlp), params)
@@ -103,9 +106,12 @@ fn an_unrenewed_command_is_zeroed_after_the_timeout_when_one_is_set() {
 }
 
 #[test]
-fn while_stepping_the_action_adds_the_commands_stride_at_the_observed_phase() {
-    let (mut standing, p) = node();
-    let (mut stepping, _) = node();
+fn while_stepping_the_action_adds_the_commands_stride_and_turn_at_the_observed_phase() {
+    let mut with_turn = Params::load(&root().join("params")).unwrap();
+    // The mapping under test, whatever gait.yaml's ratchet is set to.
+    (with_turn.gait.params.feedforward.turn_gain, with_turn.gait.params.feedforward.turn_max_rad) = (3.0, 0.4);
+    let (mut standing, p) = node_with(with_turn.clone());
+    let (mut stepping, _) = node_with(with_turn);
     let q = p.robot.default_positions();
     let qd = vec![0.0; q.len()];
     let forward = Twist { linear: Vector3 { x: 0.3, y: 0.0, z: 0.0 }, angular: Vector3 { x: 0.0, y: 0.0, z: 0.2 } };
@@ -115,7 +121,7 @@ fn while_stepping_the_action_adds_the_commands_stride_at_the_observed_phase() {
     let ff = *p.gait.feedforward();
     let lever = p.robot.leg_model().geometry().foot_lateral_offset_m();
     assert!(ff.stride_gain > 0.0, "gait.yaml's stride is on: the comparison could fail");
-    let mut largest: f64 = 0.0;
+    let (mut largest, mut largest_turn): (f64, f64) = (0.0, 0.0);
     for k in 1..=20u64 {
         let t = 0.025 * k as f64;
         // The same observation (the phase is one of its terms), standing vs stepping.
@@ -127,8 +133,12 @@ fn while_stepping_the_action_adds_the_commands_stride_at_the_observed_phase() {
         let stride = ff.stride_at(g.phase, vx, wz, lever);
         assert_eq!(b.action[0], a.action[0] + stride.left, "step {k}");
         assert_eq!(b.action[1], a.action[1] + stride.right, "step {k}");
+        let turn = ff.turn_at(g.phase, wz);
+        assert_eq!(b.action[5], a.action[5] + turn, "step {k}: the yaw carries the turn");
         largest = largest.max(stride.left.abs()).max(stride.right.abs());
-        assert_eq!(b.action[2..], a.action[2..], "only x carries the stride");
+        largest_turn = largest_turn.max(turn.abs());
+        assert_eq!(b.action[2..5], a.action[2..5], "y and z carry neither");
     }
     assert!(largest > 0.01, "the ramped command makes a stride of {largest} m");
+    assert!(largest_turn > 0.01, "the ramped command makes a turn of {largest_turn} rad");
 }
