@@ -985,15 +985,25 @@ fn the_committed_policy_walks_forward_at_0_3_m_per_s_for_20_s() {
     assert!(wz.abs() <= 0.1, "turned {wz} rad/s walking forward unasked");
 }
 
-#[test]
-#[ignore = "the committed policy turns at 0.117 rad/s for 0.4 (measured here): it was trained without gait.yaml's yaw ratchet (turn_gain), docs/training.md"]
-fn the_committed_policy_turns_at_0_4_rad_per_s() {
-    let _serial = serial();
-    let walk = walk_with_the_committed_policy("walk-turn", [0.0, 0.0, 0.4], 2.0, 20.0, &[]);
+/// Turning in place at `wz` for 20 s: no fall, the mean yaw rate within 30 % of `wz`.
+fn assert_turns_in_place(test: &str, wz_radps: f64) {
+    let walk = walk_with_the_committed_policy(test, [0.0, 0.0, wz_radps], 2.0, 20.0, &[]);
     assert!(!walk.fell, "fell while turning\n{}", walk.logs);
     let (vx, wz) = walk.mean_forward_and_yaw_rate();
-    println!("cmd 0.4 rad/s: yaw rate {wz:.3} rad/s, forward {vx:.3} m/s over {:.1} s", walk.span_s());
-    assert!((wz - 0.4).abs() <= 0.3 * 0.4, "mean yaw rate {wz} rad/s for 0.4 asked");
+    println!("cmd {wz_radps} rad/s: yaw rate {wz:.3} rad/s, forward {vx:.3} m/s, drift {:.2} m over {:.1} s", walk.drift_m(), walk.span_s());
+    assert!((wz - wz_radps).abs() <= 0.3 * wz_radps.abs(), "mean yaw rate {wz} rad/s for {wz_radps} asked");
+}
+
+#[test]
+fn the_committed_policy_turns_left_at_0_4_rad_per_s() {
+    let _serial = serial();
+    assert_turns_in_place("walk-turn-left", 0.4);
+}
+
+#[test]
+fn the_committed_policy_turns_right_at_0_4_rad_per_s() {
+    let _serial = serial();
+    assert_turns_in_place("walk-turn-right", -0.4);
 }
 
 #[test]

@@ -81,3 +81,49 @@ pub fn check(model: &Mlp, expected: &BTreeMap<String, String>, observation_size:
     }
     Ok(ContractStatus::Matches)
 }
+
+/// The one contract key a re-stamp may change: the prior's shape (gait.yaml's feedforward).
+/// The observation, action, joint order, rates and robot must still be the ones trained on.
+pub const RESTAMPABLE: &str = "l04.feedforward";
+/// Where a re-stamp records what the model was trained with and why it was re-declared
+/// (not `l04.*`: the check ignores them).
+pub const TRAINED_FEEDFORWARD_KEY: &str = "provenance.trained_feedforward";
+pub const RESTAMP_NOTE_KEY: &str = "provenance.restamp_note";
+
+#[derive(Debug, Error, PartialEq)]
+pub enum RestampError {
+    #[error("not an ONNX model: {0}")]
+    Decode(String),
+    #[error("the model carries no l04.* contract: export it with one first")]
+    NoContract,
+    #[error("the model already matches params/: nothing to re-stamp")]
+    AlreadyMatches,
+    #[error("only `{RESTAMPABLE}` may be re-declared: {0}")]
+    Other(ContractError),
+}
+
+/// Re-declares the prior a trained model is deployed with: the ONNX `bytes` with `l04.
+/// feedforward` set to `expected`'s, the weights untouched, the trained value and `note` kept
+/// under `provenance.*`. For a prior change *measured* to work with the policy (docs/
+/// training.md); every other contract key must already match, so this cannot hide a changed
+/// observation or joint order.
+pub fn restamp(bytes: &[u8], expected: &BTreeMap<String, String>, observation_size: usize, action_size: usize, note: &str) -> Result<Vec<u8>, RestampError> {
+    use prost::Message;
+    let mlp = Mlp::from_bytes(bytes).map_err(|e| RestampError::Decode(e.to_string()))?;
+    let trained = mlp.metadata.get(RESTAMPABLE).ok_or(RestampError::NoContract)?;
+    if expected.get(RESTAMPABLE) == Some(trained) {
+        return Err(RestampError::AlreadyMatches);
+    }
+    let mut as_trained = expected.clone();
+    as_trained.insert(RESTAMPABLE.into(), trained.clone());
+    check(&mlp, &as_trained, observation_size, action_size).map_err(RestampError::Other)?;
+    let mut model = crate::onnx::ModelProto::decode(bytes).map_err(|e| RestampError::Decode(e.to_string()))?;
+    let want = expected.get(RESTAMPABLE).cloned().unwrap_or_default();
+    let mut props: BTreeMap<String, String> = model.metadata_props.iter().map(|p| (p.key.clone(), p.value.clone())).collect();
+    // A second re-stamp keeps the first record of what the model was trained with.
+    props.entry(TRAINED_FEEDFORWARD_KEY.into()).or_insert_with(|| trained.clone());
+    props.insert(RESTAMPABLE.into(), want);
+    props.insert(RESTAMP_NOTE_KEY.into(), note.to_owned());
+    model.metadata_props = props.into_iter().map(|(key, value)| crate::onnx::StringStringEntryProto { key, value }).collect();
+    Ok(model.encode_to_vec())
+}
