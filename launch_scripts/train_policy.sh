@@ -2,9 +2,12 @@
 # Trains the suite's default policy the way models/policy.onnx was made: five stages, each
 # resuming the last one's checkpoint with one change of params/train.yaml (docs/training.md,
 # "Training with the stride"). params/train.yaml holds the last stage; the earlier stages
-# are it with the values below. ~75 min on 2 cores. Not bit-identical to the committed file:
-# its stages restarted Adam's moments at each resume (checkpoints now keep them), and the
-# first two ran before a refactor of the log-density's rounding.
+# are it with the values below. 55 min on 2 cores left alone (run r1, docs/training.md).
+# Not bit-identical to the committed file: its stages restarted Adam's moments at each resume
+# (checkpoints now keep them), the first two ran before a refactor of the log-density's
+# rounding, and gait.yaml's yaw ratchet did not exist yet. The committed file is f5
+# re-stamped for the ratchet (`l04 policy restamp`); this script trains with it on, and its
+# run r1 turned less well than f5 + ratchet.
 #
 #   launch_scripts/train_policy.sh [OUT]     (default runs/default_policy; policy: OUT/5/policy.onnx)
 set -euo pipefail
