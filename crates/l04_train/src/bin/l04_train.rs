@@ -41,7 +41,7 @@ struct Cli {
     #[arg(long, value_name = "ONNX")]
     eval: Option<PathBuf>,
     /// With --eval: these commands "VX VY WZ" instead of the walking tests' (repeatable).
-    #[arg(long = "command", value_name = "\"VX VY WZ\"", value_parser = parse_command)]
+    #[arg(long = "command", value_name = "\"VX VY WZ\"", value_parser = parse_command, allow_hyphen_values = true)]
     commands: Vec<[f64; 3]>,
 }
 
