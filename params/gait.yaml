@@ -24,6 +24,9 @@
                                    # against the turn in single support, back in double support; the body keeps ~2/3
                                    # (FeedforwardParams::turn_at, added by the policy node; 0 = none: 0.115 rad/s at 0.4)
         turn_max_rad: 0.42         # [A] cap on that swing (= 0.4 rad/s asked): at 0.5 a 0.6 rad/s right turn fell in 3 s
+        turn_fade_mps: 0.1         # [A] the ratchet fades out as the forward command grows to this (walking, the stride turns)
+        turn_settle_steps: 2       # [A] steps below that speed before the ratchet starts (a walk's momentum dies first):
+                                   # switching from walking to turning right in place fell without both (docs/training.md)
       filter:
         kind: first_order          # first_order (exact discretisation) | butterworth2
         cutoff_hz: 4.0             # paper: 4 Hz; sample period is 1/hardware_hz

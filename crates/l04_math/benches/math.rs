@@ -56,6 +56,8 @@ fn benches(c: &mut Criterion) {
         stride_gain: 1.0,
         turn_gain: 3.0,
         turn_max_rad: 0.5,
+        turn_fade_mps: 0.0,
+        turn_settle_steps: 0,
     };
     let mut ff = Feedforward::new(ff_params).unwrap();
     ff.start(Side::Left);

@@ -112,6 +112,19 @@ pub struct FeedforwardParams {
     /// Largest swing of the ratchet per step (rad): commands beyond it turn no faster.
     #[serde(default, skip_serializing_if = "is_zero")]
     pub turn_max_rad: f64,
+    /// The ratchet fades out linearly as the forward command grows to this speed (m/s; 0:
+    /// no fade): walking, the stride's differential turns the robot, and the ratchet on top
+    /// of a forward stride fell ([`TurnLatch`]).
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub turn_fade_mps: f64,
+    /// Steps the forward command must stay below `turn_fade_mps` before the ratchet starts
+    /// (0: at once): the body's forward momentum dies out first ([`TurnLatch`]).
+    #[serde(default, skip_serializing_if = "is_zero_steps")]
+    pub turn_settle_steps: u32,
+}
+
+fn is_zero_steps(v: &u32) -> bool {
+    *v == 0
 }
 
 fn is_zero(v: &f64) -> bool {
@@ -130,6 +143,8 @@ pub enum FeedforwardError {
     StrideGain(f64),
     #[error("turn_gain = {0} must be in [0, 6] and turn_max_rad = {1} in [0, 0.8] (the hip-yaw range is ±0.4 rad)")]
     Turn(f64, f64),
+    #[error("turn_fade_mps = {0} must be in [0, 1] and turn_settle_steps = {1} in [0, 20]")]
+    TurnFade(f64, u32),
     #[error("sway_m = {0} and x_m = {1} must be finite")]
     Offsets(f64, f64),
     #[error("sway_lead_fraction = {0} must be in [0, double_support_fraction / 2] (double_support_fraction = {1})")]
@@ -155,6 +170,9 @@ impl FeedforwardParams {
         }
         if !((0.0..=6.0).contains(&self.turn_gain) && (0.0..=0.8).contains(&self.turn_max_rad)) {
             return Err(FeedforwardError::Turn(self.turn_gain, self.turn_max_rad));
+        }
+        if !((0.0..=1.0).contains(&self.turn_fade_mps) && self.turn_settle_steps <= 20) {
+            return Err(FeedforwardError::TurnFade(self.turn_fade_mps, self.turn_settle_steps));
         }
         if !(self.sway_lead_fraction >= 0.0 && self.sway_lead_fraction <= 0.5 * self.double_support_fraction) {
             return Err(FeedforwardError::SwayLead(self.sway_lead_fraction, self.double_support_fraction));
@@ -257,9 +275,59 @@ impl FeedforwardParams {
         -wz_radps.signum() * delta * (progress - 0.5)
     }
 
+    /// Where in each half cycle the ratchet crosses zero whatever its swing: the middle of
+    /// the double support (the start of the half cycle without one).
+    pub fn turn_latch_phase(&self) -> f64 {
+        let s = self.swing_fraction();
+        if s < 0.5 { 0.5 * (s + 0.5) } else { 0.0 }
+    }
+
     /// True when both feet are down at this phase.
     pub fn in_double_support(&self, phase: f64) -> bool {
         !Side::BOTH.iter().any(|&side| self.in_swing(side, phase))
+    }
+}
+
+/// The ratchet as the robot steps it, one decision per step where the ratchet crosses zero
+/// ([`FeedforwardParams::turn_latch_phase`]): the yaw rate it turns at is taken there, so a
+/// command that changes mid-step (a user steering, the command ramp) changes the next
+/// step's swing, never the one on the ground; and it turns only once the forward command
+/// has stayed below `turn_fade_mps` for `turn_settle_steps` steps, fading out as that
+/// command grows. Measured (docs/training.md, "Changing commands"): with the committed
+/// policy, switching between walking and turning in place fell at 91 of 896 switch instants
+/// with the ratchet unlatched and unfaded, every one at or after a switch from walking.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct TurnLatch {
+    wz_radps: f64,
+    last_phase: Option<f64>,
+    /// Consecutive steps begun with the forward command below the fade speed.
+    settled_steps: u32,
+}
+
+impl TurnLatch {
+    /// The hip-yaw offset at `phase` (stepping) for the current command's forward speed
+    /// `vx_mps` and yaw rate `wz_radps`: [`FeedforwardParams::turn_at`] with the rate
+    /// decided at the last zero crossing (or at the first call after [`reset`](Self::reset)).
+    pub fn turn_at(&mut self, ff: &FeedforwardParams, phase: f64, vx_mps: f64, wz_radps: f64) -> f64 {
+        let since = |p: f64| (p - ff.turn_latch_phase()).rem_euclid(0.5);
+        let crossed = self.last_phase.is_none_or(|last| {
+            let advanced = (phase - last).rem_euclid(1.0);
+            advanced >= 0.5 || since(phase) < since(last)
+        });
+        if crossed {
+            let fade = if ff.turn_fade_mps > 0.0 { (1.0 - vx_mps.abs() / ff.turn_fade_mps).clamp(0.0, 1.0) } else { 1.0 };
+            self.settled_steps = if fade > 0.0 { self.settled_steps.saturating_add(1) } else { 0 };
+            // The first step after a reset is not a walk's end: nothing to settle.
+            let settled = self.last_phase.is_none() || self.settled_steps > ff.turn_settle_steps;
+            self.wz_radps = if settled { wz_radps * fade } else { 0.0 };
+        }
+        self.last_phase = Some(phase);
+        ff.turn_at(phase, self.wz_radps)
+    }
+
+    /// Stepping stopped: the next step decides afresh.
+    pub fn reset(&mut self) {
+        *self = Self::default();
     }
 }
 

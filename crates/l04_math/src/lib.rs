@@ -38,7 +38,7 @@ pub mod rng;
 pub mod side;
 
 pub use command::clamp_velocity_command;
-pub use feedforward::{Feedforward, FeedforwardError, FeedforwardParams, FeedforwardSample, FirstSwing, GaitMode};
+pub use feedforward::{Feedforward, FeedforwardError, FeedforwardParams, FeedforwardSample, FirstSwing, GaitMode, TurnLatch};
 pub use filter::{FilterError, FilterKind, LowPass, LowPassDesign};
 pub use hash::fnv1a64;
 pub use hardware::{ImuMount, ImuSample, MotorMap, MotorMapError, Readings, ReadingsMut, Transmission, roll_pitch, tilt_rad, unit_quaternion_wxyz};

@@ -1,4 +1,4 @@
-use l04_math::{Feedforward, FeedforwardParams, FirstSwing, GaitMode, Side};
+use l04_math::{Feedforward, FeedforwardParams, FirstSwing, GaitMode, Side, TurnLatch};
 
 const DT: f64 = 0.001;
 
@@ -15,6 +15,8 @@ fn params() -> FeedforwardParams {
         stride_gain: 1.0,
         turn_gain: 3.0,
         turn_max_rad: 0.5,
+        turn_fade_mps: 0.0,
+        turn_settle_steps: 0,
     }
 }
 
@@ -269,6 +271,80 @@ fn the_turn_moves_the_yaw_against_the_turn_in_single_support_and_back_in_double_
         assert!((p.turn_at(phase, 5.0).abs() - p.turn_at(phase, 9.0).abs()).abs() < 1e-15);
         assert!(p.turn_at(phase, 9.0).abs() <= 0.5 * p.turn_max_rad + 1e-15);
     }
+}
+
+#[test]
+fn a_latched_turn_changes_only_where_the_ratchet_crosses_zero_and_never_jumps() {
+    let p = params();
+    let latch = p.turn_latch_phase();
+    assert!((latch - 0.5 * (p.swing_fraction() + 0.5)).abs() < 1e-15, "mid double support");
+    let n = 6000; // samples per cycle
+    let delta = |wz: f64| p.turn_gain * wz * 0.5 * p.period_s;
+    // The command jumps from a left to a right turn at every 50th instant of a cycle.
+    for switch in (0..n).step_by(50) {
+        let mut turn = TurnLatch::default();
+        let (mut last, mut worst_jump, mut first_new) = (None::<f64>, 0.0f64, None);
+        for k in 0..3 * n {
+            let phase = (k % n) as f64 / n as f64;
+            let wz = if k < n + switch { 0.3 } else { -0.3 };
+            let y = turn.turn_at(&p, phase, 0.0, wz);
+            if let Some(l) = last {
+                worst_jump = worst_jump.max((y - l).abs());
+            }
+            last = Some(y);
+            // Until the first zero crossing after the switch, the old turn goes on unchanged.
+            if k >= n + switch && first_new.is_none() {
+                if (y - p.turn_at(phase, -0.3)).abs() < 1e-12 && (y - p.turn_at(phase, 0.3)).abs() > 1e-9 {
+                    first_new = Some(phase);
+                } else {
+                    assert!((y - p.turn_at(phase, 0.3)).abs() < 1e-12, "switch {switch}: the step on the ground kept its swing at {phase}");
+                }
+            }
+        }
+        let at = first_new.expect("the new turn started");
+        let since_latch = (at - latch).rem_euclid(0.5);
+        assert!(since_latch < 2.0 / n as f64, "switch {switch}: the new turn began at {at}, {since_latch} after a zero crossing");
+        assert!(worst_jump < 0.01 * delta(0.6), "switch {switch}: a jump of {worst_jump} rad");
+    }
+    // After a reset the first call takes the command at once.
+    let mut turn = TurnLatch::default();
+    turn.turn_at(&p, 0.1, 0.0, 0.3);
+    turn.reset();
+    assert_eq!(turn.turn_at(&p, 0.2, 0.0, -0.3), p.turn_at(0.2, -0.3));
+}
+
+#[test]
+fn the_ratchet_fades_out_walking_and_starts_only_after_the_walk_has_settled() {
+    let p = FeedforwardParams { turn_fade_mps: 0.1, turn_settle_steps: 2, ..params() };
+    let n = 6000;
+    // Half-cycles (steps) stepped with (vx, wz), returning each step's largest |yaw|.
+    let run = |turn: &mut TurnLatch, steps: usize, vx: f64, wz: f64, from: &mut usize| -> Vec<f64> {
+        let mut out = vec![0.0f64; steps];
+        for k in 0..steps * n / 2 {
+            let phase = ((*from + k) % n) as f64 / n as f64;
+            out[k / (n / 2)] = out[k / (n / 2)].max(turn.turn_at(&p, phase, vx, wz).abs());
+        }
+        *from += steps * n / 2;
+        out
+    };
+    let full = p.turn_at(0.0, 0.3).abs();
+    let mut turn = TurnLatch::default();
+    let mut at = 0;
+    // Walking at the fade speed or faster: no ratchet at all.
+    assert!(run(&mut turn, 4, 0.1, 0.3, &mut at).iter().all(|&y| y == 0.0));
+    // Then turning in place: two steps settle (plus the one under way), then the full swing.
+    let steps = run(&mut turn, 6, 0.0, 0.3, &mut at);
+    assert!(steps[..2].iter().all(|&y| y == 0.0), "{steps:?}");
+    assert!(steps[4..].iter().all(|&y| (y - full).abs() < 1e-9), "{steps:?} vs {full}");
+    // Half the fade speed: half the swing.
+    let half = run(&mut turn, 4, 0.05, 0.3, &mut at);
+    assert!((half[3] - 0.5 * full).abs() < 1e-9, "{half:?}");
+    // Without a fade the ratchet turns walking too.
+    let q = params();
+    let mut walking = TurnLatch::default();
+    assert!((walking.turn_at(&q, 0.0, 0.3, 0.3) - q.turn_at(0.0, 0.3)).abs() < 1e-15);
+    assert!(FeedforwardParams { turn_fade_mps: 2.0, ..params() }.validate().is_err());
+    assert!(FeedforwardParams { turn_settle_steps: 50, ..params() }.validate().is_err());
 }
 
 #[test]

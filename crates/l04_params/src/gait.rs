@@ -117,5 +117,6 @@ fn feedforward_key(e: &l04_math::FeedforwardError) -> &'static str {
         E::SwayLead(..) => "sway_lead_fraction",
         E::StrideGain(_) => "stride_gain",
         E::Turn(..) => "turn_gain",
+        E::TurnFade(..) => "turn_fade_mps",
     }
 }

@@ -110,6 +110,61 @@ pub fn mlp_to_onnx(export: &MlpExport<'_>) -> Vec<u8> {
     model.encode_to_vec()
 }
 
+/// An exported MLP read back: what [`mlp_to_onnx`] was given (owned). The trainer starts a
+/// fine-tune from it.
+#[derive(Clone, Debug, PartialEq)]
+pub struct MlpParts {
+    pub layers: Vec<DenseLayer>,
+    pub elu_alpha: f32,
+    /// `(mean, std)` of the baked-in observation normalisation.
+    pub normalize: Option<(Vec<f32>, Vec<f32>)>,
+    pub metadata: BTreeMap<String, String>,
+    pub producer: String,
+}
+
+/// Reads back a file [`mlp_to_onnx`] wrote, exactly: the parts are accepted only if
+/// writing them again gives the same bytes, so another graph (or a hand-edited one) is
+/// refused rather than half-read.
+pub fn onnx_to_mlp(bytes: &[u8]) -> Result<MlpParts, String> {
+    let model = ModelProto::decode(bytes).map_err(|e| format!("not an ONNX model: {e}"))?;
+    let graph = model.graph.as_ref().ok_or("no graph")?;
+    let init = |name: &str| graph.initializer.iter().find(|t| t.name == name);
+    let values = |t: &TensorProto| -> Vec<f32> {
+        if t.raw_data.is_empty() { t.float_data.clone() } else { t.raw_data.chunks_exact(4).map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect() }
+    };
+    let mut layers = Vec::new();
+    while let (Some(w), Some(b)) = (init(&format!("w{}", layers.len())), init(&format!("b{}", layers.len()))) {
+        let [outputs, inputs] = w.dims[..] else { return Err(format!("{}: dims {:?} are not [outputs, inputs]", w.name, w.dims)) };
+        layers.push(DenseLayer { inputs: inputs as usize, outputs: outputs as usize, weight: values(w), bias: values(b) });
+    }
+    let normalize = match (init("obs_mean"), init("obs_std")) {
+        (Some(m), Some(s)) => Some((values(m), values(s))),
+        _ => None,
+    };
+    let elu_alpha = graph.node.iter().find(|n| n.op_type == "Elu").and_then(|n| n.attribute.iter().find(|a| a.name == "alpha")).map_or(1.0, |a| a.f);
+    let metadata: BTreeMap<String, String> = model.metadata_props.iter().map(|p| (p.key.clone(), p.value.clone())).collect();
+    let chains = !layers.is_empty() && layers.windows(2).all(|w| w[0].outputs == w[1].inputs);
+    let sized = layers.iter().all(|l| l.weight.len() == l.inputs * l.outputs && l.bias.len() == l.outputs)
+        && normalize.as_ref().is_none_or(|(m, s)| m.len() == layers[0].inputs && s.len() == layers[0].inputs);
+    if !chains || !sized {
+        return Err("the layers do not chain: not a model this exporter wrote".into());
+    }
+    let parts = MlpParts { layers, elu_alpha, normalize, metadata, producer: model.producer_name.clone() };
+    let again = mlp_to_onnx(&MlpExport {
+        layers: &parts.layers,
+        elu_alpha: parts.elu_alpha,
+        normalize: parts.normalize.as_ref().map(|(m, s)| (m.as_slice(), s.as_slice())),
+        metadata: &parts.metadata,
+        producer: &parts.producer,
+    });
+    let versionless = |m: &ModelProto| ModelProto { producer_version: String::new(), ..m.clone() };
+    let written = ModelProto::decode(again.as_slice()).map_err(|e| e.to_string())?;
+    if versionless(&written) != versionless(&model) {
+        return Err("the graph is not the one this exporter writes (normalise, Gemm, Elu, ..., Gemm)".into());
+    }
+    Ok(parts)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -148,5 +203,23 @@ mod tests {
         for (a, b) in out.iter().zip(&h) {
             assert!((a - b).abs() < 1e-4, "{out:?} vs {h:?}");
         }
+    }
+
+    #[test]
+    fn an_exported_mlp_reads_back_as_its_parts_and_another_graph_is_refused() {
+        let layers = vec![layer(5, 8, 1), layer(8, 3, 3)];
+        let (mean, std) = (vec![0.1f32, -0.2, 0.3, 0.0, 1.0], vec![1.0f32, 2.0, 0.5, 1.0, 4.0]);
+        let mut meta = BTreeMap::new();
+        meta.insert("l04.contract_version".to_owned(), "1".to_owned());
+        let bytes = mlp_to_onnx(&MlpExport { layers: &layers, elu_alpha: 0.5, normalize: Some((&mean, &std)), metadata: &meta, producer: "test" });
+        let parts = onnx_to_mlp(&bytes).unwrap();
+        assert_eq!(parts, MlpParts { layers: layers.clone(), elu_alpha: 0.5, normalize: Some((mean, std)), metadata: meta.clone(), producer: "test".into() });
+        // One node more (a Relu at the end) is not this exporter's graph.
+        let mut model = ModelProto::decode(bytes.as_slice()).unwrap();
+        let graph = model.graph.as_mut().unwrap();
+        graph.node.last_mut().unwrap().output = vec!["pre".into()];
+        graph.node.push(node("Relu", "relu", &["pre"], "action", vec![]));
+        assert!(onnx_to_mlp(&model.encode_to_vec()).unwrap_err().contains("not the one this exporter writes"));
+        assert!(onnx_to_mlp(b"not onnx").is_err());
     }
 }

@@ -54,53 +54,81 @@ pub fn energy_above(signal: &[f64], rate_hz: f64, cutoff_hz: f64) -> Option<f64>
 /// Runs `model` for `seconds` with `command` (zero residual if `model` is None: the
 /// feedforward alone).
 pub fn evaluate(params_dir: &Path, mjcf: &Path, model: Option<&[u8]>, command: [f64; 3], seconds: f64, seed: u64) -> Result<Evaluation, TrainError> {
+    let figures = evaluate_schedule(params_dir, mjcf, model, &[Segment { command, seconds }], seed)?;
+    Ok(figures[0])
+}
+
+/// One command of a schedule, held for `seconds`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Segment {
+    pub command: [f64; 3],
+    pub seconds: f64,
+}
+
+/// Runs `model` through `schedule` in one episode, as a user steering the robot would: each
+/// segment's command is sent when the previous one's time is up (and ramps in at
+/// policy.yaml's rate). One [`Evaluation`] per segment walked; the last is where it fell, if
+/// it did.
+pub fn evaluate_schedule(params_dir: &Path, mjcf: &Path, model: Option<&[u8]>, schedule: &[Segment], seed: u64) -> Result<Vec<Evaluation>, TrainError> {
     let mut env = L04Env::new(params_dir, mjcf)?;
     let mut mlp = model.map(Mlp::from_bytes).transpose()?;
-    let mut obs: Vec<f32> = env.reset(seed, command)?.iter().map(|&v| v as f32).collect();
-    env.log_targets();
-    let start = env.base_xy();
-    let t0 = env.time_s();
-    let (mut sum, mut n, mut fell) = ([0.0f64; 3], 0usize, false);
+    let first = schedule.first().map_or([0.0; 3], |s| s.command);
+    let mut obs: Vec<f32> = env.reset(seed, first)?.iter().map(|&v| v as f32).collect();
     let mut out = [0.0f32; ACTION_SIZE];
     let mut previous: Option<[f32; ACTION_SIZE]> = None;
-    let mut change = 0.0f64;
-    while env.time_s() - t0 < seconds {
-        if let Some(m) = mlp.as_mut() {
-            m.run(&obs, &mut out)?;
+    let mut figures = Vec::with_capacity(schedule.len());
+    for (i, segment) in schedule.iter().enumerate() {
+        if i > 0 {
+            env.set_command(segment.command);
         }
-        if let Some(p) = previous {
-            change += out.iter().zip(&p).map(|(a, b)| f64::from((a - b).abs())).sum::<f64>() / ACTION_SIZE as f64;
+        env.log_targets();
+        let start = env.base_xy();
+        let t0 = env.time_s();
+        let (mut sum, mut n, mut changes, mut fell) = ([0.0f64; 3], 0usize, 0usize, false);
+        let mut change = 0.0f64;
+        while env.time_s() - t0 < segment.seconds {
+            if let Some(m) = mlp.as_mut() {
+                m.run(&obs, &mut out)?;
+            }
+            if let Some(p) = previous {
+                change += out.iter().zip(&p).map(|(a, b)| f64::from((a - b).abs())).sum::<f64>() / ACTION_SIZE as f64;
+                changes += 1;
+            }
+            previous = Some(out);
+            let raw: [f64; ACTION_SIZE] = std::array::from_fn(|k| f64::from(out[k]));
+            let (s, done) = env.step(&raw)?;
+            sum[0] += s.velocity_xy_mps[0];
+            sum[1] += s.velocity_xy_mps[1];
+            sum[2] += s.yaw_rate_radps;
+            n += 1;
+            if done == Some(Termination::Fall) {
+                fell = true;
+                break;
+            }
+            obs = env.observe().map_err(TrainError::from)?.iter().map(|&v| v as f32).collect();
         }
-        previous = Some(out);
-        let raw: [f64; ACTION_SIZE] = std::array::from_fn(|k| f64::from(out[k]));
-        let (s, done) = env.step(&raw)?;
-        sum[0] += s.velocity_xy_mps[0];
-        sum[1] += s.velocity_xy_mps[1];
-        sum[2] += s.yaw_rate_radps;
-        n += 1;
-        if done == Some(Termination::Fall) {
-            fell = true;
+        let end = env.base_xy();
+        let k = n.max(1) as f64;
+        let joints = env.params().robot.joints().len();
+        let log = env.take_target_log();
+        let rate = f64::from(env.params().gait.params.rates.hardware_hz);
+        let shares: Vec<f64> = (0..joints)
+            .filter_map(|j| energy_above(&log.iter().skip(j).step_by(joints).copied().collect::<Vec<_>>(), rate, HIGH_FREQUENCY_HZ))
+            .collect();
+        figures.push(Evaluation {
+            command: segment.command,
+            walked_s: env.time_s() - t0,
+            fell,
+            mean_velocity: [sum[0] / k, sum[1] / k, sum[2] / k],
+            drift_m: ((end[0] - start[0]).powi(2) + (end[1] - start[1]).powi(2)).sqrt(),
+            mean_action_change: change / changes.max(1) as f64,
+            high_frequency_energy: shares.iter().sum::<f64>() / shares.len().max(1) as f64,
+        });
+        if fell {
             break;
         }
-        obs = env.observe().map_err(TrainError::from)?.iter().map(|&v| v as f32).collect();
     }
-    let end = env.base_xy();
-    let k = n.max(1) as f64;
-    let joints = env.params().robot.joints().len();
-    let log = env.take_target_log();
-    let rate = f64::from(env.params().gait.params.rates.hardware_hz);
-    let shares: Vec<f64> = (0..joints)
-        .filter_map(|j| energy_above(&log.iter().skip(j).step_by(joints).copied().collect::<Vec<_>>(), rate, HIGH_FREQUENCY_HZ))
-        .collect();
-    Ok(Evaluation {
-        command,
-        walked_s: env.time_s() - t0,
-        fell,
-        mean_velocity: [sum[0] / k, sum[1] / k, sum[2] / k],
-        drift_m: ((end[0] - start[0]).powi(2) + (end[1] - start[1]).powi(2)).sqrt(),
-        mean_action_change: change / (n.max(2) - 1) as f64,
-        high_frequency_energy: shares.iter().sum::<f64>() / shares.len().max(1) as f64,
-    })
+    Ok(figures)
 }
 
 #[cfg(test)]

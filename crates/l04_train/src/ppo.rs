@@ -296,6 +296,37 @@ impl Learner {
         }
     }
 
+    /// Starts the actor from an exported policy (a fine-tune): its layers and its baked-in
+    /// observation normalisation, held as if measured over `normalizer_count` samples so the
+    /// new rollouts move it slowly. The critic, log-std and optimiser stay fresh.
+    pub fn warm_start_actor(&mut self, parts: &l04_policy::export::MlpParts, normalizer_count: f64) -> std::result::Result<(), String> {
+        let ours = self.actor.dense_layers().map_err(|e| e.to_string())?;
+        let shape = |l: &[DenseLayer]| l.iter().map(|l| (l.inputs, l.outputs)).collect::<Vec<_>>();
+        if shape(&ours) != shape(&parts.layers) {
+            return Err(format!("the model's layers {:?} are not this network's {:?} (train.yaml's hidden sizes)", shape(&parts.layers), shape(&ours)));
+        }
+        if (f64::from(parts.elu_alpha) - self.actor.elu_alpha).abs() > 1e-6 {
+            return Err(format!("the model's ELU alpha {} is not train.yaml's {}", parts.elu_alpha, self.actor.elu_alpha));
+        }
+        let Some((mean, std)) = &parts.normalize else { return Err("the model has no observation normalisation to start from".into()) };
+        let data = self.varmap.data().lock().expect("varmap lock");
+        for (k, l) in parts.layers.iter().enumerate() {
+            let set = |name: String, values: &[f32], dims: &[usize]| -> std::result::Result<(), String> {
+                let var = data.get(&name).ok_or_else(|| format!("no variable {name}"))?;
+                let t = Tensor::from_slice(values, dims, &self.device).map_err(|e| e.to_string())?;
+                var.set(&t).map_err(|e| format!("{name}: {e}"))
+            };
+            set(format!("actor.l{k}.weight"), &l.weight, &[l.outputs, l.inputs])?;
+            set(format!("actor.l{k}.bias"), &l.bias, &[l.outputs])?;
+        }
+        self.normalizer = Normalizer {
+            mean: mean.iter().map(|&v| f64::from(v)).collect(),
+            var: std.iter().map(|&v| f64::from(v).powi(2)).collect(),
+            count: normalizer_count,
+        };
+        Ok(())
+    }
+
     pub fn log_std(&self) -> Result<Vec<f32>> {
         self.log_std.as_tensor().to_vec1::<f32>()
     }
@@ -369,7 +400,10 @@ impl Learner {
     }
 
     /// PPO epochs over `batch` with the smooth regularisation; adapts the learning rate by KL.
-    pub fn update(&mut self, batch: &Batch, ppo: &PpoParams, smooth: &SmoothnessParams, rng: &mut SeededRng) -> Result<UpdateStats> {
+    /// One PPO update on `batch`. With `train_actor` false only the critic learns (a
+    /// fine-tune's first iterations, while its fresh critic catches up with the actor): the
+    /// actor, log-std and learning rate stay as they are.
+    pub fn update(&mut self, batch: &Batch, ppo: &PpoParams, smooth: &SmoothnessParams, rng: &mut SeededRng, train_actor: bool) -> Result<UpdateStats> {
         let (adv, returns) = self.advantages(batch, ppo)?;
         let n = adv.len();
         let mean = adv.iter().sum::<f32>() / n as f32;
@@ -425,19 +459,23 @@ impl Learner {
                 let (spatial, value_smooth) =
                     if smooth.spatial != 0.0 || smooth.value != 0.0 { self.spatial_terms(&o, &privileged, &mu, &v, m, smooth, rng)? } else { (zero.clone(), zero) };
 
-                let loss = (&surrogate
+                let loss = if !train_actor {
+                    (&value_loss * ppo.value)?
+                } else {
+                    (&surrogate
                     + (&value_loss * ppo.value)?
                     - (&entropy * ppo.entropy)?
                     + (&temporal * smooth.temporal)?
                     + (&spatial * smooth.spatial)?
                     + (&three * smooth.three_policy)?
-                    + (&value_smooth * smooth.value)?)?;
+                    + (&value_smooth * smooth.value)?)?
+                };
                 self.opt.backward_step(&loss)?;
 
                 let kl = (&lp_old - &lp)?.mean_all()?.to_scalar::<f32>()? as f64;
-                if kl > 2.0 * ppo.desired_kl {
+                if train_actor && kl > 2.0 * ppo.desired_kl {
                     self.lr = (self.lr / 1.5).max(1e-5);
-                } else if kl < 0.5 * ppo.desired_kl {
+                } else if train_actor && kl < 0.5 * ppo.desired_kl {
                     self.lr = (self.lr * 1.5).min(1e-2);
                 }
                 self.opt.set_learning_rate(self.lr);
@@ -509,6 +547,30 @@ mod tests {
 
     fn net(hidden: &[usize], init_log_std: f64, output_gain: f64) -> NetworkParams {
         NetworkParams { hidden: hidden.to_vec(), elu_alpha: 1.0, init_log_std, output_gain }
+    }
+
+    #[test]
+    fn a_fine_tune_starts_from_the_exported_actor_and_refuses_another_shape() {
+        let mut a = Learner::new(4, 1, 2, &net(&[8], -0.5, 1.0), 1e-3, 11).unwrap();
+        a.normalizer.update(&[1.0, 2.0, 3.0, 4.0, 2.0, 2.0, 2.0, 9.0]);
+        let meta = std::collections::BTreeMap::new();
+        let parts = l04_policy::export::onnx_to_mlp(&a.export_actor(&meta).unwrap()).unwrap();
+        let mut b = Learner::new(4, 1, 2, &net(&[8], -1.0, 1.0), 1e-3, 12).unwrap();
+        let x = [0.5f32, -1.0, 3.0, 2.0];
+        let run = |l: &Learner| {
+            let mut out = [0.0f32; 2];
+            l04_policy::Mlp::from_bytes(&l.export_actor(&meta).unwrap()).unwrap().run(&x, &mut out).unwrap();
+            out
+        };
+        assert_ne!(run(&a), run(&b));
+        b.warm_start_actor(&parts, 1e6).unwrap();
+        for (p, q) in run(&a).iter().zip(run(&b)) {
+            assert!((p - q).abs() < 1e-5, "{:?} vs {:?}", run(&a), run(&b));
+        }
+        assert_eq!(b.normalizer.count, 1e6);
+        assert_eq!(b.log_std().unwrap(), vec![-1.0; 2], "the log-std stays the fine-tune's own");
+        let mut c = Learner::new(4, 1, 2, &net(&[16], -1.0, 1.0), 1e-3, 12).unwrap();
+        assert!(c.warm_start_actor(&parts, 1e6).unwrap_err().contains("not this network's"));
     }
 
     #[test]
@@ -622,7 +684,7 @@ mod tests {
         }
         let ppo = PpoParams { gamma: 0.99, lambda: 0.95, clip: 0.2, epochs: 20, minibatches: 1, learning_rate: 3e-3, desired_kl: 1.0, entropy: 0.0, value: 1.0, reward_scale: 1.0 };
         let smooth = SmoothnessParams { temporal: 0.0, spatial: 0.0, three_policy: 0.0, value: 0.0, epsilon: 0.1, samples: 2 };
-        l.update(&batch, &ppo, &smooth, &mut SeededRng::new(1)).unwrap();
+        l.update(&batch, &ppo, &smooth, &mut SeededRng::new(1), true).unwrap();
         let after = mean_now(&l);
         assert!(after > before + 0.1, "mean {before} -> {after}");
     }

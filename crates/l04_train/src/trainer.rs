@@ -165,6 +165,8 @@ pub struct Trainer {
     leg_range: Interval,
     contract: std::collections::BTreeMap<String, String>,
     pub iteration: u32,
+    /// Iterations before this one update the critic only (a fine-tune's warm-up).
+    pub critic_only_until: u32,
 }
 
 fn merge(parts: Vec<Batch>) -> Batch {
@@ -202,7 +204,12 @@ impl Trainer {
         let leg_range = params.robot.leg_model().limits().leg_length_m;
         let obs_size = env0.observation_size();
         let learner = Learner::new(obs_size, PRIVILEGED_SIZE, ACTION_SIZE, &cfg.network, cfg.ppo.learning_rate, rng.uniform().to_bits())?;
-        Ok(Self { cfg, learner, workers, rng, leg_range, contract, iteration: 0 })
+        Ok(Self { cfg, learner, workers, rng, leg_range, contract, iteration: 0, critic_only_until: 0 })
+    }
+
+    /// The contract params/ gives a model trained here.
+    pub fn contract(&self) -> &std::collections::BTreeMap<String, String> {
+        &self.contract
     }
 
     /// The current actor as the deployable ONNX (contract metadata of params/).
@@ -247,7 +254,7 @@ impl Trainer {
         let batch = merge(parts);
         stats.steps = batch.rewards.len();
         stats.collect_s = started.elapsed().as_secs_f64();
-        stats.update = self.learner.update(&batch, &self.cfg.ppo, &self.cfg.smoothness, &mut self.rng)?;
+        stats.update = self.learner.update(&batch, &self.cfg.ppo, &self.cfg.smoothness, &mut self.rng, self.iteration >= self.critic_only_until)?;
         stats.update_s = started.elapsed().as_secs_f64() - stats.collect_s;
         self.learner.normalizer.update(&batch.obs);
         self.learner.privileged_normalizer.update(&batch.privileged);

@@ -144,6 +144,7 @@ pub struct Observer {
     foot_lever_m: f64,
     /// The observed step's phase while stepping (None standing: no stride).
     stepping_phase: Option<f64>,
+    turn: l04_math::TurnLatch,
     pub refused_commands: u64,
 }
 
@@ -168,6 +169,7 @@ impl Observer {
             feedforward: *params.gait.feedforward(),
             foot_lever_m: params.robot.leg_model().geometry().foot_lateral_offset_m(),
             stepping_phase: None,
+            turn: l04_math::TurnLatch::default(),
             refused_commands: 0,
         }
     }
@@ -185,6 +187,7 @@ impl Observer {
     pub fn reset(&mut self) {
         self.builder.reset();
         self.last_raw = [0.0; ACTION_SIZE];
+        self.turn.reset();
     }
 
     /// A velocity command `[vx, vy, wz]` received at `now_s` (hardware time): clamped to the
@@ -225,6 +228,9 @@ impl Observer {
         }
         self.advance_command(now);
         self.stepping_phase = (gait.mode != GaitState::STANDING).then_some(gait.phase);
+        if self.stepping_phase.is_none() {
+            self.turn.reset();
+        }
         let ff: [f64; N] = std::array::from_fn(|k| gait.feedforward_joints[self.ff_slot[k]]);
         let q_lower: [f64; N] = self.lower_indices.map(|i| q[i]);
         let qd_lower: [f64; N] = self.lower_indices.map(|i| qd[i]);
@@ -260,7 +266,7 @@ impl Observer {
             let stride = self.feedforward.stride_at(phase, vx, wz, self.foot_lever_m);
             residual[0] += stride.left;
             residual[1] += stride.right;
-            residual[5] += self.feedforward.turn_at(phase, wz);
+            residual[5] += self.turn.turn_at(&self.feedforward, phase, vx, wz);
         }
         Ok(residual)
     }

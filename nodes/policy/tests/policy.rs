@@ -109,7 +109,8 @@ fn an_unrenewed_command_is_zeroed_after_the_timeout_when_one_is_set() {
 fn while_stepping_the_action_adds_the_commands_stride_and_turn_at_the_observed_phase() {
     let mut with_turn = Params::load(&root().join("params")).unwrap();
     // The mapping under test, whatever gait.yaml's ratchet is set to.
-    (with_turn.gait.params.feedforward.turn_gain, with_turn.gait.params.feedforward.turn_max_rad) = (3.0, 0.4);
+    let f = &mut with_turn.gait.params.feedforward;
+    (f.turn_gain, f.turn_max_rad, f.turn_fade_mps, f.turn_settle_steps) = (3.0, 0.4, 0.0, 0);
     let (mut standing, p) = node_with(with_turn.clone());
     let (mut stepping, _) = node_with(with_turn);
     let q = p.robot.default_positions();
@@ -122,6 +123,8 @@ fn while_stepping_the_action_adds_the_commands_stride_and_turn_at_the_observed_p
     let lever = p.robot.leg_model().geometry().foot_lateral_offset_m();
     assert!(ff.stride_gain > 0.0, "gait.yaml's stride is on: the comparison could fail");
     let (mut largest, mut largest_turn): (f64, f64) = (0.0, 0.0);
+    // The ratchet as stepped (l04_math's tests hold its latch and fade).
+    let mut latch = l04_math::TurnLatch::default();
     for k in 1..=20u64 {
         let t = 0.025 * k as f64;
         // The same observation (the phase is one of its terms), standing vs stepping.
@@ -133,7 +136,7 @@ fn while_stepping_the_action_adds_the_commands_stride_and_turn_at_the_observed_p
         let stride = ff.stride_at(g.phase, vx, wz, lever);
         assert_eq!(b.action[0], a.action[0] + stride.left, "step {k}");
         assert_eq!(b.action[1], a.action[1] + stride.right, "step {k}");
-        let turn = ff.turn_at(g.phase, wz);
+        let turn = latch.turn_at(&ff, g.phase, vx, wz);
         assert_eq!(b.action[5], a.action[5] + turn, "step {k}: the yaw carries the turn");
         largest = largest.max(stride.left.abs()).max(stride.right.abs());
         largest_turn = largest_turn.max(turn.abs());

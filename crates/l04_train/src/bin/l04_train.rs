@@ -8,6 +8,7 @@ use std::process::ExitCode;
 
 use clap::Parser;
 use l04_train::config::TrainConfig;
+use l04_train::eval::{evaluate, evaluate_schedule, Segment, HIGH_FREQUENCY_HZ};
 use l04_train::trainer::Trainer;
 
 #[derive(Parser)]
@@ -34,15 +35,40 @@ struct Cli {
     export_every: u32,
     /// Continue from a checkpoint directory (networks, Adam's moments, normalisers, log-std,
     /// learning rate, iteration). The environments start fresh episodes.
-    #[arg(long, value_name = "DIR")]
+    #[arg(long, value_name = "DIR", conflicts_with = "init_actor")]
     resume: Option<PathBuf>,
-    /// Do not train: evaluate this exported policy (or `none`: the feedforward alone) for
-    /// 20 s at each of the walking tests' commands and print the figures.
+    /// Fine-tune: start the actor (its weights and observation normalisation) from this
+    /// exported policy; the critic, log-std and optimiser start fresh, and the first
+    /// --critic-warmup iterations train the critic only.
+    #[arg(long, value_name = "ONNX")]
+    init_actor: Option<PathBuf>,
+    /// With --init-actor: iterations that update the critic only.
+    #[arg(long, default_value_t = 10, requires = "init_actor")]
+    critic_warmup: u32,
+    /// Do not train: evaluate this exported policy (or `none`: the feedforward alone) at each
+    /// of the walking tests' commands (20 s each) and print the figures.
     #[arg(long, value_name = "ONNX")]
     eval: Option<PathBuf>,
     /// With --eval: these commands "VX VY WZ" instead of the walking tests' (repeatable).
     #[arg(long = "command", value_name = "\"VX VY WZ\"", value_parser = parse_command, allow_hyphen_values = true)]
     commands: Vec<[f64; 3]>,
+    /// With --eval: seconds per command.
+    #[arg(long, default_value_t = 20.0, value_parser = parse_seconds)]
+    seconds: f64,
+    /// With --eval: walk the commands one after another in one episode (as a user steering
+    /// would) instead of one fresh episode each.
+    #[arg(long)]
+    sequence: bool,
+    /// With --eval: the gait's seed (its first-swing draw).
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+}
+
+fn parse_seconds(s: &str) -> Result<f64, String> {
+    match s.parse::<f64>() {
+        Ok(v) if v.is_finite() && v > 0.0 => Ok(v),
+        _ => Err(format!("`{s}`: a positive number of seconds expected")),
+    }
 }
 
 fn parse_command(s: &str) -> Result<[f64; 3], String> {
@@ -59,12 +85,17 @@ const EVAL_COMMANDS: [[f64; 3]; 3] = [[0.3, 0.0, 0.0], [0.0, 0.0, 0.4], [0.0, 0.
 fn eval(cli: &Cli, model: &std::path::Path) -> Result<(), Box<dyn std::error::Error + Send + Sync>> {
     let bytes = if model.as_os_str() == "none" { None } else { Some(std::fs::read(model)?) };
     let commands = if cli.commands.is_empty() { EVAL_COMMANDS.to_vec() } else { cli.commands.clone() };
-    for command in commands {
-        let e = l04_train::eval::evaluate(&cli.params_dir, &cli.model, bytes.as_deref(), command, 20.0, 1)?;
+    let segments: Vec<Segment> = commands.iter().map(|&command| Segment { command, seconds: cli.seconds }).collect();
+    let figures = if cli.sequence {
+        evaluate_schedule(&cli.params_dir, &cli.model, bytes.as_deref(), &segments, cli.seed)?
+    } else {
+        commands.iter().map(|&c| evaluate(&cli.params_dir, &cli.model, bytes.as_deref(), c, cli.seconds, cli.seed)).collect::<Result<_, _>>()?
+    };
+    for e in figures {
         println!(
             "command {:?}: walked {:.2} s{}, mean vx {:.3} m/s, vy {:.3} m/s, wz {:.3} rad/s, drift {:.2} m, mean |a_t - a_t-1| {:.4}, joint-target energy > {} Hz {:.2e}",
             e.command, e.walked_s, if e.fell { " (fell)" } else { "" }, e.mean_velocity[0], e.mean_velocity[1], e.mean_velocity[2], e.drift_m,
-            e.mean_action_change, l04_train::eval::HIGH_FREQUENCY_HZ, e.high_frequency_energy
+            e.mean_action_change, HIGH_FREQUENCY_HZ, e.high_frequency_energy
         );
     }
     Ok(())
@@ -99,6 +130,15 @@ fn run(cli: Cli) -> Result<(), Box<dyn std::error::Error + Send + Sync>> {
         if restored == l04_train::ppo::Restored::WithoutOptimizer {
             eprintln!("warning: {} holds no optimiser state (an older checkpoint): Adam's moments restart", dir.display());
         }
+    }
+    if let Some(path) = &cli.init_actor {
+        let parts = l04_policy::export::onnx_to_mlp(&std::fs::read(path)?).map_err(|e| format!("{}: {e}", path.display()))?;
+        let changed: Vec<String> = trainer.contract().iter().filter(|(k, v)| parts.metadata.get(*k) != Some(*v)).map(|(k, _)| k.clone()).collect();
+        // The normaliser as if measured over a run's worth of samples: the fine-tune's own
+        // rollouts move it, slowly.
+        trainer.learner.warm_start_actor(&parts, 1e6)?;
+        trainer.critic_only_until = cli.critic_warmup;
+        println!("fine-tuning {} (critic only for {} iterations); contract keys that params/ changes: {changed:?}", path.display(), cli.critic_warmup);
     }
     let csv_path = cli.out.join("progress.csv");
     let fresh = cli.resume.is_none() || !csv_path.exists();
