@@ -473,6 +473,7 @@ fn a_plain_zenoh_peer_reads_joint_states_on_the_exact_rmw_zenoh_key_and_is_heard
         .arg(l04_tests::workspace_root().join("tests/zenoh_peer.py"))
         .arg(l04_tests::launch::router_endpoint(suite.domain))
         .arg(suite.domain.to_string())
+        .args(["fake_hw", "bridge", "gait", "pd"])
         .output()
         .expect("running the zenoh peer");
     let stdout = String::from_utf8_lossy(&output.stdout);

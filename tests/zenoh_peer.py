@@ -8,7 +8,7 @@ would be: it knows only rmw_zenoh's key layout and the RIHS01 hashes `rosbags` c
    for the test's own subscription.
 Prints one JSON line with what it saw.
 
-Usage: zenoh_peer.py ENDPOINT DOMAIN
+Usage: zenoh_peer.py ENDPOINT DOMAIN [NODE...]   (waits up to 10 s for these nodes' tokens too)
 """
 import json
 import struct
@@ -19,6 +19,7 @@ import zenoh
 from rosbags.typesys import Stores, get_typestore
 
 endpoint, domain = sys.argv[1], int(sys.argv[2])
+expected_nodes = set(sys.argv[3:])
 store = get_typestore(Stores.ROS2_KILTED)
 JS = "sensor_msgs/msg/JointState"
 TWIST = "geometry_msgs/msg/Twist"
@@ -41,7 +42,9 @@ with zenoh.open(config) as session:
     deadline = time.time() + 10
     while time.time() < deadline:
         tokens = [str(r.ok.key_expr) for r in session.liveliness().get(f"@ros2_lv/{domain}/**") if r.ok is not None]
-        if any("/MP/" in t and "/%joint_states/" in t for t in tokens):
+        # Each process declares its tokens when it is up: wait for all of them, not the first.
+        nodes = {t.split("/")[-1] for t in tokens if "/NN/" in t}
+        if any("/MP/" in t and "/%joint_states/" in t for t in tokens) and expected_nodes <= nodes:
             break
         time.sleep(0.2)
     report["joint_states_publishers"] = [t for t in tokens if "/MP/" in t and "/%joint_states/" in t]
