@@ -7,7 +7,7 @@
 //! | module | what |
 //! |---|---|
 //! | [`kinematics`] | virtual-leg FK and IK (flat foot, shared yaw and roll of the split pairs) |
-//! | [`command`] | `/cmd_vel` limits: finite, each component clamped |
+//! | [`command`] | `/cmd_vel` limits: finite, each component clamped; the yaw-rate trim while walking |
 //! | [`feedforward`] | phase clock, foot-height sinusoid with double support, lateral sway, reset rule |
 //! | [`filter`] | 4 Hz low-pass at 1 kHz: exact first order, or second-order Butterworth |
 //! | [`hardware`] | motor order/sign/offset/gear and IMU mounting: hardware ↔ canonical |
@@ -37,7 +37,7 @@ pub mod range;
 pub mod rng;
 pub mod side;
 
-pub use command::clamp_velocity_command;
+pub use command::{YawTrim, YawTrimParams, clamp_velocity_command};
 pub use feedforward::{Feedforward, FeedforwardError, FeedforwardParams, FeedforwardSample, FirstSwing, GaitMode, TurnLatch};
 pub use filter::{FilterError, FilterKind, LowPass, LowPassDesign};
 pub use hash::fnv1a64;

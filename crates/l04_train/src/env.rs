@@ -62,7 +62,8 @@ pub struct StepState {
     /// Measured virtual-leg lengths (left, right) and the feedforward's at this step.
     pub leg_length_m: [f64; 2],
     pub leg_length_ff_m: [f64; 2],
-    /// The smoothed command the observation holds (vx, vy, wz).
+    /// The smoothed command the robot is asked (vx, vy, wz): the reward's target (the
+    /// observation holds it with the yaw trim, `Observer::observed_command`).
     pub command: [f64; 3],
 }
 

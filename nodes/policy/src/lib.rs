@@ -1,7 +1,8 @@
 //! # policy — the exported policy at 40 Hz on the gait clock
 //!
 //! [`PolicyNode`] turns one policy step's inputs (the gait state of step T, the joint state
-//! and IMU sample of the same tick, the smoothed velocity command) into the observation of
+//! and IMU sample of the same tick, the smoothed velocity command with the yaw trim while
+//! walking, `cmd_vel.yaw_trim`) into the observation of
 //! params/policy.yaml, runs the ONNX model and maps its output to the residual foot
 //! placement, stamped with the gait tick it answers. Stale or non-finite inputs or outputs
 //! publish nothing (gait then holds feedforward + the last residual, pd falls back later).
@@ -135,8 +136,14 @@ pub struct Observer {
     joints: usize,
     obs: Vec<f64>,
     last_raw: [f64; ACTION_SIZE],
+    /// The smoothed `/cmd_vel`: what the robot is asked (the trainer's reward target).
     command: [f64; 3],
     target: [f64; 3],
+    /// What the observation holds: `command` with the yaw trim added to wz.
+    observed: [f64; 3],
+    yaw_trim: l04_math::YawTrim,
+    /// The offline replay holds each step's recorded (observed) command: no trim on top.
+    held: bool,
     last_command_s: Option<f64>,
     last_step_s: Option<f64>,
     /// The prior's shape (the command's stride is added in [`act`](Self::act)).
@@ -164,6 +171,9 @@ impl Observer {
             last_raw: [0.0; ACTION_SIZE],
             command: [0.0; 3],
             target: [0.0; 3],
+            observed: [0.0; 3],
+            yaw_trim: l04_math::YawTrim::default(),
+            held: false,
             last_command_s: None,
             last_step_s: None,
             feedforward: *params.gait.feedforward(),
@@ -178,9 +188,15 @@ impl Observer {
         &self.policy
     }
 
-    /// The smoothed command the next observation uses.
+    /// The smoothed velocity command: what the robot is asked to do.
     pub fn command(&self) -> [f64; 3] {
         self.command
+    }
+
+    /// The command the last observation held: [`command`](Self::command) with the yaw trim
+    /// (policy.yaml `cmd_vel.yaw_trim`) added to wz, within `cmd_vel.max`.
+    pub fn observed_command(&self) -> [f64; 3] {
+        self.observed
     }
 
     /// Episode start (pd entered walk): history and last action from the current values.
@@ -188,6 +204,7 @@ impl Observer {
         self.builder.reset();
         self.last_raw = [0.0; ACTION_SIZE];
         self.turn.reset();
+        self.yaw_trim.reset();
     }
 
     /// A velocity command `[vx, vy, wz]` received at `now_s` (hardware time): clamped to the
@@ -205,6 +222,7 @@ impl Observer {
     /// Holds `command` as the smoothed command from `now_s` on (target and value alike): the
     /// offline replay gives each step the command its recorded action says it used.
     pub fn hold_command(&mut self, command: [f64; 3], now_s: f64) {
+        self.held = true;
         self.command = command;
         self.target = command;
         self.last_command_s = Some(now_s);
@@ -226,16 +244,24 @@ impl Observer {
         if q.len() != self.joints || qd.len() != self.joints || gait.feedforward_joints.len() != N {
             return Err(Skip::JointCount { found: q.len().min(qd.len()), expected: self.joints });
         }
-        self.advance_command(now);
+        let dt_s = self.advance_command(now);
         self.stepping_phase = (gait.mode != GaitState::STANDING).then_some(gait.phase);
         if self.stepping_phase.is_none() {
             self.turn.reset();
+            self.yaw_trim.reset();
+        }
+        let w = imu.sample.angular_velocity_radps;
+        self.observed = self.command;
+        if self.stepping_phase.is_some() && !self.held {
+            let cmd = &self.policy.params.cmd_vel;
+            let yaw_rate_radps = (imu.sample.orientation * w).z;
+            let trim = self.yaw_trim.update(&cmd.yaw_trim, self.command, yaw_rate_radps, dt_s, cmd.max_accel[2]);
+            self.observed[2] = (self.command[2] + trim).clamp(-cmd.max[2], cmd.max[2]);
         }
         let ff: [f64; N] = std::array::from_fn(|k| gait.feedforward_joints[self.ff_slot[k]]);
         let q_lower: [f64; N] = self.lower_indices.map(|i| q[i]);
         let qd_lower: [f64; N] = self.lower_indices.map(|i| qd[i]);
         let (roll, pitch) = roll_pitch(&imu.sample.orientation);
-        let w = imu.sample.angular_velocity_radps;
         let inputs = ObservationInputs {
             feedforward_joints: &ff,
             roll_pitch_rad: [roll, pitch],
@@ -244,14 +270,14 @@ impl Observer {
             joint_velocities: &qd_lower,
             phase: gait.phase,
             last_action: &self.last_raw,
-            command: self.command,
+            command: self.observed,
         };
         self.builder.build(&inputs, &mut self.obs)?;
         Ok(&self.obs)
     }
 
     /// The network's raw output for the last observation → the residual foot placement
-    /// (`clip(scale · raw)`) plus the command's stride and turn at the observed phase
+    /// (`clip(scale · raw)`) plus the observed command's stride and turn at its phase
     /// (gait.yaml's `stride_gain`, `turn_gain`); a non-finite output is refused and not
     /// remembered.
     pub fn act(&mut self, raw: &[f64; ACTION_SIZE]) -> Result<[f64; ACTION_SIZE], Skip> {
@@ -262,7 +288,7 @@ impl Observer {
         let a = &self.policy.params.action;
         let mut residual = l04_math::observation::action_residual(raw, &a.scale, &a.clip);
         if let Some(phase) = self.stepping_phase {
-            let [vx, _, wz] = self.command;
+            let [vx, _, wz] = self.observed;
             let stride = self.feedforward.stride_at(phase, vx, wz, self.foot_lever_m);
             residual[0] += stride.left;
             residual[1] += stride.right;
@@ -272,8 +298,8 @@ impl Observer {
     }
 
     /// The command moves toward its target at most `max_accel · dt` per step; an unrenewed
-    /// command is zeroed after `timeout_s` (if set).
-    fn advance_command(&mut self, now: f64) {
+    /// command is zeroed after `timeout_s` (if set). Returns dt.
+    fn advance_command(&mut self, now: f64) -> f64 {
         let dt = self.last_step_s.map_or(0.0, |t| (now - t).clamp(0.0, 0.1));
         self.last_step_s = Some(now);
         let cmd = &self.policy.params.cmd_vel;
@@ -284,6 +310,7 @@ impl Observer {
             let step = cmd.max_accel[k] * dt;
             self.command[k] += (self.target[k] - self.command[k]).clamp(-step, step);
         }
+        dt
     }
 }
 
@@ -305,9 +332,14 @@ impl PolicyNode {
         self.observer.policy()
     }
 
-    /// The smoothed command the next observation uses.
+    /// The smoothed velocity command: what the robot is asked to do.
     pub fn command(&self) -> [f64; 3] {
         self.observer.command()
+    }
+
+    /// The command the last observation held (with the yaw trim).
+    pub fn observed_command(&self) -> [f64; 3] {
+        self.observer.observed_command()
     }
 
     /// Episode start (pd entered walk): history and last action from the current values.
@@ -351,7 +383,7 @@ impl PolicyNode {
         let obs = self.observer.observe(gait, joint, imu)?;
         self.mlp.run_f64(obs, &mut self.raw)?;
         let action = self.observer.act(&self.raw)?;
-        Ok(PolicyAction { header: gait.header.clone(), gait_tick: gait.tick, action, command: self.observer.command() })
+        Ok(PolicyAction { header: gait.header.clone(), gait_tick: gait.tick, action, command: self.observer.observed_command() })
     }
 }
 

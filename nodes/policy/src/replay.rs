@@ -67,7 +67,7 @@ impl ReplayReport {
     }
 }
 
-/// The replay: feed it the recorded `/policy/action`s first (each carries the smoothed command
+/// The replay: feed it the recorded `/policy/action`s first (each carries the command
 /// its step observed: a `/cmd_vel` reaches the node and the recorder at different moments
 /// of a lockstep run, so the command cannot be re-derived from the recorded cmd_vels bit for
 /// bit), then the other recorded messages in receive order, then [`finish`](Self::finish).
