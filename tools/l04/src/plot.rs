@@ -9,7 +9,7 @@
 //!   (bridge), by the recorder's receive times.
 //!
 //! Time is the bag's: seconds from its first message (receive time). The commanded velocity
-//! is the smoothed command each policy step observed (`/policy/action`), the measured one the
+//! is the command each policy step observed (smoothed, wz with the yaw trim) (`/policy/action`), the measured one the
 //! simulator's truth (`/sim/odom`, base frame) or, on the robot, absent. A figure whose topics
 //! are not in the bag is left out and said so.
 
