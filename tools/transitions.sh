@@ -6,13 +6,9 @@
 #
 #   tools/transitions.sh [MODEL] [PARAMS_DIR]      (default models/policy.onnx, params)
 set -euo pipefail
-root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
-cd "$root"
+source "$(dirname "${BASH_SOURCE[0]}")/eval_setup.sh"
 model="${1:-models/policy.onnx}"
 params="${2:-params}"
-bin="${L04_TRAIN:-target/release/l04-train}"
-[[ -x "$bin" ]] || cargo build --release --locked -p l04_train --bin l04-train
-cmds=("0.3 0 0" "0 0 0.4" "0 0 -0.4" "0 0 0.6" "0 0 -0.6" "0 0 0" "0.3 0 0.4" "0.3 0 -0.4")
 jobs=()
 for a in "${cmds[@]}"; do
     for b in "${cmds[@]}"; do

@@ -1,12 +1,13 @@
-//! Evaluating an exported policy in the training env (deterministic: the mean action, no
-//! randomisation): what the walking tests check over DDS, here fast and in-process, plus
-//! the paper's smoothness figures (section 4.3).
+//! Evaluating an exported policy in the training env (deterministic: the mean action, on
+//! nominal physics or one seeded draw of train.yaml's randomisation): what the walking tests
+//! check over DDS, here fast and in-process, plus the paper's smoothness figures (section 4.3).
 
 use std::path::Path;
 
 use l04_math::ACTION_SIZE;
 use l04_policy::Mlp;
 
+use crate::config::Randomization;
 use crate::env::{L04Env, Termination};
 use crate::trainer::TrainError;
 
@@ -53,8 +54,8 @@ pub fn energy_above(signal: &[f64], rate_hz: f64, cutoff_hz: f64) -> Option<f64>
 
 /// Runs `model` for `seconds` with `command` (zero residual if `model` is None: the
 /// feedforward alone).
-pub fn evaluate(params_dir: &Path, mjcf: &Path, model: Option<&[u8]>, command: [f64; 3], seconds: f64, seed: u64) -> Result<Evaluation, TrainError> {
-    let figures = evaluate_schedule(params_dir, mjcf, model, &[Segment { command, seconds }], seed)?;
+pub fn evaluate(params_dir: &Path, mjcf: &Path, model: Option<&[u8]>, command: [f64; 3], seconds: f64, seed: u64, physics: Option<&Randomization>) -> Result<Evaluation, TrainError> {
+    let figures = evaluate_schedule(params_dir, mjcf, model, &[Segment { command, seconds }], seed, physics)?;
     Ok(figures[0])
 }
 
@@ -68,9 +69,15 @@ pub struct Segment {
 /// Runs `model` through `schedule` in one episode, as a user steering the robot would: each
 /// segment's command is sent when the previous one's time is up (and ramps in at
 /// policy.yaml's rate). One [`Evaluation`] per segment walked; the last is where it fell, if
-/// it did.
-pub fn evaluate_schedule(params_dir: &Path, mjcf: &Path, model: Option<&[u8]>, schedule: &[Segment], seed: u64) -> Result<Vec<Evaluation>, TrainError> {
+/// it did. Nominal physics, or one draw of `physics` (train.yaml's randomisation, scaled to
+/// a level: friction, masses, COM, latency, motor strength, IMU noise and bias, maybe a
+/// push) from `seed`.
+pub fn evaluate_schedule(params_dir: &Path, mjcf: &Path, model: Option<&[u8]>, schedule: &[Segment], seed: u64, physics: Option<&Randomization>) -> Result<Vec<Evaluation>, TrainError> {
     let mut env = L04Env::new(params_dir, mjcf)?;
+    if let Some(r) = physics {
+        let total_s: f64 = schedule.iter().map(|s| s.seconds).sum();
+        env.randomize(r, &mut l04_math::SeededRng::new(seed), total_s);
+    }
     let mut mlp = model.map(Mlp::from_bytes).transpose()?;
     let first = schedule.first().map_or([0.0; 3], |s| s.command);
     let mut obs: Vec<f32> = env.reset(seed, first)?.iter().map(|&v| v as f32).collect();

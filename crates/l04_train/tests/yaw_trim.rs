@@ -12,7 +12,7 @@ fn root() -> PathBuf {
 
 fn walk(params: &Path, command: [f64; 3]) -> Evaluation {
     let model = std::fs::read(root().join("models/policy.onnx")).unwrap();
-    let e = evaluate(params, &root().join("models/l04.xml"), Some(&model), command, 20.0, 0).unwrap();
+    let e = evaluate(params, &root().join("models/l04.xml"), Some(&model), command, 20.0, 0, None).unwrap();
     assert!(!e.fell, "fell at {command:?}: {e:?}");
     e
 }

@@ -59,9 +59,21 @@ struct Cli {
     /// would) instead of one fresh episode each.
     #[arg(long)]
     sequence: bool,
-    /// With --eval: the gait's seed (its first-swing draw).
+    /// With --eval: the gait's seed (its first-swing draw) and, with --randomize, the physics'.
     #[arg(long, default_value_t = 1)]
     seed: u64,
+    /// With --eval: physics drawn from --config's randomisation scaled to this level (0
+    /// nominal, 1 the full ranges: friction, masses, COM, latency, motor strength, IMU noise
+    /// and bias, maybe a push) instead of nominal physics.
+    #[arg(long, value_name = "LEVEL", value_parser = parse_level)]
+    randomize: Option<f64>,
+}
+
+fn parse_level(s: &str) -> Result<f64, String> {
+    match s.parse::<f64>() {
+        Ok(v) if (0.0..=1.0).contains(&v) => Ok(v),
+        _ => Err(format!("`{s}`: a level in [0, 1] expected")),
+    }
 }
 
 fn parse_seconds(s: &str) -> Result<f64, String> {
@@ -86,10 +98,11 @@ fn eval(cli: &Cli, model: &std::path::Path) -> Result<(), Box<dyn std::error::Er
     let bytes = if model.as_os_str() == "none" { None } else { Some(std::fs::read(model)?) };
     let commands = if cli.commands.is_empty() { EVAL_COMMANDS.to_vec() } else { cli.commands.clone() };
     let segments: Vec<Segment> = commands.iter().map(|&command| Segment { command, seconds: cli.seconds }).collect();
+    let physics = cli.randomize.map(|level| TrainConfig::load(&cli.config).map(|c| c.randomization.at_level(level))).transpose()?;
     let figures = if cli.sequence {
-        evaluate_schedule(&cli.params_dir, &cli.model, bytes.as_deref(), &segments, cli.seed)?
+        evaluate_schedule(&cli.params_dir, &cli.model, bytes.as_deref(), &segments, cli.seed, physics.as_ref())?
     } else {
-        commands.iter().map(|&c| evaluate(&cli.params_dir, &cli.model, bytes.as_deref(), c, cli.seconds, cli.seed)).collect::<Result<_, _>>()?
+        commands.iter().map(|&c| evaluate(&cli.params_dir, &cli.model, bytes.as_deref(), c, cli.seconds, cli.seed, physics.as_ref())).collect::<Result<_, _>>()?
     };
     for e in figures {
         println!(
