@@ -119,16 +119,14 @@ pub struct FeedforwardParams {
     pub turn_fade_mps: f64,
     /// Steps the forward command must stay below `turn_fade_mps` before the ratchet starts
     /// (0: at once): the body's forward momentum dies out first ([`TurnLatch`]).
-    #[serde(default, skip_serializing_if = "is_zero_steps")]
+    #[serde(default, skip_serializing_if = "is_zero")]
     pub turn_settle_steps: u32,
 }
 
-fn is_zero_steps(v: &u32) -> bool {
-    *v == 0
-}
-
-fn is_zero(v: &f64) -> bool {
-    *v == 0.0
+/// Zero values stay out of the serialised shape (the model contract), so adding a term
+/// that defaults to off leaves older contracts as they were.
+fn is_zero<T: Default + PartialEq>(v: &T) -> bool {
+    *v == T::default()
 }
 
 #[derive(Debug, Error, Clone, PartialEq)]

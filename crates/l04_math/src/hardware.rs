@@ -237,6 +237,13 @@ pub fn roll_pitch(orientation: &UnitQuaternion<f64>) -> (f64, f64) {
 }
 
 /// The tilt of the body's up axis from the world's up axis (rad), in [0, π].
+/// The world-frame yaw rate (rad/s, about the world's up axis) of a body turning at
+/// `angular_velocity_radps` in its own frame with `orientation` (world from body): the
+/// gyro's z only when upright.
+pub fn world_yaw_rate_radps(orientation: &UnitQuaternion<f64>, angular_velocity_radps: &Vector3<f64>) -> f64 {
+    (orientation * angular_velocity_radps).z
+}
+
 pub fn tilt_rad(orientation: &UnitQuaternion<f64>) -> f64 {
     let up = orientation * Vector3::z();
     up.z.clamp(-1.0, 1.0).acos()

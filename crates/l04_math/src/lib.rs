@@ -41,7 +41,7 @@ pub use command::{YawTrim, YawTrimParams, clamp_velocity_command};
 pub use feedforward::{Feedforward, FeedforwardError, FeedforwardParams, FeedforwardSample, FirstSwing, GaitMode, TurnLatch};
 pub use filter::{FilterError, FilterKind, LowPass, LowPassDesign};
 pub use hash::fnv1a64;
-pub use hardware::{ImuMount, ImuSample, MotorMap, MotorMapError, Readings, ReadingsMut, Transmission, roll_pitch, tilt_rad, unit_quaternion_wxyz};
+pub use hardware::{ImuMount, ImuSample, MotorMap, MotorMapError, Readings, ReadingsMut, Transmission, roll_pitch, tilt_rad, unit_quaternion_wxyz, world_yaw_rate_radps};
 pub use kinematics::{
     FootPlacement, GeometryError, IkClamps, IkError, IkSolution, LegGeometry, LegLimits, LegPose, LowerBodyJoints,
     LowerJoint, VirtualLegModel,

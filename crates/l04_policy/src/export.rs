@@ -129,16 +129,14 @@ pub fn onnx_to_mlp(bytes: &[u8]) -> Result<MlpParts, String> {
     let model = ModelProto::decode(bytes).map_err(|e| format!("not an ONNX model: {e}"))?;
     let graph = model.graph.as_ref().ok_or("no graph")?;
     let init = |name: &str| graph.initializer.iter().find(|t| t.name == name);
-    let values = |t: &TensorProto| -> Vec<f32> {
-        if t.raw_data.is_empty() { t.float_data.clone() } else { t.raw_data.chunks_exact(4).map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect() }
-    };
+    let values = |t: &TensorProto| crate::mlp::tensor_values(t).map_err(|e| e.to_string());
     let mut layers = Vec::new();
     while let (Some(w), Some(b)) = (init(&format!("w{}", layers.len())), init(&format!("b{}", layers.len()))) {
         let [outputs, inputs] = w.dims[..] else { return Err(format!("{}: dims {:?} are not [outputs, inputs]", w.name, w.dims)) };
-        layers.push(DenseLayer { inputs: inputs as usize, outputs: outputs as usize, weight: values(w), bias: values(b) });
+        layers.push(DenseLayer { inputs: inputs as usize, outputs: outputs as usize, weight: values(w)?, bias: values(b)? });
     }
     let normalize = match (init("obs_mean"), init("obs_std")) {
-        (Some(m), Some(s)) => Some((values(m), values(s))),
+        (Some(m), Some(s)) => Some((values(m)?, values(s)?)),
         _ => None,
     };
     let elu_alpha = graph.node.iter().find(|n| n.op_type == "Elu").and_then(|n| n.attribute.iter().find(|a| a.name == "alpha")).map_or(1.0, |a| a.f);

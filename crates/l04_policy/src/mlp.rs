@@ -117,7 +117,7 @@ fn attr<'a>(node: &'a NodeProto, name: &str) -> Option<&'a AttributeProto> {
     node.attribute.iter().find(|a| a.name == name)
 }
 
-fn tensor_values(t: &TensorProto) -> Result<Vec<f32>, PolicyError> {
+pub(crate) fn tensor_values(t: &TensorProto) -> Result<Vec<f32>, PolicyError> {
     let bad = |problem: &str| PolicyError::Tensor { name: t.name.clone(), problem: problem.to_owned() };
     if t.data_location == 1 || !t.external_data.is_empty() {
         return Err(bad("external data is not supported (export with the weights inside the file)"));

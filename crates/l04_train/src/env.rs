@@ -384,7 +384,7 @@ impl L04Env {
         let lengths = |p: &l04_math::PerSide<l04_math::LegPose>| [p[l04_math::Side::Left].leg_length_m, p[l04_math::Side::Right].leg_length_m];
         StepState {
             velocity_xy_mps: heading_frame_xy(&orientation, v_world),
-            yaw_rate_radps: (orientation * Vector3::from(w_body)).z,
+            yaw_rate_radps: l04_math::world_yaw_rate_radps(&orientation, &Vector3::from(w_body)),
             roll_pitch_rad: [roll, pitch],
             base_height_m: sim.base_position()[2],
             leg_length_m: lengths(&measured),

@@ -254,7 +254,7 @@ impl Observer {
         self.observed = self.command;
         if self.stepping_phase.is_some() && !self.held {
             let cmd = &self.policy.params.cmd_vel;
-            let yaw_rate_radps = (imu.sample.orientation * w).z;
+            let yaw_rate_radps = l04_math::world_yaw_rate_radps(&imu.sample.orientation, &w);
             let trim = self.yaw_trim.update(&cmd.yaw_trim, self.command, yaw_rate_radps, dt_s, cmd.max_accel[2]);
             self.observed[2] = (self.command[2] + trim).clamp(-cmd.max[2], cmd.max[2]);
         }
