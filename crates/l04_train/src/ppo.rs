@@ -400,7 +400,7 @@ impl Learner {
     }
 
     /// PPO epochs over `batch` with the smooth regularisation; adapts the learning rate by KL.
-    /// One PPO update on `batch`. With `train_actor` false only the critic learns (a
+    /// With `train_actor` false only the critic learns (a
     /// fine-tune's first iterations, while its fresh critic catches up with the actor): the
     /// actor, log-std and learning rate stay as they are.
     pub fn update(&mut self, batch: &Batch, ppo: &PpoParams, smooth: &SmoothnessParams, rng: &mut SeededRng, train_actor: bool) -> Result<UpdateStats> {
@@ -663,13 +663,9 @@ mod tests {
         }
     }
 
-    #[test]
-    fn ppo_raises_the_probability_of_advantaged_actions() {
-        // One state, two actions tried: +1 (rewarded) and −1 (not). After updates the mean moves to +.
-        let mut l = Learner::new(3, 0, 1, &net(&[8], 0.0, 1.0), 3e-3, 3).unwrap();
-        let s = [0.1f32, 0.2, 0.3];
-        let mean_now = |l: &Learner| l.actor.forward(&l.tensor(&s, 3).unwrap()).unwrap().flatten_all().unwrap().to_vec1::<f32>().unwrap()[0];
-        let before = mean_now(&l);
+    /// One state, two actions tried: +1 (rewarded) and −1 (not), logged under a policy of mean
+    /// `before` and std 1.
+    fn advantaged_batch(s: [f32; 3], before: f32) -> Batch {
         let steps = 64;
         let mut batch = Batch { envs: 1, steps, last_obs: s.to_vec(), ..Batch::default() };
         for t in 0..steps {
@@ -682,10 +678,36 @@ mod tests {
             batch.terminal.push(true);
             batch.episode_end.push(true);
         }
-        let ppo = PpoParams { gamma: 0.99, lambda: 0.95, clip: 0.2, epochs: 20, minibatches: 1, learning_rate: 3e-3, desired_kl: 1.0, entropy: 0.0, value: 1.0, reward_scale: 1.0 };
-        let smooth = SmoothnessParams { temporal: 0.0, spatial: 0.0, three_policy: 0.0, value: 0.0, epsilon: 0.1, samples: 2 };
-        l.update(&batch, &ppo, &smooth, &mut SeededRng::new(1), true).unwrap();
-        let after = mean_now(&l);
+        batch
+    }
+
+    const PPO: PpoParams = PpoParams { gamma: 0.99, lambda: 0.95, clip: 0.2, epochs: 20, minibatches: 1, learning_rate: 3e-3, desired_kl: 1.0, entropy: 0.0, value: 1.0, reward_scale: 1.0 };
+    const SMOOTH: SmoothnessParams = SmoothnessParams { temporal: 0.0, spatial: 0.0, three_policy: 0.0, value: 0.0, epsilon: 0.1, samples: 2 };
+
+    fn mean_at(l: &Learner, s: &[f32; 3]) -> f32 {
+        l.actor.forward(&l.tensor(s, 3).unwrap()).unwrap().flatten_all().unwrap().to_vec1::<f32>().unwrap()[0]
+    }
+
+    #[test]
+    fn ppo_raises_the_probability_of_advantaged_actions() {
+        // After updates the mean moves to the rewarded action.
+        let mut l = Learner::new(3, 0, 1, &net(&[8], 0.0, 1.0), 3e-3, 3).unwrap();
+        let s = [0.1f32, 0.2, 0.3];
+        let before = mean_at(&l, &s);
+        l.update(&advantaged_batch(s, before), &PPO, &SMOOTH, &mut SeededRng::new(1), true).unwrap();
+        let after = mean_at(&l, &s);
         assert!(after > before + 0.1, "mean {before} -> {after}");
+    }
+
+    #[test]
+    fn a_critic_only_update_leaves_the_actor_and_its_learning_rate_alone() {
+        let mut l = Learner::new(3, 0, 1, &net(&[8], 0.0, 1.0), 3e-3, 3).unwrap();
+        let s = [0.1f32, 0.2, 0.3];
+        let (before, value_before) = (mean_at(&l, &s), l.values(&s, &[]).unwrap());
+        let (log_std, lr) = (l.log_std().unwrap(), l.lr);
+        l.update(&advantaged_batch(s, before), &PPO, &SMOOTH, &mut SeededRng::new(1), false).unwrap();
+        assert_eq!(mean_at(&l, &s), before, "the actor moved");
+        assert_eq!((l.log_std().unwrap(), l.lr), (log_std, lr));
+        assert_ne!(l.values(&s, &[]).unwrap(), value_before, "the critic did not learn: the test could not fail");
     }
 }

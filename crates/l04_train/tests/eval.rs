@@ -20,3 +20,16 @@ fn a_randomised_evaluation_is_its_seeds_and_differs_from_nominal() {
     assert_ne!(a, c, "the seed draws nothing");
     assert_ne!(a, run(5, None), "randomised = nominal");
 }
+
+#[test]
+fn a_schedule_walks_each_command_in_turn_in_one_episode() {
+    use l04_train::eval::{Segment, evaluate_schedule};
+    let model = std::fs::read(root().join("models/policy.onnx")).unwrap();
+    let schedule = [Segment { command: [0.0; 3], seconds: 3.0 }, Segment { command: [0.3, 0.0, 0.0], seconds: 4.0 }];
+    let figures = evaluate_schedule(&root().join("params"), &root().join("models/l04.xml"), Some(&model), &schedule, 1, None).unwrap();
+    assert_eq!(figures.len(), 2, "{figures:?}");
+    assert_eq!(figures.iter().map(|f| f.command).collect::<Vec<_>>(), [[0.0; 3], [0.3, 0.0, 0.0]]);
+    assert!(figures.iter().all(|f| !f.fell && f.walked_s >= 3.0));
+    // In place, then the second command (ramping in) walks forward.
+    assert!(figures[0].mean_velocity[0].abs() < 0.03 && figures[1].mean_velocity[0] > 0.15, "{figures:?}");
+}
