@@ -9,12 +9,17 @@
 # re-stamped for the ratchet (`l04 policy restamp`); this script trains with it on, and its
 # run r1 turned less well than f5 + ratchet.
 #
-#   launch_scripts/train_policy.sh [OUT]     (default runs/default_policy; policy: OUT/5/policy.onnx)
+#   launch_scripts/train_policy.sh [OUT] [PARAMS]   (default runs/default_policy and params;
+#                                                    policy: OUT/5/policy.onnx)
+# PARAMS is a copy of params/ to train with other robot, gait or training values.
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 cd "$root"
 out="${1:-runs/default_policy}"
-cargo build --release --locked -p l04_train --bins
+params="${2:-params}"
+# The whole workspace, as setup.sh builds it: `-p l04_train` alone unifies other features and
+# rebuilds a dozen dependencies.
+cargo build --release --locked --workspace --bins
 mkdir -p "$out"
 # stage: iterations to reach, linear sigma, velocity average (s), zero-command share
 stages=("600 0.05 0.0 0.2" "725 0.01 0.0 0.2" "875 0.01 0.6 0.2" "1000 0.005 0.6 0.4" "1025 0.005 0.6 0.5")
@@ -25,11 +30,12 @@ for k in "${!stages[@]}"; do
     config="$out/train_stage$((k + 1)).yaml"
     sed -E -e "s/(linear_velocity: \{weight: [0-9.]+, sigma: )[0-9.]+/\1$sigma/" \
            -e "s/(velocity_average_s: )[0-9.]+/\1$average/" \
-           -e "s/(zero_fraction: )[0-9.]+/\1$zero/" params/train.yaml >"$config"
+           -e "s/(zero_fraction: )[0-9.]+/\1$zero/" "$params/train.yaml" >"$config"
     resume=()
     [[ -n "$previous" ]] && resume=(--resume "$previous/checkpoint")
     echo "== stage $((k + 1)): to iteration $iterations, sigma $sigma, average ${average} s, zero $zero"
-    target/release/l04-train --config "$config" --out "$stage" --iterations "$iterations" "${resume[@]}"
+    target/release/l04-train --config "$config" --params-dir "$params" --out "$stage" \
+        --iterations "$iterations" "${resume[@]}"
     previous="$stage"
 done
-echo "done: $out/5/policy.onnx (evaluate: target/release/l04-train --eval $out/5/policy.onnx)"
+echo "done: $out/5/policy.onnx (evaluate: target/release/l04-train --eval $out/5/policy.onnx --params-dir $params)"
