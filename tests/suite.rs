@@ -974,7 +974,6 @@ fn walk_with_the_committed_policy(test: &str, command: [f64; 3], settle_s: f64, 
 }
 
 #[test]
-#[ignore = "the committed policy walks at 78 % of the command (0.233 m/s for 0.3, measured here): short of the +-20 % band (docs/training.md)"]
 fn the_committed_policy_walks_forward_at_0_3_m_per_s_for_20_s() {
     let _serial = serial();
     let walk = walk_with_the_committed_policy("walk-forward", [0.3, 0.0, 0.0], 2.0, 20.0, &[]);

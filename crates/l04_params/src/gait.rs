@@ -115,7 +115,7 @@ fn feedforward_key(e: &l04_math::FeedforwardError) -> &'static str {
         E::Heights { .. } => "z_min_m",
         E::Offsets(..) => "sway_m",
         E::SwayLead(..) => "sway_lead_fraction",
-        E::StrideGain(_) => "stride_gain",
+        E::StrideGain(..) => "stride_gain",
         E::Turn(..) => "turn_gain",
         E::TurnFade(..) => "turn_fade_mps",
     }

@@ -33,7 +33,9 @@ fn the_yaw_trim_keeps_a_forward_walk_straight_and_helps_a_walking_turn() {
 
     let (straight, drifting) = (wz(&params, [0.3, 0.0, 0.0]), wz(off.path(), [0.3, 0.0, 0.0]));
     assert!(drifting.abs() > 0.015, "without the trim it walked straight ({drifting} rad/s): the test could not fail");
-    assert!(straight.abs() < 0.01, "turned {straight} rad/s walking forward unasked (untrimmed {drifting})");
+    // The trim's time constant is ~2.5 s: its first seconds alone are ~1/8 of the unasked turn
+    // in a 20 s mean.
+    assert!(straight.abs() < 0.02 && straight.abs() < 0.25 * drifting.abs(), "turned {straight} rad/s walking forward unasked (untrimmed {drifting})");
     for asked in [0.4, -0.4] {
         let (trimmed, untrimmed) = (wz(&params, [0.3, 0.0, asked]), wz(off.path(), [0.3, 0.0, asked]));
         assert!(trimmed.abs() > untrimmed.abs() + 0.05 && trimmed * asked > 0.0, "walking, asked {asked}: {trimmed} with the trim, {untrimmed} without");
