@@ -4,5 +4,7 @@
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 cd "$root"
 bin="${L04_TRAIN:-target/release/l04-train}"
-[[ -x "$bin" ]] || cargo build --release --locked -p l04_train --bin l04-train
+# The whole workspace, as setup.sh builds it: `-p l04_train` alone rebuilds dependencies with
+# other features.
+[[ -x "$bin" ]] || cargo build --release --locked --workspace --bins
 cmds=("0.3 0 0" "0 0 0.4" "0 0 -0.4" "0 0 0.6" "0 0 -0.6" "0 0 0" "0.3 0 0.4" "0.3 0 -0.4")

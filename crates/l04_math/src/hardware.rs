@@ -236,7 +236,6 @@ pub fn roll_pitch(orientation: &UnitQuaternion<f64>) -> (f64, f64) {
     (roll, pitch)
 }
 
-/// The tilt of the body's up axis from the world's up axis (rad), in [0, π].
 /// The world-frame yaw rate (rad/s, about the world's up axis) of a body turning at
 /// `angular_velocity_radps` in its own frame with `orientation` (world from body): the
 /// gyro's z only when upright.
@@ -244,6 +243,7 @@ pub fn world_yaw_rate_radps(orientation: &UnitQuaternion<f64>, angular_velocity_
     (orientation * angular_velocity_radps).z
 }
 
+/// The tilt of the body's up axis from the world's up axis (rad), in [0, π].
 pub fn tilt_rad(orientation: &UnitQuaternion<f64>) -> f64 {
     let up = orientation * Vector3::z();
     up.z.clamp(-1.0, 1.0).acos()

@@ -253,6 +253,13 @@ fn the_forward_extra_lengthens_the_forward_stride_and_leaves_the_turn_alone() {
         }
     }
     assert!(compared > 4, "the strides compared are not zero: the test could not fail");
+    // The extra alone (no trained stride): a forward step, and no turn differential.
+    let only_extra = FeedforwardParams { stride_gain: 0.0, forward_stride_extra: 0.5, ..params() };
+    let phase = 0.37; // in the left foot's stance: a stride well away from zero
+    let (forward, turning) = (only_extra.stride_at(phase, 0.3, 0.0, lever), only_extra.stride_at(phase, 0.0, 0.4, lever));
+    let full = base.stride_at(phase, 0.3, 0.0, lever);
+    assert!(full.left.abs() > 1e-3 && (forward.left - 0.5 * full.left).abs() < 1e-12, "{forward:?} vs {full:?}");
+    assert_eq!(turning.to_array_pair(), [0.0; 2]);
     assert!(FeedforwardParams { forward_stride_extra: 1.5, ..params() }.validate().is_err(), "1.0 + 1.5 > 2");
     assert!(FeedforwardParams { forward_stride_extra: f64::NAN, ..params() }.validate().is_err());
     assert!(FeedforwardParams { forward_stride_extra: -0.3, ..params() }.validate().is_ok(), "a shorter step is allowed");
