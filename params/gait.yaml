@@ -20,8 +20,6 @@
         stride_gain: 1.0           # share of the command's kinematic stride added to the feet's x (0 = the paper's
                                    # prior, z and y only: 2 M steps of training did not find the forward step, docs/training.md);
                                    # added by the policy node, which has the command (l04_math::FeedforwardParams::stride_at)
-        forward_stride_extra: 0.25 # [A] deployed: a longer forward step only (the turn's differential keeps stride_gain):
-                                   # the committed policy, trained at 1.0, walks 0.227 m/s for 0.3 with 0, 0.256 with 0.25
         turn_gain: 3.5             # [A] the hip-yaw ratchet's swing per step, as a multiple of the commanded turn per step:
                                    # against the turn in single support, back in double support; the body keeps ~2/3
                                    # (FeedforwardParams::turn_at, added by the policy node; 0 = none: 0.115 rad/s at 0.4)

@@ -24,7 +24,3 @@ policy:
                                      # policy fell turning right (-0.7, -0.8 rad/s: docs/training.md)
       max_accel: [1.0, 1.0, 2.0]     # [A] per second; the command ramps to the target at this rate
       timeout_s: 0.0                 # 0: off (ros2 topic pub repeats at 1 Hz); > 0 zeroes an unrenewed command
-      yaw_trim:                      # walking, the policy is asked wz + trim, the trim integrating (wz - gyro yaw rate):
-        gain_per_s: 1.0              # [A] walking it turns ~0.4 rad/s per rad/s asked and drifts unasked (docs/training.md)
-        max_radps: 0.3               # [A] bound on the trim (<= max[2]; the sum stays within max[2])
-        min_speed_mps: 0.1           # [A] slower (in place: the hip-yaw ratchet's domain) it releases at max_accel[2]

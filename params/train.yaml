@@ -3,18 +3,19 @@
 l04_train:
   ros__parameters:
     seed: 1
-    iterations: 800
+    iterations: 1200
     envs: 128                     # split over the threads, one MuJoCo MjData each (4096 samples per iteration:
                                   # at 1024 the gradient was too noisy to learn balance in 200 k steps)
     threads: 2
     steps_per_env: 32             # policy steps per env per iteration (0.8 s at 40 Hz)
     episode_s: 20.0
     commands:
-      vx_mps: [-0.2, 0.5]
-      vy_mps: [-0.1, 0.1]
-      wz_radps: [-0.6, 0.6]
+      vx_mps: [-0.35, 0.55]
+      vy_mps: [-0.25, 0.25]
+      wz_radps: [-0.6, 0.6]         # policy.yaml's cmd_vel.max clamps what a user asks to the trained range
+      axis_probability: [0.6, 0.35, 0.5]   # each axis asked independently: sideways-only and in-place turns are common
       resample_s: 5.0
-      zero_fraction: 0.5          # this share of commands is zero (stepping in place; at 0.2 the policy drifted 0.02 m/s)
+      zero_fraction: 0.15         # and zero when no axis is drawn: ~26 % of commands are zero (stepping in place)
     network:
       hidden: [128, 128]
       elu_alpha: 1.0
@@ -32,11 +33,10 @@ l04_train:
       value: 1.0
       reward_scale: 0.01          # 1 - gamma: returns of order 1 (at 1.0 the critic lagged: value loss ~100)
     rewards:                      # weight * exp(-error^2 / sigma), the paper's three rewards
-      linear_velocity: {weight: 1.0, sigma: 0.005}  # (m/s)^2; the committed policy's last stage (0.05 -> 0.01 -> 0.005:
-                                                    # launch_scripts/train_policy.sh, docs/training.md)
-      yaw_rate: {weight: 0.5, sigma: 0.1}           # (rad/s)^2
+      linear_velocity: {weight: 1.0, sigma: 0.02}   # (m/s)^2; narrowed by the stages below
+      yaw_rate: {weight: 1.0, sigma: 0.1}           # (rad/s)^2; narrowed by the stages below
       stability: {weight: 0.5, sigma: 0.02}         # rad^2, roll^2 + pitch^2
-      leg_length: {weight: 0.5, sigma: 0.0004}      # m^2, both legs, and zero outside robot.yaml's range
+      leg_length: {weight: 0.5, sigma: 0.0004}      # m^2, both legs' commanded length, and zero outside robot.yaml's range
       velocity_average_s: 0.6     # track the base velocity averaged over one gait cycle: instantaneous, the sway's
                                   # swing (0.11 m/s rms error) hid a 0.02 m/s forward drift at zero command
     smoothness:                   # the paper's smooth regularisation (section 4.3)
@@ -45,19 +45,21 @@ l04_train:
       three_policy: 0.01
       value: 0.01
       epsilon: 0.1                # L2 ball radius in normalised observation units
-      samples: 2
+      search_steps: 3            # projected gradient ascent for the worst case in the ball (paper 4.3)
     randomization:                # per episode: the simulator's physics and fake_hw's driver model
       curriculum_iterations: [150, 450]  # nominal until the first, full ranges from the second
       friction: [0.5, 1.25]
       link_mass: [0.9, 1.1]       # each body's mass and inertia, independently
       base_com_offset_m: 0.02     # ± per axis
-      actuation_latency_ticks: [0, 2]    # ms from command to torque. Not the issue's 0-20: with robot.yaml's PD gains
-                                         # >= 4 ms fell with any policy (0/16 pushed 10 s episodes; 0-2 ms: 16/16),
-                                         # docs/training.md. Measure the real driver's delay before widening it.
+      actuation_latency_ticks: [0, 8]    # ms from command to torque: the widest range robot.yaml's walking gains keep
+                                         # stable (tools/delay_gains.py: at 10 ms the swing rods and hips oscillate)
       motor_strength: [0.9, 1.1]
       imu_gyro_noise_radps: 0.02
       imu_gyro_bias_radps: 0.02
       initial_joint_noise: 0.01
       push_probability: 0.5
-      push_force_n: 40.0
+      push_force_n: 60.0
       push_duration_s: 0.1
+    stages:                       # the recipe's later stages: from an iteration on these replace the values above
+      - {from_iteration: 400, linear_sigma: 0.01, yaw_sigma: 0.05}
+      - {from_iteration: 800, linear_sigma: 0.005, yaw_sigma: 0.03}

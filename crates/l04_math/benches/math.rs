@@ -54,7 +54,6 @@ fn benches(c: &mut Criterion) {
         first_swing: FirstSwing::Left,
         apply_prior: true,
         stride_gain: 1.0,
-        forward_stride_extra: 0.0,
         turn_gain: 3.0,
         turn_max_rad: 0.5,
         turn_fade_mps: 0.0,

@@ -17,9 +17,7 @@
 //! its stance (the foot stays on the ground while the COM passes over it), forward on a
 //! half cosine through its swing, with `A = stride_gain · u · T_stance / 2`. The speed of a
 //! foot is the forward command less the yaw rate times its lateral lever (turning = a
-//! shorter stride inside the turn). `forward_stride_extra` lengthens the forward term only,
-//! leaving the turn's: a deployment calibration for a policy that walks slower than its
-//! stride. The stride needs the command, so the party that has it adds it: the policy node's
+//! shorter stride inside the turn). The stride needs the command, so the party that has it adds it: the policy node's
 //! action mapping ([`FeedforwardParams::stride_at`]).
 //!
 //! The command's turn (`turn_gain`) is a ratchet on the hip-yaw motor. That one motor turns
@@ -106,11 +104,6 @@ pub struct FeedforwardParams {
     /// Share of the kinematic stride the command asks for that the prior adds to x (0: the
     /// paper's prior, the policy must find the forward step itself; 1: the full stride).
     pub stride_gain: f64,
-    /// Extra share of the *forward* command's stride, on top of `stride_gain` (the turn's
-    /// differential keeps `stride_gain`): a policy trained at `stride_gain` that walks slower
-    /// than asked is deployed with a longer forward step and the same in-place turn. Absent = 0.
-    #[serde(default, skip_serializing_if = "is_zero")]
-    pub forward_stride_extra: f64,
     /// The yaw ratchet's swing per step as a multiple of the commanded turn per step (0: no
     /// ratchet, the policy must find the turn itself). Absent = 0 and not written when 0, so
     /// the contract of a policy trained before the ratchet existed still reads "no ratchet".
@@ -144,8 +137,8 @@ pub enum FeedforwardError {
     DoubleSupport(f64),
     #[error("z_min_m = {z_min} must be finite and not above z_max_m = {z_max} (Z points down: the apex is the smaller value)")]
     Heights { z_min: f64, z_max: f64 },
-    #[error("stride_gain = {0} must be in [0, 2] and stride_gain + forward_stride_extra = {1} in [0, 2]")]
-    StrideGain(f64, f64),
+    #[error("stride_gain = {0} must be in [0, 2]")]
+    StrideGain(f64),
     #[error("turn_gain = {0} must be in [0, 6] and turn_max_rad = {1} in [0, 0.8] (the hip-yaw range is ±0.4 rad)")]
     Turn(f64, f64),
     #[error("turn_fade_mps = {0} must be in [0, 1] and turn_settle_steps = {1} in [0, 20]")]
@@ -170,9 +163,8 @@ impl FeedforwardParams {
         if !(self.sway_m.is_finite() && self.x_m.is_finite()) {
             return Err(FeedforwardError::Offsets(self.sway_m, self.x_m));
         }
-        let forward = self.stride_gain + self.forward_stride_extra;
-        if !((0.0..=2.0).contains(&self.stride_gain) && (0.0..=2.0).contains(&forward)) {
-            return Err(FeedforwardError::StrideGain(self.stride_gain, forward));
+        if !(0.0..=2.0).contains(&self.stride_gain) {
+            return Err(FeedforwardError::StrideGain(self.stride_gain));
         }
         if !((0.0..=6.0).contains(&self.turn_gain) && (0.0..=0.8).contains(&self.turn_max_rad)) {
             return Err(FeedforwardError::Turn(self.turn_gain, self.turn_max_rad));
@@ -243,15 +235,14 @@ impl FeedforwardParams {
     /// for the forward speed `vx_mps` and yaw rate `wz_radps` (FLU, +yaw left), with the feet
     /// `lever_m` either side of the midline. Zero with no prior or both gains 0.
     pub fn stride_at(&self, phase: f64, vx_mps: f64, wz_radps: f64, lever_m: f64) -> PerSide<f64> {
-        let forward_gain = self.stride_gain + self.forward_stride_extra;
-        if !self.apply_prior || (self.stride_gain == 0.0 && forward_gain == 0.0) {
+        if !self.apply_prior || self.stride_gain == 0.0 {
             return PerSide::both(0.0);
         }
         let s = self.swing_fraction();
         let stance_s = (1.0 - s) * self.period_s;
         PerSide::from_fn(|side| {
             // The left foot is on the outside of a right turn: it walks faster.
-            let speed = forward_gain * vx_mps - self.stride_gain * wz_radps * side.sign() * lever_m;
+            let speed = self.stride_gain * (vx_mps - wz_radps * side.sign() * lever_m);
             let half = 0.5 * speed * stance_s;
             let t = Self::since_swing_start(side, phase);
             if t < s { -half * (std::f64::consts::PI * t / s).cos() } else { half * (1.0 - 2.0 * (t - s) / (1.0 - s)) }

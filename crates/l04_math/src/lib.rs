@@ -37,7 +37,7 @@ pub mod range;
 pub mod rng;
 pub mod side;
 
-pub use command::{YawTrim, YawTrimParams, clamp_velocity_command};
+pub use command::clamp_velocity_command;
 pub use feedforward::{Feedforward, FeedforwardError, FeedforwardParams, FeedforwardSample, FirstSwing, GaitMode, TurnLatch};
 pub use filter::{FilterError, FilterKind, LowPass, LowPassDesign};
 pub use hash::fnv1a64;

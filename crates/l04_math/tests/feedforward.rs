@@ -13,7 +13,6 @@ fn params() -> FeedforwardParams {
         first_swing: FirstSwing::FromCommand,
         apply_prior: true,
         stride_gain: 1.0,
-        forward_stride_extra: 0.0,
         turn_gain: 3.0,
         turn_max_rad: 0.5,
         turn_fade_mps: 0.0,
@@ -228,41 +227,6 @@ fn the_stride_carries_each_stance_foot_back_at_the_commanded_speed_and_lands_the
     // Turning left: the left (inner) foot takes the shorter stride.
     let mid = p.swing_fraction();
     assert!(p.stride_at(mid, vx, wz, lever).left.abs() < p.stride_at(0.5 + mid, vx, wz, lever).right.abs());
-}
-
-#[test]
-fn the_forward_extra_lengthens_the_forward_stride_and_leaves_the_turn_alone() {
-    let base = params();
-    let longer = FeedforwardParams { forward_stride_extra: 0.2, ..params() };
-    let lever = 0.1;
-    let mut compared = 0;
-    for phase in [0.05, 0.2, 0.37, 0.55, 0.81] {
-        // In place the step is the turn's differential alone: the same to the bit.
-        assert_eq!(longer.stride_at(phase, 0.0, -0.6, lever), base.stride_at(phase, 0.0, -0.6, lever));
-        // Straight ahead the step is 1.2 times as long.
-        let (a, b) = (longer.stride_at(phase, 0.3, 0.0, lever), base.stride_at(phase, 0.3, 0.0, lever));
-        for side in Side::BOTH {
-            assert!((a[side] - 1.2 * b[side]).abs() < 1e-12, "{side:?} at {phase}: {} vs {}", a[side], b[side]);
-            compared += usize::from(b[side].abs() > 1e-3);
-        }
-        // Walking and turning: only the forward share grows (the stride is linear in both).
-        let turn = base.stride_at(phase, 0.0, 0.4, lever);
-        let walk_turn = longer.stride_at(phase, 0.3, 0.4, lever);
-        for side in Side::BOTH {
-            assert!((walk_turn[side] - (a[side] + turn[side])).abs() < 1e-12, "{side:?} at {phase}");
-        }
-    }
-    assert!(compared > 4, "the strides compared are not zero: the test could not fail");
-    // The extra alone (no trained stride): a forward step, and no turn differential.
-    let only_extra = FeedforwardParams { stride_gain: 0.0, forward_stride_extra: 0.5, ..params() };
-    let phase = 0.37; // in the left foot's stance: a stride well away from zero
-    let (forward, turning) = (only_extra.stride_at(phase, 0.3, 0.0, lever), only_extra.stride_at(phase, 0.0, 0.4, lever));
-    let full = base.stride_at(phase, 0.3, 0.0, lever);
-    assert!(full.left.abs() > 1e-3 && (forward.left - 0.5 * full.left).abs() < 1e-12, "{forward:?} vs {full:?}");
-    assert_eq!(turning.to_array_pair(), [0.0; 2]);
-    assert!(FeedforwardParams { forward_stride_extra: 1.5, ..params() }.validate().is_err(), "1.0 + 1.5 > 2");
-    assert!(FeedforwardParams { forward_stride_extra: f64::NAN, ..params() }.validate().is_err());
-    assert!(FeedforwardParams { forward_stride_extra: -0.3, ..params() }.validate().is_ok(), "a shorter step is allowed");
 }
 
 #[test]

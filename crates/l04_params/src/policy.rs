@@ -49,9 +49,6 @@ pub struct CmdVelParams {
     pub max: [f64; 3],
     pub max_accel: [f64; 3],
     pub timeout_s: f64,
-    /// Off when absent.
-    #[serde(default)]
-    pub yaw_trim: l04_math::YawTrimParams,
 }
 
 #[derive(Clone, Debug, Deserialize, Serialize)]
@@ -110,14 +107,6 @@ impl Policy {
             p.positive(&format!("cmd_vel.max_accel[{k}]"), params.cmd_vel.max_accel[k]);
         }
         p.non_negative("cmd_vel.timeout_s", params.cmd_vel.timeout_s);
-        let trim = &params.cmd_vel.yaw_trim;
-        p.require((0.0..=10.0).contains(&trim.gain_per_s), "cmd_vel.yaw_trim.gain_per_s", "must be in [0, 10]");
-        p.require(
-            (0.0..=params.cmd_vel.max[2]).contains(&trim.max_radps),
-            "cmd_vel.yaw_trim.max_radps",
-            format!("must be in [0, cmd_vel.max[2] = {}]", params.cmd_vel.max[2]),
-        );
-        p.non_negative("cmd_vel.yaw_trim.min_speed_mps", trim.min_speed_mps);
         p.positive("sensor_max_age_s", params.sensor_max_age_s);
         p.non_negative("input_wait_s", params.input_wait_s);
         p.positive("late_after_s", params.late_after_s);

@@ -24,6 +24,26 @@ pub struct TrainConfig {
     pub rewards: RewardParams,
     pub smoothness: SmoothnessParams,
     pub randomization: Randomization,
+    /// The recipe's later stages, in order: from its iteration on, a stage's values replace
+    /// the ones above (so one file and one command train the committed policy).
+    #[serde(default)]
+    pub stages: Vec<Stage>,
+}
+
+/// One stage of the recipe (see [`TrainConfig::at_iteration`]); an absent value is kept.
+#[derive(Clone, Debug, Default, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct Stage {
+    pub from_iteration: u32,
+    /// `rewards.linear_velocity.sigma`.
+    #[serde(default)]
+    pub linear_sigma: Option<f64>,
+    /// `rewards.yaw_rate.sigma`.
+    #[serde(default)]
+    pub yaw_sigma: Option<f64>,
+    /// `commands.zero_fraction`.
+    #[serde(default)]
+    pub zero_fraction: Option<f64>,
 }
 
 /// Domain randomisation, drawn per episode: the simulator's physics (friction, link masses,
@@ -113,13 +133,17 @@ impl Randomization {
     }
 }
 
-/// Command resampling: uniform in each range, zero with `zero_fraction`.
+/// Command resampling: zero with `zero_fraction`; otherwise each axis is asked with its
+/// `axis_probability` (independently; none asked = zero), uniform in its range. Single-axis
+/// commands (sideways only, turning in place) are common, as the robot is steered.
 #[derive(Clone, Debug, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct CommandRanges {
     pub vx_mps: [f64; 2],
     pub vy_mps: [f64; 2],
     pub wz_radps: [f64; 2],
+    /// vx, vy, wz.
+    pub axis_probability: [f64; 3],
     pub resample_s: f64,
     pub zero_fraction: f64,
 }
@@ -159,7 +183,8 @@ pub struct PpoParams {
 pub struct SmoothnessParams {
     /// ‖π(s_t) − π(s_t+1)‖²
     pub temporal: f64,
-    /// ‖π(s) − π(s̃*)‖², s̃* the worst of `samples` states in the L2 ball of radius `epsilon`
+    /// ‖π(s) − π(s̃*)‖², s̃* the most policy-changing state in the L2 ball of radius
+    /// `epsilon` around s, found by `search_steps` of projected gradient ascent
     pub spatial: f64,
     /// ‖π(s_t+1) − 2π(s_t) + π(s_t−1)‖²: the three consecutive policies
     pub three_policy: f64,
@@ -167,15 +192,51 @@ pub struct SmoothnessParams {
     pub value: f64,
     /// Radius of the ball, in normalised observation units.
     pub epsilon: f64,
-    pub samples: usize,
+    /// Projected gradient-ascent steps from a random start in the ball (0: the start itself,
+    /// a uniform draw in the ball).
+    pub search_steps: usize,
 }
 
 impl TrainConfig {
     pub fn load(path: &Path) -> Result<Self, l04_params::ParamsError> {
         let source = l04_params::NodeParamsSource { files: vec![path.to_path_buf()], overrides: vec![] };
         let cfg: Self = l04_params::read_node_params("/", "l04_train", &source)?;
-        cfg.randomization.validate().map_err(|why| l04_params::ParamsError::Invalid { path: path.to_path_buf(), problems: vec![l04_params::Problem::new("randomization", why)] })?;
+        let invalid = |key: &str, why: String| l04_params::ParamsError::Invalid { path: path.to_path_buf(), problems: vec![l04_params::Problem::new(key, why)] };
+        cfg.randomization.validate().map_err(|why| invalid("randomization", why))?;
+        cfg.validate_stages().map_err(|why| invalid("stages", why))?;
         Ok(cfg)
+    }
+
+    /// The settings at `iteration`: train.yaml's, with every stage begun by then applied in
+    /// order.
+    pub fn at_iteration(&self, iteration: u32) -> Self {
+        let mut cfg = self.clone();
+        for stage in self.stages.iter().take_while(|s| s.from_iteration <= iteration) {
+            if let Some(v) = stage.linear_sigma {
+                cfg.rewards.linear_velocity.sigma = v;
+            }
+            if let Some(v) = stage.yaw_sigma {
+                cfg.rewards.yaw_rate.sigma = v;
+            }
+            if let Some(v) = stage.zero_fraction {
+                cfg.commands.zero_fraction = v;
+            }
+        }
+        cfg
+    }
+
+    /// Stages in increasing iteration order, with positive sigmas and fractions in [0, 1].
+    fn validate_stages(&self) -> Result<(), String> {
+        if self.stages.windows(2).any(|w| w[0].from_iteration >= w[1].from_iteration) {
+            return Err("stages must be in increasing from_iteration order".into());
+        }
+        for s in &self.stages {
+            let sigma_ok = |v: Option<f64>| v.is_none_or(|v| v.is_finite() && v > 0.0);
+            if !sigma_ok(s.linear_sigma) || !sigma_ok(s.yaw_sigma) || !s.zero_fraction.is_none_or(|v| (0.0..=1.0).contains(&v)) {
+                return Err(format!("stage from {}: sigmas must be finite and positive, zero_fraction in [0, 1]", s.from_iteration));
+            }
+        }
+        Ok(())
     }
 }
 

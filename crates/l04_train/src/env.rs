@@ -59,12 +59,21 @@ pub struct StepState {
     pub yaw_rate_radps: f64,
     pub roll_pitch_rad: [f64; 2],
     pub base_height_m: f64,
-    /// Measured virtual-leg lengths (left, right) and the feedforward's at this step.
+    /// Commanded virtual-leg lengths (left, right: feedforward + the policy's residual, the
+    /// paper's periodic reward) and the feedforward's alone at this step.
     pub leg_length_m: [f64; 2],
     pub leg_length_ff_m: [f64; 2],
-    /// The smoothed command the robot is asked (vx, vy, wz): the reward's target (the
-    /// observation holds it with the yaw trim, `Observer::observed_command`).
+    /// The smoothed command the robot is asked (vx, vy, wz): the reward's target and what the
+    /// observation holds.
     pub command: [f64; 3],
+}
+
+/// Every tick's joint targets (pd's input) and the measured joint positions pd saw with them,
+/// canonical order, one row of `joint count` values per tick each.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct TickLog {
+    pub targets: Vec<f64>,
+    pub measured: Vec<f64>,
 }
 
 pub struct L04Env {
@@ -96,8 +105,11 @@ pub struct L04Env {
     gait_state: Option<GaitState>,
     /// Minimum base height before the episode counts as a fall (m).
     pub min_base_height_m: f64,
-    /// Every tick's joint targets (pd's input), row after row, while logging (evaluation).
-    target_log: Option<Vec<f64>>,
+    /// The reset rule for the first swing; None: gait.yaml's, as deployed (training draws it:
+    /// [`set_first_swing`](Self::set_first_swing)).
+    first_swing: Option<l04_math::FirstSwing>,
+    /// Every tick's joint targets (pd's input) and measured positions while logging (evaluation).
+    tick_log: Option<TickLog>,
 }
 
 impl L04Env {
@@ -140,7 +152,8 @@ impl L04Env {
             pd_imu: None,
             gait_state: None,
             min_base_height_m: 0.55,
-            target_log: None,
+            first_swing: None,
+            tick_log: None,
             params,
             policy,
             hw_cfg,
@@ -171,7 +184,12 @@ impl L04Env {
         sim.set_physics(&self.physics)?;
         self.hw = Some(FakeHardware::new(sim, &self.params, &self.hw_cfg)?);
         self.bridge = Bridge::new(&self.params, self.bridge_cfg.clone());
-        self.gait = GaitNode::new(&self.params, &GaitNodeParams { seed, ..self.gait_cfg.clone() });
+        let gait = GaitNode::new(&self.params, &GaitNodeParams { seed, ..self.gait_cfg.clone() });
+        self.gait = match self.first_swing {
+            Some(rule) => gait.with_first_swing(rule),
+            None => gait,
+        };
+        self.gait.set_command(command);
         self.pd = PdNode::new(&self.params, self.pd_cfg.clone())?;
         self.observer = Observer::new(&self.params, self.policy.clone());
         self.last_target = None;
@@ -221,10 +239,19 @@ impl L04Env {
         }
     }
 
-    /// A new command target (the observation's command ramps to it at policy.yaml's rate).
+    /// A new command target (the observation's command ramps to it at policy.yaml's rate;
+    /// gait's reset rule sees it at once, as gait_node sees /cmd_vel).
     pub fn set_command(&mut self, command: [f64; 3]) {
         let now = self.hw().time_s();
         self.observer.set_command(command, now);
+        self.gait.set_command(command);
+    }
+
+    /// The reset rule of the next episodes instead of gait.yaml's (None: gait.yaml's). The
+    /// trainer draws the first swing at random, as the paper trains: the policy learns both
+    /// starts whichever rule the robot runs.
+    pub fn set_first_swing(&mut self, rule: Option<l04_math::FirstSwing>) {
+        self.first_swing = rule;
     }
 
     /// One policy step: the network's raw output `raw` for the last observation is mapped
@@ -272,15 +299,14 @@ impl L04Env {
         [p[0], p[1]]
     }
 
-    /// Starts (or restarts) logging every tick's joint targets, canonical order.
-    pub fn log_targets(&mut self) {
-        self.target_log = Some(Vec::new());
+    /// Starts (or restarts) logging every tick's joint targets and measured positions.
+    pub fn log_ticks(&mut self) {
+        self.tick_log = Some(TickLog::default());
     }
 
-    /// The targets logged since [`log_targets`](Self::log_targets), one row of
-    /// `joint count` values per tick; logging stops.
-    pub fn take_target_log(&mut self) -> Vec<f64> {
-        self.target_log.take().unwrap_or_default()
+    /// What was logged since [`log_ticks`](Self::log_ticks); logging stops.
+    pub fn take_tick_log(&mut self) -> TickLog {
+        self.tick_log.take().unwrap_or_default()
     }
 
     /// Simulator steps since the reset.
@@ -330,8 +356,9 @@ impl L04Env {
             entry.stamp_s = self.targets.header.stamp.as_secs_f64();
             entry.position.clear();
             entry.position.extend_from_slice(&self.targets.position);
-            if let Some(log) = self.target_log.as_mut() {
-                log.extend_from_slice(&self.targets.position);
+            if let Some(log) = self.tick_log.as_mut() {
+                log.targets.extend_from_slice(&self.targets.position);
+                log.measured.extend_from_slice(&self.joint_state.position);
             }
         }
         hw.step()?;
@@ -373,8 +400,7 @@ impl L04Env {
         let orientation = self.base_orientation();
         let (roll, pitch) = roll_pitch(&orientation);
         let model = self.params.robot.leg_model();
-        let q_now = &self.joint_state.position;
-        let measured = model.forward(&self.params.robot.lower_from_canonical(q_now));
+        let commanded = model.forward(&self.gait.commanded());
         // The periodic reward's pattern: the feedforward's placement at this step's phase,
         // through the IK — also when the prior is not applied (the no-prior baseline).
         let ff = self.gait_state.as_ref().and_then(|g| {
@@ -387,7 +413,7 @@ impl L04Env {
             yaw_rate_radps: l04_math::world_yaw_rate_radps(&orientation, &Vector3::from(w_body)),
             roll_pitch_rad: [roll, pitch],
             base_height_m: sim.base_position()[2],
-            leg_length_m: lengths(&measured),
+            leg_length_m: lengths(&commanded),
             leg_length_ff_m: ff.as_ref().map_or([0.0; 2], lengths),
             command: self.observer.command(),
         }

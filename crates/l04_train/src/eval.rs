@@ -8,7 +8,7 @@ use l04_math::ACTION_SIZE;
 use l04_policy::Mlp;
 
 use crate::config::Randomization;
-use crate::env::{L04Env, Termination};
+use crate::env::{L04Env, Termination, TickLog};
 use crate::trainer::TrainError;
 
 /// One evaluation run's figures.
@@ -27,6 +27,35 @@ pub struct Evaluation {
     /// Share of the joint targets' signal energy above [`HIGH_FREQUENCY_HZ`] (1 kHz targets,
     /// mean removed, mean over the joints that move).
     pub high_frequency_energy: f64,
+    /// RMS of (joint target − measured position) over the run: the lower body's hip joints
+    /// (rad) and rods (m). A PD loop made unstable by latency shows here first.
+    pub tracking_rms: TrackingRms,
+}
+
+/// RMS tracking error of the lower body, per joint kind.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct TrackingRms {
+    pub hips_rad: f64,
+    pub rods_m: f64,
+}
+
+impl TrackingRms {
+    /// From a [`TickLog`] of `robot`'s joints.
+    pub fn of(log: &TickLog, robot: &l04_params::Robot) -> Self {
+        let n = robot.joints().len();
+        let rms = |kind: l04_params::JointKind| {
+            let joints: Vec<usize> = robot.lower_indices().iter().copied().filter(|&j| robot.joints()[j].kind == kind).collect();
+            let (mut sum, mut count) = (0.0, 0usize);
+            for (t, m) in log.targets.chunks_exact(n).zip(log.measured.chunks_exact(n)) {
+                for &j in &joints {
+                    sum += (t[j] - m[j]).powi(2);
+                    count += 1;
+                }
+            }
+            (sum / count.max(1) as f64).sqrt()
+        };
+        Self { hips_rad: rms(l04_params::JointKind::Revolute), rods_m: rms(l04_params::JointKind::Prismatic) }
+    }
 }
 
 /// The paper's smoothness cut-off.
@@ -88,7 +117,7 @@ pub fn evaluate_schedule(params_dir: &Path, mjcf: &Path, model: Option<&[u8]>, s
         if i > 0 {
             env.set_command(segment.command);
         }
-        env.log_targets();
+        env.log_ticks();
         let start = env.base_xy();
         let t0 = env.time_s();
         let (mut sum, mut n, mut changes, mut fell) = ([0.0f64; 3], 0usize, 0usize, false);
@@ -117,10 +146,10 @@ pub fn evaluate_schedule(params_dir: &Path, mjcf: &Path, model: Option<&[u8]>, s
         let end = env.base_xy();
         let k = n.max(1) as f64;
         let joints = env.params().robot.joints().len();
-        let log = env.take_target_log();
+        let log = env.take_tick_log();
         let rate = f64::from(env.params().gait.params.rates.hardware_hz);
         let shares: Vec<f64> = (0..joints)
-            .filter_map(|j| energy_above(&log.iter().skip(j).step_by(joints).copied().collect::<Vec<_>>(), rate, HIGH_FREQUENCY_HZ))
+            .filter_map(|j| energy_above(&log.targets.iter().skip(j).step_by(joints).copied().collect::<Vec<_>>(), rate, HIGH_FREQUENCY_HZ))
             .collect();
         figures.push(Evaluation {
             command: segment.command,
@@ -130,6 +159,7 @@ pub fn evaluate_schedule(params_dir: &Path, mjcf: &Path, model: Option<&[u8]>, s
             drift_m: ((end[0] - start[0]).powi(2) + (end[1] - start[1]).powi(2)).sqrt(),
             mean_action_change: change / changes.max(1) as f64,
             high_frequency_energy: shares.iter().sum::<f64>() / shares.len().max(1) as f64,
+            tracking_rms: TrackingRms::of(&log, &env.params().robot),
         });
         if fell {
             break;

@@ -508,35 +508,53 @@ impl Learner {
         Ok(stats)
     }
 
-    /// The worst of `samples` states drawn uniformly in the L2 ball of radius ε around each
-    /// state (not a Gaussian, as the paper changes CAPS): ‖π(s) − π(s̃*)‖² and ‖V(s) − V(s̃*)‖².
+    /// The most policy-changing state s̃* in the L2 ball of radius ε around each state (paper
+    /// 4.3; the ball replaces CAPS's Gaussian): from a uniform draw in the ball, `search_steps`
+    /// steps of gradient ascent on ‖π(s̃) − π(s)‖² (each step ε·2.5/steps along the row's
+    /// normalised gradient, projected back into the ball). Returns ‖π(s) − π(s̃*)‖² and
+    /// ‖V(s) − V(s̃*)‖², the search itself held constant (no gradient through the choice).
     /// The privileged inputs are not perturbed (the robot does not measure them).
     #[allow(clippy::too_many_arguments)]
     fn spatial_terms(&self, o: &Tensor, privileged: &[f32], mu: &Tensor, v: &Tensor, m: usize, smooth: &SmoothnessParams, rng: &mut SeededRng) -> Result<(Tensor, Tensor)> {
-        let k = smooth.samples.max(1);
         let d = self.obs_size;
-        let mut noise = vec![0.0f32; k * m * d];
-        for row in noise.chunks_mut(d) {
+        let eps = smooth.epsilon;
+        let mut delta = vec![0.0f32; m * d];
+        for row in delta.chunks_mut(d) {
             let dir: Vec<f64> = (0..d).map(|_| rng.normal()).collect();
             let norm = dir.iter().map(|x| x * x).sum::<f64>().sqrt().max(1e-12);
             // Uniform in the ball: radius ε·u^(1/d).
-            let r = smooth.epsilon * rng.uniform().powf(1.0 / d as f64);
+            let r = eps * rng.uniform().powf(1.0 / d as f64);
             for (x, y) in row.iter_mut().zip(&dir) {
                 *x = (r * y / norm) as f32;
             }
         }
-        let noise = Tensor::from_vec(noise, (k, m, d), &self.device)?;
-        let perturbed = noise.broadcast_add(&o.unsqueeze(0)?)?.reshape((k * m, d))?;
-        let mu_p = self.actor.forward(&perturbed)?.reshape((k, m, self.act_size))?;
-        let privileged_k: Vec<f32> = (0..k).flat_map(|_| privileged.iter().copied()).collect();
-        let v_p = self.critic.forward(&self.critic_input(&perturbed, &privileged_k)?)?.reshape((k, m))?;
-        let dist = mu_p.broadcast_sub(&mu.unsqueeze(0)?)?.sqr()?.sum(D::Minus1)?; // (k, m)
-        // The worst sample of each state, chosen without a gradient through the choice.
-        let worst = dist.detach().argmax_keepdim(0)?; // (1, m)
-        let dist_worst = dist.gather(&worst, 0)?.squeeze(0)?;
-        let v_worst = v_p.gather(&worst, 0)?.squeeze(0)?;
-        let spatial = dist_worst.mean_all()?;
-        let value = (v_worst - v)?.sqr()?.mean_all()?;
+        let o_const = o.detach();
+        let mu_const = mu.detach();
+        let step = 2.5 * eps / smooth.search_steps.max(1) as f64;
+        for _ in 0..smooth.search_steps {
+            let dv = Var::from_tensor(&Tensor::from_vec(delta.clone(), (m, d), &self.device)?)?;
+            let dist = (self.actor.forward(&(&o_const + dv.as_tensor())?)? - &mu_const)?.sqr()?.sum_all()?;
+            let grads = dist.backward()?;
+            let Some(g) = grads.get(dv.as_tensor()) else { break };
+            let g = g.flatten_all()?.to_vec1::<f32>()?;
+            for (row, grow) in delta.chunks_mut(d).zip(g.chunks(d)) {
+                let gn = grow.iter().map(|x| f64::from(*x).powi(2)).sum::<f64>().sqrt();
+                if gn > 1e-12 {
+                    for (x, gx) in row.iter_mut().zip(grow) {
+                        *x += (step * f64::from(*gx) / gn) as f32;
+                    }
+                }
+                let norm = row.iter().map(|x| f64::from(*x).powi(2)).sum::<f64>().sqrt();
+                if norm > eps {
+                    row.iter_mut().for_each(|x| *x = (f64::from(*x) * eps / norm) as f32);
+                }
+            }
+        }
+        let perturbed = (&o_const + Tensor::from_vec(delta, (m, d), &self.device)?)?;
+        let mu_p = self.actor.forward(&perturbed)?;
+        let v_p = self.critic.forward(&self.critic_input(&perturbed, privileged)?)?.flatten_all()?;
+        let spatial = (mu_p - mu)?.sqr()?.sum(D::Minus1)?.mean_all()?;
+        let value = (v_p - v)?.sqr()?.mean_all()?;
         Ok((spatial, value))
     }
 }
@@ -682,7 +700,7 @@ mod tests {
     }
 
     const PPO: PpoParams = PpoParams { gamma: 0.99, lambda: 0.95, clip: 0.2, epochs: 20, minibatches: 1, learning_rate: 3e-3, desired_kl: 1.0, entropy: 0.0, value: 1.0, reward_scale: 1.0 };
-    const SMOOTH: SmoothnessParams = SmoothnessParams { temporal: 0.0, spatial: 0.0, three_policy: 0.0, value: 0.0, epsilon: 0.1, samples: 2 };
+    const SMOOTH: SmoothnessParams = SmoothnessParams { temporal: 0.0, spatial: 0.0, three_policy: 0.0, value: 0.0, epsilon: 0.1, search_steps: 3 };
 
     fn mean_at(l: &Learner, s: &[f32; 3]) -> f32 {
         l.actor.forward(&l.tensor(s, 3).unwrap()).unwrap().flatten_all().unwrap().to_vec1::<f32>().unwrap()[0]

@@ -1,7 +1,8 @@
 //! The paper's three rewards (section 4.2), as exponential kernels of the state after a
 //! policy step: velocity tracking (linear x/y, yaw rate), stability (roll, pitch), and the
-//! periodic virtual-leg-length reward (each leg's measured length follows the feedforward's
-//! periodic pattern and stays in its range). A fall ends the episode; there is no other term.
+//! periodic virtual-leg-length reward (each leg's commanded length — feedforward + the
+//! policy's feedback, as the paper defines it — follows the feedforward's periodic pattern
+//! and stays in its range). A fall ends the episode; there is no other term.
 //!
 //! Velocity tracking compares the command with the base velocity averaged over the last
 //! gait cycle ([`VelocityWindow`], `velocity_average_s`): the instantaneous velocity swings

@@ -71,8 +71,12 @@ fn sample_command(rng: &mut SeededRng, cfg: &TrainConfig) -> [f64; 3] {
     if rng.uniform() < c.zero_fraction {
         return [0.0; 3];
     }
-    let pick = |rng: &mut SeededRng, r: [f64; 2]| rng.in_interval(Interval::new(r[0], r[1]));
-    [pick(rng, c.vx_mps), pick(rng, c.vy_mps), pick(rng, c.wz_radps)]
+    let ranges = [c.vx_mps, c.vy_mps, c.wz_radps];
+    std::array::from_fn(|k| {
+        let asked = rng.uniform() < c.axis_probability[k];
+        let value = rng.in_interval(Interval::new(ranges[k][0], ranges[k][1]));
+        if asked { value } else { 0.0 }
+    })
 }
 
 impl Worker {
@@ -188,7 +192,8 @@ impl Trainer {
             let n = cfg.envs / cfg.threads + usize::from(t < cfg.envs % cfg.threads);
             let mut w = Worker { slots: Vec::new(), rng: SeededRng::new(cfg.seed.wrapping_mul(1000).wrapping_add(t as u64 + 1)), seed: cfg.seed * 1_000_000 + t as u64 * 100_000 };
             for _ in 0..n {
-                let env = L04Env::new(params_dir, model)?;
+                let mut env = L04Env::new(params_dir, model)?;
+                env.set_first_swing(Some(l04_math::FirstSwing::Random));
                 let policy_hz = f64::from(env.params().gait.params.rates.policy_hz);
                 let velocity = VelocityWindow::new(cfg.rewards.velocity_average_s, policy_hz);
                 let mut slot = Slot { env, obs: Vec::new(), privileged: Vec::new(), episode_start_s: 0.0, next_resample_s: 0.0, terms: RewardTerms::default(), steps: 0, velocity };
@@ -222,7 +227,8 @@ impl Trainer {
         let started = std::time::Instant::now();
         let bytes = self.export()?;
         let std: Vec<f32> = self.learner.log_std()?.iter().map(|v| v.exp()).collect();
-        let (cfg, leg_range) = (&self.cfg, self.leg_range);
+        let staged = self.cfg.at_iteration(self.iteration);
+        let (cfg, leg_range) = (&staged, self.leg_range);
         let level = cfg.randomization.level(self.iteration);
         let results: Vec<Result<_, TrainError>> = std::thread::scope(|scope| {
             let handles: Vec<_> = self
@@ -254,7 +260,7 @@ impl Trainer {
         let batch = merge(parts);
         stats.steps = batch.rewards.len();
         stats.collect_s = started.elapsed().as_secs_f64();
-        stats.update = self.learner.update(&batch, &self.cfg.ppo, &self.cfg.smoothness, &mut self.rng, self.iteration >= self.critic_only_until)?;
+        stats.update = self.learner.update(&batch, &staged.ppo, &staged.smoothness, &mut self.rng, self.iteration >= self.critic_only_until)?;
         stats.update_s = started.elapsed().as_secs_f64() - stats.collect_s;
         self.learner.normalizer.update(&batch.obs);
         self.learner.privileged_normalizer.update(&batch.privileged);

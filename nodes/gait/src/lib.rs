@@ -8,7 +8,7 @@
 //! a fixed delay later, so lockstep runs start on the same tick every time.
 
 use l04_math::{
-    Feedforward, FeedforwardSample, FootPlacement, GaitMode, LowPass, LowerBodyJoints, SeededRng, VirtualLegModel,
+    Feedforward, FeedforwardSample, FirstSwing, FootPlacement, GaitMode, LowPass, LowerBodyJoints, SeededRng, VirtualLegModel,
 };
 use l04_msgs::l04_msgs::{ControlMode, GaitState, JointTargets};
 use l04_params::Params;
@@ -51,6 +51,10 @@ pub struct GaitNode {
     decimation: u64,
     start_delay: u64,
     rng: SeededRng,
+    /// The reset rule (gait.yaml's `first_swing`; the trainer draws it at random).
+    first_swing: FirstSwing,
+    /// The velocity command asked last (`/cmd_vel`: vx, vy, wz), for the reset rule.
+    command: [f64; 3],
     /// Tick at which stepping starts (set when pd enters walk).
     start_at: Option<u64>,
     walking: bool,
@@ -85,11 +89,33 @@ impl GaitNode {
             decimation: u64::from(params.gait.decimation),
             start_delay: cfg.walk_start_delay_ticks,
             rng: SeededRng::new(cfg.seed),
+            first_swing: params.gait.feedforward().first_swing,
+            command: [0.0; 3],
             start_at: None,
             walking: false,
             last: None,
             ik_clamped: 0,
         }
+    }
+
+    /// The same node with another reset rule than gait.yaml's (the trainer: random, as the
+    /// paper trains, so the policy learns both starts whatever rule is deployed).
+    pub fn with_first_swing(mut self, rule: FirstSwing) -> Self {
+        self.first_swing = rule;
+        self
+    }
+
+    /// The velocity command asked (`/cmd_vel`'s vx, vy, wz): the reset rule picks the first
+    /// swing foot from it when stepping starts. A non-finite command is ignored.
+    pub fn set_command(&mut self, command: [f64; 3]) {
+        if command.iter().all(|v| v.is_finite()) {
+            self.command = command;
+        }
+    }
+
+    /// The foot to swing first, stepping starting now.
+    fn draw_first_swing(&mut self) -> l04_math::Side {
+        self.first_swing.resolve(self.command[1], self.command[2], self.rng.uniform())
     }
 
     /// The PD stage's mode: walk arms the start; anything else stands the gait down at once
@@ -149,6 +175,12 @@ impl GaitNode {
         self.walking
     }
 
+    /// The held target before the filter: IK(feedforward + residual) of the last policy step
+    /// (the paper's commanded virtual legs).
+    pub fn commanded(&self) -> l04_math::LowerBodyJoints {
+        l04_math::LowerBodyJoints::from_array(self.held)
+    }
+
     pub fn feedforward(&self) -> &Feedforward {
         &self.ff
     }
@@ -164,7 +196,7 @@ impl GaitNode {
             if self.start_at.is_some_and(|s| tick >= s) {
                 self.start_at = None;
                 self.walking = true;
-                let first = self.params.feedforward().first_swing.resolve(0.0, 0.0, self.rng.uniform());
+                let first = self.draw_first_swing();
                 self.ff.start(first);
             }
             let sample = self.ff.step(dt);

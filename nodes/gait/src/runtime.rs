@@ -3,6 +3,7 @@
 
 use std::time::{Duration, Instant};
 
+use l04_msgs::geometry_msgs::Twist;
 use l04_msgs::l04_msgs::{GaitState, JointTargets, PolicyAction};
 use l04_msgs::sensor_msgs::JointState;
 use l04_params::Params;
@@ -25,6 +26,8 @@ pub struct GaitRuntime {
     state_pub: Publisher<GaitState>,
     diagnostics: Diagnostics,
     action_sub: Subscription<PolicyAction>,
+    /// The asked velocity, for the reset rule (which foot swings first).
+    cmd_sub: Subscription<Twist>,
     expect_policy: bool,
     action_wait: Duration,
     hz: u32,
@@ -43,6 +46,7 @@ impl GaitRuntime {
             state_pub: shell.publisher("gait/state", qos::control())?,
             diagnostics: Diagnostics::new(shell.publisher("/diagnostics", qos::default())?, shell.name(), "l04/gait"),
             action_sub: shell.subscription("policy/action", qos::control())?,
+            cmd_sub: shell.subscription("cmd_vel", qos::default())?,
             expect_policy: cfg.expect_policy,
             action_wait: Duration::from_secs_f64(cfg.action_wait_s.max(0.0)),
             hz: params.gait.params.rates.hardware_hz,
@@ -52,8 +56,11 @@ impl GaitRuntime {
         })
     }
 
-    /// Applies every waiting policy action.
+    /// Applies every waiting policy action, and notes the latest velocity command.
     pub fn take_actions(&mut self) {
+        while let Ok(Some(t)) = self.cmd_sub.take() {
+            self.gait.set_command([t.linear.x, t.linear.y, t.angular.z]);
+        }
         while let Ok(Some(a)) = self.action_sub.take() {
             if self.gait.apply_action(a.gait_tick, a.action) {
                 self.actions.applied += 1;

@@ -107,3 +107,51 @@ fn an_action_applies_to_the_step_it_answers_and_leaving_walk_resets_to_the_stanc
         assert!((t - d).abs() < 1e-3, "after the reset the targets start from the stance");
     }
 }
+
+/// The foot that leaves the ground first after pd enters walk with `command` asked.
+fn first_lift(g: &mut GaitNode, p: &Params, command: [f64; 3]) -> l04_math::Side {
+    let mut targets = JointTargets::default();
+    g.set_command(command);
+    g.on_mode(&mode(ControlMode::WALK, 1));
+    let ff = p.gait.feedforward();
+    for tick in 1..2000u64 {
+        g.on_tick(tick, tick as f64 * 1e-3, &mut targets);
+        if g.walking() {
+            let phase = g.feedforward().phase();
+            if let Some(side) = l04_math::Side::BOTH.into_iter().find(|&s| ff.in_swing(s, phase)) {
+                return side;
+            }
+        }
+    }
+    panic!("no foot lifted");
+}
+
+#[test]
+fn the_reset_rule_starts_with_the_foot_the_command_moves_or_turns_to() {
+    use l04_math::Side::{Left, Right};
+    let p = params();
+    assert_eq!(p.gait.feedforward().first_swing, l04_math::FirstSwing::FromCommand, "gait.yaml's rule");
+    for (command, foot) in [
+        ([0.0, 0.0, 0.0], Left),
+        ([0.3, 0.0, 0.0], Left),
+        ([0.0, 0.2, 0.0], Left),
+        ([0.0, -0.2, 0.0], Right),
+        ([0.0, 0.0, 0.4], Left),
+        ([0.0, 0.0, -0.4], Right),
+        ([0.3, 0.0, -0.3], Right),
+        // Lateral leads a turn the other way; a non-finite command is ignored (the last stays).
+        ([0.0, 0.2, -0.4], Left),
+    ] {
+        assert_eq!(first_lift(&mut node(&p), &p, command), foot, "command {command:?}");
+    }
+    let mut g = node(&p);
+    g.set_command([0.0, -0.2, 0.0]);
+    assert_eq!(first_lift(&mut g, &p, [f64::NAN, 0.0, 0.0]), Right, "NaN command kept the last one");
+    // The trainer's rule draws both feet.
+    let draws: Vec<_> = (0..16).map(|seed| {
+        let mut g = GaitNode::new(&p, &GaitNodeParams { seed, walk_start_delay_ticks: 25, expect_policy: false, action_wait_s: 0.0, realtime: Default::default() })
+            .with_first_swing(l04_math::FirstSwing::Random);
+        first_lift(&mut g, &p, [0.0, 0.0, 0.4])
+    }).collect();
+    assert!(draws.contains(&Left) && draws.contains(&Right), "{draws:?}");
+}

@@ -1,8 +1,7 @@
 //! # policy — the exported policy at 40 Hz on the gait clock
 //!
 //! [`PolicyNode`] turns one policy step's inputs (the gait state of step T, the joint state
-//! and IMU sample of the same tick, the smoothed velocity command with the yaw trim while
-//! walking, `cmd_vel.yaw_trim`) into the observation of
+//! and IMU sample of the same tick, the smoothed velocity command) into the observation of
 //! params/policy.yaml, runs the ONNX model and maps its output to the residual foot
 //! placement, stamped with the gait tick it answers. Stale or non-finite inputs or outputs
 //! publish nothing (gait then holds feedforward + the last residual, pd falls back later).
@@ -136,14 +135,10 @@ pub struct Observer {
     joints: usize,
     obs: Vec<f64>,
     last_raw: [f64; ACTION_SIZE],
-    /// The smoothed `/cmd_vel`: what the robot is asked (the trainer's reward target).
+    /// The smoothed `/cmd_vel`: what the robot is asked, what the observation holds and the
+    /// trainer's reward target.
     command: [f64; 3],
     target: [f64; 3],
-    /// What the observation holds: `command` with the yaw trim added to wz.
-    observed: [f64; 3],
-    yaw_trim: l04_math::YawTrim,
-    /// The offline replay holds each step's recorded (observed) command: no trim on top.
-    held: bool,
     last_command_s: Option<f64>,
     last_step_s: Option<f64>,
     /// The prior's shape (the command's stride is added in [`act`](Self::act)).
@@ -171,9 +166,6 @@ impl Observer {
             last_raw: [0.0; ACTION_SIZE],
             command: [0.0; 3],
             target: [0.0; 3],
-            observed: [0.0; 3],
-            yaw_trim: l04_math::YawTrim::default(),
-            held: false,
             last_command_s: None,
             last_step_s: None,
             feedforward: *params.gait.feedforward(),
@@ -193,18 +185,11 @@ impl Observer {
         self.command
     }
 
-    /// The command the last observation held: [`command`](Self::command) with the yaw trim
-    /// (policy.yaml `cmd_vel.yaw_trim`) added to wz, within `cmd_vel.max`.
-    pub fn observed_command(&self) -> [f64; 3] {
-        self.observed
-    }
-
     /// Episode start (pd entered walk): history and last action from the current values.
     pub fn reset(&mut self) {
         self.builder.reset();
         self.last_raw = [0.0; ACTION_SIZE];
         self.turn.reset();
-        self.yaw_trim.reset();
     }
 
     /// A velocity command `[vx, vy, wz]` received at `now_s` (hardware time): clamped to the
@@ -222,7 +207,6 @@ impl Observer {
     /// Holds `command` as the smoothed command from `now_s` on (target and value alike): the
     /// offline replay gives each step the command its recorded action says it used.
     pub fn hold_command(&mut self, command: [f64; 3], now_s: f64) {
-        self.held = true;
         self.command = command;
         self.target = command;
         self.last_command_s = Some(now_s);
@@ -244,20 +228,12 @@ impl Observer {
         if q.len() != self.joints || qd.len() != self.joints || gait.feedforward_joints.len() != N {
             return Err(Skip::JointCount { found: q.len().min(qd.len()), expected: self.joints });
         }
-        let dt_s = self.advance_command(now);
+        self.advance_command(now);
         self.stepping_phase = (gait.mode != GaitState::STANDING).then_some(gait.phase);
         if self.stepping_phase.is_none() {
             self.turn.reset();
-            self.yaw_trim.reset();
         }
         let w = imu.sample.angular_velocity_radps;
-        self.observed = self.command;
-        if self.stepping_phase.is_some() && !self.held {
-            let cmd = &self.policy.params.cmd_vel;
-            let yaw_rate_radps = l04_math::world_yaw_rate_radps(&imu.sample.orientation, &w);
-            let trim = self.yaw_trim.update(&cmd.yaw_trim, self.command, yaw_rate_radps, dt_s, cmd.max_accel[2]);
-            self.observed[2] = (self.command[2] + trim).clamp(-cmd.max[2], cmd.max[2]);
-        }
         let ff: [f64; N] = std::array::from_fn(|k| gait.feedforward_joints[self.ff_slot[k]]);
         let q_lower: [f64; N] = self.lower_indices.map(|i| q[i]);
         let qd_lower: [f64; N] = self.lower_indices.map(|i| qd[i]);
@@ -270,7 +246,7 @@ impl Observer {
             joint_velocities: &qd_lower,
             phase: gait.phase,
             last_action: &self.last_raw,
-            command: self.observed,
+            command: self.command,
         };
         self.builder.build(&inputs, &mut self.obs)?;
         Ok(&self.obs)
@@ -288,7 +264,7 @@ impl Observer {
         let a = &self.policy.params.action;
         let mut residual = l04_math::observation::action_residual(raw, &a.scale, &a.clip);
         if let Some(phase) = self.stepping_phase {
-            let [vx, _, wz] = self.observed;
+            let [vx, _, wz] = self.command;
             let stride = self.feedforward.stride_at(phase, vx, wz, self.foot_lever_m);
             residual[0] += stride.left;
             residual[1] += stride.right;
@@ -298,8 +274,8 @@ impl Observer {
     }
 
     /// The command moves toward its target at most `max_accel · dt` per step; an unrenewed
-    /// command is zeroed after `timeout_s` (if set). Returns dt.
-    fn advance_command(&mut self, now: f64) -> f64 {
+    /// command is zeroed after `timeout_s` (if set).
+    fn advance_command(&mut self, now: f64) {
         let dt = self.last_step_s.map_or(0.0, |t| (now - t).clamp(0.0, 0.1));
         self.last_step_s = Some(now);
         let cmd = &self.policy.params.cmd_vel;
@@ -310,7 +286,6 @@ impl Observer {
             let step = cmd.max_accel[k] * dt;
             self.command[k] += (self.target[k] - self.command[k]).clamp(-step, step);
         }
-        dt
     }
 }
 
@@ -335,11 +310,6 @@ impl PolicyNode {
     /// The smoothed velocity command: what the robot is asked to do.
     pub fn command(&self) -> [f64; 3] {
         self.observer.command()
-    }
-
-    /// The command the last observation held (with the yaw trim).
-    pub fn observed_command(&self) -> [f64; 3] {
-        self.observer.observed_command()
     }
 
     /// Episode start (pd entered walk): history and last action from the current values.
@@ -383,7 +353,7 @@ impl PolicyNode {
         let obs = self.observer.observe(gait, joint, imu)?;
         self.mlp.run_f64(obs, &mut self.raw)?;
         let action = self.observer.act(&self.raw)?;
-        Ok(PolicyAction { header: gait.header.clone(), gait_tick: gait.tick, action, command: self.observer.observed_command() })
+        Ok(PolicyAction { header: gait.header.clone(), gait_tick: gait.tick, action, command: self.observer.command() })
     }
 }
 

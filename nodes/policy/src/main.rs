@@ -129,7 +129,6 @@ fn run(argv: Vec<String>, ros: RosArgs) -> Result<(), NodeError> {
                     ("late_inferences", stats.total_overruns.to_string()),
                     ("refused_commands", c.refused_commands.to_string()),
                     ("command", format!("{:?}", node.command())),
-                    ("observed_command", format!("{:?}", node.observed_command())),
                     ("sensor_max_age_s", max_age.to_string()),
                 ]);
             }

@@ -116,10 +116,8 @@ fn while_stepping_the_action_adds_the_commands_stride_and_turn_at_the_observed_p
     // The mapping under test, whatever gait.yaml's ratchet is set to.
     let f = &mut with_turn.gait.params.feedforward;
     (f.turn_gain, f.turn_max_rad, f.turn_fade_mps, f.turn_settle_steps) = (3.0, 0.4, 0.0, 0);
-    // Without the yaw trim, which would change the stepping node's observed command.
-    let no_trim = |p: &mut l04_params::Policy| p.params.cmd_vel.yaw_trim.gain_per_s = 0.0;
-    let (mut standing, p) = node_with_policy(with_turn.clone(), no_trim);
-    let (mut stepping, _) = node_with_policy(with_turn, no_trim);
+    let (mut standing, p) = node_with_policy(with_turn.clone(), |_| ());
+    let (mut stepping, _) = node_with_policy(with_turn, |_| ());
     let q = p.robot.default_positions();
     let qd = vec![0.0; q.len()];
     let forward = Twist { linear: Vector3 { x: 0.3, y: 0.0, z: 0.0 }, angular: Vector3 { x: 0.0, y: 0.0, z: 0.2 } };
@@ -151,36 +149,4 @@ fn while_stepping_the_action_adds_the_commands_stride_and_turn_at_the_observed_p
     }
     assert!(largest > 0.01, "the ramped command makes a stride of {largest} m");
     assert!(largest_turn > 0.01, "the ramped command makes a turn of {largest_turn} rad");
-}
-
-#[test]
-fn walking_the_observed_yaw_rate_carries_the_trim_against_an_unasked_turn() {
-    let trim = l04_math::YawTrimParams { gain_per_s: 2.0, max_radps: 0.05, min_speed_mps: 0.1 };
-    let (mut n, p) = node_with_policy(Params::load(&root().join("params")).unwrap(), |p| p.params.cmd_vel.yaw_trim = trim);
-    let q = p.robot.default_positions();
-    let qd = vec![0.0; q.len()];
-    let forward = Twist { linear: Vector3 { x: 0.3, y: 0.0, z: 0.0 }, ..Default::default() };
-    n.set_command(&forward, 0.0);
-    // The body turns left 0.2 rad/s (gyro z, upright: the world yaw rate), unasked.
-    let turning = |t: f64| StampedImu { sample: ImuSample { angular_velocity_radps: V3::new(0.0, 0.0, 0.2), ..imu(t).sample }, ..imu(t) };
-    let mut seen = Vec::new();
-    for k in 1..=40u64 {
-        let t = 0.025 * k as f64;
-        let mut g = gait((t * 1000.0).round() as u64);
-        g.mode = if k <= 2 { GaitState::STANDING } else { GaitState::STEPPING };
-        let a = n.step(&g, Some((t, &q, &qd)), Some(&turning(t))).unwrap();
-        assert_eq!(n.command()[2], 0.0, "the asked yaw rate stays the user's");
-        assert_eq!(a.command[..2], n.command()[..2]);
-        seen.push(a.command[2]);
-    }
-    // Standing: no trim. Walking: each 25 ms step asks 2.0 · 0.2 · 0.025 = 0.01 rad/s more to
-    // the right, from the step the forward command reaches 0.1 m/s (1 m/s² ramp: 0.1 s).
-    assert_eq!(seen[..4], [0.0; 4], "{seen:?}");
-    assert!(seen.windows(2).all(|w| w[1] <= w[0]), "{seen:?}");
-    assert!((seen[5] + 0.01).abs() < 1e-9 || (seen[4] + 0.01).abs() < 1e-9, "{seen:?}");
-    assert_eq!(*seen.last().unwrap(), -0.05, "bounded by max_radps");
-    // The replay holds the recorded (observed) command: no trim on top.
-    n.hold_command([0.3, 0.0, -0.05], 1.025);
-    let g = GaitState { mode: GaitState::STEPPING, ..gait(1050) };
-    assert_eq!(n.step(&g, Some((1.05, &q, &qd)), Some(&turning(1.05))).unwrap().command, [0.3, 0.0, -0.05]);
 }

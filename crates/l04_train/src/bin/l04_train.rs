@@ -106,9 +106,9 @@ fn eval(cli: &Cli, model: &std::path::Path) -> Result<(), Box<dyn std::error::Er
     };
     for e in figures {
         println!(
-            "command {:?}: walked {:.2} s{}, mean vx {:.3} m/s, vy {:.3} m/s, wz {:.3} rad/s, drift {:.2} m, mean |a_t - a_t-1| {:.4}, joint-target energy > {} Hz {:.2e}",
+            "command {:?}: walked {:.2} s{}, mean vx {:.3} m/s, vy {:.3} m/s, wz {:.3} rad/s, drift {:.2} m, mean |a_t - a_t-1| {:.4}, joint-target energy > {} Hz {:.2e}, tracking rms hips {:.4} rad rods {:.2} mm",
             e.command, e.walked_s, if e.fell { " (fell)" } else { "" }, e.mean_velocity[0], e.mean_velocity[1], e.mean_velocity[2], e.drift_m,
-            e.mean_action_change, HIGH_FREQUENCY_HZ, e.high_frequency_energy
+            e.mean_action_change, HIGH_FREQUENCY_HZ, e.high_frequency_energy, e.tracking_rms.hips_rad, 1e3 * e.tracking_rms.rods_m
         );
     }
     Ok(())
