@@ -45,14 +45,14 @@
                     shoulder_pitch_l, shoulder_roll_l, elbow_l,
                     shoulder_pitch_r, shoulder_roll_r, elbow_r]
       joints:                     # [A] all limits, gains, armature and damping
-        hip_yaw:     {type: revolute, position_min: -0.40, position_max: 0.40, velocity_max: 8.0, effort_max: 60.0, kp: 60.0, kd: 3.0, default: 0.0, armature: 0.02, damping: 0.3, split_pair: [hip_yaw_l, hip_yaw_r]}
-        hip_roll:    {type: revolute, position_min: -0.30, position_max: 0.30, velocity_max: 8.0, effort_max: 150.0, kp: 200.0, kd: 8.0, default: 0.0, armature: 0.03, damping: 0.3, split_pair: [hip_roll_l, hip_roll_r]}
-        hip_pitch_l: {type: revolute, position_min: -0.70, position_max: 0.70, velocity_max: 10.0, effort_max: 90.0, kp: 200.0, kd: 10.0, default: 0.0, armature: 0.02, damping: 0.3}
-        hip_pitch_r: {type: revolute, position_min: -0.70, position_max: 0.70, velocity_max: 10.0, effort_max: 90.0, kp: 200.0, kd: 10.0, default: 0.0, armature: 0.02, damping: 0.3}
-        rod_front_l: {type: prismatic, position_min: 0.38, position_max: 0.70, velocity_max: 1.5, effort_max: 500.0, kp: 4800.0, kd: 72.0, default: 0.58, armature: 0.3, damping: 5.0}
-        rod_back_l:  {type: prismatic, position_min: 0.38, position_max: 0.70, velocity_max: 1.5, effort_max: 500.0, kp: 4800.0, kd: 72.0, default: 0.58, armature: 0.3, damping: 5.0}
-        rod_front_r: {type: prismatic, position_min: 0.38, position_max: 0.70, velocity_max: 1.5, effort_max: 500.0, kp: 4800.0, kd: 72.0, default: 0.58, armature: 0.3, damping: 5.0}
-        rod_back_r:  {type: prismatic, position_min: 0.38, position_max: 0.70, velocity_max: 1.5, effort_max: 500.0, kp: 4800.0, kd: 72.0, default: 0.58, armature: 0.3, damping: 5.0}
+        hip_yaw:     {type: revolute, position_min: -0.40, position_max: 0.40, velocity_max: 8.0, effort_max: 60.0, kp: 120.0, kd: 3.0, default: 0.0, armature: 0.02, damping: 0.3, split_pair: [hip_yaw_l, hip_yaw_r]}
+        hip_roll:    {type: revolute, position_min: -0.30, position_max: 0.30, velocity_max: 8.0, effort_max: 150.0, kp: 400.0, kd: 8.0, default: 0.0, armature: 0.03, damping: 0.3, split_pair: [hip_roll_l, hip_roll_r]}
+        hip_pitch_l: {type: revolute, position_min: -0.70, position_max: 0.70, velocity_max: 10.0, effort_max: 90.0, kp: 400.0, kd: 10.0, default: 0.0, armature: 0.02, damping: 0.3}
+        hip_pitch_r: {type: revolute, position_min: -0.70, position_max: 0.70, velocity_max: 10.0, effort_max: 90.0, kp: 400.0, kd: 10.0, default: 0.0, armature: 0.02, damping: 0.3}
+        rod_front_l: {type: prismatic, position_min: 0.38, position_max: 0.70, velocity_max: 1.5, effort_max: 500.0, kp: 60000.0, kd: 600.0, default: 0.58, armature: 0.3, damping: 5.0}
+        rod_back_l:  {type: prismatic, position_min: 0.38, position_max: 0.70, velocity_max: 1.5, effort_max: 500.0, kp: 60000.0, kd: 600.0, default: 0.58, armature: 0.3, damping: 5.0}
+        rod_front_r: {type: prismatic, position_min: 0.38, position_max: 0.70, velocity_max: 1.5, effort_max: 500.0, kp: 60000.0, kd: 600.0, default: 0.58, armature: 0.3, damping: 5.0}
+        rod_back_r:  {type: prismatic, position_min: 0.38, position_max: 0.70, velocity_max: 1.5, effort_max: 500.0, kp: 60000.0, kd: 600.0, default: 0.58, armature: 0.3, damping: 5.0}
         head_yaw:    {type: revolute, position_min: -1.00, position_max: 1.00, velocity_max: 5.0, effort_max: 10.0, kp: 20.0, kd: 0.5, default: 0.0, armature: 0.005, damping: 0.1}
         head_pitch:  {type: revolute, position_min: -0.50, position_max: 0.50, velocity_max: 5.0, effort_max: 10.0, kp: 20.0, kd: 0.5, default: 0.0, armature: 0.005, damping: 0.1}
         shoulder_pitch_l: {type: revolute, position_min: -2.00, position_max: 2.00, velocity_max: 6.0, effort_max: 30.0, kp: 40.0, kd: 1.0, default: 0.0, armature: 0.01, damping: 0.2}

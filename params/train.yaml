@@ -11,11 +11,12 @@ l04_train:
     episode_s: 20.0
     commands:
       vx_mps: [-0.35, 0.55]
-      vy_mps: [-0.25, 0.25]
+      vy_mps: [-0.2, 0.2]
       wz_radps: [-0.6, 0.6]         # policy.yaml's cmd_vel.max clamps what a user asks to the trained range
-      axis_probability: [0.6, 0.35, 0.5]   # each axis asked independently: sideways-only and in-place turns are common
+      axis_probability: [0.6, 0.25, 0.5]   # each axis asked independently: sideways-only and in-place turns are common
       resample_s: 5.0
-      zero_fraction: 0.15         # and zero when no axis is drawn: ~26 % of commands are zero (stepping in place)
+      zero_fraction: 1.0          # balance first: only zero commands until the first stage (then 0.15, and zero
+                                  # when no axis is drawn: ~26 % of commands are zero, stepping in place)
     network:
       hidden: [128, 128]
       elu_alpha: 1.0
@@ -47,12 +48,13 @@ l04_train:
       epsilon: 0.1                # L2 ball radius in normalised observation units
       search_steps: 3            # projected gradient ascent for the worst case in the ball (paper 4.3)
     randomization:                # per episode: the simulator's physics and fake_hw's driver model
-      curriculum_iterations: [150, 450]  # nominal until the first, full ranges from the second
+      curriculum_iterations: [200, 600]  # nominal until the first, full ranges from the second
       friction: [0.5, 1.25]
       link_mass: [0.9, 1.1]       # each body's mass and inertia, independently
       base_com_offset_m: 0.02     # ± per axis
-      actuation_latency_ticks: [0, 8]    # ms from command to torque: the widest range robot.yaml's walking gains keep
-                                         # stable (tools/delay_gains.py: at 10 ms the swing rods and hips oscillate)
+      actuation_latency_ticks: [0, 2]    # ms from command to torque: robot.yaml's gains are stable to 2 ms (3 ms marginal,
+                                         # tools/delay_gains.py); softer rods that survive 8 ms learned no balance in 500 k
+                                         # steps (docs/training.md, "Gains and actuation delay")
       motor_strength: [0.9, 1.1]
       imu_gyro_noise_radps: 0.02
       imu_gyro_bias_radps: 0.02
@@ -61,5 +63,6 @@ l04_train:
       push_force_n: 60.0
       push_duration_s: 0.1
     stages:                       # the recipe's later stages: from an iteration on these replace the values above
-      - {from_iteration: 400, linear_sigma: 0.01, yaw_sigma: 0.05}
-      - {from_iteration: 800, linear_sigma: 0.005, yaw_sigma: 0.03}
+      - {from_iteration: 120, zero_fraction: 0.15}
+      - {from_iteration: 600, linear_sigma: 0.01, yaw_sigma: 0.05}
+      - {from_iteration: 900, linear_sigma: 0.005, yaw_sigma: 0.03}

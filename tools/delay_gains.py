@@ -5,8 +5,8 @@ none`), stepping in place, for each gain set x delay, on the ground and on the f
 
     tools/delay_gains.py [--seconds 10] [--delays 0 2 4 6 8 10] [--set NAME HIP_KP HIP_KD ROD_KP ROD_KD ...]
 
-A gain set scales robot.yaml's kp and kd of the hip joints and of the rods (1 1 1 1 = as
-committed); each run uses a params copy in a temporary directory, the delay is train.yaml's
+A gain set scales the kp and kd of the hip joints and of the rods of a robot.yaml (--robot,
+default params/robot.yaml; 1 1 1 1 = as it is); each run uses a params copy in a temporary directory, the delay is train.yaml's
 `actuation_latency_ticks` pinned to one value (every other randomisation off). Prints one row
 per gain set: on the ground, seconds walked before the fall (the prior alone cannot balance:
 it falls in a few seconds whatever the delay, so a fall much earlier than at 0 ms is the loop);
@@ -75,13 +75,14 @@ def main():
     ap.add_argument("--delays", type=int, nargs="+", default=[0, 2, 4, 6, 8, 10])
     ap.add_argument("--set", nargs=5, action="append", metavar=("NAME", "HIP_KP", "HIP_KD", "ROD_KP", "ROD_KD"))
     ap.add_argument("--binary", default=os.path.join(ROOT, "target/release/l04-train"))
+    ap.add_argument("--robot", default=os.path.join(ROOT, "params/robot.yaml"), help="the robot.yaml whose gains the sets scale")
     args = ap.parse_args()
     sets = args.set or [["committed", 1, 1, 1, 1]]
     with tempfile.TemporaryDirectory() as tmp:
         header = "| gains (hip kp, kd; rod kp, kd: x robot.yaml) | where | " + " | ".join(f"{d} ms" for d in args.delays) + " |"
         print(header)
         print("|" + "---|" * (2 + len(args.delays)))
-        robot = open(os.path.join(ROOT, "params/robot.yaml")).read()
+        robot = open(args.robot).read()
         for name, *scales in sets:
             scales = [float(s) for s in scales]
             for rig in (False, True):

@@ -92,37 +92,3 @@ fn contract_without_the_ratchet() -> BTreeMap<String, String> {
     params.gait.params.feedforward.turn_max_rad = 0.0;
     policy.contract(&params.robot, &params.gait)
 }
-
-#[test]
-fn a_restamp_redeclares_the_prior_only_and_keeps_the_weights_and_the_record() {
-    use l04_policy::contract::{RESTAMP_NOTE_KEY, RestampError, TRAINED_FEEDFORWARD_KEY, restamp};
-    let (contract, n) = expected();
-    let old = contract_without_the_ratchet();
-    assert_ne!(old["l04.feedforward"], contract["l04.feedforward"], "params/ turn the ratchet on: the test could not fail");
-    let bytes = std::fs::read(root().join("crates/l04_policy/tests/fixtures/policy_40x6.onnx")).unwrap();
-    let mut model = ModelProto::decode(bytes.as_slice()).unwrap();
-    model.metadata_props = old.iter().map(|(k, v)| StringStringEntryProto { key: k.clone(), value: v.clone() }).collect();
-    let trained = model.encode_to_vec();
-    assert!(check(&Mlp::from_bytes(&trained).unwrap(), &contract, n, 6).is_err(), "refused as trained");
-
-    let stamped = restamp(&trained, &contract, n, 6, "measured: 0.43 rad/s").unwrap();
-    let (mut a, mut b) = (Mlp::from_bytes(&trained).unwrap(), Mlp::from_bytes(&stamped).unwrap());
-    assert_eq!(check(&b, &contract, n, 6), Ok(ContractStatus::Matches));
-    assert_eq!(b.metadata[TRAINED_FEEDFORWARD_KEY], old["l04.feedforward"]);
-    assert_eq!(b.metadata[RESTAMP_NOTE_KEY], "measured: 0.43 rad/s");
-    let obs: Vec<f32> = (0..n).map(|k| (k as f32 * 0.37).sin()).collect();
-    let (mut ya, mut yb) = ([0.0f32; 6], [0.0f32; 6]);
-    a.run(&obs, &mut ya).unwrap();
-    b.run(&obs, &mut yb).unwrap();
-    assert_eq!(ya, yb, "the weights are untouched");
-    assert_eq!(restamp(&stamped, &contract, n, 6, "again"), Err(RestampError::AlreadyMatches));
-
-    // Any other difference is refused: a re-stamp cannot hide a changed joint order.
-    let mut swapped = old.clone();
-    swapped.insert("l04.joint_order".into(), old["l04.joint_order"].replacen("rod_front_l,rod_back_l", "rod_back_l,rod_front_l", 1));
-    model.metadata_props = swapped.iter().map(|(k, v)| StringStringEntryProto { key: k.clone(), value: v.clone() }).collect();
-    let err = restamp(&model.encode_to_vec(), &contract, n, 6, "no").unwrap_err();
-    assert!(matches!(&err, RestampError::Other(ContractError::Mismatch { key, .. }) if key == "l04.joint_order"), "{err}");
-    // Without a contract there is nothing to re-declare.
-    assert_eq!(restamp(&bytes, &contract, n, 6, "no"), Err(RestampError::NoContract));
-}

@@ -374,6 +374,18 @@ impl L04Sim {
         self.world_to_paper([0, 1, 2].map(|i| 0.5 * (front[i] + back[i])))
     }
 
+    /// How high a leg's lower rod tip is above the floor plane z = 0: its sphere's lowest
+    /// point (m; valid after kinematics or a step). ~0 on the ground, the clearance in a swing.
+    pub fn rod_tip_clearance_m(&self, side: Side) -> f64 {
+        let (xpos, size) = (self.data.geom_xpos(), self.data.model().geom_size());
+        self.rod_tips[side].iter().map(|&g| xpos[g][2] - size[g][0]).fold(f64::INFINITY, f64::min)
+    }
+
+    /// The robot's mass (kg), with the physics variation in force.
+    pub fn total_mass_kg(&self) -> f64 {
+        self.data.model().body_mass().iter().sum()
+    }
+
     /// A force (N, world frame) on the base's centre of mass until changed; zero to release.
     pub fn set_base_force(&mut self, force_world_n: [f64; 3]) {
         let f = &mut self.data.xfrc_applied_mut()[self.base_body];

@@ -68,18 +68,23 @@ pub struct StepState {
     pub command: [f64; 3],
 }
 
-/// Every tick's joint targets (pd's input) and the measured joint positions pd saw with them,
-/// canonical order, one row of `joint count` values per tick each.
+/// Every tick's joint targets (pd's input) and the measured joint positions pd saw with them
+/// (canonical order, one row of `joint count` values per tick each), the rod tips' height
+/// above the floor (left, right) and the mechanical power pd's efforts put in, Σ|τ·q̇| (W).
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct TickLog {
     pub targets: Vec<f64>,
     pub measured: Vec<f64>,
+    pub clearance_m: Vec<[f64; 2]>,
+    pub power_w: Vec<f64>,
 }
 
 pub struct L04Env {
     params: Params,
     policy: Policy,
     hw_cfg: FakeHwParams,
+    /// fake_hw.yaml as loaded: the nominal driver model ([`nominal`](Self::nominal)).
+    hw_nominal: FakeHwParams,
     /// The physics of the next reset (see [`L04Env::randomize`]).
     physics: l04_sim::PhysicsVariation,
     bridge_cfg: BridgeParams,
@@ -156,6 +161,7 @@ impl L04Env {
             tick_log: None,
             params,
             policy,
+            hw_nominal: hw_cfg.clone(),
             hw_cfg,
             physics: l04_sim::PhysicsVariation::default(),
             bridge_cfg,
@@ -179,22 +185,7 @@ impl L04Env {
     /// Starts an episode from the stand keyframe with `seed` (gait's first swing draw);
     /// runs until the first policy step of the walk and returns its observation.
     pub fn reset(&mut self, seed: u64, command: [f64; 3]) -> Result<&[f64], EnvError> {
-        // fake_hw's start (its own reset of the simulator), then fresh nodes.
-        let mut sim = self.hw.take().expect("present outside reset").into_sim();
-        sim.set_physics(&self.physics)?;
-        self.hw = Some(FakeHardware::new(sim, &self.params, &self.hw_cfg)?);
-        self.bridge = Bridge::new(&self.params, self.bridge_cfg.clone());
-        let gait = GaitNode::new(&self.params, &GaitNodeParams { seed, ..self.gait_cfg.clone() });
-        self.gait = match self.first_swing {
-            Some(rule) => gait.with_first_swing(rule),
-            None => gait,
-        };
-        self.gait.set_command(command);
-        self.pd = PdNode::new(&self.params, self.pd_cfg.clone())?;
-        self.observer = Observer::new(&self.params, self.policy.clone());
-        self.last_target = None;
-        self.pd_imu = None;
-        self.gait_state = None;
+        self.restart(seed, command, &self.pd_cfg.clone())?;
         self.observer.set_command(command, 0.0);
         self.observer.reset();
         const MAX_WARMUP: u64 = 500;
@@ -207,6 +198,47 @@ impl L04Env {
             }
         }
         Err(EnvError::NoWalk(MAX_WARMUP))
+    }
+
+    /// fake_hw's start (its own reset of the simulator with the drawn physics), then fresh
+    /// nodes, pd configured by `pd_cfg`.
+    fn restart(&mut self, seed: u64, command: [f64; 3], pd_cfg: &PdParams) -> Result<(), EnvError> {
+        let mut sim = self.hw.take().expect("present outside reset").into_sim();
+        sim.set_physics(&self.physics)?;
+        self.hw = Some(FakeHardware::new(sim, &self.params, &self.hw_cfg)?);
+        self.bridge = Bridge::new(&self.params, self.bridge_cfg.clone());
+        let gait = GaitNode::new(&self.params, &GaitNodeParams { seed, ..self.gait_cfg.clone() });
+        self.gait = match self.first_swing {
+            Some(rule) => gait.with_first_swing(rule),
+            None => gait,
+        };
+        self.gait.set_command(command);
+        self.pd = PdNode::new(&self.params, pd_cfg.clone())?;
+        self.observer = Observer::new(&self.params, self.policy.clone());
+        self.last_target = None;
+        self.pd_imu = None;
+        self.gait_state = None;
+        Ok(())
+    }
+
+    /// Starts an episode standing: pd holds the default pose (stand mode, no ramp: the stand
+    /// keyframe), gait and the policy stay out. Step it with [`tick_standing`](Self::tick_standing).
+    pub fn reset_standing(&mut self, seed: u64) -> Result<(), EnvError> {
+        let pd_cfg = PdParams { startup_mode: StartupMode::Stand, ..self.pd_cfg.clone() };
+        self.restart(seed, [0.0; 3], &pd_cfg)
+    }
+
+    /// One 1 kHz tick standing; false once pd left stand (its fall detector) or the base sank
+    /// below the fall height.
+    pub fn tick_standing(&mut self) -> Result<bool, EnvError> {
+        self.tick_once()?;
+        Ok(self.pd.mode() == Mode::Stand && self.hw().sim().base_position()[2] >= self.min_base_height_m)
+    }
+
+    /// The pushes of the next episodes (fake_hw's driver model: world-frame forces on the
+    /// base), instead of [`randomize`](Self::randomize)'s draw.
+    pub fn set_pushes(&mut self, pushes: Vec<l04_fake_hw::Push>) {
+        self.hw_cfg.pushes = pushes;
     }
 
     /// Draws this episode's physics (friction, link masses, base COM) and hardware (latency,
@@ -237,6 +269,13 @@ impl L04Env {
                 force_n: [r.push_force_n * angle.cos(), r.push_force_n * angle.sin(), 0.0],
             });
         }
+    }
+
+    /// The next episodes on nominal physics and fake_hw.yaml's driver model (undoing
+    /// [`randomize`](Self::randomize) and [`set_pushes`](Self::set_pushes)).
+    pub fn nominal(&mut self) {
+        self.physics = l04_sim::PhysicsVariation::default();
+        self.hw_cfg = self.hw_nominal.clone();
     }
 
     /// A new command target (the observation's command ramps to it at policy.yaml's rate;
@@ -314,6 +353,11 @@ impl L04Env {
         self.hw().tick()
     }
 
+    /// The robot's mass in this episode's physics (kg).
+    pub fn total_mass_kg(&self) -> f64 {
+        self.hw().sim().total_mass_kg()
+    }
+
     /// Simulated time (s).
     pub fn time_s(&self) -> f64 {
         self.hw().time_s()
@@ -359,6 +403,9 @@ impl L04Env {
             if let Some(log) = self.tick_log.as_mut() {
                 log.targets.extend_from_slice(&self.targets.position);
                 log.measured.extend_from_slice(&self.joint_state.position);
+                let sim = hw.sim();
+                log.clearance_m.push([sim.rod_tip_clearance_m(l04_math::Side::Left), sim.rod_tip_clearance_m(l04_math::Side::Right)]);
+                log.power_w.push(self.efforts.effort.iter().zip(&self.joint_state.velocity).map(|(t, v)| (t * v).abs()).sum());
             }
         }
         hw.step()?;

@@ -30,6 +30,31 @@ pub struct Evaluation {
     /// RMS of (joint target − measured position) over the run: the lower body's hip joints
     /// (rad) and rods (m). A PD loop made unstable by latency shows here first.
     pub tracking_rms: TrackingRms,
+    /// Standard deviation of the yaw rate's 1 s means (rad/s): a heading that swings walking
+    /// straight shows here, not in the mean.
+    pub yaw_rate_1s_std: f64,
+    /// Mean over gait cycles and legs of a leg's highest rod-tip clearance in the cycle (m).
+    pub foot_clearance_m: f64,
+    /// Mechanical energy Σ|τ·q̇| per weight and distance walked (dimensionless; NaN below
+    /// 0.5 m walked).
+    pub cost_of_transport: f64,
+}
+
+/// The standard deviation of `values`' means over consecutive windows of `window` (none for
+/// fewer than two windows).
+fn window_mean_std(values: &[f64], window: usize) -> Option<f64> {
+    let means: Vec<f64> = values.chunks_exact(window.max(1)).map(|c| c.iter().sum::<f64>() / c.len() as f64).collect();
+    if means.len() < 2 {
+        return None;
+    }
+    let mean = means.iter().sum::<f64>() / means.len() as f64;
+    Some((means.iter().map(|m| (m - mean).powi(2)).sum::<f64>() / (means.len() - 1) as f64).sqrt())
+}
+
+/// Mean over consecutive windows of `window` ticks and both legs of the highest clearance.
+fn apex_clearance(clearance: &[[f64; 2]], window: usize) -> f64 {
+    let apexes: Vec<f64> = clearance.chunks_exact(window.max(1)).flat_map(|c| [0, 1].map(|k| c.iter().map(|h| h[k]).fold(f64::NEG_INFINITY, f64::max))).collect();
+    apexes.iter().sum::<f64>() / apexes.len().max(1) as f64
 }
 
 /// RMS tracking error of the lower body, per joint kind.
@@ -103,11 +128,17 @@ pub struct Segment {
 /// push) from `seed`.
 pub fn evaluate_schedule(params_dir: &Path, mjcf: &Path, model: Option<&[u8]>, schedule: &[Segment], seed: u64, physics: Option<&Randomization>) -> Result<Vec<Evaluation>, TrainError> {
     let mut env = L04Env::new(params_dir, mjcf)?;
+    let mut mlp = model.map(Mlp::from_bytes).transpose()?;
+    run_schedule(&mut env, mlp.as_mut(), schedule, seed, physics)
+}
+
+/// [`evaluate_schedule`] on an env already made (its physics and pushes as `physics` draws
+/// them, else as [`L04Env::nominal`] or [`L04Env::set_pushes`] left them).
+pub fn run_schedule(env: &mut L04Env, mut mlp: Option<&mut Mlp>, schedule: &[Segment], seed: u64, physics: Option<&Randomization>) -> Result<Vec<Evaluation>, TrainError> {
     if let Some(r) = physics {
         let total_s: f64 = schedule.iter().map(|s| s.seconds).sum();
         env.randomize(r, &mut l04_math::SeededRng::new(seed), total_s);
     }
-    let mut mlp = model.map(Mlp::from_bytes).transpose()?;
     let first = schedule.first().map_or([0.0; 3], |s| s.command);
     let mut obs: Vec<f32> = env.reset(seed, first)?.iter().map(|&v| v as f32).collect();
     let mut out = [0.0f32; ACTION_SIZE];
@@ -121,9 +152,10 @@ pub fn evaluate_schedule(params_dir: &Path, mjcf: &Path, model: Option<&[u8]>, s
         let start = env.base_xy();
         let t0 = env.time_s();
         let (mut sum, mut n, mut changes, mut fell) = ([0.0f64; 3], 0usize, 0usize, false);
+        let mut yaw_rates = Vec::new();
         let mut change = 0.0f64;
         while env.time_s() - t0 < segment.seconds {
-            if let Some(m) = mlp.as_mut() {
+            if let Some(m) = mlp.as_deref_mut() {
                 m.run(&obs, &mut out)?;
             }
             if let Some(p) = previous {
@@ -136,6 +168,7 @@ pub fn evaluate_schedule(params_dir: &Path, mjcf: &Path, model: Option<&[u8]>, s
             sum[0] += s.velocity_xy_mps[0];
             sum[1] += s.velocity_xy_mps[1];
             sum[2] += s.yaw_rate_radps;
+            yaw_rates.push(s.yaw_rate_radps);
             n += 1;
             if done == Some(Termination::Fall) {
                 fell = true;
@@ -145,6 +178,9 @@ pub fn evaluate_schedule(params_dir: &Path, mjcf: &Path, model: Option<&[u8]>, s
         }
         let end = env.base_xy();
         let k = n.max(1) as f64;
+        let drift_m = ((end[0] - start[0]).powi(2) + (end[1] - start[1]).powi(2)).sqrt();
+        let policy_hz = f64::from(env.params().gait.params.rates.policy_hz);
+        let cycle_ticks = (env.params().gait.feedforward().period_s * f64::from(env.params().gait.params.rates.hardware_hz)).round() as usize;
         let joints = env.params().robot.joints().len();
         let log = env.take_tick_log();
         let rate = f64::from(env.params().gait.params.rates.hardware_hz);
@@ -156,10 +192,17 @@ pub fn evaluate_schedule(params_dir: &Path, mjcf: &Path, model: Option<&[u8]>, s
             walked_s: env.time_s() - t0,
             fell,
             mean_velocity: [sum[0] / k, sum[1] / k, sum[2] / k],
-            drift_m: ((end[0] - start[0]).powi(2) + (end[1] - start[1]).powi(2)).sqrt(),
+            drift_m,
             mean_action_change: change / changes.max(1) as f64,
             high_frequency_energy: shares.iter().sum::<f64>() / shares.len().max(1) as f64,
             tracking_rms: TrackingRms::of(&log, &env.params().robot),
+            yaw_rate_1s_std: window_mean_std(&yaw_rates, policy_hz.round() as usize).unwrap_or(f64::NAN),
+            foot_clearance_m: apex_clearance(&log.clearance_m, cycle_ticks),
+            cost_of_transport: if drift_m >= 0.5 {
+                log.power_w.iter().sum::<f64>() / rate / (env.total_mass_kg() * 9.81 * drift_m)
+            } else {
+                f64::NAN
+            },
         });
         if fell {
             break;

@@ -9,6 +9,7 @@
 //! of k−1. Nothing of the control path is re-implemented here.
 
 pub mod adam;
+pub mod benchmark;
 pub mod config;
 pub mod curves;
 pub mod env;

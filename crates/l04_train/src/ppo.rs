@@ -516,6 +516,17 @@ impl Learner {
     /// The privileged inputs are not perturbed (the robot does not measure them).
     #[allow(clippy::too_many_arguments)]
     fn spatial_terms(&self, o: &Tensor, privileged: &[f32], mu: &Tensor, v: &Tensor, m: usize, smooth: &SmoothnessParams, rng: &mut SeededRng) -> Result<(Tensor, Tensor)> {
+        let perturbed = self.worst_in_ball(o, mu, m, smooth, rng)?;
+        let mu_p = self.actor.forward(&perturbed)?;
+        let v_p = self.critic.forward(&self.critic_input(&perturbed, privileged)?)?.flatten_all()?;
+        let spatial = (mu_p - mu)?.sqr()?.sum(D::Minus1)?.mean_all()?;
+        let value = (v_p - v)?.sqr()?.mean_all()?;
+        Ok((spatial, value))
+    }
+
+    /// The search of [`spatial_terms`](Self::spatial_terms): s̃* for each of the `m` rows of
+    /// `o` (the actor's output there: `mu`), a constant.
+    fn worst_in_ball(&self, o: &Tensor, mu: &Tensor, m: usize, smooth: &SmoothnessParams, rng: &mut SeededRng) -> Result<Tensor> {
         let d = self.obs_size;
         let eps = smooth.epsilon;
         let mut delta = vec![0.0f32; m * d];
@@ -550,12 +561,7 @@ impl Learner {
                 }
             }
         }
-        let perturbed = (&o_const + Tensor::from_vec(delta, (m, d), &self.device)?)?;
-        let mu_p = self.actor.forward(&perturbed)?;
-        let v_p = self.critic.forward(&self.critic_input(&perturbed, privileged)?)?.flatten_all()?;
-        let spatial = (mu_p - mu)?.sqr()?.sum(D::Minus1)?.mean_all()?;
-        let value = (v_p - v)?.sqr()?.mean_all()?;
-        Ok((spatial, value))
+        o_const + Tensor::from_vec(delta, (m, d), &self.device)?
     }
 }
 
@@ -610,6 +616,29 @@ mod tests {
         std::fs::remove_file(dir.join("optimizer.safetensors")).unwrap();
         assert_eq!(b.load(&dir).unwrap(), Restored::WithoutOptimizer);
         let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn the_searched_worst_case_changes_the_policy_more_than_a_random_draw_and_stays_in_the_ball() {
+        let l = Learner::new(6, 0, 3, &net(&[16, 16], -1.0, 1.0), 1e-3, 3).unwrap();
+        let mut rng = SeededRng::new(9);
+        let m = 64;
+        let rows: Vec<f32> = (0..m * 6).map(|_| rng.normal() as f32).collect();
+        let o = l.tensor(&rows, 6).unwrap();
+        let mu = l.actor.forward(&o).unwrap();
+        let v = l.critic.forward(&o).unwrap().flatten_all().unwrap();
+        let spatial = |steps: usize, eps: f64| {
+            let smooth = SmoothnessParams { spatial: 1.0, value: 1.0, epsilon: eps, search_steps: steps, ..SMOOTH };
+            let (s, _) = l.spatial_terms(&o, &[], &mu, &v, m, &smooth, &mut SeededRng::new(4)).unwrap();
+            f64::from(s.to_scalar::<f32>().unwrap())
+        };
+        let (random, searched) = (spatial(0, 0.1), spatial(5, 0.1));
+        assert!(searched > 2.0 * random, "searched {searched} vs a random draw {random}");
+        // Every searched state lies in the ball (the 5 steps of 0.05 would leave it unprojected).
+        let smooth = SmoothnessParams { epsilon: 0.1, search_steps: 5, ..SMOOTH };
+        let found = l.worst_in_ball(&o, &mu, m, &smooth, &mut SeededRng::new(4)).unwrap();
+        let radii = (found - &o).unwrap().sqr().unwrap().sum(D::Minus1).unwrap().sqrt().unwrap().to_vec1::<f32>().unwrap();
+        assert!(radii.iter().all(|r| *r <= 0.1 + 1e-5) && radii.iter().any(|r| *r > 0.099), "{radii:?}");
     }
 
     #[test]

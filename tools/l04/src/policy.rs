@@ -16,20 +16,6 @@ pub enum PolicyCommand {
     Contract,
     /// One action row per observation row: CSV in (FILE or - for stdin), CSV out.
     Eval(EvalArgs),
-    /// Re-declare the prior a trained model is deployed with (gait.yaml's feedforward), after
-    /// measuring the policy with it: weights untouched, only `l04.feedforward` may change, the
-    /// trained value and the note kept under `provenance.*`.
-    Restamp(RestampArgs),
-}
-
-#[derive(Args)]
-pub struct RestampArgs {
-    model: PathBuf,
-    #[arg(long)]
-    out: PathBuf,
-    /// Why, and what was measured (kept in the model).
-    #[arg(long)]
-    note: String,
 }
 
 #[derive(Args)]
@@ -52,8 +38,6 @@ pub enum PolicyCliError {
     Io { path: PathBuf, source: std::io::Error },
     #[error("observation row {row}: {problem}")]
     Row { row: usize, problem: String },
-    #[error(transparent)]
-    Restamp(#[from] l04_policy::contract::RestampError),
 }
 
 pub fn run(params: &Params, dir: &std::path::Path, command: PolicyCommand) -> Result<(), PolicyCliError> {
@@ -82,15 +66,6 @@ pub fn run(params: &Params, dir: &std::path::Path, command: PolicyCommand) -> Re
                     mlp.input_size, mlp.output_size
                 ),
             }
-            Ok(())
-        }
-        PolicyCommand::Restamp(args) => {
-            let read = |path: &PathBuf| std::fs::read(path).map_err(|source| PolicyCliError::Io { path: path.clone(), source });
-            let bytes = read(&args.model)?;
-            let stamped = l04_policy::contract::restamp(&bytes, &contract, policy.observation.size(), ACTION_SIZE, &args.note)?;
-            std::fs::write(&args.out, &stamped).map_err(|source| PolicyCliError::Io { path: args.out.clone(), source })?;
-            let was = &Mlp::from_bytes(&bytes)?.metadata[l04_policy::contract::RESTAMPABLE];
-            println!("{}: l04.feedforward\n  was {was}\n  now {}", args.out.display(), contract[l04_policy::contract::RESTAMPABLE]);
             Ok(())
         }
         PolicyCommand::Eval(args) => {

@@ -67,6 +67,24 @@ struct Cli {
     /// and bias, maybe a push) instead of nominal physics.
     #[arg(long, value_name = "LEVEL", value_parser = parse_level)]
     randomize: Option<f64>,
+    /// Do not train: run the policy benchmark on this exported policy (the nominal command
+    /// grid with its bands, randomised physics, pushes, observation noise, sim2sim) and print
+    /// the table; minutes on two cores.
+    #[arg(long, value_name = "ONNX", conflicts_with = "eval")]
+    benchmark: Option<PathBuf>,
+    /// With --benchmark: seeded draws of the randomisation per command (a quarter as many
+    /// for the observation noise).
+    #[arg(long, default_value_t = 64)]
+    draws: u64,
+    /// With --benchmark: MJCF variants for the sim2sim cases (repeatable).
+    #[arg(long, value_name = "MJCF")]
+    sim2sim: Vec<PathBuf>,
+    /// With --benchmark: also write every case as CSV here.
+    #[arg(long, value_name = "FILE")]
+    csv: Option<PathBuf>,
+    /// With --benchmark: worker threads.
+    #[arg(long, default_value_t = 2)]
+    threads: usize,
 }
 
 fn parse_level(s: &str) -> Result<f64, String> {
@@ -125,9 +143,32 @@ fn main() -> ExitCode {
     }
 }
 
+fn benchmark(cli: &Cli, model: &std::path::Path) -> Result<(), Box<dyn std::error::Error + Send + Sync>> {
+    use l04_train::benchmark::{Plan, csv, table};
+    let bytes = std::fs::read(model)?;
+    let plan = Plan {
+        params_dir: cli.params_dir.clone(),
+        models: std::iter::once(cli.model.clone()).chain(cli.sim2sim.iter().cloned()).collect(),
+        randomization: TrainConfig::load(&cli.config)?.randomization.at_level(1.0),
+        draws: cli.draws,
+        threads: cli.threads,
+    };
+    let started = std::time::Instant::now();
+    let outcomes = plan.run(&bytes)?;
+    print!("{}", table(&outcomes, cli.draws));
+    println!("{} cases in {:.0} s", outcomes.len(), started.elapsed().as_secs_f64());
+    if let Some(path) = &cli.csv {
+        std::fs::write(path, csv(&outcomes))?;
+    }
+    Ok(())
+}
+
 fn run(cli: Cli) -> Result<(), Box<dyn std::error::Error + Send + Sync>> {
     if let Some(model) = &cli.eval {
         return eval(&cli, model);
+    }
+    if let Some(model) = &cli.benchmark {
+        return benchmark(&cli, model);
     }
     let mut cfg = TrainConfig::load(&cli.config)?;
     if let Some(n) = cli.iterations {
