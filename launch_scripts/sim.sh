@@ -80,7 +80,7 @@ if [[ -f "$model" ]]; then
     [[ $pacing == lockstep ]] && action_wait=0.05
     start_node policy "$bin/policy" --ros-args -p "model_file:=$model" -p "input_wait_s:=$input_wait"
     gait_args=(expect_policy:=true "action_wait_s:=$action_wait")
-    policy_timeout=0.5
+    policy_timeout=0.2
 else
     echo "no $model: no policy node; the robot stands (walking needs the policy)"
     startup=stand

@@ -6,3 +6,5 @@ gait:
     walk_start_delay_ticks: 25  # stepping starts this many ticks after pd enters walk, on a policy-step boundary
     expect_policy: false        # true (a policy node runs): wait for each policy step's action at the next tick
     action_wait_s: 0.0009       # how long to wait for it (wall time; lockstep sims use more)
+    stop_settle_s: 1.5          # a stop (a stand while walking) steps on this long while the command winds down, then
+                                # the feet come down at double support (at once when no policy answers)

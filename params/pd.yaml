@@ -13,4 +13,5 @@ pd:
     torque_feasible_targets: false  # true: pull targets into the band where the PD torque stays within limits
     kp_scale: 1.0               # stand/walk stiffness = kp_scale * robot.yaml kp (live: ros2 param set /pd kp_scale 0.8; max 1.5)
     kd_scale: 1.0               # stand/walk damping = kd_scale * robot.yaml kd (live; max 1.5)
-    policy_timeout_s: 0.0       # walking with a policy: no action for this long -> stand (0: no policy expected)
+    policy_timeout_s: 0.0       # walking with a policy: no action for this long -> stop and stand (0: no policy expected)
+    stop_timeout_s: 4.0         # a stop (stand while walking) that gait has not finished after this long stands from the measured pose

@@ -149,7 +149,7 @@ impl Suite {
             .spawn("policy", &["--ros-args", "-p", &model_arg, "-p", "input_wait_s:=0.05"])
             .spawn("pd", &[
                 "--ros-args", "-p", "startup_mode:=walk", "-p", "startup_delay_s:=0.2", "-p", "stand_ramp_s:=0.5",
-                "-p", "input_wait_s:=0.05", "-p", "use_sim_time:=true", "-p", "policy_timeout_s:=0.5",
+                "-p", "input_wait_s:=0.05", "-p", "use_sim_time:=true", "-p", "policy_timeout_s:=0.2",
             ])
     }
 

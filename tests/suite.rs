@@ -1021,3 +1021,132 @@ fn the_committed_policy_steps_in_place_on_a_zero_command_and_survives_a_push() {
     println!("zero command: drift {drift:.3} m in {:.1} s; {PUSH_N} N lateral push for 0.1 s survived, lowest base {lowest:.3} m", in_place.span_s());
     assert!(drift < 0.3, "drifted {drift} m in 20 s on a zero command");
 }
+
+/// The suite walking with the committed policy (pd starting into walk, fake_hw until
+/// stopped), `command` on /cmd_vel at 10 Hz from `steer`, and a probe on /l04/mode and
+/// gait/state.
+struct Steered {
+    suite: Suite,
+    probe: Probe,
+    modes_sub: Subscription<ControlMode>,
+    gait_sub: Subscription<GaitState>,
+    cmd_pub: l04_ros::Publisher<Twist>,
+    modes: Vec<ControlMode>,
+    gait: Option<GaitState>,
+    twist: Twist,
+    last_sent: std::time::Instant,
+    /// A process the test killed (not a failure when it is gone).
+    killed: &'static str,
+}
+
+impl Steered {
+    fn new(test: &str, command: [f64; 3]) -> Self {
+        let model = l04_tests::workspace_root().join("models/policy.onnx");
+        // DDS only: the stop is middleware-independent logic in pd, gait and policy, and the
+        // Zenoh rerun of the suite has the other walking tests (CI time).
+        let mut suite = Suite::on(test, Middleware::Dds);
+        suite.spawn("fake_hw", &["--ros-args", "-p", "lockstep_timeout_s:=2.0"]).spawn_walking_controllers(&[], &model);
+        let mut probe = Probe::new(&suite);
+        let modes_sub = probe.subscribe::<ControlMode>("l04/mode");
+        let gait_sub = probe.subscribe::<GaitState>("gait/state");
+        let cmd_pub = probe.shell.publisher::<Twist>("cmd_vel", l04_ros::qos::default()).unwrap();
+        let twist = Twist {
+            linear: l04_msgs::geometry_msgs::Vector3 { x: command[0], y: command[1], z: 0.0 },
+            angular: l04_msgs::geometry_msgs::Vector3 { x: 0.0, y: 0.0, z: command[2] },
+        };
+        Self { suite, probe, modes_sub, gait_sub, cmd_pub, modes: Vec::new(), gait: None, twist, last_sent: std::time::Instant::now() - Duration::from_secs(1), killed: "" }
+    }
+
+    /// Spins (steering at 10 Hz) until `done` holds for the mode and the latest gait state,
+    /// or panics after `timeout` of wall time.
+    fn until(&mut self, what: &str, timeout: Duration, mut done: impl FnMut(&[ControlMode], Option<&GaitState>) -> bool) {
+        let Self { suite, probe, modes_sub, gait_sub, cmd_pub, modes, gait, twist, last_sent, killed } = self;
+        let ok = probe.spin_until(timeout, |_| {
+            drain(modes_sub, modes);
+            while let Ok(Some(g)) = gait_sub.take() {
+                *gait = Some(g);
+            }
+            if last_sent.elapsed() > Duration::from_millis(100) {
+                let _ = cmd_pub.publish(twist.clone());
+                *last_sent = std::time::Instant::now();
+            }
+            done(modes, gait.as_ref())
+        });
+        suite.assert_alive(killed);
+        assert!(ok, "{what}: not within {timeout:?}; modes {:?}\n{}", modes.iter().map(|m| (m.mode, m.reason.clone())).collect::<Vec<_>>(), suite.logs());
+    }
+
+    fn mode(&self) -> Option<u8> {
+        self.modes.last().map(|m| m.mode)
+    }
+
+    /// The latest gait state's stamp (hardware time, s).
+    fn now_s(&self) -> f64 {
+        self.gait.as_ref().map_or(0.0, |g| g.header.stamp.as_secs_f64())
+    }
+
+    /// No fall: every mode after the first walk is walk, stopping or stand.
+    fn assert_never_fell(&self) {
+        let first_walk = self.modes.iter().position(|m| m.mode == ControlMode::WALK).expect("walked");
+        let bad: Vec<_> = self.modes[first_walk..].iter().filter(|m| ![ControlMode::WALK, ControlMode::STOPPING, ControlMode::STAND].contains(&m.mode)).collect();
+        assert!(bad.is_empty(), "{bad:?}\n{}", self.suite.logs());
+    }
+}
+
+/// `/l04/stand` (as `ros2 service call` sends it) while walking `command`, at 8 phases of
+/// the gait cycle, each followed by `/l04/walk`: pd stops (the command winds down, gait
+/// stands at double support), then ramps to the stand; no fall.
+fn assert_stops_at_every_phase(test: &str, command: [f64; 3]) {
+    let mut s = Steered::new(test, command);
+    let mut phases = Vec::new();
+    for bin in 0..8 {
+        s.until("walking", Duration::from_secs(60), |m, g| m.last().is_some_and(|m| m.mode == ControlMode::WALK) && g.is_some_and(|g| g.mode == GaitState::STEPPING));
+        let walking_since = s.now_s();
+        let in_bin = |g: &GaitState| (g.phase * 8.0).floor() as usize == bin;
+        s.until("a walk of 2.5 s, at the phase bin", Duration::from_secs(60), |_, g| g.is_some_and(|g| g.header.stamp.as_secs_f64() - walking_since >= 2.5 && in_bin(g)));
+        phases.push(s.gait.as_ref().unwrap().phase);
+        let r = s.probe.trigger("l04/stand", Duration::from_secs(5)).expect("/l04/stand answered");
+        assert!(r.success && r.message == "mode: stopping", "{r:?}");
+        s.until("stopping then standing", Duration::from_secs(60), |m, _| m.last().is_some_and(|m| m.mode == ControlMode::STAND));
+        let stood = s.modes.last().unwrap().clone();
+        assert!(stood.reason.contains("the gait stands"), "the stop timed out: {stood:?}");
+        let t = s.now_s();
+        s.until("standing 1.5 s", Duration::from_secs(60), |_, g| g.is_some_and(|g| g.header.stamp.as_secs_f64() - t >= 1.5));
+        s.assert_never_fell();
+        let r = s.probe.trigger("l04/walk", Duration::from_secs(5)).expect("/l04/walk answered");
+        assert!(r.success, "{r:?}");
+    }
+    s.assert_never_fell();
+    let stops = s.modes.iter().filter(|m| m.mode == ControlMode::STOPPING).count();
+    println!("{test}: 8 stops at phases {phases:.2?}: {stops} stopping → stand, no fall");
+    assert_eq!(stops, 8);
+}
+
+#[test]
+fn a_stand_while_stepping_in_place_stops_the_gait_and_stands_at_every_phase() {
+    let _serial = serial();
+    assert_stops_at_every_phase("stop-in-place", [0.0; 3]);
+}
+
+#[test]
+fn a_stand_while_walking_forward_stops_the_gait_and_stands_at_every_phase() {
+    let _serial = serial();
+    assert_stops_at_every_phase("stop-walking", [0.3, 0.0, 0.0]);
+}
+
+#[test]
+fn losing_the_policy_mid_walk_stops_and_stands_and_only_walk_walks_again() {
+    let _serial = serial();
+    let mut s = Steered::new("policy-loss", [0.3, 0.0, 0.0]);
+    s.until("walking 3 s", Duration::from_secs(60), |m, g| m.last().is_some_and(|m| m.mode == ControlMode::WALK) && g.is_some_and(|g| g.mode == GaitState::STEPPING && g.header.stamp.as_secs_f64() > 4.0));
+    s.suite.kill("policy");
+    s.killed = "policy";
+    s.until("standing after the policy died", Duration::from_secs(60), |m, _| m.last().is_some_and(|m| m.mode == ControlMode::STAND));
+    let stopping = s.modes.iter().find(|m| m.mode == ControlMode::STOPPING).expect("a stop first").clone();
+    assert!(stopping.reason.contains("policy silent"), "{stopping:?}");
+    let t = s.now_s();
+    s.until("3 s standing", Duration::from_secs(60), |_, g| g.is_some_and(|g| g.header.stamp.as_secs_f64() - t >= 3.0));
+    s.assert_never_fell();
+    assert_eq!(s.mode(), Some(ControlMode::STAND), "nothing walked again by itself");
+    println!("policy killed walking 0.3 m/s: {} → stand, no fall", stopping.reason);
+}

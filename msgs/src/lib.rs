@@ -444,6 +444,7 @@ pub mod l04_msgs {
         pub const STAND: u8 = 1;
         pub const WALK: u8 = 2;
         pub const ESTOP: u8 = 3;
+        pub const STOPPING: u8 = 4;
     }
 
     #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]

@@ -83,12 +83,3 @@ fn a_policy_trained_on_another_prior_is_refused() {
     let err = check(&model_with(&other), &contract, n, 6).unwrap_err();
     assert!(matches!(&err, ContractError::Mismatch { key, .. } if key == "l04.feedforward"), "{err}");
 }
-
-/// params/'s contract with the yaw ratchet off: a model trained before it existed.
-fn contract_without_the_ratchet() -> BTreeMap<String, String> {
-    let mut params = l04_params::Params::load(&root().join("params")).unwrap();
-    let policy = l04_params::load_policy(&root().join("params"), &params.robot).unwrap();
-    params.gait.params.feedforward.turn_gain = 0.0;
-    params.gait.params.feedforward.turn_max_rad = 0.0;
-    policy.contract(&params.robot, &params.gait)
-}

@@ -12,7 +12,9 @@
 //! - **noisy**: each command with twice train.yaml's observation noise (gyro noise and bias)
 //!   on nominal physics, `draws / 4` seeds;
 //! - **sim2sim**: the nominal cases again on other MJCF models (another integrator, solver
-//!   or contact setting the policy was not trained on), when given.
+//!   or contact setting the policy was not trained on), when given;
+//! - **stops**: `/l04/stand` stepping in place and walking at 0.3 m/s, at sixteen instants
+//!   over a gait cycle (pd stops the gait, then stands): no fall.
 //!
 //! Long (minutes on two cores): a measurement for docs, not a CI test.
 
@@ -49,6 +51,8 @@ pub const MEASURE_S: f64 = 20.0;
 /// The push of the pushed cases (N, for 0.1 s).
 pub const PUSH_N: f64 = 60.0;
 const PUSH_S: f64 = 0.1;
+/// Stop requests per mode, spread over one gait cycle.
+const STOP_INSTANTS: usize = 16;
 
 /// The nominal targets.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -141,6 +145,7 @@ enum Case {
     Randomised { command: [f64; 3], seed: u64 },
     Pushed { mode: PushMode, direction_deg: f64, instant: usize },
     Noisy { command: [f64; 3], seed: u64 },
+    Stop { mode: PushMode, instant: usize },
 }
 
 /// One case's outcome.
@@ -181,6 +186,9 @@ impl Plan {
             for direction_deg in [0.0, 90.0, 180.0, 270.0] {
                 cases.extend((0..8).map(|instant| Case::Pushed { mode, direction_deg, instant }));
             }
+        }
+        for mode in [PushMode::SteppingInPlace, PushMode::Walking] {
+            cases.extend((0..STOP_INSTANTS).map(|instant| Case::Stop { mode, instant }));
         }
         cases
     }
@@ -247,6 +255,16 @@ impl Plan {
             Case::Noisy { command, seed } => {
                 let e = measured(run_schedule(&mut envs[0], Some(mlp), &settle_then(command), seed, Some(&self.noise()))?);
                 Ok(Outcome { group: "noisy".into(), what: label(command), seed, figures: Some(e), survived: !e.fell, misses: vec![] })
+            }
+            Case::Stop { mode, instant } => {
+                let env = &mut envs[0];
+                env.nominal();
+                let period = env.params().gait.feedforward().period_s;
+                let at_s = SETTLE_S + period * instant as f64 / STOP_INSTANTS as f64;
+                let s = crate::eval::run_stop(env, mlp, mode.command(), at_s, 3.0, 1)?;
+                let what = format!("{} at phase {:.2}", mode.name(), s.phase);
+                let misses = if s.fell { vec![format!("fell (stop {:.2} s after the request)", s.stopped_after_s)] } else { vec![] };
+                Ok(Outcome { group: "stops".into(), what, seed: instant as u64, figures: None, survived: !s.fell, misses })
             }
             Case::Pushed { mode, direction_deg, instant } => {
                 let env = &mut envs[0];
@@ -316,6 +334,12 @@ pub fn table(outcomes: &[Outcome], draws: u64) -> String {
         let share = up as f64 / of.len().max(1) as f64;
         let verdict = if share >= 0.9 { "met" } else { "missed" };
         let _ = writeln!(s, "| pushed {PUSH_N:.0} N | {} | {up}/{} | {:.0} % | ≥ 90 %: {verdict} |", mode.name(), of.len(), 100.0 * share);
+    }
+    for mode in [PushMode::SteppingInPlace, PushMode::Walking] {
+        let of: Vec<&Outcome> = outcomes.iter().filter(|o| o.group == "stops" && o.what.starts_with(mode.name())).collect();
+        let up = of.iter().filter(|o| o.survived).count();
+        let verdict = if up == of.len() { "met" } else { "missed" };
+        let _ = writeln!(s, "| stops (/l04/stand) | {} | {up}/{} | {:.0} % | no fall: {verdict} |", mode.name(), of.len(), 100.0 * up as f64 / of.len().max(1) as f64);
     }
     let _ = writeln!(s, "\n({draws} randomised draws per command, {} noisy; nominal: {SETTLE_S} s settle, then {MEASURE_S} s measured)", (draws / 4).max(1));
     s

@@ -49,6 +49,8 @@ pub enum Termination {
     Fall,
     /// The episode's time is up (not a failure: the value bootstraps).
     TimeLimit,
+    /// A stop ([`L04Env::request_stand`]) ended: pd stands, gait and the policy are out.
+    Stood,
 }
 
 /// The state after one policy step, for the rewards.
@@ -90,6 +92,8 @@ pub struct L04Env {
     bridge_cfg: BridgeParams,
     gait_cfg: GaitNodeParams,
     pd_cfg: PdParams,
+    /// pd.yaml's stand ramp (training starts walking without one).
+    pd_file_ramp_s: f64,
     /// None only while a reset swaps it.
     hw: Option<FakeHardware>,
     bridge: Bridge,
@@ -132,6 +136,7 @@ impl L04Env {
         let mut gait_cfg: GaitNodeParams = l04_params::read_node_params("/", "gait", &source("gait_node.yaml"))?;
         gait_cfg.expect_policy = true;
         let mut pd_cfg: PdParams = l04_params::read_node_params("/", "pd", &source("pd.yaml"))?;
+        let pd_file_ramp_s = pd_cfg.stand_ramp_s;
         pd_cfg.startup_mode = StartupMode::Walk;
         pd_cfg.startup_delay_s = 0.0;
         pd_cfg.stand_ramp_s = 0.0;
@@ -167,6 +172,7 @@ impl L04Env {
             bridge_cfg,
             gait_cfg,
             pd_cfg,
+            pd_file_ramp_s,
         })
     }
 
@@ -233,6 +239,14 @@ impl L04Env {
     pub fn tick_standing(&mut self) -> Result<bool, EnvError> {
         self.tick_once()?;
         Ok(self.pd.mode() == Mode::Stand && self.hw().sim().base_position()[2] >= self.min_base_height_m)
+    }
+
+    /// `/l04/stand` while walking, as an operator stops the robot: pd stops (the command
+    /// winds down, gait stands at double support), then stands with pd.yaml's stand ramp.
+    /// Keep stepping the policy until [`Termination::Stood`], then [`tick_standing`](Self::tick_standing).
+    pub fn request_stand(&mut self) -> Result<Mode, l04_pd::Refused> {
+        self.pd.set_tunable("stand_ramp_s", self.pd_file_ramp_s).expect("pd.yaml's own value");
+        self.pd.request(l04_pd::Request::Stand, "operator")
     }
 
     /// The pushes of the next episodes (fake_hw's driver model: world-frame forces on the
@@ -308,7 +322,10 @@ impl L04Env {
         }
         loop {
             let gs = self.tick_once()?;
-            if self.pd.mode() != Mode::Walk || self.hw().sim().base_position()[2] < self.min_base_height_m {
+            if self.pd.mode() == Mode::Stand && self.hw().sim().base_position()[2] >= self.min_base_height_m {
+                return Ok((self.step_state(), Some(Termination::Stood)));
+            }
+            if !self.pd.mode().follows_gait() || self.hw().sim().base_position()[2] < self.min_base_height_m {
                 return Ok((self.step_state(), Some(Termination::Fall)));
             }
             if let Some(gs) = gs {
@@ -353,6 +370,11 @@ impl L04Env {
         self.hw().tick()
     }
 
+    /// The gait phase of the last policy step (None before the walk).
+    pub fn phase(&self) -> Option<f64> {
+        self.gait_state.as_ref().map(|g| g.phase)
+    }
+
     /// The robot's mass in this episode's physics (kg).
     pub fn total_mass_kg(&self) -> f64 {
         self.hw().sim().total_mass_kg()
@@ -383,6 +405,7 @@ impl L04Env {
         let stamp_s = stamp.as_secs_f64();
         let mut gs = None;
         if state_ok {
+            self.pd.on_gait_state(self.gait.standing());
             let state = StateIn { slot, stamp_s, position: &self.joint_state.position, velocity: &self.joint_state.velocity };
             self.pd.on_state(&state, self.pd_imu.as_ref(), self.last_target.as_ref(), &mut self.efforts.effort);
             self.efforts.header.stamp = stamp;
@@ -393,6 +416,7 @@ impl L04Env {
             }
             for t in self.pd.take_transitions() {
                 self.gait.on_mode(&mode_message(&t));
+                self.observer.on_mode(t.mode.code());
             }
             gs = self.gait.on_tick(slot, stamp_s, &mut self.targets);
             let entry = self.last_target.get_or_insert_with(|| StampedTargets { slot: 0, stamp_s: 0.0, position: Vec::new() });

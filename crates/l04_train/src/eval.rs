@@ -170,9 +170,13 @@ pub fn run_schedule(env: &mut L04Env, mut mlp: Option<&mut Mlp>, schedule: &[Seg
             sum[2] += s.yaw_rate_radps;
             yaw_rates.push(s.yaw_rate_radps);
             n += 1;
-            if done == Some(Termination::Fall) {
-                fell = true;
-                break;
+            match done {
+                Some(Termination::Fall) => {
+                    fell = true;
+                    break;
+                }
+                Some(Termination::Stood) => break,
+                _ => {}
             }
             obs = env.observe().map_err(TrainError::from)?.iter().map(|&v| v as f32).collect();
         }
@@ -209,6 +213,59 @@ pub fn run_schedule(env: &mut L04Env, mut mlp: Option<&mut Mlp>, schedule: &[Seg
         }
     }
     Ok(figures)
+}
+
+/// What a stop did ([`run_stop`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct StopOutcome {
+    /// The gait phase when `/l04/stand` came.
+    pub phase: f64,
+    /// From the request to pd standing (s; NaN if it fell first).
+    pub stopped_after_s: f64,
+    pub fell: bool,
+    /// Base displacement from the request to the end (m).
+    pub drift_m: f64,
+}
+
+/// Walks `command` for `stop_at_s`, then asks pd to stand (as `/l04/stand` does), lets the
+/// policy step through the stop and pd stand for `stand_s` more; nominal physics unless
+/// [`L04Env::randomize`] or [`L04Env::set_pushes`] said otherwise.
+pub fn run_stop(env: &mut L04Env, mlp: &mut Mlp, command: [f64; 3], stop_at_s: f64, stand_s: f64, seed: u64) -> Result<StopOutcome, TrainError> {
+    let mut obs: Vec<f32> = env.reset(seed, command)?.iter().map(|&v| v as f32).collect();
+    let mut out = [0.0f32; ACTION_SIZE];
+    let mut requested: Option<(f64, f64, [f64; 2])> = None;
+    let mut stopped_at = None;
+    loop {
+        if requested.is_none() && env.time_s() >= stop_at_s {
+            let phase = env.phase().unwrap_or(f64::NAN);
+            env.request_stand().map_err(|e| TrainError::Config(format!("stand refused: {e}")))?;
+            requested = Some((env.time_s(), phase, env.base_xy()));
+        }
+        mlp.run(&obs, &mut out)?;
+        let raw: [f64; ACTION_SIZE] = std::array::from_fn(|k| f64::from(out[k]));
+        match env.step(&raw)?.1 {
+            Some(Termination::Fall) => break,
+            Some(Termination::Stood) => {
+                stopped_at = Some(env.time_s());
+                break;
+            }
+            _ => obs = env.observe().map_err(TrainError::from)?.iter().map(|&v| v as f32).collect(),
+        }
+    }
+    let mut fell = stopped_at.is_none();
+    if let Some(t) = stopped_at {
+        while !fell && env.time_s() < t + stand_s {
+            fell = !env.tick_standing()?;
+        }
+    }
+    let (t0, phase, start) = requested.unwrap_or((f64::NAN, f64::NAN, env.base_xy()));
+    let end = env.base_xy();
+    Ok(StopOutcome {
+        phase,
+        stopped_after_s: stopped_at.map_or(f64::NAN, |t| t - t0),
+        fell,
+        drift_m: ((end[0] - start[0]).powi(2) + (end[1] - start[1]).powi(2)).sqrt(),
+    })
 }
 
 #[cfg(test)]

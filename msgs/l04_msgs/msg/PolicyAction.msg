@@ -3,5 +3,4 @@
 std_msgs/Header header      # stamp: when inference finished
 uint64 gait_tick            # the GaitState tick this action answers
 float64[6] action           # x_l, x_r, y, z_l, z_r (m), yaw (rad)
-float64[3] command          # the velocity command the observation held: the smoothed /cmd_vel, wz plus the
-                            # yaw trim (policy.yaml cmd_vel.yaw_trim): vx, vy (m/s), wz (rad/s)
+float64[3] command          # the velocity command the observation held: the smoothed /cmd_vel, vx, vy (m/s), wz (rad/s)

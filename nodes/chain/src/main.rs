@@ -142,6 +142,7 @@ fn run(argv: Vec<String>, ros: RosArgs) -> Result<(), NodeError> {
             pd.publish_efforts();
             let targets = gait.on_joint_state(&mut gait_shell, bridge.joint_state());
             pd.push_targets(targets);
+            pd.pd.on_gait_state(gait.gait.standing());
             bridge.report();
             pd.report();
             // Every tick, not only between batches: a backlog of states must not delay an e-stop.

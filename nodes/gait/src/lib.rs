@@ -5,7 +5,10 @@
 //! tick (40 Hz) it samples the feedforward, adds the latest policy residual (zero without a
 //! policy) and solves the virtual-leg IK for the new held target. Upper-body joints hold the
 //! default stance. Stepping starts when the PD stage enters walk, on a policy-step boundary
-//! a fixed delay later, so lockstep runs start on the same tick every time.
+//! a fixed delay later, so lockstep runs start on the same tick every time. When pd stops
+//! (STOPPING: a stand while walking, or the policy silent), gait steps on for
+//! `stop_settle_s` while the command winds down (at once without a policy answering), then
+//! finishes the step into double support and stands: the stance, no residual.
 
 use l04_math::{
     Feedforward, FeedforwardSample, FirstSwing, FootPlacement, GaitMode, LowPass, LowerBodyJoints, SeededRng, VirtualLegModel,
@@ -24,6 +27,9 @@ pub struct GaitNodeParams {
     pub walk_start_delay_ticks: u64,
     pub expect_policy: bool,
     pub action_wait_s: f64,
+    /// A stop steps on this long before the feet come down (the policy node winds the command
+    /// down meanwhile, and the body's momentum dies in stepping in place), s.
+    pub stop_settle_s: f64,
     /// SCHED_FIFO, CPU affinity, mlockall of the loop thread (default: none).
     #[serde(default)]
     pub realtime: l04_ros::RealtimeParams,
@@ -57,6 +63,9 @@ pub struct GaitNode {
     command: [f64; 3],
     /// Tick at which stepping starts (set when pd enters walk).
     start_at: Option<u64>,
+    /// A stop: the tick from which the feet may come down (set when pd enters stopping).
+    stop_at: Option<u64>,
+    stop_settle_ticks: u64,
     walking: bool,
     last: Option<(u64, f64)>,
     /// IK solves that had to clamp a target (out of the workspace).
@@ -92,6 +101,8 @@ impl GaitNode {
             first_swing: params.gait.feedforward().first_swing,
             command: [0.0; 3],
             start_at: None,
+            stop_at: None,
+            stop_settle_ticks: (cfg.stop_settle_s.max(0.0) * f64::from(params.gait.params.rates.hardware_hz)).round() as u64,
             walking: false,
             last: None,
             ik_clamped: 0,
@@ -121,14 +132,32 @@ impl GaitNode {
     /// The PD stage's mode: walk arms the start; anything else stands the gait down at once
     /// (pd no longer follows the targets, and the next walk must start from the stance).
     pub fn on_mode(&mut self, mode: &ControlMode) {
-        if mode.mode == ControlMode::WALK {
-            if self.start_at.is_none() && !self.walking {
-                let earliest = mode.tick + self.start_delay;
-                self.start_at = Some(earliest.div_ceil(self.decimation) * self.decimation);
+        match mode.mode {
+            ControlMode::WALK => {
+                if self.stop_at.take().is_some() && self.ff.mode() == GaitMode::Stopping {
+                    // The stop is cancelled before the feet came down: stepping goes on.
+                    self.ff.start(l04_math::Side::Left);
+                }
+                if self.start_at.is_none() && !self.walking {
+                    let earliest = mode.tick + self.start_delay;
+                    self.start_at = Some(earliest.div_ceil(self.decimation) * self.decimation);
+                }
             }
-        } else if self.walking || self.start_at.is_some() {
-            self.reset();
+            ControlMode::STOPPING => {
+                // Not stepping yet: stand at once (gait/state says so at the next policy step).
+                self.start_at = None;
+                if self.walking {
+                    self.stop_at.get_or_insert(mode.tick + self.stop_settle_ticks);
+                }
+            }
+            _ if self.walking || self.start_at.is_some() || self.stop_at.is_some() => self.reset(),
+            _ => {}
         }
+    }
+
+    /// Feet down and not stepping: standing (before walk starts, and after a stop).
+    pub fn standing(&self) -> bool {
+        !self.walking && self.start_at.is_none()
     }
 
     fn reset(&mut self) {
@@ -138,6 +167,7 @@ impl GaitNode {
         self.residual = [0.0; 6];
         self.residual_tick = None;
         self.start_at = None;
+        self.stop_at = None;
         self.walking = false;
     }
 
@@ -147,7 +177,8 @@ impl GaitNode {
     /// answer the latest step (late, or for a step this gait never had) or is not finite.
     pub fn apply_action(&mut self, gait_tick: u64, residual: [f64; 6]) -> bool {
         let Some((tick, ff)) = self.last_step else { return false };
-        if tick != gait_tick || !residual.iter().all(|v| v.is_finite()) {
+        // Standing, the policy (trained stepping) has no say: the stance holds.
+        if tick != gait_tick || !residual.iter().all(|v| v.is_finite()) || !self.walking {
             return false;
         }
         self.residual = residual;
@@ -199,7 +230,17 @@ impl GaitNode {
                 let first = self.draw_first_swing();
                 self.ff.start(first);
             }
+            if self.stop_at.is_some_and(|t| tick >= t || self.residual_tick.is_none()) {
+                // The settle is over, or no policy balances the steps: down at double support.
+                self.ff.request_stop();
+            }
             let sample = self.ff.step(dt);
+            if self.stop_at.is_some() && sample.mode == GaitMode::Standing {
+                self.stop_at = None;
+                self.walking = false;
+                self.residual = [0.0; 6];
+                self.residual_tick = None;
+            }
             if tick % self.decimation == 0 {
                 state = Some(self.policy_step(tick, stamp_s, &sample));
             }

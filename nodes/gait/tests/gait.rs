@@ -12,7 +12,7 @@ fn params() -> Params {
 }
 
 fn node(p: &Params) -> GaitNode {
-    GaitNode::new(p, &GaitNodeParams { seed: 1, walk_start_delay_ticks: 25, expect_policy: false, action_wait_s: 0.0, realtime: Default::default() })
+    GaitNode::new(p, &GaitNodeParams { seed: 1, walk_start_delay_ticks: 25, expect_policy: false, action_wait_s: 0.0, stop_settle_s: 1.5, realtime: Default::default() })
 }
 
 fn mode(code: u8, tick: u64) -> ControlMode {
@@ -67,42 +67,45 @@ fn walking_starts_on_a_policy_step_and_follows_the_measured_dt() {
 
 #[test]
 fn an_action_applies_to_the_step_it_answers_and_leaving_walk_resets_to_the_stance() {
-    let p = params();
+    // Stepping without the prior's pattern (the clock runs, the feet stay at the stance), so
+    // the residual alone moves the feet.
+    let mut p = params();
+    p.gait.params.feedforward.apply_prior = false;
     let mut g = node(&p);
     let mut targets = JointTargets::default();
     assert!(!g.apply_action(0, [0.05, 0.0, 0.0, 0.0, 0.0, 0.0]), "no policy step yet");
     let state = g.on_tick(0, 0.0, &mut targets).expect("tick 0 is a policy step");
-    assert_eq!((state.residual, state.residual_tick), ([0.0; 6], 0));
-    assert_eq!(g.awaiting_action(), Some(0));
-    assert!(g.apply_action(0, [0.05, 0.0, 0.0, 0.0, 0.0, 0.0]), "left foot 5 cm forward, answering step 0");
+    assert!(!g.apply_action(state.tick, [0.05, 0.0, 0.0, 0.0, 0.0, 0.0]), "standing: the policy has no say");
+    g.on_mode(&mode(ControlMode::WALK, 0));
+    let step = (1..100u64).find_map(|tick| g.on_tick(tick, tick as f64 * 1e-3, &mut targets).filter(|s| s.mode == GaitState::STEPPING)).expect("stepping");
+    let t0 = step.tick;
+    assert_eq!((step.residual, step.residual_tick), ([0.0; 6], 0));
+    assert_eq!(g.awaiting_action(), Some(t0));
+    assert!(g.apply_action(t0, [0.05, 0.0, 0.0, 0.0, 0.0, 0.0]), "left foot 5 cm forward, answering step {t0}");
     assert_eq!(g.awaiting_action(), None);
-    for tick in 1..3000u64 {
+    for tick in t0 + 1..t0 + 3000 {
         if let Some(s) = g.on_tick(tick, tick as f64 * 1e-3, &mut targets) {
             // The residual is held over later steps and reported with the step it answers.
-            assert_eq!((s.residual[0], s.residual_tick), (0.05, 0));
+            assert_eq!((s.residual[0], s.residual_tick), (0.05, t0));
         }
     }
-    // Standing, after 3 s of the 4 Hz filter: the left foot's FK is 5 cm ahead of the stance.
+    // After 3 s of the 4 Hz filter: the left foot's FK is 5 cm ahead of the stance.
     let legs = p.robot.leg_model().forward(&p.robot.lower_from_canonical(&targets.position));
     assert!((legs.left.foot_m[0] - 0.05).abs() < 1e-6, "left foot x {}", legs.left.foot_m[0]);
     assert!(legs.right.foot_m[0].abs() < 1e-6);
-    assert!(!g.apply_action(0, [0.0; 6]), "late: step 0 is long past");
+    assert!(!g.apply_action(t0, [0.0; 6]), "late: step {t0} is long past");
     // The policy goes silent: feedforward only — the left foot comes back under the hip.
     g.clear_residual();
-    for tick in 3000..6000u64 {
+    for tick in t0 + 3000..t0 + 6000 {
         g.on_tick(tick, tick as f64 * 1e-3, &mut targets);
     }
     let legs = p.robot.leg_model().forward(&p.robot.lower_from_canonical(&targets.position));
     assert!(legs.left.foot_m[0].abs() < 1e-6, "left foot x {} after the fallback", legs.left.foot_m[0]);
-    assert!(!g.apply_action(2975, [f64::NAN; 6]), "non-finite: refused");
-    g.on_mode(&mode(ControlMode::WALK, 6000));
-    for tick in 6000..6200u64 {
-        g.on_tick(tick, tick as f64 * 1e-3, &mut targets);
-    }
+    assert!(!g.apply_action(t0 + 5975, [f64::NAN; 6]), "non-finite: refused");
     assert!(g.walking());
-    g.on_mode(&mode(ControlMode::DAMPING, 6200));
+    g.on_mode(&mode(ControlMode::DAMPING, t0 + 6000));
     assert!(!g.walking());
-    g.on_tick(6200, 6.2, &mut targets);
+    g.on_tick(t0 + 6000, (t0 + 6000) as f64 * 1e-3, &mut targets);
     for (t, d) in targets.position.iter().zip(p.robot.default_positions()) {
         assert!((t - d).abs() < 1e-3, "after the reset the targets start from the stance");
     }
@@ -149,9 +152,70 @@ fn the_reset_rule_starts_with_the_foot_the_command_moves_or_turns_to() {
     assert_eq!(first_lift(&mut g, &p, [f64::NAN, 0.0, 0.0]), Right, "NaN command kept the last one");
     // The trainer's rule draws both feet.
     let draws: Vec<_> = (0..16).map(|seed| {
-        let mut g = GaitNode::new(&p, &GaitNodeParams { seed, walk_start_delay_ticks: 25, expect_policy: false, action_wait_s: 0.0, realtime: Default::default() })
+        let mut g = GaitNode::new(&p, &GaitNodeParams { seed, walk_start_delay_ticks: 25, expect_policy: false, action_wait_s: 0.0, stop_settle_s: 1.5, realtime: Default::default() })
             .with_first_swing(l04_math::FirstSwing::Random);
         first_lift(&mut g, &p, [0.0, 0.0, 0.4])
     }).collect();
     assert!(draws.contains(&Left) && draws.contains(&Right), "{draws:?}");
+}
+
+#[test]
+fn a_stop_steps_on_for_the_settle_then_stands_at_double_support_and_drops_the_residual() {
+    let p = params();
+    let ff = *p.gait.feedforward();
+    let mut g = node(&p);
+    g.on_mode(&mode(ControlMode::WALK, 0));
+    let mut clock = Ticks(0);
+    let run = |g: &mut GaitNode, clock: &mut Ticks, ticks: u64, answer: bool| clock.run(g, ticks, answer);
+    run(&mut g, &mut clock, 1000, true);
+    assert!(g.walking() && !g.standing());
+    // pd stops at 1000 + 13 ms (mid-step): gait steps on for stop_settle_s (1.5 s) ...
+    g.on_mode(&mode(ControlMode::STOPPING, 1013));
+    let s = run(&mut g, &mut clock, 1400, true);
+    assert_eq!(s.mode, GaitState::STEPPING, "still settling");
+    // ... then the feet come down at the next double support and it stands, residual dropped.
+    let s = run(&mut g, &mut clock, 700, true);
+    assert_eq!(s.mode, GaitState::STANDING);
+    assert!(g.standing() && ff.in_double_support(s.phase), "stood at phase {}", s.phase);
+    assert_eq!((s.residual, s.residual_tick), ([0.0; 6], 0), "no residual on the stance");
+    assert!(!g.apply_action(s.tick, [0.05; 6]), "standing, the policy has no say");
+    // Walk again: stepping restarts (after the start delay).
+    g.on_mode(&mode(ControlMode::WALK, clock.0));
+    run(&mut g, &mut clock, 100, true);
+    assert!(g.walking());
+    // Without a policy answering, a stop does not wait for the settle.
+    g.clear_residual();
+    g.on_mode(&mode(ControlMode::STOPPING, clock.0));
+    let s = run(&mut g, &mut clock, 400, false);
+    assert_eq!(s.mode, GaitState::STANDING, "no policy: down at the next double support");
+    // A cancelled stop steps on.
+    g.on_mode(&mode(ControlMode::WALK, clock.0));
+    run(&mut g, &mut clock, 200, true);
+    g.on_mode(&mode(ControlMode::STOPPING, clock.0));
+    run(&mut g, &mut clock, 100, true);
+    g.on_mode(&mode(ControlMode::WALK, clock.0));
+    let s = run(&mut g, &mut clock, 2500, true);
+    assert_eq!(s.mode, GaitState::STEPPING, "the stop was cancelled");
+}
+
+/// The hardware tick of a test, 1 ms apart.
+struct Ticks(u64);
+
+impl Ticks {
+    /// `ticks` ticks of `g`, each policy step answered with a small residual if `answer`;
+    /// the last policy step's state.
+    fn run(&mut self, g: &mut GaitNode, ticks: u64, answer: bool) -> GaitState {
+        let mut targets = JointTargets::default();
+        let mut last = None;
+        for _ in 0..ticks {
+            if let Some(s) = g.on_tick(self.0, self.0 as f64 * 1e-3, &mut targets) {
+                if answer {
+                    g.apply_action(s.tick, [0.01, 0.0, 0.0, 0.0, 0.0, 0.0]);
+                }
+                last = Some(s);
+            }
+            self.0 += 1;
+        }
+        last.expect("a policy step")
+    }
 }

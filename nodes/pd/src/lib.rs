@@ -5,12 +5,16 @@
 //!
 //! ```text
 //!   DAMPING ──stand──▶ STAND (ramp measured → default) ──walk (ramp done)──▶ WALK
-//!      ▲                  ▲  └──────────────stand──────────────────────────────┘
-//!      │ damp / fault     │ stand
+//!      ▲                  ▲                                          stand │ ▲ walk
+//!      │                  └── gait standing (or stop_timeout_s) ── STOPPING ┘
+//!      │ damp / fault     (a stand while walking, or the policy silent)
 //!      └────────── any mode ◀── estop ── ESTOP (latched: only damp leaves it)
 //! ```
-//! Faults (stale or non-finite state, IMU or targets; a fall) drop to DAMPING with the reason.
-//! Damping is `kp = 0, kd > 0`: the joints are slowed, never driven.
+//! A stand while walking never ramps mid-swing: STOPPING keeps following gait, whose command
+//! winds down (the policy node zeroes it) and whose step finishes into double support; pd
+//! ramps from that stance once gait reports standing. Faults (stale or non-finite state, IMU
+//! or targets; a fall) drop to DAMPING with the reason. Damping is `kp = 0, kd > 0`: the
+//! joints are slowed, never driven.
 
 use l04_math::{JointPd, PdGains, PdStats, TargetClamp, smooth_ramp, tilt_rad};
 use l04_math::ImuSample;
@@ -48,8 +52,12 @@ pub struct PdParams {
     pub torque_feasible_targets: bool,
     pub kp_scale: f64,
     pub kd_scale: f64,
-    /// Walking with a policy: no policy action for this long → stand (0: no policy expected).
+    /// Walking with a policy: no policy action for this long → stop and stand (0: no policy
+    /// expected).
     pub policy_timeout_s: f64,
+    /// Stopping: stand from the measured pose after this long even if gait has not reported
+    /// standing (s).
+    pub stop_timeout_s: f64,
     /// SCHED_FIFO, CPU affinity, mlockall of the loop thread (default: none).
     #[serde(default)]
     pub realtime: l04_ros::RealtimeParams,
@@ -83,6 +91,7 @@ impl PdParams {
             ("tilt_limit_rad", self.tilt_limit_rad, true),
             ("kp_scale", self.kp_scale, false),
             ("policy_timeout_s", self.policy_timeout_s, false),
+            ("stop_timeout_s", self.stop_timeout_s, true),
             ("kd_scale", self.kd_scale, false),
         ] {
             let ok = v.is_finite() && if min_exclusive { v > 0.0 } else { v >= 0.0 };
@@ -108,6 +117,8 @@ pub enum Mode {
     Damping,
     Stand,
     Walk,
+    /// Walking on until gait stands at double support; then [`Mode::Stand`].
+    Stopping,
     Estop,
 }
 
@@ -117,8 +128,14 @@ impl Mode {
             Mode::Damping => ControlMode::DAMPING,
             Mode::Stand => ControlMode::STAND,
             Mode::Walk => ControlMode::WALK,
+            Mode::Stopping => ControlMode::STOPPING,
             Mode::Estop => ControlMode::ESTOP,
         }
+    }
+
+    /// pd follows gait's targets (walk, and the stop that ends it).
+    pub fn follows_gait(self) -> bool {
+        matches!(self, Mode::Walk | Mode::Stopping)
     }
 
     pub fn name(self) -> &'static str {
@@ -126,6 +143,7 @@ impl Mode {
             Mode::Damping => "damping",
             Mode::Stand => "stand",
             Mode::Walk => "walk",
+            Mode::Stopping => "stopping",
             Mode::Estop => "estop",
         }
     }
@@ -249,6 +267,10 @@ pub struct PdNode {
     first_state_s: Option<f64>,
     startup_done: bool,
     last_policy_action_s: Option<f64>,
+    /// When the current stop began (stopping only).
+    stop_started_s: Option<f64>,
+    /// The gait's latest report of standing (feet down, no stepping).
+    gait_standing: bool,
     pending: Vec<Transition>,
     pub counters: PdCounters,
     pub last_fault: Option<Fault>,
@@ -279,6 +301,8 @@ impl PdNode {
             first_state_s: None,
             startup_done: false,
             last_policy_action_s: None,
+            stop_started_s: None,
+            gait_standing: true,
             pending: Vec::new(),
             counters: PdCounters::default(),
             last_fault: None,
@@ -319,6 +343,11 @@ impl PdNode {
         if mode == Mode::Stand {
             self.ramp = Some((self.last_q.clone(), stamp_s));
         }
+        self.stop_started_s = (mode == Mode::Stopping).then_some(stamp_s);
+        if mode == Mode::Stopping {
+            // Gait is stepping until it says otherwise.
+            self.gait_standing = false;
+        }
         if mode != self.mode || mode == Mode::Stand {
             self.pending.push(Transition { mode, slot, stamp_s, reason });
         }
@@ -328,6 +357,12 @@ impl PdNode {
     /// A policy action stamped `stamp_s` arrived (the policy is alive).
     pub fn on_policy_action(&mut self, stamp_s: f64) {
         self.last_policy_action_s = Some(stamp_s);
+    }
+
+    /// Gait's state (`gait/state`): `standing` once its feet are down and it steps no more.
+    /// Stopping, that is when pd stands (at the next tick).
+    pub fn on_gait_state(&mut self, standing: bool) {
+        self.gait_standing = standing;
     }
 
     /// Seconds of stand ramp left (0 when done or not standing).
@@ -345,12 +380,15 @@ impl PdNode {
             Request::Damp => self.enter(Mode::Damping, format!("damp requested ({why})")),
             Request::Stand => match self.mode {
                 Mode::Estop => return Err(Refused::EstopLatched),
-                Mode::Stand => {}
+                Mode::Stand | Mode::Stopping => {}
                 _ if self.last_state.is_none() => return Err(Refused::NoState),
+                // Mid-step a ramp from the measured pose topples the robot: the gait stops first.
+                Mode::Walk => self.enter(Mode::Stopping, format!("stand requested ({why}): stopping the gait at double support")),
                 _ => self.enter(Mode::Stand, format!("stand requested ({why})")),
             },
             Request::Walk => match self.mode {
                 Mode::Walk => {}
+                Mode::Stopping => self.enter(Mode::Walk, format!("walk requested ({why}): the stop is cancelled")),
                 Mode::Stand => {
                     let remaining_s = self.ramp_remaining_s();
                     if remaining_s > 0.0 {
@@ -423,14 +461,23 @@ impl PdNode {
 
         if self.mode == Mode::Walk && self.params.policy_timeout_s > 0.0 {
             // Gait already walks on the feedforward alone when actions stop; after the
-            // timeout the robot stands instead of walking blind.
+            // timeout the robot stops and stands instead of walking blind.
             let silent_s = self.last_policy_action_s.map_or(f64::INFINITY, |t| state.stamp_s - t);
             if silent_s >= self.params.policy_timeout_s - STAMP_EPS_S {
-                tracing::warn!("no policy action for {:.3} s: stand", silent_s.min(1e9));
-                self.enter(Mode::Stand, format!("policy silent for {} s", self.params.policy_timeout_s));
+                tracing::warn!("no policy action for {:.3} s: stop and stand", silent_s.min(1e9));
+                self.enter(Mode::Stopping, format!("policy silent for {} s: stopping the gait at double support", self.params.policy_timeout_s));
             }
         }
-        if self.mode == Mode::Walk {
+        if self.mode == Mode::Stopping {
+            let since_s = self.stop_started_s.map_or(0.0, |t| state.stamp_s - t);
+            if self.gait_standing {
+                self.enter(Mode::Stand, "the gait stands: ramping to the default pose".into());
+            } else if since_s >= self.params.stop_timeout_s - STAMP_EPS_S {
+                tracing::warn!("the gait did not stand within {} s of the stop: stand from the measured pose", self.params.stop_timeout_s);
+                self.enter(Mode::Stand, format!("stop timeout ({} s): ramping from the measured pose", self.params.stop_timeout_s));
+            }
+        }
+        if self.mode.follows_gait() {
             match targets {
                 Some(t) if t.position.len() != n => self.fault(Fault::TargetLength { found: t.position.len(), expected: n }),
                 Some(t) if state.stamp_s - t.stamp_s < self.params.target_timeout_s - STAMP_EPS_S => {
@@ -455,7 +502,7 @@ impl PdNode {
                 }
                 &self.drive
             }
-            Mode::Walk => &self.drive,
+            Mode::Walk | Mode::Stopping => &self.drive,
         };
         if matches!(self.mode, Mode::Damping | Mode::Estop) {
             // Damping has kp = 0: the target only matters for the (unused) position term.

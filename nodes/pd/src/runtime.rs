@@ -6,7 +6,7 @@
 use std::collections::VecDeque;
 use std::time::{Duration, Instant};
 
-use l04_msgs::l04_msgs::{ControlMode, JointEfforts, JointTargets, PolicyAction};
+use l04_msgs::l04_msgs::{ControlMode, GaitState, JointEfforts, JointTargets, PolicyAction};
 use l04_msgs::rosgraph_msgs::Clock;
 use l04_msgs::sensor_msgs::{Imu, JointState};
 use l04_msgs::std_msgs::Header;
@@ -29,6 +29,8 @@ pub struct PdRuntime {
     services: Vec<(Request, Server<TriggerRequest, TriggerResponse>)>,
     param_updates: ParamUpdates,
     action_sub: Subscription<PolicyAction>,
+    /// Gait's state: a stop ends when gait stands.
+    gait_sub: Subscription<GaitState>,
     clock_sub: Option<Subscription<Clock>>,
     sim_now_s: Option<f64>,
     last_state_s: f64,
@@ -72,6 +74,7 @@ impl PdRuntime {
             services,
             param_updates,
             action_sub: shell.subscription("policy/action", qos::control())?,
+            gait_sub: shell.subscription("gait/state", qos::control())?,
             clock_sub,
             sim_now_s: None,
             last_state_s: f64::NEG_INFINITY,
@@ -126,13 +129,16 @@ impl PdRuntime {
         let imu_ready = latest_imu_s.is_some_and(|s| s >= stamp_s)
             || !crate::imu_expected(latest_imu_s, self.first_state_s, stamp_s, self.pd.params().state_timeout_s);
         // Walking without targets ends in damping after target_timeout_s: the wait is bounded.
-        imu_ready && (self.pd.mode() != Mode::Walk || self.targets.iter().any(|t| t.slot + 1 >= slot))
+        imu_ready && (!self.pd.mode().follows_gait() || self.targets.iter().any(|t| t.slot + 1 >= slot))
     }
 
     /// Policy heartbeats, live parameter sets and mode service calls that are waiting.
     pub fn handle_requests(&mut self) {
         while let Ok(Some(action)) = self.action_sub.take() {
             self.pd.on_policy_action(action.header.stamp.as_secs_f64());
+        }
+        while let Ok(Some(state)) = self.gait_sub.take() {
+            self.pd.on_gait_state(state.mode == GaitState::STANDING);
         }
         while let Some((name, value)) = self.param_updates.next() {
             match l04_ros::params::as_f64(&value).map(|v| self.pd.set_tunable(&name, v)) {

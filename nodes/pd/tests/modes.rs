@@ -27,6 +27,7 @@ fn cfg(startup: StartupMode) -> PdParams {
         kp_scale: 1.0,
         kd_scale: 1.0,
         policy_timeout_s: 0.0,
+        stop_timeout_s: 4.0,
         realtime: Default::default(),
     }
 }
@@ -229,7 +230,7 @@ fn the_startup_rule_waits_for_the_imu() {
 }
 
 #[test]
-fn walking_with_a_silent_policy_stands_after_the_timeout() {
+fn walking_with_a_silent_policy_stops_then_stands_when_the_gait_stands() {
     let p = params();
     let mut c = cfg(StartupMode::Walk);
     c.policy_timeout_s = 0.1;
@@ -245,13 +246,57 @@ fn walking_with_a_silent_policy_stands_after_the_timeout() {
         rig.tick(Some(&t));
     }
     assert_eq!(rig.pd.mode(), Mode::Walk);
-    // Then silence: 100 ms later it stands (not damping: the robot is fine, the policy is not).
+    // Then silence: 100 ms later it stops (not damping: the robot is fine, the policy is not),
+    // following gait's targets until gait stands, then it stands.
     for _ in 0..100 {
         let t = target(rig.slot);
         rig.tick(Some(&t));
     }
-    assert_eq!(rig.pd.mode(), Mode::Stand);
+    assert_eq!(rig.pd.mode(), Mode::Stopping);
     assert!(rig.pd.take_transitions().last().unwrap().reason.contains("policy silent"));
+    rig.pd.on_gait_state(false);
+    for _ in 0..50 {
+        let t = target(rig.slot);
+        rig.tick(Some(&t));
+    }
+    assert_eq!(rig.pd.mode(), Mode::Stopping, "gait still steps");
+    rig.pd.on_gait_state(true);
+    let t = target(rig.slot);
+    rig.tick(Some(&t));
+    assert_eq!(rig.pd.mode(), Mode::Stand);
+    assert!(rig.pd.take_transitions().last().unwrap().reason.contains("the gait stands"));
+}
+
+#[test]
+fn a_stand_while_walking_stops_the_gait_first_and_a_stop_that_does_not_end_times_out() {
+    let p = params();
+    let mut rig = walking_rig();
+    let target = |slot: u64| StampedTargets { slot, stamp_s: slot as f64 * 1e-3, position: p.robot.default_positions() };
+    assert_eq!(rig.pd.mode(), Mode::Walk);
+    assert_eq!(rig.pd.request(Request::Stand, "test"), Ok(Mode::Stopping), "no ramp mid-step");
+    assert_eq!(rig.pd.request(Request::Stand, "again"), Ok(Mode::Stopping));
+    // Stopping still follows gait: a missing target is a fault as in walk.
+    let t = target(rig.slot);
+    rig.tick(Some(&t));
+    assert_eq!(rig.pd.mode(), Mode::Stopping);
+    // Walk cancels the stop.
+    assert_eq!(rig.pd.request(Request::Walk, "test"), Ok(Mode::Walk));
+    assert_eq!(rig.pd.request(Request::Stand, "test"), Ok(Mode::Stopping));
+    // Gait never reports standing: after stop_timeout_s (4 s) pd stands anyway.
+    let timeout_ticks = (cfg(StartupMode::Walk).stop_timeout_s * 1000.0) as u64;
+    for _ in 0..timeout_ticks - 2 {
+        let t = target(rig.slot);
+        rig.tick(Some(&t));
+    }
+    assert_eq!(rig.pd.mode(), Mode::Stopping);
+    for _ in 0..3 {
+        let t = target(rig.slot);
+        rig.tick(Some(&t));
+    }
+    assert_eq!(rig.pd.mode(), Mode::Stand);
+    assert!(rig.pd.take_transitions().last().unwrap().reason.contains("stop timeout"));
+    // The stand ramp runs from there; a damp request damps at once, stopping or not.
+    assert_eq!(rig.pd.request(Request::Damp, "test"), Ok(Mode::Damping));
 }
 
 #[test]

@@ -147,6 +147,8 @@ pub struct Observer {
     /// The observed step's phase while stepping (None standing: no stride).
     stepping_phase: Option<f64>,
     turn: l04_math::TurnLatch,
+    /// pd is stopping: the command target is zero and `/cmd_vel` is not taken until pd walks.
+    stopping: bool,
     pub refused_commands: u64,
 }
 
@@ -172,6 +174,7 @@ impl Observer {
             foot_lever_m: params.robot.leg_model().geometry().foot_lateral_offset_m(),
             stepping_phase: None,
             turn: l04_math::TurnLatch::default(),
+            stopping: false,
             refused_commands: 0,
         }
     }
@@ -192,13 +195,28 @@ impl Observer {
         self.turn.reset();
     }
 
+    /// pd's mode (`/l04/mode`): while it stops the robot the command winds down to zero at
+    /// `cmd_vel.max_accel` and no `/cmd_vel` is taken; after a stop the robot stays asked to
+    /// stand still until a new command comes.
+    pub fn on_mode(&mut self, mode: u8) {
+        use l04_msgs::l04_msgs::ControlMode;
+        self.stopping = mode == ControlMode::STOPPING;
+        if mode != ControlMode::WALK {
+            self.target = [0.0; 3];
+        }
+    }
+
     /// A velocity command `[vx, vy, wz]` received at `now_s` (hardware time): clamped to the
-    /// limits; a non-finite one is refused and the previous target kept.
+    /// limits; a non-finite one is refused and the previous target kept. Ignored (true: not a
+    /// refusal) while pd stops the robot.
     pub fn set_command(&mut self, v: [f64; 3], now_s: f64) -> bool {
         let Some(target) = l04_math::clamp_velocity_command(v, self.policy.params.cmd_vel.max) else {
             self.refused_commands += 1;
             return false;
         };
+        if self.stopping {
+            return true;
+        }
         self.target = target;
         self.last_command_s = Some(now_s);
         true
@@ -320,6 +338,11 @@ impl PolicyNode {
     /// The offline replay: the step stamped `now_s` uses `command` (its recorded one).
     pub fn hold_command(&mut self, command: [f64; 3], now_s: f64) {
         self.observer.hold_command(command, now_s);
+    }
+
+    /// pd's mode: see [`Observer::on_mode`].
+    pub fn on_mode(&mut self, mode: u8) {
+        self.observer.on_mode(mode);
     }
 
     /// A `/cmd_vel` message received at `now_s` (hardware time): clamped to the limits; a

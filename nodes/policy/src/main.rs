@@ -9,7 +9,7 @@ use std::time::{Duration, Instant};
 use clap::Parser;
 use l04_math::ACTION_SIZE;
 use l04_msgs::geometry_msgs::Twist;
-use l04_msgs::l04_msgs::{GaitState, PolicyAction};
+use l04_msgs::l04_msgs::{ControlMode, GaitState, PolicyAction};
 use l04_msgs::sensor_msgs::{Imu, JointState};
 use l04_params::PolicyParams;
 use l04_policy::ContractStatus;
@@ -55,6 +55,7 @@ fn run(argv: Vec<String>, ros: RosArgs) -> Result<(), NodeError> {
     let js_sub = shell.subscription::<JointState>("joint_states", qos::control())?;
     let imu_sub = shell.subscription::<Imu>("imu/data", qos::control())?;
     let cmd_sub = shell.subscription::<Twist>("cmd_vel", qos::default())?;
+    let mode_sub = shell.subscription::<ControlMode>("l04/mode", qos::latched())?;
 
     let mut inputs = RecentInputs::default();
     let mut not_own: u64 = 0;
@@ -75,6 +76,10 @@ fn run(argv: Vec<String>, ros: RosArgs) -> Result<(), NodeError> {
     while shell.running() {
         shell.wait(Duration::from_millis(100));
         drain(&mut inputs);
+        // pd stopping: the command winds down to zero (and stays there until the next walk).
+        while let Ok(Some(mode)) = mode_sub.take() {
+            node.on_mode(mode.mode);
+        }
         while let Ok(Some(twist)) = cmd_sub.take() {
             if !node.set_command(&twist, last_stamp_s) {
                 tracing::warn!("cmd_vel with a non-finite value refused");

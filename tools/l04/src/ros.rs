@@ -108,6 +108,7 @@ fn mode_name(code: u8) -> &'static str {
         ControlMode::STAND => "stand",
         ControlMode::WALK => "walk",
         ControlMode::ESTOP => "estop",
+        ControlMode::STOPPING => "stopping",
         _ => "?",
     }
 }
