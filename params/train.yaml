@@ -15,8 +15,8 @@ l04_train:
       wz_radps: [-0.6, 0.6]         # policy.yaml's cmd_vel.max clamps what a user asks to the trained range
       axis_probability: [0.6, 0.25, 0.5]   # each axis asked independently: sideways-only and in-place turns are common
       resample_s: 5.0
-      zero_fraction: 1.0          # balance first: only zero commands until the first stage (then 0.15, and zero
-                                  # when no axis is drawn: ~26 % of commands are zero, stepping in place)
+      zero_fraction: 0.15         # and zero when no axis is drawn: ~26 % of commands are zero (stepping in place;
+                                  # zero commands alone first taught a policy to cancel the stride: docs/training.md)
     network:
       hidden: [128, 128]
       elu_alpha: 1.0
@@ -34,7 +34,8 @@ l04_train:
       value: 1.0
       reward_scale: 0.01          # 1 - gamma: returns of order 1 (at 1.0 the critic lagged: value loss ~100)
     rewards:                      # weight * exp(-error^2 / sigma), the paper's three rewards
-      linear_velocity: {weight: 1.0, sigma: 0.02}   # (m/s)^2; narrowed by the stages below
+      linear_velocity: {weight: 1.0, sigma: 0.05}   # (m/s)^2, narrowed by the stages below (from 0.02 a policy that
+                                                    # stood still at 0.3 m/s asked earned ~nothing to move: it never walked)
       yaw_rate: {weight: 1.0, sigma: 0.1}           # (rad/s)^2; narrowed by the stages below
       stability: {weight: 0.5, sigma: 0.02}         # rad^2, roll^2 + pitch^2
       leg_length: {weight: 0.5, sigma: 0.0004}      # m^2, both legs' commanded length, and zero outside robot.yaml's range
@@ -63,6 +64,5 @@ l04_train:
       push_force_n: 60.0
       push_duration_s: 0.1
     stages:                       # the recipe's later stages: from an iteration on these replace the values above
-      - {from_iteration: 120, zero_fraction: 0.15}
-      - {from_iteration: 600, linear_sigma: 0.01, yaw_sigma: 0.05}
-      - {from_iteration: 900, linear_sigma: 0.005, yaw_sigma: 0.03}
+      - {from_iteration: 600, linear_sigma: 0.02, yaw_sigma: 0.05}
+      - {from_iteration: 900, linear_sigma: 0.01, yaw_sigma: 0.03}

@@ -196,12 +196,13 @@ impl Observer {
     }
 
     /// pd's mode (`/l04/mode`): while it stops the robot the command winds down to zero at
-    /// `cmd_vel.max_accel` and no `/cmd_vel` is taken; after a stop the robot stays asked to
-    /// stand still until a new command comes.
+    /// `cmd_vel.max_accel` and no `/cmd_vel` is taken; after a stop, a fault or an e-stop the
+    /// robot stays asked to stand still until a new command comes (the next walk does not
+    /// resume the old one).
     pub fn on_mode(&mut self, mode: u8) {
         use l04_msgs::l04_msgs::ControlMode;
         self.stopping = mode == ControlMode::STOPPING;
-        if mode != ControlMode::WALK {
+        if matches!(mode, ControlMode::STOPPING | ControlMode::DAMPING | ControlMode::ESTOP) {
             self.target = [0.0; 3];
         }
     }

@@ -150,3 +150,33 @@ fn while_stepping_the_action_adds_the_commands_stride_and_turn_at_the_observed_p
     assert!(largest > 0.01, "the ramped command makes a stride of {largest} m");
     assert!(largest_turn > 0.01, "the ramped command makes a turn of {largest_turn} rad");
 }
+
+#[test]
+fn a_stop_winds_the_command_down_and_takes_no_new_one_until_pd_walks_again() {
+    use l04_msgs::l04_msgs::ControlMode;
+    let (mut n, p) = node_with_policy(Params::load(&root().join("params")).unwrap(), |_| ());
+    let q = p.robot.default_positions();
+    let qd = vec![0.0; q.len()];
+    let step = |n: &mut PolicyNode, t: f64| n.step(&GaitState { mode: GaitState::STEPPING, ..gait((t * 1000.0).round() as u64) }, Some((t, &q, &qd)), Some(&imu(t))).unwrap();
+    let forward = Twist { linear: Vector3 { x: 0.3, y: 0.0, z: 0.0 }, ..Default::default() };
+    n.on_mode(ControlMode::WALK);
+    n.set_command(&forward, 0.0);
+    for k in 1..=20u64 {
+        step(&mut n, 0.025 * k as f64);
+    }
+    assert!((n.command()[0] - 0.3).abs() < 1e-9);
+    n.on_mode(ControlMode::STOPPING);
+    assert!(n.set_command(&forward, 0.5), "not a refusal");
+    // 1 m/s² from 0.3: 12 steps of 25 ms to zero, and it stays there.
+    for k in 21..=40u64 {
+        step(&mut n, 0.025 * k as f64);
+    }
+    assert_eq!(n.command(), [0.0; 3], "wound down; the command during the stop was not taken");
+    n.on_mode(ControlMode::STAND);
+    n.on_mode(ControlMode::WALK);
+    step(&mut n, 1.025);
+    assert_eq!(n.command(), [0.0; 3], "walking again does not resume the old command");
+    n.set_command(&forward, 1.03);
+    step(&mut n, 1.05);
+    assert!(n.command()[0] > 0.0, "a new command is taken");
+}
