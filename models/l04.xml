@@ -21,8 +21,8 @@
     <body name="base" pos="0 0 0.855">
       <freejoint name="root"/>
       <inertial pos="0 0 0.12" mass="13" diaginertia="0.32 0.26 0.14"/>
-      <geom name="torso" type="box" size="0.08 0.12 0.14" pos="0 0 0.14"/>
-      <geom name="pelvis" type="box" size="0.05 0.1 0.03" pos="0 0 -0.14"/>
+      <geom name="torso" type="box" size="0.08 0.12 0.14" pos="0 0 0.14" contype="0" conaffinity="1" condim="3"/>
+      <geom name="pelvis" type="box" size="0.05 0.1 0.03" pos="0 0 -0.14" contype="0" conaffinity="1" condim="3"/>
       <site name="imu" pos="0 0 0" size="0.01"/>
       <body name="neck" pos="0 0 0.32">
         <joint name="head_yaw" type="hinge" axis="0 0 1" range="-1 1" armature="0.005" damping="0.1"/>
@@ -30,7 +30,7 @@
         <body name="head" pos="0 0 0">
           <joint name="head_pitch" type="hinge" axis="0 1 0" range="-0.5 0.5" armature="0.005" damping="0.1"/>
           <inertial pos="0 0 0.1" mass="1.7" diaginertia="0.008 0.008 0.007"/>
-          <geom name="head" type="sphere" size="0.09" pos="0 0 0.1"/>
+          <geom name="head" type="sphere" size="0.09" pos="0 0 0.1" contype="0" conaffinity="1" condim="3"/>
         </body>
       </body>
       <body name="shoulder_l" pos="0 0.17 0.24">
@@ -39,11 +39,11 @@
         <body name="upper_arm_l" pos="0 0 0">
           <joint name="shoulder_roll_l" type="hinge" axis="1 0 0" range="-0.1 1.5" armature="0.01" damping="0.2"/>
           <inertial pos="0 0 -0.11" mass="1.2" diaginertia="0.006 0.006 0.0008"/>
-          <geom name="upper_arm_l" type="capsule" size="0.035" fromto="0 0 0 0 0 -0.22"/>
+          <geom name="upper_arm_l" type="capsule" size="0.035" fromto="0 0 0 0 0 -0.22" contype="0" conaffinity="1" condim="3"/>
           <body name="forearm_l" pos="0 0 -0.22">
             <joint name="elbow_l" type="hinge" axis="0 1 0" range="-2.2 0" armature="0.01" damping="0.2"/>
             <inertial pos="0 0 -0.1" mass="0.8" diaginertia="0.004 0.004 0.0005"/>
-            <geom name="forearm_l" type="capsule" size="0.03" fromto="0 0 0 0 0 -0.22"/>
+            <geom name="forearm_l" type="capsule" size="0.03" fromto="0 0 0 0 0 -0.22" contype="0" conaffinity="1" condim="3"/>
           </body>
         </body>
       </body>
@@ -53,11 +53,11 @@
         <body name="upper_arm_r" pos="0 0 0">
           <joint name="shoulder_roll_r" type="hinge" axis="1 0 0" range="-1.5 0.1" armature="0.01" damping="0.2"/>
           <inertial pos="0 0 -0.11" mass="1.2" diaginertia="0.006 0.006 0.0008"/>
-          <geom name="upper_arm_r" type="capsule" size="0.035" fromto="0 0 0 0 0 -0.22"/>
+          <geom name="upper_arm_r" type="capsule" size="0.035" fromto="0 0 0 0 0 -0.22" contype="0" conaffinity="1" condim="3"/>
           <body name="forearm_r" pos="0 0 -0.22">
             <joint name="elbow_r" type="hinge" axis="0 1 0" range="-2.2 0" armature="0.01" damping="0.2"/>
             <inertial pos="0 0 -0.1" mass="0.8" diaginertia="0.004 0.004 0.0005"/>
-            <geom name="forearm_r" type="capsule" size="0.03" fromto="0 0 0 0 0 -0.22"/>
+            <geom name="forearm_r" type="capsule" size="0.03" fromto="0 0 0 0 0 -0.22" contype="0" conaffinity="1" condim="3"/>
           </body>
         </body>
       </body>
@@ -71,7 +71,7 @@
           <body name="thigh_l" pos="0 0.035 -0.085">
             <joint name="hip_pitch_l" type="hinge" axis="0 1 0" range="-0.7 0.7" armature="0.02" damping="0.3"/>
             <inertial pos="0 0 -0.12" mass="2.6" diaginertia="0.02 0.02 0.004"/>
-            <geom name="thigh_l" type="box" size="0.07 0.03 0.13" pos="0 0 -0.13"/>
+            <geom name="thigh_l" type="box" size="0.07 0.03 0.13" pos="0 0 -0.13" contype="0" conaffinity="1" condim="3"/>
             <body name="rod_front_l" pos="0.05 0 0">
               <joint name="rod_front_l" type="slide" axis="0 0 -1" range="0.38 0.7" ref="0.58" armature="0.3" damping="5"/>
               <inertial pos="0 0 -0.25" mass="0.35" diaginertia="0.004 0.004 0.0001"/>
@@ -102,7 +102,7 @@
           <body name="thigh_r" pos="0 -0.035 -0.085">
             <joint name="hip_pitch_r" type="hinge" axis="0 1 0" range="-0.7 0.7" armature="0.02" damping="0.3"/>
             <inertial pos="0 0 -0.12" mass="2.6" diaginertia="0.02 0.02 0.004"/>
-            <geom name="thigh_r" type="box" size="0.07 0.03 0.13" pos="0 0 -0.13"/>
+            <geom name="thigh_r" type="box" size="0.07 0.03 0.13" pos="0 0 -0.13" contype="0" conaffinity="1" condim="3"/>
             <body name="rod_front_r" pos="0.05 0 0">
               <joint name="rod_front_r" type="slide" axis="0 0 -1" range="0.38 0.7" ref="0.58" armature="0.3" damping="5"/>
               <inertial pos="0 0 -0.25" mass="0.35" diaginertia="0.004 0.004 0.0001"/>

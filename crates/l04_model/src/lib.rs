@@ -46,6 +46,11 @@ pub fn virtual_leg_joint(side: Side) -> &'static str {
     }
 }
 
+/// Body geoms (torso, pelvis, head, arms, thighs) touch the floor, and only the floor (they
+/// have no contact type of their own, so they never touch each other): a fallen robot lies on
+/// the ground instead of sinking through it. Standing and walking, only the rod tips touch.
+const BODY_CONTACT: &str = r#" contype="0" conaffinity="1" condim="3""#;
+
 /// The contact geom at the tip of a rod (`front` or `back`).
 pub fn rod_tip_geom(rod_joint: &str) -> String {
     format!("{rod_joint}_tip")
@@ -177,8 +182,8 @@ impl<'a> Generator<'a> {
         self.line(&format!(r#"<freejoint name="{ROOT_JOINT}"/>"#));
         self.qpos.push((ROOT_JOINT.to_owned(), vec![0.0, 0.0, base_z, 1.0, 0.0, 0.0, 0.0]));
         self.inertial(&p.bodies.torso, Side::Left, [0.0; 3]);
-        self.line(r#"<geom name="torso" type="box" size="0.08 0.12 0.14" pos="0 0 0.14"/>"#);
-        self.line(r#"<geom name="pelvis" type="box" size="0.05 0.1 0.03" pos="0 0 -0.14"/>"#);
+        self.line(&format!(r#"<geom name="torso" type="box" size="0.08 0.12 0.14" pos="0 0 0.14"{BODY_CONTACT}/>"#));
+        self.line(&format!(r#"<geom name="pelvis" type="box" size="0.05 0.1 0.03" pos="0 0 -0.14"{BODY_CONTACT}/>"#));
         self.line(&format!(r#"<site name="{IMU_SITE}" pos="0 0 0" size="0.01"/>"#));
         self.head();
         for side in Side::BOTH {
@@ -212,7 +217,7 @@ impl<'a> Generator<'a> {
         self.open(r#"<body name="head" pos="0 0 0">"#);
         self.joint("head_pitch", "head_pitch", [0.0, 1.0, 0.0]);
         self.inertial(&bodies.head, Side::Left, ub.head_offset_m);
-        self.line(&format!(r#"<geom name="head" type="sphere" size="0.09" pos="{}"/>"#, v3(ub.head_offset_m)));
+        self.line(&format!(r#"<geom name="head" type="sphere" size="0.09" pos="{}"{BODY_CONTACT}/>"#, v3(ub.head_offset_m)));
         self.close("body");
         self.close("body");
     }
@@ -228,11 +233,11 @@ impl<'a> Generator<'a> {
         self.open(&format!(r#"<body name="upper_arm_{s}" pos="0 0 0">"#));
         self.joint(&format!("shoulder_roll_{s}"), &format!("shoulder_roll_{s}"), [1.0, 0.0, 0.0]);
         self.inertial(&bodies.upper_arm, side, [0.0; 3]);
-        self.line(&format!(r#"<geom name="upper_arm_{s}" type="capsule" size="0.035" fromto="0 0 0 0 0 {}"/>"#, -upper));
+        self.line(&format!(r#"<geom name="upper_arm_{s}" type="capsule" size="0.035" fromto="0 0 0 0 0 {}"{BODY_CONTACT}/>"#, -upper));
         self.open(&format!(r#"<body name="forearm_{s}" pos="0 0 {}">"#, -upper));
         self.joint(&format!("elbow_{s}"), &format!("elbow_{s}"), [0.0, 1.0, 0.0]);
         self.inertial(&bodies.forearm, side, [0.0; 3]);
-        self.line(&format!(r#"<geom name="forearm_{s}" type="capsule" size="0.03" fromto="0 0 0 0 0 {}"/>"#, -fore));
+        self.line(&format!(r#"<geom name="forearm_{s}" type="capsule" size="0.03" fromto="0 0 0 0 0 {}"{BODY_CONTACT}/>"#, -fore));
         self.close("body");
         self.close("body");
         self.close("body");
@@ -264,7 +269,7 @@ impl<'a> Generator<'a> {
         let pitch = LowerJoint::hip_pitch(side).name();
         self.joint(pitch, pitch, [0.0, 1.0, 0.0]);
         self.inertial(&bodies.thigh, side, [0.0; 3]);
-        self.line(&format!(r#"<geom name="thigh_{s}" type="box" size="{} 0.03 0.13" pos="0 0 -0.13"/>"#, 0.5 * g.rod_spacing_m + 0.02));
+        self.line(&format!(r#"<geom name="thigh_{s}" type="box" size="{} 0.03 0.13" pos="0 0 -0.13"{BODY_CONTACT}/>"#, 0.5 * g.rod_spacing_m + 0.02));
         let rods = LowerJoint::rods(side);
         for (rod, x) in rods.iter().zip([0.5 * g.rod_spacing_m, -0.5 * g.rod_spacing_m]) {
             let name = rod.name();
