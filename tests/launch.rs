@@ -290,7 +290,7 @@ impl Probe {
     }
 
     pub fn drain_diagnostics(&mut self) {
-        while let Ok(Some(array)) = self.diagnostics.take() {
+        for array in self.diagnostics.messages() {
             for status in array.status {
                 let values = status.values.into_iter().map(|kv| (kv.key, kv.value)).collect::<BTreeMap<_, _>>();
                 self.diag.insert(status.name, values);

@@ -365,7 +365,7 @@ fn playing_a_bag_drives_a_subscriber_with_the_recorded_timing() {
     let mut exited_at: Option<Instant> = None;
     loop {
         probe.shell.wait(Duration::from_millis(20));
-        while let Ok(Some(s)) = js.take() {
+        for s in js.messages() {
             arrivals.push((l04_ros::tick_slot(&s.header.stamp, 1000), Instant::now()));
         }
         if exited_at.is_none() && suite.wait("l04", Duration::ZERO).is_some() {
@@ -427,12 +427,12 @@ fn playing_a_bag_drives_a_subscriber_with_the_recorded_timing() {
     while suite.wait("l04_clock", Duration::ZERO).is_none() {
         assert!(Instant::now() < deadline, "l04 bag play --clock did not finish\n{}", suite.logs());
         probe.shell.wait(Duration::from_millis(20));
-        while let Ok(Some(c)) = clock_sub.take() {
+        for c in clock_sub.messages() {
             clocks.push(c.clock.sec as u64 * 1_000_000_000 + u64::from(c.clock.nanosec));
         }
     }
     probe.spin_until(Duration::from_millis(300), |_| false);
-    while let Ok(Some(c)) = clock_sub.take() {
+    for c in clock_sub.messages() {
         clocks.push(c.clock.sec as u64 * 1_000_000_000 + u64::from(c.clock.nanosec));
     }
     println!("bag play --clock 100 over the last {:.2} s: {} /clock messages", md.duration_ns as f64 * 1e-9 - offset_s, clocks.len());

@@ -23,7 +23,7 @@ fn serial() -> std::sync::MutexGuard<'static, ()> {
 }
 
 fn drain<M: l04_msgs::RosMessage + 'static>(sub: &Subscription<M>, out: &mut Vec<M>) {
-    while let Ok(Some(m)) = sub.take() {
+    for m in sub.messages() {
         out.push(m);
     }
 }
@@ -503,7 +503,7 @@ fn a_plain_zenoh_peer_reads_joint_states_on_the_exact_rmw_zenoh_key_and_is_heard
     // And the other way: our subscription (wildcard hash) hears the plain peer.
     let mut heard = Vec::new();
     probe.spin_until(Duration::from_secs(2), |_| {
-        while let Ok(Some(t)) = twists.take() {
+        for t in twists.messages() {
             heard.push(t);
         }
         heard.len() >= 20
@@ -745,19 +745,19 @@ fn hanging_walk_run(test: &str, composed: bool) -> (serde_json::Value, [usize; 5
     ]);
     let mut counts = [0usize; 5];
     run_until_exit(&mut suite, &mut probe, "fake_hw", Duration::from_secs(120), |_| {
-        while let Ok(Some(_)) = js.take() {
+        for _ in js.messages() {
             counts[0] += 1;
         }
-        while let Ok(Some(_)) = imu.take() {
+        for _ in imu.messages() {
             counts[1] += 1;
         }
-        while let Ok(Some(_)) = targets.take() {
+        for _ in targets.messages() {
             counts[2] += 1;
         }
-        while let Ok(Some(_)) = efforts.take() {
+        for _ in efforts.messages() {
             counts[3] += 1;
         }
-        while let Ok(Some(_)) = gait.take() {
+        for _ in gait.messages() {
             counts[4] += 1;
         }
     });
@@ -808,7 +808,7 @@ fn the_gateway_lets_the_network_steer_and_stop_the_robot_and_nothing_else() {
     let mut stamps = Vec::new();
     assert!(
         remote.spin_until(Duration::from_secs(10), |_| {
-            while let Ok(Some(m)) = js.take() {
+            for m in js.messages() {
                 stamps.push(m.header.stamp.as_secs_f64());
             }
             stamps.len() >= 100
@@ -1045,7 +1045,8 @@ impl Steered {
         // DDS only: the stop is middleware-independent logic in pd, gait and policy, and the
         // Zenoh rerun of the suite has the other walking tests (CI time).
         let mut suite = Suite::on(test, Middleware::Dds);
-        suite.spawn("fake_hw", &["--ros-args", "-p", "lockstep_timeout_s:=2.0"]).spawn_walking_controllers(&[], &model);
+        let summary = suite.path("summary.json").to_str().unwrap().to_owned();
+        suite.spawn("fake_hw", &["--summary", &summary, "--ros-args", "-p", "lockstep_timeout_s:=2.0"]).spawn_walking_controllers(&[], &model);
         let mut probe = Probe::new(&suite);
         let modes_sub = probe.subscribe::<ControlMode>("l04/mode");
         let gait_sub = probe.subscribe::<GaitState>("gait/state");
@@ -1063,7 +1064,7 @@ impl Steered {
         let Self { suite, probe, modes_sub, gait_sub, cmd_pub, modes, gait, twist, last_sent, killed } = self;
         let ok = probe.spin_until(timeout, |_| {
             drain(modes_sub, modes);
-            while let Ok(Some(g)) = gait_sub.take() {
+            for g in gait_sub.messages() {
                 *gait = Some(g);
             }
             if last_sent.elapsed() > Duration::from_millis(100) {
@@ -1149,4 +1150,46 @@ fn losing_the_policy_mid_walk_stops_and_stands_and_only_walk_walks_again() {
     s.assert_never_fell();
     assert_eq!(s.mode(), Some(ControlMode::STAND), "nothing walked again by itself");
     println!("policy killed walking 0.3 m/s: {} → stand, no fall", stopping.reason);
+}
+
+#[test]
+fn malformed_cdr_on_the_control_topics_is_counted_per_topic_and_changes_nothing() {
+    let _serial = serial();
+    let mut s = Steered::new("malformed-cdr", [0.0; 3]);
+    s.until("walking 2 s", Duration::from_secs(60), |m, g| m.last().is_some_and(|m| m.mode == ControlMode::WALK) && g.is_some_and(|g| g.header.stamp.as_secs_f64() > 3.0));
+    // A raw writer on four control topics: a valid encapsulation header, then 3 bytes no
+    // message of these types fits in.
+    let raw = l04_ros::raw::RawEndpoints::new(&s.probe.shell).unwrap();
+    let topics = [
+        ("/joint_states", "sensor_msgs/msg/JointState", "pd"),
+        ("/hw/motor_state", "l04_msgs/msg/MotorState", "bridge"),
+        ("/cmd_vel", "geometry_msgs/msg/Twist", "policy"),
+        ("/policy/action", "l04_msgs/msg/PolicyAction", "gait"),
+    ];
+    let writers: Vec<_> = topics.iter().map(|(t, ty, _)| raw.publisher(t, ty, &l04_ros::qos::control()).unwrap()).collect();
+    let garbage = [0x00, 0x01, 0x00, 0x00, 0xde, 0xad, 0xbe];
+    for _ in 0..20 {
+        for w in &writers {
+            let _ = w.publish(&garbage);
+        }
+        let t = s.now_s();
+        s.until("50 ms", Duration::from_secs(20), |_, g| g.is_some_and(|g| g.header.stamp.as_secs_f64() - t >= 0.05));
+    }
+    // Diagnostics come once a second of hardware time: wait for two more rounds.
+    let t = s.now_s();
+    s.until("2 s more", Duration::from_secs(30), |_, g| g.is_some_and(|g| g.header.stamp.as_secs_f64() - t >= 2.0));
+    s.probe.drain_diagnostics();
+    for (topic, _, node) in topics {
+        let status = s.probe.diag.get(&format!("{node}: loop")).unwrap_or_else(|| panic!("no diagnostics from {node}: {:?}", s.probe.diag.keys()));
+        let key = format!("decode_errors {topic}");
+        let count: u64 = status.get(&key).and_then(|v| v.parse().ok()).unwrap_or_else(|| panic!("{node} has no `{key}`: {status:?}"));
+        assert!(count >= 1, "{node}: {key} = {count}");
+        assert!(status["io_errors"].parse::<u64>().unwrap() >= count);
+    }
+    s.assert_never_fell();
+    assert_eq!(s.mode(), Some(ControlMode::WALK), "a malformed sample is not a fault: {:?}", s.modes.last());
+    assert!(s.suite.terminate("fake_hw", Duration::from_secs(10)).is_some_and(|st| st.success()), "{}", s.suite.logs());
+    let summary = read_json(&s.suite.path("summary.json"));
+    assert_eq!(summary["counters"]["malformed"], 0, "a motor command came of the garbage");
+    println!("malformed CDR x20 on {:?}: counted by pd, bridge, policy, gait; still walking", topics.map(|t| t.0));
 }

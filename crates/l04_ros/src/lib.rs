@@ -25,9 +25,9 @@ pub mod ticker;
 
 pub use args::{ArgsError, RosArgs};
 pub use node::{CommonArgs, NodeError, Setup, node_main, setup};
-pub use middleware::{Client, Context, Middleware, PublishError, Publisher, RequestId, Server, Subscription, TakeError};
+pub use middleware::{Client, Context, EndpointErrors, Messages, Middleware, PublishError, Publisher, RequestId, Server, Subscription, TakeError};
 pub use params::{Declared, ParamUpdates};
-pub use shell::{DiscoveryRange, NodeShell, QUIET_MIDDLEWARE, ShellError, init_logging, log_filter, open_context, open_context_in, open_dds_context_on};
+pub use shell::{DiscoveryRange, Endpoints, NodeShell, QUIET_MIDDLEWARE, ShellError, init_logging, log_filter, open_context, open_context_in, open_dds_context_on};
 pub use realtime::{RealtimeParams, RealtimeReport};
 pub use stats::{Diagnostics, LatencyHistogram, Level, LoopStats, LoopSummary};
 pub use ticker::Ticker;

@@ -3,7 +3,9 @@
 //! The entity types here hide which one it is, so a node's code is the same for both.
 
 use std::path::Path;
-use std::sync::Arc;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
 
 use l04_msgs::RosMessage;
 use l04_params::ZenohParams;
@@ -112,32 +114,155 @@ fn dds_error(e: impl std::fmt::Display) -> String {
     e.to_string()
 }
 
-pub enum Publisher<M: RosMessage> {
-    Dds(ros2_client::Publisher<M>),
-    Zenoh(ZenohPublisher<M>),
+/// One endpoint's failures — samples that did not decode on a subscription, samples a
+/// publisher could not send — counted for `/diagnostics` and logged at most once a second,
+/// so a bad peer or a jammed transport shows without flooding the log, and nothing is lost
+/// silently.
+#[derive(Debug)]
+pub struct EndpointErrors {
+    topic: String,
+    /// "decode" (a subscription) or "publish" (a publisher).
+    kind: &'static str,
+    count: AtomicU64,
+    last_log: Mutex<Option<Instant>>,
 }
 
-impl<M: RosMessage> Publisher<M> {
-    pub fn publish(&self, message: M) -> Result<(), PublishError> {
-        match self {
-            Publisher::Dds(p) => p.publish(message).map_err(|e| PublishError::Dds(dds_error(e))),
-            Publisher::Zenoh(p) => Ok(p.publish(&message)?),
+/// The least time between two logs of one endpoint's errors.
+const ERROR_LOG_PERIOD: Duration = Duration::from_secs(1);
+
+impl EndpointErrors {
+    pub fn new(topic: &str, kind: &'static str) -> Arc<Self> {
+        Arc::new(Self { topic: topic.to_owned(), kind, count: AtomicU64::new(0), last_log: Mutex::new(None) })
+    }
+
+    pub fn topic(&self) -> &str {
+        &self.topic
+    }
+
+    pub fn kind(&self) -> &'static str {
+        self.kind
+    }
+
+    pub fn count(&self) -> u64 {
+        self.count.load(Ordering::Relaxed)
+    }
+
+    fn record(&self, error: &dyn std::fmt::Display) {
+        let count = self.count.fetch_add(1, Ordering::Relaxed) + 1;
+        let mut last = self.last_log.lock().unwrap_or_else(|e| e.into_inner());
+        if last.is_none_or(|t| t.elapsed() >= ERROR_LOG_PERIOD) {
+            *last = Some(Instant::now());
+            tracing::warn!(topic = %self.topic, count, "{} error: {error}", self.kind);
         }
     }
 }
 
-pub enum Subscription<M: RosMessage> {
+pub(crate) enum PublisherInner<M: RosMessage> {
+    Dds(ros2_client::Publisher<M>),
+    Zenoh(ZenohPublisher<M>),
+}
+
+/// A typed publisher on either middleware; every failed publish is counted and logged
+/// ([`EndpointErrors`]).
+pub struct Publisher<M: RosMessage> {
+    pub(crate) inner: PublisherInner<M>,
+    errors: Arc<EndpointErrors>,
+}
+
+impl<M: RosMessage> Publisher<M> {
+    pub(crate) fn new(inner: PublisherInner<M>, topic: &str) -> Self {
+        Self { inner, errors: EndpointErrors::new(topic, "publish") }
+    }
+
+    /// Sends `message`; a failure is counted and logged, and returned.
+    pub fn publish(&self, message: M) -> Result<(), PublishError> {
+        let sent = match &self.inner {
+            PublisherInner::Dds(p) => p.publish(message).map_err(|e| PublishError::Dds(dds_error(e))),
+            PublisherInner::Zenoh(p) => Ok(p.publish(&message)?),
+        };
+        if let Err(e) = &sent {
+            self.errors.record(e);
+        }
+        sent
+    }
+
+    /// [`publish`](Self::publish) where nothing can be done about a failure but count it (the
+    /// 1 kHz topics: the next sample replaces this one).
+    pub fn send(&self, message: M) {
+        let _counted = self.publish(message);
+    }
+
+    pub fn errors(&self) -> &Arc<EndpointErrors> {
+        &self.errors
+    }
+}
+
+pub(crate) enum SubscriptionInner<M: RosMessage> {
     Dds(ros2_client::Subscription<M>),
     Zenoh(ZenohSubscription<M>),
 }
 
+/// A typed subscription on either middleware; every sample that does not decode is counted
+/// and logged ([`EndpointErrors`]).
+pub struct Subscription<M: RosMessage> {
+    pub(crate) inner: SubscriptionInner<M>,
+    errors: Arc<EndpointErrors>,
+}
+
+/// A drain stops after this many failed samples in a row (a reader that only fails would
+/// otherwise never return); the rest wait for the next one.
+const MAX_ERRORS_PER_DRAIN: usize = 64;
+
 impl<M: RosMessage + 'static> Subscription<M> {
-    /// The oldest unread message, `None` when there is none.
+    pub(crate) fn new(inner: SubscriptionInner<M>, topic: &str) -> Self {
+        Self { inner, errors: EndpointErrors::new(topic, "decode") }
+    }
+
+    /// The oldest unread message, `None` when there is none; a sample that does not decode is
+    /// counted and logged, and returned as the error.
     pub fn take(&self) -> Result<Option<M>, TakeError> {
-        match self {
-            Subscription::Dds(s) => s.take().map(|m| m.map(|(m, _)| m)).map_err(|e| TakeError::Dds(dds_error(e))),
-            Subscription::Zenoh(s) => Ok(s.take()?),
+        let taken = match &self.inner {
+            SubscriptionInner::Dds(s) => s.take().map(|m| m.map(|(m, _)| m)).map_err(|e| TakeError::Dds(dds_error(e))),
+            SubscriptionInner::Zenoh(s) => Ok(s.take()?),
+        };
+        if let Err(e) = &taken {
+            self.errors.record(e);
         }
+        taken
+    }
+
+    /// Every waiting message, oldest first: a sample that does not decode is counted, logged
+    /// and skipped, and the drain goes on to the next one.
+    pub fn messages(&self) -> Messages<'_, M> {
+        Messages { subscription: self, errors_in_a_row: 0 }
+    }
+
+    pub fn errors(&self) -> &Arc<EndpointErrors> {
+        &self.errors
+    }
+}
+
+/// [`Subscription::messages`].
+pub struct Messages<'a, M: RosMessage + 'static> {
+    subscription: &'a Subscription<M>,
+    errors_in_a_row: usize,
+}
+
+impl<M: RosMessage + 'static> Iterator for Messages<'_, M> {
+    type Item = M;
+
+    fn next(&mut self) -> Option<M> {
+        while self.errors_in_a_row < MAX_ERRORS_PER_DRAIN {
+            match self.subscription.take() {
+                Ok(Some(m)) => {
+                    self.errors_in_a_row = 0;
+                    return Some(m);
+                }
+                Ok(None) => return None,
+                Err(_) => self.errors_in_a_row += 1,
+            }
+        }
+        None
     }
 }
 
@@ -214,4 +339,21 @@ pub fn open_router(params_dir: &Path, listen: &[String]) -> Result<zenoh::Sessio
         config.insert_json5("listen/endpoints", &endpoints).map_err(|e| ShellError::Zenoh(format!("--listen {endpoints}: {e}")))?;
     }
     zenoh::open(config).wait().map_err(|e| ShellError::Zenoh(format!("opening the router: {e}")))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_endpoint_error_counts_and_the_log_is_rate_limited() {
+        let e = EndpointErrors::new("/joint_states", "decode");
+        for _ in 0..5 {
+            e.record(&"bad CDR");
+        }
+        assert_eq!((e.count(), e.topic(), e.kind()), (5, "/joint_states", "decode"));
+        // Logged once (the first), the next may log a second later.
+        let logged = e.last_log.lock().unwrap().expect("logged");
+        assert!(logged.elapsed() < ERROR_LOG_PERIOD);
+    }
 }

@@ -14,7 +14,7 @@ use ros2_client::dds::rustdds::DomainParticipantBuilder;
 use ros2_client::{MessageTypeName, Name, Node, NodeName, NodeOptions, QosProfile, ServiceMapping, ServiceTypeName};
 use thiserror::Error;
 
-use crate::middleware::{Client, Context, Middleware, Publisher, Server, ServiceHalf, Subscription};
+use crate::middleware::{Client, Context, EndpointErrors, Middleware, Publisher, PublisherInner, Server, ServiceHalf, Subscription, SubscriptionInner};
 use crate::rmw_zenoh::{ZenohContext, ZenohError, ZenohNode};
 
 use crate::args::RosArgs;
@@ -123,7 +123,12 @@ pub struct NodeShell {
     next_token: usize,
     stop: Arc<AtomicBool>,
     name: String,
+    /// Every publisher's and subscription's error counter, for `/diagnostics`.
+    endpoints: Endpoints,
 }
+
+/// The error counters of a node's endpoints (shared with its [`Diagnostics`](crate::Diagnostics)).
+pub type Endpoints = Arc<std::sync::Mutex<Vec<Arc<EndpointErrors>>>>;
 
 impl NodeShell {
     /// Opens the context and the node `default_name` (or `__node:=`), starts its spinner.
@@ -184,7 +189,7 @@ impl NodeShell {
         let poll = Poll::new().map_err(|e| ShellError::Dds { context: "creating the poll".into(), message: e.to_string() })?;
         let waker = Waker::new(poll.registry(), Token(usize::MAX))
             .map_err(|e| ShellError::Dds { context: "creating the waker".into(), message: e.to_string() })?;
-        Ok(Self { backend, waker: Arc::new(waker), args, poll, events: Events::with_capacity(64), next_token: 0, stop, name })
+        Ok(Self { backend, waker: Arc::new(waker), args, poll, events: Events::with_capacity(64), next_token: 0, stop, name, endpoints: Endpoints::default() })
     }
 
     pub fn name(&self) -> &str {
@@ -208,9 +213,9 @@ impl NodeShell {
 
     /// Subscriptions matched with `publisher` (DDS) or on its topic in the graph (Zenoh).
     pub fn subscription_count<M: RosMessage>(&self, publisher: &Publisher<M>) -> usize {
-        match (&self.backend, publisher) {
-            (Backend::Dds { node, .. }, Publisher::Dds(p)) => p.get_subscription_count(node),
-            (Backend::Zenoh(node), Publisher::Zenoh(p)) => node.context().subscription_count(p.name()),
+        match (&self.backend, &publisher.inner) {
+            (Backend::Dds { node, .. }, PublisherInner::Dds(p)) => p.get_subscription_count(node),
+            (Backend::Zenoh(node), PublisherInner::Zenoh(p)) => node.context().subscription_count(p.name()),
             _ => 0,
         }
     }
@@ -243,28 +248,40 @@ impl NodeShell {
 
     pub fn publisher<M: RosMessage>(&mut self, topic: &str, qos: QosProfile) -> Result<Publisher<M>, ShellError> {
         let name = self.name_of(topic)?;
-        match &mut self.backend {
+        let inner = match &mut self.backend {
             Backend::Dds { node, .. } => {
                 let t = node.create_topic(&name, MessageTypeName::new(M::PACKAGE, M::NAME), &qos).map_err(dds(format!("topic {topic}")))?;
-                Ok(Publisher::Dds(node.create_publisher(&t, Some(qos)).map_err(dds("publisher"))?))
+                PublisherInner::Dds(node.create_publisher(&t, Some(qos)).map_err(dds("publisher"))?)
             }
-            Backend::Zenoh(node) => Ok(Publisher::Zenoh(node.publisher(&name.to_string(), &qos)?)),
-        }
+            Backend::Zenoh(node) => PublisherInner::Zenoh(node.publisher(&name.to_string(), &qos)?),
+        };
+        let publisher = Publisher::new(inner, &name.to_string());
+        self.endpoints.lock().unwrap_or_else(|e| e.into_inner()).push(Arc::clone(publisher.errors()));
+        Ok(publisher)
+    }
+
+    /// The node's `/diagnostics` status (`hardware_id`, e.g. `l04/pd`), which also reports
+    /// every decode and publish error of this node's endpoints, per topic.
+    pub fn diagnostics(&mut self, hardware_id: &str) -> Result<crate::Diagnostics, ShellError> {
+        let publisher = self.publisher("/diagnostics", qos::default())?;
+        Ok(crate::Diagnostics::new(publisher, &self.name, hardware_id).with_endpoints(Arc::clone(&self.endpoints)))
     }
 
     /// A subscription whose arrivals wake [`NodeShell::wait`].
     pub fn subscription<M: RosMessage + 'static>(&mut self, topic: &str, qos: QosProfile) -> Result<Subscription<M>, ShellError> {
         let name = self.name_of(topic)?;
-        let mut subscription = match &mut self.backend {
+        let mut inner = match &mut self.backend {
             Backend::Dds { node, .. } => {
                 let t = node.create_topic(&name, MessageTypeName::new(M::PACKAGE, M::NAME), &qos).map_err(dds(format!("topic {topic}")))?;
-                Subscription::Dds(node.create_subscription(&t, Some(qos)).map_err(dds("subscription"))?)
+                SubscriptionInner::Dds(node.create_subscription(&t, Some(qos)).map_err(dds("subscription"))?)
             }
-            Backend::Zenoh(node) => Subscription::Zenoh(node.subscription(&name.to_string(), &qos, Arc::clone(&self.waker))?),
+            Backend::Zenoh(node) => SubscriptionInner::Zenoh(node.subscription(&name.to_string(), &qos, Arc::clone(&self.waker))?),
         };
-        if let Subscription::Dds(s) = &mut subscription {
+        if let SubscriptionInner::Dds(s) = &mut inner {
             self.register(s, topic)?;
         }
+        let subscription = Subscription::new(inner, &name.to_string());
+        self.endpoints.lock().unwrap_or_else(|e| e.into_inner()).push(Arc::clone(subscription.errors()));
         Ok(subscription)
     }
 

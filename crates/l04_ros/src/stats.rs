@@ -141,11 +141,19 @@ pub struct Diagnostics {
     publisher: Publisher<DiagnosticArray>,
     name: String,
     hardware_id: String,
+    endpoints: Option<crate::shell::Endpoints>,
 }
 
 impl Diagnostics {
     pub fn new(publisher: Publisher<DiagnosticArray>, node: &str, hardware_id: &str) -> Self {
-        Self { publisher, name: format!("{node}: loop"), hardware_id: hardware_id.to_owned() }
+        Self { publisher, name: format!("{node}: loop"), hardware_id: hardware_id.to_owned(), endpoints: None }
+    }
+
+    /// Also report these endpoints' error counts ([`NodeShell::diagnostics`](crate::NodeShell::diagnostics)):
+    /// `io_errors` (the sum) and, per endpoint with errors, `<kind>_errors <topic>`.
+    pub fn with_endpoints(mut self, endpoints: crate::shell::Endpoints) -> Self {
+        self.endpoints = Some(endpoints);
+        self
     }
 
     pub fn publish(&self, stamp: Time, level: Level, message: &str, loop_summary: &LoopSummary, extra: &[(&str, String)]) {
@@ -161,6 +169,13 @@ impl Diagnostics {
             kv("jitter_max_us", format!("{:.1}", loop_summary.jitter_max_us)),
         ];
         values.extend(extra.iter().map(|(k, v)| kv(k, v)));
+        if let Some(endpoints) = &self.endpoints {
+            let endpoints = endpoints.lock().unwrap_or_else(|e| e.into_inner());
+            values.push(kv("io_errors", endpoints.iter().map(|e| e.count()).sum::<u64>()));
+            for e in endpoints.iter().filter(|e| e.count() > 0) {
+                values.push(kv(&format!("{}_errors {}", e.kind(), e.topic()), e.count()));
+            }
+        }
         let status = DiagnosticStatus {
             level: match level {
                 Level::Ok => DiagnosticStatus::OK,

@@ -42,18 +42,18 @@ fn run(argv: Vec<String>, ros: RosArgs) -> Result<(), NodeError> {
 
     while shell.running() {
         shell.wait(Duration::from_millis(100));
-        while let Ok(Some(msg)) = state_sub.take() {
+        for msg in state_sub.messages() {
             if rt.on_motor_state(&msg, Instant::now()).is_some() {
                 rt.publish_joint_state();
             }
             rt.report();
         }
-        while let Ok(Some(msg)) = imu_sub.take() {
+        for msg in imu_sub.messages() {
             if rt.on_imu(&msg).is_some() {
                 rt.publish_imu();
             }
         }
-        while let Ok(Some(msg)) = efforts_sub.take() {
+        for msg in efforts_sub.messages() {
             rt.on_efforts(&msg);
         }
     }

@@ -43,7 +43,7 @@ impl BridgeRuntime {
             joint_states_pub: shell.publisher("joint_states", qos::control())?,
             imu_pub: shell.publisher("imu/data", qos::control())?,
             command_pub: shell.publisher("hw/motor_command", qos::control())?,
-            diagnostics: Diagnostics::new(shell.publisher("/diagnostics", qos::default())?, shell.name(), "l04/bridge"),
+            diagnostics: shell.diagnostics("l04/bridge")?,
             joint_state: JointState::default(),
             imu: Imu::default(),
             command: MotorCommand::default(),
@@ -78,7 +78,7 @@ impl BridgeRuntime {
 
     /// Publishes the last converted joint state on `joint_states`.
     pub fn publish_joint_state(&self) {
-        let _ = self.joint_states_pub.publish(self.joint_state.clone());
+        self.joint_states_pub.send(self.joint_state.clone());
     }
 
     /// `hw/imu` → the base-frame IMU sample, not yet published.
@@ -94,7 +94,7 @@ impl BridgeRuntime {
 
     /// Publishes the last converted IMU sample on `imu/data`.
     pub fn publish_imu(&self) {
-        let _ = self.imu_pub.publish(self.imu.clone());
+        self.imu_pub.send(self.imu.clone());
     }
 
     /// `joint_efforts` → `hw/motor_command`, published at once (the latency-critical hop).

@@ -99,7 +99,7 @@ fn run(argv: Vec<String>, ros: RosArgs) -> Result<(), NodeError> {
     tracing::info!("chain up: bridge → pd → bridge in-process, gait after each command");
 
     let drain_imu = |bridge: &mut BridgeRuntime, pd: &mut l04_pd::runtime::PdRuntime| {
-        while let Ok(Some(msg)) = imu_sub.take() {
+        for msg in imu_sub.messages() {
             if let Some(imu) = bridge.on_imu(&msg) {
                 pd.push_imu(imu);
                 bridge.publish_imu();
@@ -115,7 +115,7 @@ fn run(argv: Vec<String>, ros: RosArgs) -> Result<(), NodeError> {
         drain_imu(&mut bridge, &mut pd);
         pd.handle_requests();
         gait.take_actions();
-        while let Ok(Some(msg)) = state_sub.take() {
+        for msg in state_sub.messages() {
             let started = Instant::now();
             let tick_allocs = l04_ros::alloc::thread_allocations();
             if bridge.on_motor_state(&msg, started).is_none() {

@@ -15,7 +15,7 @@ use l04_msgs::nav_msgs::Odometry;
 use l04_msgs::rosgraph_msgs::Clock;
 use l04_msgs::sensor_msgs::Imu;
 use l04_msgs::std_msgs::Header;
-use l04_ros::{CommonArgs, Diagnostics, LatencyHistogram, Level, LoopStats, NodeError, NodeShell, RosArgs, Setup, Ticker, qos, stamp};
+use l04_ros::{CommonArgs, LatencyHistogram, Level, LoopStats, NodeError, NodeShell, RosArgs, Setup, Ticker, qos, stamp};
 use l04_sim::L04Sim;
 
 /// The L04 in MuJoCo behind the hardware topics. Parameters: params/fake_hw.yaml
@@ -73,7 +73,7 @@ fn run(argv: Vec<String>, ros: RosArgs) -> Result<(), NodeError> {
     let clock_pub = shell.publisher::<Clock>("/clock", qos::default())?;
     let odom_pub = shell.publisher::<Odometry>("sim/odom", qos::default())?;
     let feet_pub = shell.publisher::<PoseArray>("sim/feet", qos::default())?;
-    let diagnostics = Diagnostics::new(shell.publisher("/diagnostics", qos::default())?, shell.name(), "l04/mujoco");
+    let diagnostics = shell.diagnostics("l04/mujoco")?;
     let commands = shell.subscription::<MotorCommand>("hw/motor_command", qos::control())?;
     if !cli.wait_for_subscribers.is_empty() {
         let deadline = Instant::now() + Duration::from_secs_f64(cli.wait_timeout_s.max(0.0));
@@ -260,7 +260,7 @@ const REALTIME_WAKE_MARGIN: Duration = Duration::from_micros(150);
 /// Takes every waiting command; true if one answered the current tick.
 fn drain(commands: &l04_ros::Subscription<MotorCommand>, hw: &mut FakeHardware, pacing: Pacing, on_answer: &mut impl FnMut(u64)) -> bool {
     let mut answered = false;
-    while let Ok(Some(cmd)) = commands.take() {
+    for cmd in commands.messages() {
         match hw.offer(&cmd, pacing) {
             CommandVerdict::Accepted => {
                 answered |= cmd.tick == hw.tick();

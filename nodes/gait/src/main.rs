@@ -38,11 +38,11 @@ fn run(argv: Vec<String>, ros: RosArgs) -> Result<(), NodeError> {
 
     while shell.running() {
         shell.wait(Duration::from_millis(100));
-        while let Ok(Some(mode)) = mode_sub.take() {
+        for mode in mode_sub.messages() {
             rt.gait.on_mode(&mode);
         }
         rt.take_actions();
-        while let Ok(Some(state)) = states_sub.take() {
+        for state in states_sub.messages() {
             rt.on_joint_state(&mut shell, &state);
         }
     }

@@ -44,7 +44,7 @@ impl GaitRuntime {
             gait: GaitNode::new(params, cfg),
             targets_pub: shell.publisher("joint_targets", qos::control())?,
             state_pub: shell.publisher("gait/state", qos::control())?,
-            diagnostics: Diagnostics::new(shell.publisher("/diagnostics", qos::default())?, shell.name(), "l04/gait"),
+            diagnostics: shell.diagnostics("l04/gait")?,
             action_sub: shell.subscription("policy/action", qos::control())?,
             cmd_sub: shell.subscription("cmd_vel", qos::default())?,
             expect_policy: cfg.expect_policy,
@@ -58,10 +58,10 @@ impl GaitRuntime {
 
     /// Applies every waiting policy action, and notes the latest velocity command.
     pub fn take_actions(&mut self) {
-        while let Ok(Some(t)) = self.cmd_sub.take() {
+        for t in self.cmd_sub.messages() {
             self.gait.set_command([t.linear.x, t.linear.y, t.angular.z]);
         }
-        while let Ok(Some(a)) = self.action_sub.take() {
+        for a in self.action_sub.messages() {
             if self.gait.apply_action(a.gait_tick, a.action) {
                 self.actions.applied += 1;
             } else {
@@ -93,9 +93,9 @@ impl GaitRuntime {
         }
         let stamp_s = state.header.stamp.as_secs_f64();
         let gait_state = self.gait.on_tick(tick, stamp_s, &mut self.targets);
-        let _ = self.targets_pub.publish(self.targets.clone());
+        self.targets_pub.send(self.targets.clone());
         if let Some(s) = gait_state {
-            let _ = self.state_pub.publish(s);
+            self.state_pub.send(s);
         }
         self.stats.record(stamp_s, started.elapsed());
         if tick % u64::from(self.hz) == 0 {

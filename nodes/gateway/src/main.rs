@@ -80,26 +80,26 @@ fn run(argv: Vec<String>, ros: RosArgs) -> Result<(), NodeError> {
     while robot.running() {
         // The robot side's 1 kHz states wake the loop; 5 ms bounds a remote command's wait.
         robot.wait(Duration::from_millis(5));
-        while let Ok(Some(m)) = js_in.take() {
+        for m in js_in.messages() {
             if js_rate.due(m.header.stamp.as_secs_f64()) {
-                let _ = js_out.publish(m);
+                js_out.send(m);
             }
         }
-        while let Ok(Some(m)) = imu_in.take() {
+        for m in imu_in.messages() {
             if imu_rate.due(m.header.stamp.as_secs_f64()) {
-                let _ = imu_out.publish(m);
+                imu_out.send(m);
             }
         }
-        while let Ok(Some(m)) = gait_in.take() {
-            let _ = gait_out.publish(m);
+        for m in gait_in.messages() {
+            gait_out.send(m);
         }
-        while let Ok(Some(m)) = mode_in.take() {
-            let _ = mode_out.publish(m);
+        for m in mode_in.messages() {
+            mode_out.send(m);
         }
-        while let Ok(Some(m)) = diag_in.take() {
-            let _ = diag_out.publish(m);
+        for m in diag_in.messages() {
+            diag_out.send(m);
         }
-        while let Ok(Some(twist)) = cmd_in.take() {
+        for twist in cmd_in.messages() {
             let v = [twist.linear.x, twist.linear.y, twist.angular.z];
             match l04_math::clamp_velocity_command(v, cfg.cmd_vel_max) {
                 Some([vx, vy, wz]) => {

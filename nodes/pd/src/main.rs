@@ -37,10 +37,10 @@ fn run(argv: Vec<String>, ros: RosArgs) -> Result<(), NodeError> {
     tracing::info!(startup = ?rt.pd.params().startup_mode, "pd up");
 
     let drain = |rt: &mut PdRuntime| {
-        while let Ok(Some(msg)) = imu_sub.take() {
+        for msg in imu_sub.messages() {
             rt.push_imu(&msg);
         }
-        while let Ok(Some(t)) = targets_sub.take() {
+        for t in targets_sub.messages() {
             rt.push_targets(&t);
         }
     };
@@ -48,7 +48,7 @@ fn run(argv: Vec<String>, ros: RosArgs) -> Result<(), NodeError> {
         shell.wait(Duration::from_millis(5));
         drain(&mut rt);
         rt.handle_requests();
-        while let Ok(Some(state)) = states_sub.take() {
+        for state in states_sub.messages() {
             let started = Instant::now();
             // This tick's inputs: the IMU sample of the same stamp (bridge sends it right after
             // the joint state) and, walking, the target gait computed at slot k−1. Wait briefly

@@ -70,7 +70,7 @@ impl PdRuntime {
             hz,
             efforts_pub: shell.publisher("joint_efforts", qos::control())?,
             mode_pub: shell.publisher("l04/mode", qos::latched())?,
-            diagnostics: Diagnostics::new(shell.publisher("/diagnostics", qos::default())?, shell.name(), "l04/pd"),
+            diagnostics: shell.diagnostics("l04/pd")?,
             services,
             param_updates,
             action_sub: shell.subscription("policy/action", qos::control())?,
@@ -134,10 +134,10 @@ impl PdRuntime {
 
     /// Policy heartbeats, live parameter sets and mode service calls that are waiting.
     pub fn handle_requests(&mut self) {
-        while let Ok(Some(action)) = self.action_sub.take() {
+        for action in self.action_sub.messages() {
             self.pd.on_policy_action(action.header.stamp.as_secs_f64());
         }
-        while let Ok(Some(state)) = self.gait_sub.take() {
+        for state in self.gait_sub.messages() {
             self.pd.on_gait_state(state.mode == GaitState::STANDING);
         }
         while let Some((name, value)) = self.param_updates.next() {
@@ -213,7 +213,7 @@ impl PdRuntime {
     /// the mode changes since the last call, published on `l04/mode` and returned.
     pub fn watch(&mut self) -> Vec<Transition> {
         if let Some(clock) = &self.clock_sub {
-            while let Ok(Some(c)) = clock.take() {
+            for c in clock.messages() {
                 self.sim_now_s = Some(c.clock.as_secs_f64());
             }
         }

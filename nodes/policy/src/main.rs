@@ -14,7 +14,7 @@ use l04_msgs::sensor_msgs::{Imu, JointState};
 use l04_params::PolicyParams;
 use l04_policy::ContractStatus;
 use l04_policy_node::{PolicyNode, RecentInputs};
-use l04_ros::{CommonArgs, Diagnostics, Level, LoopStats, NodeError, NodeShell, RosArgs, Setup, qos};
+use l04_ros::{CommonArgs, Level, LoopStats, NodeError, NodeShell, RosArgs, Setup, qos};
 
 /// The exported policy at 40 Hz. Parameters: params/policy.yaml.
 #[derive(Parser, Debug)]
@@ -50,7 +50,7 @@ fn run(argv: Vec<String>, ros: RosArgs) -> Result<(), NodeError> {
     let declared = l04_ros::Declared::read_only(l04_ros::params::flatten(&node.policy().params));
     let (mut shell, _read_only) = NodeShell::with_parameters("policy", ros, declared)?;
     let action_pub = shell.publisher::<PolicyAction>("policy/action", qos::control())?;
-    let diagnostics = Diagnostics::new(shell.publisher("/diagnostics", qos::default())?, shell.name(), "l04/policy");
+    let diagnostics = shell.diagnostics("l04/policy")?;
     let gait_sub = shell.subscription::<GaitState>("gait/state", qos::control())?;
     let js_sub = shell.subscription::<JointState>("joint_states", qos::control())?;
     let imu_sub = shell.subscription::<Imu>("imu/data", qos::control())?;
@@ -64,10 +64,10 @@ fn run(argv: Vec<String>, ros: RosArgs) -> Result<(), NodeError> {
     let mut last_skip = None;
     let mut skipped_reported = 0;
     let drain = |inputs: &mut RecentInputs| {
-        while let Ok(Some(m)) = js_sub.take() {
+        for m in js_sub.messages() {
             inputs.push_joint_state(m);
         }
-        while let Ok(Some(m)) = imu_sub.take() {
+        for m in imu_sub.messages() {
             inputs.push_imu(&m);
         }
     };
@@ -77,15 +77,15 @@ fn run(argv: Vec<String>, ros: RosArgs) -> Result<(), NodeError> {
         shell.wait(Duration::from_millis(100));
         drain(&mut inputs);
         // pd stopping: the command winds down to zero (and stays there until the next walk).
-        while let Ok(Some(mode)) = mode_sub.take() {
+        for mode in mode_sub.messages() {
             node.on_mode(mode.mode);
         }
-        while let Ok(Some(twist)) = cmd_sub.take() {
+        for twist in cmd_sub.messages() {
             if !node.set_command(&twist, last_stamp_s) {
                 tracing::warn!("cmd_vel with a non-finite value refused");
             }
         }
-        while let Ok(Some(gait)) = gait_sub.take() {
+        for gait in gait_sub.messages() {
             let started = Instant::now();
             let stamp_s = gait.header.stamp.as_secs_f64();
             last_stamp_s = stamp_s;

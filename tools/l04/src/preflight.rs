@@ -246,10 +246,10 @@ pub fn run(params: &Params, dir: &Path, args: PreflightArgs) -> Result<(), Prefl
     let discover_until = Instant::now() + Duration::from_secs(2);
     while shell.running() && state_stamps.is_empty() && imu_stamps.is_empty() && Instant::now() < discover_until {
         shell.wait(Duration::from_millis(20));
-        while let Ok(Some(m)) = state_sub.take() {
+        for m in state_sub.messages() {
             state_stamps.push(m.header.stamp.as_secs_f64());
         }
-        while let Ok(Some(m)) = imu_sub.take() {
+        for m in imu_sub.messages() {
             imu_stamps.push(m.header.stamp.as_secs_f64());
         }
     }
@@ -257,17 +257,17 @@ pub fn run(params: &Params, dir: &Path, args: PreflightArgs) -> Result<(), Prefl
     let listen_until = Instant::now() + Duration::from_secs_f64(args.listen_s.max(0.1));
     while shell.running() && Instant::now() < listen_until {
         shell.wait(Duration::from_millis(20));
-        while let Ok(Some(m)) = state_sub.take() {
+        for m in state_sub.messages() {
             state_stamps.push(m.header.stamp.as_secs_f64());
             last_state = Some(m);
         }
-        while let Ok(Some(m)) = imu_sub.take() {
+        for m in imu_sub.messages() {
             imu_stamps.push(m.header.stamp.as_secs_f64());
             if let Some(sample) = l04_ros::convert::imu_sample(&m) {
                 imus.push(mount.to_base(&sample));
             }
         }
-        while let Ok(Some(m)) = mode_sub.take() {
+        for m in mode_sub.messages() {
             mode = Some(m);
         }
     }
@@ -319,7 +319,7 @@ fn check_estop(shell: &mut NodeShell, mode_sub: &l04_ros::Subscription<ControlMo
     let until = Instant::now() + Duration::from_secs(5);
     while mode.is_none() && Instant::now() < until && shell.running() {
         shell.wait(Duration::from_millis(50));
-        while let Ok(Some(m)) = mode_sub.take() {
+        for m in mode_sub.messages() {
             mode = Some(m);
         }
     }
@@ -331,7 +331,7 @@ fn check_estop(shell: &mut NodeShell, mode_sub: &l04_ros::Subscription<ControlMo
     let mut wait_mode = |shell: &mut NodeShell, want: u8| {
         let until = Instant::now() + Duration::from_secs(2);
         while Instant::now() < until {
-            while let Ok(Some(m)) = mode_sub.take() {
+            for m in mode_sub.messages() {
                 mode = Some(m);
             }
             if mode.as_ref().is_some_and(|m| m.mode == want) {

@@ -96,7 +96,7 @@ pub fn cmd_vel(args: CmdVelArgs) -> Result<(), RosError> {
     println!("/cmd_vel: vx {} m/s, vy {} m/s, wz {} rad/s at {} Hz", args.vx, args.vy, args.wz, args.rate);
     while shell.running() && (args.seconds <= 0.0 || started.elapsed().as_secs_f64() < args.seconds) {
         // A lost message is replaced by the next one, as with ros2 topic pub.
-        let _ = publisher.publish(twist);
+        publisher.send(twist);
         shell.wait(period);
     }
     Ok(())
@@ -126,14 +126,14 @@ pub fn watch(args: WatchArgs) -> Result<(), RosError> {
     println!("{:>7}  {:<8} {:>8} {:>7} {:>7} {:>7} {:>7}  node rates (Hz)", "sim s", "mode", "height", "tilt°", "x m", "vx m/s", "wz r/s");
     while shell.running() && (args.seconds <= 0.0 || started.elapsed().as_secs_f64() < args.seconds) {
         shell.wait(Duration::from_millis(100));
-        while let Ok(Some(m)) = mode_sub.take() {
+        for m in mode_sub.messages() {
             mode = mode_name(m.mode).to_owned();
             println!("mode -> {mode}: {}", m.reason);
         }
-        while let Ok(Some(o)) = odom_sub.take() {
+        for o in odom_sub.messages() {
             odom = Some(o);
         }
-        while let Ok(Some(d)) = diag_sub.take() {
+        for d in diag_sub.messages() {
             for s in d.status {
                 let node = s.name.trim_end_matches(": loop").to_owned();
                 let hz = s.values.iter().find(|kv| kv.key == "rate_hz").map_or("-".to_owned(), |kv| kv.value.clone());
