@@ -128,7 +128,9 @@ fn lockstep_run(test: &str, seed: u64, seconds: f64) -> serde_json::Value {
             "-p", "initial_joint_noise:=0.01", "-p", "imu_gyro_noise_radps:=0.01",
             "-p", "pushes:=[{time_s: 1.0, duration_s: 0.1, force_n: [0.0, 40.0, 0.0]}]",
         ])
-        .spawn_controllers(&["--ros-args", "-p", "startup_mode:=stand", "-p", "stand_ramp_s:=0.5", "-p", "use_sim_time:=true", "-p", "input_wait_s:=0.05"]);
+        // A bit-identical run needs every tick's own inputs: wait up to the lockstep timeout for
+        // them (a late sample on a loaded machine took the 50 ms fallback once, docs/log).
+        .spawn_controllers(&["--ros-args", "-p", "startup_mode:=stand", "-p", "stand_ramp_s:=0.5", "-p", "use_sim_time:=true", "-p", "input_wait_s:=2.0"]);
     let deadline = std::time::Instant::now() + Duration::from_secs(120);
     let status = loop {
         if let Some(status) = suite.wait("fake_hw", Duration::from_millis(100)) {
@@ -723,7 +725,8 @@ fn hanging_walk_run(test: &str, composed: bool) -> (serde_json::Value, [usize; 5
     let targets = probe.subscribe::<JointTargets>("/joint_targets");
     let efforts = probe.subscribe::<l04_msgs::l04_msgs::JointEfforts>("/joint_efforts");
     let gait = probe.subscribe::<GaitState>("/gait/state");
-    let pd_args = ["startup_mode:=walk", "stand_ramp_s:=0.3", "input_wait_s:=0.05", "use_sim_time:=true"];
+    // Tick for tick: every tick waits for its own inputs up to the lockstep timeout.
+    let pd_args = ["startup_mode:=walk", "stand_ramp_s:=0.3", "input_wait_s:=2.0", "use_sim_time:=true"];
     if composed {
         let mut args = vec!["--ros-args".to_owned()];
         for a in pd_args {
@@ -869,7 +872,9 @@ fn the_training_env_steps_the_robot_exactly_as_the_deployed_suite_does() {
         .spawn("fake_hw", &["--summary", &summary_arg, "--ros-args", "-p", "duration_s:=0.801", "-p", "lockstep_timeout_s:=2.0"])
         .spawn_controllers(&[
             "--ros-args", "-p", "startup_mode:=walk", "-p", "stand_ramp_s:=0.0", "-p", "startup_delay_s:=0.0",
-            "-p", "use_sim_time:=true", "-p", "input_wait_s:=0.05",
+            // Bit for bit needs every tick's own inputs: wait up to the lockstep timeout for them
+            // (with 50 ms a cold CI's Zenoh rerun once diverged; pd logs each fallback).
+            "-p", "use_sim_time:=true", "-p", "input_wait_s:=2.0",
         ]);
     let status = suite.wait("fake_hw", Duration::from_secs(120)).unwrap_or_else(|| panic!("fake_hw hung\n{}", suite.logs()));
     assert!(status.success(), "{}", suite.logs());
@@ -887,7 +892,7 @@ fn the_training_env_steps_the_robot_exactly_as_the_deployed_suite_does() {
     assert_eq!(env.tick(), 801);
     let trained_on = format!("{:016x}", env.state_hash());
     println!("state after 801 ticks: deployed suite {} / training env {trained_on}", deployed["state_hash"]);
-    assert_eq!(deployed["state_hash"].as_str(), Some(trained_on.as_str()), "the training env and the deployed suite diverged");
+    assert_eq!(deployed["state_hash"].as_str(), Some(trained_on.as_str()), "the training env and the deployed suite diverged\n{}", suite.logs());
 }
 
 // ---- The committed policy walking (issue 7): the full chain over DDS, lockstep, on fake_hw.

@@ -128,6 +128,9 @@ fn run(argv: Vec<String>, ros: RosArgs) -> Result<(), NodeError> {
                 hw_shell.wait(deadline.saturating_duration_since(Instant::now()));
                 drain_imu(&mut bridge, &mut pd);
             }
+            if !pd.inputs_ready(bridge.joint_state()) {
+                pd.input_wait_expired(bridge.joint_state());
+            }
             let ready_at = Instant::now();
             let allocs_before = l04_ros::alloc::thread_allocations();
             let efforts = pd.on_state(bridge.joint_state(), started);

@@ -58,6 +58,9 @@ fn run(argv: Vec<String>, ros: RosArgs) -> Result<(), NodeError> {
                 shell.wait(deadline.saturating_duration_since(Instant::now()));
                 drain(&mut rt);
             }
+            if !rt.inputs_ready(&state) {
+                rt.input_wait_expired(&state);
+            }
             rt.on_state(&state, started);
             rt.publish_efforts();
             rt.report();
@@ -66,5 +69,6 @@ fn run(argv: Vec<String>, ros: RosArgs) -> Result<(), NodeError> {
         }
         rt.watch();
     }
+    tracing::info!(input_waits_expired = rt.input_waits_expired, "pd stopped");
     Ok(())
 }

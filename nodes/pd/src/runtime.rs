@@ -42,6 +42,10 @@ pub struct PdRuntime {
     targets: VecDeque<StampedTargets>,
     efforts: JointEfforts,
     stats: LoopStats,
+    /// Ticks computed without this tick's inputs after `input_wait_s` (the fallback that makes
+    /// a lockstep run differ from another): counted on /diagnostics, logged.
+    pub input_waits_expired: u64,
+    last_expiry_log: Option<Instant>,
 }
 
 /// `/l04/mode` for a transition.
@@ -85,6 +89,8 @@ impl PdRuntime {
             targets: VecDeque::with_capacity(TARGET_HISTORY),
             efforts: JointEfforts { effort: vec![0.0; n], ..JointEfforts::default() },
             stats: LoopStats::new(Duration::from_micros(200)),
+            input_waits_expired: 0,
+            last_expiry_log: None,
             pd,
         };
         rt.publish_mode(&Transition { mode: rt.pd.mode(), slot: 0, stamp_s: 0.0, reason: "started".into() });
@@ -130,6 +136,19 @@ impl PdRuntime {
             || !crate::imu_expected(latest_imu_s, self.first_state_s, stamp_s, self.pd.params().state_timeout_s);
         // Walking without targets ends in damping after target_timeout_s: the wait is bounded.
         imu_ready && (!self.pd.mode().follows_gait() || self.targets.iter().any(|t| t.slot + 1 >= slot))
+    }
+
+    /// The tick's inputs did not come within `input_wait_s`: it runs on the newest ones.
+    pub fn input_wait_expired(&mut self, state: &JointState) {
+        self.input_waits_expired += 1;
+        if self.last_expiry_log.is_none_or(|t| t.elapsed() >= Duration::from_secs(1)) {
+            self.last_expiry_log = Some(Instant::now());
+            tracing::warn!(
+                slot = tick_slot(&state.header.stamp, self.hz),
+                count = self.input_waits_expired,
+                "this tick's IMU sample or the previous slot's target did not arrive within input_wait_s: computed on the newest inputs"
+            );
+        }
     }
 
     /// Policy heartbeats, live parameter sets and mode service calls that are waiting.
@@ -205,6 +224,7 @@ impl PdRuntime {
             ("last_fault", fault),
             ("late_targets", c.late_targets.to_string()),
             ("saturated_joint_ticks", c.saturated_joint_ticks.to_string()),
+            ("input_waits_expired", self.input_waits_expired.to_string()),
         ]);
     }
 
