@@ -47,7 +47,9 @@ l04_train:
       three_policy: 0.01
       value: 0.01
       epsilon: 0.1                # L2 ball radius in normalised observation units
-      search_steps: 3            # projected gradient ascent for the worst case in the ball (paper 4.3)
+      search_steps: 3             # projected gradient ascent for the worst case in the ball (paper 4.3)
+      batch_fraction: 0.25        # the smooth terms on a quarter of each minibatch: on all of it they took 5x the PPO
+                                  # update's time (2.4 s vs 0.4 s per iteration)
     randomization:                # per episode: the simulator's physics and fake_hw's driver model
       curriculum_iterations: [200, 600]  # nominal until the first, full ranges from the second
       friction: [0.5, 1.25]

@@ -195,6 +195,10 @@ pub struct SmoothnessParams {
     /// Projected gradient-ascent steps from a random start in the ball (0: the start itself,
     /// a uniform draw in the ball).
     pub search_steps: usize,
+    /// The smooth terms are estimated on this share of each (shuffled) minibatch: they cost
+    /// several times the PPO loss itself, and a random subset estimates their gradient
+    /// without bias.
+    pub batch_fraction: f64,
 }
 
 impl TrainConfig {

@@ -445,19 +445,25 @@ impl Learner {
                 let value_loss = (&v - &ret)?.sqr()?.mean_all()?;
                 let entropy = (self.log_std.as_tensor().sum_all()? + 0.5 * (1.0 + LN_2PI) * self.act_size as f64)?;
 
-                // Smooth regularisation (paper 4.3); a term weighted 0 is not computed.
+                // Smooth regularisation (paper 4.3) on the first `k` rows of the shuffled
+                // minibatch; a term weighted 0 is not computed.
                 let zero = Tensor::new(0.0f32, &self.device)?;
+                let k = ((m as f64 * smooth.batch_fraction).ceil() as usize).clamp(1, m);
+                let (o_k, mu_k, v_k) = (o.narrow(0, 0, k)?, mu.narrow(0, 0, k)?, v.narrow(0, 0, k)?);
                 let (temporal, three) = if smooth.temporal != 0.0 || smooth.three_policy != 0.0 {
-                    let mu_next = self.actor.forward(&o_next)?;
-                    let mu_prev = self.actor.forward(&o_prev)?;
-                    let temporal = (&mu - &mu_next)?.sqr()?.sum(D::Minus1)?.mean_all()?;
-                    let three = ((&mu_next - (&mu * 2.0)?)? + &mu_prev)?.sqr()?.sum(D::Minus1)?.mean_all()?;
+                    let mu_next = self.actor.forward(&o_next.narrow(0, 0, k)?)?;
+                    let mu_prev = self.actor.forward(&o_prev.narrow(0, 0, k)?)?;
+                    let temporal = (&mu_k - &mu_next)?.sqr()?.sum(D::Minus1)?.mean_all()?;
+                    let three = ((&mu_next - (&mu_k * 2.0)?)? + &mu_prev)?.sqr()?.sum(D::Minus1)?.mean_all()?;
                     (temporal, three)
                 } else {
                     (zero.clone(), zero.clone())
                 };
-                let (spatial, value_smooth) =
-                    if smooth.spatial != 0.0 || smooth.value != 0.0 { self.spatial_terms(&o, &privileged, &mu, &v, m, smooth, rng)? } else { (zero.clone(), zero) };
+                let (spatial, value_smooth) = if smooth.spatial != 0.0 || smooth.value != 0.0 {
+                    self.spatial_terms(&o_k, &privileged[..k * self.privileged_size], &mu_k, &v_k, k, smooth, rng)?
+                } else {
+                    (zero.clone(), zero)
+                };
 
                 let loss = if !train_actor {
                     (&value_loss * ppo.value)?
@@ -729,7 +735,7 @@ mod tests {
     }
 
     const PPO: PpoParams = PpoParams { gamma: 0.99, lambda: 0.95, clip: 0.2, epochs: 20, minibatches: 1, learning_rate: 3e-3, desired_kl: 1.0, entropy: 0.0, value: 1.0, reward_scale: 1.0 };
-    const SMOOTH: SmoothnessParams = SmoothnessParams { temporal: 0.0, spatial: 0.0, three_policy: 0.0, value: 0.0, epsilon: 0.1, search_steps: 3 };
+    const SMOOTH: SmoothnessParams = SmoothnessParams { temporal: 0.0, spatial: 0.0, three_policy: 0.0, value: 0.0, epsilon: 0.1, search_steps: 3, batch_fraction: 1.0 };
 
     fn mean_at(l: &Learner, s: &[f32; 3]) -> f32 {
         l.actor.forward(&l.tensor(s, 3).unwrap()).unwrap().flatten_all().unwrap().to_vec1::<f32>().unwrap()[0]
