@@ -20,14 +20,12 @@
         stride_gain: 1.0           # share of the command's kinematic stride added to the feet's x (0 = the paper's
                                    # prior, z and y only: 2 M steps of training did not find the forward step, docs/training.md);
                                    # added by the policy node, which has the command (l04_math::FeedforwardParams::stride_at)
-        turn_gain: 3.5             # [A] the hip-yaw ratchet's swing per step, as a multiple of the commanded turn per step:
-                                   # against the turn in single support, back in double support; the body keeps ~2/3
-                                   # (FeedforwardParams::turn_at, added by the policy node; 0 = none: 0.115 rad/s at 0.4)
-        turn_max_rad: 0.42         # [A] cap on that swing (= 0.4 rad/s asked): at 0.5 a 0.6 rad/s right turn fell in 3 s
-        turn_fade_mps: 0.1         # [A] the ratchet fades out as the forward command grows to this (walking, the stride turns)
-        turn_settle_steps: 4       # [A] steps below that speed before the ratchet starts (a walk's momentum dies first):
-                                   # switching from walking to turning right in place fell without both; 2 with the longer
-                                   # forward step: 9 of 896 switches, 4: 0, odd counts 37-48 (docs/training.md)
+        turn_gain: 0.0             # the hip-yaw ratchet (FeedforwardParams::turn_at, TurnLatch) is off: the policy
+                                   # steers the hip yaw itself, as the paper learns it end to end (the ratchet in
+                                   # training from the first iteration got cancelled by the policy: docs/log/2026-12-18.md)
+        turn_max_rad: 0.0
+        turn_fade_mps: 0.0
+        turn_settle_steps: 0
       filter:
         kind: first_order          # first_order (exact discretisation) | butterworth2
         cutoff_hz: 4.0             # paper: 4 Hz; sample period is 1/hardware_hz

@@ -10,7 +10,7 @@ l04_train:
     steps_per_env: 32             # policy steps per env per iteration (0.8 s at 40 Hz)
     episode_s: 20.0
     commands:
-      vx_mps: [-0.35, 0.55]
+      vx_mps: [-0.3, 0.5]
       vy_mps: [-0.2, 0.2]
       wz_radps: [-0.6, 0.6]         # policy.yaml's cmd_vel.max clamps what a user asks to the trained range
       axis_probability: [0.6, 0.25, 0.5]   # each axis asked independently: sideways-only and in-place turns are common
@@ -51,7 +51,7 @@ l04_train:
       batch_fraction: 0.25        # the smooth terms on a quarter of each minibatch: on all of it they took 5x the PPO
                                   # update's time (2.4 s vs 0.4 s per iteration)
     randomization:                # per episode: the simulator's physics and fake_hw's driver model
-      curriculum_iterations: [200, 600]  # nominal until the first, full ranges from the second
+      curriculum_iterations: [300, 800]  # nominal until the first, full ranges from the second
       friction: [0.5, 1.25]
       link_mass: [0.9, 1.1]       # each body's mass and inertia, independently
       base_com_offset_m: 0.02     # ± per axis
@@ -63,7 +63,7 @@ l04_train:
       imu_gyro_bias_radps: 0.02
       initial_joint_noise: 0.01
       push_probability: 0.5
-      push_force_n: 60.0
+      push_force_n: 40.0          # the benchmark pushes with 60 N; trained at 60 the policy stood rather than walked (docs/log)
       push_duration_s: 0.1
     stages:                       # the recipe's later stages: from an iteration on these replace the values above
       - {from_iteration: 600, linear_sigma: 0.02, yaw_sigma: 0.05}

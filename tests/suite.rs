@@ -917,17 +917,30 @@ impl Walk {
         self.odom.last().unwrap().header.stamp.as_secs_f64() - self.odom[0].header.stamp.as_secs_f64()
     }
 
-    /// Mean speed along the mean heading and mean yaw rate over the window (world frame).
-    fn mean_forward_and_yaw_rate(&self) -> (f64, f64) {
-        let mut yaw_total = 0.0;
-        let mut forward = 0.0;
+    /// Mean velocity in the heading frame (forward, left: m/s) and mean yaw rate (rad/s) over
+    /// the window, and the standard deviation of the yaw rate's 1 s means.
+    fn mean_velocity_and_heading_std(&self) -> ([f64; 3], f64) {
+        let (mut v, mut yaw_total) = ([0.0; 2], 0.0);
+        let mut per_second: Vec<f64> = Vec::new();
+        let t0 = self.odom[0].header.stamp.as_secs_f64();
         for w in self.odom.windows(2) {
             let (a, b) = (&w[0].pose.pose.position, &w[1].pose.pose.position);
-            let heading = yaw(&w[0]);
-            forward += (b.x - a.x) * heading.cos() + (b.y - a.y) * heading.sin();
-            yaw_total += (yaw(&w[1]) - yaw(&w[0]) + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI;
+            let (s, c) = yaw(&w[0]).sin_cos();
+            v[0] += (b.x - a.x) * c + (b.y - a.y) * s;
+            v[1] += -(b.x - a.x) * s + (b.y - a.y) * c;
+            let dyaw = (yaw(&w[1]) - yaw(&w[0]) + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI;
+            yaw_total += dyaw;
+            let second = (w[1].header.stamp.as_secs_f64() - t0).floor() as usize;
+            if per_second.len() <= second {
+                per_second.resize(second + 1, 0.0);
+            }
+            per_second[second] += dyaw;
         }
-        (forward / self.span_s(), yaw_total / self.span_s())
+        let span = self.span_s();
+        let whole = &per_second[..(span.floor() as usize).min(per_second.len())];
+        let mean = whole.iter().sum::<f64>() / whole.len().max(1) as f64;
+        let std = (whole.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (whole.len().max(2) - 1) as f64).sqrt();
+        ([v[0] / span, v[1] / span, yaw_total / span], std)
     }
 
     /// Horizontal distance between the window's first and last base position (m).
@@ -978,44 +991,54 @@ fn walk_with_the_committed_policy(test: &str, command: [f64; 3], settle_s: f64, 
     Walk { odom, fell, logs }
 }
 
-#[test]
-fn the_committed_policy_walks_forward_at_0_3_m_per_s_for_20_s() {
-    let _serial = serial();
-    let walk = walk_with_the_committed_policy("walk-forward", [0.3, 0.0, 0.0], 2.0, 20.0, &[]);
-    assert!(!walk.fell, "fell while walking forward\n{}", walk.logs);
-    let (vx, wz) = walk.mean_forward_and_yaw_rate();
-    println!("cmd 0.3 m/s: mean forward {vx:.3} m/s, yaw rate {wz:.3} rad/s over {:.1} s", walk.span_s());
-    assert!((vx - 0.3).abs() <= 0.2 * 0.3, "mean forward speed {vx} m/s for 0.3 asked");
-    // Asked straight ahead, it walks straight (a fine-tune that made the speed turned 0.2 rad/s).
-    assert!(wz.abs() <= 0.1, "turned {wz} rad/s walking forward unasked");
-}
-
-/// Turning in place at `wz` for 20 s: no fall, the mean yaw rate within 30 % of `wz`.
-fn assert_turns_in_place(test: &str, wz_radps: f64) {
-    let walk = walk_with_the_committed_policy(test, [0.0, 0.0, wz_radps], 2.0, 20.0, &[]);
-    assert!(!walk.fell, "fell while turning\n{}", walk.logs);
-    let (vx, wz) = walk.mean_forward_and_yaw_rate();
-    println!("cmd {wz_radps} rad/s: yaw rate {wz:.3} rad/s, forward {vx:.3} m/s, drift {:.2} m over {:.1} s", walk.drift_m(), walk.span_s());
-    assert!((wz - wz_radps).abs() <= 0.3 * wz_radps.abs(), "mean yaw rate {wz} rad/s for {wz_radps} asked");
-}
-
-#[test]
-fn the_committed_policy_turns_left_at_0_4_rad_per_s() {
-    let _serial = serial();
-    assert_turns_in_place("walk-turn-left", 0.4);
+/// Walks `command` with the committed policy over DDS for 20 s after a 3 s settle and
+/// checks the policy issue's bands (l04_train::benchmark::Bands, as the benchmark does in
+/// the training env): each asked axis within 15 % (or 0.03 m/s, 0.05 rad/s), unasked vy and
+/// wz below 0.05, a steady heading walking straight, no fall.
+fn assert_walks(test: &str, command: [f64; 3]) {
+    let walk = walk_with_the_committed_policy(test, command, 3.0, 20.0, &[]);
+    let (mean_velocity, yaw_rate_1s_std) = if walk.fell { ([f64::NAN; 3], f64::NAN) } else { walk.mean_velocity_and_heading_std() };
+    let e = l04_train::eval::Evaluation {
+        command,
+        walked_s: walk.span_s(),
+        fell: walk.fell,
+        mean_velocity,
+        drift_m: walk.drift_m(),
+        mean_action_change: 0.0,
+        high_frequency_energy: 0.0,
+        tracking_rms: Default::default(),
+        yaw_rate_1s_std,
+        foot_clearance_m: f64::NAN,
+        cost_of_transport: f64::NAN,
+    };
+    println!("cmd {command:?}: vx {:+.3} vy {:+.3} wz {:+.3}, 1 s yaw-rate std {yaw_rate_1s_std:.3}, drift {:.2} m over {:.1} s", mean_velocity[0], mean_velocity[1], mean_velocity[2], e.drift_m, walk.span_s());
+    let misses = l04_train::benchmark::Bands::default().misses(&e);
+    assert!(misses.is_empty(), "{command:?}: {misses:?}\n{}", walk.logs);
 }
 
 #[test]
-fn the_committed_policy_turns_right_at_0_4_rad_per_s() {
+fn the_committed_policy_walks_forward_at_0_3_m_per_s() {
     let _serial = serial();
-    assert_turns_in_place("walk-turn-right", -0.4);
+    assert_walks("walk-forward", [0.3, 0.0, 0.0]);
+}
+
+#[test]
+fn the_committed_policy_turns_left_in_place_at_0_3_rad_per_s() {
+    let _serial = serial();
+    assert_walks("walk-turn-left", [0.0, 0.0, 0.3]);
+}
+
+#[test]
+fn the_committed_policy_turns_right_in_place_at_0_3_rad_per_s() {
+    let _serial = serial();
+    assert_walks("walk-turn-right", [0.0, 0.0, -0.3]);
 }
 
 #[test]
 fn the_committed_policy_steps_in_place_on_a_zero_command_and_survives_a_push() {
     let _serial = serial();
     // 20 s in place, then (same run) a 0.1 s lateral push of PUSH_N at 21 s, watched for 4 s.
-    const PUSH_N: f64 = 40.0;
+    const PUSH_N: f64 = 60.0;
     let push = format!("pushes:=[{{time_s: 21.7, duration_s: 0.1, force_n: [0.0, {PUSH_N}, 0.0]}}]");
     let walk = walk_with_the_committed_policy("walk-in-place", [0.0; 3], 1.0, 24.0, &["-p", &push]);
     assert!(!walk.fell, "fell stepping in place or after the {PUSH_N} N push\n{}", walk.logs);
@@ -1024,7 +1047,7 @@ fn the_committed_policy_steps_in_place_on_a_zero_command_and_survives_a_push() {
     let heights: Vec<f64> = walk.odom.iter().map(|o| o.pose.pose.position.z).collect();
     let lowest = heights.iter().copied().fold(f64::INFINITY, f64::min);
     println!("zero command: drift {drift:.3} m in {:.1} s; {PUSH_N} N lateral push for 0.1 s survived, lowest base {lowest:.3} m", in_place.span_s());
-    assert!(drift < 0.3, "drifted {drift} m in 20 s on a zero command");
+    assert!(drift < l04_train::benchmark::Bands::default().zero_drift_m, "drifted {drift} m in 20 s on a zero command");
 }
 
 /// The suite walking with the committed policy (pd starting into walk, fake_hw until
