@@ -60,6 +60,8 @@ pub enum MotorMapError {
     JointWithoutMotor { joint: usize },
     #[error("motor {motor}: sign must be +1 or -1 and gear finite and > 0 (got sign {sign}, gear {gear})")]
     BadTransmission { motor: usize, sign: f64, gear: f64 },
+    #[error("motor {motor}: zero_offset must be finite (got {zero_offset})")]
+    BadOffset { motor: usize, zero_offset: f64 },
     #[error("motor vector has {found} entries, the hardware has {expected} motors")]
     Length { found: usize, expected: usize },
 }
@@ -82,8 +84,11 @@ impl MotorMap {
             if joint >= joints {
                 return Err(MotorMapError::JointOutOfRange { motor, joint, joints });
             }
-            if !(t.sign == 1.0 || t.sign == -1.0) || !(t.gear.is_finite() && t.gear > 0.0) || !t.zero_offset.is_finite() {
+            if !(t.sign == 1.0 || t.sign == -1.0) || !(t.gear.is_finite() && t.gear > 0.0) {
                 return Err(MotorMapError::BadTransmission { motor, sign: t.sign, gear: t.gear });
+            }
+            if !t.zero_offset.is_finite() {
+                return Err(MotorMapError::BadOffset { motor, zero_offset: t.zero_offset });
             }
             if let Some(first) = motor_of_joint[joint] {
                 return Err(MotorMapError::JointTwice { joint, first, second: motor });

@@ -12,7 +12,7 @@
 //! | `joint_velocities` | 8 | measured lower-body joint velocities |
 //! | `phase` | 2 | `[sin 2πφ, cos 2πφ]` of the gait phase φ ∈ [0, 1) |
 //! | `last_action` | 6 | the network's previous raw output (before action scale and clip) |
-//! | `command` | 3 | smoothed velocity command `[vx, vy (m/s), wz (rad/s)]`, FLU (wz with the policy node's yaw trim) |
+//! | `command` | 3 | smoothed velocity command `[vx, vy (m/s), wz (rad/s)]`, FLU |
 //!
 //! Each element becomes `clip((raw − offset) · scale, ±clip)`; a term with history h
 //! contributes h copies, newest first (after a reset all h are the current value).

@@ -61,7 +61,7 @@ impl fmt::Display for ProblemList<'_> {
 
 /// Collects problems while validating, so one run reports all of them.
 #[derive(Default)]
-pub(crate) struct Problems(pub Vec<Problem>);
+pub struct Problems(pub Vec<Problem>);
 
 impl Problems {
     pub fn push(&mut self, key: impl Into<String>, problem: impl Into<String>) {

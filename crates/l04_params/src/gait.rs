@@ -100,7 +100,7 @@ impl Gait {
         }) {
             p.push(
                 "feedforward",
-                format!("the placement at phase {phase:.3} is outside the leg workspace (check z_min_m, sway_m, x_m against robot.yaml)"),
+                format!("the placement at phase {phase:.3} is outside the leg workspace (check z_min_m, sway_m, x_m against robot.yaml's geometry and joints' position_min/position_max)"),
             );
         }
         p.into_result(path)

@@ -93,6 +93,7 @@ fn describe(e: &l04_math::MotorMapError, params: &HardwareParams, robot: &Robot)
         E::BadTransmission { motor: m, sign, gear } => {
             format!("motor `{}`: sign must be 1 or -1 and gear > 0 (got sign {sign}, gear {gear})", motor(m))
         }
+        E::BadOffset { motor: m, zero_offset } => format!("motor `{}`: zero_offset must be finite (got {zero_offset})", motor(m)),
         ref other => other.to_string(),
     }
 }

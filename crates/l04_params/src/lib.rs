@@ -20,10 +20,10 @@ use std::path::{Path, PathBuf};
 use serde::Deserialize;
 use serde::de::DeserializeOwned;
 
-pub use error::{ParamsError, Problem};
+pub use error::{ParamsError, Problem, Problems};
 pub use gait::{FilterSection, Gait, GaitParams, RatesSection};
 pub use hardware::{Hardware, HardwareParams, ImuParams, MotorParams};
-pub use node::{NodeParamsSource, read_node_params};
+pub use node::{NodeParams, NodeParamsSource, read_checked_node_params, read_node_params};
 pub use policy::{ActionParams, CmdVelParams, PerElement, Policy, PolicyParams, TermParams};
 pub use zenoh::{RouterParams, SessionParams, ZENOH_FILE, ZenohParams};
 pub use robot::{BodyParams, Joint, JointKind, JointParams, Robot, RobotParams, SimulationParams, UpperBodyParams};

@@ -110,6 +110,25 @@ fn set_dotted(map: &mut Mapping, key: &str, value: Value) {
     }
 }
 
+/// A node's own parameters (its file in params/): checked when loaded, every value in the
+/// range its node documents, each problem named by key; [`read_checked_node_params`] names
+/// the file. `params` is the robot-wide set, for checks against the robot (joint names).
+pub trait NodeParams: DeserializeOwned {
+    fn problems(&self, params: &crate::Params) -> Vec<crate::Problem>;
+}
+
+/// [`read_node_params`], then [`NodeParams::problems`]: a value out of its range fails
+/// closed, naming the node's file (the first of `source`) and the key.
+pub fn read_checked_node_params<T: NodeParams>(namespace: &str, name: &str, source: &NodeParamsSource, params: &crate::Params) -> Result<T, ParamsError> {
+    let node: T = read_node_params(namespace, name, source)?;
+    let problems = node.problems(params);
+    if problems.is_empty() {
+        Ok(node)
+    } else {
+        Err(ParamsError::Invalid { path: source.files.first().cloned().unwrap_or_default(), problems })
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -8,7 +8,7 @@ use std::path::{Path, PathBuf};
 use l04_math::{ACTION_SIZE, LowerJoint, ObsTerm, ObservationLayout, TermLayout};
 use serde::{Deserialize, Serialize};
 
-use crate::error::Problems;
+use crate::error::{Problem, Problems};
 use crate::{Gait, ParamsError, Robot};
 
 /// A scale or offset: one number for every element, one per element, or the default stance.
@@ -68,6 +68,17 @@ pub struct PolicyParams {
 pub struct Policy {
     pub params: PolicyParams,
     pub observation: ObservationLayout,
+}
+
+impl crate::NodeParams for PolicyParams {
+    /// The whole policy file's checks ([`Policy::from_params`]: terms, action, limits).
+    fn problems(&self, params: &crate::Params) -> Vec<Problem> {
+        match Policy::from_params(self.clone(), &params.robot, Path::new(crate::POLICY_FILE)) {
+            Err(ParamsError::Invalid { problems, .. }) => problems,
+            Err(other) => vec![Problem::new("(policy)", other.to_string())],
+            Ok(_) => vec![],
+        }
+    }
 }
 
 impl Policy {

@@ -173,6 +173,11 @@ impl Robot {
             ("upper_body.forearm_length_m", params.upper_body.forearm_length_m),
         ] {
             p.positive(key, value);
+            // A biped's hip and leg dimensions: metres at most (a typo's 1e3 is refused here).
+            p.require(value <= 2.0, key, format!("{value} m is not a dimension of this robot (at most 2 m)"));
+        }
+        for (key, v) in [("upper_body.neck_m", params.upper_body.neck_m), ("upper_body.head_offset_m", params.upper_body.head_offset_m), ("upper_body.shoulder_m", params.upper_body.shoulder_m)] {
+            p.require(v.iter().all(|x| x.is_finite() && x.abs() <= 2.0), key, format!("{v:?}: each coordinate finite and within ±2 m"));
         }
         p.require(
             g.virtual_leg_min_m < g.virtual_leg_max_m,
@@ -283,13 +288,20 @@ fn validate_joints(params: &RobotParams, p: &mut Problems) -> Vec<Joint> {
         let key = |field: &str| format!("joints.{name}.{field}");
         p.require(
             j.position_min.is_finite() && j.position_max.is_finite() && j.position_min < j.position_max,
-            key("position_min"),
+            key("position_min..position_max"),
             format!("[{}, {}] is not an interval with min < max", j.position_min, j.position_max),
+        );
+        // A revolute joint's range within a turn each way, a rod's within 2 m: beyond is a typo.
+        let bound = if j.kind == JointKind::Revolute { std::f64::consts::TAU } else { 2.0 };
+        p.require(
+            j.position_min.abs() <= bound && j.position_max.abs() <= bound,
+            key("position_min..position_max"),
+            format!("[{}, {}] reaches beyond ±{bound:.2}", j.position_min, j.position_max),
         );
         p.require(
             j.default >= j.position_min && j.default <= j.position_max,
             key("default"),
-            format!("{} is outside [{}, {}]", j.default, j.position_min, j.position_max),
+            format!("{} is outside position_min..position_max [{}, {}]", j.default, j.position_min, j.position_max),
         );
         p.positive(key("velocity_max"), j.velocity_max);
         p.positive(key("effort_max"), j.effort_max);
@@ -376,17 +388,18 @@ fn validate_bodies(bodies: &Bodies, p: &mut Problems) {
 
 fn validate_simulation(sim: &SimulationParams, p: &mut Problems) {
     p.positive("simulation.timestep_s", sim.timestep_s);
+    p.require(sim.timestep_s <= 0.01, "simulation.timestep_s", format!("{} s: at most 10 ms (the chain ticks at 1 kHz)", sim.timestep_s));
     p.positive("simulation.foot_friction", sim.foot_friction);
     p.require(
         sim.equality_solref[0] >= 2.0 * sim.timestep_s && sim.equality_solref[1] > 0.0,
         "simulation.equality_solref",
         format!("{:?}: the time constant must be >= 2 x timestep and the damping ratio > 0", sim.equality_solref),
     );
-    let [d0, d1, w, ..] = sim.equality_solimp;
+    let [d0, d1, w, mid, power] = sim.equality_solimp;
     p.require(
-        (0.0..1.0).contains(&d0) && (0.0..1.0).contains(&d1) && d0 <= d1 && w > 0.0,
+        (0.0..1.0).contains(&d0) && (0.0..1.0).contains(&d1) && d0 <= d1 && w > 0.0 && (0.0..=1.0).contains(&mid) && power.is_finite() && power >= 1.0,
         "simulation.equality_solimp",
-        format!("{:?}: need 0 <= dmin <= dmax < 1 and width > 0", sim.equality_solimp),
+        format!("{:?}: need 0 <= dmin <= dmax < 1, width > 0, 0 <= midpoint <= 1 and power >= 1", sim.equality_solimp),
     );
 }
 

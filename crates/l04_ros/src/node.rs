@@ -6,7 +6,6 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use l04_params::{Params, ParamsError};
-use serde::de::DeserializeOwned;
 use thiserror::Error;
 
 use crate::{RosArgs, ShellError, init_logging};
@@ -48,12 +47,12 @@ pub struct Setup<T> {
 
 /// Loads `params/` and the node's own parameters: the `--params-file`s if given, else
 /// `<params dir>/<default_file>`, then `-p` overrides, for the node's (remapped) name.
-pub fn setup<T: DeserializeOwned>(default_name: &str, default_file: &str, common: &CommonArgs, ros: RosArgs) -> Result<Setup<T>, NodeError> {
+pub fn setup<T: l04_params::NodeParams>(default_name: &str, default_file: &str, common: &CommonArgs, ros: RosArgs) -> Result<Setup<T>, NodeError> {
     let dir = common.params_dir.clone().unwrap_or_else(l04_params::default_params_dir);
     let params = Params::load(&dir)?;
     let name = ros.node_name.as_deref().unwrap_or(default_name);
     let namespace = ros.namespace.as_deref().unwrap_or("/");
-    let config = l04_params::read_node_params(namespace, name, &ros.params_source(dir.join(default_file)))?;
+    let config = l04_params::read_checked_node_params(namespace, name, &ros.params_source(dir.join(default_file)), &params)?;
     Ok(Setup { params, config, ros })
 }
 

@@ -3,6 +3,7 @@
 
 use std::path::Path;
 
+use l04_params::Problems;
 use serde::{Deserialize, Serialize};
 
 use crate::reward::RewardParams;
@@ -110,26 +111,42 @@ impl Randomization {
         }
     }
 
-    /// Ranges that are ordered, contain their nominal value and are finite.
-    pub fn validate(&self) -> Result<(), String> {
+    /// Ranges that are ordered, contain their nominal value and are finite; each problem by
+    /// its key under `randomization`.
+    fn check(&self, p: &mut Problems) {
         let [start, full] = self.curriculum_iterations;
-        if start > full {
-            return Err(format!("curriculum_iterations {start} > {full}"));
-        }
+        p.require(start <= full, "randomization.curriculum_iterations", format!("[{start}, {full}] is not ordered"));
         for (name, r) in [("friction", self.friction), ("link_mass", self.link_mass), ("motor_strength", self.motor_strength)] {
-            if !(r[0].is_finite() && r[1].is_finite() && r[0] > 0.0 && r[0] <= 1.0 && 1.0 <= r[1]) {
-                return Err(format!("{name} {r:?} must be positive and contain 1"));
-            }
+            p.require(
+                r[0].is_finite() && r[1].is_finite() && r[0] > 0.0 && r[0] <= 1.0 && 1.0 <= r[1] && r[1] <= 10.0,
+                format!("randomization.{name}"),
+                format!("{r:?} must be positive, contain 1 and stay below 10"),
+            );
         }
         let [lo, hi] = self.actuation_latency_ticks;
-        if lo > hi {
-            return Err(format!("actuation_latency_ticks [{lo}, {hi}] is not ordered"));
+        p.require(lo <= hi && hi <= 1000, "randomization.actuation_latency_ticks", format!("[{lo}, {hi}] must be ordered and at most 1000"));
+        for (name, v) in [
+            ("base_com_offset_m", self.base_com_offset_m),
+            ("imu_gyro_noise_radps", self.imu_gyro_noise_radps),
+            ("imu_gyro_bias_radps", self.imu_gyro_bias_radps),
+            ("initial_joint_noise", self.initial_joint_noise),
+            ("push_force_n", self.push_force_n),
+            ("push_duration_s", self.push_duration_s),
+        ] {
+            p.non_negative(format!("randomization.{name}"), v);
+            p.require(v <= 1e3, format!("randomization.{name}"), format!("{v} is not a plausible size for this robot (at most 1000)"));
         }
-        let nonneg = [self.base_com_offset_m, self.imu_gyro_noise_radps, self.imu_gyro_bias_radps, self.initial_joint_noise, self.push_force_n, self.push_duration_s];
-        if !nonneg.iter().all(|v| v.is_finite() && *v >= 0.0) || !(0.0..=1.0).contains(&self.push_probability) {
-            return Err("noise, offsets, push force and duration must be finite and >= 0, push_probability in [0, 1]".into());
+        p.require((0.0..=1.0).contains(&self.push_probability), "randomization.push_probability", format!("{} must be in [0, 1]", self.push_probability));
+    }
+
+    /// [`check`](Self::check) as one message (the tests and `--randomize`'s own use).
+    pub fn validate(&self) -> Result<(), String> {
+        let mut p = Problems::default();
+        self.check(&mut p);
+        match p.0.first() {
+            Some(first) => Err(first.to_string()),
+            None => Ok(()),
         }
-        Ok(())
     }
 }
 
@@ -205,10 +222,75 @@ impl TrainConfig {
     pub fn load(path: &Path) -> Result<Self, l04_params::ParamsError> {
         let source = l04_params::NodeParamsSource { files: vec![path.to_path_buf()], overrides: vec![] };
         let cfg: Self = l04_params::read_node_params("/", "l04_train", &source)?;
-        let invalid = |key: &str, why: String| l04_params::ParamsError::Invalid { path: path.to_path_buf(), problems: vec![l04_params::Problem::new(key, why)] };
-        cfg.randomization.validate().map_err(|why| invalid("randomization", why))?;
-        cfg.validate_stages().map_err(|why| invalid("stages", why))?;
+        let mut p = Problems::default();
+        cfg.check(&mut p);
+        p.into_result(path)?;
         Ok(cfg)
+    }
+
+    /// Every value in its range, each problem by key (a NaN anywhere fails closed).
+    fn check(&self, p: &mut Problems) {
+        p.require(self.iterations >= 1, "iterations", "must be at least 1");
+        p.require(self.envs >= 1 && self.envs <= 100_000, "envs", format!("{} must be 1..=100000", self.envs));
+        p.require(self.threads >= 1 && self.threads <= 1024, "threads", format!("{} must be 1..=1024", self.threads));
+        p.require(self.steps_per_env >= 1 && self.steps_per_env <= 100_000, "steps_per_env", format!("{} must be 1..=100000", self.steps_per_env));
+        p.positive("episode_s", self.episode_s);
+        p.require(self.episode_s <= 3600.0, "episode_s", "at most an hour");
+        let c = &self.commands;
+        for (name, r) in [("vx_mps", c.vx_mps), ("vy_mps", c.vy_mps), ("wz_radps", c.wz_radps)] {
+            p.require(r[0].is_finite() && r[1].is_finite() && r[0] <= r[1] && r[0].abs() <= 10.0 && r[1].abs() <= 10.0, format!("commands.{name}"), format!("{r:?} must be an ordered range within ±10"));
+        }
+        for (k, v) in c.axis_probability.iter().enumerate() {
+            p.require((0.0..=1.0).contains(v), format!("commands.axis_probability[{k}]"), format!("{v} must be in [0, 1]"));
+        }
+        p.positive("commands.resample_s", c.resample_s);
+        p.require((0.0..=1.0).contains(&c.zero_fraction), "commands.zero_fraction", format!("{} must be in [0, 1]", c.zero_fraction));
+        let n = &self.network;
+        p.require(!n.hidden.is_empty() && n.hidden.iter().all(|&h| (1..=4096).contains(&h)), "network.hidden", format!("{:?}: 1..=4096 units per layer, at least one layer", n.hidden));
+        p.positive("network.elu_alpha", n.elu_alpha);
+        p.require(n.init_log_std.is_finite() && n.init_log_std.abs() <= 10.0, "network.init_log_std", format!("{} must be finite and within ±10", n.init_log_std));
+        p.positive("network.output_gain", n.output_gain);
+        let o = &self.ppo;
+        for (name, v) in [("gamma", o.gamma), ("lambda", o.lambda)] {
+            p.require(v > 0.0 && v <= 1.0, format!("ppo.{name}"), format!("{v} must be in (0, 1]"));
+        }
+        p.require(o.clip > 0.0 && o.clip < 1.0, "ppo.clip", format!("{} must be in (0, 1)", o.clip));
+        p.require(o.epochs >= 1 && o.epochs <= 100, "ppo.epochs", format!("{} must be 1..=100", o.epochs));
+        p.require(o.minibatches >= 1 && o.minibatches <= 4096, "ppo.minibatches", format!("{} must be 1..=4096", o.minibatches));
+        p.require(o.learning_rate > 0.0 && o.learning_rate <= 1.0, "ppo.learning_rate", format!("{} must be in (0, 1]", o.learning_rate));
+        p.positive("ppo.desired_kl", o.desired_kl);
+        for (name, v) in [("entropy", o.entropy), ("value", o.value)] {
+            p.non_negative(format!("ppo.{name}"), v);
+        }
+        p.positive("ppo.reward_scale", o.reward_scale);
+        let r = &self.rewards;
+        for (name, k) in [("linear_velocity", r.linear_velocity), ("yaw_rate", r.yaw_rate), ("stability", r.stability), ("leg_length", r.leg_length)] {
+            p.non_negative(format!("rewards.{name}.weight"), k.weight);
+            p.positive(format!("rewards.{name}.sigma"), k.sigma);
+        }
+        p.non_negative("rewards.velocity_average_s", r.velocity_average_s);
+        p.require(r.velocity_average_s <= 10.0, "rewards.velocity_average_s", "at most 10 s");
+        let m = &self.smoothness;
+        for (name, v) in [("temporal", m.temporal), ("spatial", m.spatial), ("three_policy", m.three_policy), ("value", m.value)] {
+            p.non_negative(format!("smoothness.{name}"), v);
+        }
+        p.positive("smoothness.epsilon", m.epsilon);
+        p.require(m.search_steps <= 100, "smoothness.search_steps", format!("{} must be 0..=100", m.search_steps));
+        p.require(m.batch_fraction > 0.0 && m.batch_fraction <= 1.0, "smoothness.batch_fraction", format!("{} must be in (0, 1]", m.batch_fraction));
+        self.randomization.check(p);
+        if self.stages.windows(2).any(|w| w[0].from_iteration >= w[1].from_iteration) {
+            p.push("stages", "must be in increasing from_iteration order");
+        }
+        for (i, stage) in self.stages.iter().enumerate() {
+            for (name, v) in [("linear_sigma", stage.linear_sigma), ("yaw_sigma", stage.yaw_sigma)] {
+                if let Some(v) = v {
+                    p.positive(format!("stages[{i}].{name}"), v);
+                }
+            }
+            if let Some(v) = stage.zero_fraction {
+                p.require((0.0..=1.0).contains(&v), format!("stages[{i}].zero_fraction"), format!("{v} must be in [0, 1]"));
+            }
+        }
     }
 
     /// The settings at `iteration`: train.yaml's, with every stage begun by then applied in
@@ -227,20 +309,6 @@ impl TrainConfig {
             }
         }
         cfg
-    }
-
-    /// Stages in increasing iteration order, with positive sigmas and fractions in [0, 1].
-    fn validate_stages(&self) -> Result<(), String> {
-        if self.stages.windows(2).any(|w| w[0].from_iteration >= w[1].from_iteration) {
-            return Err("stages must be in increasing from_iteration order".into());
-        }
-        for s in &self.stages {
-            let sigma_ok = |v: Option<f64>| v.is_none_or(|v| v.is_finite() && v > 0.0);
-            if !sigma_ok(s.linear_sigma) || !sigma_ok(s.yaw_sigma) || !s.zero_fraction.is_none_or(|v| (0.0..=1.0).contains(&v)) {
-                return Err(format!("stage from {}: sigmas must be finite and positive, zero_fraction in [0, 1]", s.from_iteration));
-            }
-        }
-        Ok(())
     }
 }
 

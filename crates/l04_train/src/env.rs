@@ -129,13 +129,13 @@ impl L04Env {
         let params = Params::load(params_dir)?;
         let policy = l04_params::load_policy(params_dir, &params.robot)?;
         let source = |file: &str| NodeParamsSource { files: vec![params_dir.join(file)], overrides: vec![] };
-        let mut hw_cfg: FakeHwParams = l04_params::read_node_params("/", "fake_hw", &source("fake_hw.yaml"))?;
+        let mut hw_cfg: FakeHwParams = l04_params::read_checked_node_params("/", "fake_hw", &source("fake_hw.yaml"), &params)?;
         hw_cfg.pacing = Pacing::Lockstep;
         hw_cfg.model_file = model.to_path_buf();
-        let bridge_cfg: BridgeParams = l04_params::read_node_params("/", "bridge", &source("bridge.yaml"))?;
-        let mut gait_cfg: GaitNodeParams = l04_params::read_node_params("/", "gait", &source("gait_node.yaml"))?;
+        let bridge_cfg: BridgeParams = l04_params::read_checked_node_params("/", "bridge", &source("bridge.yaml"), &params)?;
+        let mut gait_cfg: GaitNodeParams = l04_params::read_checked_node_params("/", "gait", &source("gait_node.yaml"), &params)?;
         gait_cfg.expect_policy = true;
-        let mut pd_cfg: PdParams = l04_params::read_node_params("/", "pd", &source("pd.yaml"))?;
+        let mut pd_cfg: PdParams = l04_params::read_checked_node_params("/", "pd", &source("pd.yaml"), &params)?;
         let pd_file_ramp_s = pd_cfg.stand_ramp_s;
         pd_cfg.startup_mode = StartupMode::Walk;
         pd_cfg.startup_delay_s = 0.0;

@@ -33,6 +33,20 @@ pub struct BridgeParams {
     pub realtime: l04_ros::RealtimeParams,
 }
 
+impl l04_params::NodeParams for BridgeParams {
+    fn problems(&self, _: &l04_params::Params) -> Vec<l04_params::Problem> {
+        let mut p = l04_params::Problems::default();
+        // A NaN age limit would refuse nothing: a stale IMU would pass (fail closed instead).
+        p.positive("imu_max_age_s", self.imu_max_age_s);
+        p.positive("command_max_age_s", self.command_max_age_s);
+        for (key, v) in [("imu_max_age_s", self.imu_max_age_s), ("command_max_age_s", self.command_max_age_s)] {
+            p.require(v <= 1.0, key, format!("{v} s: an age limit above 1 s accepts data from another moment"));
+        }
+        p.require(!self.base_frame_id.is_empty(), "base_frame_id", "must name the base frame");
+        p.0
+    }
+}
+
 /// Why an input was not forwarded.
 #[derive(Clone, Debug, Error, PartialEq)]
 pub enum Refusal {

@@ -79,9 +79,9 @@ fn run(argv: Vec<String>, ros: RosArgs) -> Result<(), NodeError> {
     let dir = cli.common.params_dir.clone().unwrap_or_else(l04_params::default_params_dir);
     let params = Params::load(&dir)?;
     let ns = ros.namespace.clone().unwrap_or_else(|| "/".into());
-    let bridge_cfg: BridgeParams = l04_params::read_node_params(&ns, "bridge", &source(&ros, &dir, "bridge", "bridge.yaml"))?;
-    let gait_cfg: GaitNodeParams = l04_params::read_node_params(&ns, "gait", &source(&ros, &dir, "gait", "gait_node.yaml"))?;
-    let pd_cfg: PdParams = l04_params::read_node_params(&ns, "pd", &source(&ros, &dir, "pd", "pd.yaml"))?;
+    let bridge_cfg: BridgeParams = l04_params::read_checked_node_params(&ns, "bridge", &source(&ros, &dir, "bridge", "bridge.yaml"), &params)?;
+    let gait_cfg: GaitNodeParams = l04_params::read_checked_node_params(&ns, "gait", &source(&ros, &dir, "gait", "gait_node.yaml"), &params)?;
+    let pd_cfg: PdParams = l04_params::read_checked_node_params(&ns, "pd", &source(&ros, &dir, "pd", "pd.yaml"), &params)?;
     let input_wait = Duration::from_secs_f64(pd_cfg.input_wait_s.max(0.0));
 
     // One participant for the three nodes; each keeps its name, parameters and topics.

@@ -73,6 +73,16 @@ pub enum FakeHwError {
     Sim(#[from] SimError),
 }
 
+impl l04_params::NodeParams for FakeHwParams {
+    fn problems(&self, params: &Params) -> Vec<l04_params::Problem> {
+        match self.validate(params) {
+            Err(FakeHwError::Param { key, problem }) => vec![l04_params::Problem::new(key, problem)],
+            Err(other) => vec![l04_params::Problem::new("(fake_hw)", other.to_string())],
+            Ok(()) => vec![],
+        }
+    }
+}
+
 impl FakeHwParams {
     pub fn validate(&self, params: &Params) -> Result<(), FakeHwError> {
         let bad = |key: &str, problem: String| Err(FakeHwError::Param { key: key.to_owned(), problem });
@@ -113,6 +123,12 @@ impl FakeHwParams {
             {
                 return bad(&format!("pushes[{i}]"), "needs time_s >= 0, duration_s > 0 and a finite force_n".into());
             }
+        }
+        if self.imu_gyro_bias_radps.iter().any(|b| !b.is_finite()) {
+            return bad("imu_gyro_bias_radps", format!("{:?}: each axis must be finite", self.imu_gyro_bias_radps));
+        }
+        if !self.fault_nan_imu_at_s.is_finite() {
+            return bad("fault_nan_imu_at_s", format!("{} must be finite (< 0: never)", self.fault_nan_imu_at_s));
         }
         Ok(())
     }

@@ -35,6 +35,18 @@ pub struct GaitNodeParams {
     pub realtime: l04_ros::RealtimeParams,
 }
 
+impl l04_params::NodeParams for GaitNodeParams {
+    fn problems(&self, _: &l04_params::Params) -> Vec<l04_params::Problem> {
+        let mut p = l04_params::Problems::default();
+        p.non_negative("action_wait_s", self.action_wait_s);
+        p.require(self.action_wait_s <= 1.0, "action_wait_s", "above 1 s a silent policy would stall every tick that long");
+        p.non_negative("stop_settle_s", self.stop_settle_s);
+        p.require(self.stop_settle_s <= 10.0, "stop_settle_s", "above 10 s a stop would not be one");
+        p.require(self.walk_start_delay_ticks <= 100_000, "walk_start_delay_ticks", "above 100 s the walk would never seem to start");
+        p.0
+    }
+}
+
 const N_LOWER: usize = LowerBodyJoints::COUNT;
 
 pub struct GaitNode {

@@ -42,6 +42,14 @@ pub struct GatewayParamError {
     pub problem: String,
 }
 
+impl l04_params::NodeParams for GatewayParams {
+    /// The checks that need no running context (the robot's own domain is checked at start).
+    fn problems(&self, _: &l04_params::Params) -> Vec<l04_params::Problem> {
+        // 233 is no domain: no remote domain can equal it, so only the values are checked here.
+        self.validate(233).err().map(|e| l04_params::Problem::new(e.key, e.problem)).into_iter().collect()
+    }
+}
+
 impl GatewayParams {
     /// Checks the values; returns the parsed interface addresses.
     pub fn validate(&self, robot_domain_id: u16) -> Result<Vec<Ipv4Addr>, GatewayParamError> {

@@ -111,6 +111,12 @@ impl PdParams {
     }
 }
 
+impl l04_params::NodeParams for PdParams {
+    fn problems(&self, _: &l04_params::Params) -> Vec<l04_params::Problem> {
+        self.validate().err().map(|e| l04_params::Problem::new(e.key, e.problem)).into_iter().collect()
+    }
+}
+
 /// The safety mode.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Mode {

@@ -93,6 +93,12 @@ pub struct RecorderConfig {
     pub diagnostics_period: Option<Duration>,
 }
 
+impl l04_params::NodeParams for RecorderParams {
+    fn problems(&self, _: &l04_params::Params) -> Vec<l04_params::Problem> {
+        self.validate().err().map(|e| l04_params::Problem::new(e.key, e.problem)).into_iter().collect()
+    }
+}
+
 impl RecorderParams {
     pub fn validate(&self) -> Result<RecorderConfig, RecorderParamError> {
         let bad = |key, problem: String| RecorderParamError { key, problem };
