@@ -20,7 +20,8 @@ policy:
       scale: [0.05, 0.05, 0.03, 0.03, 0.03, 0.1]   # [A] x_l, x_r (m), y (m), z_l, z_r (m), yaw (rad)
       clip:  [0.10, 0.10, 0.05, 0.04, 0.04, 0.3]   # [A]
     cmd_vel:
-      max: [0.6, 0.3, 0.6]           # [A] |vx| m/s, |vy| m/s, |wz| rad/s. wz: train.yaml's range; beyond it the committed
-                                     # policy fell turning right (-0.7, -0.8 rad/s: docs/training.md)
+      min: [-0.3, -0.2, -0.6]        # [A] vx m/s, vy m/s, wz rad/s: the most negative command taken, and
+      max: [0.5, 0.2, 0.6]           # [A] the largest: train.yaml's command ranges (beyond them the policy was never
+                                     # trained; the old model, clamped to 0.6 m/s, fell)
       max_accel: [1.0, 1.0, 2.0]     # [A] per second; the command ramps to the target at this rate
       timeout_s: 0.0                 # 0: off (ros2 topic pub repeats at 1 Hz); > 0 zeroes an unrenewed command

@@ -394,7 +394,10 @@ impl Feedforward {
         }
     }
 
-    /// Asks to stand; takes effect when both feet are down.
+    /// Asks to stand; takes effect at the next touch-down, both feet down. Not in the double
+    /// support the request finds: late in it the sway already carries the body toward the next
+    /// stance foot, and a stance frozen there fell (2 of 16 benchmark stops stepping in place,
+    /// both requested within the last half of a double support).
     pub fn request_stop(&mut self) {
         if self.mode == GaitMode::Stepping {
             self.mode = GaitMode::Stopping;
@@ -418,11 +421,8 @@ impl Feedforward {
             let advance = (dt_s / self.params.period_s).min(1.0);
             self.phase = (before + advance).rem_euclid(1.0);
             if self.mode == GaitMode::Stopping {
-                if self.params.in_double_support(self.phase) {
-                    self.mode = GaitMode::Standing;
-                } else if let Some(touch_down) = self.swing_end_crossed(before, advance) {
-                    // A coarse tick (or no double support at all) can jump over the double-
-                    // support window: stop at the touch-down that was crossed, both feet down.
+                if let Some(touch_down) = self.swing_end_crossed(before, advance) {
+                    // Exactly at the touch-down, also when a coarse tick jumped past it.
                     self.phase = touch_down;
                     self.mode = GaitMode::Standing;
                 }

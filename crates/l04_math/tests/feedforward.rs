@@ -128,6 +128,29 @@ fn a_stop_request_waits_for_both_feet_down() {
 }
 
 #[test]
+fn a_stop_requested_in_double_support_stands_at_the_next_touch_down() {
+    let p = params();
+    let s = p.swing_fraction();
+    let mut ff = Feedforward::new(p).unwrap();
+    ff.start(Side::Left);
+    // Into the double support after the left swing (phase s .. 0.5), past its middle.
+    while ff.phase() < s + 0.75 * (0.5 - s) {
+        ff.step(DT);
+    }
+    assert!(p.in_double_support(ff.phase()));
+    ff.request_stop();
+    let mut ticks = 0;
+    while ff.mode() != GaitMode::Standing {
+        ff.step(DT);
+        ticks += 1;
+        assert!(ticks < 1000);
+    }
+    // The right foot swings its step and lands: the stance is taken at that touch-down.
+    assert!((ff.phase() - (0.5 + s)).abs() < 1e-9, "stood at phase {}", ff.phase());
+    assert_eq!(ff.sample().placement, p.stance());
+}
+
+#[test]
 fn start_swings_the_chosen_foot_first() {
     for first in Side::BOTH {
         let mut ff = Feedforward::new(params()).unwrap();

@@ -46,6 +46,9 @@ pub struct ActionParams {
 #[derive(Clone, Debug, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct CmdVelParams {
+    /// The most negative command accepted per axis `[vx, vy, wz]` (each ≤ 0): backward is
+    /// trained over a shorter range than forward.
+    pub min: [f64; 3],
     pub max: [f64; 3],
     pub max_accel: [f64; 3],
     pub timeout_s: f64,
@@ -115,6 +118,8 @@ impl Policy {
         }
         for k in 0..3 {
             p.positive(&format!("cmd_vel.max[{k}]"), params.cmd_vel.max[k]);
+            let min = params.cmd_vel.min[k];
+            p.require(min.is_finite() && min < 0.0, format!("cmd_vel.min[{k}]"), "must be finite and negative");
             p.positive(&format!("cmd_vel.max_accel[{k}]"), params.cmd_vel.max_accel[k]);
         }
         p.non_negative("cmd_vel.timeout_s", params.cmd_vel.timeout_s);

@@ -14,7 +14,8 @@
 //! - **sim2sim**: the nominal cases again on other MJCF models (another integrator, solver
 //!   or contact setting the policy was not trained on), when given;
 //! - **stops**: `/l04/stand` stepping in place and walking at 0.3 m/s, at sixteen instants
-//!   over a gait cycle (pd stops the gait, then stands): no fall.
+//!   over a gait cycle (pd stops the gait, then stands): no fall; and on `draws / 2`
+//!   randomised draws each (train.yaml's ranges without pushes), one instant per draw.
 //!
 //! Long (minutes on two cores): a measurement for docs, not a CI test.
 
@@ -145,7 +146,8 @@ enum Case {
     Randomised { command: [f64; 3], seed: u64 },
     Pushed { mode: PushMode, direction_deg: f64, instant: usize },
     Noisy { command: [f64; 3], seed: u64 },
-    Stop { mode: PushMode, instant: usize },
+    /// `seed`: randomised physics (no pushes); None: nominal.
+    Stop { mode: PushMode, instant: usize, seed: Option<u64> },
 }
 
 /// One case's outcome.
@@ -188,7 +190,8 @@ impl Plan {
             }
         }
         for mode in [PushMode::SteppingInPlace, PushMode::Walking] {
-            cases.extend((0..STOP_INSTANTS).map(|instant| Case::Stop { mode, instant }));
+            cases.extend((0..STOP_INSTANTS).map(|instant| Case::Stop { mode, instant, seed: None }));
+            cases.extend((1..=(self.draws / 2).max(1)).map(|seed| Case::Stop { mode, instant: seed as usize % STOP_INSTANTS, seed: Some(seed) }));
         }
         cases
     }
@@ -256,15 +259,23 @@ impl Plan {
                 let e = measured(run_schedule(&mut envs[0], Some(mlp), &settle_then(command), seed, Some(&self.noise()))?);
                 Ok(Outcome { group: "noisy".into(), what: label(command), seed, figures: Some(e), survived: !e.fell, misses: vec![] })
             }
-            Case::Stop { mode, instant } => {
+            Case::Stop { mode, instant, seed } => {
                 let env = &mut envs[0];
-                env.nominal();
                 let period = env.params().gait.feedforward().period_s;
                 let at_s = SETTLE_S + period * instant as f64 / STOP_INSTANTS as f64;
-                let s = crate::eval::run_stop(env, mlp, mode.command(), at_s, 3.0, 1)?;
+                let stand_s = 3.0;
+                match seed {
+                    Some(seed) => {
+                        let r = Randomization { push_probability: 0.0, ..self.randomization.clone() };
+                        env.randomize(&r, &mut l04_math::SeededRng::new(seed), at_s + stand_s + 2.0);
+                    }
+                    None => env.nominal(),
+                }
+                let s = crate::eval::run_stop(env, mlp, mode.command(), at_s, stand_s, seed.unwrap_or(1))?;
                 let what = format!("{} at phase {:.2}", mode.name(), s.phase);
                 let misses = if s.fell { vec![format!("fell (stop {:.2} s after the request)", s.stopped_after_s)] } else { vec![] };
-                Ok(Outcome { group: "stops".into(), what, seed: instant as u64, figures: None, survived: !s.fell, misses })
+                let group = if seed.is_some() { "stops randomised" } else { "stops" };
+                Ok(Outcome { group: group.into(), what, seed: seed.unwrap_or(instant as u64), figures: None, survived: !s.fell, misses })
             }
             Case::Pushed { mode, direction_deg, instant } => {
                 let env = &mut envs[0];
@@ -335,11 +346,13 @@ pub fn table(outcomes: &[Outcome], draws: u64) -> String {
         let verdict = if share >= 0.9 { "met" } else { "missed" };
         let _ = writeln!(s, "| pushed {PUSH_N:.0} N | {} | {up}/{} | {:.0} % | ≥ 90 %: {verdict} |", mode.name(), of.len(), 100.0 * share);
     }
-    for mode in [PushMode::SteppingInPlace, PushMode::Walking] {
-        let of: Vec<&Outcome> = outcomes.iter().filter(|o| o.group == "stops" && o.what.starts_with(mode.name())).collect();
-        let up = of.iter().filter(|o| o.survived).count();
-        let verdict = if up == of.len() { "met" } else { "missed" };
-        let _ = writeln!(s, "| stops (/l04/stand) | {} | {up}/{} | {:.0} % | no fall: {verdict} |", mode.name(), of.len(), 100.0 * up as f64 / of.len().max(1) as f64);
+    for (group, label) in [("stops", "stops (/l04/stand)"), ("stops randomised", "stops, randomised physics")] {
+        for mode in [PushMode::SteppingInPlace, PushMode::Walking] {
+            let of: Vec<&Outcome> = outcomes.iter().filter(|o| o.group == group && o.what.starts_with(mode.name())).collect();
+            let up = of.iter().filter(|o| o.survived).count();
+            let verdict = if up == of.len() { "met" } else { "missed" };
+            let _ = writeln!(s, "| {label} | {} | {up}/{} | {:.0} % | no fall: {verdict} |", mode.name(), of.len(), 100.0 * up as f64 / of.len().max(1) as f64);
+        }
     }
     let _ = writeln!(s, "\n({draws} randomised draws per command, {} noisy; nominal: {SETTLE_S} s settle, then {MEASURE_S} s measured)", (draws / 4).max(1));
     s

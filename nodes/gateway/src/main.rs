@@ -101,7 +101,7 @@ fn run(argv: Vec<String>, ros: RosArgs) -> Result<(), NodeError> {
         }
         for twist in cmd_in.messages() {
             let v = [twist.linear.x, twist.linear.y, twist.angular.z];
-            match l04_math::clamp_velocity_command(v, cfg.cmd_vel_max) {
+            match l04_math::clamp_velocity_command(v, cfg.cmd_vel_max.map(|m| -m), cfg.cmd_vel_max) {
                 Some([vx, vy, wz]) => {
                     let mut limited = Twist::default();
                     (limited.linear.x, limited.linear.y, limited.angular.z) = (vx, vy, wz);

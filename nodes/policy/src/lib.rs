@@ -211,7 +211,7 @@ impl Observer {
     /// limits; a non-finite one is refused and the previous target kept. Ignored (true: not a
     /// refusal) while pd stops the robot.
     pub fn set_command(&mut self, v: [f64; 3], now_s: f64) -> bool {
-        let Some(target) = l04_math::clamp_velocity_command(v, self.policy.params.cmd_vel.max) else {
+        let Some(target) = l04_math::clamp_velocity_command(v, self.policy.params.cmd_vel.min, self.policy.params.cmd_vel.max) else {
             self.refused_commands += 1;
             return false;
         };

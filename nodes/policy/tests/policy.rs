@@ -77,13 +77,24 @@ fn commands_are_clamped_and_ramp_at_the_accel_limit() {
     assert!(!n.set_command(&twist, 0.0), "a NaN command is refused whole");
     let twist = Twist { linear: Vector3 { x: 5.0, y: -0.1, z: 0.0 }, angular: Vector3::default() };
     assert!(n.set_command(&twist, 0.0));
-    // Steps 25 ms apart: vx ramps at 1 m/s² (0.025 per step) toward the 0.6 m/s limit.
-    for k in 0..=40u64 {
-        let t = 0.1 + 0.025 * k as f64;
-        n.step(&gait((t * 1000.0).round() as u64), Some((t, &q, &qd)), Some(&imu(t))).unwrap();
-    }
+    let limits = n.policy().params.cmd_vel.clone();
+    // Steps 25 ms apart: vx ramps at max_accel toward the forward limit, then back to the
+    // (shorter) backward one.
+    let mut t: f64 = 0.1;
+    let ramp = |n: &mut PolicyNode, t: &mut f64, seconds: f64| {
+        for _ in 0..(seconds / 0.025).round() as u64 {
+            n.step(&gait((*t * 1000.0).round() as u64), Some((*t, &q, &qd)), Some(&imu(*t))).unwrap();
+            *t += 0.025;
+        }
+    };
+    ramp(&mut n, &mut t, 2.0 * limits.max[0] / limits.max_accel[0] + 0.1);
     let [vx, vy, _] = n.command();
-    assert!((vx - 0.6).abs() < 1e-9 && (vy + 0.1).abs() < 1e-9, "{vx} {vy}");
+    assert!((vx - limits.max[0]).abs() < 1e-9 && (vy + 0.1).abs() < 1e-9, "{vx} {vy}");
+    let back = Twist { linear: Vector3 { x: -5.0, y: 0.0, z: 0.0 }, angular: Vector3::default() };
+    assert!(n.set_command(&back, t));
+    ramp(&mut n, &mut t, 2.0 * (limits.max[0] - limits.min[0]) / limits.max_accel[0] + 0.1);
+    let [vx, _, _] = n.command();
+    assert!((vx - limits.min[0]).abs() < 1e-9, "{vx}: the backward limit");
 }
 
 #[test]
