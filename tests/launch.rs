@@ -196,12 +196,13 @@ impl Suite {
         self.procs.iter().filter(|p| p.name == name).map(|p| std::fs::read_to_string(&p.log).unwrap_or_default()).collect()
     }
 
-    /// Every process's log tail, for a failure message.
+    /// Every process's log tail, for a failure message (without RustDDS's own chatter, which
+    /// can fill a whole tail with discovery warnings and their indented continuation lines).
     pub fn logs(&self) -> String {
         let mut s = String::new();
         for p in &self.procs {
             let text = std::fs::read_to_string(&p.log).unwrap_or_default();
-            let tail: Vec<&str> = text.lines().rev().take(15).collect();
+            let tail: Vec<&str> = text.lines().rev().filter(|l| !l.contains(" rustdds::") && !l.starts_with(' ')).take(15).collect();
             s.push_str(&format!("--- {} ---\n", p.name));
             for line in tail.iter().rev() {
                 s.push_str(line);

@@ -210,8 +210,11 @@ impl GaitNode {
     }
 
     /// The policy step whose action is still awaited (the latest step, none applied yet).
+    /// None while standing: the policy has no say then ([`apply_action`](Self::apply_action)
+    /// refuses), so nothing is waited for (a lockstep runtime waiting each step would fall
+    /// behind the hardware and leave pd stale targets at the walk).
     pub fn awaiting_action(&self) -> Option<u64> {
-        self.last_step.map(|(t, _)| t).filter(|t| self.residual_tick != Some(*t))
+        self.last_step.map(|(t, _)| t).filter(|t| self.walking && self.residual_tick != Some(*t))
     }
 
     pub fn walking(&self) -> bool {

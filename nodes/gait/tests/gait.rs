@@ -76,6 +76,7 @@ fn an_action_applies_to_the_step_it_answers_and_leaving_walk_resets_to_the_stanc
     assert!(!g.apply_action(0, [0.05, 0.0, 0.0, 0.0, 0.0, 0.0]), "no policy step yet");
     let state = g.on_tick(0, 0.0, &mut targets).expect("tick 0 is a policy step");
     assert!(!g.apply_action(state.tick, [0.05, 0.0, 0.0, 0.0, 0.0, 0.0]), "standing: the policy has no say");
+    assert_eq!(g.awaiting_action(), None, "standing: no action is waited for");
     g.on_mode(&mode(ControlMode::WALK, 0));
     let step = (1..100u64).find_map(|tick| g.on_tick(tick, tick as f64 * 1e-3, &mut targets).filter(|s| s.mode == GaitState::STEPPING)).expect("stepping");
     let t0 = step.tick;
