@@ -596,13 +596,16 @@ fn with_a_policy_in_the_loop_every_step_is_answered_and_applied_to_its_tick() {
     }
     // The residual gait reports at step T + 25 is the action that answered step T.
     let mut checked = 0;
-    for s in states.iter().skip(1) {
+    // residual_tick 0: none applied (standing, where the policy's answers are refused, and
+    // the first stepping state).
+    for s in states.iter().skip(1).filter(|s| s.residual_tick != 0) {
         let Some(action) = answered.get(&s.residual_tick) else { continue };
         assert_eq!(s.residual_tick + 25, s.tick, "step {} applied the answer to {}", s.tick, s.residual_tick);
         assert_eq!(&s.residual, action);
         checked += 1;
     }
-    assert!(checked >= steps.len() - 3, "{checked} of {} steps carried the previous step's action", steps.len());
+    let stepping = states.iter().filter(|s| s.mode == GaitState::STEPPING).count();
+    assert!(stepping >= 100 && checked + 3 >= stepping, "{checked} of {stepping} stepping steps carried the previous step's action");
     assert!(actions.iter().any(|a| a.action.iter().any(|v| *v != 0.0)), "the fixture policy must act");
     let s = read_json(&summary);
     assert_eq!(s["counters"]["missed_deadlines"], 0, "{logs}");

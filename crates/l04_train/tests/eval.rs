@@ -16,7 +16,9 @@ fn a_randomised_evaluation_is_its_seeds_and_differs_from_nominal() {
     let full = TrainConfig::load(&root().join("params/train.yaml")).unwrap().randomization.at_level(1.0);
     let run = |seed, physics| evaluate(&root().join("params"), &root().join("models/l04.xml"), Some(&model), [0.0; 3], 3.0, seed, physics).unwrap();
     let (a, b, c) = (run(5, Some(&full)), run(5, Some(&full)), run(6, Some(&full)));
-    assert_eq!(a, b, "same seed, different physics");
+    // Compared as printed: a figure with no meaning here (cost of transport at zero speed)
+    // is NaN, and NaN != NaN.
+    assert_eq!(format!("{a:?}"), format!("{b:?}"), "same seed, different physics");
     assert_ne!(a, c, "the seed draws nothing");
     assert_ne!(a, run(5, None), "randomised = nominal");
 }
