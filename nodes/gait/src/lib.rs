@@ -8,7 +8,7 @@
 //! a fixed delay later, so lockstep runs start on the same tick every time. When pd stops
 //! (STOPPING: a stand while walking, or the policy silent), gait steps on for
 //! `stop_settle_s` while the command winds down (at once without a policy answering), then
-//! finishes the step into double support and stands: the stance, no residual.
+//! finishes the step to its touch-down and stands: the stance, no residual.
 
 use l04_math::{
     Feedforward, FeedforwardSample, FirstSwing, FootPlacement, GaitMode, LowPass, LowerBodyJoints, SeededRng, VirtualLegModel,
@@ -246,7 +246,7 @@ impl GaitNode {
                 self.ff.start(first);
             }
             if self.stop_at.is_some_and(|t| tick >= t || self.residual_tick.is_none()) {
-                // The settle is over, or no policy balances the steps: down at double support.
+                // The settle is over, or no policy balances the steps: down at the next touch-down.
                 self.ff.request_stop();
             }
             let sample = self.ff.step(dt);
