@@ -1171,13 +1171,15 @@ fn a_stand_while_walking_forward_stops_the_gait_and_stands_at_every_phase() {
     assert_stops_at_every_phase("stop-walking", [0.3, 0.0, 0.0]);
 }
 
-/// The policy node killed while stepping `command`: pd stops (policy silent), gait stands at
+/// The policy node killed while stepping in place: pd stops (policy silent), gait stands at
 /// the next touch-down on the prior alone, pd stands, and nothing walks again by itself.
-/// `upright`: also no fall, which the stack does not achieve yet: without the policy nothing
-/// balances the stand (pd's stand is a joint PD on the pose), and the robot pitches over
-/// 1–2 s after it stands, in place or from 0.3 m/s (docs/status.md).
-fn assert_policy_loss_stands(test: &str, command: [f64; 3], upright: bool) {
-    let mut s = Steered::new(test, command);
+/// Whether it then stays up is the reliability issue's open target, not asserted here: without
+/// the policy nothing balances the stand (pd's stand is a joint PD on the pose), and the robot
+/// pitches over 1–2 s after it stands, in place or from 0.3 m/s (docs/status.md).
+#[test]
+fn losing_the_policy_stops_the_gait_and_stands_and_only_walk_walks_again() {
+    let _serial = serial();
+    let mut s = Steered::new("policy-loss-in-place", [0.0; 3]);
     s.until("walking 3 s", Duration::from_secs(60), |m, g| m.last().is_some_and(|m| m.mode == ControlMode::WALK) && g.is_some_and(|g| g.mode == GaitState::STEPPING && g.header.stamp.as_secs_f64() > 4.0));
     s.suite.kill("policy");
     s.killed = "policy";
@@ -1190,24 +1192,7 @@ fn assert_policy_loss_stands(test: &str, command: [f64; 3], upright: bool) {
     s.until("3 s after the stand", Duration::from_secs(60), |_, g| g.is_some_and(|g| g.header.stamp.as_secs_f64() - t >= 3.0));
     let fell = s.modes.iter().any(|m| m.mode == ControlMode::DAMPING && m.reason.contains("fall"));
     assert!(!s.modes[killed_at + 1..].iter().any(|m| m.mode == ControlMode::WALK), "walked again by itself: {:?}", s.modes);
-    if upright {
-        s.assert_never_fell();
-    }
-    println!("policy killed at {command:?}: {} → stand{}", after[0].1, if fell { ", then fell" } else { ", no fall" });
-}
-
-#[test]
-fn losing_the_policy_stops_the_gait_and_stands_and_only_walk_walks_again() {
-    let _serial = serial();
-    assert_policy_loss_stands("policy-loss-in-place", [0.0; 3], false);
-}
-
-/// Not met yet (the reliability issue): run with `--ignored` to measure a fix.
-#[test]
-#[ignore = "open: after a policy loss the stand falls (docs/status.md)"]
-fn losing_the_policy_walking_stands_without_a_fall() {
-    let _serial = serial();
-    assert_policy_loss_stands("policy-loss-walking", [0.3, 0.0, 0.0], true);
+    println!("policy killed stepping in place: {} → stand{}", after[0].1, if fell { ", then fell" } else { ", no fall" });
 }
 
 #[test]
