@@ -7,10 +7,12 @@
 //! | module | what |
 //! |---|---|
 //! | [`kinematics`] | virtual-leg FK and IK (flat foot, shared yaw and roll of the split pairs) |
+//! | [`balance`] | standing balance: the rods as an ankle on the IMU's pitch and roll |
 //! | [`command`] | `/cmd_vel` limits: finite, each component clamped; the yaw-rate trim while walking |
 //! | [`feedforward`] | phase clock, foot-height sinusoid with double support, lateral sway, reset rule |
 //! | [`filter`] | 4 Hz low-pass at 1 kHz: exact first order, or second-order Butterworth |
 //! | [`hardware`] | motor order/sign/offset/gear and IMU mounting: hardware ↔ canonical |
+//! | [`mirror`] | left-right mirror of joints, placements, actions and observations (the trainer's symmetry loss) |
 //! | [`observation`] | the policy observation from a layout that is data (terms, scales, offsets, clips, history) |
 //! | [`pd`] | `τ = kp (q* − q) − kd q̇` with effort clamp and optional torque-feasible target clamp |
 //!
@@ -25,18 +27,21 @@
 //! * **Split pairs**: hip yaw and hip roll are each one canonical joint whose value equals
 //!   the left and the right member (`ψ_L = ψ_R`, `φ_L = φ_R`).
 
+pub mod balance;
 pub mod command;
 pub mod feedforward;
 pub mod filter;
 pub mod hardware;
 pub mod hash;
 pub mod kinematics;
+pub mod mirror;
 pub mod observation;
 pub mod pd;
 pub mod range;
 pub mod rng;
 pub mod side;
 
+pub use balance::{BalanceError, StandBalance, sagittal_lean_rad};
 pub use command::clamp_velocity_command;
 pub use feedforward::{Feedforward, FeedforwardError, FeedforwardParams, FeedforwardSample, FirstSwing, GaitMode, TurnLatch};
 pub use filter::{FilterError, FilterKind, LowPass, LowPassDesign};
@@ -46,6 +51,7 @@ pub use kinematics::{
     FootPlacement, GeometryError, IkClamps, IkError, IkSolution, LegGeometry, LegLimits, LegPose, LowerBodyJoints,
     LowerJoint, VirtualLegModel,
 };
+pub use mirror::{MirrorError, SignedPermutation};
 pub use observation::{ACTION_SIZE, ObsTerm, ObservationBuilder, ObservationError, ObservationInputs, ObservationLayout, TermLayout};
 pub use pd::{JointPd, smooth_ramp, PdGains, PdLengthError, PdLimits, PdOutput, PdStats, TargetClamp, pd_effort};
 pub use range::Interval;

@@ -1,23 +1,11 @@
+mod common;
+
 use l04_math::{Feedforward, FeedforwardParams, FirstSwing, GaitMode, Side, TurnLatch};
 
 const DT: f64 = 0.001;
 
 fn params() -> FeedforwardParams {
-    FeedforwardParams {
-        period_s: 0.6,
-        double_support_fraction: 0.2,
-        z_max_m: 0.83,
-        z_min_m: 0.77,
-        sway_m: 0.03, sway_lead_fraction: 0.0,
-        x_m: 0.01,
-        first_swing: FirstSwing::FromCommand,
-        apply_prior: true,
-        stride_gain: 1.0,
-        turn_gain: 3.0,
-        turn_max_rad: 0.5,
-        turn_fade_mps: 0.0,
-        turn_settle_steps: 0,
-    }
+    common::feedforward()
 }
 
 #[test]

@@ -148,7 +148,31 @@ enum Case {
     Noisy { command: [f64; 3], seed: u64 },
     /// `seed`: randomised physics (no pushes); None: nominal.
     Stop { mode: PushMode, instant: usize, seed: Option<u64> },
+    /// pd's stand alone (no gait, no policy) on randomised physics without pushes.
+    Stand { seed: u64 },
 }
+
+impl Case {
+    /// The group its outcome is reported in (what `--only` selects).
+    fn group(&self) -> &'static str {
+        match self {
+            Case::Nominal { model: 0, .. } => "nominal",
+            Case::Nominal { .. } => "sim2sim",
+            Case::Randomised { .. } => "randomised",
+            Case::Pushed { .. } => "pushed",
+            Case::Noisy { .. } => "noisy",
+            Case::Stop { seed: None, .. } => "stops",
+            Case::Stop { seed: Some(_), .. } => "stops randomised",
+            Case::Stand { .. } => "stand randomised",
+        }
+    }
+}
+
+/// Every group a benchmark reports.
+pub const GROUPS: [&str; 8] = ["nominal", "sim2sim", "randomised", "pushed", "noisy", "stops", "stops randomised", "stand randomised"];
+
+/// How long a randomised stand is held (s).
+const STAND_S: f64 = 10.0;
 
 /// One case's outcome.
 #[derive(Clone, Debug, PartialEq)]
@@ -175,6 +199,8 @@ pub struct Plan {
     pub randomization: Randomization,
     pub draws: u64,
     pub threads: usize,
+    /// Run only these groups ([`GROUPS`]); empty: all.
+    pub only: Vec<String>,
 }
 
 impl Plan {
@@ -193,6 +219,8 @@ impl Plan {
             cases.extend((0..STOP_INSTANTS).map(|instant| Case::Stop { mode, instant, seed: None }));
             cases.extend((1..=(self.draws / 2).max(1)).map(|seed| Case::Stop { mode, instant: seed as usize % STOP_INSTANTS, seed: Some(seed) }));
         }
+        cases.extend((1..=self.draws).map(|seed| Case::Stand { seed }));
+        cases.retain(|c| self.only.is_empty() || self.only.iter().any(|g| g == c.group()));
         cases
     }
 
@@ -277,6 +305,18 @@ impl Plan {
                 let group = if seed.is_some() { "stops randomised" } else { "stops" };
                 Ok(Outcome { group: group.into(), what, seed: seed.unwrap_or(instant as u64), figures: None, survived: !s.fell, misses })
             }
+            Case::Stand { seed } => {
+                let env = &mut envs[0];
+                let r = Randomization { push_probability: 0.0, ..self.randomization.clone() };
+                env.randomize(&r, &mut l04_math::SeededRng::new(seed), STAND_S + 2.0);
+                env.reset_standing(1)?;
+                let mut up = true;
+                while up && env.time_s() < STAND_S {
+                    up = env.tick_standing()?;
+                }
+                let misses = if up { vec![] } else { vec![format!("fell after {:.2} s", env.time_s())] };
+                Ok(Outcome { group: case.group().into(), what: "pd stand".into(), seed, figures: None, survived: up, misses })
+            }
             Case::Pushed { mode, direction_deg, instant } => {
                 let env = &mut envs[0];
                 env.nominal();
@@ -333,6 +373,9 @@ pub fn table(outcomes: &[Outcome], draws: u64) -> String {
         for c in COMMANDS {
             let what = format!("{:+.2} {:+.2} {:+.2}", c[0], c[1], c[2]);
             let of: Vec<&Outcome> = outcomes.iter().filter(|o| o.group == group && o.what == what).collect();
+            if of.is_empty() {
+                continue;
+            }
             let up = of.iter().filter(|o| o.survived).count();
             let share = up as f64 / of.len().max(1) as f64;
             let verdict = if share >= target { "met" } else { "missed" };
@@ -341,6 +384,9 @@ pub fn table(outcomes: &[Outcome], draws: u64) -> String {
     }
     for mode in PushMode::ALL {
         let of: Vec<&Outcome> = outcomes.iter().filter(|o| o.group == "pushed" && o.what.starts_with(mode.name())).collect();
+        if of.is_empty() {
+            continue;
+        }
         let up = of.iter().filter(|o| o.survived).count();
         let share = up as f64 / of.len().max(1) as f64;
         let verdict = if share >= 0.9 { "met" } else { "missed" };
@@ -349,10 +395,19 @@ pub fn table(outcomes: &[Outcome], draws: u64) -> String {
     for (group, label) in [("stops", "stops (/l04/stand)"), ("stops randomised", "stops, randomised physics")] {
         for mode in [PushMode::SteppingInPlace, PushMode::Walking] {
             let of: Vec<&Outcome> = outcomes.iter().filter(|o| o.group == group && o.what.starts_with(mode.name())).collect();
+            if of.is_empty() {
+                continue; // not run (--only)
+            }
             let up = of.iter().filter(|o| o.survived).count();
             let verdict = if up == of.len() { "met" } else { "missed" };
             let _ = writeln!(s, "| {label} | {} | {up}/{} | {:.0} % | no fall: {verdict} |", mode.name(), of.len(), 100.0 * up as f64 / of.len().max(1) as f64);
         }
+    }
+    let stands: Vec<&Outcome> = outcomes.iter().filter(|o| o.group == "stand randomised").collect();
+    let up = stands.iter().filter(|o| o.survived).count();
+    let verdict = if up == stands.len() { "met" } else { "missed" };
+    if !stands.is_empty() {
+        let _ = writeln!(s, "| pd's stand {STAND_S:.0} s, randomised physics | standing | {up}/{} | {:.0} % | no fall: {verdict} |", stands.len(), 100.0 * up as f64 / stands.len().max(1) as f64);
     }
     let _ = writeln!(s, "\n({draws} randomised draws per command, {} noisy; nominal: {SETTLE_S} s settle, then {MEASURE_S} s measured)", (draws / 4).max(1));
     s

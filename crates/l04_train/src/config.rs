@@ -192,6 +192,9 @@ pub struct PpoParams {
     /// Rewards are multiplied by this for the critic and the advantages (the policy's optimum
     /// is unchanged): with 1 − gamma the returns are of order 1, a scale Adam's steps suit.
     pub reward_scale: f64,
+    /// Weight of the symmetry loss `‖π(M s) − A π(s)‖²` (M, A: the left-right mirror of the
+    /// observation and the action; 0: off).
+    pub symmetry: f64,
 }
 
 /// The paper's smooth regularisation (section 4.3), each with its weight.
@@ -259,7 +262,7 @@ impl TrainConfig {
         p.require(o.minibatches >= 1 && o.minibatches <= 4096, "ppo.minibatches", format!("{} must be 1..=4096", o.minibatches));
         p.require(o.learning_rate > 0.0 && o.learning_rate <= 1.0, "ppo.learning_rate", format!("{} must be in (0, 1]", o.learning_rate));
         p.positive("ppo.desired_kl", o.desired_kl);
-        for (name, v) in [("entropy", o.entropy), ("value", o.value)] {
+        for (name, v) in [("entropy", o.entropy), ("value", o.value), ("symmetry", o.symmetry)] {
             p.non_negative(format!("ppo.{name}"), v);
         }
         p.positive("ppo.reward_scale", o.reward_scale);

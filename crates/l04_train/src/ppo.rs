@@ -8,7 +8,7 @@
 
 use candle_core::{D, DType, Device, Tensor, Var};
 use candle_nn::{Linear, Module, VarBuilder, VarMap, linear};
-use l04_math::SeededRng;
+use l04_math::{SeededRng, SignedPermutation};
 use l04_policy::export::{DenseLayer, MlpExport, mlp_to_onnx};
 
 use crate::adam::Adam;
@@ -166,6 +166,7 @@ pub struct UpdateStats {
     pub smooth_spatial: f64,
     pub smooth_three: f64,
     pub smooth_value: f64,
+    pub symmetry: f64,
     pub kl: f64,
     pub learning_rate: f64,
 }
@@ -193,6 +194,14 @@ pub struct Learner {
     act_size: usize,
     device: Device,
     lr: f64,
+    mirror: Option<Mirror>,
+}
+
+/// The left-right mirror of the observation (raw rows, before normalisation) and of the
+/// actor's output (as an `act × act` matrix on the right of the output rows).
+struct Mirror {
+    observation: SignedPermutation,
+    action: Tensor,
 }
 
 const LN_2PI: f64 = 1.837_877_066_409_345_3;
@@ -244,7 +253,29 @@ impl Learner {
             act_size,
             device,
             lr: learning_rate,
+            mirror: None,
         })
+    }
+
+    /// Enables the symmetry loss `‖π(M s) − A π(s)‖²` (weight `ppo.symmetry`): `observation`
+    /// mirrors a raw observation row, `action` the actor's output.
+    pub fn set_mirror(&mut self, observation: SignedPermutation, action: &SignedPermutation) -> Result<()> {
+        if observation.len() != self.obs_size || action.len() != self.act_size {
+            candle_core::bail!("mirror sizes {}/{} for an observation of {} and an action of {}", observation.len(), action.len(), self.obs_size, self.act_size);
+        }
+        // Column i of the matrix is the mirrored output's element i: rows · A = mirrored rows.
+        let n = self.act_size;
+        let mut matrix = vec![0f32; n * n];
+        for i in 0..n {
+            let mut unit = vec![0.0; n];
+            unit[i] = 1.0;
+            for (j, v) in action.apply(&unit).into_iter().enumerate() {
+                matrix[i * n + j] = v as f32;
+            }
+        }
+        let action = Tensor::from_vec(matrix, (n, n), &self.device)?;
+        self.mirror = Some(Mirror { observation, action });
+        Ok(())
     }
 
     /// Writes the networks (`networks.safetensors`), Adam's moments (`optimizer.safetensors`)
@@ -410,6 +441,8 @@ impl Learner {
         let std = (adv.iter().map(|a| (a - mean).powi(2)).sum::<f32>() / n as f32).sqrt().max(1e-6);
         let adv: Vec<f32> = adv.iter().map(|a| (a - mean) / std).collect();
         let obs_n = self.normalizer.apply(&batch.obs);
+        let mirror = self.mirror.as_ref().filter(|_| ppo.symmetry != 0.0);
+        let mirrored_n = mirror.map(|m| self.normalizer.apply(&m.observation.apply_rows(&batch.obs)));
         // Neighbours in time: the next and previous sample of the same episode (or itself).
         let same_episode_next = |i: usize| i % batch.steps + 1 < batch.steps && !batch.episode_end[i];
         let next: Vec<usize> = (0..n).map(|i| if same_episode_next(i) { i + 1 } else { i }).collect();
@@ -459,6 +492,14 @@ impl Learner {
                 } else {
                     (zero.clone(), zero.clone())
                 };
+                // The mirrored state's answer is the mirrored answer (gradient through both).
+                let symmetry = match (mirror, &mirrored_n) {
+                    (Some(m), Some(rows)) => {
+                        let o_m = self.tensor(&gather(rows, self.obs_size, &mut chunk.iter().copied()), self.obs_size)?;
+                        (self.actor.forward(&o_m)? - mu.matmul(&m.action)?)?.sqr()?.sum(D::Minus1)?.mean_all()?
+                    }
+                    _ => zero.clone(),
+                };
                 let (spatial, value_smooth) = if smooth.spatial != 0.0 || smooth.value != 0.0 {
                     self.spatial_terms(&o_k, &privileged[..k * self.privileged_size], &mu_k, &v_k, k, smooth, rng)?
                 } else {
@@ -474,7 +515,8 @@ impl Learner {
                     + (&temporal * smooth.temporal)?
                     + (&spatial * smooth.spatial)?
                     + (&three * smooth.three_policy)?
-                    + (&value_smooth * smooth.value)?)?
+                    + (&value_smooth * smooth.value)?
+                    + (&symmetry * ppo.symmetry)?)?
                 };
                 self.opt.backward_step(&loss)?;
 
@@ -493,6 +535,7 @@ impl Learner {
                 stats.smooth_spatial += s(&spatial)?;
                 stats.smooth_three += s(&three)?;
                 stats.smooth_value += s(&value_smooth)?;
+                stats.symmetry += s(&symmetry)?;
                 stats.kl += kl;
                 count += 1.0;
             }
@@ -505,6 +548,7 @@ impl Learner {
             &mut stats.smooth_spatial,
             &mut stats.smooth_three,
             &mut stats.smooth_value,
+            &mut stats.symmetry,
             &mut stats.kl,
         ] {
             *x /= count;
@@ -734,7 +778,7 @@ mod tests {
         batch
     }
 
-    const PPO: PpoParams = PpoParams { gamma: 0.99, lambda: 0.95, clip: 0.2, epochs: 20, minibatches: 1, learning_rate: 3e-3, desired_kl: 1.0, entropy: 0.0, value: 1.0, reward_scale: 1.0 };
+    const PPO: PpoParams = PpoParams { gamma: 0.99, lambda: 0.95, clip: 0.2, epochs: 20, minibatches: 1, learning_rate: 3e-3, desired_kl: 1.0, entropy: 0.0, value: 1.0, reward_scale: 1.0, symmetry: 0.0 };
     const SMOOTH: SmoothnessParams = SmoothnessParams { temporal: 0.0, spatial: 0.0, three_policy: 0.0, value: 0.0, epsilon: 0.1, search_steps: 3, batch_fraction: 1.0 };
 
     fn mean_at(l: &Learner, s: &[f32; 3]) -> f32 {
@@ -762,5 +806,33 @@ mod tests {
         assert_eq!(mean_at(&l, &s), before, "the actor moved");
         assert_eq!((l.log_std().unwrap(), l.lr), (log_std, lr));
         assert_ne!(l.values(&s, &[]).unwrap(), value_before, "the critic did not learn: the test could not fail");
+    }
+
+    #[test]
+    fn the_symmetry_loss_makes_the_mirrored_state_answer_the_mirrored_action() {
+        // Observation [a, b, c] mirrors to [b, a, −c], the one action to its negative. The
+        // same learner and batch with the weight 0 and 1: only the loss differs.
+        let learner = || {
+            let mut l = Learner::new(3, 0, 1, &net(&[8], 0.0, 1.0), 3e-3, 5).unwrap();
+            l.set_mirror(SignedPermutation::new(vec![1, 0, 2], vec![1.0, 1.0, -1.0]).unwrap(), &SignedPermutation::new(vec![0], vec![-1.0]).unwrap()).unwrap();
+            l
+        };
+        let states = [[0.3f32, -0.2, 0.5], [1.0, 0.4, -0.7], [-0.6, 0.1, 0.2]];
+        let asymmetry = |l: &Learner| states.iter().map(|s| (mean_at(l, s) + mean_at(l, &[s[1], s[0], -s[2]])).abs()).sum::<f32>();
+        let (mut off, mut on) = (learner(), learner());
+        let mut batch = Batch { envs: 1, steps: 30, last_obs: states[0].to_vec(), ..Batch::default() };
+        for t in 0..30 {
+            batch.obs.extend(states[t % 3]);
+            batch.actions.push(0.0);
+            batch.logp.push(gaussian_log_prob(&[0.0], &[f64::from(mean_at(&off, &states[t % 3]))], &[1.0]) as f32);
+            batch.rewards.push(0.0);
+            batch.terminal.push(false);
+            batch.episode_end.push(false);
+        }
+        let before = asymmetry(&on);
+        off.update(&batch, &PPO, &SMOOTH, &mut SeededRng::new(1), true).unwrap();
+        on.update(&batch, &PpoParams { symmetry: 1.0, ..PPO }, &SMOOTH, &mut SeededRng::new(1), true).unwrap();
+        let (without, with) = (asymmetry(&off), asymmetry(&on));
+        assert!(with < 0.3 * before && with < 0.3 * without, "asymmetry {before} -> {without} without the loss, {with} with it");
     }
 }

@@ -3,7 +3,7 @@
 
 use std::path::Path;
 
-use l04_math::{ACTION_SIZE, Interval, SeededRng};
+use l04_math::{ACTION_SIZE, Interval, SeededRng, SignedPermutation};
 use l04_policy::Mlp;
 
 use crate::config::TrainConfig;
@@ -21,6 +21,18 @@ pub enum TrainError {
     Export(#[from] l04_policy::PolicyError),
     #[error("train.yaml: {0}")]
     Config(String),
+}
+
+/// The mirror of policy.yaml's observation for the symmetry loss; refused unless the action
+/// mapping is symmetric too (the mirrored output must give the mirrored residual).
+fn symmetric_mirror(policy: &l04_params::Policy) -> Result<SignedPermutation, TrainError> {
+    let action = &policy.params.action;
+    for (name, v) in [("scale", action.scale), ("clip", action.clip)] {
+        if SignedPermutation::action().apply(&v).iter().zip(&v).any(|(image, x)| image.abs() != x.abs()) {
+            return Err(TrainError::Config(format!("ppo.symmetry needs a left-right symmetric action.{name} in policy.yaml, not {v:?}")));
+        }
+    }
+    SignedPermutation::observation(&policy.observation).map_err(|e| TrainError::Config(format!("ppo.symmetry: {e}")))
 }
 
 /// One environment and its episode bookkeeping.
@@ -208,7 +220,10 @@ impl Trainer {
         let contract = policy.contract(&params.robot, &params.gait);
         let leg_range = params.robot.leg_model().limits().leg_length_m;
         let obs_size = env0.observation_size();
-        let learner = Learner::new(obs_size, PRIVILEGED_SIZE, ACTION_SIZE, &cfg.network, cfg.ppo.learning_rate, rng.uniform().to_bits())?;
+        let mut learner = Learner::new(obs_size, PRIVILEGED_SIZE, ACTION_SIZE, &cfg.network, cfg.ppo.learning_rate, rng.uniform().to_bits())?;
+        if cfg.ppo.symmetry != 0.0 {
+            learner.set_mirror(symmetric_mirror(&policy)?, &SignedPermutation::action())?;
+        }
         Ok(Self { cfg, learner, workers, rng, leg_range, contract, iteration: 0, critic_only_until: 0 })
     }
 

@@ -16,7 +16,7 @@
 //! or targets; a fall) drop to DAMPING with the reason. Damping is `kp = 0, kd > 0`: the
 //! joints are slowed, never driven.
 
-use l04_math::{JointPd, PdGains, PdStats, TargetClamp, smooth_ramp, tilt_rad};
+use l04_math::{JointPd, LowerBodyJoints, VirtualLegModel, PdGains, PdStats, StandBalance, TargetClamp, roll_pitch, sagittal_lean_rad, smooth_ramp, tilt_rad};
 use l04_math::ImuSample;
 use l04_msgs::l04_msgs::ControlMode;
 use l04_params::Params;
@@ -58,6 +58,9 @@ pub struct PdParams {
     /// Stopping: stand from the measured pose after this long even if gait has not reported
     /// standing (s).
     pub stop_timeout_s: f64,
+    /// Standing (and the stand ramp): the rods balance the body's lean over its feet (IMU
+    /// pitch and the legs' kinematics) and its roll.
+    pub stand_balance: StandBalance,
     /// SCHED_FIFO, CPU affinity, mlockall of the loop thread (default: none).
     #[serde(default)]
     pub realtime: l04_ros::RealtimeParams,
@@ -99,6 +102,7 @@ impl PdParams {
                 return Err(PdParamError { key, problem: format!("must be finite and {} 0, got {v}", if min_exclusive { ">" } else { ">=" }) });
             }
         }
+        self.stand_balance.validate().map_err(|e| PdParamError { key: "stand_balance", problem: e.to_string() })?;
         if self.tilt_limit_rad >= std::f64::consts::FRAC_PI_2 {
             return Err(PdParamError { key: "tilt_limit_rad", problem: "must be below π/2".into() });
         }
@@ -264,6 +268,9 @@ pub struct PdNode {
     drive: JointPd,
     damp: JointPd,
     default_pose: Vec<f64>,
+    /// Canonical indices of the lower body, and its kinematics (the stand balance's lean).
+    lower: [usize; LowerBodyJoints::COUNT],
+    leg: VirtualLegModel,
     mode: Mode,
     /// Stand ramp: start pose and start time.
     ramp: Option<(Vec<f64>, f64)>,
@@ -298,6 +305,8 @@ impl PdNode {
             limits,
             clamp,
             default_pose: robot.default_positions(),
+            lower: *robot.lower_indices(),
+            leg: robot.leg_model().clone(),
             params: cfg,
             mode: Mode::Damping,
             ramp: None,
@@ -505,6 +514,17 @@ impl PdNode {
                 let s = smooth_ramp(state.stamp_s - t0, self.params.stand_ramp_s);
                 for ((t, a), b) in self.targets.iter_mut().zip(from).zip(&self.default_pose) {
                     *t = a + (b - a) * s;
+                }
+                if let Some(imu) = imu.filter(|_| imu_fresh) {
+                    let (roll, pitch) = roll_pitch(&imu.sample.orientation);
+                    let w = imu.sample.angular_velocity_radps;
+                    let feet = self.leg.forward_placement(&LowerBodyJoints::from_array(self.lower.map(|i| state.position[i])));
+                    let (g, mut offsets) = (self.leg.geometry(), LowerBodyJoints::default());
+                    let lean = sagittal_lean_rad(&feet, pitch);
+                    self.params.stand_balance.correct(&mut offsets, [roll, lean], [w.x, w.y], g.rod_spacing_m, 2.0 * g.foot_lateral_offset_m());
+                    for (&i, offset) in self.lower.iter().zip(offsets.to_array()) {
+                        self.targets[i] += offset;
+                    }
                 }
                 &self.drive
             }

@@ -2,7 +2,7 @@
 
 use std::path::Path;
 
-use l04_math::ImuSample;
+use l04_math::{ImuSample, StandBalance};
 use l04_msgs::l04_msgs::ControlMode;
 use l04_params::Params;
 use l04_pd::{Fault, Mode, PdNode, PdParams, Refused, Request, StampedImu, StampedTargets, StartupMode, StateIn};
@@ -28,6 +28,7 @@ fn cfg(startup: StartupMode) -> PdParams {
         kd_scale: 1.0,
         policy_timeout_s: 0.0,
         stop_timeout_s: 4.0,
+        stand_balance: StandBalance::OFF,
         realtime: Default::default(),
     }
 }
@@ -105,6 +106,35 @@ fn stand_ramps_from_the_measured_pose_to_the_default() {
     let want = (rod.gains.kp * 0.025).min(rod.effort_max);
     assert!((rig.out[rod.index] - want).abs() < 1e-6 * rod.gains.kp, "{} vs {want}", rig.out[rod.index]);
     assert_eq!(rig.pd.take_transitions().iter().map(|t| t.mode).collect::<Vec<_>>(), [Mode::Stand]);
+}
+
+// The stand balances the body's lean on its rods: leaning forward, the front rods are pushed
+// out and the back ones in (and not at all with the balance off).
+#[test]
+fn standing_leaning_forward_pushes_the_front_rods_out() {
+    let p = params();
+    let efforts = |balance: StandBalance, pitch: f64| {
+        let mut pd = PdNode::new(&p, PdParams { stand_balance: balance, ..cfg(StartupMode::Stand) }).unwrap();
+        let (q, qd) = (p.robot.default_positions(), vec![0.0; p.robot.joints().len()]);
+        let mut out = vec![0.0; q.len()];
+        let mut imu = level_imu(0.001);
+        imu.sample.orientation = UnitQuaternion::from_euler_angles(0.0, pitch, 0.0);
+        for slot in 1..=3 {
+            imu.stamp_s = slot as f64 * 1e-3;
+            pd.on_state(&StateIn { slot, stamp_s: imu.stamp_s, position: &q, velocity: &qd }, Some(&imu), None, &mut out);
+        }
+        assert_eq!(pd.mode(), Mode::Stand);
+        out
+    };
+    let on = StandBalance { pitch_gain: 1.5, pitch_rate_gain_s: 0.0, roll_gain: 0.0, roll_rate_gain_s: 0.0, max_rad: 0.15 };
+    let rod = |name: &str| p.robot.joint(name).unwrap().index;
+    let leaning = efforts(on, 0.02);
+    for side in ["l", "r"] {
+        let (front, back) = (leaning[rod(&format!("rod_front_{side}"))], leaning[rod(&format!("rod_back_{side}"))]);
+        assert!(front > 1.0 && back < -1.0 && (front + back).abs() < 1e-6 * front, "{side}: front {front} N, back {back} N");
+    }
+    assert!(efforts(on, 0.0).iter().all(|t| t.abs() < 1e-9), "level: no correction");
+    assert!(efforts(StandBalance::OFF, 0.02).iter().all(|t| t.abs() < 1e-9), "off: no correction");
 }
 
 #[test]

@@ -2,7 +2,7 @@
 //! values live in params/ and are tested by the params and sim crates).
 #![allow(dead_code)]
 
-use l04_math::{Interval, LegGeometry, LegLimits, VirtualLegModel};
+use l04_math::{FeedforwardParams, FirstSwing, Interval, LegGeometry, LegLimits, VirtualLegModel};
 
 pub fn model() -> VirtualLegModel {
     VirtualLegModel::new(
@@ -19,3 +19,22 @@ pub fn model() -> VirtualLegModel {
 }
 
 pub use l04_math::SeededRng as Rng;
+
+/// A stepping prior with every term on (stride, turn, sway).
+pub fn feedforward() -> FeedforwardParams {
+    FeedforwardParams {
+        period_s: 0.6,
+        double_support_fraction: 0.2,
+        z_max_m: 0.83,
+        z_min_m: 0.77,
+        sway_m: 0.03, sway_lead_fraction: 0.0,
+        x_m: 0.01,
+        first_swing: FirstSwing::FromCommand,
+        apply_prior: true,
+        stride_gain: 1.0,
+        turn_gain: 3.0,
+        turn_max_rad: 0.5,
+        turn_fade_mps: 0.0,
+        turn_settle_steps: 0,
+    }
+}

@@ -85,6 +85,10 @@ struct Cli {
     /// With --benchmark: worker threads.
     #[arg(long, default_value_t = 2)]
     threads: usize,
+    /// With --benchmark: only this group of cases (repeatable): nominal, sim2sim, randomised,
+    /// pushed, noisy, stops, "stops randomised", "stand randomised".
+    #[arg(long, value_name = "GROUP", value_parser = clap::builder::PossibleValuesParser::new(l04_train::benchmark::GROUPS))]
+    only: Vec<String>,
 }
 
 fn parse_level(s: &str) -> Result<f64, String> {
@@ -152,6 +156,7 @@ fn benchmark(cli: &Cli, model: &std::path::Path) -> Result<(), Box<dyn std::erro
         randomization: TrainConfig::load(&cli.config)?.randomization.at_level(1.0),
         draws: cli.draws,
         threads: cli.threads,
+        only: cli.only.clone(),
     };
     let started = std::time::Instant::now();
     let outcomes = plan.run(&bytes)?;
@@ -198,7 +203,7 @@ fn run(cli: Cli) -> Result<(), Box<dyn std::error::Error + Send + Sync>> {
     let fresh = cli.resume.is_none() || !csv_path.exists();
     let mut csv = std::fs::OpenOptions::new().create(true).append(!fresh).write(true).truncate(fresh).open(&csv_path)?;
     if fresh {
-        write!(csv, "iteration,steps_total,wall_s,steps_per_s,reward,r_linear_velocity,r_yaw_rate,r_stability,r_leg_length,episodes,falls,episode_steps,surrogate,value_loss,entropy,smooth_temporal,smooth_spatial,smooth_three,smooth_value,kl,learning_rate,randomization_level\n")?;
+        write!(csv, "iteration,steps_total,wall_s,steps_per_s,reward,r_linear_velocity,r_yaw_rate,r_stability,r_leg_length,episodes,falls,episode_steps,surrogate,value_loss,entropy,smooth_temporal,smooth_spatial,smooth_three,smooth_value,kl,learning_rate,randomization_level,symmetry\n")?;
     }
     let started = std::time::Instant::now();
     let mut total = 0usize;
@@ -214,9 +219,9 @@ fn run(cli: Cli) -> Result<(), Box<dyn std::error::Error + Send + Sync>> {
         );
         writeln!(
             csv,
-            "{},{},{:.1},{:.1},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
+            "{},{},{:.1},{:.1},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
             trainer.iteration, total, started.elapsed().as_secs_f64(), s.steps_per_s, t.total(), t.linear_velocity, t.yaw_rate, t.stability, t.leg_length,
-            s.episodes, s.falls, s.mean_episode_steps, u.surrogate, u.value, u.entropy, u.smooth_temporal, u.smooth_spatial, u.smooth_three, u.smooth_value, u.kl, u.learning_rate, s.randomization_level
+            s.episodes, s.falls, s.mean_episode_steps, u.surrogate, u.value, u.entropy, u.smooth_temporal, u.smooth_spatial, u.smooth_three, u.smooth_value, u.kl, u.learning_rate, s.randomization_level, u.symmetry
         )?;
         if trainer.iteration % cli.export_every == 0 || trainer.iteration == iterations {
             let bytes = trainer.export()?;
