@@ -1171,15 +1171,13 @@ fn a_stand_while_walking_forward_stops_the_gait_and_stands_at_every_phase() {
     assert_stops_at_every_phase("stop-walking", [0.3, 0.0, 0.0]);
 }
 
-/// The policy node killed while stepping in place: pd stops (policy silent), gait stands at
-/// the next touch-down on the prior alone, pd stands, and nothing walks again by itself.
-/// Whether it then stays up is the reliability issue's open target, not asserted here: without
-/// the policy nothing balances the stand (pd's stand is a joint PD on the pose), and the robot
-/// pitches over 1–2 s after it stands, in place or from 0.3 m/s (docs/status.md).
-#[test]
-fn losing_the_policy_stops_the_gait_and_stands_and_only_walk_walks_again() {
-    let _serial = serial();
-    let mut s = Steered::new("policy-loss-in-place", [0.0; 3]);
+/// The policy node killed: pd stops (policy silent), gait stands at the next touch-down on
+/// the prior alone, pd stands and holds the stand 3 s without falling (its stand balances on
+/// the IMU), and nothing walks again by itself. Stepping in place only: killed walking at
+/// 0.3 m/s the robot still falls ~1 s after it stands (nothing winds the speed down without
+/// the policy; the reliability issue's open target, docs/status.md).
+fn assert_policy_loss_stands(name: &str, command: [f64; 3]) {
+    let mut s = Steered::new(name, command);
     s.until("walking 3 s", Duration::from_secs(60), |m, g| m.last().is_some_and(|m| m.mode == ControlMode::WALK) && g.is_some_and(|g| g.mode == GaitState::STEPPING && g.header.stamp.as_secs_f64() > 4.0));
     s.suite.kill("policy");
     s.killed = "policy";
@@ -1190,9 +1188,14 @@ fn losing_the_policy_stops_the_gait_and_stands_and_only_walk_walks_again() {
     assert!(after[1].0 == ControlMode::STAND && after[1].1.contains("the gait stands"), "the stop timed out: {after:?}");
     let t = s.now_s();
     s.until("3 s after the stand", Duration::from_secs(60), |_, g| g.is_some_and(|g| g.header.stamp.as_secs_f64() - t >= 3.0));
-    let fell = s.modes.iter().any(|m| m.mode == ControlMode::DAMPING && m.reason.contains("fall"));
+    assert!(!s.modes.iter().any(|m| m.mode == ControlMode::DAMPING && m.reason.contains("fall")), "fell after standing: {:?}", s.modes);
     assert!(!s.modes[killed_at + 1..].iter().any(|m| m.mode == ControlMode::WALK), "walked again by itself: {:?}", s.modes);
-    println!("policy killed stepping in place: {} → stand{}", after[0].1, if fell { ", then fell" } else { ", no fall" });
+}
+
+#[test]
+fn losing_the_policy_in_place_stops_the_gait_and_stands_and_nothing_walks_by_itself() {
+    let _serial = serial();
+    assert_policy_loss_stands("policy-loss-in-place", [0.0; 3]);
 }
 
 #[test]
