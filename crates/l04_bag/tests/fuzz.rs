@@ -1,0 +1,119 @@
+//! Corrupted bags, seeded and bounded (a fuzz run in CI's time): bytes flipped, spans
+//! overwritten with garbage, files cut, garbage appended, in a real recording. The reader and
+//! `repair` return a result for every one of them — never a panic — and `repair` never
+//! claims more messages than were written.
+
+mod common;
+
+use std::collections::BTreeMap;
+use std::fs;
+use std::panic::{AssertUnwindSafe, catch_unwind};
+use std::path::Path;
+
+use common::*;
+use l04_bag::{BagReader, BagWriter, Compression, QosProfile, WriterOptions, repair};
+use l04_math::SeededRng;
+use l04_msgs::l04_msgs::GaitState;
+use l04_msgs::sensor_msgs::JointState;
+
+const MESSAGES: u64 = 400;
+
+/// A closed bag (summary and all) of `MESSAGES` joint states and their gait states.
+fn recorded(dir: &Path, compression: Compression) -> (Vec<u8>, u64) {
+    let options = WriterOptions { compression, chunk_size: 4 * 1024, custom_data: BTreeMap::new(), ..WriterOptions::default() };
+    let mut bag = BagWriter::create(dir, options).unwrap();
+    let joints = bag.add_topic::<JointState>("/joint_states", &[QosProfile::default()]).unwrap();
+    let gait = bag.add_topic::<GaitState>("/gait/state", &[QosProfile::default()]).unwrap();
+    let path = bag.stats().current_file;
+    let mut written = 0;
+    for i in 0..MESSAGES {
+        bag.write_message(joints, T0 + i * PERIOD_NS, &joint_state(i)).unwrap();
+        written += 1;
+        if i % 10 == 0 {
+            bag.write_message(gait, T0 + i * PERIOD_NS + 1, &gait_state(i)).unwrap();
+            written += 1;
+        }
+    }
+    bag.close().unwrap();
+    (fs::read(path).unwrap(), written)
+}
+
+/// One seeded corruption of `bytes`.
+fn corrupt(bytes: &[u8], rng: &mut SeededRng) -> (Vec<u8>, String) {
+    let mut out = bytes.to_vec();
+    let at = |rng: &mut SeededRng, len: usize| ((rng.uniform() * len as f64) as usize).min(len.saturating_sub(1));
+    let kind = (rng.uniform() * 4.0) as u32;
+    let what = match kind {
+        0 => {
+            let n = 1 + (rng.uniform() * 16.0) as usize;
+            for _ in 0..n {
+                let i = at(rng, out.len());
+                out[i] ^= 1 << ((rng.uniform() * 8.0) as u32).min(7);
+            }
+            format!("{n} bits flipped")
+        }
+        1 => {
+            let (i, n) = (at(rng, out.len()), 1 + (rng.uniform() * 512.0) as usize);
+            for b in out.iter_mut().skip(i).take(n) {
+                *b = (rng.uniform() * 256.0) as u8;
+            }
+            format!("{n} bytes of garbage at {i}")
+        }
+        2 => {
+            let i = at(rng, out.len());
+            out.truncate(i);
+            format!("cut at {i}")
+        }
+        _ => {
+            let n = 1 + (rng.uniform() * 256.0) as usize;
+            out.extend((0..n).map(|_| (rng.uniform() * 256.0) as u8));
+            format!("{n} bytes appended")
+        }
+    };
+    (out, what)
+}
+
+#[test]
+fn corrupted_bags_give_errors_or_repairs_never_a_panic() {
+    let tmp = tempfile::tempdir().unwrap();
+    let mut rng = SeededRng::new(20261218);
+    let (mut failures, mut repaired, mut refused) = (Vec::new(), 0, 0);
+    for (c, compression) in [Compression::None, Compression::Zstd, Compression::Lz4].into_iter().enumerate() {
+        let (bytes, written) = recorded(&tmp.path().join(format!("source_{c}")), compression);
+        for case in 0..60 {
+            let (bad, what) = corrupt(&bytes, &mut rng);
+            let dir = tmp.path().join(format!("case_{c}_{case}"));
+            fs::create_dir(&dir).unwrap();
+            fs::write(dir.join(format!("case_{c}_{case}_0.mcap")), &bad).unwrap();
+            let label = format!("{compression:?}, {what}");
+            // The reader: an error or messages, each an error or a message.
+            let read = catch_unwind(AssertUnwindSafe(|| {
+                if let Ok(reader) = BagReader::open(&dir) {
+                    if let Ok(messages) = reader.messages() {
+                        messages.take(10 * MESSAGES as usize).for_each(drop);
+                    }
+                }
+            }));
+            if read.is_err() {
+                failures.push(format!("{label}: the reader panicked"));
+                continue;
+            }
+            match catch_unwind(AssertUnwindSafe(|| repair(&dir))) {
+                Err(_) => failures.push(format!("{label}: repair panicked")),
+                Ok(Err(_)) => refused += 1,
+                Ok(Ok(report)) => {
+                    repaired += 1;
+                    if report.metadata.message_count > written {
+                        failures.push(format!("{label}: repair claims {} of {written} messages", report.metadata.message_count));
+                    }
+                    // What repair wrote opens again.
+                    if let Err(e) = catch_unwind(AssertUnwindSafe(|| BagReader::open(&dir).map(|r| r.messages().map(|m| m.count())))) {
+                        failures.push(format!("{label}: the repaired bag panics the reader: {e:?}"));
+                    }
+                }
+            }
+        }
+    }
+    println!("180 corrupted bags: {repaired} repaired, {refused} refused with an error");
+    assert!(failures.is_empty(), "{} of 180 cases:\n{}", failures.len(), failures.join("\n"));
+}
