@@ -1,0 +1,73 @@
+//! Corrupted params files, seeded and bounded: bytes flipped, spans overwritten, files cut,
+//! in each of the files `Params::load` reads and in policy.yaml. Every case loads or is
+//! refused with an error naming the file — never a panic.
+
+use std::panic::{AssertUnwindSafe, catch_unwind};
+use std::path::{Path, PathBuf};
+
+use l04_math::SeededRng;
+
+fn root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../params")
+}
+
+fn corrupt(bytes: &[u8], rng: &mut SeededRng) -> Vec<u8> {
+    let mut out = bytes.to_vec();
+    let at = |rng: &mut SeededRng, len: usize| ((rng.uniform() * len as f64) as usize).min(len.saturating_sub(1));
+    match (rng.uniform() * 3.0) as u32 {
+        0 => {
+            for _ in 0..1 + (rng.uniform() * 4.0) as usize {
+                let i = at(rng, out.len());
+                out[i] ^= 1 << ((rng.uniform() * 8.0) as u32).min(7);
+            }
+        }
+        1 => {
+            let (i, n) = (at(rng, out.len()), 1 + (rng.uniform() * 24.0) as usize);
+            for b in out.iter_mut().skip(i).take(n) {
+                *b = (rng.uniform() * 256.0) as u8;
+            }
+        }
+        _ => out.truncate(at(rng, out.len())),
+    }
+    out
+}
+
+#[test]
+fn corrupted_params_files_load_or_are_refused_naming_the_file_never_a_panic() {
+    let mut rng = SeededRng::new(5);
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("params");
+    let (mut refused, mut loaded, mut failures) = (0, 0, Vec::new());
+    for file in ["robot.yaml", "gait.yaml", "hardware.yaml", "policy.yaml"] {
+        let original = std::fs::read(root().join(file)).unwrap();
+        for case in 0..60 {
+            let _ = std::fs::remove_dir_all(&dir);
+            std::fs::create_dir_all(&dir).unwrap();
+            for entry in std::fs::read_dir(root()).unwrap() {
+                let path = entry.unwrap().path();
+                if path.is_file() {
+                    std::fs::copy(&path, dir.join(path.file_name().unwrap())).unwrap();
+                }
+            }
+            std::fs::write(dir.join(file), corrupt(&original, &mut rng)).unwrap();
+            let outcome = catch_unwind(AssertUnwindSafe(|| {
+                l04_params::Params::load(&dir).and_then(|p| l04_params::load_policy(&dir, &p.robot).map(|_| ()))
+            }));
+            match outcome {
+                Err(_) => failures.push(format!("{file} case {case}: the loader panicked")),
+                Ok(Ok(())) => loaded += 1,
+                Ok(Err(e)) => {
+                    refused += 1;
+                    let message = e.to_string();
+                    // A corrupted robot.yaml can also fail policy.yaml's checks (its default pose).
+                    if !message.contains(file) && !(file == "robot.yaml" && message.contains("policy.yaml")) {
+                        failures.push(format!("{file} case {case}: refused without naming the file: {message}"));
+                    }
+                }
+            }
+        }
+    }
+    println!("240 corrupted params files: {refused} refused, {loaded} loaded (a flipped digit is still a number)");
+    assert!(refused > 0, "nothing refused: the corruption did not reach the loader");
+    assert!(failures.is_empty(), "{}", failures.join("\n"));
+}
