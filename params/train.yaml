@@ -33,8 +33,8 @@ l04_train:
       entropy: 0.002
       value: 1.0
       reward_scale: 0.01          # 1 - gamma: returns of order 1 (at 1.0 the critic lagged: value loss ~100)
-      symmetry: 0.5               # ‖π(mirrored s) − mirrored π(s)‖² (l04_math::mirror): p4 walked with an unasked,
-                                  # one-sided yaw and turned one way better than the other
+      symmetry: 0.0               # ‖π(mirrored s) − mirrored π(s)‖² (l04_math::mirror); at 0.5 (runs p5, p6) no drift and
+                                  # no one-sided yaw, but slower forward, weak turns and +0.5 m/s falls (docs/log/2026-12-18.md)
     rewards:                      # weight * exp(-error^2 / sigma), the paper's three rewards
       linear_velocity: {weight: 1.0, sigma: 0.05}   # (m/s)^2, narrowed by the stages below (from 0.02 a policy that
                                                     # stood still at 0.3 m/s asked earned ~nothing to move: it never walked)
