@@ -18,6 +18,7 @@ pub fn model() -> VirtualLegModel {
     .expect("test geometry is valid")
 }
 
+#[allow(unused_imports)] // not every test file draws numbers
 pub use l04_math::SeededRng as Rng;
 
 /// A stepping prior with every term on (stride, turn, sway).
