@@ -15,9 +15,12 @@ pd:
     kd_scale: 1.0               # stand/walk damping = kd_scale * robot.yaml kd (live; max 1.5)
     policy_timeout_s: 0.0       # walking with a policy: no action for this long -> stop and stand (0: no policy expected)
     stop_timeout_s: 4.0         # a stop (stand while walking) that gait has not finished after this long stands from the measured pose
-    stand_balance:              # standing, the rods act as ankles on the IMU (l04_math::balance): a foot turns
-      pitch_gain: 1.5           # u = gain * pitch + rate_gain * pitch rate (rad) nose-down with the body, pressing
-      pitch_rate_gain_s: 0.1    # the leaning side's tips; the plain joint PD stand tipped over on randomised physics
+    stand_balance:              # standing, the rods act as ankles on the IMU (l04_math::balance): a foot turns by
+      pitch_gain: 0.0           # u = gain * lean + rate_gain * pitch rate (rad). OFF by default: 1.5 / 0.1 s stands every
+      pitch_rate_gain_s: 0.0    # randomised draw (docs/status.md), but the stand then depends on which IMU sample pd got,
+                                # and lockstep runs over Zenoh stop being bit-exact (reliability issue, item 8): enable
+                                # it once pd's IMU hand-off is exact
       roll_gain: 0.0            # roll: none (the feet are 0.2 m apart, wide support; a roll term tipped stops over sideways)
       roll_rate_gain_s: 0.0
       max_rad: 0.15             # bound on either rotation (0.15 rad: 7.5 mm of rod difference along a foot)
+      min_rod_load_n: 30.0      # only with weight on the feet (rods push ~300 N standing, pull ~15 N hanging on the rig)

@@ -33,6 +33,10 @@ pub struct StandBalance {
     pub roll_rate_gain_s: f64,
     /// Bound on either correction's rotation (rad).
     pub max_rad: f64,
+    /// The correction acts only while the rods push at least this much in all (N, the last
+    /// tick's PD efforts): with no weight on the feet (the robot hanging on its rig, lifted)
+    /// there is nothing to balance and the tips are not on anything.
+    pub min_rod_load_n: f64,
 }
 
 #[derive(Debug, Error, PartialEq)]
@@ -57,7 +61,7 @@ pub fn sagittal_lean_rad(feet: &FootPlacement, pitch_rad: f64) -> f64 {
 }
 
 impl StandBalance {
-    pub const OFF: Self = Self { pitch_gain: 0.0, pitch_rate_gain_s: 0.0, roll_gain: 0.0, roll_rate_gain_s: 0.0, max_rad: 0.0 };
+    pub const OFF: Self = Self { pitch_gain: 0.0, pitch_rate_gain_s: 0.0, roll_gain: 0.0, roll_rate_gain_s: 0.0, max_rad: 0.0, min_rod_load_n: 0.0 };
 
     pub fn validate(&self) -> Result<(), BalanceError> {
         let gains = [
@@ -66,13 +70,14 @@ impl StandBalance {
             ("roll_gain", self.roll_gain, 20.0),
             ("roll_rate_gain_s", self.roll_rate_gain_s, 2.0),
             ("max_rad", self.max_rad, 0.5),
+            ("min_rod_load_n", self.min_rod_load_n, 1e4),
         ];
         for (key, value, max) in gains {
             if !(value.is_finite() && value >= 0.0) {
                 return Err(BalanceError { key, value, problem: "must be finite and not negative" });
             }
             if value > max {
-                return Err(BalanceError { key, value, problem: "is beyond what a stand needs (pitch/roll gain ≤ 20, rate gain ≤ 2 s, max_rad ≤ 0.5)" });
+                return Err(BalanceError { key, value, problem: "is beyond what a stand needs (pitch/roll gain ≤ 20, rate gain ≤ 2 s, max_rad ≤ 0.5, min_rod_load_n ≤ 1e4)" });
             }
         }
         Ok(())

@@ -2,7 +2,7 @@
 
 use l04_math::{FootPlacement, LowerBodyJoints, PerSide, StandBalance, sagittal_lean_rad};
 
-const ON: StandBalance = StandBalance { pitch_gain: 2.0, pitch_rate_gain_s: 0.1, roll_gain: 1.0, roll_rate_gain_s: 0.05, max_rad: 0.15 };
+const ON: StandBalance = StandBalance { pitch_gain: 2.0, pitch_rate_gain_s: 0.1, roll_gain: 1.0, roll_rate_gain_s: 0.05, max_rad: 0.15, min_rod_load_n: 100.0 };
 const SPACING: f64 = 0.1;
 const FEET: f64 = 0.2;
 

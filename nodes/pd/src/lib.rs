@@ -271,6 +271,8 @@ pub struct PdNode {
     /// Canonical indices of the lower body, and its kinematics (the stand balance's lean).
     lower: [usize; LowerBodyJoints::COUNT],
     leg: VirtualLegModel,
+    /// The rods' summed PD effort (N), averaged: the weight on the feet.
+    rod_load_n: f64,
     mode: Mode,
     /// Stand ramp: start pose and start time.
     ramp: Option<(Vec<f64>, f64)>,
@@ -307,6 +309,7 @@ impl PdNode {
             default_pose: robot.default_positions(),
             lower: *robot.lower_indices(),
             leg: robot.leg_model().clone(),
+            rod_load_n: 0.0,
             params: cfg,
             mode: Mode::Damping,
             ramp: None,
@@ -515,7 +518,8 @@ impl PdNode {
                 for ((t, a), b) in self.targets.iter_mut().zip(from).zip(&self.default_pose) {
                     *t = a + (b - a) * s;
                 }
-                if let Some(imu) = imu.filter(|_| imu_fresh) {
+                let loaded = self.rod_load_n >= self.params.stand_balance.min_rod_load_n;
+                if let Some(imu) = imu.filter(|_| imu_fresh && loaded) {
                     let (roll, pitch) = roll_pitch(&imu.sample.orientation);
                     let w = imu.sample.angular_velocity_radps;
                     let feet = self.leg.forward_placement(&LowerBodyJoints::from_array(self.lower.map(|i| state.position[i])));
@@ -535,6 +539,9 @@ impl PdNode {
             self.targets.copy_from_slice(&self.last_q);
         }
         report.pd = pd.efforts(&self.targets, state.position, state.velocity, out).expect("lengths checked above");
+        // Averaged over ~50 ms: a foot's impact or a bounce must not switch the balance off.
+        let load: f64 = self.lower[4..].iter().map(|&i| out[i]).sum();
+        self.rod_load_n += (load - self.rod_load_n) * ROD_LOAD_SMOOTHING;
         self.counters.saturated_joint_ticks += report.pd.saturated as u64;
         report
     }
@@ -565,6 +572,9 @@ impl PdNode {
         }
     }
 }
+
+/// Per-tick weight of the newest rod load in its average (~50 ms at 1 kHz).
+const ROD_LOAD_SMOOTHING: f64 = 0.02;
 
 /// The stand/walk PD: robot.yaml's gains times the live scales.
 fn scaled_pd(gains: &[PdGains], limits: &[l04_math::PdLimits], clamp: TargetClamp, kp_scale: f64, kd_scale: f64) -> JointPd {

@@ -109,7 +109,7 @@ fn stand_ramps_from_the_measured_pose_to_the_default() {
 }
 
 // The stand balances the body's lean on its rods: leaning forward, the front rods are pushed
-// out and the back ones in (and not at all with the balance off).
+// out and the back ones in (and not at all with the balance off or no weight on the feet).
 #[test]
 fn standing_leaning_forward_pushes_the_front_rods_out() {
     let p = params();
@@ -126,7 +126,7 @@ fn standing_leaning_forward_pushes_the_front_rods_out() {
         assert_eq!(pd.mode(), Mode::Stand);
         out
     };
-    let on = StandBalance { pitch_gain: 1.5, pitch_rate_gain_s: 0.0, roll_gain: 0.0, roll_rate_gain_s: 0.0, max_rad: 0.15 };
+    let on = StandBalance { pitch_gain: 1.5, pitch_rate_gain_s: 0.0, roll_gain: 0.0, roll_rate_gain_s: 0.0, max_rad: 0.15, min_rod_load_n: 0.0 };
     let rod = |name: &str| p.robot.joint(name).unwrap().index;
     let leaning = efforts(on, 0.02);
     for side in ["l", "r"] {
@@ -135,6 +135,8 @@ fn standing_leaning_forward_pushes_the_front_rods_out() {
     }
     assert!(efforts(on, 0.0).iter().all(|t| t.abs() < 1e-9), "level: no correction");
     assert!(efforts(StandBalance::OFF, 0.02).iter().all(|t| t.abs() < 1e-9), "off: no correction");
+    // No weight on the rods (the pose held exactly, as when hanging): nothing to balance.
+    assert!(efforts(StandBalance { min_rod_load_n: 100.0, ..on }, 0.02).iter().all(|t| t.abs() < 1e-9), "unloaded: no correction");
 }
 
 #[test]
