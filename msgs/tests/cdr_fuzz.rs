@@ -5,32 +5,22 @@
 
 use std::panic::{AssertUnwindSafe, catch_unwind};
 
-use l04_math::SeededRng;
+use l04_math::{Corruption, SeededRng};
 use l04_msgs::cdr::{deserialize, serialize};
 use l04_msgs::{builtin_interfaces, diagnostic_msgs, geometry_msgs, l04_msgs as suite, nav_msgs, rosgraph_msgs, sensor_msgs, std_msgs, std_srvs};
 use serde::Serialize;
 use serde::de::DeserializeOwned;
 
+/// The common corruptions ([`SeededRng::corrupt`]), a 4-byte field (a sequence or string
+/// length, most likely) set near u32::MAX, or plain random bytes behind a valid header.
 fn corrupt(bytes: &[u8], rng: &mut SeededRng) -> Vec<u8> {
     let mut out = bytes.to_vec();
-    let at = |rng: &mut SeededRng, len: usize| ((rng.uniform() * len as f64) as usize).min(len.saturating_sub(1));
     match (rng.uniform() * 5.0) as u32 {
-        0 => {
-            for _ in 0..1 + (rng.uniform() * 8.0) as usize {
-                let i = at(rng, out.len());
-                out[i] ^= 1 << ((rng.uniform() * 8.0) as u32).min(7);
-            }
-        }
-        1 => {
-            let (i, n) = (at(rng, out.len()), 1 + (rng.uniform() * 16.0) as usize);
-            for b in out.iter_mut().skip(i).take(n) {
-                *b = (rng.uniform() * 256.0) as u8;
-            }
-        }
-        2 => out.truncate(at(rng, out.len())),
-        // A 4-byte field (a sequence or string length, most likely) set near u32::MAX.
+        0 => rng.corrupt(&mut out, Corruption::Flips, 8),
+        1 => rng.corrupt(&mut out, Corruption::Garbage, 16),
+        2 => rng.corrupt(&mut out, Corruption::Cut, 0),
         3 if out.len() >= 8 => {
-            let i = 4 + 4 * (at(rng, (out.len() - 4) / 4));
+            let i = 4 + 4 * rng.index((out.len() - 4) / 4);
             let end = (i + 4).min(out.len());
             out[i..end].iter_mut().for_each(|b| *b = 0xff);
         }

@@ -12,7 +12,7 @@ use std::path::Path;
 
 use common::*;
 use l04_bag::{BagReader, BagWriter, Compression, QosProfile, WriterOptions, repair};
-use l04_math::SeededRng;
+use l04_math::{Corruption, SeededRng};
 use l04_msgs::l04_msgs::GaitState;
 use l04_msgs::sensor_msgs::JointState;
 
@@ -38,31 +38,22 @@ fn recorded(dir: &Path, compression: Compression) -> (Vec<u8>, u64) {
     (fs::read(path).unwrap(), written)
 }
 
-/// One seeded corruption of `bytes`.
+/// One seeded corruption of `bytes`: the common ones ([`SeededRng::corrupt`]) or garbage
+/// appended (a writer killed mid-record leaves a tail).
 fn corrupt(bytes: &[u8], rng: &mut SeededRng) -> (Vec<u8>, String) {
     let mut out = bytes.to_vec();
-    let at = |rng: &mut SeededRng, len: usize| ((rng.uniform() * len as f64) as usize).min(len.saturating_sub(1));
-    let kind = (rng.uniform() * 4.0) as u32;
-    let what = match kind {
+    let what = match (rng.uniform() * 4.0) as u32 {
         0 => {
-            let n = 1 + (rng.uniform() * 16.0) as usize;
-            for _ in 0..n {
-                let i = at(rng, out.len());
-                out[i] ^= 1 << ((rng.uniform() * 8.0) as u32).min(7);
-            }
-            format!("{n} bits flipped")
+            rng.corrupt(&mut out, Corruption::Flips, 16);
+            "bits flipped".to_owned()
         }
         1 => {
-            let (i, n) = (at(rng, out.len()), 1 + (rng.uniform() * 512.0) as usize);
-            for b in out.iter_mut().skip(i).take(n) {
-                *b = (rng.uniform() * 256.0) as u8;
-            }
-            format!("{n} bytes of garbage at {i}")
+            rng.corrupt(&mut out, Corruption::Garbage, 512);
+            "a span of garbage".to_owned()
         }
         2 => {
-            let i = at(rng, out.len());
-            out.truncate(i);
-            format!("cut at {i}")
+            rng.corrupt(&mut out, Corruption::Cut, 0);
+            format!("cut at {}", out.len())
         }
         _ => {
             let n = 1 + (rng.uniform() * 256.0) as usize;

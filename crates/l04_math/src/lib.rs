@@ -55,5 +55,5 @@ pub use mirror::{MirrorError, SignedPermutation};
 pub use observation::{ACTION_SIZE, ObsTerm, ObservationBuilder, ObservationError, ObservationInputs, ObservationLayout, TermLayout};
 pub use pd::{JointPd, smooth_ramp, PdGains, PdLengthError, PdLimits, PdOutput, PdStats, TargetClamp, pd_effort};
 pub use range::Interval;
-pub use rng::SeededRng;
+pub use rng::{Corruption, SeededRng};
 pub use side::{PerSide, Side};

@@ -6,6 +6,18 @@ use crate::range::Interval;
 #[derive(Clone, Debug)]
 pub struct SeededRng(u64);
 
+/// What [`SeededRng::corrupt`] does to a byte string.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Corruption {
+    Flips,
+    Garbage,
+    Cut,
+}
+
+impl Corruption {
+    pub const ALL: [Corruption; 3] = [Corruption::Flips, Corruption::Garbage, Corruption::Cut];
+}
+
 impl SeededRng {
     pub fn new(seed: u64) -> Self {
         // xorshift has a fixed point at 0; any other seed is fine.
@@ -28,6 +40,36 @@ impl SeededRng {
     /// Uniform in `[-half_width, half_width)`: bounded noise.
     pub fn symmetric(&mut self, half_width: f64) -> f64 {
         (2.0 * self.uniform() - 1.0) * half_width
+    }
+
+    /// An index in `0..len` (0 for an empty range).
+    pub fn index(&mut self, len: usize) -> usize {
+        ((self.uniform() * len as f64) as usize).min(len.saturating_sub(1))
+    }
+
+    /// One seeded corruption of `bytes` in place, for the fuzz tests of the decoders and
+    /// loaders (a failure reproduces from its seed): [`Corruption::Flips`] flips 1..=`max`
+    /// bits, [`Corruption::Garbage`] overwrites 1..=`max` bytes from a random offset,
+    /// [`Corruption::Cut`] truncates at a random offset.
+    pub fn corrupt(&mut self, bytes: &mut Vec<u8>, kind: Corruption, max: usize) {
+        match kind {
+            Corruption::Flips => {
+                for _ in 0..1 + (self.uniform() * max as f64) as usize {
+                    let i = self.index(bytes.len());
+                    bytes[i] ^= 1 << ((self.uniform() * 8.0) as u32).min(7);
+                }
+            }
+            Corruption::Garbage => {
+                let (i, n) = (self.index(bytes.len()), 1 + (self.uniform() * max as f64) as usize);
+                for b in bytes.iter_mut().skip(i).take(n) {
+                    *b = (self.uniform() * 256.0) as u8;
+                }
+            }
+            Corruption::Cut => {
+                let i = self.index(bytes.len());
+                bytes.truncate(i);
+            }
+        }
     }
 
     /// Standard normal (Box–Muller): the policy's exploration noise.

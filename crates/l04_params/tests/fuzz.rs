@@ -5,31 +5,10 @@
 use std::panic::{AssertUnwindSafe, catch_unwind};
 use std::path::{Path, PathBuf};
 
-use l04_math::SeededRng;
+use l04_math::{Corruption, SeededRng};
 
 fn root() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../../params")
-}
-
-fn corrupt(bytes: &[u8], rng: &mut SeededRng) -> Vec<u8> {
-    let mut out = bytes.to_vec();
-    let at = |rng: &mut SeededRng, len: usize| ((rng.uniform() * len as f64) as usize).min(len.saturating_sub(1));
-    match (rng.uniform() * 3.0) as u32 {
-        0 => {
-            for _ in 0..1 + (rng.uniform() * 4.0) as usize {
-                let i = at(rng, out.len());
-                out[i] ^= 1 << ((rng.uniform() * 8.0) as u32).min(7);
-            }
-        }
-        1 => {
-            let (i, n) = (at(rng, out.len()), 1 + (rng.uniform() * 24.0) as usize);
-            for b in out.iter_mut().skip(i).take(n) {
-                *b = (rng.uniform() * 256.0) as u8;
-            }
-        }
-        _ => out.truncate(at(rng, out.len())),
-    }
-    out
 }
 
 #[test]
@@ -49,7 +28,10 @@ fn corrupted_params_files_load_or_are_refused_naming_the_file_never_a_panic() {
                     std::fs::copy(&path, dir.join(path.file_name().unwrap())).unwrap();
                 }
             }
-            std::fs::write(dir.join(file), corrupt(&original, &mut rng)).unwrap();
+            let mut bad = original.clone();
+            let kind = Corruption::ALL[rng.index(3)];
+            rng.corrupt(&mut bad, kind, if kind == Corruption::Flips { 4 } else { 24 });
+            std::fs::write(dir.join(file), bad).unwrap();
             let outcome = catch_unwind(AssertUnwindSafe(|| {
                 l04_params::Params::load(&dir).and_then(|p| l04_params::load_policy(&dir, &p.robot).map(|_| ()))
             }));

@@ -6,29 +6,8 @@
 use std::panic::{AssertUnwindSafe, catch_unwind};
 use std::path::Path;
 
-use l04_math::SeededRng;
+use l04_math::{Corruption, SeededRng};
 use l04_policy::Mlp;
-
-fn corrupt(bytes: &[u8], rng: &mut SeededRng) -> Vec<u8> {
-    let mut out = bytes.to_vec();
-    let at = |rng: &mut SeededRng, len: usize| ((rng.uniform() * len as f64) as usize).min(len.saturating_sub(1));
-    match (rng.uniform() * 3.0) as u32 {
-        0 => {
-            for _ in 0..1 + (rng.uniform() * 8.0) as usize {
-                let i = at(rng, out.len());
-                out[i] ^= 1 << ((rng.uniform() * 8.0) as u32).min(7);
-            }
-        }
-        1 => {
-            let (i, n) = (at(rng, out.len()), 1 + (rng.uniform() * 64.0) as usize);
-            for b in out.iter_mut().skip(i).take(n) {
-                *b = (rng.uniform() * 256.0) as u8;
-            }
-        }
-        _ => out.truncate(at(rng, out.len())),
-    }
-    out
-}
 
 #[test]
 fn corrupted_models_are_refused_or_run_never_a_panic() {
@@ -38,7 +17,9 @@ fn corrupted_models_are_refused_or_run_never_a_panic() {
     for name in ["mlp_elu.onnx", "mlp_tanh.onnx", "mlp_norm_matmul.onnx", "policy_40x6.onnx"] {
         let bytes = std::fs::read(fixtures.join(name)).unwrap();
         for case in 0..100 {
-            let bad = corrupt(&bytes, &mut rng);
+            let mut bad = bytes.clone();
+            let kind = Corruption::ALL[rng.index(3)];
+            rng.corrupt(&mut bad, kind, if kind == Corruption::Flips { 8 } else { 64 });
             match catch_unwind(AssertUnwindSafe(|| Mlp::from_bytes(&bad))) {
                 Err(_) => failures.push(format!("{name} case {case}: the loader panicked")),
                 Ok(Err(_)) => refused += 1,
