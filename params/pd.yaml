@@ -16,10 +16,8 @@ pd:
     policy_timeout_s: 0.0       # walking with a policy: no action for this long -> stop and stand (0: no policy expected)
     stop_timeout_s: 4.0         # a stop (stand while walking) that gait has not finished after this long stands from the measured pose
     stand_balance:              # standing, the rods act as ankles on the IMU (l04_math::balance): a foot turns by
-      pitch_gain: 0.0           # u = gain * lean + rate_gain * pitch rate (rad). OFF by default: 1.5 / 0.1 s stands every
-      pitch_rate_gain_s: 0.0    # randomised draw (docs/status.md), but the stand then depends on which IMU sample pd got,
-                                # and lockstep runs over Zenoh stop being bit-exact (reliability issue, item 8): enable
-                                # it once pd's IMU hand-off is exact
+      pitch_gain: 1.5           # u = gain * lean + rate_gain * pitch rate (rad): pd's stand alone on randomised physics
+      pitch_rate_gain_s: 0.1    # 64/64 draws for 10 s (33/64 without; docs/status.md)
       roll_gain: 0.0            # roll: none (the feet are 0.2 m apart, wide support; a roll term tipped stops over sideways)
       roll_rate_gain_s: 0.0
       max_rad: 0.15             # bound on either rotation (0.15 rad: 7.5 mm of rod difference along a foot)

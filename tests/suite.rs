@@ -1190,6 +1190,8 @@ fn assert_policy_loss_stands(name: &str, command: [f64; 3]) {
     let fell = s.modes.iter().any(|m| m.mode == ControlMode::DAMPING && m.reason.contains("fall"));
     assert!(!s.modes[killed_at + 1..].iter().any(|m| m.mode == ControlMode::WALK), "walked again by itself: {:?}", s.modes);
     println!("policy killed ({name}): {} → stand{}", after[0].1, if fell { ", then fell" } else { ", no fall" });
+    // pd's stand balances (pd.yaml `stand_balance`): the stand the fallback ends in holds.
+    assert!(!fell, "the stand after the policy loss fell: {:?}", s.modes);
 }
 
 #[test]

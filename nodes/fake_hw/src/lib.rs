@@ -230,6 +230,10 @@ pub struct FakeHardware {
     pin: Option<([f64; 3], [f64; 4])>,
     rng: SeededRng,
     gyro_noise: f64,
+    /// This tick's gyro noise, drawn at the tick's first reading: fake_hw offers tick 0
+    /// again until the controllers answer (as many times as their start-up takes), and a
+    /// draw per reading would make the noise, and a lockstep run, depend on that count.
+    gyro_noise_draw: Option<(u64, [f64; 3])>,
     fault_nan_imu_at_s: f64,
     q: Vec<f64>,
     qd: Vec<f64>,
@@ -276,6 +280,7 @@ impl FakeHardware {
             pin,
             rng,
             gyro_noise: cfg.imu_gyro_noise_radps,
+            gyro_noise_draw: None,
             fault_nan_imu_at_s: cfg.fault_nan_imu_at_s,
             q: vec![0.0; n],
             qd: vec![0.0; n],
@@ -336,13 +341,16 @@ impl FakeHardware {
     pub fn imu(&mut self) -> ImuSample {
         let r = self.sim.imu();
         let [w, x, y, z] = r.quat_wxyz;
-        let noise = self.gyro_noise;
-        let bias = self.gyro_bias;
-        let mut k = 0;
-        let g = r.gyro_radps.map(|v| {
-            k += 1;
-            v + self.rng.symmetric(noise) + bias[k - 1]
-        });
+        let noise = match self.gyro_noise_draw {
+            Some((tick, noise)) if tick == self.tick => noise,
+            _ => {
+                let half_width = self.gyro_noise;
+                let noise = std::array::from_fn(|_| self.rng.symmetric(half_width));
+                self.gyro_noise_draw = Some((self.tick, noise));
+                noise
+            }
+        };
+        let g: [f64; 3] = std::array::from_fn(|k| r.gyro_radps[k] + noise[k] + self.gyro_bias[k]);
         let orientation = UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(w, x, y, z));
         // Pinned, the rig holds the base still: the accelerometer reads the rig's support,
         // −gravity in the base frame (the simulated sensor would see the free fall that

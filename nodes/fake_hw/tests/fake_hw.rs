@@ -83,6 +83,28 @@ fn a_hanging_robot_s_imu_reads_the_rig_holding_it_up() {
 }
 
 #[test]
+fn the_gyro_noise_is_drawn_per_tick_not_per_reading() {
+    // fake_hw offers tick 0 again until the controllers answer, as often as their start-up
+    // takes: the noise (so a lockstep run) must not depend on how many times a tick was read.
+    let noisy = FakeHwParams { imu_gyro_noise_radps: 0.05, seed: 3, ..cfg() };
+    let (mut once, _) = hw(&noisy);
+    let (mut thrice, _) = hw(&noisy);
+    let first = once.imu().angular_velocity_radps;
+    for _ in 0..3 {
+        assert_eq!(thrice.imu().angular_velocity_radps, first, "a second reading of tick 0 drew new noise");
+    }
+    let mut readings = Vec::new();
+    for hw in [&mut once, &mut thrice] {
+        hw.step().unwrap();
+        readings.push(hw.imu().angular_velocity_radps);
+    }
+    assert_eq!(readings[0], readings[1], "tick 1's noise depends on how often tick 0 was read");
+    let (mut quiet, _) = hw(&FakeHwParams { imu_gyro_noise_radps: 0.0, ..noisy });
+    let clean = quiet.imu().angular_velocity_radps;
+    assert!((first - clean).norm() > 1e-3, "no noise drawn at all: {first:?} vs {clean:?}");
+}
+
+#[test]
 fn lockstep_accepts_only_the_current_tick_and_refuses_bad_frames() {
     let (mut hw, p) = hw(&cfg());
     let n = p.robot.joints().len();
