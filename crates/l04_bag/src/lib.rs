@@ -69,4 +69,9 @@ pub use metadata::{BagMetadata, FileInformation, TopicInformation, TopicMetadata
 pub use qos::QosProfile;
 pub use reader::{BagMessage, BagReader, FileSummary, MessageFilter, Messages};
 pub use repair::{FileRepair, RepairOutcome, RepairReport, repair};
+/// The largest chunk (uncompressed) the reader and `repair` decode. A chunk's sizes come from
+/// the file and mcap allocates what they claim: one damaged size field would otherwise ask for
+/// ~10^17 bytes and abort the process. rosbag2 writes 768 KiB chunks, the mcap CLI 4 MiB.
+pub const MAX_CHUNK_BYTES: usize = 256 << 20;
+
 pub use writer::{BagWriter, Compression, MessageMeta, TopicId, WriterOptions, WriterStats};

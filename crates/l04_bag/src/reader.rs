@@ -145,7 +145,7 @@ impl BagReader {
     pub fn messages_with(&self, filter: &MessageFilter) -> Result<Messages> {
         let mut cursors = Vec::with_capacity(self.files.len());
         for f in &self.files {
-            let mut options = IndexedReaderOptions::new();
+            let mut options = IndexedReaderOptions::new().with_record_length_limit(crate::MAX_CHUNK_BYTES);
             if let Some(topics) = &filter.topics {
                 options = options.include_topics(topics.clone());
             }

@@ -344,15 +344,14 @@ impl Scanner {
 impl Scanner {
     /// Keeps a chunk only if all of it decodes (CRC included), so a damaged chunk never
     /// contributes half its messages.
-    fn chunk(&mut self, header: mcap::records::ChunkHeader, data: &[u8], at: u64) -> Result<()> {
+    /// `body`: the chunk record as the file holds it (after opcode and length).
+    fn chunk(&mut self, header: mcap::records::ChunkHeader, body: &[u8], at: u64) -> Result<()> {
         let Some(compression) = Compression::from_chunk(&header.compression) else {
             tracing::warn!(file = %self.path.display(), at, compression = %header.compression, "repair: chunk with an unknown compression dropped");
             self.chunks_dropped += 1;
             return Ok(());
         };
-        let records: mcap::McapResult<Vec<Record<'_>>> =
-            mcap::read::ChunkReader::new(header, data).and_then(|r| r.collect());
-        let records = match records {
+        let records = match chunk_records(body, usize::try_from(header.uncompressed_size).unwrap_or(usize::MAX)) {
             Ok(records) => records,
             Err(e) => {
                 tracing::warn!(file = %self.path.display(), at, error = %e, "repair: damaged chunk dropped");
@@ -369,6 +368,37 @@ impl Scanner {
         }
         Ok(())
     }
+}
+
+/// The records of one chunk (`body`: the chunk record after opcode and length), the CRC checked.
+/// No record may be longer than the chunk's uncompressed size, at most [`crate::MAX_CHUNK_BYTES`]:
+/// mcap's `ChunkReader` has no bound and allocates whatever length a damaged byte spells
+/// (an lz4 literal flipped in a record's length once asked for 3.8e17 bytes: an abort).
+fn chunk_records(body: &[u8], uncompressed_size: usize) -> mcap::McapResult<Vec<Record<'static>>> {
+    let mut record = Vec::with_capacity(9 + body.len());
+    record.push(mcap::records::op::CHUNK);
+    record.extend_from_slice(&(body.len() as u64).to_le_bytes());
+    record.extend_from_slice(body);
+    let limit = uncompressed_size.min(crate::MAX_CHUNK_BYTES).max(body.len());
+    let options = LinearReaderOptions::default()
+        .with_skip_start_magic(true)
+        .with_skip_end_magic(true)
+        .with_validate_chunk_crcs(true)
+        .with_record_length_limit(limit);
+    let mut reader = LinearReader::new_with_options(options);
+    let (mut input, mut records) = (record.as_slice(), Vec::new());
+    while let Some(event) = reader.next_event() {
+        match event? {
+            LinearReadEvent::ReadRequest(n) => {
+                let n = n.min(input.len());
+                reader.insert(n).copy_from_slice(&input[..n]);
+                reader.notify_read(n);
+                input = &input[n..];
+            }
+            LinearReadEvent::Record { opcode, data } => records.push(mcap::parse_record(opcode, data)?.into_owned()),
+        }
+    }
+    Ok(records)
 }
 
 /// Reads `path` from the start up to its first unreadable record and writes what it holds
@@ -412,7 +442,7 @@ fn scan_and_rewrite(path: &Path) -> Result<(FileContent, Rewrite)> {
                         pos = end;
                         break "end of the data section".to_owned();
                     }
-                    Ok(Record::Chunk { header, data }) => scanner.chunk(header, &data, pos)?,
+                    Ok(Record::Chunk { header, .. }) => scanner.chunk(header, data, pos)?,
                     Ok(record) => scanner.record(record, Compression::None)?,
                 }
                 pos = end;

@@ -17,7 +17,9 @@ use crate::writer::{QOS_KEY, ROSBAG2_RECORD, SERIALIZED_METADATA_KEY, TYPE_HASH_
 /// damaged (an unfinished recording). Only an I/O error is an error.
 pub(crate) fn read_summary(path: &Path, file: &mut File) -> Result<Option<mcap::Summary>> {
     let size = file.metadata().at(path)?.len();
-    let mut reader = SummaryReader::new_with_options(SummaryReaderOptions::default().with_file_size(size));
+    // No summary record is longer than the file: a damaged length is refused, not allocated.
+    let limit = usize::try_from(size).unwrap_or(usize::MAX);
+    let mut reader = SummaryReader::new_with_options(SummaryReaderOptions::default().with_file_size(size).with_record_length_limit(limit));
     while let Some(event) = reader.next_event() {
         match event {
             Ok(SummaryReadEvent::ReadRequest(n)) => {
@@ -35,12 +37,54 @@ pub(crate) fn read_summary(path: &Path, file: &mut File) -> Result<Option<mcap::
             }
         }
     }
-    Ok(reader.finish())
+    let summary = reader.finish();
+    if summary.is_some() && !summary_crc_matches(path, file, size)? {
+        tracing::warn!(file = %path.display(), "summary CRC mismatch: the summary is damaged");
+        return Ok(None);
+    }
+    Ok(summary)
+}
+
+/// The footer's `summary_crc` (CRC32 of the summary section through the footer's
+/// `summary_offset_start`) against the bytes; true when the footer carries none (0). A flipped
+/// bit in the statistics would otherwise be believed (repair once called a 440-message file
+/// intact with 67 M messages).
+fn summary_crc_matches(path: &Path, file: &mut File, size: u64) -> Result<bool> {
+    const FOOTER_BODY: u64 = 20; // summary_start, summary_offset_start (u64), summary_crc (u32)
+    let magic = mcap::MAGIC.len() as u64;
+    let Some(body_at) = size.checked_sub(magic + FOOTER_BODY) else { return Ok(false) };
+    let mut body = [0u8; FOOTER_BODY as usize];
+    file.seek(SeekFrom::Start(body_at)).at(path)?;
+    file.read_exact(&mut body).at(path)?;
+    let summary_start = u64::from_le_bytes(body[..8].try_into().expect("8 bytes"));
+    let saved = u32::from_le_bytes(body[16..].try_into().expect("4 bytes"));
+    let crc_at = body_at + 16;
+    if saved == 0 || summary_start == 0 {
+        return Ok(true);
+    }
+    if summary_start > crc_at {
+        return Ok(false);
+    }
+    file.seek(SeekFrom::Start(summary_start)).at(path)?;
+    let mut hasher = crc32fast::Hasher::new();
+    let (mut left, mut buf) = (crc_at - summary_start, vec![0u8; 64 * 1024]);
+    while left > 0 {
+        let n = left.min(buf.len() as u64) as usize;
+        file.read_exact(&mut buf[..n]).at(path)?;
+        hasher.update(&buf[..n]);
+        left -= n as u64;
+    }
+    Ok(hasher.finalize() == saved)
 }
 
 /// The `serialized_metadata` of the last `rosbag2` record the summary indexes.
 pub(crate) fn rosbag2_metadata(path: &Path, file: &mut File, summary: &mcap::Summary) -> Result<Option<String>> {
     let Some(index) = summary.metadata_indexes.iter().rev().find(|m| m.name == ROSBAG2_RECORD) else { return Ok(None) };
+    // Bounded by the file: a damaged length must not be allocated.
+    let size = file.metadata().at(path)?.len();
+    if index.offset.checked_add(index.length).is_none_or(|end| end > size) {
+        return Ok(None);
+    }
     let mut buf = vec![0; usize::try_from(index.length).unwrap_or(0)];
     file.seek(SeekFrom::Start(index.offset)).at(path)?;
     file.read_exact(&mut buf).at(path)?;

@@ -11,7 +11,7 @@ use std::panic::{AssertUnwindSafe, catch_unwind};
 use std::path::Path;
 
 use common::*;
-use l04_bag::{BagReader, BagWriter, Compression, QosProfile, WriterOptions, repair};
+use l04_bag::{BagReader, BagWriter, Compression, QosProfile, RepairOutcome, WriterOptions, repair};
 use l04_math::{Corruption, SeededRng};
 use l04_msgs::l04_msgs::GaitState;
 use l04_msgs::sensor_msgs::JointState;
@@ -107,4 +107,62 @@ fn corrupted_bags_give_errors_or_repairs_never_a_panic() {
     }
     println!("180 corrupted bags: {repaired} repaired, {refused} refused with an error");
     assert!(failures.is_empty(), "{} of 180 cases:\n{}", failures.len(), failures.join("\n"));
+}
+
+/// An MCAP record: opcode, length, body.
+fn record(opcode: u8, body: &[u8]) -> Vec<u8> {
+    let mut out = vec![opcode];
+    out.extend_from_slice(&(body.len() as u64).to_le_bytes());
+    out.extend_from_slice(body);
+    out
+}
+
+fn string(s: &str) -> Vec<u8> {
+    let mut out = (s.len() as u32).to_le_bytes().to_vec();
+    out.extend_from_slice(s.as_bytes());
+    out
+}
+
+#[test]
+fn a_record_length_spelled_by_a_damaged_chunk_is_refused_not_allocated() {
+    // A flipped lz4 literal once decompressed into a record length of ~3.8e17: mcap's chunk
+    // reader allocated it, an abort no catch_unwind holds (this test process would die).
+    // Built by hand: a zstd frame of one raw block holding a message record that claims it.
+    const ABSURD: u64 = 378_267_184_327_032_841;
+    let mut inner = vec![0x05];
+    inner.extend_from_slice(&ABSURD.to_le_bytes());
+    inner.extend_from_slice(&[0u8; 16]);
+    let mut frame = vec![0x28, 0xb5, 0x2f, 0xfd, 0x00, 0x00]; // magic, no content size, 1 KiB window
+    frame.extend_from_slice(&(((inner.len() as u32) << 3) | 1).to_le_bytes()[..3]); // last raw block
+    frame.extend_from_slice(&inner);
+    let mut chunk = [0u64, 0, inner.len() as u64].map(u64::to_le_bytes).concat();
+    chunk.extend_from_slice(&0u32.to_le_bytes()); // no CRC: the length is read before any check
+    chunk.extend(string("zstd"));
+    chunk.extend_from_slice(&(frame.len() as u64).to_le_bytes());
+    chunk.extend_from_slice(&frame);
+    let mut file = mcap::MAGIC.to_vec();
+    file.extend(record(0x01, &[string("ros2"), string("test")].concat()));
+    file.extend(record(0x06, &chunk));
+    let tmp = tempfile::tempdir().unwrap();
+    fs::write(tmp.path().join("absurd_0.mcap"), &file).unwrap();
+    let report = repair(tmp.path()).unwrap();
+    assert!(matches!(report.files[0].outcome, RepairOutcome::Rewritten { chunks_dropped: 1, .. }), "{:?}", report.files);
+}
+
+#[test]
+fn a_flipped_bit_in_the_statistics_is_caught_by_the_summary_crc() {
+    // Trusted, it made repair call a 440-message file intact with 67 M messages.
+    let tmp = tempfile::tempdir().unwrap();
+    let (mut bytes, written) = recorded(&tmp.path().join("source"), Compression::Zstd);
+    let mut at = mcap::MAGIC.len();
+    while bytes[at] != 0x0B {
+        at += 9 + u64::from_le_bytes(bytes[at + 1..at + 9].try_into().unwrap()) as usize;
+    }
+    bytes[at + 9 + 3] ^= 1 << 2; // message_count += 2^26
+    let dir = tmp.path().join("flipped");
+    fs::create_dir(&dir).unwrap();
+    fs::write(dir.join("flipped_0.mcap"), &bytes).unwrap();
+    let report = repair(&dir).unwrap();
+    assert!(matches!(report.files[0].outcome, RepairOutcome::Rewritten { .. }), "{:?}", report.files);
+    assert_eq!(report.message_count(), written);
 }
