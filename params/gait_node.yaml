@@ -8,3 +8,5 @@ gait:
     action_wait_s: 0.0009       # how long to wait for it (wall time; lockstep sims use more)
     stop_settle_s: 1.5          # a stop (a stand while walking) steps on this long while the command winds down, then
                                 # the feet come down at double support (at once when no policy answers)
+    fallback_stride_scale: 2.0  # no policy answering: the prior's stride at this multiple of the speed it last tracked
+                                # (policy killed at 0.3 m/s: 0/16 stops held at 0 or 1, 11/16 at 2, 1/16 at 3; docs/log)

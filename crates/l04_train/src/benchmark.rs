@@ -15,7 +15,9 @@
 //!   or contact setting the policy was not trained on), when given;
 //! - **stops**: `/l04/stand` stepping in place and walking at 0.3 m/s, at sixteen instants
 //!   over a gait cycle (pd stops the gait, then stands): no fall; and on `draws / 2`
-//!   randomised draws each (train.yaml's ranges without pushes), one instant per draw.
+//!   randomised draws each (train.yaml's ranges without pushes), one instant per draw;
+//! - **policy lost**: the same instants and draws, the policy dying instead (gait falls back,
+//!   pd stops after the launch scripts' `policy_timeout_s`): no fall.
 //!
 //! Long (minutes on two cores): a measurement for docs, not a CI test.
 
@@ -26,7 +28,7 @@ use l04_policy::Mlp;
 
 use crate::config::Randomization;
 use crate::env::L04Env;
-use crate::eval::{Evaluation, Segment, run_schedule};
+use crate::eval::{Evaluation, Segment, StopCause, run_schedule};
 use crate::trainer::TrainError;
 
 /// The nominal grid: forward and backward, sideways, turning in place, walking turns, zero.
@@ -146,8 +148,9 @@ enum Case {
     Randomised { command: [f64; 3], seed: u64 },
     Pushed { mode: PushMode, direction_deg: f64, instant: usize },
     Noisy { command: [f64; 3], seed: u64 },
-    /// `seed`: randomised physics (no pushes); None: nominal.
-    Stop { mode: PushMode, instant: usize, seed: Option<u64> },
+    /// `seed`: randomised physics (no pushes); None: nominal. `lost`: the policy dies instead
+    /// of `/l04/stand` coming.
+    Stop { mode: PushMode, instant: usize, seed: Option<u64>, lost: bool },
     /// pd's stand alone (no gait, no policy) on randomised physics without pushes.
     Stand { seed: u64 },
 }
@@ -161,15 +164,21 @@ impl Case {
             Case::Randomised { .. } => "randomised",
             Case::Pushed { .. } => "pushed",
             Case::Noisy { .. } => "noisy",
-            Case::Stop { seed: None, .. } => "stops",
-            Case::Stop { seed: Some(_), .. } => "stops randomised",
+            Case::Stop { seed: None, lost: false, .. } => "stops",
+            Case::Stop { seed: Some(_), lost: false, .. } => "stops randomised",
+            Case::Stop { seed: None, lost: true, .. } => "policy lost",
+            Case::Stop { seed: Some(_), lost: true, .. } => "policy lost randomised",
             Case::Stand { .. } => "stand randomised",
         }
     }
 }
 
 /// Every group a benchmark reports.
-pub const GROUPS: [&str; 8] = ["nominal", "sim2sim", "randomised", "pushed", "noisy", "stops", "stops randomised", "stand randomised"];
+pub const GROUPS: [&str; 10] =
+    ["nominal", "sim2sim", "randomised", "pushed", "noisy", "stops", "stops randomised", "policy lost", "policy lost randomised", "stand randomised"];
+
+/// pd's `policy_timeout_s` in the policy-lost cases: the launch scripts' (sim.sh, the robot's units).
+const POLICY_TIMEOUT_S: f64 = 0.2;
 
 /// How long a randomised stand is held (s).
 const STAND_S: f64 = 10.0;
@@ -215,9 +224,11 @@ impl Plan {
                 cases.extend((0..8).map(|instant| Case::Pushed { mode, direction_deg, instant }));
             }
         }
-        for mode in [PushMode::SteppingInPlace, PushMode::Walking] {
-            cases.extend((0..STOP_INSTANTS).map(|instant| Case::Stop { mode, instant, seed: None }));
-            cases.extend((1..=(self.draws / 2).max(1)).map(|seed| Case::Stop { mode, instant: seed as usize % STOP_INSTANTS, seed: Some(seed) }));
+        for lost in [false, true] {
+            for mode in [PushMode::SteppingInPlace, PushMode::Walking] {
+                cases.extend((0..STOP_INSTANTS).map(|instant| Case::Stop { mode, instant, seed: None, lost }));
+                cases.extend((1..=(self.draws / 2).max(1)).map(|seed| Case::Stop { mode, instant: seed as usize % STOP_INSTANTS, seed: Some(seed), lost }));
+            }
         }
         cases.extend((1..=self.draws).map(|seed| Case::Stand { seed }));
         cases.retain(|c| self.only.is_empty() || self.only.iter().any(|g| g == c.group()));
@@ -287,7 +298,7 @@ impl Plan {
                 let e = measured(run_schedule(&mut envs[0], Some(mlp), &settle_then(command), seed, Some(&self.noise()))?);
                 Ok(Outcome { group: "noisy".into(), what: label(command), seed, figures: Some(e), survived: !e.fell, misses: vec![] })
             }
-            Case::Stop { mode, instant, seed } => {
+            Case::Stop { mode, instant, seed, lost } => {
                 let env = &mut envs[0];
                 let period = env.params().gait.feedforward().period_s;
                 let at_s = SETTLE_S + period * instant as f64 / STOP_INSTANTS as f64;
@@ -299,10 +310,11 @@ impl Plan {
                     }
                     None => env.nominal(),
                 }
-                let s = crate::eval::run_stop(env, mlp, mode.command(), at_s, stand_s, seed.unwrap_or(1))?;
+                let cause = if lost { StopCause::PolicyLost { policy_timeout_s: POLICY_TIMEOUT_S } } else { StopCause::Stand };
+                let s = crate::eval::run_stop(env, mlp, mode.command(), cause, at_s, stand_s, seed.unwrap_or(1))?;
                 let what = format!("{} at phase {:.2}", mode.name(), s.phase);
                 let misses = if s.fell { vec![format!("fell (stop {:.2} s after the request)", s.stopped_after_s)] } else { vec![] };
-                let group = if seed.is_some() { "stops randomised" } else { "stops" };
+                let group = case.group();
                 Ok(Outcome { group: group.into(), what, seed: seed.unwrap_or(instant as u64), figures: None, survived: !s.fell, misses })
             }
             Case::Stand { seed } => {
@@ -392,7 +404,12 @@ pub fn table(outcomes: &[Outcome], draws: u64) -> String {
         let verdict = if share >= 0.9 { "met" } else { "missed" };
         let _ = writeln!(s, "| pushed {PUSH_N:.0} N | {} | {up}/{} | {:.0} % | ≥ 90 %: {verdict} |", mode.name(), of.len(), 100.0 * share);
     }
-    for (group, label) in [("stops", "stops (/l04/stand)"), ("stops randomised", "stops, randomised physics")] {
+    for (group, label) in [
+        ("stops", "stops (/l04/stand)"),
+        ("stops randomised", "stops, randomised physics"),
+        ("policy lost", "policy killed"),
+        ("policy lost randomised", "policy killed, randomised physics"),
+    ] {
         for mode in [PushMode::SteppingInPlace, PushMode::Walking] {
             let of: Vec<&Outcome> = outcomes.iter().filter(|o| o.group == group && o.what.starts_with(mode.name())).collect();
             if of.is_empty() {

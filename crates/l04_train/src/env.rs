@@ -315,11 +315,24 @@ impl L04Env {
         let gait_tick = self.gait_state.as_ref().map_or(0, |g| g.tick);
         match self.observer.act(raw) {
             Ok(action) => {
-                self.gait.apply_action(gait_tick, action);
+                if self.gait.apply_action(gait_tick, action) {
+                    self.gait.set_tracked_command(self.observer.command());
+                }
             }
             // A non-finite output: feedforward only, as the deployed gait does; the episode ends.
             Err(_) => return Ok((self.step_state(), Some(Termination::Fall))),
         }
+        self.run_to_next_step()
+    }
+
+    /// A policy step the policy does not answer (its node died): gait falls back as the
+    /// deployed one does ([`GaitNode::fall_back`]), and the chain runs to the next step.
+    pub fn step_unanswered(&mut self) -> Result<(StepState, Option<Termination>), EnvError> {
+        self.gait.fall_back();
+        self.run_to_next_step()
+    }
+
+    fn run_to_next_step(&mut self) -> Result<(StepState, Option<Termination>), EnvError> {
         loop {
             let gs = self.tick_once()?;
             if self.pd.mode() == Mode::Stand && self.hw().sim().base_position()[2] >= self.min_base_height_m {

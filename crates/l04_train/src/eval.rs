@@ -215,10 +215,20 @@ pub fn run_schedule(env: &mut L04Env, mut mlp: Option<&mut Mlp>, schedule: &[Seg
     Ok(figures)
 }
 
+/// What stops the walk in [`run_stop`].
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum StopCause {
+    /// `/l04/stand`: the policy steps on through the stop.
+    Stand,
+    /// The policy dies: no more answers (gait falls back, [`L04Env::step_unanswered`]), and
+    /// pd stops after `policy_timeout_s` as the deployed one does.
+    PolicyLost { policy_timeout_s: f64 },
+}
+
 /// What a stop did ([`run_stop`]).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct StopOutcome {
-    /// The gait phase when `/l04/stand` came.
+    /// The gait phase when `/l04/stand` came (or the policy died).
     pub phase: f64,
     /// From the request to pd standing (s; NaN if it fell first).
     pub stopped_after_s: f64,
@@ -227,23 +237,45 @@ pub struct StopOutcome {
     pub drift_m: f64,
 }
 
-/// Walks `command` for `stop_at_s`, then asks pd to stand (as `/l04/stand` does), lets the
-/// policy step through the stop and pd stand for `stand_s` more; nominal physics unless
+/// Walks `command` for `stop_at_s`, then stops (`cause`), lets the policy (if alive) step
+/// through the stop and pd stand for `stand_s` more; nominal physics unless
 /// [`L04Env::randomize`] or [`L04Env::set_pushes`] said otherwise.
-pub fn run_stop(env: &mut L04Env, mlp: &mut Mlp, command: [f64; 3], stop_at_s: f64, stand_s: f64, seed: u64) -> Result<StopOutcome, TrainError> {
+pub fn run_stop(
+    env: &mut L04Env,
+    mlp: &mut Mlp,
+    command: [f64; 3],
+    cause: StopCause,
+    stop_at_s: f64,
+    stand_s: f64,
+    seed: u64,
+) -> Result<StopOutcome, TrainError> {
     let mut obs: Vec<f32> = env.reset(seed, command)?.iter().map(|&v| v as f32).collect();
     let mut out = [0.0f32; ACTION_SIZE];
     let mut requested: Option<(f64, f64, [f64; 2])> = None;
+    let (mut policy_alive, mut stand_requested) = (true, false);
     let mut stopped_at = None;
     loop {
         if requested.is_none() && env.time_s() >= stop_at_s {
-            let phase = env.phase().unwrap_or(f64::NAN);
-            env.request_stand().map_err(|e| TrainError::Config(format!("stand refused: {e}")))?;
-            requested = Some((env.time_s(), phase, env.base_xy()));
+            requested = Some((env.time_s(), env.phase().unwrap_or(f64::NAN), env.base_xy()));
+            policy_alive = cause == StopCause::Stand;
         }
-        mlp.run(&obs, &mut out)?;
-        let raw: [f64; ACTION_SIZE] = std::array::from_fn(|k| f64::from(out[k]));
-        match env.step(&raw)?.1 {
+        let stand_due = match (cause, requested) {
+            (StopCause::Stand, Some(_)) => true,
+            (StopCause::PolicyLost { policy_timeout_s }, Some((t, ..))) => env.time_s() - t >= policy_timeout_s,
+            _ => false,
+        };
+        if stand_due && !stand_requested {
+            env.request_stand().map_err(|e| TrainError::Config(format!("stand refused: {e}")))?;
+            stand_requested = true;
+        }
+        let step = if policy_alive {
+            mlp.run(&obs, &mut out)?;
+            let raw: [f64; ACTION_SIZE] = std::array::from_fn(|k| f64::from(out[k]));
+            env.step(&raw)?
+        } else {
+            env.step_unanswered()?
+        };
+        match step.1 {
             Some(Termination::Fall) => break,
             Some(Termination::Stood) => {
                 stopped_at = Some(env.time_s());

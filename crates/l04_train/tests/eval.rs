@@ -38,7 +38,7 @@ fn a_schedule_walks_each_command_in_turn_in_one_episode() {
 
 #[test]
 fn a_stand_at_any_phase_stepping_in_place_or_walking_stops_and_stands_without_a_fall() {
-    use l04_train::eval::run_stop;
+    use l04_train::eval::{StopCause, run_stop};
     let bytes = std::fs::read(root().join("models/policy.onnx")).unwrap();
     let mut mlp = l04_policy::Mlp::from_bytes(&bytes).unwrap();
     let mut env = l04_train::env::L04Env::new(&root().join("params"), &root().join("models/l04.xml")).unwrap();
@@ -46,7 +46,7 @@ fn a_stand_at_any_phase_stepping_in_place_or_walking_stops_and_stands_without_a_
     let mut bins = std::collections::BTreeSet::new();
     for command in [[0.0; 3], [0.3, 0.0, 0.0]] {
         for k in 0..8 {
-            let s = run_stop(&mut env, &mut mlp, command, 3.0 + period * k as f64 / 8.0, 2.5, 1).unwrap();
+            let s = run_stop(&mut env, &mut mlp, command, StopCause::Stand, 3.0 + period * k as f64 / 8.0, 2.5, 1).unwrap();
             assert!(!s.fell, "{command:?}, stop {k}: {s:?}");
             assert!(s.stopped_after_s < 3.0, "{command:?}, stop {k}: the gait took {} s to stand", s.stopped_after_s);
             bins.insert((s.phase * 8.0).floor() as usize);

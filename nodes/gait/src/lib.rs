@@ -30,6 +30,9 @@ pub struct GaitNodeParams {
     /// A stop steps on this long before the feet come down (the policy node winds the command
     /// down meanwhile, and the body's momentum dies in stepping in place), s.
     pub stop_settle_s: f64,
+    /// Without a policy answering, the feet take the prior's stride at this multiple of the
+    /// command the policy last tracked ([`GaitNode::fall_back`]).
+    pub fallback_stride_scale: f64,
     /// SCHED_FIFO, CPU affinity, mlockall of the loop thread (default: none).
     #[serde(default)]
     pub realtime: l04_ros::RealtimeParams,
@@ -42,6 +45,8 @@ impl l04_params::NodeParams for GaitNodeParams {
         p.require(self.action_wait_s <= 1.0, "action_wait_s", "above 1 s a silent policy would stall every tick that long");
         p.non_negative("stop_settle_s", self.stop_settle_s);
         p.require(self.stop_settle_s <= 10.0, "stop_settle_s", "above 10 s a stop would not be one");
+        p.non_negative("fallback_stride_scale", self.fallback_stride_scale);
+        p.require(self.fallback_stride_scale <= 4.0, "fallback_stride_scale", "above 4 the stride outgrows the workspace at the commands the policy takes");
         p.require(self.walk_start_delay_ticks <= 100_000, "walk_start_delay_ticks", "above 100 s the walk would never seem to start");
         p.0
     }
@@ -64,8 +69,14 @@ pub struct GaitNode {
     residual: [f64; 6],
     /// The policy step the applied residual answers (None: feedforward only).
     residual_tick: Option<u64>,
-    /// The last policy step: its tick and feedforward placement (an action re-solves it).
-    last_step: Option<(u64, [f64; 6])>,
+    /// The last policy step: its tick, phase and feedforward placement (an action re-solves it).
+    last_step: Option<(u64, f64, [f64; 6])>,
+    /// The velocity command the last applied action tracked (PolicyAction's `command`): the
+    /// stride of the fallback without a policy ([`fall_back`](Self::fall_back)).
+    tracked_command: [f64; 3],
+    /// Each foot's lateral lever for the stride (robot.yaml's geometry).
+    foot_lever_m: f64,
+    fallback_stride_scale: f64,
     decimation: u64,
     start_delay: u64,
     rng: SeededRng,
@@ -107,6 +118,9 @@ impl GaitNode {
             residual: [0.0; 6],
             residual_tick: None,
             last_step: None,
+            tracked_command: [0.0; 3],
+            foot_lever_m: robot.leg_model().geometry().foot_lateral_offset_m(),
+            fallback_stride_scale: cfg.fallback_stride_scale,
             decimation: u64::from(params.gait.decimation),
             start_delay: cfg.walk_start_delay_ticks,
             rng: SeededRng::new(cfg.seed),
@@ -188,7 +202,7 @@ impl GaitNode {
     /// stays until the next step. Returns false (nothing applied) for an action that does not
     /// answer the latest step (late, or for a step this gait never had) or is not finite.
     pub fn apply_action(&mut self, gait_tick: u64, residual: [f64; 6]) -> bool {
-        let Some((tick, ff)) = self.last_step else { return false };
+        let Some((tick, _, ff)) = self.last_step else { return false };
         // Standing, the policy (trained stepping) has no say: the stance holds.
         if tick != gait_tick || !residual.iter().all(|v| v.is_finite()) || !self.walking {
             return false;
@@ -199,12 +213,32 @@ impl GaitNode {
         true
     }
 
-    /// Drops the residual (the policy did not answer the latest step): the held target is
-    /// re-solved from that step's feedforward alone.
-    pub fn clear_residual(&mut self) {
+    /// The command the policy tracked with its last applied action (PolicyAction's
+    /// `command`); non-finite values are ignored.
+    pub fn set_tracked_command(&mut self, command: [f64; 3]) {
+        if command.iter().all(|v| v.is_finite()) {
+            self.tracked_command = command;
+        }
+    }
+
+    /// The policy did not answer the latest step: its feedback goes, and the held target is
+    /// re-solved from that step's feedforward plus the prior's stride (`stride_at`, as the
+    /// policy node adds it) at `fallback_stride_scale` times the command the policy last
+    /// tracked. Without a stride the feet snap under a body still moving at that speed (a
+    /// policy killed at 0.3 m/s: 0 of 16 stops held); at the tracked speed's own stride too
+    /// (0/16); twice it lands the last step about where the body can be caught (11/16;
+    /// benchmark `--only "policy lost"`, docs/log). Zero at a zero command or with no stride
+    /// in the prior.
+    pub fn fall_back(&mut self) {
         self.residual = [0.0; 6];
         self.residual_tick = None;
-        if let Some((_, ff)) = self.last_step {
+        if let Some((_, phase, ff)) = self.last_step {
+            if self.walking {
+                let [vx, _, wz] = self.tracked_command.map(|v| v * self.fallback_stride_scale);
+                let stride = self.params.feedforward().stride_at(phase, vx, wz, self.foot_lever_m);
+                self.residual[0] = stride.left;
+                self.residual[1] = stride.right;
+            }
             self.solve(&ff);
         }
     }
@@ -214,7 +248,7 @@ impl GaitNode {
     /// refuses), so nothing is waited for (a lockstep runtime waiting each step would fall
     /// behind the hardware and leave pd stale targets at the walk).
     pub fn awaiting_action(&self) -> Option<u64> {
-        self.last_step.map(|(t, _)| t).filter(|t| self.walking && self.residual_tick != Some(*t))
+        self.last_step.map(|(t, _, _)| t).filter(|t| self.walking && self.residual_tick != Some(*t))
     }
 
     pub fn walking(&self) -> bool {
@@ -280,7 +314,7 @@ impl GaitNode {
         }
         let (applied, applied_tick) = (self.residual, self.residual_tick.unwrap_or(0));
         // Until the policy answers this step, the last residual is held on the new feedforward.
-        self.last_step = Some((tick, ff));
+        self.last_step = Some((tick, sample.phase, ff));
         self.solve(&ff);
         GaitState {
             header: l04_msgs::std_msgs::Header { stamp: l04_ros::stamp(stamp_s), frame_id: String::new() },

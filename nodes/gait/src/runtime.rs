@@ -63,6 +63,7 @@ impl GaitRuntime {
         }
         for a in self.action_sub.messages() {
             if self.gait.apply_action(a.gait_tick, a.action) {
+                self.gait.set_tracked_command(a.command);
                 self.actions.applied += 1;
             } else {
                 self.actions.dropped += 1;
@@ -86,9 +87,9 @@ impl GaitRuntime {
             }
             if self.gait.awaiting_action().is_some() {
                 // No answer in time (stale sensors, a non-finite step, a dead policy):
-                // feedforward only until the policy answers again.
+                // the prior (with its stride) until the policy answers again.
                 self.actions.missing += 1;
-                self.gait.clear_residual();
+                self.gait.fall_back();
             }
         }
         let stamp_s = state.header.stamp.as_secs_f64();

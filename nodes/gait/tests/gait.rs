@@ -11,8 +11,12 @@ fn params() -> Params {
     Params::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("../../params")).unwrap()
 }
 
+fn cfg() -> GaitNodeParams {
+    GaitNodeParams { seed: 1, walk_start_delay_ticks: 25, expect_policy: false, action_wait_s: 0.0, stop_settle_s: 1.5, fallback_stride_scale: 1.0, realtime: Default::default() }
+}
+
 fn node(p: &Params) -> GaitNode {
-    GaitNode::new(p, &GaitNodeParams { seed: 1, walk_start_delay_ticks: 25, expect_policy: false, action_wait_s: 0.0, stop_settle_s: 1.5, realtime: Default::default() })
+    GaitNode::new(p, &cfg())
 }
 
 fn mode(code: u8, tick: u64) -> ControlMode {
@@ -95,8 +99,9 @@ fn an_action_applies_to_the_step_it_answers_and_leaving_walk_resets_to_the_stanc
     assert!((legs.left.foot_m[0] - 0.05).abs() < 1e-6, "left foot x {}", legs.left.foot_m[0]);
     assert!(legs.right.foot_m[0].abs() < 1e-6);
     assert!(!g.apply_action(t0, [0.0; 6]), "late: step {t0} is long past");
-    // The policy goes silent: feedforward only — the left foot comes back under the hip.
-    g.clear_residual();
+    // The policy goes silent: feedforward only (no prior here, so no stride) — the left foot
+    // comes back under the hip.
+    g.fall_back();
     for tick in t0 + 3000..t0 + 6000 {
         g.on_tick(tick, tick as f64 * 1e-3, &mut targets);
     }
@@ -153,7 +158,7 @@ fn the_reset_rule_starts_with_the_foot_the_command_moves_or_turns_to() {
     assert_eq!(first_lift(&mut g, &p, [f64::NAN, 0.0, 0.0]), Right, "NaN command kept the last one");
     // The trainer's rule draws both feet.
     let draws: Vec<_> = (0..16).map(|seed| {
-        let mut g = GaitNode::new(&p, &GaitNodeParams { seed, walk_start_delay_ticks: 25, expect_policy: false, action_wait_s: 0.0, stop_settle_s: 1.5, realtime: Default::default() })
+        let mut g = GaitNode::new(&p, &GaitNodeParams { seed, ..cfg() })
             .with_first_swing(l04_math::FirstSwing::Random);
         first_lift(&mut g, &p, [0.0, 0.0, 0.4])
     }).collect();
@@ -185,7 +190,7 @@ fn a_stop_steps_on_for_the_settle_then_stands_at_double_support_and_drops_the_re
     run(&mut g, &mut clock, 100, true);
     assert!(g.walking());
     // Without a policy answering, a stop does not wait for the settle.
-    g.clear_residual();
+    g.fall_back();
     g.on_mode(&mode(ControlMode::STOPPING, clock.0));
     let s = run(&mut g, &mut clock, 400, false);
     assert_eq!(s.mode, GaitState::STANDING, "no policy: down at the next double support");
@@ -218,5 +223,40 @@ impl Ticks {
             self.0 += 1;
         }
         last.expect("a policy step")
+    }
+}
+
+#[test]
+fn without_a_policy_the_feet_take_the_stride_of_a_multiple_of_the_command_it_tracked() {
+    // A policy dying at 0.3 m/s must not pull the feet under a body still moving at that speed.
+    let p = params();
+    let ff = *p.gait.feedforward();
+    assert!(ff.stride_gain > 0.0, "gait.yaml's prior has no stride: nothing to test");
+    let lever = p.robot.leg_model().geometry().foot_lateral_offset_m();
+    let scale = 2.0;
+    for vx in [0.0, 0.3] {
+        let mut g = GaitNode::new(&p, &GaitNodeParams { fallback_stride_scale: scale, ..cfg() });
+        let mut targets = JointTargets::default();
+        g.on_mode(&mode(ControlMode::WALK, 0));
+        let (mut answered, mut reach) = (false, 0.0f64);
+        for tick in 0..3000u64 {
+            let Some(s) = g.on_tick(tick, tick as f64 * 1e-3, &mut targets).filter(|s| s.mode == GaitState::STEPPING) else { continue };
+            if answered {
+                g.fall_back();
+            } else {
+                // One answer, then silence.
+                assert!(g.apply_action(s.tick, [0.0; 6]));
+                g.set_tracked_command([vx, 0.0, 0.0]);
+                answered = true;
+                continue;
+            }
+            let legs = p.robot.leg_model().forward(&g.commanded());
+            let stride = ff.stride_at(s.phase, scale * vx, 0.0, lever);
+            for (side, foot) in [(stride.left, legs.left.foot_m[0] - s.feedforward[0]), (stride.right, legs.right.foot_m[0] - s.feedforward[1])] {
+                assert!((foot - side).abs() < 1e-6, "vx {vx}, phase {:.3}: foot {foot:+.4} m from the feedforward, stride {side:+.4}", s.phase);
+            }
+            reach = reach.max(stride.left.abs());
+        }
+        assert!(if vx == 0.0 { reach == 0.0 } else { reach > 0.08 }, "vx {vx}: stride reach {reach}");
     }
 }
