@@ -45,9 +45,13 @@ fn run_until_exit(suite: &mut Suite, probe: &mut Probe, name: &str, timeout: Dur
     });
 }
 
+/// The publisher's rate over sim time: one over the median stamp interval, so a sample the
+/// probe lost (Zenoh on a loaded machine dropped ~5 of 840 gait states once) does not read as
+/// a slower publisher; delivery is asserted apart, by counts.
 fn rate_hz(stamps: &[f64]) -> f64 {
-    let span = stamps.last().unwrap() - stamps.first().unwrap();
-    (stamps.len() - 1) as f64 / span
+    let mut intervals: Vec<f64> = stamps.windows(2).map(|w| w[1] - w[0]).filter(|d| *d > 0.0).collect();
+    intervals.sort_by(f64::total_cmp);
+    1.0 / intervals[intervals.len() / 2]
 }
 
 #[test]
@@ -98,10 +102,11 @@ fn damping_then_stand_holds_20_s_with_every_topic_at_rate() {
     let gs_stamps: Vec<f64> = gs.iter().map(|m| m.header.stamp.as_secs_f64()).collect();
     let odom_stamps: Vec<f64> = odom.iter().map(t).collect();
     let (js_hz, gs_hz, odom_hz) = (rate_hz(&js_stamps), rate_hz(&gs_stamps), rate_hz(&odom_stamps));
-    println!("rates over sim time: joint_states {js_hz:.1} Hz ({} msgs), gait/state {gs_hz:.2} Hz, sim/odom {odom_hz:.1} Hz", js.len());
+    println!("rates over sim time: joint_states {js_hz:.1} Hz ({} msgs), gait/state {gs_hz:.2} Hz ({} msgs), sim/odom {odom_hz:.1} Hz", js.len(), gs.len());
     assert!(js.len() >= 20_900, "joint_states: {} of 21000 received", js.len());
     assert!((js_hz - 1000.0).abs() < 1.0, "{js_hz}");
     assert!((gs_hz - 40.0).abs() < 0.1, "{gs_hz}");
+    assert!(gs.len() >= 830, "gait/state: {} of 840 received", gs.len());
     assert!((odom_hz - 100.0).abs() < 0.5, "{odom_hz}");
     for node in ["fake_hw", "bridge", "gait", "pd"] {
         let status = format!("{node}: loop");
