@@ -12,7 +12,7 @@
 
 use std::collections::{BTreeMap, HashMap};
 use std::fs::{self, File};
-use std::io::{self, BufWriter, Read};
+use std::io::{self, BufWriter, Read, Seek, SeekFrom};
 use std::path::{Path, PathBuf};
 
 use mcap::records::{MessageHeader, Record};
@@ -146,9 +146,11 @@ fn check_file(path: &Path) -> Result<Scanned> {
     if magic.as_slice() != &mcap::MAGIC[..magic.len()] {
         return Ok(Scanned::Skipped("does not start with the MCAP magic".into()));
     }
-    // Without statistics the counts would need a scan anyway: such a file is rewritten.
+    // Without statistics the counts would need a scan anyway: such a file is rewritten; so is
+    // one with a chunk that does not decode (the summary cannot vouch for its messages).
     if let Some(summary) = storage::read_summary(path, &mut file)?
         && let Some(stats) = &summary.stats
+        && chunks_decode(path, &mut file, &summary)?
     {
         let mut content = FileContent { path: path.to_owned(), ..FileContent::default() };
         for (&id, channel) in &summary.channels {
@@ -165,6 +167,30 @@ fn check_file(path: &Path) -> Result<Scanned> {
     }
     let (content, rewrite) = scan_and_rewrite(path)?;
     Ok(Scanned::Rewrite(content, Box::new(rewrite)))
+}
+
+/// Every chunk the summary indexes decodes, CRC included.
+fn chunks_decode(path: &Path, file: &mut File, summary: &mcap::Summary) -> Result<bool> {
+    let size = file.metadata().at(path)?.len();
+    for index in &summary.chunk_indexes {
+        let Some(len) = index.chunk_start_offset.checked_add(index.chunk_length).filter(|end| *end <= size).map(|_| index.chunk_length) else {
+            return Ok(false);
+        };
+        let mut record = vec![0u8; usize::try_from(len).unwrap_or(0)];
+        file.seek(SeekFrom::Start(index.chunk_start_offset)).at(path)?;
+        file.read_exact(&mut record).at(path)?;
+        let (Some((&opcode, rest)), true) = (record.split_first(), record.len() >= 9) else { return Ok(false) };
+        let body = &rest[8..];
+        let header = match mcap::parse_record(opcode, body) {
+            Ok(Record::Chunk { header, .. }) => header,
+            _ => return Ok(false),
+        };
+        if chunk_records(body, usize::try_from(header.uncompressed_size).unwrap_or(usize::MAX)).is_err() {
+            tracing::warn!(file = %path.display(), at = index.chunk_start_offset, "repair: a chunk does not decode: rescanning the file");
+            return Ok(false);
+        }
+    }
+    Ok(true)
 }
 
 /// A repaired copy being written next to the original.

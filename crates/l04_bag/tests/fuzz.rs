@@ -109,6 +109,17 @@ fn corrupted_bags_give_errors_or_repairs_never_a_panic() {
     assert!(failures.is_empty(), "{} of 180 cases:\n{}", failures.len(), failures.join("\n"));
 }
 
+/// Top-level records of an MCAP file: (opcode, offset of the body, body length).
+fn records(bytes: &[u8]) -> Vec<(u8, usize, usize)> {
+    let (mut at, mut out) = (mcap::MAGIC.len(), Vec::new());
+    while at + 9 <= bytes.len() && out.last().is_none_or(|r: &(u8, usize, usize)| r.0 != 0x02) {
+        let len = u64::from_le_bytes(bytes[at + 1..at + 9].try_into().unwrap()) as usize;
+        out.push((bytes[at], at + 9, len));
+        at += 9 + len;
+    }
+    out
+}
+
 /// An MCAP record: opcode, length, body.
 fn record(opcode: u8, body: &[u8]) -> Vec<u8> {
     let mut out = vec![opcode];
@@ -165,4 +176,22 @@ fn a_flipped_bit_in_the_statistics_is_caught_by_the_summary_crc() {
     let report = repair(&dir).unwrap();
     assert!(matches!(report.files[0].outcome, RepairOutcome::Rewritten { .. }), "{:?}", report.files);
     assert_eq!(report.message_count(), written);
+}
+
+#[test]
+fn a_damaged_chunk_in_a_finished_bag_is_repaired_not_called_intact() {
+    let tmp = tempfile::tempdir().unwrap();
+    let (mut bytes, written) = recorded(&tmp.path().join("source"), Compression::Zstd);
+    // The last chunk: the first holds the channel records, without which nothing is typed.
+    let (_, body, len) = records(&bytes).into_iter().filter(|r| r.0 == 0x06).last().expect("a chunk");
+    bytes[body + len / 2] ^= 0x10; // inside its compressed records
+    let dir = tmp.path().join("damaged");
+    fs::create_dir(&dir).unwrap();
+    fs::write(dir.join("damaged_0.mcap"), &bytes).unwrap();
+    let report = repair(&dir).unwrap();
+    assert!(matches!(report.files[0].outcome, RepairOutcome::Rewritten { chunks_dropped: 1, .. }), "{:?}", report.files);
+    assert!(report.message_count() < written && report.message_count() > 0, "{} of {written}", report.message_count());
+    // What repair wrote reads whole.
+    let read = BagReader::open(&dir).unwrap().messages().unwrap().filter(|m| m.is_ok()).count() as u64;
+    assert_eq!(read, report.message_count());
 }
