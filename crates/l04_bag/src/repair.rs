@@ -12,7 +12,7 @@
 
 use std::collections::{BTreeMap, HashMap};
 use std::fs::{self, File};
-use std::io::{self, BufWriter, Read, Seek, SeekFrom};
+use std::io::{self, BufWriter, Read};
 use std::path::{Path, PathBuf};
 
 use mcap::records::{MessageHeader, Record};
@@ -171,14 +171,8 @@ fn check_file(path: &Path) -> Result<Scanned> {
 
 /// Every chunk the summary indexes decodes, CRC included.
 fn chunks_decode(path: &Path, file: &mut File, summary: &mcap::Summary) -> Result<bool> {
-    let size = file.metadata().at(path)?.len();
     for index in &summary.chunk_indexes {
-        let Some(len) = index.chunk_start_offset.checked_add(index.chunk_length).filter(|end| *end <= size).map(|_| index.chunk_length) else {
-            return Ok(false);
-        };
-        let mut record = vec![0u8; usize::try_from(len).unwrap_or(0)];
-        file.seek(SeekFrom::Start(index.chunk_start_offset)).at(path)?;
-        file.read_exact(&mut record).at(path)?;
+        let Some(record) = storage::read_span(path, file, index.chunk_start_offset, index.chunk_length)? else { return Ok(false) };
         let (Some((&opcode, rest)), true) = (record.split_first(), record.len() >= 9) else { return Ok(false) };
         let body = &rest[8..];
         let header = match mcap::parse_record(opcode, body) {

@@ -77,17 +77,23 @@ fn summary_crc_matches(path: &Path, file: &mut File, size: u64) -> Result<bool> 
     Ok(hasher.finalize() == saved)
 }
 
+/// `len` bytes at `offset`, or None when the span (an index's, read from the file) reaches
+/// past the file's end: a damaged length is refused, never allocated.
+pub(crate) fn read_span(path: &Path, file: &mut File, offset: u64, len: u64) -> Result<Option<Vec<u8>>> {
+    let size = file.metadata().at(path)?.len();
+    if offset.checked_add(len).is_none_or(|end| end > size) {
+        return Ok(None);
+    }
+    let mut buf = vec![0; usize::try_from(len).unwrap_or(0)];
+    file.seek(SeekFrom::Start(offset)).at(path)?;
+    file.read_exact(&mut buf).at(path)?;
+    Ok(Some(buf))
+}
+
 /// The `serialized_metadata` of the last `rosbag2` record the summary indexes.
 pub(crate) fn rosbag2_metadata(path: &Path, file: &mut File, summary: &mcap::Summary) -> Result<Option<String>> {
     let Some(index) = summary.metadata_indexes.iter().rev().find(|m| m.name == ROSBAG2_RECORD) else { return Ok(None) };
-    // Bounded by the file: a damaged length must not be allocated.
-    let size = file.metadata().at(path)?.len();
-    if index.offset.checked_add(index.length).is_none_or(|end| end > size) {
-        return Ok(None);
-    }
-    let mut buf = vec![0; usize::try_from(index.length).unwrap_or(0)];
-    file.seek(SeekFrom::Start(index.offset)).at(path)?;
-    file.read_exact(&mut buf).at(path)?;
+    let Some(buf) = read_span(path, file, index.offset, index.length)? else { return Ok(None) };
     // The index covers the whole record: opcode and length, then the body.
     let parsed = match buf.split_first() {
         Some((&op, rest)) if rest.len() >= 8 => mcap::parse_record(op, &rest[8..]),
