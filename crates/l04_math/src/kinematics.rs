@@ -458,6 +458,43 @@ impl VirtualLegModel {
         }
     }
 
+    /// The lateral distance between the two foot points with both feet on flat ground, the
+    /// legs straight below their pitch axes (θ = 0), at hip roll φ and body roll ρ (about x,
+    /// world frame): the right leg at `right_length_m`, the left leg's length solved so both
+    /// feet touch the same plane. `None` when either leg would leave its length band.
+    ///
+    /// Why it matters: the split pairs keep the legs parallel (one roll, one yaw for both),
+    /// so a foot can only land at this distance from the other one, and walking sideways
+    /// without slip is the change of this width from one touch-down to the next.
+    pub fn ground_stance_width_m(&self, hip_roll_rad: f64, body_roll_rad: f64, right_length_m: f64) -> Option<f64> {
+        let (s, c) = body_roll_rad.sin_cos();
+        let foot = |side, length| {
+            let v = self.foot_flu_from_o(side, 0.0, hip_roll_rad, 0.0, length);
+            Vector3::new(v.x, c * v.y - s * v.z, s * v.y + c * v.z)
+        };
+        let right = foot(Side::Right, right_length_m);
+        // A foot's height is linear in its leg's length (the leg is a straight ray from C).
+        let (l0, l1) = (right_length_m, right_length_m + 0.1);
+        let (z0, z1) = (foot(Side::Left, l0).z, foot(Side::Left, l1).z);
+        let left_length = l0 + (right.z - z0) * (l1 - l0) / (z1 - z0);
+        let band = self.length_band(0.0);
+        (band.contains(left_length) && band.contains(right_length_m)).then(|| foot(Side::Left, left_length).y - right.y)
+    }
+
+    /// The smallest and largest [`Self::ground_stance_width_m`] over the hip roll's limits
+    /// and body roll within ±`body_roll_max_rad` (`steps` grid points per axis), the right
+    /// leg at the middle of its length band. `None` if no grid point stands.
+    pub fn ground_stance_width_range_m(&self, body_roll_max_rad: f64, steps: usize) -> Option<Interval> {
+        let steps = steps.max(2);
+        let at = |iv: Interval, k: usize| iv.min + iv.width() * k as f64 / (steps - 1) as f64;
+        let (roll, body) = (self.limits.hip_roll_rad, Interval::symmetric(body_roll_max_rad.abs()));
+        let length = self.length_band(0.0).mid();
+        let widths = (0..steps * steps).filter_map(|k| self.ground_stance_width_m(at(roll, k / steps), at(body, k % steps), length));
+        widths.fold(None, |range: Option<Interval>, w| {
+            Some(range.map_or(Interval::new(w, w), |r| Interval::new(r.min.min(w), r.max.max(w))))
+        })
+    }
+
     /// Inverse kinematics with a flat foot; see the module docs for the derivation.
     /// Never returns joints outside the limits; never panics or yields NaN.
     pub fn inverse(&self, target: &FootPlacement) -> Result<IkSolution, IkError> {

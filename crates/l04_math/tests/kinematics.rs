@@ -131,3 +131,32 @@ fn non_finite_targets_are_refused() {
     let target = FootPlacement { yaw_rad: f64::INFINITY, ..Default::default() };
     assert!(m.inverse(&target).is_err());
 }
+
+/// Derived by hand from the chain (module docs): with both feet on flat ground the legs are
+/// parallel at world roll β = φ + ρ, and their lateral distance is (2a·cos φ + 2c) / cos β
+/// whatever the leg lengths: no gait can change it by more than the roll range allows.
+#[test]
+fn the_feet_land_at_a_width_the_hip_roll_barely_changes() {
+    let m = model();
+    let g = *m.geometry();
+    let length = 0.55;
+    for phi in [-0.3, -0.1, 0.0, 0.2, 0.3] {
+        for rho in [-0.15, 0.0, 0.05, 0.15] {
+            let width = m.ground_stance_width_m(phi, rho, length).expect("both legs reach the ground");
+            let expected = (2.0 * g.hip_a_m * f64::cos(phi) + 2.0 * g.hip_c_m) / f64::cos(phi + rho);
+            assert!((width - expected).abs() < 1e-12, "φ {phi}, ρ {rho}: {width} vs {expected}");
+        }
+    }
+    assert!((m.ground_stance_width_m(0.0, 0.0, length).unwrap() - 2.0 * g.foot_lateral_offset_m()).abs() < 1e-12);
+    // A body roll the other leg cannot follow (beyond its length band) stands nowhere.
+    assert_eq!(m.ground_stance_width_m(0.3, 1.2, length), None);
+    let range = m.ground_stance_width_range_m(0.15, 31).expect("the stance stands");
+    let grid = |half: f64, k: usize| -half + 2.0 * half * k as f64 / 30.0;
+    let widths: Vec<f64> = (0..31 * 31)
+        .map(|k| (grid(0.3, k / 31), grid(0.15, k % 31)))
+        .map(|(phi, rho)| (2.0 * g.hip_a_m * phi.cos() + 2.0 * g.hip_c_m) / (phi + rho).cos())
+        .collect();
+    let (min, max) = widths.iter().fold((f64::MAX, f64::MIN), |(lo, hi), &w| (lo.min(w), hi.max(w)));
+    assert!((range.min - min).abs() < 1e-12 && (range.max - max).abs() < 1e-12, "{range:?} vs [{min}, {max}]");
+    println!("stance width on flat ground over roll ±0.3, body roll ±0.15: {:.4}..{:.4} m", range.min, range.max);
+}

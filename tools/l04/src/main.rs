@@ -39,6 +39,9 @@ enum Command {
     Ik(IkArgs),
     /// One or more gait periods of feedforward targets and their IK joints, CSV on stdout.
     Gait(GaitArgs),
+    /// What the mechanism lets the feet do without slipping: stance width on flat ground,
+    /// the sideways speed it allows, the turn the shared hip yaw allows.
+    Reach(ReachArgs),
     /// Write the MJCF model generated from robot.yaml (or check the committed one).
     GenModel(GenModelArgs),
     /// Ask the running suite's pd node for a mode (calls /l04/<mode>, std_srvs/Trigger).
@@ -121,6 +124,13 @@ struct GaitArgs {
     first: Option<FirstFoot>,
 }
 
+#[derive(Args)]
+struct ReachArgs {
+    /// Largest body roll to consider (rad; pd calls a tilt of 0.6 rad a fall)
+    #[arg(long, default_value_t = 0.2)]
+    body_roll_max: f64,
+}
+
 #[derive(Clone, Copy, clap::ValueEnum)]
 enum FirstFoot {
     Left,
@@ -149,6 +159,8 @@ enum CliError {
     Io { path: PathBuf, source: std::io::Error },
     #[error("{0} is out of date: run `l04 gen-model` and commit the result")]
     ModelOutOfDate(PathBuf),
+    #[error("no stance stands with a body roll within ±{0} rad (the legs cannot both reach the ground)")]
+    NoStance(f64),
     #[error("--rate must be finite and > 0, got {0}")]
     Rate(f64),
     #[error("writing to stdout: {0}")]
@@ -224,6 +236,7 @@ fn run(cli: Cli) -> Result<(), CliError> {
         Command::Fk(args) => fk(&params, args),
         Command::Ik(args) => ik(&params, args),
         Command::Gait(args) => gait(&params, args),
+        Command::Reach(args) => reach(&params, args),
         Command::GenModel(args) => gen_model(&params, args),
         Command::Policy(command) => Ok(policy::run(&params, &dir, command)?),
         Command::Preflight(args) => Ok(preflight::run(&params, &dir, args)?),
@@ -283,6 +296,33 @@ fn fk(params: &Params, args: FkArgs) -> Result<(), CliError> {
         "right": legs.right,
         "placement": model.forward_placement(&joints),
     }))
+}
+
+/// The split pairs give both legs one roll and one yaw: the legs stay parallel, so a foot
+/// lands at a width from the other that only the roll changes (second order), and both feet
+/// always point the same way.
+fn reach(params: &Params, args: ReachArgs) -> Result<(), CliError> {
+    let model = params.robot.leg_model();
+    let limits = model.limits();
+    let width = model.ground_stance_width_range_m(args.body_roll_max, 61).ok_or(CliError::NoStance(args.body_roll_max))?;
+    let period_s = params.gait.feedforward().period_s;
+    // Walking sideways, one foot steps out to the widest stance, the other in to the narrowest: one width change per cycle.
+    let sideways_mps = width.width() / period_s;
+    println!(
+        "stance width on flat ground (hip roll {:+.2}..{:+.2} rad, body roll within ±{:.2} rad): {:.4}..{:.4} m, a change of {:.1} mm",
+        limits.hip_roll_rad.min,
+        limits.hip_roll_rad.max,
+        args.body_roll_max,
+        width.min,
+        width.max,
+        1e3 * width.width()
+    );
+    println!("sideways without slipping: at most {:.1} mm per {period_s} s gait cycle = {sideways_mps:.3} m/s", 1e3 * width.width());
+    println!(
+        "turning: both feet always point the same way (one hip yaw for both, {:+.2}..{:+.2} rad): the body turns that far over its feet; every sustained turn twists a loaded foot on the ground",
+        limits.hip_yaw_rad.min, limits.hip_yaw_rad.max
+    );
+    Ok(())
 }
 
 fn ik(params: &Params, args: IkArgs) -> Result<(), CliError> {
