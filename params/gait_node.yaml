@@ -10,3 +10,5 @@ gait:
                                 # the feet come down at double support (at once when no policy answers)
     fallback_stride_scale: 2.0  # no policy answering: the prior's stride at this multiple of the speed it last tracked
                                 # (policy killed at 0.3 m/s: 0/16 stops held at 0 or 1, 11/16 at 2, 1/16 at 3; docs/log)
+    fallback_fade_steps: 4      # and its last correction of the feet's x fades out over this many steps (0: dropped at
+                                # once; killed stepping in place 14/16 stops held, 16/16 at 4; docs/log/2026-12-19.md)

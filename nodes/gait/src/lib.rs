@@ -33,6 +33,11 @@ pub struct GaitNodeParams {
     /// Without a policy answering, the feet take the prior's stride at this multiple of the
     /// command the policy last tracked ([`GaitNode::fall_back`]).
     pub fallback_stride_scale: f64,
+    /// Without a policy answering, the policy's last correction of the feet's x (its action
+    /// less its stride) fades out linearly over this many policy steps instead of vanishing
+    /// at once (0: at once).
+    #[serde(default)]
+    pub fallback_fade_steps: u32,
     /// SCHED_FIFO, CPU affinity, mlockall of the loop thread (default: none).
     #[serde(default)]
     pub realtime: l04_ros::RealtimeParams,
@@ -47,6 +52,7 @@ impl l04_params::NodeParams for GaitNodeParams {
         p.require(self.stop_settle_s <= 10.0, "stop_settle_s", "above 10 s a stop would not be one");
         p.non_negative("fallback_stride_scale", self.fallback_stride_scale);
         p.require(self.fallback_stride_scale <= 4.0, "fallback_stride_scale", "above 4 the stride outgrows the workspace at the commands the policy takes");
+        p.require(self.fallback_fade_steps <= 40, "fallback_fade_steps", "above 40 (1 s at 40 Hz) the last step would carry a correction for a body long gone");
         p.require(self.walk_start_delay_ticks <= 100_000, "walk_start_delay_ticks", "above 100 s the walk would never seem to start");
         p.0
     }
@@ -77,6 +83,12 @@ pub struct GaitNode {
     /// Each foot's lateral lever for the stride (robot.yaml's geometry).
     foot_lever_m: f64,
     fallback_stride_scale: f64,
+    fallback_fade_steps: u32,
+    /// The policy's last correction of each foot's x (its action less its stride, at the
+    /// phase it answered) and the fallback steps it still fades over.
+    fading: ([f64; 2], u32),
+    /// The phase of the step the applied residual answers.
+    residual_phase: f64,
     decimation: u64,
     start_delay: u64,
     rng: SeededRng,
@@ -121,6 +133,9 @@ impl GaitNode {
             tracked_command: [0.0; 3],
             foot_lever_m: robot.leg_model().geometry().foot_lateral_offset_m(),
             fallback_stride_scale: cfg.fallback_stride_scale,
+            fallback_fade_steps: cfg.fallback_fade_steps,
+            fading: ([0.0; 2], 0),
+            residual_phase: 0.0,
             decimation: u64::from(params.gait.decimation),
             start_delay: cfg.walk_start_delay_ticks,
             rng: SeededRng::new(cfg.seed),
@@ -192,6 +207,7 @@ impl GaitNode {
         self.held = self.default_lower;
         self.residual = [0.0; 6];
         self.residual_tick = None;
+        self.fading = ([0.0; 2], 0);
         self.start_at = None;
         self.stop_at = None;
         self.walking = false;
@@ -202,13 +218,14 @@ impl GaitNode {
     /// stays until the next step. Returns false (nothing applied) for an action that does not
     /// answer the latest step (late, or for a step this gait never had) or is not finite.
     pub fn apply_action(&mut self, gait_tick: u64, residual: [f64; 6]) -> bool {
-        let Some((tick, _, ff)) = self.last_step else { return false };
+        let Some((tick, phase, ff)) = self.last_step else { return false };
         // Standing, the policy (trained stepping) has no say: the stance holds.
         if tick != gait_tick || !residual.iter().all(|v| v.is_finite()) || !self.walking {
             return false;
         }
         self.residual = residual;
         self.residual_tick = Some(gait_tick);
+        self.residual_phase = phase;
         self.solve(&ff);
         true
     }
@@ -228,16 +245,27 @@ impl GaitNode {
     /// policy killed at 0.3 m/s: 0 of 16 stops held); at the tracked speed's own stride too
     /// (0/16); twice it lands the last step about where the body can be caught (11/16;
     /// benchmark `--only "policy lost"`, docs/log). Zero at a zero command or with no stride
-    /// in the prior.
+    /// in the prior. The policy's last correction of the feet's x fades out over
+    /// `fallback_fade_steps` (dropped at once, the feet jumped: in place 14/16 held, faded
+    /// over 4 steps 16/16; its y, z and yaw corrections held or faded: worse, docs/log).
     pub fn fall_back(&mut self) {
+        let ff_params = *self.params.feedforward();
+        if self.residual_tick.is_some() {
+            let [vx, _, wz] = self.tracked_command;
+            let stride = ff_params.stride_at(self.residual_phase, vx, wz, self.foot_lever_m);
+            self.fading = ([self.residual[0] - stride.left, self.residual[1] - stride.right], self.fallback_fade_steps);
+        }
         self.residual = [0.0; 6];
         self.residual_tick = None;
         if let Some((_, phase, ff)) = self.last_step {
             if self.walking {
                 let [vx, _, wz] = self.tracked_command.map(|v| v * self.fallback_stride_scale);
-                let stride = self.params.feedforward().stride_at(phase, vx, wz, self.foot_lever_m);
-                self.residual[0] = stride.left;
-                self.residual[1] = stride.right;
+                let stride = ff_params.stride_at(phase, vx, wz, self.foot_lever_m);
+                let (correction, left) = &mut self.fading;
+                let share = if self.fallback_fade_steps == 0 { 0.0 } else { f64::from(*left) / f64::from(self.fallback_fade_steps) };
+                *left = left.saturating_sub(1);
+                self.residual[0] = stride.left + share * correction[0];
+                self.residual[1] = stride.right + share * correction[1];
             }
             self.solve(&ff);
         }

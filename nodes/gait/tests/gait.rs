@@ -12,7 +12,7 @@ fn params() -> Params {
 }
 
 fn cfg() -> GaitNodeParams {
-    GaitNodeParams { seed: 1, walk_start_delay_ticks: 25, expect_policy: false, action_wait_s: 0.0, stop_settle_s: 1.5, fallback_stride_scale: 1.0, realtime: Default::default() }
+    GaitNodeParams { seed: 1, walk_start_delay_ticks: 25, expect_policy: false, action_wait_s: 0.0, stop_settle_s: 1.5, fallback_stride_scale: 1.0, fallback_fade_steps: 0, realtime: Default::default() }
 }
 
 fn node(p: &Params) -> GaitNode {
@@ -259,4 +259,47 @@ fn without_a_policy_the_feet_take_the_stride_of_a_multiple_of_the_command_it_tra
         }
         assert!(if vx == 0.0 { reach == 0.0 } else { reach > 0.08 }, "vx {vx}: stride reach {reach}");
     }
+}
+
+#[test]
+fn without_a_policy_its_last_correction_of_the_feet_fades_out_and_the_rest_goes() {
+    // Dropped at once, the correction jumps the feet mid-swing; its y, z and yaw go at once.
+    let p = params();
+    let ff = *p.gait.feedforward();
+    let lever = p.robot.leg_model().geometry().foot_lateral_offset_m();
+    let (steps, scale, vx) = (4u32, 2.0, 0.2);
+    let correction = [0.02, -0.015];
+    let mut g = GaitNode::new(&p, &GaitNodeParams { fallback_stride_scale: scale, fallback_fade_steps: steps, ..cfg() });
+    let mut targets = JointTargets::default();
+    g.on_mode(&mode(ControlMode::WALK, 0));
+    let mut silent_steps = 0u32;
+    for tick in 0..3000u64 {
+        let Some(s) = g.on_tick(tick, tick as f64 * 1e-3, &mut targets).filter(|s| s.mode == GaitState::STEPPING) else { continue };
+        if silent_steps == 0 && s.phase < 0.05 {
+            // The action as the policy node sends it: its correction plus the command's stride.
+            let stride = ff.stride_at(s.phase, vx, 0.0, lever);
+            g.set_tracked_command([vx, 0.0, 0.0]);
+            assert!(g.apply_action(s.tick, [stride.left + correction[0], stride.right + correction[1], 0.01, 0.0, 0.0, 0.05]));
+            silent_steps = 1;
+            continue;
+        }
+        if silent_steps == 0 {
+            continue;
+        }
+        g.fall_back();
+        let share = f64::from(steps.saturating_sub(silent_steps - 1)) / f64::from(steps);
+        let stride = ff.stride_at(s.phase, scale * vx, 0.0, lever);
+        let placement = p.robot.leg_model().forward_placement(&g.commanded());
+        let expected = [stride.left + share * correction[0], stride.right + share * correction[1]];
+        for (k, want) in expected.iter().enumerate() {
+            let got = [placement.x_m.left, placement.x_m.right][k] - s.feedforward[k];
+            assert!((got - want).abs() < 1e-6, "silent step {silent_steps}, foot {k}: {got:+.5} m from the feedforward, expected {want:+.5}");
+        }
+        assert!((placement.y_m - s.feedforward[2]).abs() < 1e-6 && (placement.yaw_rad - s.feedforward[5]).abs() < 1e-9, "y and yaw corrections go at once");
+        silent_steps += 1;
+        if silent_steps > steps + 3 {
+            return;
+        }
+    }
+    panic!("the gait never stepped through the fade");
 }
