@@ -3,9 +3,8 @@
 # L04 — fake_hw (MuJoCo), bridge, gait, pd and the policy (models/policy.onnx) — as separate
 # processes over DDS (loopback only unless ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET). pd brings
 # the robot from damping to stand, then walk: the policy steps in place and answers /cmd_vel
-# (--cmd sends one; or `ros2 topic pub -r 10 /cmd_vel ...`, `l04 cmd-vel`). The committed
-# policy walks forward at ~78 % of the command and turns in place within ~5 % of ±0.4 rad/s
-# (docs/training.md).
+# (--cmd sends one; or `ros2 topic pub -r 10 /cmd_vel ...`, `l04 cmd-vel`). What the
+# committed policy walks, measured: docs/status.md.
 # `l04 watch` prints what it does. Ctrl-C or SIGTERM stops every node.
 #
 #   launch_scripts/sim.sh [--seconds S] [--cmd "VX VY WZ" | --cmd none] [--stand]
