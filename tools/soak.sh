@@ -4,21 +4,25 @@
 # state -> command latency, whether the robot stayed up, and the bag's size and loss.
 # A measurement, not a CI test (it takes as long as it runs); figures go to docs/status.md.
 #
-#   tools/soak.sh [--minutes M] [--composed] [--zenoh]
-#     --minutes M   length of the run (default 30)
+#   tools/soak.sh [--minutes M] [--lockstep] [--composed] [--zenoh]
+#     --minutes M   length of the run in sim time (default 30)
+#     --lockstep    each tick waits for the controllers (no deadline can be missed): for a
+#                   machine that cannot run the suite and the recorder in real time (on
+#                   2 cores the recorded suite misses a third of its ticks and falls, docs/status.md)
 #     --composed    bridge, gait and pd in one process (the chain), as on the robot
 #     --zenoh       over Zenoh instead of DDS
 # Output: $L04_LOG_DIR (default log/soak-DATE): sim.log, rss.csv, the bag, report.txt.
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 cd "$root"
-minutes=30 sim_args=()
+minutes=30 sim_args=() pacing=--realtime
 while [[ $# -gt 0 ]]; do
     case "$1" in
         --minutes) minutes="$2"; shift 2 ;;
+        --lockstep) pacing=--lockstep; shift ;;
         --composed) sim_args+=(--composed); shift ;;
         --zenoh) sim_args+=(--zenoh); shift ;;
-        -h|--help) sed -n '2,11p' "$0"; exit 0 ;;
+        -h|--help) sed -n '2,14p' "$0"; exit 0 ;;
         *) echo "unknown option $1 (see --help)" >&2; exit 2 ;;
     esac
 done
@@ -29,7 +33,7 @@ bin="$root/target/release"
 # Commands inside cmd_vel's limits, each held 20 s: walking, turning, stopping, backward.
 commands=("0.15 0 0" "0.3 0 0" "0 0 0" "0 0 0.3" "0.3 0 -0.3" "0 0 -0.3" "-0.15 0 0" "0.3 0 0.3" "0 0 0")
 
-"$root/launch_scripts/sim.sh" --realtime --record --seconds "$seconds" "${sim_args[@]}" >"$L04_LOG_DIR/sim.log" 2>&1 &
+"$root/launch_scripts/sim.sh" "$pacing" --record --seconds "$seconds" "${sim_args[@]}" >"$L04_LOG_DIR/sim.log" 2>&1 &
 sim_pid=$!
 stop() { kill -TERM "$sim_pid" 2>/dev/null || true; kill -TERM "${steer_pid:-}" 2>/dev/null || true; }
 trap stop EXIT
@@ -64,7 +68,7 @@ kill -TERM "$steer_pid" 2>/dev/null || true
 sleep 4 # the recorder closes its bag when sim.sh stops the nodes
 
 {
-    echo "soak: $minutes min real time, sim.sh exit $status, ${sim_args[*]:-separate nodes over DDS}"
+    echo "soak: $minutes sim min (${pacing#--}) in $(($(date +%s) - started)) s wall, sim.sh exit $status, ${sim_args[*]:-separate nodes over DDS}"
     # Memory: from the first sample after a minute (start-up and discovery) to the last.
     awk -F, -v warm="$((seconds > 120 ? 60 : 0))" -v names="$(IFS=,; echo "${nodes[*]}")" '
         NR == 1 { next }
