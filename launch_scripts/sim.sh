@@ -61,9 +61,11 @@ trap stop_nodes EXIT
 trap 'exit 130' INT TERM
 summary="$L04_LOG_DIR/fake_hw-summary.json"
 start_zenoh_router "$bin/l04" "$params"
-# Lockstep: the nodes may wait longer for each tick's inputs (the sim waits for them anyway).
-input_wait=0.0005
-[[ $pacing == lockstep ]] && input_wait=0.05
+# Lockstep: each node waits for its inputs, and each waits less than the node that waits for
+# it (policy 0.25 s < gait 0.5 s < pd 1 s < fake_hw 2 s), so a stall of a loaded machine slows
+# the sim down instead of changing what it does. Real time: below a tick.
+input_wait=0.0005 policy_input_wait=0.0005 action_wait=0.0009 lockstep_timeout=1.0
+[[ $pacing == lockstep ]] && input_wait=1.0 policy_input_wait=0.25 action_wait=0.5 lockstep_timeout=2.0
 # The recorder first, so that it has matched every publisher before they send.
 fake_hw_wait=()
 if [[ $record == 1 ]]; then
@@ -75,9 +77,7 @@ fi
 model="$root/models/policy.onnx"
 gait_args=() policy_timeout=0.0
 if [[ -f "$model" ]]; then
-    action_wait=0.0009
-    [[ $pacing == lockstep ]] && action_wait=0.05
-    start_node policy "$bin/policy" --ros-args -p "model_file:=$model" -p "input_wait_s:=$input_wait"
+    start_node policy "$bin/policy" --ros-args -p "model_file:=$model" -p "input_wait_s:=$policy_input_wait"
     gait_args=(expect_policy:=true "action_wait_s:=$action_wait")
     policy_timeout=0.2
 else
@@ -101,10 +101,10 @@ else
     start_node gait "$bin/gait" --ros-args "${gait_params[@]}"
     start_node pd "$bin/pd" --ros-args "${pd_params[@]}"
 fi
-# Lockstep waits up to 1 s for each command: a stall of a loaded machine is not a missed
+# Lockstep waits up to 2 s for each command: a stall of a loaded machine is not a missed
 # deadline (a node that died is caught by check_nodes below).
 start_node fake_hw "$bin/fake_hw" --summary "$summary" "${fake_hw_wait[@]}" "${fake_hw_viewer[@]}" --ros-args \
-    -p "pacing:=$pacing" -p "fixed_base:=$fixed_base" -p "duration_s:=$seconds" -p lockstep_timeout_s:=1.0
+    -p "pacing:=$pacing" -p "fixed_base:=$fixed_base" -p "duration_s:=$seconds" -p "lockstep_timeout_s:=$lockstep_timeout"
 fake_hw_pid="${L04_PIDS[-1]}"
 
 "$bin/l04" watch &

@@ -794,6 +794,72 @@ fn the_composed_chain_walks_tick_for_tick_like_the_separate_processes() {
     }
 }
 
+/// The whole suite with the committed policy stepping in place for 3 s in lockstep; fake_hw's
+/// summary and every node's log. `load`: two threads of this process spin all the while.
+fn lockstep_walk_with_the_policy(test: &str, load: bool) -> (serde_json::Value, String) {
+    let model = l04_tests::workspace_root().join("models/policy.onnx");
+    let mut suite = Suite::new(test);
+    let summary = suite.path("summary.json");
+    let summary_arg = summary.to_str().unwrap().to_owned();
+    suite.spawn_walking_controllers(&[], &model);
+    // The policy's first action answers the first step only if it has matched gait by then.
+    let deadline = std::time::Instant::now() + Duration::from_secs(30);
+    while !suite.log("policy").contains("policy up") {
+        suite.assert_alive("policy");
+        assert!(std::time::Instant::now() < deadline, "the policy did not come up\n{}", suite.logs());
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    std::thread::sleep(Duration::from_secs(2));
+    let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let spinners: Vec<_> = (0..if load { 2 } else { 0 })
+        .map(|_| {
+            let stop = stop.clone();
+            std::thread::spawn(move || {
+                let mut x = 0u64;
+                while !stop.load(std::sync::atomic::Ordering::Relaxed) {
+                    x = std::hint::black_box(x.wrapping_mul(6364136223846793005).wrapping_add(1));
+                }
+            })
+        })
+        .collect();
+    suite.spawn("fake_hw", &[
+        "--summary", &summary_arg, "--wait-for-subscribers", "hw/motor_state=1", "--wait-for-subscribers", "hw/imu=1",
+        "--wait-for-subscribers", "/clock=1", "--ros-args", "-p", "duration_s:=4.0", "-p", "lockstep_timeout_s:=2.0",
+    ]);
+    let status = suite.wait("fake_hw", Duration::from_secs(180));
+    stop.store(true, std::sync::atomic::Ordering::Relaxed);
+    for s in spinners {
+        s.join().unwrap();
+    }
+    assert!(status.is_some_and(|s| s.success()), "fake_hw failed or hung\n{}", suite.logs());
+    (read_json(&summary), suite.logs())
+}
+
+#[test]
+fn the_policy_is_part_of_lockstep_two_walks_end_in_the_same_state_even_under_load() {
+    // The policy's actions are waited for like every other input, each node waiting less than
+    // the one waiting for it (launch.rs): under load the run only slows down, no node takes
+    // its fallback and the robot ends in the idle run's state, bit for bit.
+    let _serial = serial();
+    let (idle, idle_logs) = lockstep_walk_with_the_policy("policy-lockstep-idle", false);
+    let (loaded, loaded_logs) = lockstep_walk_with_the_policy("policy-lockstep-loaded", true);
+    println!("stepping in place with the policy, 3.3 s: idle {} / under load {}", idle["state_hash"], loaded["state_hash"]);
+    for (summary, logs) in [(&idle, &idle_logs), (&loaded, &loaded_logs)] {
+        assert_eq!(summary["counters"]["missed_deadlines"], 0, "{logs}");
+        assert!(summary["base_position_m"][2].as_f64().unwrap() > 0.7, "fell\n{logs}");
+        for fallback in [
+            "no policy action within",         // gait stepped on the prior alone
+            "no policy action for",            // pd stopped the walk
+            "did not arrive within input_wait_s", // pd computed on older inputs
+            "had not arrived within input_wait_s", // the policy observed older inputs
+            "stepping anyway",                 // fake_hw missed a deadline
+        ] {
+            assert!(!logs.contains(fallback), "a node took its fallback ({fallback}):\n{logs}");
+        }
+    }
+    assert_eq!(idle["state_hash"], loaded["state_hash"], "the load changed what the robot did");
+}
+
 #[test]
 fn the_gateway_lets_the_network_steer_and_stop_the_robot_and_nothing_else() {
     use l04_msgs::geometry_msgs::Twist;

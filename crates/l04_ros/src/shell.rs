@@ -42,6 +42,38 @@ pub enum ShellError {
     Dds { context: String, message: String },
     #[error("cannot install the signal handler: {0}")]
     Signal(std::io::Error),
+    #[error("{topic}: this participant already {other} it; RustDDS neither delivers nor acknowledges within one participant (hand the data over in-process)")]
+    OwnParticipant { topic: String, other: &'static str },
+}
+
+/// Which way an endpoint faces.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Direction {
+    Publishes,
+    Subscribes,
+}
+
+/// The DDS topics each participant of this process publishes and subscribes. RustDDS 0.15
+/// never hands a sample to a reader of the writer's own participant, and the reader's missing
+/// acknowledgements fill the writer's reliable window: after 8192 samples every write fails,
+/// for every reader (the composed chain's pd reading gait/state stopped the walk at 204.8 s,
+/// docs/log/2026-12-21.md). A second endpoint facing the other way is refused.
+static DDS_TOPICS: std::sync::Mutex<Vec<(ros2_client::dds::rustdds::GUID, String, Direction)>> = std::sync::Mutex::new(Vec::new());
+
+fn claim_dds_topic(context: &ros2_client::Context, topic: &Name, direction: Direction) -> Result<(), ShellError> {
+    use ros2_client::dds::rustdds::RTPSEntity;
+    let participant = context.domain_participant().guid();
+    let topic = topic.to_string();
+    let mut claimed = DDS_TOPICS.lock().unwrap_or_else(|e| e.into_inner());
+    if claimed.iter().any(|(p, t, d)| *p == participant && *t == topic && *d != direction) {
+        let other = match direction {
+            Direction::Publishes => "subscribes",
+            Direction::Subscribes => "publishes",
+        };
+        return Err(ShellError::OwnParticipant { topic, other });
+    }
+    claimed.push((participant, topic, direction));
+    Ok(())
 }
 
 fn dds<E: std::fmt::Display>(context: impl Into<String>) -> impl FnOnce(E) -> ShellError {
@@ -249,7 +281,8 @@ impl NodeShell {
     pub fn publisher<M: RosMessage>(&mut self, topic: &str, qos: QosProfile) -> Result<Publisher<M>, ShellError> {
         let name = self.name_of(topic)?;
         let inner = match &mut self.backend {
-            Backend::Dds { node, .. } => {
+            Backend::Dds { node, context } => {
+                claim_dds_topic(context, &name, Direction::Publishes)?;
                 let t = node.create_topic(&name, MessageTypeName::new(M::PACKAGE, M::NAME), &qos).map_err(dds(format!("topic {topic}")))?;
                 PublisherInner::Dds(node.create_publisher(&t, Some(qos)).map_err(dds("publisher"))?)
             }
@@ -271,7 +304,8 @@ impl NodeShell {
     pub fn subscription<M: RosMessage + 'static>(&mut self, topic: &str, qos: QosProfile) -> Result<Subscription<M>, ShellError> {
         let name = self.name_of(topic)?;
         let mut inner = match &mut self.backend {
-            Backend::Dds { node, .. } => {
+            Backend::Dds { node, context } => {
+                claim_dds_topic(context, &name, Direction::Subscribes)?;
                 let t = node.create_topic(&name, MessageTypeName::new(M::PACKAGE, M::NAME), &qos).map_err(dds(format!("topic {topic}")))?;
                 SubscriptionInner::Dds(node.create_subscription(&t, Some(qos)).map_err(dds("subscription"))?)
             }
@@ -398,5 +432,31 @@ mod tests {
                 assert!(directives.split(',').any(|d| d == quiet), "{quiet} missing from {directives}");
             }
         }
+    }
+
+
+    use l04_msgs::l04_msgs::GaitState;
+
+    fn dds_context() -> Context {
+        open_dds_context_on(201, &[Ipv4Addr::LOCALHOST]).expect("a loopback participant")
+    }
+
+    #[test]
+    fn a_participant_may_not_read_what_it_writes_on_dds() {
+        let context = dds_context();
+        let mut a = NodeShell::with_context(context.clone(), "a", RosArgs::default()).unwrap();
+        let mut b = NodeShell::with_context(context, "b", RosArgs::default()).unwrap();
+        let _writer = a.publisher::<GaitState>("gait/state", qos::control()).unwrap();
+        // Another node of the same participant (as in the composed chain) may not read it ...
+        let refused = b.subscription::<GaitState>("/gait/state", qos::control()).err().expect("refused");
+        assert!(matches!(&refused, ShellError::OwnParticipant { topic, other: "publishes" } if topic == "/gait/state"), "{refused}");
+        // ... but may read other topics and write this one too.
+        b.subscription::<GaitState>("other", qos::control()).unwrap();
+        b.publisher::<GaitState>("gait/state", qos::control()).unwrap();
+        // Another participant of this process may read it, and then not write it.
+        let mut c = NodeShell::with_context(dds_context(), "c", RosArgs::default()).unwrap();
+        c.subscription::<GaitState>("gait/state", qos::control()).unwrap();
+        let refused = c.publisher::<GaitState>("gait/state", qos::control()).err().expect("refused");
+        assert!(matches!(&refused, ShellError::OwnParticipant { other: "subscribes", .. }), "{refused}");
     }
 }

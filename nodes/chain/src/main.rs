@@ -26,7 +26,7 @@ use l04_msgs::l04_msgs::MotorState;
 use l04_msgs::sensor_msgs::Imu;
 use l04_params::{NodeParamsSource, Params};
 use l04_pd::PdParams;
-use l04_pd::runtime::{PdRuntime, mode_message};
+use l04_pd::runtime::{GaitLink, PdRuntime, mode_message};
 use l04_ros::{CommonArgs, LatencyHistogram, NodeError, NodeShell, RosArgs, qos};
 use thiserror::Error;
 
@@ -91,7 +91,7 @@ fn run(argv: Vec<String>, ros: RosArgs) -> Result<(), NodeError> {
     let read_only = |values| l04_ros::Declared::read_only(values);
     let (mut hw_shell, _) = NodeShell::with_parameters_in(context.clone(), "bridge", ros.clone(), read_only(l04_ros::params::flatten(&bridge_cfg)))?;
     let (mut gait_shell, _) = NodeShell::with_parameters_in(context.clone(), "gait", ros.clone(), read_only(l04_ros::params::flatten(&gait_cfg)))?;
-    let (_pd_shell, mut pd) = PdRuntime::new(context, ros, &params, pd_cfg)?;
+    let (_pd_shell, mut pd) = PdRuntime::new(context, ros, &params, pd_cfg, GaitLink::InProcess)?;
     let mut bridge = BridgeRuntime::new(&mut hw_shell, &params, bridge_cfg)?;
     let mut gait = GaitRuntime::new(&mut gait_shell, &params, &gait_cfg)?;
     let state_sub = hw_shell.subscription::<MotorState>("hw/motor_state", qos::control())?;

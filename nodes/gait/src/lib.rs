@@ -89,6 +89,8 @@ pub struct GaitNode {
     fading: ([f64; 2], u32),
     /// The phase of the step the applied residual answers.
     residual_phase: f64,
+    /// The last awaited action did not come in time, and none has been applied since.
+    policy_missed: bool,
     decimation: u64,
     start_delay: u64,
     rng: SeededRng,
@@ -136,6 +138,7 @@ impl GaitNode {
             fallback_fade_steps: cfg.fallback_fade_steps,
             fading: ([0.0; 2], 0),
             residual_phase: 0.0,
+            policy_missed: false,
             decimation: u64::from(params.gait.decimation),
             start_delay: cfg.walk_start_delay_ticks,
             rng: SeededRng::new(cfg.seed),
@@ -208,6 +211,7 @@ impl GaitNode {
         self.residual = [0.0; 6];
         self.residual_tick = None;
         self.fading = ([0.0; 2], 0);
+        self.policy_missed = false;
         self.start_at = None;
         self.stop_at = None;
         self.walking = false;
@@ -226,6 +230,7 @@ impl GaitNode {
         self.residual = residual;
         self.residual_tick = Some(gait_tick);
         self.residual_phase = phase;
+        self.policy_missed = false;
         self.solve(&ff);
         true
     }
@@ -249,6 +254,7 @@ impl GaitNode {
     /// `fallback_fade_steps` (dropped at once, the feet jumped: in place 14/16 held, faded
     /// over 4 steps 16/16; its y, z and yaw corrections held or faded: worse, docs/log).
     pub fn fall_back(&mut self) {
+        self.policy_missed = true;
         let ff_params = *self.params.feedforward();
         if self.residual_tick.is_some() {
             let [vx, _, wz] = self.tracked_command;
@@ -279,6 +285,14 @@ impl GaitNode {
         self.last_step.map(|(t, _, _)| t).filter(|t| self.walking && self.residual_tick != Some(*t))
     }
 
+    /// The policy missed a step ([`fall_back`](Self::fall_back)) and has not answered since
+    /// (cleared by an applied action and by the next walk). A runtime waits for actions only
+    /// while this is false: a dead policy costs one wait, not one per step (in lockstep the
+    /// whole simulation would crawl), and a late answer is still applied when it comes.
+    pub fn policy_missed(&self) -> bool {
+        self.policy_missed
+    }
+
     pub fn walking(&self) -> bool {
         self.walking
     }
@@ -304,6 +318,7 @@ impl GaitNode {
             if self.start_at.is_some_and(|s| tick >= s) {
                 self.start_at = None;
                 self.walking = true;
+                self.policy_missed = false;
                 let first = self.draw_first_swing();
                 self.ff.start(first);
             }

@@ -34,6 +34,8 @@ pub struct GaitRuntime {
     targets: JointTargets,
     stats: LoopStats,
     pub actions: ActionCounts,
+    /// `actions.missing` at the last /diagnostics.
+    missing_reported: u64,
 }
 
 impl GaitRuntime {
@@ -53,6 +55,7 @@ impl GaitRuntime {
             targets: JointTargets::default(),
             stats: LoopStats::new(Duration::from_micros(200)),
             actions: ActionCounts::default(),
+            missing_reported: 0,
         })
     }
 
@@ -62,9 +65,13 @@ impl GaitRuntime {
             self.gait.set_command([t.linear.x, t.linear.y, t.angular.z]);
         }
         for a in self.action_sub.messages() {
+            let missed = self.gait.policy_missed();
             if self.gait.apply_action(a.gait_tick, a.action) {
                 self.gait.set_tracked_command(a.command);
                 self.actions.applied += 1;
+                if missed {
+                    tracing::info!(step = a.gait_tick, missing = self.actions.missing, "the policy answers again");
+                }
             } else {
                 self.actions.dropped += 1;
             }
@@ -77,17 +84,25 @@ impl GaitRuntime {
         let started = Instant::now();
         let tick = tick_slot(&state.header.stamp, self.hz);
         // The tick after a policy step: its action is due (lockstep: wait for it, so every
-        // run applies it on the same tick); none → the held residual stays.
-        if self.expect_policy && self.gait.awaiting_action().is_some_and(|t| t + 1 == tick) {
-            let deadline = started + self.action_wait;
+        // run applies it on the same tick). After a miss nothing is waited for until the
+        // policy answers again (GaitNode::policy_missed).
+        if let Some(step) = self.gait.awaiting_action().filter(|t| self.expect_policy && t + 1 == tick) {
+            let wait = if self.gait.policy_missed() { Duration::ZERO } else { self.action_wait };
+            let deadline = started + wait;
             self.take_actions();
             while self.gait.awaiting_action().is_some() && Instant::now() < deadline && shell.running() {
                 shell.wait(deadline.saturating_duration_since(Instant::now()));
                 self.take_actions();
             }
             if self.gait.awaiting_action().is_some() {
-                // No answer in time (stale sensors, a non-finite step, a dead policy):
-                // the prior (with its stride) until the policy answers again.
+                // No answer in time (stale sensors, a non-finite step, a dead or starved
+                // policy): the prior (with its stride) until the policy answers again.
+                if !self.gait.policy_missed() {
+                    tracing::warn!(
+                        step, missing = self.actions.missing + 1,
+                        "no policy action within action_wait_s ({:.4} s): the prior steps on alone until the policy answers", wait.as_secs_f64()
+                    );
+                }
                 self.actions.missing += 1;
                 self.gait.fall_back();
             }
@@ -100,8 +115,15 @@ impl GaitRuntime {
         }
         self.stats.record(stamp_s, started.elapsed());
         if tick % u64::from(self.hz) == 0 {
-            let level = if self.gait.ik_clamped > 0 { Level::Warn } else { Level::Ok };
-            let message = if self.gait.walking() { "stepping" } else { "standing" };
+            // Warn for a second with missed actions (the totals stay in the values).
+            let missed = self.actions.missing > self.missing_reported;
+            self.missing_reported = self.actions.missing;
+            let level = if self.gait.ik_clamped > 0 || missed { Level::Warn } else { Level::Ok };
+            let message = match (self.gait.walking(), self.gait.policy_missed()) {
+                (true, false) => "stepping",
+                (true, true) => "stepping on the prior alone: no policy action",
+                (false, _) => "standing",
+            };
             let a = self.actions;
             self.diagnostics.publish(state.header.stamp, level, message, &self.stats.summary(), &[
                 ("phase", format!("{:.3}", self.gait.feedforward().phase())),

@@ -303,3 +303,42 @@ fn without_a_policy_its_last_correction_of_the_feet_fades_out_and_the_rest_goes(
     }
     panic!("the gait never stepped through the fade");
 }
+
+#[test]
+fn after_a_missed_step_no_action_is_waited_for_until_the_policy_answers_or_the_next_walk() {
+    let p = params();
+    let mut g = node(&p);
+    let mut clock = Ticks(0);
+    g.on_mode(&mode(ControlMode::WALK, 0));
+    let s = clock.run(&mut g, 100, true);
+    assert!(g.walking() && !g.policy_missed(), "answered every step");
+    // The policy misses one step: the runtime stops waiting ...
+    let s2 = clock.run(&mut g, 25, false);
+    assert!(s2.tick > s.tick && g.awaiting_action() == Some(s2.tick));
+    g.fall_back();
+    assert!(g.policy_missed(), "a miss");
+    // ... through later unanswered steps ...
+    let s3 = clock.run(&mut g, 25, false);
+    assert_eq!(g.awaiting_action(), Some(s3.tick));
+    assert!(g.policy_missed(), "still missing");
+    // ... until an action (late, but before the next step) is applied.
+    assert!(g.apply_action(s3.tick, [0.01, 0.0, 0.0, 0.0, 0.0, 0.0]));
+    assert!(!g.policy_missed(), "answering again");
+    // A refused action (non-finite) does not count as an answer.
+    let s4 = clock.run(&mut g, 25, false);
+    g.fall_back();
+    assert!(!g.apply_action(s4.tick, [f64::NAN; 6]) && g.policy_missed());
+    // The next walk starts waiting again, whether after a reset ...
+    g.on_mode(&mode(ControlMode::DAMPING, clock.0));
+    assert!(!g.policy_missed(), "reset");
+    // ... or after a stop that stood the gait at a touch-down (no reset).
+    g.on_mode(&mode(ControlMode::WALK, clock.0));
+    clock.run(&mut g, 100, true);
+    g.fall_back();
+    g.on_mode(&mode(ControlMode::STOPPING, clock.0));
+    let s5 = clock.run(&mut g, 1000, false);
+    assert!(g.standing() && s5.mode == GaitState::STANDING && g.policy_missed());
+    g.on_mode(&mode(ControlMode::WALK, clock.0));
+    clock.run(&mut g, 100, false);
+    assert!(g.walking() && !g.policy_missed(), "a new walk waits for the policy again");
+}

@@ -29,8 +29,8 @@ pub struct PdRuntime {
     services: Vec<(Request, Server<TriggerRequest, TriggerResponse>)>,
     param_updates: ParamUpdates,
     action_sub: Subscription<PolicyAction>,
-    /// Gait's state: a stop ends when gait stands.
-    gait_sub: Subscription<GaitState>,
+    /// Gait's state (a stop ends when gait stands), when gait is another process.
+    gait_sub: Option<Subscription<GaitState>>,
     clock_sub: Option<Subscription<Clock>>,
     sim_now_s: Option<f64>,
     last_state_s: f64,
@@ -48,6 +48,19 @@ pub struct PdRuntime {
     last_expiry_log: Option<Instant>,
 }
 
+/// How pd learns whether gait stands.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum GaitLink {
+    /// From `gait/state` (gait is another process).
+    Topic,
+    /// From the caller ([`PdNode::on_gait_state`]): the composed chain. No `gait/state`
+    /// reader then: RustDDS 0.15 never acknowledges to a writer of the same participant, so a
+    /// reader beside gait's writer fills its reliable window (8192 samples, 204.8 s at 40 Hz),
+    /// after which every gait state fails to publish, the policy too goes without them, and pd
+    /// stops the walk (docs/log/2026-12-21.md).
+    InProcess,
+}
+
 /// `/l04/mode` for a transition.
 pub fn mode_message(t: &Transition) -> ControlMode {
     ControlMode { header: Header { stamp: stamp(t.stamp_s), frame_id: String::new() }, tick: t.slot, mode: t.mode.code(), reason: t.reason.clone() }
@@ -55,7 +68,7 @@ pub fn mode_message(t: &Transition) -> ControlMode {
 
 impl PdRuntime {
     /// The pd node (its parameters served, the tunable ones live) and its runtime.
-    pub fn new(context: Context, ros: RosArgs, params: &Params, config: PdParams) -> Result<(NodeShell, Self), NodeError> {
+    pub fn new(context: Context, ros: RosArgs, params: &Params, config: PdParams, gait: GaitLink) -> Result<(NodeShell, Self), NodeError> {
         let hz = params.gait.params.rates.hardware_hz;
         let pd = PdNode::new(params, config).map_err(NodeError::node)?;
         let n = params.robot.joints().len();
@@ -78,7 +91,10 @@ impl PdRuntime {
             services,
             param_updates,
             action_sub: shell.subscription("policy/action", qos::control())?,
-            gait_sub: shell.subscription("gait/state", qos::control())?,
+            gait_sub: match gait {
+                GaitLink::Topic => Some(shell.subscription("gait/state", qos::control())?),
+                GaitLink::InProcess => None,
+            },
             clock_sub,
             sim_now_s: None,
             last_state_s: f64::NEG_INFINITY,
@@ -156,7 +172,7 @@ impl PdRuntime {
         for action in self.action_sub.messages() {
             self.pd.on_policy_action(action.header.stamp.as_secs_f64());
         }
-        for state in self.gait_sub.messages() {
+        for state in self.gait_sub.iter().flat_map(Subscription::messages) {
             self.pd.on_gait_state(state.mode == GaitState::STANDING);
         }
         while let Some((name, value)) = self.param_updates.next() {

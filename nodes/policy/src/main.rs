@@ -62,7 +62,7 @@ fn run(argv: Vec<String>, ros: RosArgs) -> Result<(), NodeError> {
     let mut last_stamp_s = 0.0;
     let mut stats = LoopStats::new(late_after);
     let mut last_skip = None;
-    let mut skipped_reported = 0;
+    let (mut skipped_reported, mut not_own_reported) = (0, 0);
     let drain = |inputs: &mut RecentInputs| {
         for m in js_sub.messages() {
             inputs.push_joint_state(m);
@@ -126,12 +126,13 @@ fn run(argv: Vec<String>, ros: RosArgs) -> Result<(), NodeError> {
                 let c = node.counters;
                 let summary = stats.summary();
                 // Warn for a window with late or skipped steps; the totals stay in the values.
-                let level = if summary.overruns > 0 || c.skipped > skipped_reported { Level::Warn } else { Level::Ok };
-                skipped_reported = c.skipped;
+                let level = if summary.overruns > 0 || c.skipped > skipped_reported || not_own > not_own_reported { Level::Warn } else { Level::Ok };
+                (skipped_reported, not_own_reported) = (c.skipped, not_own);
                 diagnostics.publish(gait.header.stamp, level, "inferring", &summary, &[
                     ("published", c.published.to_string()),
                     ("skipped", c.skipped.to_string()),
                     ("late_inferences", stats.total_overruns.to_string()),
+                    ("inputs_not_own", not_own.to_string()),
                     ("refused_commands", c.refused_commands.to_string()),
                     ("command", format!("{:?}", node.command())),
                     ("sensor_max_age_s", max_age.to_string()),
