@@ -194,6 +194,20 @@ impl Suite {
         assert!(dead.is_empty(), "{}\n{}", dead.join(", "), self.logs());
     }
 
+    /// Waits until `name` has logged every one of `needles` (panics with the logs after
+    /// `timeout`).
+    pub fn wait_for_log(&self, name: &str, needles: &[&str], timeout: Duration) {
+        let deadline = Instant::now() + timeout;
+        loop {
+            let log = self.log(name);
+            if needles.iter().all(|n| log.contains(n)) {
+                return;
+            }
+            assert!(Instant::now() < deadline, "{name} never logged {needles:?}\n{}", self.logs());
+            std::thread::sleep(Duration::from_millis(50));
+        }
+    }
+
     /// The process's output so far.
     pub fn log(&self, name: &str) -> String {
         self.procs.iter().filter(|p| p.name == name).map(|p| std::fs::read_to_string(&p.log).unwrap_or_default()).collect()

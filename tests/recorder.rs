@@ -50,18 +50,6 @@ struct Recording {
     logs: String,
 }
 
-fn wait_for_log(suite: &Suite, name: &str, needles: &[&str], timeout: Duration) {
-    let deadline = Instant::now() + timeout;
-    loop {
-        let log = suite.log(name);
-        if needles.iter().all(|n| log.contains(n)) {
-            return;
-        }
-        assert!(Instant::now() < deadline, "{name} never logged {needles:?}\n{}", suite.logs());
-        std::thread::sleep(Duration::from_millis(50));
-    }
-}
-
 fn repair(bag: &Path) -> String {
     let out = std::process::Command::new(l04_tests::launch::binary("l04")).args(["bag", "repair"]).arg(bag).output().expect("l04 bag repair");
     let text = String::from_utf8_lossy(&out.stdout).into_owned();
@@ -82,7 +70,7 @@ fn record() -> Recording {
     ]);
     suite.spawn_named("recorder_c", "recorder", &["-o", &path(&bags[2]), "--ros-args", "-p", "flush_interval_s:=0.2"]);
     for name in RECORDERS {
-        wait_for_log(&suite, name, &[" recorder: recording bag="], Duration::from_secs(20));
+        suite.wait_for_log(name, &[" recorder: recording bag="], Duration::from_secs(20));
     }
     let mut probe = Probe::new(&suite);
     let cmd_pub = probe.shell.publisher::<Twist>("/cmd_vel", l04_ros::qos::default()).expect("cmd_vel publisher");
@@ -506,7 +494,7 @@ fn a_60_s_walk_is_recorded_whole_and_the_policy_replays_bit_for_bit() {
     let model = l04_tests::workspace_root().join("models/policy.onnx");
     let mut suite = Suite::new("recorder-walk");
     suite.spawn("recorder", &["-o", &path(&bag)]);
-    wait_for_log(&suite, "recorder", &[" recorder: recording bag="], Duration::from_secs(20));
+    suite.wait_for_log("recorder", &[" recorder: recording bag="], Duration::from_secs(20));
     let mut probe = Probe::new(&suite);
     let cmd_pub = probe.shell.publisher::<Twist>("/cmd_vel", l04_ros::qos::default()).expect("cmd_vel publisher");
     suite.spawn_walking_controllers(&["--summary", &path(&summary_bridge)], &model);

@@ -803,12 +803,7 @@ fn lockstep_walk_with_the_policy(test: &str, load: bool) -> (serde_json::Value, 
     let summary_arg = summary.to_str().unwrap().to_owned();
     suite.spawn_walking_controllers(&[], &model);
     // The policy's first action answers the first step only if it has matched gait by then.
-    let deadline = std::time::Instant::now() + Duration::from_secs(30);
-    while !suite.log("policy").contains("policy up") {
-        suite.assert_alive("policy");
-        assert!(std::time::Instant::now() < deadline, "the policy did not come up\n{}", suite.logs());
-        std::thread::sleep(Duration::from_millis(50));
-    }
+    suite.wait_for_log("policy", &["policy up"], Duration::from_secs(30));
     std::thread::sleep(Duration::from_secs(2));
     let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
     let spinners: Vec<_> = (0..if load { 2 } else { 0 })

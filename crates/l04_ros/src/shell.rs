@@ -422,6 +422,7 @@ pub fn init_logging(args: &RosArgs) {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use l04_msgs::l04_msgs::GaitState;
 
     #[test]
     fn a_log_level_keeps_the_middleware_crates_quiet() {
@@ -433,9 +434,6 @@ mod tests {
             }
         }
     }
-
-
-    use l04_msgs::l04_msgs::GaitState;
 
     fn dds_context() -> Context {
         open_dds_context_on(201, &[Ipv4Addr::LOCALHOST]).expect("a loopback participant")

@@ -53,11 +53,8 @@ pub struct PdRuntime {
 pub enum GaitLink {
     /// From `gait/state` (gait is another process).
     Topic,
-    /// From the caller ([`PdNode::on_gait_state`]): the composed chain. No `gait/state`
-    /// reader then: RustDDS 0.15 never acknowledges to a writer of the same participant, so a
-    /// reader beside gait's writer fills its reliable window (8192 samples, 204.8 s at 40 Hz),
-    /// after which every gait state fails to publish, the policy too goes without them, and pd
-    /// stops the walk (docs/log/2026-12-21.md).
+    /// From the caller ([`PdNode::on_gait_state`]): the composed chain, whose participant
+    /// also writes `gait/state` (no reader there: see `l04_ros`'s `claim_dds_topic`).
     InProcess,
 }
 
