@@ -605,7 +605,7 @@ fn a_60_s_walk_is_recorded_whole_and_the_policy_replays_bit_for_bit() {
     // A model with the same contract but other weights (a constant answer) is caught.
     let params = l04_tests::params();
     let policy = l04_params::load_policy(&l04_tests::params_dir(), &params.robot).unwrap();
-    let contract = policy.contract(&params.robot, &params.gait);
+    let contract = policy.contract(&params.robot, &params.gait, &params.hardware);
     let layer = l04_policy::export::DenseLayer {
         inputs: policy.observation.size(),
         outputs: l04_math::ACTION_SIZE,

@@ -532,7 +532,7 @@ fn fixture_policy_with_edited_contract(dir: &std::path::Path, edit: impl FnOnce(
     let policy = l04_params::load_policy(&root.join("params"), &params.robot).unwrap();
     let bytes = std::fs::read(root.join("crates/l04_policy/tests/fixtures/policy_40x6.onnx")).unwrap();
     let mut model = l04_policy::onnx::ModelProto::decode(bytes.as_slice()).unwrap();
-    let mut contract = policy.contract(&params.robot, &params.gait);
+    let mut contract = policy.contract(&params.robot, &params.gait, &params.hardware);
     edit(&mut contract);
     model.metadata_props = contract
         .into_iter()

@@ -4,11 +4,13 @@ none`), stepping in place, for each gain set x delay, on the ground and on the f
 (hanging in the air, no balance to lose: what is left is the PD loop itself).
 
     tools/delay_gains.py [--seconds 10] [--delays 0 2 4 6 8 10] [--set NAME HIP_KP HIP_KD ROD_KP ROD_KD ...]
+                         [--pd host|driver|both]
 
 A gain set scales the kp and kd of the hip joints and of the rods of a robot.yaml (--robot,
 default params/robot.yaml; 1 1 1 1 = as it is); each run uses a params copy in a temporary directory, the delay is train.yaml's
 `actuation_latency_ticks` pinned to one value (every other randomisation off). Prints one row
-per gain set: on the ground, seconds walked before the fall (the prior alone cannot balance:
+per gain set and PD site (`--pd`: hardware.yaml's driver_pd, the loop on the host behind
+the delay or in the drivers with the delay on the setpoint): on the ground, seconds walked before the fall (the prior alone cannot balance:
 it falls in a few seconds whatever the delay, so a fall much earlier than at 0 ms is the loop);
 on the rig, the rms tracking error of hips (mrad) and rods (mm).
 """
@@ -75,35 +77,41 @@ def main():
     ap.add_argument("--delays", type=int, nargs="+", default=[0, 2, 4, 6, 8, 10])
     ap.add_argument("--set", nargs=5, action="append", metavar=("NAME", "HIP_KP", "HIP_KD", "ROD_KP", "ROD_KD"))
     ap.add_argument("--binary", default=os.path.join(ROOT, "target/release/l04-train"))
+    ap.add_argument("--pd", choices=["host", "driver", "both"], default="both", help="where the PD loop closes (hardware.yaml driver_pd)")
     ap.add_argument("--robot", default=os.path.join(ROOT, "params/robot.yaml"), help="the robot.yaml whose gains the sets scale")
     args = ap.parse_args()
     sets = args.set or [["committed", 1, 1, 1, 1]]
     with tempfile.TemporaryDirectory() as tmp:
-        header = "| gains (hip kp, kd; rod kp, kd: x robot.yaml) | where | " + " | ".join(f"{d} ms" for d in args.delays) + " |"
+        sites = ["host", "driver"] if args.pd == "both" else [args.pd]
+        header = "| gains (hip kp, kd; rod kp, kd: x robot.yaml) | PD | where | " + " | ".join(f"{d} ms" for d in args.delays) + " |"
         print(header)
-        print("|" + "---|" * (2 + len(args.delays)))
+        print("|" + "---|" * (3 + len(args.delays)))
         robot = open(args.robot).read()
-        for name, *scales in sets:
+        for (name, *scales), site, rig in ((s, site, rig) for s in sets for site in sites for rig in (False, True)):
             scales = [float(s) for s in scales]
-            for rig in (False, True):
-                params = os.path.join(tmp, f"{name}_{rig}")
-                subprocess.run(["cp", "-r", os.path.join(ROOT, "params"), params], check=True)
-                open(os.path.join(params, "robot.yaml"), "w").write(scaled_robot(robot, *scales))
+            params = os.path.join(tmp, f"{name}_{site}_{rig}")
+            subprocess.run(["cp", "-r", os.path.join(ROOT, "params"), params], check=True)
+            open(os.path.join(params, "robot.yaml"), "w").write(scaled_robot(robot, *scales))
+            hardware = os.path.join(params, "hardware.yaml")
+            text, n = re.subn(r"driver_pd: (true|false)", f"driver_pd: {'true' if site == 'driver' else 'false'}", open(hardware).read())
+            if n != 1:
+                sys.exit(f"hardware.yaml: driver_pd found {n} times")
+            open(hardware, "w").write(text)
+            if rig:
+                hw = os.path.join(params, "fake_hw.yaml")
+                text = open(hw).read()
+                open(hw, "w").write(text.replace("fixed_base: false", "fixed_base: true"))
+            cells = []
+            for d in args.delays:
+                config = os.path.join(tmp, f"latency_{d}.yaml")
+                open(config, "w").write(latency_config(os.path.join(ROOT, "params/train.yaml"), d))
+                walked, fell, hips, rods = run(args.binary, params, config, args.seconds)
                 if rig:
-                    hw = os.path.join(params, "fake_hw.yaml")
-                    text = open(hw).read()
-                    open(hw, "w").write(text.replace("fixed_base: false", "fixed_base: true"))
-                cells = []
-                for d in args.delays:
-                    config = os.path.join(tmp, f"latency_{d}.yaml")
-                    open(config, "w").write(latency_config(os.path.join(ROOT, "params/train.yaml"), d))
-                    walked, fell, hips, rods = run(args.binary, params, config, args.seconds)
-                    if rig:
-                        cells.append(f"{1e3 * hips:.1f} mrad, {rods:.1f} mm")
-                    else:
-                        cells.append(f"{walked:.2f} s" + (" fell" if fell else ""))
-                label = f"{name} ({' '.join(f'{s:g}' for s in scales)})"
-                print(f"| {label} | {'rig' if rig else 'ground'} | " + " | ".join(cells) + " |", flush=True)
+                    cells.append(f"{1e3 * hips:.1f} mrad, {rods:.1f} mm")
+                else:
+                    cells.append(f"{walked:.2f} s" + (" fell" if fell else ""))
+            label = f"{name} ({' '.join(f'{s:g}' for s in scales)})"
+            print(f"| {label} | {site} | {'rig' if rig else 'ground'} | " + " | ".join(cells) + " |", flush=True)
 
 
 if __name__ == "__main__":

@@ -396,6 +396,9 @@ pub mod l04_msgs {
         pub header: std_msgs::Header,
         pub tick: u64,
         pub effort: Vec<f64>,
+        pub position: Vec<f64>,
+        pub kp: Vec<f64>,
+        pub kd: Vec<f64>,
     }
 
     #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
@@ -429,6 +432,9 @@ pub mod l04_msgs {
         pub tick: u64,
         pub mode: u8,
         pub effort: Vec<f64>,
+        pub position: Vec<f64>,
+        pub kp: Vec<f64>,
+        pub kd: Vec<f64>,
     }
 
     #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]

@@ -48,6 +48,16 @@ impl Transmission {
     pub fn joint_effort(&self, tau_motor: f64) -> f64 {
         tau_motor * self.ratio()
     }
+
+    /// A joint stiffness or damping in motor units: the same torque law, `k_m = k_j / gear²`
+    /// (the sign cancels: the error and the effort both flip).
+    pub fn motor_gain(&self, k_joint: f64) -> f64 {
+        k_joint / (self.gear * self.gear)
+    }
+
+    pub fn joint_gain(&self, k_motor: f64) -> f64 {
+        k_motor * self.gear * self.gear
+    }
 }
 
 #[derive(Debug, Error, PartialEq)]
@@ -167,6 +177,40 @@ impl MotorMap {
         Ok(())
     }
 }
+
+impl MotorMap {
+    /// A driver-PD setpoint, canonical joints → motors: (feed-forward effort, target
+    /// position, kp, kd) per joint in, the same per motor out.
+    pub fn setpoints_to_motors(&self, joints: Setpoints<'_>, motor: SetpointsMut<'_>) -> Result<(), MotorMapError> {
+        self.check(&[joints.0.len(), joints.1.len(), joints.2.len(), joints.3.len(), motor.0.len(), motor.1.len(), motor.2.len(), motor.3.len()])?;
+        for (m, t) in self.transmissions.iter().enumerate() {
+            let j = self.joint_of_motor[m];
+            motor.0[m] = t.motor_effort(joints.0[j]);
+            motor.1[m] = t.motor_position(joints.1[j]);
+            motor.2[m] = t.motor_gain(joints.2[j]);
+            motor.3[m] = t.motor_gain(joints.3[j]);
+        }
+        Ok(())
+    }
+
+    /// A driver-PD setpoint, motors → canonical joints (what the fake drivers track).
+    pub fn setpoints_to_joints(&self, motor: Setpoints<'_>, joints: SetpointsMut<'_>) -> Result<(), MotorMapError> {
+        self.check(&[joints.0.len(), joints.1.len(), joints.2.len(), joints.3.len(), motor.0.len(), motor.1.len(), motor.2.len(), motor.3.len()])?;
+        for (m, t) in self.transmissions.iter().enumerate() {
+            let j = self.joint_of_motor[m];
+            joints.0[j] = t.joint_effort(motor.0[m]);
+            joints.1[j] = t.joint_position(motor.1[m]);
+            joints.2[j] = t.joint_gain(motor.2[m]);
+            joints.3[j] = t.joint_gain(motor.3[m]);
+        }
+        Ok(())
+    }
+}
+
+/// (feed-forward effort, target position, kp, kd) of a driver-PD command, per motor or joint.
+pub type Setpoints<'a> = (&'a [f64], &'a [f64], &'a [f64], &'a [f64]);
+/// The same, written.
+pub type SetpointsMut<'a> = (&'a mut [f64], &'a mut [f64], &'a mut [f64], &'a mut [f64]);
 
 /// (position, velocity, effort) per motor or per joint, read-only.
 pub type Readings<'a> = (&'a [f64], &'a [f64], &'a [f64]);

@@ -83,6 +83,19 @@ pub fn pd_effort(target: f64, q: f64, qdot: f64, gains: PdGains, limits: PdLimit
     PdOutput { effort, target, saturated, invalid_input: false }
 }
 
+/// Gain scales above this are refused (pd's live scales, the bridge's check of a driver
+/// setpoint): a typo must not double the stiffness of a real robot.
+pub const MAX_GAIN_SCALE: f64 = 1.5;
+
+/// The PD a motor driver closes itself on its latest setpoint (`params/hardware.yaml`
+/// `driver_pd`): the shared law on the driver's own fresh reading, plus the feed-forward
+/// effort, clamped. A bus delay then delays the setpoint, not the feedback.
+#[inline]
+pub fn driver_effort(feedforward: f64, target: f64, q: f64, qdot: f64, gains: PdGains, limits: PdLimits) -> f64 {
+    let pd = pd_effort(target, q, qdot, gains, limits, TargetClamp::PositionOnly).effort;
+    if feedforward.is_finite() { (pd + feedforward).clamp(-limits.effort, limits.effort) } else { pd }
+}
+
 /// What one [`JointPd::efforts`] call did.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub struct PdStats {

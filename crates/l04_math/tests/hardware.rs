@@ -3,7 +3,8 @@
 
 use std::f64::consts::{FRAC_PI_2, PI};
 
-use l04_math::{ImuMount, ImuSample, MotorMap, MotorMapError, SeededRng, Transmission, roll_pitch, smooth_ramp, tilt_rad};
+use l04_math::{ImuMount, ImuSample, MotorMap, MotorMapError, PdGains, PdLimits, SeededRng, Transmission, driver_effort, roll_pitch, smooth_ramp, tilt_rad};
+use l04_math::range::Interval;
 use nalgebra::{UnitQuaternion, Vector3};
 
 fn screw() -> Transmission {
@@ -128,4 +129,38 @@ fn a_message_quaternion_is_taken_only_finite_and_of_unit_norm() {
     for bad in [[0.0; 4], [1.0, 0.0, 0.0, f64::NAN], [2.0, 0.0, 0.0, 0.0], [1.0, 0.0, 0.0, f64::INFINITY]] {
         assert!(l04_math::unit_quaternion_wxyz(bad).is_none(), "{bad:?}");
     }
+}
+
+/// A driver closing the PD in motor units on the converted setpoint gives, back at the joint,
+/// the effort the joint-space law gives: the bridge's conversion and fake_hw's driver agree
+/// with the host PD to rounding, whatever the sign, gear and encoder offset.
+#[test]
+fn a_setpoint_tracked_in_motor_units_is_the_joint_pd() {
+    let map = map3();
+    let limits = PdLimits { position: Interval { min: -1.0, max: 1.0 }, effort: 1e6 };
+    let (ff, target, kp, kd) = ([0.0, 1.5, -2.0], [0.3, -0.4, 0.05], [60000.0, 80.0, 5.0], [600.0, 2.0, 0.1]);
+    let (q, qd) = ([0.1, -0.2, 0.6], [0.05, 2.0, -3.0]);
+    let (mut mf, mut mt, mut mkp, mut mkd) = ([0.0; 3], [0.0; 3], [0.0; 3], [0.0; 3]);
+    map.setpoints_to_motors((&ff, &target, &kp, &kd), (&mut mf, &mut mt, &mut mkp, &mut mkd)).unwrap();
+    let (mut mp, mut mv, mut me) = ([0.0; 3], [0.0; 3], [0.0; 3]);
+    map.to_motors((&q, &qd, &[0.0; 3]), (&mut mp, &mut mv, &mut me)).unwrap();
+    for m in 0..3 {
+        let j = map.joint_of(m);
+        let t = map.transmission(m);
+        // The driver's law in its own units, with limits far away.
+        let tau_motor = mf[m] + mkp[m] * (mt[m] - mp[m]) - mkd[m] * mv[m];
+        let want = ff[j] + kp[j] * (target[j] - q[j]) - kd[j] * qd[j];
+        assert!((t.joint_effort(tau_motor) - want).abs() < 1e-6 * want.abs().max(1.0), "motor {m}: {} vs {want}", t.joint_effort(tau_motor));
+        assert!((driver_effort(ff[j], target[j], q[j], qd[j], PdGains { kp: kp[j], kd: kd[j] }, limits) - want).abs() < 1e-9);
+    }
+    let (mut f, mut tg, mut p, mut d) = ([0.0; 3], [0.0; 3], [0.0; 3], [0.0; 3]);
+    map.setpoints_to_joints((&mf, &mt, &mkp, &mkd), (&mut f, &mut tg, &mut p, &mut d)).unwrap();
+    for j in 0..3 {
+        assert!((f[j] - ff[j]).abs() < 1e-9 && (tg[j] - target[j]).abs() < 1e-12, "joint {j}");
+        assert!((p[j] - kp[j]).abs() < 1e-9 * kp[j] && (d[j] - kd[j]).abs() < 1e-9 * kd[j], "joint {j}");
+    }
+    // The driver clamps to its limit and never passes on a non-finite feed-forward.
+    let tight = PdLimits { effort: 10.0, ..limits };
+    assert_eq!(driver_effort(5.0, 1.0, 0.0, 0.0, PdGains { kp: 100.0, kd: 0.0 }, tight), 10.0);
+    assert_eq!(driver_effort(f64::NAN, 0.1, 0.0, 0.0, PdGains { kp: 10.0, kd: 0.0 }, tight), 1.0);
 }

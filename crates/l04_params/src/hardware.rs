@@ -28,6 +28,10 @@ pub struct ImuParams {
 #[derive(Clone, Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct HardwareParams {
+    /// The drivers close the PD loop on a position + gains setpoint (`MotorCommand.position`,
+    /// `kp`, `kd`); false: they take efforts only and pd's law runs on the host, behind the
+    /// bus delay. Training runs what this says: it is in the policy's contract.
+    pub driver_pd: bool,
     pub motors: Vec<MotorParams>,
     pub imu: ImuParams,
 }

@@ -136,7 +136,7 @@ impl Policy {
 
     /// The contract an exported model must carry (`metadata_props`), as exact strings:
     /// layout, joint order, action scaling, rates and a hash of the robot description.
-    pub fn contract(&self, robot: &Robot, gait: &Gait) -> BTreeMap<String, String> {
+    pub fn contract(&self, robot: &Robot, gait: &Gait, hardware: &crate::Hardware) -> BTreeMap<String, String> {
         let list = |v: &[f64]| v.iter().map(|x| format!("{x}")).collect::<Vec<_>>().join(",");
         let mut c = BTreeMap::new();
         c.insert("l04.contract_version".into(), "1".into());
@@ -159,6 +159,9 @@ impl Policy {
         c.insert("l04.rates_hz".into(), format!("{}/{}", r.hardware_hz, r.policy_hz));
         // The prior the residual was learned on: another gait shape needs another policy.
         c.insert("l04.feedforward".into(), serde_json::to_string(&gait.params.feedforward).expect("plain data"));
+        // Where the PD loop closes decides what an actuation delay does to it: a policy trained
+        // behind host PD has not seen setpoints tracked at the driver, and the other way round.
+        c.insert("l04.driver_pd".into(), hardware.params.driver_pd.to_string());
         c.insert("l04.robot_params_hash".into(), robot_hash(robot));
         c
     }

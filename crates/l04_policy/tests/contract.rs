@@ -24,7 +24,7 @@ fn model_with(metadata: &BTreeMap<String, String>) -> Mlp {
 fn expected() -> (BTreeMap<String, String>, usize) {
     let params = l04_params::Params::load(&root().join("params")).unwrap();
     let policy = l04_params::load_policy(&root().join("params"), &params.robot).unwrap();
-    (policy.contract(&params.robot, &params.gait), policy.observation.size())
+    (policy.contract(&params.robot, &params.gait, &params.hardware), policy.observation.size())
 }
 
 #[test]
@@ -79,7 +79,7 @@ fn a_policy_trained_on_another_prior_is_refused() {
     let mut params = l04_params::Params::load(&root().join("params")).unwrap();
     let policy = l04_params::load_policy(&root().join("params"), &params.robot).unwrap();
     params.gait.params.feedforward.apply_prior = false;
-    let other = policy.contract(&params.robot, &params.gait);
+    let other = policy.contract(&params.robot, &params.gait, &params.hardware);
     let err = check(&model_with(&other), &contract, n, 6).unwrap_err();
     assert!(matches!(&err, ContractError::Mismatch { key, .. } if key == "l04.feedforward"), "{err}");
 }

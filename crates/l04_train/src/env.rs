@@ -72,7 +72,7 @@ pub struct StepState {
 
 /// Every tick's joint targets (pd's input) and the measured joint positions pd saw with them
 /// (canonical order, one row of `joint count` values per tick each), the rod tips' height
-/// above the floor (left, right) and the mechanical power pd's efforts put in, Σ|τ·q̇| (W).
+/// above the floor (left, right) and the mechanical power the drivers put in, Σ|τ·q̇| (W).
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct TickLog {
     pub targets: Vec<f64>,
@@ -107,6 +107,8 @@ pub struct L04Env {
     joint_state: JointState,
     imu: Imu,
     efforts: JointEfforts,
+    /// pd's PD law for the tick (the drivers' command when they take efforts).
+    pd_efforts: Vec<f64>,
     command: MotorCommand,
     targets: JointTargets,
     last_target: Option<StampedTargets>,
@@ -155,7 +157,8 @@ impl L04Env {
             hw_imu: Imu { header: l04_msgs::std_msgs::Header { frame_id: params.hardware.params.imu.frame_id.clone(), ..Default::default() }, ..Imu::default() },
             joint_state: JointState::default(),
             imu: Imu::default(),
-            efforts: JointEfforts { effort: vec![0.0; n], ..JointEfforts::default() },
+            efforts: JointEfforts::default(),
+            pd_efforts: vec![0.0; n],
             command: MotorCommand::default(),
             targets: JointTargets::default(),
             last_target: None,
@@ -420,7 +423,8 @@ impl L04Env {
         if state_ok {
             self.pd.on_gait_state(self.gait.standing());
             let state = StateIn { slot, stamp_s, position: &self.joint_state.position, velocity: &self.joint_state.velocity };
-            self.pd.on_state(&state, self.pd_imu.as_ref(), self.last_target.as_ref(), &mut self.efforts.effort);
+            self.pd.on_state(&state, self.pd_imu.as_ref(), self.last_target.as_ref(), &mut self.pd_efforts);
+            self.pd.fill_command(&self.pd_efforts, &mut self.efforts);
             self.efforts.header.stamp = stamp;
             self.efforts.tick = slot;
             self.efforts.mode = self.pd.mode().code();
@@ -442,7 +446,9 @@ impl L04Env {
                 log.measured.extend_from_slice(&self.joint_state.position);
                 let sim = hw.sim();
                 log.clearance_m.push([sim.rod_tip_clearance_m(l04_math::Side::Left), sim.rod_tip_clearance_m(l04_math::Side::Right)]);
-                log.power_w.push(self.efforts.effort.iter().zip(&self.joint_state.velocity).map(|(t, v)| (t * v).abs()).sum());
+                // What the drivers applied (the state reports it): with driver PD and a delay it
+                // is not pd's own estimate.
+                log.power_w.push(self.joint_state.effort.iter().zip(&self.joint_state.velocity).map(|(t, v)| (t * v).abs()).sum());
             }
         }
         hw.step()?;

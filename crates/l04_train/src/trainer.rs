@@ -217,7 +217,7 @@ impl Trainer {
         let env0 = &workers[0].slots[0].env;
         let params = env0.params();
         let policy = l04_params::load_policy(params_dir, &params.robot).map_err(EnvError::from)?;
-        let contract = policy.contract(&params.robot, &params.gait);
+        let contract = policy.contract(&params.robot, &params.gait, &params.hardware);
         let leg_range = params.robot.leg_model().limits().leg_length_m;
         let obs_size = env0.observation_size();
         let mut learner = Learner::new(obs_size, PRIVILEGED_SIZE, ACTION_SIZE, &cfg.network, cfg.ppo.learning_rate, rng.uniform().to_bits())?;

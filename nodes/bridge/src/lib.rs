@@ -7,7 +7,7 @@
 //! never forwarded: a refused state or IMU sample stops the stream (downstream watchdogs
 //! act), a refused command is dropped (the driver watchdog acts).
 
-use l04_math::{ImuMount, MotorMap};
+use l04_math::{ImuMount, MAX_GAIN_SCALE, MotorMap, PdGains, PdLimits};
 use l04_msgs::builtin_interfaces::Time;
 use l04_msgs::l04_msgs::{JointEfforts, MotorCommand, MotorState};
 use l04_msgs::sensor_msgs::{Imu, JointState};
@@ -60,6 +60,12 @@ pub enum Refusal {
     OutOfOrder { stream: &'static str, tick: u64, latest: u64 },
     #[error("{stream}: {age_s:.4} s older than the latest motor state (limit {limit_s} s)")]
     Stale { stream: &'static str, age_s: f64, limit_s: f64 },
+    #[error("joint_efforts: {field}[{index}] = {value} is outside [0, {max}] ({MAX_GAIN_SCALE} × robot.yaml's gain)")]
+    Gain { field: &'static str, index: usize, value: f64, max: f64 },
+    #[error("joint_efforts: a driver setpoint, but hardware.yaml says the drivers take efforts only (driver_pd: false)")]
+    SetpointToEffortDrivers,
+    #[error("joint_efforts: efforts only, but hardware.yaml says the drivers close the PD loop (driver_pd: true)")]
+    EffortsToPdDrivers,
     #[error("joint_efforts: no motor state has been received yet")]
     NoState,
     #[error("joint_efforts: the stamp matches none of the recent motor states (latest tick {latest})")]
@@ -76,6 +82,8 @@ pub struct BridgeCounters {
     pub refused_imus: u64,
     pub refused_commands: u64,
     pub clamped_efforts: u64,
+    /// Setpoint positions pulled into the joint's range.
+    pub clamped_positions: u64,
 }
 
 pub struct Bridge {
@@ -83,12 +91,18 @@ pub struct Bridge {
     mount: ImuMount,
     names: Vec<String>,
     effort_max: Vec<f64>,
+    /// Each joint's position range and robot.yaml gains (a driver setpoint's bounds).
+    limits: Vec<PdLimits>,
+    gains: Vec<PdGains>,
+    driver_pd: bool,
     params: BridgeParams,
     latest_state: Option<(u64, f64)>,
     /// (stamp, hardware tick) of the latest states: efforts name the state they answer by its
     /// stamp (the canonical topics are standard JointState, which has no tick).
     recent: [(Time, u64); RECENT],
     scratch: Vec<f64>,
+    /// A driver setpoint's clamped position, kp and kd (canonical order).
+    setpoint: [Vec<f64>; 3],
     pub counters: BridgeCounters,
 }
 
@@ -111,10 +125,14 @@ impl Bridge {
             mount: *params.hardware.imu_mount(),
             names: robot.joints().iter().map(|j| j.name.clone()).collect(),
             effort_max: robot.joints().iter().map(|j| j.effort_max).collect(),
+            limits: robot.joints().iter().map(|j| j.pd_limits()).collect(),
+            gains: robot.joints().iter().map(|j| j.gains).collect(),
+            driver_pd: params.hardware.params.driver_pd,
             params: cfg,
             latest_state: None,
             recent: [(Time { sec: -1, nanosec: 0 }, 0); RECENT],
             scratch: vec![0.0; n],
+            setpoint: [vec![0.0; n], vec![0.0; n], vec![0.0; n]],
             counters: BridgeCounters::default(),
         }
     }
@@ -202,8 +220,11 @@ impl Bridge {
         Ok(())
     }
 
-    /// `joint_efforts` → `hw/motor_command`, refused if non-finite or stale, clamped to the
-    /// effort limits of robot.yaml (a second line of defence behind the PD stage's clamp).
+    /// `joint_efforts` → `hw/motor_command`, refused if non-finite or stale, efforts clamped
+    /// to the effort limits of robot.yaml (a second line of defence behind the PD stage's
+    /// clamp). A driver setpoint (hardware.yaml `driver_pd`) is refused if its gains are
+    /// negative or beyond MAX_GAIN_SCALE × robot.yaml's; its positions are clamped to the
+    /// joint ranges. The command's form must be the one the drivers take.
     pub fn on_efforts(&mut self, msg: &JointEfforts, out: &mut MotorCommand) -> Result<(), Refusal> {
         let result = self.convert_efforts(msg, out);
         match result {
@@ -216,6 +237,25 @@ impl Bridge {
     fn convert_efforts(&mut self, msg: &JointEfforts, out: &mut MotorCommand) -> Result<(), Refusal> {
         let n = self.map.len();
         check_finite("joint_efforts", "effort", &msg.effort, n)?;
+        let setpoint = !(msg.position.is_empty() && msg.kp.is_empty() && msg.kd.is_empty());
+        match (setpoint, self.driver_pd) {
+            (true, false) => return Err(Refusal::SetpointToEffortDrivers),
+            (false, true) => return Err(Refusal::EffortsToPdDrivers),
+            _ => {}
+        }
+        if setpoint {
+            check_finite("joint_efforts", "position", &msg.position, n)?;
+            check_finite("joint_efforts", "kp", &msg.kp, n)?;
+            check_finite("joint_efforts", "kd", &msg.kd, n)?;
+            for (field, values) in [("kp", &msg.kp), ("kd", &msg.kd)] {
+                for (index, (&value, g)) in values.iter().zip(&self.gains).enumerate() {
+                    let max = MAX_GAIN_SCALE * if field == "kp" { g.kp } else { g.kd };
+                    if !(0.0..=max).contains(&value) {
+                        return Err(Refusal::Gain { field, index, value, max });
+                    }
+                }
+            }
+        }
         let Some((latest, _)) = self.latest_state else {
             return Err(Refusal::NoState);
         };
@@ -228,7 +268,27 @@ impl Bridge {
             self.counters.clamped_efforts += u64::from(*s != e);
         }
         out.effort.resize(n, 0.0);
-        self.map.efforts_to_motors(&self.scratch, &mut out.effort).expect("lengths checked");
+        if setpoint {
+            let [position, kp, kd] = &mut self.setpoint;
+            for (i, (p, &want)) in position.iter_mut().zip(&msg.position).enumerate() {
+                let (clamped, _) = self.limits[i].position.clamp(want);
+                self.counters.clamped_positions += u64::from(clamped != want);
+                *p = clamped;
+            }
+            kp.copy_from_slice(&msg.kp);
+            kd.copy_from_slice(&msg.kd);
+            for v in [&mut out.position, &mut out.kp, &mut out.kd] {
+                v.resize(n, 0.0);
+            }
+            self.map
+                .setpoints_to_motors((&self.scratch, position, kp, kd), (&mut out.effort, &mut out.position, &mut out.kp, &mut out.kd))
+                .expect("lengths checked");
+        } else {
+            for v in [&mut out.position, &mut out.kp, &mut out.kd] {
+                v.clear();
+            }
+            self.map.efforts_to_motors(&self.scratch, &mut out.effort).expect("lengths checked");
+        }
         out.tick = hw_tick;
         out.header.stamp = msg.header.stamp;
         Ok(())

@@ -105,7 +105,8 @@ fn the_mounted_imu_is_turned_into_the_base_frame_and_stale_samples_refused() {
 
 #[test]
 fn efforts_go_to_the_motor_bus_for_the_tick_whose_stamp_they_name() {
-    let p = params();
+    let mut p = params();
+    p.hardware.params.driver_pd = false; // drivers that take efforts only
     let mut b = bridge(&p);
     let n = p.robot.joints().len();
     let zeros = vec![0.0; n];
@@ -115,6 +116,7 @@ fn efforts_go_to_the_motor_bus_for_the_tick_whose_stamp_they_name() {
         tick: stamp_tick,
         mode: 0,
         effort: e,
+        ..Default::default()
     };
     assert_eq!(b.on_efforts(&efforts(7, zeros.clone()), &mut cmd), Err(Refusal::NoState));
     for tick in 7..=9 {
@@ -137,4 +139,60 @@ fn efforts_go_to_the_motor_bus_for_the_tick_whose_stamp_they_name() {
     let mut nan = zeros.clone();
     nan[0] = f64::INFINITY;
     assert!(matches!(b.on_efforts(&efforts(9, nan), &mut cmd), Err(Refusal::NonFinite { .. })));
+}
+
+/// Drivers with their own PD (hardware.yaml driver_pd): the setpoint reaches the bus in motor
+/// units, positions clamped to the joint ranges, gains checked against robot.yaml's; the
+/// form the drivers do not take is refused.
+#[test]
+fn a_driver_setpoint_goes_to_the_bus_in_motor_units_within_the_limits() {
+    let p = params();
+    assert!(p.hardware.params.driver_pd, "params/hardware.yaml: drivers with their own PD");
+    let mut b = bridge(&p);
+    let n = p.robot.joints().len();
+    let zeros = vec![0.0; n];
+    b.on_motor_state(&motor_state(&p, 8, &zeros, &zeros, &zeros), &mut JointState::default()).unwrap();
+    let rod = p.robot.joint("rod_front_l").unwrap();
+    let hip = p.robot.joint("hip_pitch_r").unwrap();
+    let mut msg = JointEfforts {
+        header: l04_msgs::std_msgs::Header { stamp: Time::from_secs_f64(0.008), frame_id: String::new() },
+        tick: 8,
+        effort: zeros.clone(),
+        position: p.robot.default_positions(),
+        kp: p.robot.joints().iter().map(|j| j.gains.kp).collect(),
+        kd: p.robot.joints().iter().map(|j| j.gains.kd).collect(),
+        ..Default::default()
+    };
+    msg.position[rod.index] = rod.position.max + 0.05; // beyond the rod's travel
+    msg.position[hip.index] = 0.1;
+    let mut cmd = MotorCommand::default();
+    b.on_efforts(&msg, &mut cmd).unwrap();
+    let map = p.hardware.motor_map();
+    let (mut f, mut q, mut kp, mut kd) = (vec![0.0; n], vec![0.0; n], vec![0.0; n], vec![0.0; n]);
+    map.setpoints_to_joints((&cmd.effort, &cmd.position, &cmd.kp, &cmd.kd), (&mut f, &mut q, &mut kp, &mut kd)).unwrap();
+    assert!((q[hip.index] - 0.1).abs() < 1e-12 && (q[rod.index] - rod.position.max).abs() < 1e-12, "{q:?}");
+    assert_eq!(b.counters.clamped_positions, 1);
+    for j in p.robot.joints() {
+        assert!((kp[j.index] - j.gains.kp).abs() < 1e-9 * j.gains.kp.max(1.0) && (kd[j.index] - j.gains.kd).abs() < 1e-9 * j.gains.kd.max(1.0), "{}", j.name);
+    }
+    let motor = (0..map.len()).find(|&m| map.joint_of(m) == hip.index).unwrap();
+    let gear = map.transmission(motor).gear;
+    assert!((cmd.kp[motor] - hip.gains.kp / (gear * gear)).abs() < 1e-12, "motor units: kp / gear²");
+
+    let mut stiff = msg.clone();
+    stiff.kp[hip.index] = 2.0 * hip.gains.kp;
+    assert!(matches!(b.on_efforts(&stiff, &mut cmd), Err(Refusal::Gain { field: "kp", .. })), "twice robot.yaml's stiffness");
+    let mut negative = msg.clone();
+    negative.kd[rod.index] = -1.0;
+    assert!(matches!(b.on_efforts(&negative, &mut cmd), Err(Refusal::Gain { field: "kd", .. })));
+    let mut nan = msg.clone();
+    nan.position[0] = f64::NAN;
+    assert!(matches!(b.on_efforts(&nan, &mut cmd), Err(Refusal::NonFinite { field: "position", .. })));
+    let efforts_only = JointEfforts { position: vec![], kp: vec![], kd: vec![], ..msg.clone() };
+    assert_eq!(b.on_efforts(&efforts_only, &mut cmd), Err(Refusal::EffortsToPdDrivers));
+    let mut host = params();
+    host.hardware.params.driver_pd = false;
+    b = bridge(&host);
+    b.on_motor_state(&motor_state(&host, 8, &zeros, &zeros, &zeros), &mut JointState::default()).unwrap();
+    assert_eq!(b.on_efforts(&msg, &mut cmd), Err(Refusal::SetpointToEffortDrivers));
 }

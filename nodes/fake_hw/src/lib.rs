@@ -8,7 +8,7 @@
 
 use std::path::PathBuf;
 
-use l04_math::{ImuMount, ImuSample, JointPd, MotorMap, PdGains, SeededRng, Side, TargetClamp};
+use l04_math::{ImuMount, ImuSample, JointPd, MotorMap, PdGains, PdLimits, SeededRng, Side, TargetClamp, driver_effort};
 use l04_msgs::l04_msgs::{MotorCommand, MotorState};
 use l04_params::Params;
 use l04_sim::{L04Sim, SimError};
@@ -143,7 +143,7 @@ pub enum CommandVerdict {
     Late,
     /// Names a tick not reached yet: a confused sender, dropped.
     Future,
-    /// Wrong length or a non-finite effort: refused, as a driver refuses a bad frame.
+    /// Wrong length, a non-finite value or a negative gain: refused, as a driver refuses a bad frame.
     Malformed,
 }
 
@@ -207,6 +207,47 @@ pub struct Timing {
     pub realtime_missed_ticks: u64,
 }
 
+/// What the drivers apply, per canonical joint: an effort, or with a setpoint (position,
+/// kp, kd) the drivers' own PD on each physics step's reading, plus the effort.
+#[derive(Clone, Debug)]
+struct DriverCommand {
+    effort: Vec<f64>,
+    position: Vec<f64>,
+    kp: Vec<f64>,
+    kd: Vec<f64>,
+    setpoint: bool,
+}
+
+impl DriverCommand {
+    fn zero(n: usize) -> Self {
+        Self { effort: vec![0.0; n], position: vec![0.0; n], kp: vec![0.0; n], kd: vec![0.0; n], setpoint: false }
+    }
+
+    /// A motor-space command in canonical joint units; `false` if malformed.
+    fn load(&mut self, map: &MotorMap, cmd: &MotorCommand) -> bool {
+        let n = map.len();
+        let finite = |v: &[f64]| v.iter().all(|x| x.is_finite());
+        if cmd.effort.len() != n || !finite(&cmd.effort) {
+            return false;
+        }
+        self.setpoint = !(cmd.position.is_empty() && cmd.kp.is_empty() && cmd.kd.is_empty());
+        if !self.setpoint {
+            map.efforts_to_joints(&cmd.effort, &mut self.effort).expect("length checked");
+            return true;
+        }
+        let sized = [&cmd.position, &cmd.kp, &cmd.kd].iter().all(|v| v.len() == n && finite(v));
+        if !sized || cmd.kp.iter().chain(&cmd.kd).any(|k| *k < 0.0) {
+            return false;
+        }
+        map.setpoints_to_joints(
+            (&cmd.effort, &cmd.position, &cmd.kp, &cmd.kd),
+            (&mut self.effort, &mut self.position, &mut self.kp, &mut self.kd),
+        )
+        .expect("lengths checked");
+        true
+    }
+}
+
 pub struct FakeHardware {
     sim: L04Sim,
     map: MotorMap,
@@ -214,10 +255,14 @@ pub struct FakeHardware {
     /// The drivers' own damping: kp = 0, kd = scale · robot.yaml kd, robot.yaml effort limits.
     damping_pd: JointPd,
     tick: u64,
-    /// Canonical efforts of the command being applied.
-    command: Vec<f64>,
-    /// Accepted commands waiting out the actuation latency: (tick to apply at, efforts).
-    in_flight: std::collections::VecDeque<(u64, Vec<f64>)>,
+    /// The command being applied (canonical joints).
+    command: DriverCommand,
+    /// Accepted commands waiting out the actuation latency: (tick to apply at, command).
+    in_flight: std::collections::VecDeque<(u64, DriverCommand)>,
+    /// A bad frame is decoded here first: the applied command is never half-overwritten.
+    incoming: DriverCommand,
+    /// Each joint's effort limit and range (the drivers' own PD clamps to them).
+    limits: Vec<PdLimits>,
     latency_ticks: u64,
     motor_strength: f64,
     gyro_bias: [f64; 3],
@@ -267,8 +312,10 @@ impl FakeHardware {
                 TargetClamp::PositionOnly,
             ),
             tick: 0,
-            command: vec![0.0; n],
+            command: DriverCommand::zero(n),
             in_flight: std::collections::VecDeque::new(),
+            incoming: DriverCommand::zero(n),
+            limits: robot.joints().iter().map(|j| j.pd_limits()).collect(),
             latency_ticks: u64::from(cfg.actuation_latency_ticks),
             motor_strength: cfg.motor_strength,
             gyro_bias: cfg.imu_gyro_bias_radps,
@@ -375,7 +422,7 @@ impl FakeHardware {
             Pacing::Lockstep => self.tick,
             Pacing::Realtime => self.last_command_tick.map_or(0, |t| t + 1),
         };
-        let verdict = if cmd.effort.len() != self.map.len() || cmd.effort.iter().any(|e| !e.is_finite()) {
+        let verdict = if !self.incoming.load(&self.map, cmd) {
             CommandVerdict::Malformed
         } else if cmd.tick < oldest {
             CommandVerdict::Late
@@ -383,12 +430,10 @@ impl FakeHardware {
             CommandVerdict::Future
         } else {
             if self.latency_ticks == 0 {
-                self.map.efforts_to_joints(&cmd.effort, &mut self.command).expect("length checked");
+                std::mem::swap(&mut self.command, &mut self.incoming);
             } else {
                 // Sim only (the trainer's latency randomisation): a buffer per command is fine.
-                let mut efforts = vec![0.0; self.command.len()];
-                self.map.efforts_to_joints(&cmd.effort, &mut efforts).expect("length checked");
-                self.in_flight.push_back((self.tick + self.latency_ticks, efforts));
+                self.in_flight.push_back((self.tick + self.latency_ticks, self.incoming.clone()));
             }
             self.last_command_s = Some(self.time_s());
             self.last_command_tick = Some(cmd.tick);
@@ -409,8 +454,8 @@ impl FakeHardware {
         let t = self.time_s();
         // Commands whose latency has passed take over, the newest last.
         while self.in_flight.front().is_some_and(|(at, _)| *at <= self.tick) {
-            let (_, efforts) = self.in_flight.pop_front().expect("checked");
-            self.command.copy_from_slice(&efforts);
+            let (_, command) = self.in_flight.pop_front().expect("checked");
+            self.command = command;
         }
         // The command of the last accepted tick stays applied until the watchdog expires
         // (drivers hold their last setpoint); a tick's worth of slack for the float time.
@@ -426,8 +471,17 @@ impl FakeHardware {
             self.sim.joint_positions(&mut self.q);
             self.sim.joint_velocities(&mut self.qd);
             self.damping_pd.efforts(&self.q, &self.q, &self.qd, &mut self.applied).expect("sized from the robot");
+        } else if self.command.setpoint {
+            // The drivers' own loop: this step's reading, not the one the command answered.
+            self.sim.joint_positions(&mut self.q);
+            self.sim.joint_velocities(&mut self.qd);
+            let c = &self.command;
+            for i in 0..self.applied.len() {
+                let gains = PdGains { kp: c.kp[i], kd: c.kd[i] };
+                self.applied[i] = driver_effort(c.effort[i], c.position[i], self.q[i], self.qd[i], gains, self.limits[i]);
+            }
         } else {
-            self.applied.copy_from_slice(&self.command);
+            self.applied.copy_from_slice(&self.command.effort);
         }
         if self.motor_strength != 1.0 {
             self.applied.iter_mut().for_each(|e| *e *= self.motor_strength);

@@ -212,3 +212,48 @@ fn a_command_is_applied_after_the_actuation_latency_and_scaled_by_the_motor_stre
     let (full, half) = (first_step_velocity(1.0), first_step_velocity(0.5));
     assert!(full.abs() > 1e-4 && (half / full - 0.5).abs() < 0.01, "{half} / {full}");
 }
+
+/// Drivers that close the PD loop (MotorCommand.position/kp/kd): after the latency the
+/// setpoint is tracked on each step's own reading, so one command keeps correcting as the
+/// joint moves; bad setpoints are refused like bad efforts.
+#[test]
+fn a_driver_setpoint_is_tracked_on_each_reading_after_the_latency() {
+    let c = FakeHwParams { actuation_latency_ticks: 3, fixed_base: true, driver_watchdog_s: 0.05, ..cfg() };
+    let (mut hw, p) = hw(&c);
+    let n = p.robot.joints().len();
+    let map = p.hardware.motor_map();
+    let motor = (0..map.len()).find(|&m| p.robot.joints()[map.joint_of(m)].name == "head_yaw").unwrap();
+    let joint = map.joint_of(motor);
+    let t = *map.transmission(motor);
+    let gains = p.robot.joints()[joint].gains;
+    let mut state = MotorState::default();
+    hw.motor_state(&mut state);
+    // Hold every motor where it is, without stiffness, and drive head_yaw 0.1 rad on.
+    let mut cmd = MotorCommand { tick: 0, effort: vec![0.0; n], position: state.position.clone(), kp: vec![0.0; n], kd: vec![0.0; n], ..Default::default() };
+    cmd.position[motor] = t.motor_position(t.joint_position(state.position[motor]) + 0.1);
+    cmd.kp[motor] = t.motor_gain(gains.kp);
+    cmd.kd[motor] = t.motor_gain(gains.kd);
+    let mut bad = cmd.clone();
+    bad.kd[motor] = -1.0;
+    assert_eq!(hw.offer(&bad, Pacing::Lockstep), CommandVerdict::Malformed, "a negative gain");
+    let mut short = cmd.clone();
+    short.position.pop();
+    assert_eq!(hw.offer(&short, Pacing::Lockstep), CommandVerdict::Malformed, "a short setpoint");
+    assert_eq!(hw.offer(&cmd, Pacing::Lockstep), CommandVerdict::Accepted);
+    let mut applied = Vec::new();
+    for _ in 0..12 {
+        hw.motor_state(&mut state);
+        let (q, qd) = (t.joint_position(state.position[motor]), t.joint_velocity(state.velocity[motor]));
+        hw.step().unwrap();
+        hw.motor_state(&mut state);
+        let law = gains.kp * (t.joint_position(cmd.position[motor]) - q) - gains.kd * qd;
+        applied.push((t.joint_effort(state.effort[motor]), law));
+    }
+    // Nothing applied while the setpoint is on the bus (no earlier command; the joint at rest)...
+    assert!(applied[..3].iter().all(|(e, _)| e.abs() < 1e-9), "{applied:?}");
+    // ...then the drivers' PD on the reading of that very step, not of the command's tick.
+    for (k, (e, law)) in applied.iter().enumerate().skip(3) {
+        assert!((e - law).abs() < 1e-6 * law.abs().max(1.0), "tick {k}: applied {e}, the law on this reading {law}");
+    }
+    assert!((applied[11].0 - applied[3].0).abs() > 1e-3 * applied[3].0.abs(), "the effort follows the moving joint: {applied:?}");
+}

@@ -18,20 +18,19 @@
 
 use l04_math::{JointPd, LowerBodyJoints, VirtualLegModel, PdGains, PdStats, StandBalance, TargetClamp, roll_pitch, sagittal_lean_rad, smooth_ramp, tilt_rad};
 use l04_math::ImuSample;
-use l04_msgs::l04_msgs::ControlMode;
+use l04_msgs::l04_msgs::{ControlMode, JointEfforts};
 use l04_params::Params;
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
 pub mod runtime;
 
+pub use l04_math::MAX_GAIN_SCALE;
+
 /// Stamps are exact nanoseconds but ages are computed in f64 seconds: an age of exactly the
 /// limit must read as the limit (stale: "within 20 ms" means the 20th ms already damps),
 /// not as 1e-17 s under it.
 const STAMP_EPS_S: f64 = 1e-6;
-
-/// Gain scales above this are refused: a typo must not double the stiffness of a real robot.
-pub const MAX_GAIN_SCALE: f64 = 1.5;
 
 /// The parameters `ros2 param set /pd ...` may change while pd runs.
 pub const TUNABLE: &[&str] = &["kp_scale", "kd_scale", "tilt_limit_rad", "stand_ramp_s"];
@@ -106,7 +105,7 @@ impl PdParams {
         if self.tilt_limit_rad >= std::f64::consts::FRAC_PI_2 {
             return Err(PdParamError { key: "tilt_limit_rad", problem: "must be below π/2".into() });
         }
-        for (key, v) in [("kp_scale", self.kp_scale), ("kd_scale", self.kd_scale)] {
+        for (key, v) in [("kp_scale", self.kp_scale), ("kd_scale", self.kd_scale), ("damping_kd_scale", self.damping_kd_scale)] {
             if v > MAX_GAIN_SCALE {
                 return Err(PdParamError { key, problem: format!("{v} is above {MAX_GAIN_SCALE} (robot.yaml holds the gains; scales only soften or trim them)") });
             }
@@ -262,6 +261,10 @@ pub struct PdCounters {
 
 pub struct PdNode {
     params: PdParams,
+    /// The drivers close the loop (hardware.yaml `driver_pd`): pd sends setpoints, not efforts.
+    driver_pd: bool,
+    /// The gains of the PD that made the last tick's efforts (the drive's or the damping's).
+    active_damping: bool,
     robot_gains: Vec<PdGains>,
     limits: Vec<l04_math::PdLimits>,
     clamp: TargetClamp,
@@ -295,12 +298,19 @@ impl PdNode {
     pub fn new(params: &Params, cfg: PdParams) -> Result<Self, PdParamError> {
         cfg.validate()?;
         let robot = &params.robot;
+        let driver_pd = params.hardware.params.driver_pd;
+        if driver_pd && cfg.torque_feasible_targets {
+            // The band depends on the driver's own reading: the host cannot compute it.
+            return Err(PdParamError { key: "torque_feasible_targets", problem: "needs the PD on the host (hardware.yaml driver_pd: false)".into() });
+        }
         let clamp = if cfg.torque_feasible_targets { TargetClamp::TorqueFeasible } else { TargetClamp::PositionOnly };
         let robot_gains = robot.joints().iter().map(|j| j.gains).collect::<Vec<_>>();
         let damp_gains = robot.joints().iter().map(|j| PdGains::damping(j.gains.kd * cfg.damping_kd_scale)).collect();
         let limits: Vec<l04_math::PdLimits> = robot.joints().iter().map(|j| j.pd_limits()).collect();
         let n = robot.joints().len();
         Ok(Self {
+            driver_pd,
+            active_damping: true,
             drive: scaled_pd(&robot_gains, &limits, clamp, cfg.kp_scale, cfg.kd_scale),
             damp: JointPd::new(damp_gains, limits.clone(), TargetClamp::PositionOnly),
             robot_gains,
@@ -538,12 +548,44 @@ impl PdNode {
             // Damping has kp = 0: the target only matters for the (unused) position term.
             self.targets.copy_from_slice(&self.last_q);
         }
+        self.active_damping = matches!(self.mode, Mode::Damping | Mode::Estop);
         report.pd = pd.efforts(&self.targets, state.position, state.velocity, out).expect("lengths checked above");
         // Averaged over ~50 ms: a foot's impact or a bounce must not switch the balance off.
         let load: f64 = self.lower[4..].iter().map(|&i| out[i]).sum();
         self.rod_load_n += (load - self.rod_load_n) * ROD_LOAD_SMOOTHING;
         self.counters.saturated_joint_ticks += report.pd.saturated as u64;
         report
+    }
+
+    /// True when the drivers close the PD loop (hardware.yaml `driver_pd`).
+    pub fn driver_pd(&self) -> bool {
+        self.driver_pd
+    }
+
+    /// The drivers' command for the last tick into `msg`: pd's `efforts` (the host loop), or,
+    /// when the drivers close the loop, the setpoint they track — the target pd used (clamped
+    /// to the joint's range; a non-finite one is held at the measured pose without stiffness),
+    /// the gains of the mode (damping: kp = 0) and no feed-forward. Stamp, tick and mode are
+    /// the caller's.
+    pub fn fill_command(&self, efforts: &[f64], msg: &mut JointEfforts) {
+        let n = self.default_pose.len();
+        msg.effort.clear();
+        msg.position.clear();
+        msg.kp.clear();
+        msg.kd.clear();
+        if !self.driver_pd {
+            msg.effort.extend_from_slice(efforts);
+            return;
+        }
+        let gains = if self.active_damping { self.damp.gains() } else { self.drive.gains() };
+        for i in 0..n {
+            let (target, _) = self.limits[i].position.clamp(self.targets[i]);
+            let finite = target.is_finite();
+            msg.effort.push(0.0);
+            msg.position.push(if finite { target } else { self.last_q[i] });
+            msg.kp.push(if finite { gains[i].kp } else { 0.0 });
+            msg.kd.push(gains[i].kd);
+        }
     }
 
     fn startup(&mut self) {

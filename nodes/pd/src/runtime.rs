@@ -41,6 +41,8 @@ pub struct PdRuntime {
     pub imu: Option<StampedImu>,
     targets: VecDeque<StampedTargets>,
     efforts: JointEfforts,
+    /// pd's PD law for the last tick (the drivers' command when they take efforts).
+    pd_efforts: Vec<f64>,
     stats: LoopStats,
     /// Ticks computed without this tick's inputs after `input_wait_s` (the fallback that makes
     /// a lockstep run differ from another): counted on /diagnostics, logged.
@@ -100,7 +102,8 @@ impl PdRuntime {
             state_timed_out: false,
             imu: None,
             targets: VecDeque::with_capacity(TARGET_HISTORY),
-            efforts: JointEfforts { effort: vec![0.0; n], ..JointEfforts::default() },
+            efforts: JointEfforts { effort: vec![0.0; n], position: vec![0.0; n], kp: vec![0.0; n], kd: vec![0.0; n], ..JointEfforts::default() },
+            pd_efforts: vec![0.0; n],
             stats: LoopStats::new(Duration::from_micros(200)),
             input_waits_expired: 0,
             last_expiry_log: None,
@@ -204,7 +207,8 @@ impl PdRuntime {
         let stamp_s = state.header.stamp.as_secs_f64();
         let target = self.targets.iter().rev().find(|t| t.slot < slot).or(self.targets.back());
         let state_in = StateIn { slot, stamp_s, position: &state.position, velocity: &state.velocity };
-        self.pd.on_state(&state_in, self.imu.as_ref(), target, &mut self.efforts.effort);
+        self.pd.on_state(&state_in, self.imu.as_ref(), target, &mut self.pd_efforts);
+        self.pd.fill_command(&self.pd_efforts, &mut self.efforts);
         self.efforts.header.stamp = state.header.stamp;
         self.efforts.tick = slot;
         self.efforts.mode = self.pd.mode().code();

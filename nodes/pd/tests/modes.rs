@@ -3,7 +3,7 @@
 use std::path::Path;
 
 use l04_math::{ImuSample, StandBalance};
-use l04_msgs::l04_msgs::ControlMode;
+use l04_msgs::l04_msgs::{ControlMode, JointEfforts};
 use l04_params::Params;
 use l04_pd::{Fault, Mode, PdNode, PdParams, Refused, Request, StampedImu, StampedTargets, StartupMode, StateIn};
 use nalgebra::{UnitQuaternion, Vector3};
@@ -342,4 +342,44 @@ fn a_tick_waits_for_its_imu_only_while_the_imu_is_alive() {
     // Samples every tick: wait for this tick's; silent for 20 ms: stop waiting.
     assert!(imu_expected(Some(1.000), Some(0.0), 1.001, 0.02));
     assert!(!imu_expected(Some(1.000), Some(0.0), 1.020, 0.02));
+}
+
+/// With the PD in the drivers (hardware.yaml driver_pd) pd sends the setpoint its own law
+/// used: walking, gait's target with the scaled gains; damping, kp = 0 at the measured pose;
+/// a non-finite target is never stiff. With efforts-only drivers: its efforts, no setpoint.
+#[test]
+fn the_drivers_get_the_target_and_gains_pd_used_or_its_efforts() {
+    let p = params();
+    let mut rig = walking_rig();
+    let hip = p.robot.joint("hip_pitch_l").unwrap();
+    let rod = p.robot.joint("rod_back_r").unwrap();
+    let mut target = StampedTargets { slot: rig.slot, stamp_s: rig.slot as f64 * 1e-3, position: p.robot.default_positions() };
+    target.position[hip.index] += 0.01;
+    target.position[rod.index] = f64::NAN;
+    rig.pd.set_tunable("kp_scale", 0.8).unwrap();
+    rig.tick(Some(&target));
+    let mut msg = JointEfforts::default();
+    rig.pd.fill_command(&rig.out, &mut msg);
+    assert!(rig.pd.driver_pd());
+    assert!(msg.effort.iter().all(|e| *e == 0.0), "no feed-forward");
+    assert_eq!(msg.position[hip.index], target.position[hip.index]);
+    assert!((msg.kp[hip.index] - 0.8 * hip.gains.kp).abs() < 1e-9 && msg.kd[hip.index] == hip.gains.kd);
+    assert_eq!((msg.kp[rod.index], msg.position[rod.index]), (0.0, rig.q[rod.index]), "a NaN target: held at the measured pose, not stiff");
+    // What the drivers compute from it is pd's own effort (the robot at rest, one tick).
+    assert!((msg.kp[hip.index] * (msg.position[hip.index] - rig.q[hip.index]) - rig.out[hip.index]).abs() < 1e-9);
+
+    rig.pd.request(Request::Damp, "test").unwrap();
+    rig.tick(None);
+    rig.pd.fill_command(&rig.out, &mut msg);
+    assert!(msg.kp.iter().all(|k| *k == 0.0), "damping drives nothing");
+    assert_eq!(msg.position, rig.q);
+    assert!(msg.kd.iter().zip(p.robot.joints()).all(|(kd, j)| *kd == j.gains.kd));
+
+    let mut host = params();
+    host.hardware.params.driver_pd = false;
+    let pd = PdNode::new(&host, cfg(StartupMode::Damping)).unwrap();
+    pd.fill_command(&rig.out, &mut msg);
+    assert_eq!((msg.effort.as_slice(), msg.position.len(), msg.kp.len(), msg.kd.len()), (rig.out.as_slice(), 0, 0, 0));
+    let torque_aware = PdParams { torque_feasible_targets: true, ..cfg(StartupMode::Damping) };
+    assert_eq!(PdNode::new(&p, torque_aware).err().map(|e| e.key), Some("torque_feasible_targets"), "the band needs the driver's reading");
 }

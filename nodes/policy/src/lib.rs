@@ -50,7 +50,7 @@ pub enum LoadError {
 pub fn load_checked(params: &Params, policy: &Policy) -> Result<(Mlp, ContractStatus), LoadError> {
     let path = &policy.params.model_file;
     let mlp = Mlp::load(path).map_err(|source| LoadError::Model { path: path.clone(), source })?;
-    let contract = policy.contract(&params.robot, &params.gait);
+    let contract = policy.contract(&params.robot, &params.gait, &params.hardware);
     let status = l04_policy::contract::check(&mlp, &contract, policy.observation.size(), ACTION_SIZE)
         .map_err(|source| LoadError::Contract { path: path.clone(), source })?;
     Ok((mlp, status))

@@ -42,7 +42,7 @@ pub enum PolicyCliError {
 
 pub fn run(params: &Params, dir: &std::path::Path, command: PolicyCommand) -> Result<(), PolicyCliError> {
     let policy = l04_params::load_policy(dir, &params.robot)?;
-    let contract = policy.contract(&params.robot, &params.gait);
+    let contract = policy.contract(&params.robot, &params.gait, &params.hardware);
     match command {
         PolicyCommand::Contract => {
             println!("{}", serde_json::to_string_pretty(&contract).expect("strings"));

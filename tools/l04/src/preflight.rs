@@ -121,7 +121,7 @@ pub fn check_policy(params: &Params, dir: &Path, model: Option<&Path>) -> Check 
         Ok(m) => m,
         Err(e) => return Check::fail("policy", format!("{}: {e}", path.display())),
     };
-    let contract = policy.contract(&params.robot, &params.gait);
+    let contract = policy.contract(&params.robot, &params.gait, &params.hardware);
     match l04_policy::contract::check(&mlp, &contract, policy.observation.size(), ACTION_SIZE) {
         Ok(ContractStatus::Matches) => Check::pass("policy", format!("{}: contract matches ({} → {})", path.display(), mlp.input_size, mlp.output_size)),
         Ok(ContractStatus::SizesOnly) => Check::fail(

@@ -45,6 +45,11 @@ struct Cli {
     /// With --init-actor: iterations that update the critic only.
     #[arg(long, default_value_t = 10, requires = "init_actor")]
     critic_warmup: u32,
+    /// With --init-actor: continue the recipe at this iteration (its stages and randomisation
+    /// level as there), e.g. the iteration the actor was exported at; --iterations is then
+    /// the last iteration (1500 adds 300 to an actor of iteration 1200).
+    #[arg(long, default_value_t = 0, requires = "init_actor")]
+    at_iteration: u32,
     /// Do not train: evaluate this exported policy (or `none`: the feedforward alone) at each
     /// of the walking tests' commands (20 s each) and print the figures.
     #[arg(long, value_name = "ONNX")]
@@ -196,8 +201,14 @@ fn run(cli: Cli) -> Result<(), Box<dyn std::error::Error + Send + Sync>> {
         // The normaliser as if measured over a run's worth of samples: the fine-tune's own
         // rollouts move it, slowly.
         trainer.learner.warm_start_actor(&parts, 1e6)?;
-        trainer.critic_only_until = cli.critic_warmup;
-        println!("fine-tuning {} (critic only for {} iterations); contract keys that params/ changes: {changed:?}", path.display(), cli.critic_warmup);
+        trainer.iteration = cli.at_iteration;
+        trainer.critic_only_until = cli.at_iteration + cli.critic_warmup;
+        println!(
+            "fine-tuning {} from iteration {} (critic only for {} iterations); contract keys that params/ changes: {changed:?}",
+            path.display(),
+            cli.at_iteration,
+            cli.critic_warmup
+        );
     }
     let csv_path = cli.out.join("progress.csv");
     let fresh = cli.resume.is_none() || !csv_path.exists();
