@@ -83,3 +83,15 @@ fn a_policy_trained_on_another_prior_is_refused() {
     let err = check(&model_with(&other), &contract, n, 6).unwrap_err();
     assert!(matches!(&err, ContractError::Mismatch { key, .. } if key == "l04.feedforward"), "{err}");
 }
+
+#[test]
+fn a_policy_trained_with_the_pd_loop_elsewhere_is_refused() {
+    let (contract, n) = expected();
+    // Trained behind host PD (efforts-only drivers): the delay sat inside its loop.
+    let mut params = l04_params::Params::load(&root().join("params")).unwrap();
+    let policy = l04_params::load_policy(&root().join("params"), &params.robot).unwrap();
+    params.hardware.params.driver_pd = !params.hardware.params.driver_pd;
+    let other = policy.contract(&params.robot, &params.gait, &params.hardware);
+    let err = check(&model_with(&other), &contract, n, 6).unwrap_err();
+    assert!(matches!(&err, ContractError::Mismatch { key, .. } if key == "l04.driver_pd"), "{err}");
+}

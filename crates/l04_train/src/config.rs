@@ -45,6 +45,9 @@ pub struct Stage {
     /// `commands.zero_fraction`.
     #[serde(default)]
     pub zero_fraction: Option<f64>,
+    /// `ppo.desired_kl`: a smaller step late in a run (the exports of one run swing less).
+    #[serde(default)]
+    pub desired_kl: Option<f64>,
 }
 
 /// Domain randomisation, drawn per episode: the simulator's physics (friction, link masses,
@@ -285,7 +288,7 @@ impl TrainConfig {
             p.push("stages", "must be in increasing from_iteration order");
         }
         for (i, stage) in self.stages.iter().enumerate() {
-            for (name, v) in [("linear_sigma", stage.linear_sigma), ("yaw_sigma", stage.yaw_sigma)] {
+            for (name, v) in [("linear_sigma", stage.linear_sigma), ("yaw_sigma", stage.yaw_sigma), ("desired_kl", stage.desired_kl)] {
                 if let Some(v) = v {
                     p.positive(format!("stages[{i}].{name}"), v);
                 }
@@ -309,6 +312,9 @@ impl TrainConfig {
             }
             if let Some(v) = stage.zero_fraction {
                 cfg.commands.zero_fraction = v;
+            }
+            if let Some(v) = stage.desired_kl {
+                cfg.ppo.desired_kl = v;
             }
         }
         cfg
@@ -337,5 +343,27 @@ mod tests {
         assert_eq!(half.actuation_latency_ticks[1], (r.actuation_latency_ticks[1] as f64 / 2.0).round() as u32);
         assert!(Randomization { friction: [1.1, 1.3], ..r.clone() }.validate().is_err(), "a range without the nominal value");
         assert!(Randomization { curriculum_iterations: [5, 4], ..r }.validate().is_err());
+    }
+
+    #[test]
+    fn a_stage_replaces_its_values_from_its_iteration_on_and_keeps_the_rest() {
+        let root = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..");
+        let mut cfg = TrainConfig::load(&root.join("params/train.yaml")).unwrap();
+        cfg.stages = vec![
+            Stage { from_iteration: 10, linear_sigma: Some(0.02), ..Stage::default() },
+            Stage { from_iteration: 20, desired_kl: Some(0.005), zero_fraction: Some(0.4), ..Stage::default() },
+        ];
+        let base = (cfg.rewards.linear_velocity.sigma, cfg.ppo.desired_kl, cfg.commands.zero_fraction, cfg.rewards.yaw_rate.sigma);
+        let at = |i| {
+            let c = cfg.at_iteration(i);
+            (c.rewards.linear_velocity.sigma, c.ppo.desired_kl, c.commands.zero_fraction, c.rewards.yaw_rate.sigma)
+        };
+        assert_eq!(at(9), base);
+        assert_eq!(at(10), (0.02, base.1, base.2, base.3));
+        assert_eq!(at(25), (0.02, 0.005, 0.4, base.3));
+        cfg.stages[1].desired_kl = Some(-1.0);
+        let mut p = Problems::default();
+        cfg.check(&mut p);
+        assert!(p.0.iter().any(|e| e.to_string().contains("stages[1].desired_kl")), "a negative KL target: {:?}", p.0);
     }
 }

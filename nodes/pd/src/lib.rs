@@ -263,8 +263,6 @@ pub struct PdNode {
     params: PdParams,
     /// The drivers close the loop (hardware.yaml `driver_pd`): pd sends setpoints, not efforts.
     driver_pd: bool,
-    /// The gains of the PD that made the last tick's efforts (the drive's or the damping's).
-    active_damping: bool,
     robot_gains: Vec<PdGains>,
     limits: Vec<l04_math::PdLimits>,
     clamp: TargetClamp,
@@ -310,7 +308,6 @@ impl PdNode {
         let n = robot.joints().len();
         Ok(Self {
             driver_pd,
-            active_damping: true,
             drive: scaled_pd(&robot_gains, &limits, clamp, cfg.kp_scale, cfg.kd_scale),
             damp: JointPd::new(damp_gains, limits.clone(), TargetClamp::PositionOnly),
             robot_gains,
@@ -548,7 +545,6 @@ impl PdNode {
             // Damping has kp = 0: the target only matters for the (unused) position term.
             self.targets.copy_from_slice(&self.last_q);
         }
-        self.active_damping = matches!(self.mode, Mode::Damping | Mode::Estop);
         report.pd = pd.efforts(&self.targets, state.position, state.velocity, out).expect("lengths checked above");
         // Averaged over ~50 ms: a foot's impact or a bounce must not switch the balance off.
         let load: f64 = self.lower[4..].iter().map(|&i| out[i]).sum();
@@ -565,8 +561,8 @@ impl PdNode {
     /// The drivers' command for the last tick into `msg`: pd's `efforts` (the host loop), or,
     /// when the drivers close the loop, the setpoint they track — the target pd used (clamped
     /// to the joint's range; a non-finite one is held at the measured pose without stiffness),
-    /// the gains of the mode (damping: kp = 0) and no feed-forward. Stamp, tick and mode are
-    /// the caller's.
+    /// the gains of the mode (damping, also after a refused state: kp = 0) and no feed-forward.
+    /// Stamp, tick and mode are the caller's.
     pub fn fill_command(&self, efforts: &[f64], msg: &mut JointEfforts) {
         let n = self.default_pose.len();
         msg.effort.clear();
@@ -577,7 +573,7 @@ impl PdNode {
             msg.effort.extend_from_slice(efforts);
             return;
         }
-        let gains = if self.active_damping { self.damp.gains() } else { self.drive.gains() };
+        let gains = if matches!(self.mode, Mode::Damping | Mode::Estop) { self.damp.gains() } else { self.drive.gains() };
         for i in 0..n {
             let (target, _) = self.limits[i].position.clamp(self.targets[i]);
             let finite = target.is_finite();

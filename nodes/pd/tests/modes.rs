@@ -375,6 +375,14 @@ fn the_drivers_get_the_target_and_gains_pd_used_or_its_efforts() {
     assert_eq!(msg.position, rig.q);
     assert!(msg.kd.iter().zip(p.robot.joints()).all(|(kd, j)| *kd == j.gains.kd));
 
+    // A refused state (wrong length) while walking: damping at once, nothing stiff goes out.
+    let mut rig = walking_rig();
+    rig.q.pop();
+    rig.tick(None);
+    rig.pd.fill_command(&rig.out, &mut msg);
+    assert_eq!(rig.pd.mode(), Mode::Damping);
+    assert!(msg.kp.iter().all(|k| *k == 0.0), "{:?}", msg.kp);
+
     let mut host = params();
     host.hardware.params.driver_pd = false;
     let pd = PdNode::new(&host, cfg(StartupMode::Damping)).unwrap();

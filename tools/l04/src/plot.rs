@@ -3,13 +3,13 @@
 //! - `base.png`: commanded vs measured forward speed and yaw rate, base height, roll and
 //!   pitch;
 //! - `joints.png`: each lower-body joint's target vs measured position;
-//! - `torques.png`: each lower-body joint's effort against its robot.yaml limit;
+//! - `torques.png`: each lower-body joint's applied effort (`/joint_states`) against its robot.yaml limit;
 //! - `timing.png`: the 1 kHz loop period as the recorder saw it (histogram) and the
 //!   per-hop latency state → target (gait), state → effort (pd), state → motor command
 //!   (bridge), by the recorder's receive times.
 //!
 //! Time is the bag's: seconds from its first message (receive time). The commanded velocity
-//! is the command each policy step observed (smoothed, wz with the yaw trim) (`/policy/action`), the measured one the
+//! is the command each policy step observed (`/policy/action`), the measured one the
 //! simulator's truth (`/sim/odom`, base frame) or, on the robot, absent. A figure whose topics
 //! are not in the bag is left out and said so.
 
@@ -86,6 +86,9 @@ pub fn plot(args: PlotArgs, params_dir: PathBuf) -> Result<(), BagCliError> {
             g.state_at.insert(l04_ros::tick_slot(&js.header.stamp, hz), t);
             g.state_receive_s.push(t);
             g.measured.push((t, js.position));
+            // What the drivers applied: with the PD in the drivers /joint_efforts holds only the
+            // feed-forward.
+            g.efforts.push((t, js.effort));
         } else if topic == name("joint_targets") {
             let jt: JointTargets = m.decode()?;
             g.target_at.push((jt.tick, t));
@@ -93,7 +96,6 @@ pub fn plot(args: PlotArgs, params_dir: PathBuf) -> Result<(), BagCliError> {
         } else if topic == name("joint_efforts") {
             let je: JointEfforts = m.decode()?;
             g.effort_at.push((je.tick, t));
-            g.efforts.push((t, je.effort));
         } else if topic == name("hw/motor_command") {
             let mc: MotorCommand = m.decode()?;
             g.command_at.push((mc.tick, t));
@@ -163,7 +165,7 @@ fn torque_panels(lower: &[(usize, &str, f64)], efforts: &[(f64, Vec<f64>)]) -> V
         .iter()
         .map(|&(i, name, limit)| {
             panel(name, "effort (N·m or N)", vec![
-                series("effort (pd)", efforts.iter().filter_map(|(t, v)| v.get(i).map(|x| (*t, *x)))),
+                series("effort (drivers)", efforts.iter().filter_map(|(t, v)| v.get(i).map(|x| (*t, *x)))),
                 series("+limit (robot.yaml)", [(t0, limit), (t1, limit)].into_iter()),
                 series("-limit", [(t0, -limit), (t1, -limit)].into_iter()),
             ])
