@@ -12,12 +12,14 @@
 /**:
   ros__parameters:
     hardware:
-      # [A] The drivers close the PD loop themselves (position + kp/kd setpoints at their own
-      # rate, the common actuator interface): the bus delay then delays the setpoint, not the
-      # feedback, and the stiff rod gains stay stable with 10 ms of it (docs/training.md,
-      # "Gains and actuation delay"). false: efforts only, pd's law on the host (stable to 2 ms).
-      # A policy is trained for one of the two (its contract says which).
-      driver_pd: true
+      # [A] true: the drivers close the PD loop themselves (position + kp/kd setpoints at their
+      # own rate, the common actuator interface): the bus delay then delays the setpoint, not
+      # the feedback, and the stiff rod gains stay stable with 10 ms and more of it
+      # (docs/training.md, "Randomisation, delay and the PD gains"). false: efforts only, pd's
+      # law on the host (stable to 2 ms). A policy is trained for one of the two (its contract
+      # says which): the committed one for false (no driver-loop policy walks well enough yet,
+      # docs/status.md).
+      driver_pd: false
       motors:                     # [A] bus order
         - {name: m00_right_rod_back,   joint: rod_back_r,  sign: -1, gear: 628.3185307179586, zero_offset: 1.5}
         - {name: m01_right_rod_front,  joint: rod_front_r, sign: -1, gear: 628.3185307179586, zero_offset: -0.7}

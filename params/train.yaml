@@ -57,9 +57,9 @@ l04_train:
       friction: [0.5, 1.25]
       link_mass: [0.9, 1.1]       # each body's mass and inertia, independently
       base_com_offset_m: 0.02     # ± per axis
-      actuation_latency_ticks: [0, 10]   # ms from command to the drivers: with the PD in the drivers (hardware.yaml
-                                         # driver_pd) the delay holds the setpoint back, not the feedback (rig: rods
-                                         # 3.4 mm rms at 10 ms; host PD is stable to 2 ms only, tools/delay_gains.py)
+      actuation_latency_ticks: [0, 2]    # ms from command to torque: with pd's loop on the host (hardware.yaml driver_pd:
+                                         # false) robot.yaml's gains are stable to 2 ms (3 ms marginal, tools/delay_gains.py);
+                                         # with the loop in the drivers train [0, 10] (stable to 30 ms on the rig)
       motor_strength: [0.9, 1.1]
       imu_gyro_noise_radps: 0.02
       imu_gyro_bias_radps: 0.02

@@ -44,6 +44,10 @@ const FIRST: &[&str] = &[
 ];
 const LAST: &str = "l04.robot_params_hash";
 
+/// Keys added to the contract after models were exported without them, with the value every
+/// such model was trained with (before 2026-12-22 pd's loop always ran on the host).
+const ADDED_LATER: &[(&str, &str)] = &[("l04.driver_pd", "false")];
+
 fn rank(key: &str) -> (usize, &str) {
     match FIRST.iter().position(|k| *k == key) {
         Some(i) => (i, key),
@@ -59,10 +63,13 @@ pub fn check(model: &Mlp, expected: &BTreeMap<String, String>, observation_size:
     if model.output_size != action_size {
         return Err(ContractError::ActionSize { found: model.output_size, expected: action_size });
     }
-    let found: BTreeMap<&str, &str> =
+    let mut found: BTreeMap<&str, &str> =
         model.metadata.iter().filter(|(k, _)| k.starts_with("l04.")).map(|(k, v)| (k.as_str(), v.as_str())).collect();
     if found.is_empty() {
         return Ok(ContractStatus::SizesOnly);
+    }
+    for (key, value) in ADDED_LATER {
+        found.entry(key).or_insert(value);
     }
     let mut keys: Vec<&str> = expected.keys().map(String::as_str).collect();
     keys.sort_by_key(|k| rank(k));

@@ -95,3 +95,24 @@ fn a_policy_trained_with_the_pd_loop_elsewhere_is_refused() {
     let err = check(&model_with(&other), &contract, n, 6).unwrap_err();
     assert!(matches!(&err, ContractError::Mismatch { key, .. } if key == "l04.driver_pd"), "{err}");
 }
+
+/// Models exported before the contract named the PD site were all trained behind host PD:
+/// they pass as such, and are refused where the drivers close the loop.
+#[test]
+fn a_model_without_the_pd_site_counts_as_trained_behind_host_pd() {
+    let mut params = l04_params::Params::load(&root().join("params")).unwrap();
+    let policy = l04_params::load_policy(&root().join("params"), &params.robot).unwrap();
+    let n = policy.observation.size();
+    for driver_pd in [false, true] {
+        params.hardware.params.driver_pd = driver_pd;
+        let expected = policy.contract(&params.robot, &params.gait, &params.hardware);
+        let mut old = expected.clone();
+        old.remove("l04.driver_pd");
+        let result = check(&model_with(&old), &expected, n, 6);
+        if driver_pd {
+            assert!(matches!(&result, Err(ContractError::Mismatch { key, .. }) if key == "l04.driver_pd"), "{result:?}");
+        } else {
+            assert_eq!(result, Ok(ContractStatus::Matches));
+        }
+    }
+}

@@ -146,8 +146,8 @@ fn efforts_go_to_the_motor_bus_for_the_tick_whose_stamp_they_name() {
 /// form the drivers do not take is refused.
 #[test]
 fn a_driver_setpoint_goes_to_the_bus_in_motor_units_within_the_limits() {
-    let p = params();
-    assert!(p.hardware.params.driver_pd, "params/hardware.yaml: drivers with their own PD");
+    let mut p = params();
+    p.hardware.params.driver_pd = true;
     let mut b = bridge(&p);
     let n = p.robot.joints().len();
     let zeros = vec![0.0; n];

@@ -54,7 +54,10 @@ struct Rig {
 
 impl Rig {
     fn new(startup: StartupMode) -> Self {
-        let p = params();
+        Self::new_on(params(), startup)
+    }
+
+    fn new_on(p: Params, startup: StartupMode) -> Self {
         let n = p.robot.joints().len();
         // A crouched pose: rods 5 cm shorter than the default stance.
         let mut q = p.robot.default_positions();
@@ -161,7 +164,11 @@ fn walk_needs_a_finished_stand_and_estop_latches() {
 }
 
 fn walking_rig() -> Rig {
-    let mut rig = Rig::new(StartupMode::Walk);
+    walking_rig_on(params())
+}
+
+fn walking_rig_on(p: Params) -> Rig {
+    let mut rig = Rig::new_on(p, StartupMode::Walk);
     for _ in 0..1002 {
         let t = StampedTargets { slot: rig.slot, stamp_s: rig.slot as f64 * 1e-3, position: params().robot.default_positions() };
         rig.tick(Some(&t));
@@ -349,8 +356,9 @@ fn a_tick_waits_for_its_imu_only_while_the_imu_is_alive() {
 /// a non-finite target is never stiff. With efforts-only drivers: its efforts, no setpoint.
 #[test]
 fn the_drivers_get_the_target_and_gains_pd_used_or_its_efforts() {
-    let p = params();
-    let mut rig = walking_rig();
+    let mut p = params();
+    p.hardware.params.driver_pd = true;
+    let mut rig = walking_rig_on(p.clone());
     let hip = p.robot.joint("hip_pitch_l").unwrap();
     let rod = p.robot.joint("rod_back_r").unwrap();
     let mut target = StampedTargets { slot: rig.slot, stamp_s: rig.slot as f64 * 1e-3, position: p.robot.default_positions() };
@@ -376,7 +384,7 @@ fn the_drivers_get_the_target_and_gains_pd_used_or_its_efforts() {
     assert!(msg.kd.iter().zip(p.robot.joints()).all(|(kd, j)| *kd == j.gains.kd));
 
     // A refused state (wrong length) while walking: damping at once, nothing stiff goes out.
-    let mut rig = walking_rig();
+    let mut rig = walking_rig_on(p.clone());
     rig.q.pop();
     rig.tick(None);
     rig.pd.fill_command(&rig.out, &mut msg);
