@@ -57,6 +57,22 @@ const PUSH_S: f64 = 0.1;
 /// Stop requests per mode, spread over one gait cycle.
 const STOP_INSTANTS: usize = 16;
 
+/// Command changes a user steers through (nominal physics): each `from` held
+/// [`STEER_LEAD_S`] plus one of [`STEER_INSTANTS`] instants spread over a second (every
+/// phase of a gait cycle up to 1 s), then `to` for [`STEER_HOLD_S`]. A policy that holds
+/// every command of the grid may still fall between two.
+pub const STEERING: [([f64; 3], [f64; 3]); 6] = [
+    ([0.3, 0.0, 0.0], [0.0, 0.0, 0.4]),
+    ([0.3, 0.0, 0.0], [0.0, 0.0, -0.4]),
+    ([0.0, 0.0, 0.4], [0.3, 0.0, 0.0]),
+    ([0.5, 0.0, 0.0], [0.0, 0.0, 0.0]),
+    ([0.0, 0.0, 0.0], [0.5, 0.0, 0.0]),
+    ([0.3, 0.0, 0.0], [-0.3, 0.0, 0.0]),
+];
+const STEER_INSTANTS: usize = 8;
+const STEER_LEAD_S: f64 = 8.0;
+const STEER_HOLD_S: f64 = 10.0;
+
 /// The nominal targets.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Bands {
@@ -153,6 +169,8 @@ enum Case {
     Stop { mode: PushMode, instant: usize, seed: Option<u64>, lost: bool },
     /// pd's stand alone (no gait, no policy) on randomised physics without pushes.
     Stand { seed: u64 },
+    /// One command change of [`STEERING`] at one instant.
+    Steer { from: [f64; 3], to: [f64; 3], instant: usize },
 }
 
 impl Case {
@@ -169,13 +187,25 @@ impl Case {
             Case::Stop { seed: None, lost: true, .. } => "policy lost",
             Case::Stop { seed: Some(_), lost: true, .. } => "policy lost randomised",
             Case::Stand { .. } => "stand randomised",
+            Case::Steer { .. } => "steering",
         }
     }
 }
 
 /// Every group a benchmark reports.
-pub const GROUPS: [&str; 10] =
-    ["nominal", "sim2sim", "randomised", "pushed", "noisy", "stops", "stops randomised", "policy lost", "policy lost randomised", "stand randomised"];
+pub const GROUPS: [&str; 11] = [
+    "nominal",
+    "sim2sim",
+    "randomised",
+    "pushed",
+    "noisy",
+    "stops",
+    "stops randomised",
+    "policy lost",
+    "policy lost randomised",
+    "stand randomised",
+    "steering",
+];
 
 /// pd's `policy_timeout_s` in the policy-lost cases: the launch scripts' (sim.sh, the robot's units).
 const POLICY_TIMEOUT_S: f64 = 0.2;
@@ -231,6 +261,9 @@ impl Plan {
             }
         }
         cases.extend((1..=self.draws).map(|seed| Case::Stand { seed }));
+        for (from, to) in STEERING {
+            cases.extend((0..STEER_INSTANTS).map(|instant| Case::Steer { from, to, instant }));
+        }
         cases.retain(|c| self.only.is_empty() || self.only.iter().any(|g| g == c.group()));
         cases
     }
@@ -289,6 +322,15 @@ impl Plan {
                 let e = measured(run_schedule(env, Some(mlp), &settle_then(command), 1, None)?);
                 let group = if model == 0 { "nominal".to_owned() } else { format!("sim2sim:{}", file_name(&self.models[model])) };
                 Ok(Outcome { group, what: label(command), seed: 1, figures: Some(e), survived: !e.fell, misses: Bands::default().misses(&e) })
+            }
+            Case::Steer { from, to, instant } => {
+                let env = &mut envs[0];
+                env.nominal();
+                let lead_s = STEER_LEAD_S + instant as f64 / STEER_INSTANTS as f64;
+                let schedule = [Segment { command: from, seconds: lead_s }, Segment { command: to, seconds: STEER_HOLD_S }];
+                let figures = run_schedule(env, Some(mlp), &schedule, 1, None)?;
+                let fell = figures.iter().any(|e| e.fell);
+                Ok(Outcome { group: "steering".into(), what: format!("{} -> {}", label(from), label(to)), seed: instant as u64, figures: figures.last().copied(), survived: !fell, misses: vec![] })
             }
             Case::Randomised { command, seed } => {
                 let e = measured(run_schedule(&mut envs[0], Some(mlp), &settle_then(command), seed, Some(&self.randomization))?);
@@ -420,6 +462,14 @@ pub fn table(outcomes: &[Outcome], draws: u64) -> String {
             let _ = writeln!(s, "| {label} | {} | {up}/{} | {:.0} % | no fall: {verdict} |", mode.name(), of.len(), 100.0 * up as f64 / of.len().max(1) as f64);
         }
     }
+    let mut changes: Vec<&str> = outcomes.iter().filter(|o| o.group == "steering").map(|o| o.what.as_str()).collect();
+    changes.dedup();
+    for what in changes {
+        let of: Vec<&Outcome> = outcomes.iter().filter(|o| o.group == "steering" && o.what == what).collect();
+        let up = of.iter().filter(|o| o.survived).count();
+        let verdict = if up == of.len() { "met" } else { "missed" };
+        let _ = writeln!(s, "| steering, nominal | {what} | {up}/{} | {:.0} % | no fall: {verdict} |", of.len(), 100.0 * up as f64 / of.len().max(1) as f64);
+    }
     let stands: Vec<&Outcome> = outcomes.iter().filter(|o| o.group == "stand randomised").collect();
     let up = stands.iter().filter(|o| o.survived).count();
     let verdict = if up == stands.len() { "met" } else { "missed" };
@@ -498,5 +548,19 @@ mod tests {
         assert_eq!(b.misses(&zero).len(), 1, "drift");
         let fell = Evaluation { fell: true, ..walked([0.3, 0.0, 0.0], [0.3, 0.0, 0.0]) };
         assert!(b.misses(&fell)[0].starts_with("fell"));
+    }
+
+    #[test]
+    fn the_steering_group_changes_every_pair_at_every_instant_and_only_selects_it() {
+        let root = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..");
+        let randomization = crate::config::TrainConfig::load(&root.join("params/train.yaml")).unwrap().randomization;
+        let plan = Plan { params_dir: root.join("params"), models: vec![root.join("models/l04.xml")], randomization, draws: 4, threads: 1, only: vec!["steering".into()] };
+        let cases = plan.cases();
+        assert_eq!(cases.len(), STEERING.len() * STEER_INSTANTS);
+        for (from, to) in STEERING {
+            let instants: Vec<usize> = cases.iter().filter_map(|c| match *c { Case::Steer { from: f, to: t, instant } if (f, t) == (from, to) => Some(instant), _ => None }).collect();
+            assert_eq!(instants, (0..STEER_INSTANTS).collect::<Vec<_>>(), "{from:?} -> {to:?}");
+        }
+        assert!(GROUPS.contains(&"steering"));
     }
 }
