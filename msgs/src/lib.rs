@@ -462,6 +462,20 @@ pub mod l04_msgs {
     }
 
     ros_message!(MotorState, "l04_msgs", "MotorState", "../l04_msgs/msg/MotorState.msg");
+    impl MotorCommand {
+        /// A driver-PD setpoint (position, kp, kd), not efforts only: any of the three set.
+        pub fn has_setpoint(&self) -> bool {
+            !(self.position.is_empty() && self.kp.is_empty() && self.kd.is_empty())
+        }
+    }
+
+    impl JointEfforts {
+        /// A driver-PD setpoint (position, kp, kd), not efforts only: any of the three set.
+        pub fn has_setpoint(&self) -> bool {
+            !(self.position.is_empty() && self.kp.is_empty() && self.kd.is_empty())
+        }
+    }
+
     ros_message!(MotorCommand, "l04_msgs", "MotorCommand", "../l04_msgs/msg/MotorCommand.msg");
     ros_message!(JointTargets, "l04_msgs", "JointTargets", "../l04_msgs/msg/JointTargets.msg");
     ros_message!(GaitState, "l04_msgs", "GaitState", "../l04_msgs/msg/GaitState.msg");

@@ -116,6 +116,14 @@ fn check_finite(stream: &'static str, field: &'static str, values: &[f64], expec
     }
 }
 
+/// Each setpoint gain within `[0, max]` (its joint's bound).
+fn check_gains(field: &'static str, values: &[f64], max: impl Iterator<Item = f64>) -> Result<(), Refusal> {
+    match values.iter().zip(max).enumerate().find(|(_, (v, max))| !(0.0..=*max).contains(*v)) {
+        Some((index, (&value, max))) => Err(Refusal::Gain { field, index, value, max }),
+        None => Ok(()),
+    }
+}
+
 impl Bridge {
     pub fn new(params: &Params, cfg: BridgeParams) -> Self {
         let robot = &params.robot;
@@ -237,7 +245,7 @@ impl Bridge {
     fn convert_efforts(&mut self, msg: &JointEfforts, out: &mut MotorCommand) -> Result<(), Refusal> {
         let n = self.map.len();
         check_finite("joint_efforts", "effort", &msg.effort, n)?;
-        let setpoint = !(msg.position.is_empty() && msg.kp.is_empty() && msg.kd.is_empty());
+        let setpoint = msg.has_setpoint();
         match (setpoint, self.driver_pd) {
             (true, false) => return Err(Refusal::SetpointToEffortDrivers),
             (false, true) => return Err(Refusal::EffortsToPdDrivers),
@@ -247,14 +255,8 @@ impl Bridge {
             check_finite("joint_efforts", "position", &msg.position, n)?;
             check_finite("joint_efforts", "kp", &msg.kp, n)?;
             check_finite("joint_efforts", "kd", &msg.kd, n)?;
-            for (field, values) in [("kp", &msg.kp), ("kd", &msg.kd)] {
-                for (index, (&value, g)) in values.iter().zip(&self.gains).enumerate() {
-                    let max = MAX_GAIN_SCALE * if field == "kp" { g.kp } else { g.kd };
-                    if !(0.0..=max).contains(&value) {
-                        return Err(Refusal::Gain { field, index, value, max });
-                    }
-                }
-            }
+            check_gains("kp", &msg.kp, self.gains.iter().map(|g| MAX_GAIN_SCALE * g.kp))?;
+            check_gains("kd", &msg.kd, self.gains.iter().map(|g| MAX_GAIN_SCALE * g.kd))?;
         }
         let Some((latest, _)) = self.latest_state else {
             return Err(Refusal::NoState);

@@ -230,7 +230,7 @@ impl DriverCommand {
         if cmd.effort.len() != n || !finite(&cmd.effort) {
             return false;
         }
-        self.setpoint = !(cmd.position.is_empty() && cmd.kp.is_empty() && cmd.kd.is_empty());
+        self.setpoint = cmd.has_setpoint();
         if !self.setpoint {
             map.efforts_to_joints(&cmd.effort, &mut self.effort).expect("length checked");
             return true;
