@@ -48,6 +48,9 @@ pub struct Stage {
     /// `ppo.desired_kl`: a smaller step late in a run (the exports of one run swing less).
     #[serde(default)]
     pub desired_kl: Option<f64>,
+    /// `commands.far_change_probability`.
+    #[serde(default)]
+    pub far_change_probability: Option<f64>,
 }
 
 /// Domain randomisation, drawn per episode: the simulator's physics (friction, link masses,
@@ -166,6 +169,11 @@ pub struct CommandRanges {
     pub axis_probability: [f64; 3],
     pub resample_s: f64,
     pub zero_fraction: f64,
+    /// Of the resamples within an episode, the share that is a large change instead of a
+    /// fresh draw: vx or wz to (0.5–1) × the end of its range farther from its value, the
+    /// other axes zero.
+    #[serde(default)]
+    pub far_change_probability: f64,
 }
 
 #[derive(Clone, Debug, Deserialize, Serialize)]
@@ -250,7 +258,9 @@ impl TrainConfig {
             p.require((0.0..=1.0).contains(v), format!("commands.axis_probability[{k}]"), format!("{v} must be in [0, 1]"));
         }
         p.positive("commands.resample_s", c.resample_s);
-        p.require((0.0..=1.0).contains(&c.zero_fraction), "commands.zero_fraction", format!("{} must be in [0, 1]", c.zero_fraction));
+        for (name, v) in [("zero_fraction", c.zero_fraction), ("far_change_probability", c.far_change_probability)] {
+            p.require((0.0..=1.0).contains(&v), format!("commands.{name}"), format!("{v} must be in [0, 1]"));
+        }
         let n = &self.network;
         p.require(!n.hidden.is_empty() && n.hidden.iter().all(|&h| (1..=4096).contains(&h)), "network.hidden", format!("{:?}: 1..=4096 units per layer, at least one layer", n.hidden));
         p.positive("network.elu_alpha", n.elu_alpha);
@@ -293,8 +303,10 @@ impl TrainConfig {
                     p.positive(format!("stages[{i}].{name}"), v);
                 }
             }
-            if let Some(v) = stage.zero_fraction {
-                p.require((0.0..=1.0).contains(&v), format!("stages[{i}].zero_fraction"), format!("{v} must be in [0, 1]"));
+            for (name, v) in [("zero_fraction", stage.zero_fraction), ("far_change_probability", stage.far_change_probability)] {
+                if let Some(v) = v {
+                    p.require((0.0..=1.0).contains(&v), format!("stages[{i}].{name}"), format!("{v} must be in [0, 1]"));
+                }
             }
         }
     }
@@ -315,6 +327,9 @@ impl TrainConfig {
             }
             if let Some(v) = stage.desired_kl {
                 cfg.ppo.desired_kl = v;
+            }
+            if let Some(v) = stage.far_change_probability {
+                cfg.commands.far_change_probability = v;
             }
         }
         cfg

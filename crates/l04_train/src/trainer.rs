@@ -43,6 +43,8 @@ struct Slot {
     privileged: Vec<f32>,
     episode_start_s: f64,
     next_resample_s: f64,
+    /// The command target asked now.
+    command: [f64; 3],
     terms: RewardTerms,
     steps: usize,
     /// The tracked base velocity (the rewards' gait-cycle mean).
@@ -91,12 +93,33 @@ fn sample_command(rng: &mut SeededRng, cfg: &TrainConfig) -> [f64; 3] {
     })
 }
 
+/// The command after `current` at a resample: with `far_change_probability` a large change a
+/// user makes (a start to full speed, a reversal, walking into a turn in place), otherwise a
+/// fresh draw. Fresh draws make such changes rarely (a start from zero to ≥ 0.4 m/s is ~2 %
+/// of resamples), and the steering benchmark falls on exactly them.
+fn next_command(rng: &mut SeededRng, cfg: &TrainConfig, current: [f64; 3]) -> [f64; 3] {
+    let c = &cfg.commands;
+    if rng.uniform() >= c.far_change_probability {
+        return sample_command(rng, cfg);
+    }
+    // vx or wz (the mechanism bounds sideways walking), as often as each is asked.
+    let (p_vx, p_wz) = (c.axis_probability[0], c.axis_probability[2]);
+    let k = if rng.uniform() * (p_vx + p_wz) < p_vx { 0 } else { 2 };
+    let [lo, hi] = if k == 0 { c.vx_mps } else { c.wz_radps };
+    let (to_lo, to_hi) = ((current[k] - lo).abs(), (hi - current[k]).abs());
+    let far_end = if to_lo > to_hi || (to_lo == to_hi && rng.uniform() < 0.5) { lo } else { hi };
+    let mut command = [0.0; 3];
+    command[k] = far_end * rng.in_interval(Interval::new(0.5, 1.0));
+    command
+}
+
 impl Worker {
     /// A new episode in `slot`, randomised at the curriculum's `level`.
     fn reset_slot(slot: &mut Slot, rng: &mut SeededRng, seed: &mut u64, cfg: &TrainConfig, level: f64) -> Result<(), EnvError> {
         *seed += 1;
         slot.env.randomize(&cfg.randomization.at_level(level), rng, cfg.episode_s);
         let command = sample_command(rng, cfg);
+        slot.command = command;
         let obs = slot.env.reset(*seed, command)?;
         slot.obs = to_f32(obs);
         slot.privileged = to_f32(&slot.env.privileged());
@@ -125,7 +148,8 @@ impl Worker {
                 let raw: [f64; ACTION_SIZE] = std::array::from_fn(|k| mean[k] + sd[k] * self.rng.normal());
                 let logp = gaussian_log_prob(&raw, &mean, &sd);
                 if slot.env.time_s() >= slot.next_resample_s {
-                    slot.env.set_command(sample_command(&mut self.rng, cfg));
+                    slot.command = next_command(&mut self.rng, cfg, slot.command);
+                    slot.env.set_command(slot.command);
                     slot.next_resample_s += cfg.commands.resample_s;
                 }
                 let (state, mut done) = slot.env.step(&raw)?;
@@ -208,7 +232,7 @@ impl Trainer {
                 env.set_first_swing(Some(l04_math::FirstSwing::Random));
                 let policy_hz = f64::from(env.params().gait.params.rates.policy_hz);
                 let velocity = VelocityWindow::new(cfg.rewards.velocity_average_s, policy_hz);
-                let mut slot = Slot { env, obs: Vec::new(), privileged: Vec::new(), episode_start_s: 0.0, next_resample_s: 0.0, terms: RewardTerms::default(), steps: 0, velocity };
+                let mut slot = Slot { env, obs: Vec::new(), privileged: Vec::new(), episode_start_s: 0.0, next_resample_s: 0.0, command: [0.0; 3], terms: RewardTerms::default(), steps: 0, velocity };
                 Worker::reset_slot(&mut slot, &mut w.rng, &mut w.seed, &cfg, cfg.randomization.level(0))?;
                 w.slots.push(slot);
             }
@@ -287,5 +311,59 @@ impl Trainer {
         stats.steps_per_s = n / started.elapsed().as_secs_f64();
         self.iteration += 1;
         Ok(stats)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn config(far_change_probability: f64) -> TrainConfig {
+        let root = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..");
+        let mut cfg = TrainConfig::load(&root.join("params/train.yaml")).unwrap();
+        cfg.commands.far_change_probability = far_change_probability;
+        cfg
+    }
+
+    #[test]
+    fn a_far_change_jumps_one_axis_towards_the_far_end_of_its_range() {
+        let cfg = config(1.0);
+        let [vx_lo, vx_hi] = cfg.commands.vx_mps;
+        let mut rng = SeededRng::new(7);
+        let (mut reversals, mut turns) = (0, 0);
+        for _ in 0..400 {
+            // Walking forward at 0.3: the far end of vx is the backward one.
+            let next = next_command(&mut rng, &cfg, [0.3, 0.1, 0.2]);
+            assert_eq!(next[1], 0.0, "{next:?}");
+            match next {
+                [vx, _, 0.0] if vx != 0.0 => {
+                    assert!((vx_lo..=0.5 * vx_lo).contains(&vx), "{next:?}");
+                    reversals += 1;
+                }
+                [0.0, _, wz] => {
+                    // From +0.2 rad/s the far end is the negative one.
+                    assert!((cfg.commands.wz_radps[0]..=0.5 * cfg.commands.wz_radps[0]).contains(&wz), "{next:?}");
+                    turns += 1;
+                }
+                _ => panic!("two axes asked: {next:?}"),
+            }
+        }
+        assert!(reversals > 100 && turns > 100, "{reversals} reversals, {turns} turns");
+        // From standing still, vx's far end is full forward speed.
+        for _ in 0..100 {
+            let next = next_command(&mut rng, &cfg, [0.0; 3]);
+            assert!(next[0] == 0.0 || (0.5 * vx_hi..=vx_hi).contains(&next[0]), "{next:?}");
+        }
+    }
+
+    #[test]
+    fn without_far_changes_a_resample_is_a_fresh_draw() {
+        let cfg = config(0.0);
+        let (mut a, mut b) = (SeededRng::new(3), SeededRng::new(3));
+        for _ in 0..100 {
+            // One uniform spent on the far-change coin, then the same draw.
+            b.uniform();
+            assert_eq!(next_command(&mut a, &cfg, [0.5, 0.0, 0.0]), sample_command(&mut b, &cfg));
+        }
     }
 }
