@@ -17,9 +17,8 @@
       # the feedback, and the stiff rod gains stay stable with 10 ms and more of it
       # (docs/training.md, "Randomisation, delay and the PD gains"). false: efforts only, pd's
       # law on the host (stable to 2 ms). A policy is trained for one of the two (its contract
-      # says which): the committed one for false (no driver-loop policy walks well enough yet,
-      # docs/status.md).
-      driver_pd: false
+      # says which): the committed one for true.
+      driver_pd: true
       motors:                     # [A] bus order
         - {name: m00_right_rod_back,   joint: rod_back_r,  sign: -1, gear: 628.3185307179586, zero_offset: 1.5}
         - {name: m01_right_rod_front,  joint: rod_front_r, sign: -1, gear: 628.3185307179586, zero_offset: -0.7}

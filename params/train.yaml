@@ -3,7 +3,7 @@
 l04_train:
   ros__parameters:
     seed: 1
-    iterations: 1200
+    iterations: 2100              # launch_scripts/train_policy.sh: to 1200 with pd's loop on the host, then in the drivers'
     envs: 128                     # split over the threads, one MuJoCo MjData each (4096 samples per iteration:
                                   # at 1024 the gradient was too noisy to learn balance in 200 k steps)
     threads: 2
@@ -17,6 +17,7 @@ l04_train:
       resample_s: 5.0
       zero_fraction: 0.15         # and zero when no axis is drawn: ~26 % of commands are zero (stepping in place;
                                   # zero commands alone first taught a policy to cancel the stride: docs/training.md)
+      far_change_probability: 0.0 # of the resamples, large changes (a start to full speed, a reversal): the stages
     network:
       hidden: [128, 128]
       elu_alpha: 1.0
@@ -57,9 +58,9 @@ l04_train:
       friction: [0.5, 1.25]
       link_mass: [0.9, 1.1]       # each body's mass and inertia, independently
       base_com_offset_m: 0.02     # ± per axis
-      actuation_latency_ticks: [0, 2]    # ms from command to torque: with pd's loop on the host (hardware.yaml driver_pd:
-                                         # false) robot.yaml's gains are stable to 2 ms (3 ms marginal, tools/delay_gains.py);
-                                         # with the loop in the drivers train [0, 10] (stable to 30 ms on the rig)
+      actuation_latency_ticks: [0, 10]   # ms from command to the drivers: with their PD loop (hardware.yaml driver_pd) the
+                                         # delay holds the setpoint back, not the feedback (rig: rods 3.4 mm rms at 10 ms);
+                                         # pd's loop on the host is stable to 2 ms only (train_policy.sh's first run)
       motor_strength: [0.9, 1.1]
       imu_gyro_noise_radps: 0.02
       imu_gyro_bias_radps: 0.02
@@ -70,3 +71,7 @@ l04_train:
     stages:                       # the recipe's later stages: from an iteration on these replace the values above
       - {from_iteration: 600, linear_sigma: 0.02, yaw_sigma: 0.05}
       - {from_iteration: 900, linear_sigma: 0.01, yaw_sigma: 0.03}
+      # In the drivers' loop (from 1200): from 1500 a third of the resamples are large command changes
+      # (without them the policy fell after every start to 0.5 m/s and every reversal: steering benchmark),
+      # and smaller steps (the exports of one run swing less).
+      - {from_iteration: 1500, desired_kl: 0.01, far_change_probability: 0.3}
