@@ -1125,16 +1125,18 @@ fn the_committed_policy_steps_in_place_on_a_zero_command_and_survives_a_push() {
 }
 
 /// The suite walking with the committed policy (pd starting into walk, fake_hw until
-/// stopped), `command` on /cmd_vel at 10 Hz from `steer`, and a probe on /l04/mode and
-/// gait/state.
+/// stopped), `command` on /cmd_vel at 10 Hz from `steer`, and a probe on /l04/mode,
+/// gait/state and the ground truth.
 struct Steered {
     suite: Suite,
     probe: Probe,
     modes_sub: Subscription<ControlMode>,
     gait_sub: Subscription<GaitState>,
+    odom_sub: Subscription<Odometry>,
     cmd_pub: l04_ros::Publisher<Twist>,
     modes: Vec<ControlMode>,
     gait: Option<GaitState>,
+    odom: Option<Odometry>,
     twist: Twist,
     last_sent: std::time::Instant,
     /// A process the test killed (not a failure when it is gone).
@@ -1152,22 +1154,45 @@ impl Steered {
         let mut probe = Probe::new(&suite);
         let modes_sub = probe.subscribe::<ControlMode>("l04/mode");
         let gait_sub = probe.subscribe::<GaitState>("gait/state");
+        let odom_sub = probe.subscribe::<Odometry>("sim/odom");
         let cmd_pub = probe.shell.publisher::<Twist>("cmd_vel", l04_ros::qos::default()).unwrap();
-        let twist = Twist {
+        let mut steered = Self { suite, probe, modes_sub, gait_sub, odom_sub, cmd_pub, modes: Vec::new(), gait: None, odom: None, twist: Twist::default(), last_sent: std::time::Instant::now(), killed: "" };
+        steered.steer(command);
+        steered
+    }
+
+    /// `/cmd_vel` from now on (sent at once, then at 10 Hz).
+    fn steer(&mut self, command: [f64; 3]) {
+        self.twist = Twist {
             linear: l04_msgs::geometry_msgs::Vector3 { x: command[0], y: command[1], z: 0.0 },
             angular: l04_msgs::geometry_msgs::Vector3 { x: 0.0, y: 0.0, z: command[2] },
         };
-        Self { suite, probe, modes_sub, gait_sub, cmd_pub, modes: Vec::new(), gait: None, twist, last_sent: std::time::Instant::now() - Duration::from_secs(1), killed: "" }
+        self.last_sent = std::time::Instant::now() - Duration::from_secs(1);
+    }
+
+    /// Spins until `seconds` of hardware time have passed since now.
+    fn hold(&mut self, what: &str, seconds: f64) {
+        let since = self.now_s();
+        self.until(what, Duration::from_secs(120), |_, g| g.is_some_and(|g| g.header.stamp.as_secs_f64() - since >= seconds));
+    }
+
+    /// The base's ground-truth position (x, y: m) and heading (rad).
+    fn pose(&self) -> (f64, f64, f64) {
+        let o = self.odom.as_ref().expect("ground truth on sim/odom");
+        (o.pose.pose.position.x, o.pose.pose.position.y, yaw(o))
     }
 
     /// Spins (steering at 10 Hz) until `done` holds for the mode and the latest gait state,
     /// or panics after `timeout` of wall time.
     fn until(&mut self, what: &str, timeout: Duration, mut done: impl FnMut(&[ControlMode], Option<&GaitState>) -> bool) {
-        let Self { suite, probe, modes_sub, gait_sub, cmd_pub, modes, gait, twist, last_sent, killed } = self;
+        let Self { suite, probe, modes_sub, gait_sub, odom_sub, cmd_pub, modes, gait, odom, twist, last_sent, killed } = self;
         let ok = probe.spin_until(timeout, |_| {
             drain(modes_sub, modes);
             for g in gait_sub.messages() {
                 *gait = Some(g);
+            }
+            if let Some(o) = odom_sub.messages().last() {
+                *odom = Some(o);
             }
             if last_sent.elapsed() > Duration::from_millis(100) {
                 let _ = cmd_pub.publish(twist.clone());
@@ -1235,6 +1260,34 @@ fn a_stand_while_stepping_in_place_stops_the_gait_and_stands_at_every_phase() {
 fn a_stand_while_walking_forward_stops_the_gait_and_stands_at_every_phase() {
     let _serial = serial();
     assert_stops_at_every_phase("stop-walking", [0.3, 0.0, 0.0]);
+}
+
+/// The command changes a user makes that toppled earlier policies (benchmark `steering`):
+/// from stepping in place to full forward speed, then a reversal 0.3 → −0.3 m/s, through
+/// the policy node's /cmd_vel clamp and ramp: no fall, and the start did move the robot
+/// forward (the command reached it).
+#[test]
+fn the_committed_policy_survives_a_start_to_full_speed_and_a_reversal() {
+    let _serial = serial();
+    let mut s = Steered::new("steer-changes", [0.0; 3]);
+    s.until("walking", Duration::from_secs(60), |m, g| m.last().is_some_and(|m| m.mode == ControlMode::WALK) && g.is_some_and(|g| g.mode == GaitState::STEPPING));
+    s.hold("stepping in place", 3.0);
+    let (x0, y0, heading) = s.pose();
+    s.steer([0.5, 0.0, 0.0]);
+    const START_S: f64 = 6.0;
+    s.hold("walking 0.5 m/s", START_S);
+    let (x1, y1, _) = s.pose();
+    let forward_m = (x1 - x0) * heading.cos() + (y1 - y0) * heading.sin();
+    s.assert_never_fell();
+    s.steer([0.3, 0.0, 0.0]);
+    s.hold("walking 0.3 m/s", 4.0);
+    s.steer([-0.3, 0.0, 0.0]);
+    s.hold("reversed to -0.3 m/s", 6.0);
+    s.assert_never_fell();
+    println!("0 -> 0.5 m/s: {forward_m:.2} m forward in {START_S} s; 0.3 -> -0.3 m/s: no fall");
+    // A third of what 0.5 m/s covers after /cmd_vel's 1 m/s² ramp: a dropped or
+    // mis-signed command fails this, a slower policy than today's does not.
+    assert!(forward_m >= 0.5 * (START_S - 0.5) / 3.0, "moved {forward_m:.2} m forward in {START_S} s at 0.5 m/s asked\n{}", s.suite.logs());
 }
 
 /// The policy node killed: pd stops (policy silent), gait stands at the next touch-down on
