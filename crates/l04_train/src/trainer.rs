@@ -99,7 +99,8 @@ fn sample_command(rng: &mut SeededRng, cfg: &TrainConfig) -> [f64; 3] {
 /// of resamples), and the steering benchmark falls on exactly them.
 fn next_command(rng: &mut SeededRng, cfg: &TrainConfig, current: [f64; 3]) -> [f64; 3] {
     let c = &cfg.commands;
-    if rng.uniform() >= c.far_change_probability {
+    // No coin drawn at 0: recipes without far changes keep their random stream.
+    if c.far_change_probability == 0.0 || rng.uniform() >= c.far_change_probability {
         return sample_command(rng, cfg);
     }
     // vx or wz (the mechanism bounds sideways walking), as often as each is asked.
@@ -357,12 +358,10 @@ mod tests {
     }
 
     #[test]
-    fn without_far_changes_a_resample_is_a_fresh_draw() {
+    fn without_far_changes_a_resample_is_the_same_fresh_draw_as_before_them() {
         let cfg = config(0.0);
         let (mut a, mut b) = (SeededRng::new(3), SeededRng::new(3));
         for _ in 0..100 {
-            // One uniform spent on the far-change coin, then the same draw.
-            b.uniform();
             assert_eq!(next_command(&mut a, &cfg, [0.5, 0.0, 0.0]), sample_command(&mut b, &cfg));
         }
     }
