@@ -1170,10 +1170,11 @@ impl Steered {
         self.last_sent = std::time::Instant::now() - Duration::from_secs(1);
     }
 
-    /// Spins until `seconds` of hardware time have passed since now.
-    fn hold(&mut self, what: &str, seconds: f64) {
+    /// Spins until `seconds` of hardware time have passed since now (panics after `timeout`
+    /// of wall time).
+    fn hold(&mut self, what: &str, seconds: f64, timeout: Duration) {
         let since = self.now_s();
-        self.until(what, Duration::from_secs(120), |_, g| g.is_some_and(|g| g.header.stamp.as_secs_f64() - since >= seconds));
+        self.until(what, timeout, |_, g| g.is_some_and(|g| g.header.stamp.as_secs_f64() - since >= seconds));
     }
 
     /// The base's ground-truth position (x, y: m) and heading (rad).
@@ -1238,8 +1239,7 @@ fn assert_stops_at_every_phase(test: &str, command: [f64; 3]) {
         s.until("stopping then standing", Duration::from_secs(60), |m, _| m.last().is_some_and(|m| m.mode == ControlMode::STAND));
         let stood = s.modes.last().unwrap().clone();
         assert!(stood.reason.contains("the gait stands"), "the stop timed out: {stood:?}");
-        let t = s.now_s();
-        s.until("standing 1.5 s", Duration::from_secs(60), |_, g| g.is_some_and(|g| g.header.stamp.as_secs_f64() - t >= 1.5));
+        s.hold("standing 1.5 s", 1.5, Duration::from_secs(60));
         s.assert_never_fell();
         let r = s.probe.trigger("l04/walk", Duration::from_secs(5)).expect("/l04/walk answered");
         assert!(r.success, "{r:?}");
@@ -1271,18 +1271,18 @@ fn the_committed_policy_survives_a_start_to_full_speed_and_a_reversal() {
     let _serial = serial();
     let mut s = Steered::new("steer-changes", [0.0; 3]);
     s.until("walking", Duration::from_secs(60), |m, g| m.last().is_some_and(|m| m.mode == ControlMode::WALK) && g.is_some_and(|g| g.mode == GaitState::STEPPING));
-    s.hold("stepping in place", 3.0);
+    s.hold("stepping in place", 3.0, Duration::from_secs(120));
     let (x0, y0, heading) = s.pose();
     s.steer([0.5, 0.0, 0.0]);
     const START_S: f64 = 6.0;
-    s.hold("walking 0.5 m/s", START_S);
+    s.hold("walking 0.5 m/s", START_S, Duration::from_secs(120));
     let (x1, y1, _) = s.pose();
     let forward_m = (x1 - x0) * heading.cos() + (y1 - y0) * heading.sin();
     s.assert_never_fell();
     s.steer([0.3, 0.0, 0.0]);
-    s.hold("walking 0.3 m/s", 4.0);
+    s.hold("walking 0.3 m/s", 4.0, Duration::from_secs(120));
     s.steer([-0.3, 0.0, 0.0]);
-    s.hold("reversed to -0.3 m/s", 6.0);
+    s.hold("reversed to -0.3 m/s", 6.0, Duration::from_secs(120));
     s.assert_never_fell();
     println!("0 -> 0.5 m/s: {forward_m:.2} m forward in {START_S} s; 0.3 -> -0.3 m/s: no fall");
     // A third of what 0.5 m/s covers after /cmd_vel's 1 m/s² ramp: a dropped or
@@ -1307,8 +1307,7 @@ fn assert_policy_loss_stands(name: &str, command: [f64; 3]) {
     let after: Vec<(u8, String)> = s.modes[killed_at + 1..].iter().map(|m| (m.mode, m.reason.clone())).collect();
     assert!(after[0].0 == ControlMode::STOPPING && after[0].1.contains("policy silent"), "{after:?}");
     assert!(after[1].0 == ControlMode::STAND && after[1].1.contains("the gait stands"), "the stop timed out: {after:?}");
-    let t = s.now_s();
-    s.until("3 s after the stand", Duration::from_secs(60), |_, g| g.is_some_and(|g| g.header.stamp.as_secs_f64() - t >= 3.0));
+    s.hold("3 s after the stand", 3.0, Duration::from_secs(60));
     let fell = s.modes.iter().any(|m| m.mode == ControlMode::DAMPING && m.reason.contains("fall"));
     assert!(!s.modes[killed_at + 1..].iter().any(|m| m.mode == ControlMode::WALK), "walked again by itself: {:?}", s.modes);
     println!("policy killed ({name}): {} → stand{}", after[0].1, if fell { ", then fell" } else { ", no fall" });
@@ -1346,12 +1345,10 @@ fn malformed_cdr_on_the_control_topics_is_counted_per_topic_and_changes_nothing(
         for w in &writers {
             let _ = w.publish(&garbage);
         }
-        let t = s.now_s();
-        s.until("50 ms", Duration::from_secs(20), |_, g| g.is_some_and(|g| g.header.stamp.as_secs_f64() - t >= 0.05));
+        s.hold("50 ms", 0.05, Duration::from_secs(20));
     }
     // Diagnostics come once a second of hardware time: wait for two more rounds.
-    let t = s.now_s();
-    s.until("2 s more", Duration::from_secs(30), |_, g| g.is_some_and(|g| g.header.stamp.as_secs_f64() - t >= 2.0));
+    s.hold("2 s more", 2.0, Duration::from_secs(30));
     s.probe.drain_diagnostics();
     for (topic, _, node) in topics {
         let status = s.probe.diag.get(&format!("{node}: loop")).unwrap_or_else(|| panic!("no diagnostics from {node}: {:?}", s.probe.diag.keys()));
