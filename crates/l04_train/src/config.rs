@@ -42,6 +42,12 @@ pub struct Stage {
     /// `rewards.yaw_rate.sigma`.
     #[serde(default)]
     pub yaw_sigma: Option<f64>,
+    /// `rewards.linear_velocity.coarse_sigma`.
+    #[serde(default)]
+    pub linear_coarse_sigma: Option<f64>,
+    /// `rewards.yaw_rate.coarse_sigma`.
+    #[serde(default)]
+    pub yaw_coarse_sigma: Option<f64>,
     /// `commands.zero_fraction`.
     #[serde(default)]
     pub zero_fraction: Option<f64>,
@@ -283,6 +289,9 @@ impl TrainConfig {
         for (name, k) in [("linear_velocity", r.linear_velocity), ("yaw_rate", r.yaw_rate), ("stability", r.stability), ("leg_length", r.leg_length)] {
             p.non_negative(format!("rewards.{name}.weight"), k.weight);
             p.positive(format!("rewards.{name}.sigma"), k.sigma);
+            if let Some(c) = k.coarse_sigma {
+                p.positive(format!("rewards.{name}.coarse_sigma"), c);
+            }
         }
         p.non_negative("rewards.velocity_average_s", r.velocity_average_s);
         p.require(r.velocity_average_s <= 10.0, "rewards.velocity_average_s", "at most 10 s");
@@ -298,7 +307,13 @@ impl TrainConfig {
             p.push("stages", "must be in increasing from_iteration order");
         }
         for (i, stage) in self.stages.iter().enumerate() {
-            for (name, v) in [("linear_sigma", stage.linear_sigma), ("yaw_sigma", stage.yaw_sigma), ("desired_kl", stage.desired_kl)] {
+            for (name, v) in [
+                ("linear_sigma", stage.linear_sigma),
+                ("yaw_sigma", stage.yaw_sigma),
+                ("linear_coarse_sigma", stage.linear_coarse_sigma),
+                ("yaw_coarse_sigma", stage.yaw_coarse_sigma),
+                ("desired_kl", stage.desired_kl),
+            ] {
                 if let Some(v) = v {
                     p.positive(format!("stages[{i}].{name}"), v);
                 }
@@ -321,6 +336,12 @@ impl TrainConfig {
             }
             if let Some(v) = stage.yaw_sigma {
                 cfg.rewards.yaw_rate.sigma = v;
+            }
+            if let Some(v) = stage.linear_coarse_sigma {
+                cfg.rewards.linear_velocity.coarse_sigma = Some(v);
+            }
+            if let Some(v) = stage.yaw_coarse_sigma {
+                cfg.rewards.yaw_rate.coarse_sigma = Some(v);
             }
             if let Some(v) = stage.zero_fraction {
                 cfg.commands.zero_fraction = v;
@@ -366,8 +387,11 @@ mod tests {
         let mut cfg = TrainConfig::load(&root.join("params/train.yaml")).unwrap();
         cfg.stages = vec![
             Stage { from_iteration: 10, linear_sigma: Some(0.02), ..Stage::default() },
-            Stage { from_iteration: 20, desired_kl: Some(0.005), zero_fraction: Some(0.4), ..Stage::default() },
+            Stage { from_iteration: 20, desired_kl: Some(0.005), zero_fraction: Some(0.4), linear_coarse_sigma: Some(0.05), ..Stage::default() },
         ];
+        assert_eq!(cfg.at_iteration(19).rewards.linear_velocity.coarse_sigma, cfg.rewards.linear_velocity.coarse_sigma);
+        assert_eq!(cfg.at_iteration(20).rewards.linear_velocity.coarse_sigma, Some(0.05));
+        assert_eq!(cfg.at_iteration(20).rewards.yaw_rate.coarse_sigma, cfg.rewards.yaw_rate.coarse_sigma);
         let base = (cfg.rewards.linear_velocity.sigma, cfg.ppo.desired_kl, cfg.commands.zero_fraction, cfg.rewards.yaw_rate.sigma);
         let at = |i| {
             let c = cfg.at_iteration(i);

@@ -16,18 +16,28 @@ use serde::{Deserialize, Serialize};
 
 use crate::env::StepState;
 
-/// One kernel `weight · exp(−error² / sigma)`.
+/// One kernel `weight · exp(−error² / sigma)`, or with `coarse_sigma` the mean of that and
+/// `exp(−error² / coarse_sigma)`: a narrow kernel alone is flat far from the command (at
+/// sigma 0.01 a 0.25 m/s miss earns e^−6.25 ≈ 0.002 and nothing for halving it), so a gait
+/// not found before the narrowing is never found after it; the wide half keeps a slope there.
 #[derive(Clone, Copy, Debug, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct Kernel {
     pub weight: f64,
     /// Squared-error scale (units² of the error).
     pub sigma: f64,
+    /// A second, wider scale (units² of the error; none: the narrow kernel alone).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub coarse_sigma: Option<f64>,
 }
 
 impl Kernel {
     fn of(&self, error_sq: f64) -> f64 {
-        self.weight * (-error_sq / self.sigma).exp()
+        let narrow = (-error_sq / self.sigma).exp();
+        match self.coarse_sigma {
+            Some(coarse) => self.weight * 0.5 * (narrow + (-error_sq / coarse).exp()),
+            None => self.weight * narrow,
+        }
     }
 }
 
@@ -120,7 +130,7 @@ mod tests {
     use super::*;
 
     fn params() -> RewardParams {
-        let k = |weight, sigma| Kernel { weight, sigma };
+        let k = |weight, sigma| Kernel { weight, sigma, coarse_sigma: None };
         RewardParams { linear_velocity: k(1.0, 0.05), yaw_rate: k(0.5, 0.1), stability: k(0.5, 0.02), leg_length: k(0.5, 1e-4), velocity_average_s: 0.0 }
     }
 
@@ -152,6 +162,20 @@ mod tests {
         // A leg outside its range earns nothing for the pattern, however well it tracks.
         let short = StepState { leg_length_m: [0.40, 0.55], leg_length_ff_m: [0.40, 0.55], ..perfect() };
         assert_eq!(rewards(&short, now(&short), &params(), range).leg_length, 0.0);
+    }
+
+    #[test]
+    fn a_coarse_scale_keeps_a_slope_where_the_narrow_kernel_is_flat() {
+        let narrow = Kernel { weight: 1.0, sigma: 0.01, coarse_sigma: None };
+        let two = Kernel { coarse_sigma: Some(0.05), ..narrow };
+        // On the command both earn the full weight.
+        assert!((two.of(0.0) - 1.0).abs() < 1e-12);
+        // 0.3 → 0.2 m/s off (standing at −0.3 m/s asked, then a first backward step): the
+        // narrow kernel gains 2 % of its weight, the two-scale one several times that.
+        let gain = |k: Kernel| k.of(0.2f64.powi(2)) - k.of(0.3f64.powi(2));
+        assert!(gain(narrow) < 0.02, "{}", gain(narrow));
+        assert!(gain(two) > 5.0 * gain(narrow), "{} vs {}", gain(two), gain(narrow));
+        assert!((two.of(0.01) - 0.5 * ((-1.0f64).exp() + (-0.2f64).exp())).abs() < 1e-12);
     }
 
     #[test]
