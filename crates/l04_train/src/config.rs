@@ -45,6 +45,10 @@ pub struct Stage {
     /// `rewards.linear_velocity.coarse_sigma`.
     #[serde(default)]
     pub linear_coarse_sigma: Option<f64>,
+    /// `rewards.linear_velocity.weight`: with a coarse scale the kernel averages the two, so
+    /// twice the weight keeps the narrow kernel's slope.
+    #[serde(default)]
+    pub linear_weight: Option<f64>,
     /// `rewards.yaw_rate.coarse_sigma`.
     #[serde(default)]
     pub yaw_coarse_sigma: Option<f64>,
@@ -318,6 +322,9 @@ impl TrainConfig {
                     p.positive(format!("stages[{i}].{name}"), v);
                 }
             }
+            if let Some(v) = stage.linear_weight {
+                p.non_negative(format!("stages[{i}].linear_weight"), v);
+            }
             for (name, v) in [("zero_fraction", stage.zero_fraction), ("far_change_probability", stage.far_change_probability)] {
                 if let Some(v) = v {
                     p.require((0.0..=1.0).contains(&v), format!("stages[{i}].{name}"), format!("{v} must be in [0, 1]"));
@@ -342,6 +349,9 @@ impl TrainConfig {
             }
             if let Some(v) = stage.yaw_coarse_sigma {
                 cfg.rewards.yaw_rate.coarse_sigma = Some(v);
+            }
+            if let Some(v) = stage.linear_weight {
+                cfg.rewards.linear_velocity.weight = v;
             }
             if let Some(v) = stage.zero_fraction {
                 cfg.commands.zero_fraction = v;
@@ -387,8 +397,10 @@ mod tests {
         let mut cfg = TrainConfig::load(&root.join("params/train.yaml")).unwrap();
         cfg.stages = vec![
             Stage { from_iteration: 10, linear_sigma: Some(0.02), ..Stage::default() },
-            Stage { from_iteration: 20, desired_kl: Some(0.005), zero_fraction: Some(0.4), linear_coarse_sigma: Some(0.05), ..Stage::default() },
+            Stage { from_iteration: 20, desired_kl: Some(0.005), zero_fraction: Some(0.4), linear_coarse_sigma: Some(0.05), linear_weight: Some(2.0), ..Stage::default() },
         ];
+        assert_eq!(cfg.at_iteration(19).rewards.linear_velocity.weight, cfg.rewards.linear_velocity.weight);
+        assert_eq!(cfg.at_iteration(20).rewards.linear_velocity.weight, 2.0);
         assert_eq!(cfg.at_iteration(19).rewards.linear_velocity.coarse_sigma, cfg.rewards.linear_velocity.coarse_sigma);
         assert_eq!(cfg.at_iteration(20).rewards.linear_velocity.coarse_sigma, Some(0.05));
         assert_eq!(cfg.at_iteration(20).rewards.yaw_rate.coarse_sigma, cfg.rewards.yaw_rate.coarse_sigma);
@@ -401,8 +413,10 @@ mod tests {
         assert_eq!(at(10), (0.02, base.1, base.2, base.3));
         assert_eq!(at(25), (0.02, 0.005, 0.4, base.3));
         cfg.stages[1].desired_kl = Some(-1.0);
+        cfg.stages[1].linear_weight = Some(f64::NAN);
         let mut p = Problems::default();
         cfg.check(&mut p);
         assert!(p.0.iter().any(|e| e.to_string().contains("stages[1].desired_kl")), "a negative KL target: {:?}", p.0);
+        assert!(p.0.iter().any(|e| e.to_string().contains("stages[1].linear_weight")), "a NaN weight: {:?}", p.0);
     }
 }
