@@ -355,7 +355,11 @@ impl Plan {
                 let cause = if lost { StopCause::PolicyLost { policy_timeout_s: POLICY_TIMEOUT_S } } else { StopCause::Stand };
                 let s = crate::eval::run_stop(env, mlp, mode.command(), cause, at_s, stand_s, seed.unwrap_or(1))?;
                 let what = format!("{} at phase {:.2}", mode.name(), s.phase);
-                let misses = if s.fell { vec![format!("fell (stop {:.2} s after the request)", s.stopped_after_s)] } else { vec![] };
+                let misses = match (s.fell, s.stopped_after_s.is_nan()) {
+                    (false, _) => vec![],
+                    (true, true) => vec!["fell before gait stood".to_owned()],
+                    (true, false) => vec![format!("fell {:.2} s into pd's stand (stood {:.2} s after the request)", s.fell_in_stand_after_s, s.stopped_after_s)],
+                };
                 let group = case.group();
                 Ok(Outcome { group: group.into(), what, seed: seed.unwrap_or(instant as u64), figures: None, survived: !s.fell, misses })
             }

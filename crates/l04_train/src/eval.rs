@@ -232,6 +232,9 @@ pub struct StopOutcome {
     pub phase: f64,
     /// From the request to pd standing (s; NaN if it fell first).
     pub stopped_after_s: f64,
+    /// From pd standing to the fall (s; NaN without a stand or a fall): a fall early in the
+    /// stand is the stop's hand-over, late in it the stand pose itself.
+    pub fell_in_stand_after_s: f64,
     pub fell: bool,
     /// Base displacement from the request to the end (m).
     pub drift_m: f64,
@@ -285,9 +288,13 @@ pub fn run_stop(
         }
     }
     let mut fell = stopped_at.is_none();
+    let mut fell_in_stand_after_s = f64::NAN;
     if let Some(t) = stopped_at {
         while !fell && env.time_s() < t + stand_s {
             fell = !env.tick_standing()?;
+        }
+        if fell {
+            fell_in_stand_after_s = env.time_s() - t;
         }
     }
     let (t0, phase, start) = requested.unwrap_or((f64::NAN, f64::NAN, env.base_xy()));
@@ -295,6 +302,7 @@ pub fn run_stop(
     Ok(StopOutcome {
         phase,
         stopped_after_s: stopped_at.map_or(f64::NAN, |t| t - t0),
+        fell_in_stand_after_s,
         fell,
         drift_m: ((end[0] - start[0]).powi(2) + (end[1] - start[1]).powi(2)).sqrt(),
     })
