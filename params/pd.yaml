@@ -18,7 +18,8 @@ pd:
     stand_balance:              # standing, the rods act as ankles on the IMU (l04_math::balance): a foot turns by
       pitch_gain: 1.5           # u = gain * lean + rate_gain * pitch rate (rad): pd's stand alone on randomised physics
       pitch_rate_gain_s: 0.1    # 64/64 draws for 10 s (33/64 without; docs/status.md)
-      roll_gain: 0.0            # roll: none (the feet are 0.2 m apart, wide support; a roll term tipped stops over sideways)
+      roll_gain: 0.25           # roll: without it the committed policy's stops tip sideways in the stand (8/16 held in place,
+                                # 3/16 on randomised physics; 16/16, 15/16 with it); at 0.5 a lost policy falls (docs/log/2026-12-22.md)
       roll_rate_gain_s: 0.0
       max_rad: 0.15             # bound on either rotation (0.15 rad: 7.5 mm of rod difference along a foot)
       min_rod_load_n: 30.0      # only with weight on the feet (rods push ~300 N standing, pull ~15 N hanging on the rig)

@@ -3,7 +3,7 @@
 l04_train:
   ros__parameters:
     seed: 1
-    iterations: 2100              # launch_scripts/train_policy.sh: to 1200 with pd's loop on the host, then in the drivers'
+    iterations: 3000              # launch_scripts/train_policy.sh: to 1200 with pd's loop on the host, then in the drivers'
     envs: 128                     # split over the threads, one MuJoCo MjData each (4096 samples per iteration:
                                   # at 1024 the gradient was too noisy to learn balance in 200 k steps)
     threads: 2
@@ -34,8 +34,8 @@ l04_train:
       entropy: 0.002
       value: 1.0
       reward_scale: 0.01          # 1 - gamma: returns of order 1 (at 1.0 the critic lagged: value loss ~100)
-      symmetry: 0.0               # ‖π(mirrored s) − mirrored π(s)‖² (l04_math::mirror); at 0.5 (runs p5, p6) no drift and
-                                  # no one-sided yaw, but slower forward, weak turns and +0.5 m/s falls (docs/log/2026-12-18.md)
+      symmetry: 0.0               # ‖π(mirrored s) − mirrored π(s)‖² (l04_math::mirror), on from a stage below: from the start
+                                  # (0.5, runs p5, p6) no drift, but slower forward, weak turns and +0.5 m/s falls (docs/log/2026-12-18.md)
     rewards:                      # weight * exp(-error^2 / sigma), the paper's three rewards
       linear_velocity: {weight: 1.0, sigma: 0.05}   # (m/s)^2, narrowed by the stages below (from 0.02 a policy that
                                                     # stood still at 0.3 m/s asked earned ~nothing to move: it never walked)
@@ -69,9 +69,15 @@ l04_train:
       push_force_n: 40.0          # the benchmark pushes with 60 N; trained at 60 the policy stood rather than walked (docs/log)
       push_duration_s: 0.1
     stages:                       # the recipe's later stages: from an iteration on these replace the values above
-      - {from_iteration: 600, linear_sigma: 0.02, yaw_sigma: 0.05}
+      # The narrow kernels are flat at a 0.25 m/s miss: a second, wide scale keeps a gradient towards a backward gait
+      # (the kernel averages the two, so twice the weight keeps the narrow slope).
+      - {from_iteration: 600, linear_sigma: 0.02, yaw_sigma: 0.05, linear_coarse_sigma: 0.05, linear_weight: 2.0}
       - {from_iteration: 900, linear_sigma: 0.01, yaw_sigma: 0.03}
       # In the drivers' loop (from 1200): from 1500 a third of the resamples are large command changes
       # (without them the policy fell after every start to 0.5 m/s and every reversal: steering benchmark),
       # and smaller steps (the exports of one run swing less).
       - {from_iteration: 1500, desired_kl: 0.01, far_change_probability: 0.3}
+      # Late, the mirror loss takes out the sideways drift and the one-sided turns (docs/log/2026-12-22.md, cs1sym), and the
+      # yaw kernel gets the linear one's wide scale and weight: turns in place from ~50 % of the asked rate to ~90 % (run ys1).
+      - {from_iteration: 2100, symmetry: 0.1}
+      - {from_iteration: 2400, yaw_coarse_sigma: 0.1, yaw_weight: 2.0}

@@ -52,6 +52,13 @@ pub struct Stage {
     /// `rewards.yaw_rate.coarse_sigma`.
     #[serde(default)]
     pub yaw_coarse_sigma: Option<f64>,
+    /// `rewards.yaw_rate.weight` (as `linear_weight`).
+    #[serde(default)]
+    pub yaw_weight: Option<f64>,
+    /// `ppo.symmetry`: the mirror loss from an iteration on (from the start it cost the
+    /// forward gait, docs/training.md).
+    #[serde(default)]
+    pub symmetry: Option<f64>,
     /// `commands.zero_fraction`.
     #[serde(default)]
     pub zero_fraction: Option<f64>,
@@ -322,8 +329,10 @@ impl TrainConfig {
                     p.positive(format!("stages[{i}].{name}"), v);
                 }
             }
-            if let Some(v) = stage.linear_weight {
-                p.non_negative(format!("stages[{i}].linear_weight"), v);
+            for (name, v) in [("linear_weight", stage.linear_weight), ("yaw_weight", stage.yaw_weight), ("symmetry", stage.symmetry)] {
+                if let Some(v) = v {
+                    p.non_negative(format!("stages[{i}].{name}"), v);
+                }
             }
             for (name, v) in [("zero_fraction", stage.zero_fraction), ("far_change_probability", stage.far_change_probability)] {
                 if let Some(v) = v {
@@ -352,6 +361,12 @@ impl TrainConfig {
             }
             if let Some(v) = stage.linear_weight {
                 cfg.rewards.linear_velocity.weight = v;
+            }
+            if let Some(v) = stage.yaw_weight {
+                cfg.rewards.yaw_rate.weight = v;
+            }
+            if let Some(v) = stage.symmetry {
+                cfg.ppo.symmetry = v;
             }
             if let Some(v) = stage.zero_fraction {
                 cfg.commands.zero_fraction = v;
@@ -398,12 +413,15 @@ mod tests {
         cfg.stages = vec![
             Stage { from_iteration: 10, linear_sigma: Some(0.02), ..Stage::default() },
             Stage { from_iteration: 20, desired_kl: Some(0.005), zero_fraction: Some(0.4), linear_coarse_sigma: Some(0.05), linear_weight: Some(2.0), ..Stage::default() },
+            Stage { from_iteration: 30, yaw_weight: Some(2.0), symmetry: Some(0.1), ..Stage::default() },
         ];
         assert_eq!(cfg.at_iteration(19).rewards.linear_velocity.weight, cfg.rewards.linear_velocity.weight);
         assert_eq!(cfg.at_iteration(20).rewards.linear_velocity.weight, 2.0);
         assert_eq!(cfg.at_iteration(19).rewards.linear_velocity.coarse_sigma, cfg.rewards.linear_velocity.coarse_sigma);
         assert_eq!(cfg.at_iteration(20).rewards.linear_velocity.coarse_sigma, Some(0.05));
         assert_eq!(cfg.at_iteration(20).rewards.yaw_rate.coarse_sigma, cfg.rewards.yaw_rate.coarse_sigma);
+        assert_eq!((cfg.at_iteration(29).rewards.yaw_rate.weight, cfg.at_iteration(29).ppo.symmetry), (cfg.rewards.yaw_rate.weight, cfg.ppo.symmetry));
+        assert_eq!((cfg.at_iteration(30).rewards.yaw_rate.weight, cfg.at_iteration(30).ppo.symmetry), (2.0, 0.1));
         let base = (cfg.rewards.linear_velocity.sigma, cfg.ppo.desired_kl, cfg.commands.zero_fraction, cfg.rewards.yaw_rate.sigma);
         let at = |i| {
             let c = cfg.at_iteration(i);
@@ -414,9 +432,11 @@ mod tests {
         assert_eq!(at(25), (0.02, 0.005, 0.4, base.3));
         cfg.stages[1].desired_kl = Some(-1.0);
         cfg.stages[1].linear_weight = Some(f64::NAN);
+        cfg.stages[2].symmetry = Some(-0.1);
         let mut p = Problems::default();
         cfg.check(&mut p);
         assert!(p.0.iter().any(|e| e.to_string().contains("stages[1].desired_kl")), "a negative KL target: {:?}", p.0);
         assert!(p.0.iter().any(|e| e.to_string().contains("stages[1].linear_weight")), "a NaN weight: {:?}", p.0);
+        assert!(p.0.iter().any(|e| e.to_string().contains("stages[2].symmetry")), "a negative symmetry weight: {:?}", p.0);
     }
 }
