@@ -1108,6 +1108,18 @@ fn the_committed_policy_turns_right_in_place_at_0_3_rad_per_s() {
 }
 
 #[test]
+fn the_committed_policy_walks_backward_at_0_3_m_per_s() {
+    let _serial = serial();
+    assert_walks("walk-backward", [-0.3, 0.0, 0.0]);
+}
+
+#[test]
+fn the_committed_policy_turns_left_while_walking_at_0_3_m_per_s() {
+    let _serial = serial();
+    assert_walks("walk-forward-turn-left", [0.3, 0.0, 0.3]);
+}
+
+#[test]
 fn the_committed_policy_steps_in_place_on_a_zero_command_and_survives_a_push() {
     let _serial = serial();
     // 20 s in place, then (same run) a 0.1 s lateral push of PUSH_N at 21 s, watched for 4 s.
