@@ -77,7 +77,8 @@ l04_train:
       # (without them the policy fell after every start to 0.5 m/s and every reversal: steering benchmark),
       # and smaller steps (the exports of one run swing less).
       - {from_iteration: 1500, desired_kl: 0.01, far_change_probability: 0.3}
-      # Late, the mirror loss takes out the sideways drift and the one-sided turns (docs/log/2026-12-22.md, cs1sym), and the
-      # yaw kernel gets the linear one's wide scale and weight: turns in place from ~50 % of the asked rate to ~90 % (run ys1).
+      # Late, the mirror loss takes out the sideways drift and, over 600 iterations, the weak one-sided turns (in place from
+      # ~50 % of the asked rate to ~90 %); the yaw kernel's wide scale at twice the weight adds the walking left turn and
+      # costs some heading steadiness and backward speed (runs cs1sym, ys1 and its ablation abl1: docs/log/2026-12-22.md).
       - {from_iteration: 2100, symmetry: 0.1}
       - {from_iteration: 2400, yaw_coarse_sigma: 0.1, yaw_weight: 2.0}
