@@ -342,6 +342,12 @@ impl TrainConfig {
         }
     }
 
+    /// Whether the symmetry loss is on at any iteration (from the start or from a stage): the
+    /// trainer then needs the mirror maps.
+    pub fn uses_symmetry(&self) -> bool {
+        self.ppo.symmetry != 0.0 || self.stages.iter().any(|s| s.symmetry.is_some_and(|w| w != 0.0))
+    }
+
     /// The settings at `iteration`: train.yaml's, with every stage begun by then applied in
     /// order.
     pub fn at_iteration(&self, iteration: u32) -> Self {
@@ -422,6 +428,7 @@ mod tests {
         assert_eq!(cfg.at_iteration(20).rewards.yaw_rate.coarse_sigma, cfg.rewards.yaw_rate.coarse_sigma);
         assert_eq!((cfg.at_iteration(29).rewards.yaw_rate.weight, cfg.at_iteration(29).ppo.symmetry), (cfg.rewards.yaw_rate.weight, cfg.ppo.symmetry));
         assert_eq!((cfg.at_iteration(30).rewards.yaw_rate.weight, cfg.at_iteration(30).ppo.symmetry), (2.0, 0.1));
+        assert!(cfg.uses_symmetry(), "a stage turns the mirror loss on");
         let base = (cfg.rewards.linear_velocity.sigma, cfg.ppo.desired_kl, cfg.commands.zero_fraction, cfg.rewards.yaw_rate.sigma);
         let at = |i| {
             let c = cfg.at_iteration(i);

@@ -246,7 +246,7 @@ impl Trainer {
         let leg_range = params.robot.leg_model().limits().leg_length_m;
         let obs_size = env0.observation_size();
         let mut learner = Learner::new(obs_size, PRIVILEGED_SIZE, ACTION_SIZE, &cfg.network, cfg.ppo.learning_rate, rng.uniform().to_bits())?;
-        if cfg.ppo.symmetry != 0.0 || cfg.stages.iter().any(|s| s.symmetry.is_some_and(|w| w != 0.0)) {
+        if cfg.uses_symmetry() {
             learner.set_mirror(symmetric_mirror(&policy)?, &SignedPermutation::action())?;
         }
         Ok(Self { cfg, learner, workers, rng, leg_range, contract, iteration: 0, critic_only_until: 0 })
