@@ -78,7 +78,7 @@ model="$root/models/policy.onnx"
 gait_args=() policy_timeout=0.0
 if [[ -f "$model" ]]; then
     start_node policy "$bin/policy" --ros-args -p "model_file:=$model" -p "input_wait_s:=$policy_input_wait"
-    gait_args=(expect_policy:=true "action_wait_s:=$action_wait")
+    gait_args=(expect_policy:=true "action_wait_s:=$action_wait" "standby_model_file:=$model")
     policy_timeout=0.2
 else
     echo "no $model: no policy node; the robot stands (walking needs the policy)"

@@ -12,3 +12,6 @@ gait:
                                 # (policy killed at 0.3 m/s: 0/16 stops held at 0 or 1, 11/16 at 2, 1/16 at 3; docs/log)
     fallback_fade_steps: 4      # and its last correction of the feet's x fades out over this many steps (0: dropped at
                                 # once; killed stepping in place 14/16 stops held, 16/16 at 4; docs/log/2026-12-19.md)
+    standby: true               # with expect_policy: gait runs its own copy of the policy every step and applies its
+                                # action when the policy node does not answer (a policy killed mid-walk stops as a stand)
+    standby_model_file: ""      # the standby's model: empty for policy.yaml's model_file

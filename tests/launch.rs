@@ -144,11 +144,12 @@ impl Suite {
     /// going damping 0.2 s → stand 0.5 s → walk on sim time: the walking suite minus fake_hw.
     pub fn spawn_walking_controllers(&mut self, bridge_args: &[&str], model: &std::path::Path) -> &mut Self {
         let model_arg = format!("model_file:={}", model.display());
+        let standby_arg = format!("standby_model_file:={}", model.display());
         // Lockstep waits as sim.sh's: each shorter than the one of the node waiting for it
         // (policy < gait < pd < fake_hw's lockstep_timeout_s), so a loaded machine's stall
         // slows the run down instead of changing it.
         self.spawn("bridge", bridge_args)
-            .spawn("gait", &["--ros-args", "-p", "expect_policy:=true", "-p", "action_wait_s:=0.5"])
+            .spawn("gait", &["--ros-args", "-p", "expect_policy:=true", "-p", "action_wait_s:=0.5", "-p", &standby_arg])
             .spawn("policy", &["--ros-args", "-p", &model_arg, "-p", "input_wait_s:=0.25"])
             .spawn("pd", &[
                 "--ros-args", "-p", "startup_mode:=walk", "-p", "startup_delay_s:=0.2", "-p", "stand_ramp_s:=0.5",

@@ -549,12 +549,13 @@ fn with_a_policy_in_the_loop_every_step_is_answered_and_applied_to_its_tick() {
     let mut suite = Suite::new("policy-loop");
     let model = fixture_policy_with_contract(suite.dir.path());
     let model_arg = format!("model_file:={}", model.display());
+    let standby_arg = format!("standby_model_file:={}", model.display());
     let summary = suite.path("summary.json");
     let summary_arg = summary.to_str().unwrap().to_owned();
     suite
         .spawn("fake_hw", &["--summary", &summary_arg, "--ros-args", "-p", "fixed_base:=true", "-p", "duration_s:=4.0", "-p", "lockstep_timeout_s:=2.0"])
         .spawn("bridge", &[])
-        .spawn("gait", &["--ros-args", "-p", "expect_policy:=true", "-p", "action_wait_s:=0.05"])
+        .spawn("gait", &["--ros-args", "-p", "expect_policy:=true", "-p", "action_wait_s:=0.05", "-p", &standby_arg])
         .spawn("policy", &["--ros-args", "-p", &model_arg, "-p", "input_wait_s:=0.05"])
         .spawn("pd", &["--ros-args", "-p", "startup_mode:=walk", "-p", "stand_ramp_s:=0.5", "-p", "input_wait_s:=0.05", "-p", "use_sim_time:=true"]);
     let mut probe = Probe::new(&suite);
@@ -1302,13 +1303,11 @@ fn the_committed_policy_survives_a_start_to_full_speed_and_a_reversal() {
     assert!(forward_m >= 0.5 * (START_S - 0.5) / 3.0, "moved {forward_m:.2} m forward in {START_S} s at 0.5 m/s asked\n{}", s.suite.logs());
 }
 
-/// The policy node killed: pd stops (policy silent), gait stands at the next touch-down on
-/// the prior alone, pd stands, and nothing walks again by itself. Whether the stand then holds
-/// is printed, not asserted: it does with pd's stand balance on (off by default, pd.yaml), and
-/// killed walking at 0.3 m/s it falls either way (docs/status.md).
-/// Whether the stand then holds is printed, not asserted: the benchmark's `policy lost` group
-/// holds 14/16 phases in place and 11/16 walking 0.3 m/s (docs/status.md), and a test that
-/// fails at 2 phases of 16 would be a flaky one.
+/// The policy node killed: gait's standby copy of the policy answers the steps it no longer
+/// does, pd stops (policy silent) as a stand does, gait steps on while the command winds
+/// down and stands at double support, pd stands, the stand holds, and nothing walks again by
+/// itself. (Without the standby, on the prior alone, 5–8 of 16 phases fell walking 0.3 m/s:
+/// docs/status.md.)
 fn assert_policy_loss_stands(name: &str, command: [f64; 3]) {
     let mut s = Steered::new(name, command);
     s.until("walking 3 s", Duration::from_secs(60), |m, g| m.last().is_some_and(|m| m.mode == ControlMode::WALK) && g.is_some_and(|g| g.mode == GaitState::STEPPING && g.header.stamp.as_secs_f64() > 4.0));
@@ -1320,19 +1319,23 @@ fn assert_policy_loss_stands(name: &str, command: [f64; 3]) {
     assert!(after[0].0 == ControlMode::STOPPING && after[0].1.contains("policy silent"), "{after:?}");
     assert!(after[1].0 == ControlMode::STAND && after[1].1.contains("the gait stands"), "the stop timed out: {after:?}");
     s.hold("3 s after the stand", 3.0, Duration::from_secs(60));
-    let fell = s.modes.iter().any(|m| m.mode == ControlMode::DAMPING && m.reason.contains("fall"));
+    s.assert_never_fell();
     assert!(!s.modes[killed_at + 1..].iter().any(|m| m.mode == ControlMode::WALK), "walked again by itself: {:?}", s.modes);
-    println!("policy killed ({name}): {} → stand{}", after[0].1, if fell { ", then fell" } else { ", no fall" });
+    s.probe.drain_diagnostics();
+    let gait = s.probe.diag.get("gait: loop").unwrap_or_else(|| panic!("no diagnostics from gait: {:?}", s.probe.diag.keys()));
+    let by_standby: u64 = gait.get("policy_actions_by_standby").and_then(|v| v.parse().ok()).unwrap_or_else(|| panic!("{gait:?}"));
+    assert!(by_standby >= 1, "the standby answered no step after the kill: {gait:?}");
+    println!("policy killed ({name}): {} → stand, no fall; {by_standby} steps answered by gait's standby", after[0].1);
 }
 
 #[test]
-fn losing_the_policy_in_place_stops_the_gait_and_stands_and_nothing_walks_by_itself() {
+fn losing_the_policy_in_place_the_standby_stops_the_gait_and_it_stands_and_nothing_walks_by_itself() {
     let _serial = serial();
     assert_policy_loss_stands("policy-loss-in-place", [0.0; 3]);
 }
 
 #[test]
-fn losing_the_policy_walking_forward_stops_the_gait_and_stands_and_nothing_walks_by_itself() {
+fn losing_the_policy_walking_forward_the_standby_stops_the_gait_and_it_stands_and_nothing_walks_by_itself() {
     let _serial = serial();
     assert_policy_loss_stands("policy-loss-walking", [0.3, 0.0, 0.0]);
 }

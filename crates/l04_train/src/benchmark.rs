@@ -16,8 +16,9 @@
 //! - **stops**: `/l04/stand` stepping in place and walking at 0.3 m/s, at sixteen instants
 //!   over a gait cycle (pd stops the gait, then stands): no fall; and on `draws / 2`
 //!   randomised draws each (train.yaml's ranges without pushes), one instant per draw;
-//! - **policy lost**: the same instants and draws, the policy dying instead (gait falls back,
-//!   pd stops after the launch scripts' `policy_timeout_s`): no fall.
+//! - **policy lost**: the same instants and draws, the policy node dying instead (gait's
+//!   standby answers if gait_node.yaml has one, else gait falls back; pd stops after the
+//!   launch scripts' `policy_timeout_s`): no fall.
 //!
 //! Long (minutes on two cores): a measurement for docs, not a CI test.
 

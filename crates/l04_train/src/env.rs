@@ -42,6 +42,13 @@ fn heading_frame_xy(orientation: &UnitQuaternion<f64>, v_world: [f64; 3]) -> [f6
 /// Width of [`L04Env::privileged`].
 pub const PRIVILEGED_SIZE: usize = 9;
 
+/// Who answered a policy step ([`L04Env::step_as`]).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Answer {
+    Policy,
+    Standby,
+}
+
 /// Why an episode ended.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Termination {
@@ -315,10 +322,31 @@ impl L04Env {
     /// policy step. Returns the next observation and the state for the rewards, or why the
     /// episode ended.
     pub fn step(&mut self, raw: &[f64; ACTION_SIZE]) -> Result<(StepState, Option<Termination>), EnvError> {
+        self.step_as(raw, Answer::Policy)
+    }
+
+    /// A policy step the policy node does not answer, answered by gait's standby copy of the
+    /// policy (gait_node.yaml `standby`): `raw` is the same network's output for the same
+    /// observation (the standby builds the policy node's), applied as the deployed gait
+    /// applies the standby's ([`GaitNode::apply_standby`]).
+    pub fn step_by_standby(&mut self, raw: &[f64; ACTION_SIZE]) -> Result<(StepState, Option<Termination>), EnvError> {
+        self.step_as(raw, Answer::Standby)
+    }
+
+    /// Whether the deployed gait runs a standby policy (gait_node.yaml `standby`).
+    pub fn has_standby(&self) -> bool {
+        self.gait_cfg.standby
+    }
+
+    fn step_as(&mut self, raw: &[f64; ACTION_SIZE], by: Answer) -> Result<(StepState, Option<Termination>), EnvError> {
         let gait_tick = self.gait_state.as_ref().map_or(0, |g| g.tick);
         match self.observer.act(raw) {
             Ok(action) => {
-                if self.gait.apply_action(gait_tick, action) {
+                let applied = match by {
+                    Answer::Policy => self.gait.apply_action(gait_tick, action),
+                    Answer::Standby => self.gait.apply_standby(gait_tick, action),
+                };
+                if applied {
                     self.gait.set_tracked_command(self.observer.command());
                 }
             }

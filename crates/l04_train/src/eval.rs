@@ -220,8 +220,9 @@ pub fn run_schedule(env: &mut L04Env, mut mlp: Option<&mut Mlp>, schedule: &[Seg
 pub enum StopCause {
     /// `/l04/stand`: the policy steps on through the stop.
     Stand,
-    /// The policy dies: no more answers (gait falls back, [`L04Env::step_unanswered`]), and
-    /// pd stops after `policy_timeout_s` as the deployed one does.
+    /// The policy node dies: no more answers (gait's standby answers if gait_node.yaml has
+    /// one, [`L04Env::step_by_standby`], else gait falls back, [`L04Env::step_unanswered`]),
+    /// and pd stops after `policy_timeout_s` as the deployed one does.
     PolicyLost { policy_timeout_s: f64 },
 }
 
@@ -271,10 +272,10 @@ pub fn run_stop(
             env.request_stand().map_err(|e| TrainError::Config(format!("stand refused: {e}")))?;
             stand_requested = true;
         }
-        let step = if policy_alive {
+        let step = if policy_alive || env.has_standby() {
             mlp.run(&obs, &mut out)?;
             let raw: [f64; ACTION_SIZE] = std::array::from_fn(|k| f64::from(out[k]));
-            env.step(&raw)?
+            if policy_alive { env.step(&raw)? } else { env.step_by_standby(&raw)? }
         } else {
             env.step_unanswered()?
         };

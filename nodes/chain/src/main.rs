@@ -93,15 +93,17 @@ fn run(argv: Vec<String>, ros: RosArgs) -> Result<(), NodeError> {
     let (mut gait_shell, _) = NodeShell::with_parameters_in(context.clone(), "gait", ros.clone(), read_only(l04_ros::params::flatten(&gait_cfg)))?;
     let (_pd_shell, mut pd) = PdRuntime::new(context, ros, &params, pd_cfg, GaitLink::InProcess)?;
     let mut bridge = BridgeRuntime::new(&mut hw_shell, &params, bridge_cfg)?;
-    let mut gait = GaitRuntime::new(&mut gait_shell, &params, &gait_cfg)?;
+    let standby = l04_gait::standby::Standby::configured(&dir, &params, &gait_cfg).map_err(NodeError::node)?;
+    let mut gait = GaitRuntime::new(&mut gait_shell, &params, &gait_cfg, standby)?;
     let state_sub = hw_shell.subscription::<MotorState>("hw/motor_state", qos::control())?;
     let imu_sub = hw_shell.subscription::<Imu>("hw/imu", qos::control())?;
     tracing::info!("chain up: bridge → pd → bridge in-process, gait after each command");
 
-    let drain_imu = |bridge: &mut BridgeRuntime, pd: &mut l04_pd::runtime::PdRuntime| {
+    let drain_imu = |bridge: &mut BridgeRuntime, pd: &mut l04_pd::runtime::PdRuntime, gait: &mut GaitRuntime| {
         for msg in imu_sub.messages() {
             if let Some(imu) = bridge.on_imu(&msg) {
                 pd.push_imu(imu);
+                gait.push_imu(imu);
                 bridge.publish_imu();
             }
         }
@@ -112,7 +114,7 @@ fn run(argv: Vec<String>, ros: RosArgs) -> Result<(), NodeError> {
     let mut allocs = (0u64, 0u64, 0u64);
     while hw_shell.running() {
         hw_shell.wait(Duration::from_millis(5));
-        drain_imu(&mut bridge, &mut pd);
+        drain_imu(&mut bridge, &mut pd, &mut gait);
         pd.handle_requests();
         gait.take_actions();
         for msg in state_sub.messages() {
@@ -126,7 +128,7 @@ fn run(argv: Vec<String>, ros: RosArgs) -> Result<(), NodeError> {
             let deadline = started + input_wait;
             while !pd.inputs_ready(bridge.joint_state()) && Instant::now() < deadline && hw_shell.running() {
                 hw_shell.wait(deadline.saturating_duration_since(Instant::now()));
-                drain_imu(&mut bridge, &mut pd);
+                drain_imu(&mut bridge, &mut pd, &mut gait);
             }
             if !pd.inputs_ready(bridge.joint_state()) {
                 pd.input_wait_expired(bridge.joint_state());
@@ -156,7 +158,7 @@ fn run(argv: Vec<String>, ros: RosArgs) -> Result<(), NodeError> {
             }
         }
         for t in pd.watch() {
-            gait.gait.on_mode(&mode_message(&t));
+            gait.on_mode(&mode_message(&t));
         }
     }
     let c = bridge.bridge.counters;

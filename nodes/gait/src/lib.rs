@@ -18,6 +18,7 @@ use l04_params::Params;
 use serde::{Deserialize, Serialize};
 
 pub mod runtime;
+pub mod standby;
 
 /// `params/gait_node.yaml`.
 #[derive(Clone, Debug, Deserialize, Serialize)]
@@ -38,6 +39,16 @@ pub struct GaitNodeParams {
     /// at once (0: at once).
     #[serde(default)]
     pub fallback_fade_steps: u32,
+    /// With `expect_policy`: gait runs its own copy of the policy ([`standby::Standby`]) on
+    /// every step, and when the policy node does not answer, applies the copy's action
+    /// instead of the prior's fallback (a policy process that dies mid-walk is stopped by
+    /// the policy itself, as a stand is). Off: the fallback of [`GaitNode::fall_back`].
+    #[serde(default)]
+    pub standby: bool,
+    /// The standby's model: empty for policy.yaml's `model_file` (a launch that gives the
+    /// policy node another model gives gait the same one).
+    #[serde(default)]
+    pub standby_model_file: String,
     /// SCHED_FIFO, CPU affinity, mlockall of the loop thread (default: none).
     #[serde(default)]
     pub realtime: l04_ros::RealtimeParams,
@@ -222,6 +233,22 @@ impl GaitNode {
     /// stays until the next step. Returns false (nothing applied) for an action that does not
     /// answer the latest step (late, or for a step this gait never had) or is not finite.
     pub fn apply_action(&mut self, gait_tick: u64, residual: [f64; 6]) -> bool {
+        let applied = self.apply(gait_tick, residual);
+        if applied {
+            self.policy_missed = false;
+        }
+        applied
+    }
+
+    /// The standby's residual for the step the policy did not answer (same checks as
+    /// [`apply_action`](Self::apply_action)): applied the same way, but the policy stays
+    /// missed (set here), so the runtime does not wait for it at every step.
+    pub fn apply_standby(&mut self, gait_tick: u64, residual: [f64; 6]) -> bool {
+        self.policy_missed = true;
+        self.apply(gait_tick, residual)
+    }
+
+    fn apply(&mut self, gait_tick: u64, residual: [f64; 6]) -> bool {
         let Some((tick, phase, ff)) = self.last_step else { return false };
         // Standing, the policy (trained stepping) has no say: the stance holds.
         if tick != gait_tick || !residual.iter().all(|v| v.is_finite()) || !self.walking {
@@ -230,7 +257,6 @@ impl GaitNode {
         self.residual = residual;
         self.residual_tick = Some(gait_tick);
         self.residual_phase = phase;
-        self.policy_missed = false;
         self.solve(&ff);
         true
     }

@@ -1,5 +1,6 @@
 //! gait: runs [`l04_gait::GaitNode`] on the hardware tick of `joint_states`.
-//! Subscribes `joint_states`, `l04/mode`, `policy/action`; publishes `joint_targets` (1 kHz),
+//! Subscribes `joint_states`, `l04/mode`, `policy/action`, `cmd_vel`, and `imu/data` for the
+//! standby policy (gait_node.yaml `standby`); publishes `joint_targets` (1 kHz),
 //! `gait/state` (40 Hz), `/diagnostics`.
 
 use std::time::Duration;
@@ -7,8 +8,9 @@ use std::time::Duration;
 use clap::Parser;
 use l04_gait::GaitNodeParams;
 use l04_gait::runtime::GaitRuntime;
+use l04_gait::standby::Standby;
 use l04_msgs::l04_msgs::ControlMode;
-use l04_msgs::sensor_msgs::JointState;
+use l04_msgs::sensor_msgs::{Imu, JointState};
 use l04_ros::{CommonArgs, NodeError, NodeShell, RosArgs, Setup, qos};
 
 /// Feedforward + residual -> IK (40 Hz) -> low-pass (1 kHz) -> joint_targets.
@@ -31,15 +33,21 @@ fn run(argv: Vec<String>, ros: RosArgs) -> Result<(), NodeError> {
     // Before the context: the DDS threads it starts inherit the policy (the hand-off is theirs too).
     l04_ros::realtime::apply(&cfg.realtime);
     let (mut shell, _read_only) = NodeShell::with_parameters("gait", ros, declared)?;
-    let mut rt = GaitRuntime::new(&mut shell, &params, &cfg)?;
+    let dir = cli.common.params_dir.clone().unwrap_or_else(l04_params::default_params_dir);
+    let standby = Standby::configured(&dir, &params, &cfg).map_err(NodeError::node)?;
+    let mut rt = GaitRuntime::new(&mut shell, &params, &cfg, standby)?;
     let mode_sub = shell.subscription::<ControlMode>("l04/mode", qos::latched())?;
     let states_sub = shell.subscription::<JointState>("joint_states", qos::control())?;
+    let imu_sub = shell.subscription::<Imu>("imu/data", qos::control())?;
     tracing::info!(decimation = params.gait.decimation, "gait up");
 
     while shell.running() {
         shell.wait(Duration::from_millis(100));
         for mode in mode_sub.messages() {
-            rt.gait.on_mode(&mode);
+            rt.on_mode(&mode);
+        }
+        for imu in imu_sub.messages() {
+            rt.push_imu(&imu);
         }
         rt.take_actions();
         for state in states_sub.messages() {

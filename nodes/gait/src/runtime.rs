@@ -4,24 +4,31 @@
 use std::time::{Duration, Instant};
 
 use l04_msgs::geometry_msgs::Twist;
-use l04_msgs::l04_msgs::{GaitState, JointTargets, PolicyAction};
-use l04_msgs::sensor_msgs::JointState;
+use l04_msgs::l04_msgs::{ControlMode, GaitState, JointTargets, PolicyAction};
+use l04_msgs::sensor_msgs::{Imu, JointState};
 use l04_params::Params;
 use l04_ros::{Diagnostics, Level, LoopStats, NodeShell, ShellError, qos, tick_slot};
 use l04_ros::{Publisher, Subscription};
 
+use crate::standby::Standby;
 use crate::{GaitNode, GaitNodeParams};
 
-/// Policy actions: applied, dropped (late or not finite), missing (none in time).
+/// Policy actions: applied, dropped (late or not finite), missing (none in time), and of
+/// the missing ones those the standby answered.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub struct ActionCounts {
     pub applied: u64,
     pub dropped: u64,
     pub missing: u64,
+    pub standby: u64,
 }
 
 pub struct GaitRuntime {
     pub gait: GaitNode,
+    /// gait's copy of the policy (gait_node.yaml `standby`).
+    pub standby: Option<Standby>,
+    /// The policy node's last applied action (its step), for the standby's comparison.
+    last_policy_action: Option<(u64, [f64; 6])>,
     targets_pub: Publisher<JointTargets>,
     state_pub: Publisher<GaitState>,
     diagnostics: Diagnostics,
@@ -34,16 +41,20 @@ pub struct GaitRuntime {
     targets: JointTargets,
     stats: LoopStats,
     pub actions: ActionCounts,
+    /// Steps the standby could not answer (stale or missing inputs, a non-finite output).
+    standby_skipped: u64,
     /// `actions.missing` at the last /diagnostics.
     missing_reported: u64,
 }
 
 impl GaitRuntime {
     /// Publishers and the `policy/action` subscription on `shell` (its poll wakes the wait
-    /// for a due action).
-    pub fn new(shell: &mut NodeShell, params: &Params, cfg: &GaitNodeParams) -> Result<Self, ShellError> {
+    /// for a due action); `standby` runs beside the policy node when given.
+    pub fn new(shell: &mut NodeShell, params: &Params, cfg: &GaitNodeParams, standby: Option<Standby>) -> Result<Self, ShellError> {
         Ok(Self {
             gait: GaitNode::new(params, cfg),
+            standby,
+            last_policy_action: None,
             targets_pub: shell.publisher("joint_targets", qos::control())?,
             state_pub: shell.publisher("gait/state", qos::control())?,
             diagnostics: shell.diagnostics("l04/gait")?,
@@ -56,18 +67,41 @@ impl GaitRuntime {
             stats: LoopStats::new(Duration::from_micros(200)),
             actions: ActionCounts::default(),
             missing_reported: 0,
+            standby_skipped: 0,
         })
+    }
+
+    /// pd's mode (`/l04/mode`), for the gait and the standby.
+    pub fn on_mode(&mut self, mode: &ControlMode) {
+        self.gait.on_mode(mode);
+        if let Some(s) = &mut self.standby {
+            s.on_mode(mode.mode);
+        }
+    }
+
+    /// The base-frame IMU sample (`imu/data`), for the standby.
+    pub fn push_imu(&mut self, imu: &Imu) {
+        if let Some(s) = &mut self.standby {
+            s.push_imu(imu);
+        }
     }
 
     /// Applies every waiting policy action, and notes the latest velocity command.
     pub fn take_actions(&mut self) {
         for t in self.cmd_sub.messages() {
             self.gait.set_command([t.linear.x, t.linear.y, t.angular.z]);
+            if let Some(s) = &mut self.standby {
+                s.set_command(&t);
+            }
         }
         for a in self.action_sub.messages() {
             let missed = self.gait.policy_missed();
             if self.gait.apply_action(a.gait_tick, a.action) {
                 self.gait.set_tracked_command(a.command);
+                self.last_policy_action = Some((a.gait_tick, a.action));
+                if let Some(s) = &mut self.standby {
+                    s.compare(a.gait_tick, &a.action);
+                }
                 self.actions.applied += 1;
                 if missed {
                     tracing::info!(step = a.gait_tick, missing = self.actions.missing, "the policy answers again");
@@ -94,23 +128,44 @@ impl GaitRuntime {
                 shell.wait(deadline.saturating_duration_since(Instant::now()));
                 self.take_actions();
             }
+            let standby = self.answer_standby();
             if self.gait.awaiting_action().is_some() {
                 // No answer in time (stale sensors, a non-finite step, a dead or starved
-                // policy): the prior (with its stride) until the policy answers again.
-                if !self.gait.policy_missed() {
+                // policy): the standby's answer, else the prior (with its stride), until the
+                // policy answers again.
+                let first_miss = !self.gait.policy_missed();
+                let by_standby = standby.is_some_and(|(command, action)| {
+                    let applied = self.gait.apply_standby(step, action);
+                    if applied {
+                        self.gait.set_tracked_command(command);
+                    }
+                    applied
+                });
+                if first_miss {
                     tracing::warn!(
                         step, missing = self.actions.missing + 1,
-                        "no policy action within action_wait_s ({:.4} s): the prior steps on alone until the policy answers", wait.as_secs_f64()
+                        "no policy action within action_wait_s ({:.4} s): {} until the policy answers",
+                        wait.as_secs_f64(),
+                        if by_standby { "gait's standby copy of the policy steps on" } else { "the prior steps on alone" }
                     );
                 }
                 self.actions.missing += 1;
-                self.gait.fall_back();
+                self.actions.standby += u64::from(by_standby);
+                if !by_standby {
+                    self.gait.fall_back();
+                }
             }
+        } else {
+            // Standing (nothing awaited): the standby still follows every step.
+            self.answer_standby();
         }
         let stamp_s = state.header.stamp.as_secs_f64();
         let gait_state = self.gait.on_tick(tick, stamp_s, &mut self.targets);
         self.targets_pub.send(self.targets.clone());
         if let Some(s) = gait_state {
+            if let Some(standby) = &mut self.standby {
+                standby.note_step(&s, state);
+            }
             self.state_pub.send(s);
         }
         self.stats.record(stamp_s, started.elapsed());
@@ -119,10 +174,15 @@ impl GaitRuntime {
             let missed = self.actions.missing > self.missing_reported;
             self.missing_reported = self.actions.missing;
             let level = if self.gait.ik_clamped > 0 || missed { Level::Warn } else { Level::Ok };
-            let message = match (self.gait.walking(), self.gait.policy_missed()) {
-                (true, false) => "stepping",
-                (true, true) => "stepping on the prior alone: no policy action",
-                (false, _) => "standing",
+            let message = match (self.gait.walking(), self.gait.policy_missed(), self.standby.is_some()) {
+                (true, false, _) => "stepping",
+                (true, true, true) => "stepping on gait's standby policy: no policy action",
+                (true, true, false) => "stepping on the prior alone: no policy action",
+                (false, ..) => "standing",
+            };
+            let (standby, difference) = match &mut self.standby {
+                Some(s) => (s.model_file().display().to_string(), format!("{:.2e}", s.take_difference())),
+                None => ("off".to_owned(), "-".to_owned()),
             };
             let a = self.actions;
             self.diagnostics.publish(state.header.stamp, level, message, &self.stats.summary(), &[
@@ -131,8 +191,35 @@ impl GaitRuntime {
                 ("policy_actions_applied", a.applied.to_string()),
                 ("policy_actions_dropped", a.dropped.to_string()),
                 ("policy_actions_missing", a.missing.to_string()),
+                ("policy_actions_by_standby", a.standby.to_string()),
+                ("standby", standby),
+                // Over the last second: the same model on the same inputs agrees to rounding.
+                ("standby_max_difference_m", difference),
+                ("standby_skipped", self.standby_skipped.to_string()),
             ]);
         }
         &self.targets
+    }
+
+    /// The standby's answer to the latest step (once per step: its command and residual),
+    /// compared with the policy node's if that came first.
+    fn answer_standby(&mut self) -> Option<([f64; 3], [f64; 6])> {
+        let standby = self.standby.as_mut()?;
+        match standby.answer()? {
+            Ok(a) => {
+                let answer = (a.command, a.action);
+                if let Some((tick, action)) = self.last_policy_action {
+                    standby.compare(tick, &action);
+                }
+                Some(answer)
+            }
+            Err(skip) => {
+                self.standby_skipped += 1;
+                if self.standby_skipped.is_power_of_two() {
+                    tracing::warn!(skipped = self.standby_skipped, "the standby policy skipped a step: {skip}");
+                }
+                None
+            }
+        }
     }
 }

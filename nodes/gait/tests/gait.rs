@@ -12,7 +12,7 @@ fn params() -> Params {
 }
 
 fn cfg() -> GaitNodeParams {
-    GaitNodeParams { seed: 1, walk_start_delay_ticks: 25, expect_policy: false, action_wait_s: 0.0, stop_settle_s: 1.5, fallback_stride_scale: 1.0, fallback_fade_steps: 0, realtime: Default::default() }
+    GaitNodeParams { seed: 1, walk_start_delay_ticks: 25, expect_policy: false, action_wait_s: 0.0, stop_settle_s: 1.5, fallback_stride_scale: 1.0, fallback_fade_steps: 0, standby: false, standby_model_file: String::new(), realtime: Default::default() }
 }
 
 fn node(p: &Params) -> GaitNode {
@@ -341,4 +341,27 @@ fn after_a_missed_step_no_action_is_waited_for_until_the_policy_answers_or_the_n
     g.on_mode(&mode(ControlMode::WALK, clock.0));
     clock.run(&mut g, 100, false);
     assert!(g.walking() && !g.policy_missed(), "a new walk waits for the policy again");
+}
+
+#[test]
+fn a_standby_answer_is_applied_as_an_action_but_the_policy_stays_missed() {
+    let p = params();
+    let mut g = node(&p);
+    let mut clock = Ticks(0);
+    g.on_mode(&mode(ControlMode::WALK, 0));
+    clock.run(&mut g, 100, true);
+    let s = clock.run(&mut g, 25, false);
+    let before = g.commanded();
+    assert!(!g.apply_standby(s.tick + 1, [0.03, 0.0, 0.0, 0.0, 0.0, 0.0]), "not the latest step");
+    assert!(!g.apply_standby(s.tick, [f64::NAN; 6]), "non-finite");
+    assert!(g.apply_standby(s.tick, [0.03, 0.0, 0.0, 0.0, 0.0, 0.0]));
+    assert_ne!(g.commanded(), before, "re-solved with the standby's residual");
+    assert_eq!(g.awaiting_action(), None, "the step is answered");
+    assert!(g.policy_missed(), "the policy did not answer: the runtime does not wait for it at the next step");
+    // The policy answering again (its late answer to the same step) takes over.
+    assert!(g.apply_action(s.tick, [0.01, 0.0, 0.0, 0.0, 0.0, 0.0]) && !g.policy_missed());
+    // Standing, the standby has no more say than the policy.
+    g.on_mode(&mode(ControlMode::DAMPING, clock.0));
+    let s = clock.run(&mut g, 25, false);
+    assert!(!g.apply_standby(s.tick, [0.03, 0.0, 0.0, 0.0, 0.0, 0.0]));
 }
