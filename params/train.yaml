@@ -3,7 +3,7 @@
 l04_train:
   ros__parameters:
     seed: 1
-    iterations: 3000              # launch_scripts/train_policy.sh: to 1200 with pd's loop on the host, then in the drivers'
+    iterations: 3300              # launch_scripts/train_policy.sh: to 1200 with pd's loop on the host, then in the drivers'
     envs: 128                     # split over the threads, one MuJoCo MjData each (4096 samples per iteration:
                                   # at 1024 the gradient was too noisy to learn balance in 200 k steps)
     threads: 2
@@ -82,3 +82,4 @@ l04_train:
       # costs some heading steadiness and backward speed (runs cs1sym, ys1 and its ablation abl1: docs/log/2026-12-22.md).
       - {from_iteration: 2100, symmetry: 0.1}
       - {from_iteration: 2400, yaw_coarse_sigma: 0.1, yaw_weight: 2.0}
+      - {from_iteration: 3000, yaw_weight: 1.5}
