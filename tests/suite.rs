@@ -1311,6 +1311,8 @@ fn the_committed_policy_survives_a_start_to_full_speed_and_a_reversal() {
 fn assert_policy_loss_stands(name: &str, command: [f64; 3]) {
     let mut s = Steered::new(name, command);
     s.until("walking 3 s", Duration::from_secs(60), |m, g| m.last().is_some_and(|m| m.mode == ControlMode::WALK) && g.is_some_and(|g| g.mode == GaitState::STEPPING && g.header.stamp.as_secs_f64() > 4.0));
+    s.probe.drain_diagnostics();
+    let before = s.probe.diag.get("gait: loop").and_then(|g| g.get("standby_max_difference_m")).cloned().unwrap_or_default();
     s.suite.kill("policy");
     s.killed = "policy";
     s.until("standing after the policy died", Duration::from_secs(60), |m, _| m.last().is_some_and(|m| m.mode == ControlMode::STAND));
@@ -1325,7 +1327,7 @@ fn assert_policy_loss_stands(name: &str, command: [f64; 3]) {
     let gait = s.probe.diag.get("gait: loop").unwrap_or_else(|| panic!("no diagnostics from gait: {:?}", s.probe.diag.keys()));
     let by_standby: u64 = gait.get("policy_actions_by_standby").and_then(|v| v.parse().ok()).unwrap_or_else(|| panic!("{gait:?}"));
     assert!(by_standby >= 1, "the standby answered no step after the kill: {gait:?}");
-    println!("policy killed ({name}): {} → stand, no fall; {by_standby} steps answered by gait's standby", after[0].1);
+    println!("policy killed ({name}): {} → stand, no fall; {by_standby} steps answered by gait's standby (before the kill it differed from the policy by {before} m)", after[0].1);
 }
 
 #[test]
