@@ -19,7 +19,7 @@ use l04_msgs::geometry_msgs::Twist;
 use l04_msgs::l04_msgs::{GaitState, PolicyAction};
 use l04_msgs::sensor_msgs::{Imu, JointState};
 use l04_params::Params;
-use l04_policy_node::{LoadError, PolicyNode, Skip, StampedImu};
+use l04_policy_node::{LoadError, PolicyNode, RecentInputs, Skip};
 use thiserror::Error;
 
 /// Why the standby could not be set up.
@@ -31,17 +31,14 @@ pub enum StandbyError {
     Load(#[from] LoadError),
 }
 
-/// IMU samples kept: the few ticks between a step and its due tick.
-const KEEP_IMU: usize = 8;
-
 pub struct Standby {
     node: PolicyNode,
     /// The latest policy step (its gait state and joint state), and whether it is unanswered.
     step: Option<GaitState>,
     pending: bool,
     joint: JointState,
-    imus: [Option<StampedImu>; KEEP_IMU],
-    next_imu: usize,
+    /// The recent IMU samples, kept and picked as the policy node does (its own, else the newest).
+    imus: RecentInputs,
     /// Stamp of the latest step (the time `/cmd_vel` is taken at, as the policy node does).
     last_step_s: f64,
     /// The standby's answer to the latest answered step.
@@ -57,8 +54,7 @@ impl Standby {
             step: None,
             pending: false,
             joint: JointState::default(),
-            imus: [None; KEEP_IMU],
-            next_imu: 0,
+            imus: RecentInputs::default(),
             last_step_s: 0.0,
             last_answer: None,
             difference: 0.0,
@@ -102,10 +98,7 @@ impl Standby {
     }
 
     pub fn push_imu(&mut self, imu: &Imu) {
-        if let Some(sample) = l04_ros::convert::imu_sample(imu) {
-            self.imus[self.next_imu] = Some(StampedImu { stamp_s: imu.header.stamp.as_secs_f64(), sample });
-            self.next_imu = (self.next_imu + 1) % KEEP_IMU;
-        }
+        self.imus.push_imu(imu);
     }
 
     /// A policy step: gait's state of it and the joint state gait computed it from (copied
@@ -128,8 +121,7 @@ impl Standby {
         }
         let gait = self.step.as_ref()?;
         let stamp_s = gait.header.stamp.as_secs_f64();
-        let kept = self.imus.iter().flatten();
-        let imu = kept.clone().find(|i| i.stamp_s == stamp_s).or_else(|| kept.max_by(|a, b| a.stamp_s.total_cmp(&b.stamp_s))).copied();
+        let imu = self.imus.for_step(stamp_s).1.copied();
         let js = &self.joint;
         let joint = Some((js.header.stamp.as_secs_f64(), js.position.as_slice(), js.velocity.as_slice()));
         Some(match self.node.step(gait, joint, imu.as_ref()) {
