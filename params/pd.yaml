@@ -23,3 +23,8 @@ pd:
       roll_rate_gain_s: 0.0
       max_rad: 0.15             # bound on either rotation (0.15 rad: 7.5 mm of rod difference along a foot)
       min_rod_load_n: 30.0      # only with weight on the feet (rods push ~300 N standing, pull ~15 N hanging on the rig)
+    catch_step:                 # standing (ramp done, weight on the feet), a push whose capture point leaves the feet
+      enabled: true             # steps to catch it: CATCH (gait steps, the policy at a zero command), then the stop
+      beyond_forward_m: 0.05    # capture point this far ahead/behind the feet's midpoint (the rods' half spacing)
+      beyond_sideways_m: 0.12   # this far to either side (about the feet's half spacing)
+      stepping_s: 0.25          # CATCH this long, then STOPPING (gait steps stop_settle_s more and stands)

@@ -1158,12 +1158,19 @@ struct Steered {
 
 impl Steered {
     fn new(test: &str, command: [f64; 3]) -> Self {
+        Self::with_fake_hw(test, command, &[])
+    }
+
+    /// [`new`](Self::new) with more of fake_hw's ROS arguments (e.g. its pushes).
+    fn with_fake_hw(test: &str, command: [f64; 3], fake_hw_extra: &[&str]) -> Self {
         let model = l04_tests::workspace_root().join("models/policy.onnx");
         // DDS only: the stop is middleware-independent logic in pd, gait and policy, and the
         // Zenoh rerun of the suite has the other walking tests (CI time).
         let mut suite = Suite::on(test, Middleware::Dds);
         let summary = suite.path("summary.json").to_str().unwrap().to_owned();
-        suite.spawn("fake_hw", &["--summary", &summary, "--ros-args", "-p", "lockstep_timeout_s:=2.0"]).spawn_walking_controllers(&[], &model);
+        let mut fake_hw_args = vec!["--summary", &summary, "--ros-args", "-p", "lockstep_timeout_s:=2.0"];
+        fake_hw_args.extend_from_slice(fake_hw_extra);
+        suite.spawn("fake_hw", &fake_hw_args).spawn_walking_controllers(&[], &model);
         let mut probe = Probe::new(&suite);
         let modes_sub = probe.subscribe::<ControlMode>("l04/mode");
         let gait_sub = probe.subscribe::<GaitState>("gait/state");
@@ -1230,7 +1237,8 @@ impl Steered {
     /// No fall: every mode after the first walk is walk, stopping or stand.
     fn assert_never_fell(&self) {
         let first_walk = self.modes.iter().position(|m| m.mode == ControlMode::WALK).expect("walked");
-        let bad: Vec<_> = self.modes[first_walk..].iter().filter(|m| ![ControlMode::WALK, ControlMode::STOPPING, ControlMode::STAND].contains(&m.mode)).collect();
+        // A fall is a fault (tilt, or the watchdogs): pd damps.
+        let bad: Vec<_> = self.modes[first_walk..].iter().filter(|m| ![ControlMode::WALK, ControlMode::STOPPING, ControlMode::STAND, ControlMode::CATCH].contains(&m.mode)).collect();
         assert!(bad.is_empty(), "{bad:?}\n{}", self.suite.logs());
     }
 }
@@ -1273,6 +1281,38 @@ fn a_stand_while_stepping_in_place_stops_the_gait_and_stands_at_every_phase() {
 fn a_stand_while_walking_forward_stops_the_gait_and_stands_at_every_phase() {
     let _serial = serial();
     assert_stops_at_every_phase("stop-walking", [0.3, 0.0, 0.0]);
+}
+
+/// Stood after a walk (`/l04/stand`), then pushed 60 N forward for 0.1 s (the benchmark's
+/// push): the capture point leaves the feet, pd steps to catch it (CATCH: gait steps, the
+/// policy at a zero command though /cmd_vel asks 0.3 m/s), stops and stands again; no fall,
+/// and it does not walk on. With pd.yaml's `catch_step` off the robot falls forward here
+/// (the stand's ankle strategy cannot hold it: docs/status.md).
+#[test]
+fn a_push_while_standing_is_caught_by_a_step_and_it_stands_again() {
+    let _serial = serial();
+    const PUSH_AT_S: f64 = 8.0;
+    let push = format!("pushes:=[{{time_s: {PUSH_AT_S}, duration_s: 0.1, force_n: [60.0, 0.0, 0.0]}}]");
+    let mut s = Steered::with_fake_hw("catch-standing", [0.0; 3], &["-p", &push]);
+    s.until("walking", Duration::from_secs(60), |m, g| m.last().is_some_and(|m| m.mode == ControlMode::WALK) && g.is_some_and(|g| g.mode == GaitState::STEPPING));
+    s.hold("stepping in place", 1.0, Duration::from_secs(60));
+    let r = s.probe.trigger("l04/stand", Duration::from_secs(5)).expect("/l04/stand answered");
+    assert!(r.success, "{r:?}");
+    s.until("standing", Duration::from_secs(60), |m, _| m.last().is_some_and(|m| m.mode == ControlMode::STAND));
+    let stood = s.modes.last().unwrap().header.stamp.as_secs_f64();
+    assert!(stood < PUSH_AT_S - 1.0, "stood at {stood:.2} s, too late for the push at {PUSH_AT_S} s\n{}", s.suite.logs());
+    // /cmd_vel asks to walk: a catch must not take it (only /l04/walk walks).
+    s.steer([0.3, 0.0, 0.0]);
+    s.until("6 s after the push", Duration::from_secs(120), |_, g| g.is_some_and(|g| g.header.stamp.as_secs_f64() > PUSH_AT_S + 6.0));
+    s.assert_never_fell();
+    let after: Vec<(u8, String)> = s.modes.iter().filter(|m| m.header.stamp.as_secs_f64() > stood).map(|m| (m.mode, m.reason.clone())).collect();
+    assert!(after.len() == 3, "{after:?}\n{}", s.suite.logs());
+    assert!(after[0].0 == ControlMode::CATCH && after[0].1.starts_with("pushed"), "{after:?}");
+    assert!(after[1].0 == ControlMode::STOPPING && after[1].1.starts_with("caught"), "{after:?}");
+    assert!(after[2].0 == ControlMode::STAND && after[2].1.contains("the gait stands"), "{after:?}");
+    let caught_s = s.modes.iter().find(|m| m.mode == ControlMode::CATCH).unwrap().header.stamp.as_secs_f64() - PUSH_AT_S;
+    assert!((0.0..1.0).contains(&caught_s), "caught {caught_s:.3} s after the push's start");
+    println!("pushed 60 N standing: {} ({caught_s:.3} s after the push's start); stood again, no fall", after[0].1);
 }
 
 /// The command changes a user makes that toppled earlier policies (benchmark `steering`):

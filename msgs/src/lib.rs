@@ -451,6 +451,7 @@ pub mod l04_msgs {
         pub const WALK: u8 = 2;
         pub const ESTOP: u8 = 3;
         pub const STOPPING: u8 = 4;
+        pub const CATCH: u8 = 5;
     }
 
     #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]

@@ -104,3 +104,55 @@ impl StandBalance {
         }
     }
 }
+
+/// Standard gravity (m/s²).
+const GRAVITY_MPS2: f64 = 9.81;
+
+/// The capture point of a standing body, relative to the midpoint of its feet (m; forward,
+/// right): where it would have to step to come to rest, for a linear inverted pendulum of
+/// B's height over the feet, `ξ = h·tan θ + h·θ̇/ω` with `ω = √(g/h)`. `roll_lean_rad` as
+/// [`StandBalance::correct`] takes them (roll positive leaning right, lean positive
+/// forward), `roll_pitch_rate_radps` the gyro's x, y; the legs still, as they are standing.
+pub fn capture_point_m(feet: &FootPlacement, roll_lean_rad: [f64; 2], roll_pitch_rate_radps: [f64; 2]) -> [f64; 2] {
+    let h = 0.5 * (feet.z_m.left + feet.z_m.right);
+    if !(h > 0.0) {
+        return [f64::NAN; 2];
+    }
+    let omega = (GRAVITY_MPS2 / h).sqrt();
+    let [roll, lean] = roll_lean_rad;
+    let [roll_rate, pitch_rate] = roll_pitch_rate_radps;
+    [h * lean.tan() + h * pitch_rate / omega, h * roll.tan() + h * roll_rate / omega]
+}
+
+/// Standing, pushed beyond the feet: step to catch the body (pd.yaml `catch_step`).
+#[derive(Clone, Copy, Debug, PartialEq, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct CatchStep {
+    pub enabled: bool,
+    /// A capture point ([`capture_point_m`]) this far ahead or behind the feet's midpoint
+    /// steps (m): the stand's ankle strategy cannot bring it back from beyond its tips.
+    pub beyond_forward_m: f64,
+    /// The same sideways (m).
+    pub beyond_sideways_m: f64,
+    /// How long gait steps at a zero command before the stop that stands it again (s).
+    pub stepping_s: f64,
+}
+
+impl CatchStep {
+    /// Off (the bounds valid, unused).
+    pub const OFF: Self = Self { enabled: false, beyond_forward_m: 0.05, beyond_sideways_m: 0.12, stepping_s: 0.25 };
+
+    pub fn validate(&self) -> Result<(), BalanceError> {
+        for (key, value, max) in [("beyond_forward_m", self.beyond_forward_m, 0.5), ("beyond_sideways_m", self.beyond_sideways_m, 0.5), ("stepping_s", self.stepping_s, 10.0)] {
+            if !(value.is_finite() && value > 0.0 && value <= max) {
+                return Err(BalanceError { key, value, problem: "must be finite, > 0 and at most 0.5 m (beyond_*) or 10 s (stepping_s)" });
+            }
+        }
+        Ok(())
+    }
+
+    /// Whether a capture point `capture_m` (forward, right) calls for a step.
+    pub fn triggered(&self, capture_m: [f64; 2]) -> bool {
+        self.enabled && (capture_m[0].abs() > self.beyond_forward_m || capture_m[1].abs() > self.beyond_sideways_m)
+    }
+}

@@ -41,7 +41,7 @@ pub mod range;
 pub mod rng;
 pub mod side;
 
-pub use balance::{BalanceError, StandBalance, sagittal_lean_rad};
+pub use balance::{BalanceError, CatchStep, StandBalance, capture_point_m, sagittal_lean_rad};
 pub use command::clamp_velocity_command;
 pub use feedforward::{Feedforward, FeedforwardError, FeedforwardParams, FeedforwardSample, FirstSwing, GaitMode, TurnLatch};
 pub use filter::{FilterError, FilterKind, LowPass, LowPassDesign};

@@ -1,6 +1,6 @@
 //! The standing balance: which rods move, by how much, and the lean it acts on.
 
-use l04_math::{FootPlacement, LowerBodyJoints, PerSide, StandBalance, sagittal_lean_rad};
+use l04_math::{CatchStep, FootPlacement, LowerBodyJoints, PerSide, StandBalance, capture_point_m, sagittal_lean_rad};
 
 const ON: StandBalance = StandBalance { pitch_gain: 2.0, pitch_rate_gain_s: 0.1, roll_gain: 1.0, roll_rate_gain_s: 0.05, max_rad: 0.15, min_rod_load_n: 100.0 };
 const SPACING: f64 = 0.1;
@@ -73,4 +73,36 @@ fn absurd_gains_are_refused_by_name() {
         assert_eq!(b.validate().unwrap_err().key, key);
     }
     assert_eq!(ON.validate(), Ok(()));
+}
+
+const CATCH: CatchStep = CatchStep { enabled: true, beyond_forward_m: 0.05, beyond_sideways_m: 0.12, stepping_s: 0.25 };
+
+#[test]
+fn the_capture_point_is_the_lean_plus_the_rate_over_the_pendulum_frequency() {
+    let h = 0.8;
+    let feet = FootPlacement { x_m: PerSide::both(0.0), y_m: 0.0, z_m: PerSide::both(h), yaw_rad: 0.0 };
+    assert_eq!(capture_point_m(&feet, [0.0, 0.0], [0.0, 0.0]), [0.0, 0.0]);
+    // Still but leaning: B over the floor h·tan θ ahead (right).
+    let [x, y] = capture_point_m(&feet, [-0.02, 0.03], [0.0, 0.0]);
+    assert!((x - h * 0.03f64.tan()).abs() < 1e-12 && (y + h * 0.02f64.tan()).abs() < 1e-12, "{x} {y}");
+    // Upright but moving: the step must go rate·h/ω further, ω = √(g/h).
+    let [x, _] = capture_point_m(&feet, [0.0, 0.0], [0.0, 0.5]);
+    assert!((x - 0.5 * h / (9.81 / h).sqrt()).abs() < 1e-12, "{x}");
+    // Feet not below B (nonsense kinematics): no capture point, and no step for it.
+    let up = FootPlacement { z_m: PerSide::both(-0.1), ..feet };
+    assert!(capture_point_m(&up, [0.0, 0.1], [0.0, 1.0]).iter().all(|v| v.is_nan()));
+    assert!(!CATCH.triggered([f64::NAN; 2]));
+}
+
+#[test]
+fn a_catch_needs_the_capture_point_beyond_either_bound_and_the_switch_on() {
+    assert!(!CATCH.triggered([0.049, -0.119]));
+    assert!(CATCH.triggered([-0.051, 0.0]) && CATCH.triggered([0.0, 0.121]));
+    assert!(!CatchStep { enabled: false, ..CATCH }.triggered([1.0, 1.0]));
+    assert!(CATCH.validate().is_ok());
+    for bad in [f64::NAN, 0.0, -0.1, 0.6] {
+        assert!(CatchStep { beyond_forward_m: bad, ..CATCH }.validate().is_err(), "{bad}");
+        assert!(CatchStep { beyond_sideways_m: bad, ..CATCH }.validate().is_err(), "{bad}");
+    }
+    assert!(CatchStep { stepping_s: 11.0, ..CATCH }.validate().is_err());
 }

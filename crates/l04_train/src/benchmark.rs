@@ -29,7 +29,7 @@ use l04_policy::Mlp;
 
 use crate::config::Randomization;
 use crate::env::L04Env;
-use crate::eval::{Evaluation, Segment, StopCause, run_schedule};
+use crate::eval::{Evaluation, Segment, StopCause, run_schedule, stand_until};
 use crate::trainer::TrainError;
 
 /// The nominal grid: forward and backward, sideways, turning in place, walking turns, zero.
@@ -369,12 +369,13 @@ impl Plan {
                 let r = Randomization { push_probability: 0.0, ..self.randomization.clone() };
                 env.randomize(&r, &mut l04_math::SeededRng::new(seed), STAND_S + 2.0);
                 env.reset_standing(1)?;
-                let mut up = true;
-                while up && env.time_s() < STAND_S {
-                    up = env.tick_standing()?;
+                let up = stand_until(env, Some(mlp), STAND_S)?;
+                let mut misses = if up { vec![] } else { vec![format!("fell after {:.2} s", env.time_s())] };
+                // Unpushed, a catch is a false alarm (the stand should hold without a step).
+                if env.catches() > 0 {
+                    misses.push(format!("stepped to catch itself {} times", env.catches()));
                 }
-                let misses = if up { vec![] } else { vec![format!("fell after {:.2} s", env.time_s())] };
-                Ok(Outcome { group: case.group().into(), what: "pd stand".into(), seed, figures: None, survived: up, misses })
+                Ok(Outcome { group: case.group().into(), what: "pd stand".into(), seed, figures: None, survived: up && env.catches() == 0, misses })
             }
             Case::Pushed { mode, direction_deg, instant } => {
                 let env = &mut envs[0];
@@ -387,11 +388,7 @@ impl Plan {
                 let seconds = SETTLE_S + 5.0;
                 let (survived, figures) = if mode == PushMode::Standing {
                     env.reset_standing(1)?;
-                    let mut up = true;
-                    while up && env.time_s() < seconds {
-                        up = env.tick_standing()?;
-                    }
-                    (up, None)
+                    (stand_until(env, Some(mlp), seconds)?, None)
                 } else {
                     let e = measured(run_schedule(env, Some(mlp), &[Segment { command: mode.command(), seconds }], 1, None)?);
                     (!e.fell, Some(e))

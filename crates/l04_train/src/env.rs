@@ -26,7 +26,7 @@ pub enum EnvError {
     Hardware(#[from] l04_fake_hw::FakeHwError),
     #[error("pd: {0}")]
     Pd(#[from] l04_pd::PdParamError),
-    #[error("the walk did not start within {0} ticks of the reset")]
+    #[error("the walk did not start within {0} ticks")]
     NoWalk(u64),
     #[error("observation: {0}")]
     Observation(#[from] l04_policy_node::Skip),
@@ -37,6 +37,15 @@ pub enum EnvError {
 fn heading_frame_xy(orientation: &UnitQuaternion<f64>, v_world: [f64; 3]) -> [f64; 2] {
     let (s, c) = orientation.euler_angles().2.sin_cos();
     [c * v_world[0] + s * v_world[1], -s * v_world[0] + c * v_world[1]]
+}
+
+/// What a standing tick ended in ([`L04Env::tick_standing`]).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Standing {
+    Up,
+    Fell,
+    /// pd steps to catch a push (pd.yaml `catch_step`).
+    Catching,
 }
 
 /// Width of [`L04Env::privileged`].
@@ -204,8 +213,14 @@ impl L04Env {
         self.restart(seed, command, &self.pd_cfg.clone())?;
         self.observer.set_command(command, 0.0);
         self.observer.reset();
+        self.run_to_walk()
+    }
+
+    /// Ticks until gait's first step of a walk pd has entered; its observation.
+    fn run_to_walk(&mut self) -> Result<&[f64], EnvError> {
         const MAX_WARMUP: u64 = 500;
-        while self.hw().tick() < MAX_WARMUP {
+        let until = self.hw().tick() + MAX_WARMUP;
+        while self.hw().tick() < until {
             if let Some(gs) = self.tick_once()? {
                 if self.gait.walking() {
                     self.gait_state = Some(gs);
@@ -214,6 +229,19 @@ impl L04Env {
             }
         }
         Err(EnvError::NoWalk(MAX_WARMUP))
+    }
+
+    /// pd caught a push standing ([`Standing::Catching`]): runs to gait's first step and
+    /// returns its observation (a fresh history, as the policy node starts one). Step the
+    /// policy until [`Termination::Stood`], then stand on.
+    pub fn catch_step(&mut self) -> Result<&[f64], EnvError> {
+        self.observer.reset();
+        self.run_to_walk()
+    }
+
+    /// Pushes pd caught by a step since the reset (pd.yaml `catch_step`).
+    pub fn catches(&self) -> u64 {
+        self.pd.counters.catches
     }
 
     /// fake_hw's start (its own reset of the simulator with the drawn physics), then fresh
@@ -244,11 +272,18 @@ impl L04Env {
         self.restart(seed, [0.0; 3], &pd_cfg)
     }
 
-    /// One 1 kHz tick standing; false once pd left stand (its fall detector) or the base sank
-    /// below the fall height.
-    pub fn tick_standing(&mut self) -> Result<bool, EnvError> {
+    /// One 1 kHz tick standing: still up, fallen (pd left stand for a fault, or the base sank
+    /// below the fall height), or pd stepping to catch a push ([`catch_step`](Self::catch_step)).
+    pub fn tick_standing(&mut self) -> Result<Standing, EnvError> {
         self.tick_once()?;
-        Ok(self.pd.mode() == Mode::Stand && self.hw().sim().base_position()[2] >= self.min_base_height_m)
+        if self.hw().sim().base_position()[2] < self.min_base_height_m {
+            return Ok(Standing::Fell);
+        }
+        Ok(match self.pd.mode() {
+            Mode::Stand => Standing::Up,
+            Mode::Catch => Standing::Catching,
+            _ => Standing::Fell,
+        })
     }
 
     /// `/l04/stand` while walking, as an operator stops the robot: pd stops (the command

@@ -8,7 +8,7 @@ use l04_math::ACTION_SIZE;
 use l04_policy::Mlp;
 
 use crate::config::Randomization;
-use crate::env::{L04Env, Termination, TickLog};
+use crate::env::{L04Env, Standing, Termination, TickLog};
 use crate::trainer::TrainError;
 
 /// One evaluation run's figures.
@@ -244,6 +244,33 @@ pub struct StopOutcome {
 /// Walks `command` for `stop_at_s`, then stops (`cause`), lets the policy (if alive) step
 /// through the stop and pd stand for `stand_s` more; nominal physics unless
 /// [`L04Env::randomize`] or [`L04Env::set_pushes`] said otherwise.
+/// Stands (pd's stand, [`L04Env::tick_standing`]) until `until_s`; a push pd catches by a
+/// step (pd.yaml `catch_step`) is stepped with `mlp` until gait stands again. Without a
+/// policy (None: it died) pd does not catch, so a catch counts as a fall. False: a fall.
+pub fn stand_until(env: &mut L04Env, mut mlp: Option<&mut Mlp>, until_s: f64) -> Result<bool, TrainError> {
+    let mut out = [0.0f32; ACTION_SIZE];
+    while env.time_s() < until_s {
+        match env.tick_standing()? {
+            Standing::Up => {}
+            Standing::Fell => return Ok(false),
+            Standing::Catching => {
+                let Some(m) = mlp.as_deref_mut() else { return Ok(false) };
+                let mut obs: Vec<f32> = env.catch_step()?.iter().map(|&v| v as f32).collect();
+                loop {
+                    m.run(&obs, &mut out)?;
+                    let raw: [f64; ACTION_SIZE] = std::array::from_fn(|k| f64::from(out[k]));
+                    match env.step(&raw)?.1 {
+                        Some(Termination::Fall) => return Ok(false),
+                        Some(Termination::Stood) => break,
+                        _ => obs = env.observe().map_err(TrainError::from)?.iter().map(|&v| v as f32).collect(),
+                    }
+                }
+            }
+        }
+    }
+    Ok(true)
+}
+
 pub fn run_stop(
     env: &mut L04Env,
     mlp: &mut Mlp,
@@ -291,9 +318,7 @@ pub fn run_stop(
     let mut fell = stopped_at.is_none();
     let mut fell_in_stand_after_s = f64::NAN;
     if let Some(t) = stopped_at {
-        while !fell && env.time_s() < t + stand_s {
-            fell = !env.tick_standing()?;
-        }
+        fell = !stand_until(env, policy_alive.then_some(mlp), t + stand_s)?;
         if fell {
             fell_in_stand_after_s = env.time_s() - t;
         }

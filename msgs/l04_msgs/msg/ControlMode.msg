@@ -4,6 +4,7 @@ uint8 STAND=1               # ramp from the measured pose to the default pose, t
 uint8 WALK=2                # follow /joint_targets from the gait node
 uint8 ESTOP=3               # damping, latched until /l04/damp acknowledges it
 uint8 STOPPING=4            # walking on while the command winds down and gait stands at double support, then STAND
+uint8 CATCH=5               # pushed while standing: stepping at a zero command to catch it, then STOPPING
 
 std_msgs/Header header      # stamp: the tick the mode began
 uint64 tick                 # tick slot the mode began, round(stamp * hardware_hz)

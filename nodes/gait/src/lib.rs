@@ -188,7 +188,8 @@ impl GaitNode {
     /// (pd no longer follows the targets, and the next walk must start from the stance).
     pub fn on_mode(&mut self, mode: &ControlMode) {
         match mode.mode {
-            ControlMode::WALK => {
+            // A catch steps as a walk does (at the zero command the policy node keeps).
+            ControlMode::WALK | ControlMode::CATCH => {
                 if self.stop_at.take().is_some() && self.ff.mode() == GaitMode::Stopping {
                     // The stop is cancelled before the feet came down: stepping goes on.
                     self.ff.start(l04_math::Side::Left);

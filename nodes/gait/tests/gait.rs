@@ -365,3 +365,20 @@ fn a_standby_answer_is_applied_as_an_action_but_the_policy_stays_missed() {
     let s = clock.run(&mut g, 25, false);
     assert!(!g.apply_standby(s.tick, [0.03, 0.0, 0.0, 0.0, 0.0, 0.0]));
 }
+
+// pd catching a push (CATCH) starts stepping as a walk does; its stop stands the gait again.
+#[test]
+fn a_catch_starts_stepping_as_a_walk_does() {
+    let p = params();
+    let mut g = node(&p);
+    let mut targets = JointTargets::default();
+    for tick in 0..=1000u64 {
+        g.on_tick(tick, tick as f64 * 1e-3, &mut targets);
+    }
+    g.on_mode(&mode(ControlMode::CATCH, 1001));
+    assert!(!g.standing(), "pd must not see a standing gait once the catch is armed");
+    for tick in 1001..=1050u64 {
+        g.on_tick(tick, tick as f64 * 1e-3, &mut targets);
+    }
+    assert!(g.walking(), "the same start as a walk entered at 1001 (1050)");
+}

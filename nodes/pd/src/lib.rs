@@ -7,16 +7,19 @@
 //!   DAMPING ──stand──▶ STAND (ramp measured → default) ──walk (ramp done)──▶ WALK
 //!      ▲                  ▲                                          stand │ ▲ walk
 //!      │                  └── gait standing (or stop_timeout_s) ── STOPPING ┘
-//!      │ damp / fault     (a stand while walking, or the policy silent)
+//!      │ damp / fault     (a stand while walking, or the policy silent)   ▲
+//!      │                  STAND ──pushed beyond its feet──▶ CATCH ──stepping_s┘
 //!      └────────── any mode ◀── estop ── ESTOP (latched: only damp leaves it)
 //! ```
 //! A stand while walking never ramps mid-swing: STOPPING keeps following gait, whose command
 //! winds down (the policy node zeroes it) and whose step finishes into double support; pd
 //! ramps from that stance once gait reports standing. Faults (stale or non-finite state, IMU
 //! or targets; a fall) drop to DAMPING with the reason. Damping is `kp = 0, kd > 0`: the
-//! joints are slowed, never driven.
+//! joints are slowed, never driven. Standing, a push that carries the capture point beyond
+//! the feet (pd.yaml `catch_step`) is caught by stepping: CATCH follows gait as WALK does,
+//! at a zero command (the policy node takes no `/cmd_vel`), then the stop stands it again.
 
-use l04_math::{JointPd, LowerBodyJoints, VirtualLegModel, PdGains, PdStats, StandBalance, TargetClamp, roll_pitch, sagittal_lean_rad, smooth_ramp, tilt_rad};
+use l04_math::{CatchStep, JointPd, LowerBodyJoints, VirtualLegModel, PdGains, PdStats, StandBalance, TargetClamp, capture_point_m, roll_pitch, sagittal_lean_rad, smooth_ramp, tilt_rad};
 use l04_math::ImuSample;
 use l04_msgs::l04_msgs::{ControlMode, JointEfforts};
 use l04_params::Params;
@@ -60,6 +63,8 @@ pub struct PdParams {
     /// Standing (and the stand ramp): the rods balance the body's lean over its feet (IMU
     /// pitch and the legs' kinematics) and its roll.
     pub stand_balance: StandBalance,
+    /// Standing (the ramp done, weight on the feet): a push beyond the feet steps to catch it.
+    pub catch_step: CatchStep,
     /// SCHED_FIFO, CPU affinity, mlockall of the loop thread (default: none).
     #[serde(default)]
     pub realtime: l04_ros::RealtimeParams,
@@ -102,6 +107,7 @@ impl PdParams {
             }
         }
         self.stand_balance.validate().map_err(|e| PdParamError { key: "stand_balance", problem: e.to_string() })?;
+        self.catch_step.validate().map_err(|e| PdParamError { key: "catch_step", problem: e.to_string() })?;
         if self.tilt_limit_rad >= std::f64::consts::FRAC_PI_2 {
             return Err(PdParamError { key: "tilt_limit_rad", problem: "must be below π/2".into() });
         }
@@ -129,6 +135,8 @@ pub enum Mode {
     /// Walking on until gait stands at double support; then [`Mode::Stand`].
     Stopping,
     Estop,
+    /// Pushed while standing: stepping at a zero command to catch the body, then [`Mode::Stopping`].
+    Catch,
 }
 
 impl Mode {
@@ -139,12 +147,13 @@ impl Mode {
             Mode::Walk => ControlMode::WALK,
             Mode::Stopping => ControlMode::STOPPING,
             Mode::Estop => ControlMode::ESTOP,
+            Mode::Catch => ControlMode::CATCH,
         }
     }
 
-    /// pd follows gait's targets (walk, and the stop that ends it).
+    /// pd follows gait's targets (walk, the stop that ends it, a catch).
     pub fn follows_gait(self) -> bool {
-        matches!(self, Mode::Walk | Mode::Stopping)
+        matches!(self, Mode::Walk | Mode::Stopping | Mode::Catch)
     }
 
     pub fn name(self) -> &'static str {
@@ -154,6 +163,7 @@ impl Mode {
             Mode::Walk => "walk",
             Mode::Stopping => "stopping",
             Mode::Estop => "estop",
+            Mode::Catch => "catch",
         }
     }
 }
@@ -257,6 +267,8 @@ pub struct PdCounters {
     pub faults: u64,
     pub late_targets: u64,
     pub saturated_joint_ticks: u64,
+    /// Pushes caught by a step ([`Mode::Catch`] entered).
+    pub catches: u64,
 }
 
 pub struct PdNode {
@@ -285,8 +297,12 @@ pub struct PdNode {
     last_policy_action_s: Option<f64>,
     /// When the current stop began (stopping only).
     stop_started_s: Option<f64>,
+    /// When the current catch began, and whether gait has stepped since (catch only).
+    catch_started: Option<(f64, bool)>,
     /// The gait's latest report of standing (feet down, no stepping).
     gait_standing: bool,
+    /// The stand's last capture point (m, forward and right of the feet; NaN before one).
+    last_capture_m: [f64; 2],
     pending: Vec<Transition>,
     pub counters: PdCounters,
     pub last_fault: Option<Fault>,
@@ -327,7 +343,9 @@ impl PdNode {
             startup_done: false,
             last_policy_action_s: None,
             stop_started_s: None,
+            catch_started: None,
             gait_standing: true,
+            last_capture_m: [f64::NAN; 2],
             pending: Vec::new(),
             counters: PdCounters::default(),
             last_fault: None,
@@ -336,6 +354,12 @@ impl PdNode {
 
     pub fn mode(&self) -> Mode {
         self.mode
+    }
+
+    /// Standing: the last capture point (m, forward and right of the feet's midpoint; NaN
+    /// before the first balanced tick) — what `catch_step` compares.
+    pub fn capture_point_m(&self) -> [f64; 2] {
+        self.last_capture_m
     }
 
     /// A live parameter change (`ros2 param set`): validated like the file, applied at once.
@@ -369,6 +393,8 @@ impl PdNode {
             self.ramp = Some((self.last_q.clone(), stamp_s));
         }
         self.stop_started_s = (mode == Mode::Stopping).then_some(stamp_s);
+        self.catch_started = (mode == Mode::Catch).then_some((stamp_s, false));
+        self.counters.catches += u64::from(mode == Mode::Catch && self.mode != Mode::Catch);
         if mode == Mode::Stopping {
             // Gait is stepping until it says otherwise.
             self.gait_standing = false;
@@ -388,6 +414,9 @@ impl PdNode {
     /// Stopping, that is when pd stands (at the next tick).
     pub fn on_gait_state(&mut self, standing: bool) {
         self.gait_standing = standing;
+        if let Some((_, stepped)) = self.catch_started.as_mut() {
+            *stepped |= !standing;
+        }
     }
 
     /// Seconds of stand ramp left (0 when done or not standing).
@@ -408,12 +437,13 @@ impl PdNode {
                 Mode::Stand | Mode::Stopping => {}
                 _ if self.last_state.is_none() => return Err(Refused::NoState),
                 // Mid-step a ramp from the measured pose topples the robot: the gait stops first.
-                Mode::Walk => self.enter(Mode::Stopping, format!("stand requested ({why}): stopping the gait at double support")),
+                Mode::Walk | Mode::Catch => self.enter(Mode::Stopping, format!("stand requested ({why}): stopping the gait at double support")),
                 _ => self.enter(Mode::Stand, format!("stand requested ({why})")),
             },
             Request::Walk => match self.mode {
                 Mode::Walk => {}
                 Mode::Stopping => self.enter(Mode::Walk, format!("walk requested ({why}): the stop is cancelled")),
+                Mode::Catch => self.enter(Mode::Walk, format!("walk requested ({why}): the catch walks on")),
                 Mode::Stand => {
                     let remaining_s = self.ramp_remaining_s();
                     if remaining_s > 0.0 {
@@ -484,13 +514,19 @@ impl PdNode {
             self.startup();
         }
 
-        if self.mode == Mode::Walk && self.params.policy_timeout_s > 0.0 {
+        if matches!(self.mode, Mode::Walk | Mode::Catch) && self.params.policy_timeout_s > 0.0 {
             // Gait already walks on the feedforward alone when actions stop; after the
             // timeout the robot stops and stands instead of walking blind.
             let silent_s = self.last_policy_action_s.map_or(f64::INFINITY, |t| state.stamp_s - t);
             if silent_s >= self.params.policy_timeout_s - STAMP_EPS_S {
                 tracing::warn!("no policy action for {:.3} s: stop and stand", silent_s.min(1e9));
                 self.enter(Mode::Stopping, format!("policy silent for {} s: stopping the gait at double support", self.params.policy_timeout_s));
+            }
+        }
+        if let Some((t0, stepped)) = self.catch_started.filter(|_| self.mode == Mode::Catch) {
+            // Gait must be stepping before the stop: a stop before its first step stands at once.
+            if stepped && state.stamp_s - t0 >= self.params.catch_step.stepping_s - STAMP_EPS_S {
+                self.enter(Mode::Stopping, "caught: stopping the gait at double support".into());
             }
         }
         if self.mode == Mode::Stopping {
@@ -536,10 +572,22 @@ impl PdNode {
                     for (&i, offset) in self.lower.iter().zip(offsets.to_array()) {
                         self.targets[i] += offset;
                     }
+                    let capture = capture_point_m(&feet, [roll, lean], [w.x, w.y]);
+                    self.last_capture_m = capture;
+                    // From the next tick (this one's efforts are the stand's); not during the
+                    // ramp, when the stance is not yet the one gait steps from.
+                    // A catch steps with the policy: not with a silent one (pd would stop it at once).
+                    let policy_silent = self.params.policy_timeout_s > 0.0
+                        && self.last_policy_action_s.is_none_or(|t| state.stamp_s - t >= self.params.policy_timeout_s - STAMP_EPS_S);
+                    if self.ramp_remaining_s() == 0.0 && !policy_silent && self.params.catch_step.triggered(capture) {
+                        let why = format!("pushed: capture point {:+.3} m forward, {:+.3} m right of the feet: stepping to catch it", capture[0], capture[1]);
+                        tracing::warn!("{why}");
+                        self.enter(Mode::Catch, why);
+                    }
                 }
                 &self.drive
             }
-            Mode::Walk | Mode::Stopping => &self.drive,
+            Mode::Walk | Mode::Stopping | Mode::Catch => &self.drive,
         };
         if matches!(self.mode, Mode::Damping | Mode::Estop) {
             // Damping has kp = 0: the target only matters for the (unused) position term.

@@ -2,7 +2,7 @@
 
 use std::path::Path;
 
-use l04_math::{ImuSample, StandBalance};
+use l04_math::{CatchStep, ImuSample, StandBalance};
 use l04_msgs::l04_msgs::{ControlMode, JointEfforts};
 use l04_params::Params;
 use l04_pd::{Fault, Mode, PdNode, PdParams, Refused, Request, StampedImu, StampedTargets, StartupMode, StateIn};
@@ -29,6 +29,7 @@ fn cfg(startup: StartupMode) -> PdParams {
         policy_timeout_s: 0.0,
         stop_timeout_s: 4.0,
         stand_balance: StandBalance::OFF,
+        catch_step: CatchStep::OFF,
         realtime: Default::default(),
     }
 }
@@ -398,4 +399,93 @@ fn the_drivers_get_the_target_and_gains_pd_used_or_its_efforts() {
     assert_eq!((msg.effort.as_slice(), msg.position.len(), msg.kp.len(), msg.kd.len()), (rig.out.as_slice(), 0, 0, 0));
     let torque_aware = PdParams { torque_feasible_targets: true, ..cfg(StartupMode::Damping) };
     assert_eq!(PdNode::new(&p, torque_aware).err().map(|e| e.key), Some("torque_feasible_targets"), "the band needs the driver's reading");
+}
+
+const CATCH: CatchStep = CatchStep { enabled: true, beyond_forward_m: 0.05, beyond_sideways_m: 0.12, stepping_s: 0.25 };
+
+/// Standing on the default pose with `cfg`; `tick` feeds the gyro's pitch rate `rate`.
+struct StandRig {
+    pd: PdNode,
+    q: Vec<f64>,
+    slot: u64,
+}
+
+impl StandRig {
+    fn new(cfg: PdParams) -> Self {
+        let p = params();
+        Self { pd: PdNode::new(&p, cfg).unwrap(), q: p.robot.default_positions(), slot: 0 }
+    }
+
+    fn tick(&mut self, pitch_rate_radps: f64) {
+        self.slot += 1;
+        let t = self.slot as f64 * 1e-3;
+        let mut imu = level_imu(t);
+        imu.sample.angular_velocity_radps.y = pitch_rate_radps;
+        let targets = StampedTargets { slot: self.slot - 1, stamp_s: t - 1e-3, position: self.q.clone() };
+        let (qd, mut out) = (vec![0.0; self.q.len()], vec![0.0; self.q.len()]);
+        self.pd.on_state(&StateIn { slot: self.slot, stamp_s: t, position: &self.q, velocity: &qd }, Some(&imu), Some(&targets), &mut out);
+    }
+
+    fn ticks(&mut self, n: usize, pitch_rate_radps: f64) {
+        (0..n).for_each(|_| self.tick(pitch_rate_radps));
+    }
+}
+
+fn catching() -> PdParams {
+    PdParams { catch_step: CATCH, ..cfg(StartupMode::Stand) }
+}
+
+// Standing, a body moving forward fast enough that its capture point leaves the feet (a push)
+// is caught by stepping: CATCH (pd follows gait), and once gait has stepped for stepping_s
+// the ordinary stop, which stands when gait does. A slow sway does not step.
+#[test]
+fn a_push_beyond_the_feet_while_standing_steps_to_catch_it_then_stands() {
+    let mut rig = StandRig::new(catching());
+    rig.ticks(1100, 0.0);
+    assert_eq!(rig.pd.mode(), Mode::Stand);
+    // 0.1 rad/s: the capture point ~2 cm ahead, inside the 5 cm.
+    rig.ticks(50, 0.1);
+    assert_eq!(rig.pd.mode(), Mode::Stand, "capture point {:?}", rig.pd.capture_point_m());
+    rig.tick(1.0);
+    assert_eq!(rig.pd.mode(), Mode::Catch, "capture point {:?}", rig.pd.capture_point_m());
+    assert!(rig.pd.capture_point_m()[0] > 0.05);
+    assert_eq!(rig.pd.counters.catches, 1);
+    // Gait has not stepped yet: no stop, however long (a stop now would stand at once).
+    rig.ticks(400, 0.0);
+    assert_eq!(rig.pd.mode(), Mode::Catch);
+    rig.pd.on_gait_state(false);
+    rig.tick(0.0);
+    assert_eq!(rig.pd.mode(), Mode::Stopping);
+    rig.pd.on_gait_state(true);
+    rig.tick(0.0);
+    assert_eq!(rig.pd.mode(), Mode::Stand);
+    let t: Vec<(Mode, String)> = rig.pd.take_transitions().into_iter().map(|t| (t.mode, t.reason)).collect();
+    let modes: Vec<Mode> = t.iter().map(|(m, _)| *m).collect();
+    assert_eq!(modes, [Mode::Stand, Mode::Catch, Mode::Stopping, Mode::Stand], "{t:?}");
+    assert!(t[1].1.starts_with("pushed: capture point +0."), "{t:?}");
+}
+
+// It only catches from a finished stand, with the switch on, with a policy to step with,
+// and a stand or walk request during a catch does what it does walking.
+#[test]
+fn no_catch_during_the_ramp_when_off_or_with_a_silent_policy() {
+    let mut rig = StandRig::new(catching());
+    rig.ticks(500, 1.0);
+    assert_eq!(rig.pd.mode(), Mode::Stand, "mid-ramp");
+    let mut off = StandRig::new(PdParams { catch_step: CatchStep { enabled: false, ..CATCH }, ..catching() });
+    off.ticks(1100, 0.0);
+    off.ticks(10, 1.0);
+    assert_eq!(off.pd.mode(), Mode::Stand, "off");
+    let mut silent = StandRig::new(PdParams { policy_timeout_s: 0.2, ..catching() });
+    silent.ticks(1100, 0.0);
+    silent.ticks(10, 1.0);
+    assert_eq!(silent.pd.mode(), Mode::Stand, "no policy action ever");
+    silent.pd.on_policy_action(silent.slot as f64 * 1e-3);
+    silent.tick(1.0);
+    assert_eq!(silent.pd.mode(), Mode::Catch, "the policy answers");
+    assert_eq!(silent.pd.request(Request::Walk, "test"), Ok(Mode::Walk));
+    rig.ticks(600, 0.0);
+    rig.tick(1.0);
+    assert_eq!(rig.pd.mode(), Mode::Catch);
+    assert_eq!(rig.pd.request(Request::Stand, "test"), Ok(Mode::Stopping));
 }

@@ -201,8 +201,9 @@ impl Observer {
     /// resume the old one).
     pub fn on_mode(&mut self, mode: u8) {
         use l04_msgs::l04_msgs::ControlMode;
-        self.stopping = mode == ControlMode::STOPPING;
-        if matches!(mode, ControlMode::STOPPING | ControlMode::DAMPING | ControlMode::ESTOP) {
+        // A catch (pushed while standing) steps in place, whatever /cmd_vel says.
+        self.stopping = matches!(mode, ControlMode::STOPPING | ControlMode::CATCH);
+        if matches!(mode, ControlMode::STOPPING | ControlMode::CATCH | ControlMode::DAMPING | ControlMode::ESTOP) {
             self.target = [0.0; 3];
         }
     }

@@ -190,4 +190,17 @@ fn a_stop_winds_the_command_down_and_takes_no_new_one_until_pd_walks_again() {
     n.set_command(&forward, 1.03);
     step(&mut n, 1.05);
     assert!(n.command()[0] > 0.0, "a new command is taken");
+    // Pushed while standing, pd catches it by stepping (CATCH): in place, whatever /cmd_vel says.
+    n.on_mode(ControlMode::STOPPING);
+    for k in 43..=80u64 {
+        step(&mut n, 0.025 * k as f64);
+    }
+    n.on_mode(ControlMode::STAND);
+    n.set_command(&forward, 2.01);
+    n.on_mode(ControlMode::CATCH);
+    assert!(n.set_command(&forward, 2.02), "not a refusal");
+    for k in 81..=100u64 {
+        step(&mut n, 0.025 * k as f64);
+    }
+    assert_eq!(n.command(), [0.0; 3], "a catch steps in place");
 }

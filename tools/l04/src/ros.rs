@@ -109,6 +109,7 @@ fn mode_name(code: u8) -> &'static str {
         ControlMode::WALK => "walk",
         ControlMode::ESTOP => "estop",
         ControlMode::STOPPING => "stopping",
+        ControlMode::CATCH => "catch",
         _ => "?",
     }
 }
