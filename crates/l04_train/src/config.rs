@@ -68,6 +68,10 @@ pub struct Stage {
     /// `commands.far_change_probability`.
     #[serde(default)]
     pub far_change_probability: Option<f64>,
+    /// `randomization.push_force_n`: harder pushes late (from the start at the benchmark's
+    /// 60 N the policy learnt to stand rather than walk).
+    #[serde(default)]
+    pub push_force_n: Option<f64>,
 }
 
 /// Domain randomisation, drawn per episode: the simulator's physics (friction, link masses,
@@ -329,7 +333,7 @@ impl TrainConfig {
                     p.positive(format!("stages[{i}].{name}"), v);
                 }
             }
-            for (name, v) in [("linear_weight", stage.linear_weight), ("yaw_weight", stage.yaw_weight), ("symmetry", stage.symmetry)] {
+            for (name, v) in [("linear_weight", stage.linear_weight), ("yaw_weight", stage.yaw_weight), ("symmetry", stage.symmetry), ("push_force_n", stage.push_force_n)] {
                 if let Some(v) = v {
                     p.non_negative(format!("stages[{i}].{name}"), v);
                 }
@@ -383,6 +387,9 @@ impl TrainConfig {
             if let Some(v) = stage.far_change_probability {
                 cfg.commands.far_change_probability = v;
             }
+            if let Some(v) = stage.push_force_n {
+                cfg.randomization.push_force_n = v;
+            }
         }
         cfg
     }
@@ -419,8 +426,10 @@ mod tests {
         cfg.stages = vec![
             Stage { from_iteration: 10, linear_sigma: Some(0.02), ..Stage::default() },
             Stage { from_iteration: 20, desired_kl: Some(0.005), zero_fraction: Some(0.4), linear_coarse_sigma: Some(0.05), linear_weight: Some(2.0), ..Stage::default() },
-            Stage { from_iteration: 30, yaw_weight: Some(2.0), symmetry: Some(0.1), ..Stage::default() },
+            Stage { from_iteration: 30, yaw_weight: Some(2.0), symmetry: Some(0.1), push_force_n: Some(60.0), ..Stage::default() },
         ];
+        assert_eq!(cfg.at_iteration(29).randomization.push_force_n, cfg.randomization.push_force_n);
+        assert_eq!(cfg.at_iteration(30).randomization.push_force_n, 60.0);
         assert_eq!(cfg.at_iteration(19).rewards.linear_velocity.weight, cfg.rewards.linear_velocity.weight);
         assert_eq!(cfg.at_iteration(20).rewards.linear_velocity.weight, 2.0);
         assert_eq!(cfg.at_iteration(19).rewards.linear_velocity.coarse_sigma, cfg.rewards.linear_velocity.coarse_sigma);
@@ -440,10 +449,12 @@ mod tests {
         cfg.stages[1].desired_kl = Some(-1.0);
         cfg.stages[1].linear_weight = Some(f64::NAN);
         cfg.stages[2].symmetry = Some(-0.1);
+        cfg.stages[2].push_force_n = Some(f64::NAN);
         let mut p = Problems::default();
         cfg.check(&mut p);
         assert!(p.0.iter().any(|e| e.to_string().contains("stages[1].desired_kl")), "a negative KL target: {:?}", p.0);
         assert!(p.0.iter().any(|e| e.to_string().contains("stages[1].linear_weight")), "a NaN weight: {:?}", p.0);
         assert!(p.0.iter().any(|e| e.to_string().contains("stages[2].symmetry")), "a negative symmetry weight: {:?}", p.0);
+        assert!(p.0.iter().any(|e| e.to_string().contains("stages[2].push_force_n")), "a NaN push: {:?}", p.0);
     }
 }
