@@ -25,12 +25,12 @@ run_isolated() {
 run_isolated cargo test --release --locked --offline --workspace "$@"
 # The node suite again over Zenoh (RMW_IMPLEMENTATION=rmw_zenoh_cpp, a router per suite):
 # every test whose middleware is not pinned (the rclpy peer is DDS, the Zenoh peer always
-# Zenoh; the stop, policy-loss, steering and malformed-CDR tests are DDS only: tests/suite.rs `Steered`,
+# Zenoh; the stop, policy-loss, steering, catch and malformed-CDR tests are DDS only: tests/suite.rs `Steered`,
 # the raw CDR writer is a DDS one). Skipped when a test filter is given.
 if [[ $# -eq 0 ]]; then
     run_isolated env RMW_IMPLEMENTATION=rmw_zenoh_cpp cargo test --release --locked --offline --workspace --test suite -- \
         --skip a_real_ros2_peer --skip a_plain_zenoh_peer \
-        --skip a_stand_while_stepping_in_place --skip a_stand_while_walking_forward --skip losing_the_policy --skip malformed_cdr --skip the_committed_policy_survives_a_start
+        --skip a_stand_while_stepping_in_place --skip a_stand_while_walking_forward --skip losing_the_policy --skip malformed_cdr --skip the_committed_policy_survives_a_start --skip a_push_while_standing
 fi
 # Offscreen rendering (l04 render), a build option of its own: the GL libraries from apt,
 # then the renderer's tests on real MuJoCo frames. Skipped when a test filter is given.

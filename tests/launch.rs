@@ -17,7 +17,7 @@ use std::time::{Duration, Instant};
 use l04_msgs::RosMessage;
 use l04_msgs::diagnostic_msgs::DiagnosticArray;
 use l04_msgs::std_srvs::TriggerResponse;
-use l04_ros::{Context, Middleware, NodeShell, RosArgs, open_context_in, qos};
+use l04_ros::{Context, Middleware, NodeShell, RosArgs, qos};
 use l04_ros::Subscription;
 
 use crate::workspace_root;
@@ -79,7 +79,9 @@ fn zenoh_override(domain: u16) -> String {
 /// A context for a test's own node on `domain`: DDS, or Zenoh connected to the suite's router.
 pub fn test_context(domain: u16, middleware: Middleware) -> Context {
     match middleware {
-        Middleware::Dds => open_context_in(domain).expect("DDS context"),
+        // Loopback only, whatever RMW_IMPLEMENTATION says: a test pinned to DDS runs in the
+        // Zenoh rerun too.
+        Middleware::Dds => l04_ros::open_dds_context_on(domain, &[std::net::Ipv4Addr::LOCALHOST]).expect("DDS context"),
         Middleware::Zenoh => {
             let mut config = l04_ros::middleware::zenoh_config(&workspace_root().join("params"), false).expect("zenoh.yaml");
             config.insert_json5("connect/endpoints", &format!("[\"{}\"]", router_endpoint(domain))).expect("endpoint");
