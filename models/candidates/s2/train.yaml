@@ -3,7 +3,7 @@
 l04_train:
   ros__parameters:
     seed: 2
-    iterations: 3300              # launch_scripts/train_policy.sh: to 1200 with pd's loop on the host, then in the drivers'
+    iterations: 3600              # launch_scripts/train_policy.sh: to 1200 with pd's loop on the host, then in the drivers'
     envs: 128                     # split over the threads, one MuJoCo MjData each (4096 samples per iteration:
                                   # at 1024 the gradient was too noisy to learn balance in 200 k steps)
     threads: 2
@@ -83,3 +83,5 @@ l04_train:
       - {from_iteration: 2100, symmetry: 0.1}
       - {from_iteration: 2400, yaw_coarse_sigma: 0.1, yaw_weight: 2.0}
       - {from_iteration: 3000, yaw_weight: 1.5}
+      # 3300-3600 with these settings steadied the heading walking straight (1 s yaw-rate std 0.06-0.09 -> 0.03-0.07); the
+      # yaw kernel's narrow scale at 0.01 from 3300 did no better (runs ctl, ysig: docs/log/2026-12-23.md).
