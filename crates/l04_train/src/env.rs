@@ -235,8 +235,16 @@ impl L04Env {
     /// returns its observation (a fresh history, as the policy node starts one). Step the
     /// policy until [`Termination::Stood`], then stand on.
     pub fn catch_step(&mut self) -> Result<&[f64], EnvError> {
+        // The stand after the catch ramps as deployed (episodes start on the keyframe, no
+        // ramp): without it pd stood on the stopped stance and caught again the same tick.
+        self.pd.set_tunable("stand_ramp_s", self.pd_file_ramp_s).expect("pd.yaml's own value");
         self.observer.reset();
         self.run_to_walk()
+    }
+
+    /// Seconds left of pd's stand ramp (0 when done or not standing).
+    pub fn stand_ramp_remaining_s(&self) -> f64 {
+        self.pd.ramp_remaining_s()
     }
 
     /// Pushes pd caught by a step since the reset (pd.yaml `catch_step`).

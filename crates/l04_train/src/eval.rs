@@ -9,7 +9,7 @@ use l04_policy::Mlp;
 
 use crate::config::Randomization;
 use crate::env::{L04Env, Standing, Termination, TickLog};
-use crate::trainer::TrainError;
+use crate::trainer::{to_f32, TrainError};
 
 /// One evaluation run's figures.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -120,6 +120,11 @@ pub struct Segment {
     pub seconds: f64,
 }
 
+/// The network's f32 action as the env takes it.
+fn widen(action: &[f32; ACTION_SIZE]) -> [f64; ACTION_SIZE] {
+    action.map(f64::from)
+}
+
 /// Runs `model` through `schedule` in one episode, as a user steering the robot would: each
 /// segment's command is sent when the previous one's time is up (and ramps in at
 /// policy.yaml's rate). One [`Evaluation`] per segment walked; the last is where it fell, if
@@ -140,7 +145,7 @@ pub fn run_schedule(env: &mut L04Env, mut mlp: Option<&mut Mlp>, schedule: &[Seg
         env.randomize(r, &mut l04_math::SeededRng::new(seed), total_s);
     }
     let first = schedule.first().map_or([0.0; 3], |s| s.command);
-    let mut obs: Vec<f32> = env.reset(seed, first)?.iter().map(|&v| v as f32).collect();
+    let mut obs: Vec<f32> = to_f32(env.reset(seed, first)?);
     let mut out = [0.0f32; ACTION_SIZE];
     let mut previous: Option<[f32; ACTION_SIZE]> = None;
     let mut figures = Vec::with_capacity(schedule.len());
@@ -163,8 +168,7 @@ pub fn run_schedule(env: &mut L04Env, mut mlp: Option<&mut Mlp>, schedule: &[Seg
                 changes += 1;
             }
             previous = Some(out);
-            let raw: [f64; ACTION_SIZE] = std::array::from_fn(|k| f64::from(out[k]));
-            let (s, done) = env.step(&raw)?;
+            let (s, done) = env.step(&widen(&out))?;
             sum[0] += s.velocity_xy_mps[0];
             sum[1] += s.velocity_xy_mps[1];
             sum[2] += s.yaw_rate_radps;
@@ -178,7 +182,7 @@ pub fn run_schedule(env: &mut L04Env, mut mlp: Option<&mut Mlp>, schedule: &[Seg
                 Some(Termination::Stood) => break,
                 _ => {}
             }
-            obs = env.observe().map_err(TrainError::from)?.iter().map(|&v| v as f32).collect();
+            obs = to_f32(env.observe()?);
         }
         let end = env.base_xy();
         let k = n.max(1) as f64;
@@ -241,12 +245,10 @@ pub struct StopOutcome {
     pub drift_m: f64,
 }
 
-/// Walks `command` for `stop_at_s`, then stops (`cause`), lets the policy (if alive) step
-/// through the stop and pd stand for `stand_s` more; nominal physics unless
-/// [`L04Env::randomize`] or [`L04Env::set_pushes`] said otherwise.
 /// Stands (pd's stand, [`L04Env::tick_standing`]) until `until_s`; a push pd catches by a
 /// step (pd.yaml `catch_step`) is stepped with `mlp` until gait stands again. Without a
-/// policy (None: it died) pd does not catch, so a catch counts as a fall. False: a fall.
+/// policy (None: it died) pd does not catch, so a catch counts as a fall. False: a fall;
+/// still stepping at `until_s` counts as up.
 pub fn stand_until(env: &mut L04Env, mut mlp: Option<&mut Mlp>, until_s: f64) -> Result<bool, TrainError> {
     let mut out = [0.0f32; ACTION_SIZE];
     while env.time_s() < until_s {
@@ -255,14 +257,13 @@ pub fn stand_until(env: &mut L04Env, mut mlp: Option<&mut Mlp>, until_s: f64) ->
             Standing::Fell => return Ok(false),
             Standing::Catching => {
                 let Some(m) = mlp.as_deref_mut() else { return Ok(false) };
-                let mut obs: Vec<f32> = env.catch_step()?.iter().map(|&v| v as f32).collect();
-                loop {
+                let mut obs: Vec<f32> = to_f32(env.catch_step()?);
+                while env.time_s() < until_s {
                     m.run(&obs, &mut out)?;
-                    let raw: [f64; ACTION_SIZE] = std::array::from_fn(|k| f64::from(out[k]));
-                    match env.step(&raw)?.1 {
+                    match env.step(&widen(&out))?.1 {
                         Some(Termination::Fall) => return Ok(false),
                         Some(Termination::Stood) => break,
-                        _ => obs = env.observe().map_err(TrainError::from)?.iter().map(|&v| v as f32).collect(),
+                        _ => obs = to_f32(env.observe()?),
                     }
                 }
             }
@@ -271,6 +272,9 @@ pub fn stand_until(env: &mut L04Env, mut mlp: Option<&mut Mlp>, until_s: f64) ->
     Ok(true)
 }
 
+/// Walks `command` for `stop_at_s`, then stops (`cause`), lets the policy (if alive) step
+/// through the stop and pd stand for `stand_s` more; nominal physics unless
+/// [`L04Env::randomize`] or [`L04Env::set_pushes`] said otherwise.
 pub fn run_stop(
     env: &mut L04Env,
     mlp: &mut Mlp,
@@ -280,7 +284,7 @@ pub fn run_stop(
     stand_s: f64,
     seed: u64,
 ) -> Result<StopOutcome, TrainError> {
-    let mut obs: Vec<f32> = env.reset(seed, command)?.iter().map(|&v| v as f32).collect();
+    let mut obs: Vec<f32> = to_f32(env.reset(seed, command)?);
     let mut out = [0.0f32; ACTION_SIZE];
     let mut requested: Option<(f64, f64, [f64; 2])> = None;
     let (mut policy_alive, mut stand_requested) = (true, false);
@@ -301,8 +305,7 @@ pub fn run_stop(
         }
         let step = if policy_alive || env.has_standby() {
             mlp.run(&obs, &mut out)?;
-            let raw: [f64; ACTION_SIZE] = std::array::from_fn(|k| f64::from(out[k]));
-            if policy_alive { env.step(&raw)? } else { env.step_by_standby(&raw)? }
+            if policy_alive { env.step(&widen(&out))? } else { env.step_by_standby(&widen(&out))? }
         } else {
             env.step_unanswered()?
         };
@@ -312,7 +315,7 @@ pub fn run_stop(
                 stopped_at = Some(env.time_s());
                 break;
             }
-            _ => obs = env.observe().map_err(TrainError::from)?.iter().map(|&v| v as f32).collect(),
+            _ => obs = to_f32(env.observe()?),
         }
     }
     let mut fell = stopped_at.is_none();

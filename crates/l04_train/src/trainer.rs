@@ -76,7 +76,7 @@ pub struct IterationStats {
     pub randomization_level: f64,
 }
 
-fn to_f32(v: &[f64]) -> Vec<f32> {
+pub(crate) fn to_f32(v: &[f64]) -> Vec<f32> {
     v.iter().map(|&x| x as f32).collect()
 }
 

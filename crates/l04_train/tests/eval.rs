@@ -54,3 +54,31 @@ fn a_stand_at_any_phase_stepping_in_place_or_walking_stops_and_stands_without_a_
     }
     assert!(bins.len() >= 8, "the stops covered the phase bins {bins:?}");
 }
+
+#[test]
+fn a_push_caught_standing_ends_in_pd_s_stand_ramp_as_deployed() {
+    use l04_train::env::{Standing, Termination};
+    let bytes = std::fs::read(root().join("models/policy.onnx")).unwrap();
+    let mut mlp = l04_policy::Mlp::from_bytes(&bytes).unwrap();
+    let mut env = l04_train::env::L04Env::new(&root().join("params"), &root().join("models/l04.xml")).unwrap();
+    // 60 N forward: the stance alone cannot hold it (docs/status.md), so pd steps.
+    env.set_pushes(vec![l04_fake_hw::Push { time_s: 1.0, duration_s: 0.1, force_n: [60.0, 0.0, 0.0] }]);
+    env.reset_standing(1).unwrap();
+    while env.time_s() < 3.0 && env.tick_standing().unwrap() == Standing::Up {}
+    assert_eq!(env.catches(), 1, "no catch by 3 s");
+    let mut obs: Vec<f32> = env.catch_step().unwrap().iter().map(|&v| v as f32).collect();
+    let mut out = [0.0f32; l04_math::ACTION_SIZE];
+    let stood = loop {
+        assert!(env.time_s() < 10.0, "still stepping at 10 s");
+        mlp.run(&obs, &mut out).unwrap();
+        match env.step(&out.map(f64::from)).unwrap().1 {
+            Some(t) => break t,
+            None => obs = env.observe().unwrap().iter().map(|&v| v as f32).collect(),
+        }
+    };
+    assert_eq!(stood, Termination::Stood);
+    // The episode started on the stand keyframe without a ramp; the stand after a catch
+    // ramps from the stopped stance as pd.yaml says (without it pd caught again at once).
+    let ramp_s = env.stand_ramp_remaining_s();
+    assert!(ramp_s > 0.5, "stand ramp left after the catch: {ramp_s} s");
+}

@@ -427,6 +427,12 @@ impl PdNode {
         }
     }
 
+    /// No policy action within `policy_timeout_s` of `now_s` (never, with the timeout off).
+    fn policy_silent(&self, now_s: f64) -> bool {
+        self.params.policy_timeout_s > 0.0
+            && self.last_policy_action_s.is_none_or(|t| now_s - t >= self.params.policy_timeout_s - STAMP_EPS_S)
+    }
+
     /// A service request. Returns the mode after it, or why it was refused.
     pub fn request(&mut self, request: Request, why: &str) -> Result<Mode, Refused> {
         match request {
@@ -514,11 +520,11 @@ impl PdNode {
             self.startup();
         }
 
-        if matches!(self.mode, Mode::Walk | Mode::Catch) && self.params.policy_timeout_s > 0.0 {
+        if matches!(self.mode, Mode::Walk | Mode::Catch) {
             // Gait already walks on the feedforward alone when actions stop; after the
             // timeout the robot stops and stands instead of walking blind.
-            let silent_s = self.last_policy_action_s.map_or(f64::INFINITY, |t| state.stamp_s - t);
-            if silent_s >= self.params.policy_timeout_s - STAMP_EPS_S {
+            if self.policy_silent(state.stamp_s) {
+                let silent_s = self.last_policy_action_s.map_or(f64::INFINITY, |t| state.stamp_s - t);
                 tracing::warn!("no policy action for {:.3} s: stop and stand", silent_s.min(1e9));
                 self.enter(Mode::Stopping, format!("policy silent for {} s: stopping the gait at double support", self.params.policy_timeout_s));
             }
@@ -577,9 +583,7 @@ impl PdNode {
                     // From the next tick (this one's efforts are the stand's); not during the
                     // ramp, when the stance is not yet the one gait steps from.
                     // A catch steps with the policy: not with a silent one (pd would stop it at once).
-                    let policy_silent = self.params.policy_timeout_s > 0.0
-                        && self.last_policy_action_s.is_none_or(|t| state.stamp_s - t >= self.params.policy_timeout_s - STAMP_EPS_S);
-                    if self.ramp_remaining_s() == 0.0 && !policy_silent && self.params.catch_step.triggered(capture) {
+                    if self.ramp_remaining_s() == 0.0 && !self.policy_silent(state.stamp_s) && self.params.catch_step.triggered(capture) {
                         let why = format!("pushed: capture point {:+.3} m forward, {:+.3} m right of the feet: stepping to catch it", capture[0], capture[1]);
                         tracing::warn!("{why}");
                         self.enter(Mode::Catch, why);
