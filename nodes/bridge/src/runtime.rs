@@ -9,7 +9,8 @@ use l04_msgs::l04_msgs::{JointEfforts, MotorCommand, MotorState};
 use l04_msgs::sensor_msgs::{Imu, JointState};
 use l04_params::Params;
 use l04_ros::{Diagnostics, LatencyHistogram, Level, LoopStats, NodeShell, ShellError, qos, stamp};
-use l04_ros::Publisher;
+use l04_ros::offload::OBSERVER_POOL;
+use l04_ros::{Offload, Outlet, Publisher};
 
 use crate::{Bridge, BridgeParams, Refusal};
 
@@ -20,8 +21,8 @@ const ARRIVALS: usize = 64;
 
 pub struct BridgeRuntime {
     pub bridge: Bridge,
-    joint_states_pub: Publisher<JointState>,
-    imu_pub: Publisher<Imu>,
+    joint_states_pub: Outlet<JointState>,
+    imu_pub: Outlet<Imu>,
     command_pub: Publisher<MotorCommand>,
     diagnostics: Diagnostics,
     joint_state: JointState,
@@ -37,11 +38,13 @@ pub struct BridgeRuntime {
 }
 
 impl BridgeRuntime {
-    pub fn new(shell: &mut NodeShell, params: &Params, cfg: BridgeParams) -> Result<Self, ShellError> {
+    /// `offload`: publish `joint_states` and `imu/data` from its worker (the composed chain,
+    /// where they are for observers only; the separate bridge's are pd's and gait's inputs).
+    pub fn new(shell: &mut NodeShell, params: &Params, cfg: BridgeParams, offload: Option<&Offload>) -> Result<Self, ShellError> {
         Ok(Self {
             bridge: Bridge::new(params, cfg),
-            joint_states_pub: shell.publisher("joint_states", qos::control())?,
-            imu_pub: shell.publisher("imu/data", qos::control())?,
+            joint_states_pub: Outlet::new(shell.publisher("joint_states", qos::control())?, offload, OBSERVER_POOL),
+            imu_pub: Outlet::new(shell.publisher("imu/data", qos::control())?, offload, OBSERVER_POOL),
             command_pub: shell.publisher("hw/motor_command", qos::control())?,
             diagnostics: shell.diagnostics("l04/bridge")?,
             joint_state: JointState::default(),
@@ -78,7 +81,7 @@ impl BridgeRuntime {
 
     /// Publishes the last converted joint state on `joint_states`.
     pub fn publish_joint_state(&self) {
-        self.joint_states_pub.send(self.joint_state.clone());
+        self.joint_states_pub.send(&self.joint_state);
     }
 
     /// `hw/imu` → the base-frame IMU sample, not yet published.
@@ -94,7 +97,7 @@ impl BridgeRuntime {
 
     /// Publishes the last converted IMU sample on `imu/data`.
     pub fn publish_imu(&self) {
-        self.imu_pub.send(self.imu.clone());
+        self.imu_pub.send(&self.imu);
     }
 
     /// `joint_efforts` → `hw/motor_command`, published at once (the latency-critical hop).

@@ -88,13 +88,16 @@ fn run(argv: Vec<String>, ros: RosArgs) -> Result<(), NodeError> {
     // Before the context: the DDS threads it starts inherit the policy (the hand-off is theirs too).
     l04_ros::realtime::apply(&pd_cfg.realtime);
     let context = l04_ros::open_context()?;
+    // The observers' topics go out from a worker: the loop thread copies into pooled
+    // messages and does not allocate (declared first: it outlives the outlets).
+    let offload = l04_ros::Offload::start().map_err(NodeError::node)?;
     let read_only = |values| l04_ros::Declared::read_only(values);
     let (mut hw_shell, _) = NodeShell::with_parameters_in(context.clone(), "bridge", ros.clone(), read_only(l04_ros::params::flatten(&bridge_cfg)))?;
     let (mut gait_shell, _) = NodeShell::with_parameters_in(context.clone(), "gait", ros.clone(), read_only(l04_ros::params::flatten(&gait_cfg)))?;
-    let (_pd_shell, mut pd) = PdRuntime::new(context, ros, &params, pd_cfg, GaitLink::InProcess)?;
-    let mut bridge = BridgeRuntime::new(&mut hw_shell, &params, bridge_cfg)?;
+    let (_pd_shell, mut pd) = PdRuntime::new(context, ros, &params, pd_cfg, GaitLink::InProcess, Some(&offload))?;
+    let mut bridge = BridgeRuntime::new(&mut hw_shell, &params, bridge_cfg, Some(&offload))?;
     let standby = l04_gait::standby::Standby::configured(&dir, &params, &gait_cfg).map_err(NodeError::node)?;
-    let mut gait = GaitRuntime::new(&mut gait_shell, &params, &gait_cfg, standby)?;
+    let mut gait = GaitRuntime::new(&mut gait_shell, &params, &gait_cfg, standby, Some(&offload))?;
     let state_sub = hw_shell.subscription::<MotorState>("hw/motor_state", qos::control())?;
     let imu_sub = hw_shell.subscription::<Imu>("hw/imu", qos::control())?;
     tracing::info!("chain up: bridge → pd → bridge in-process, gait after each command");

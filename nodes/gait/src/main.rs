@@ -35,7 +35,7 @@ fn run(argv: Vec<String>, ros: RosArgs) -> Result<(), NodeError> {
     let (mut shell, _read_only) = NodeShell::with_parameters("gait", ros, declared)?;
     let dir = cli.common.params_dir.clone().unwrap_or_else(l04_params::default_params_dir);
     let standby = Standby::configured(&dir, &params, &cfg).map_err(NodeError::node)?;
-    let mut rt = GaitRuntime::new(&mut shell, &params, &cfg, standby)?;
+    let mut rt = GaitRuntime::new(&mut shell, &params, &cfg, standby, None)?;
     let mode_sub = shell.subscription::<ControlMode>("l04/mode", qos::latched())?;
     let states_sub = shell.subscription::<JointState>("joint_states", qos::control())?;
     let imu_sub = shell.subscription::<Imu>("imu/data", qos::control())?;

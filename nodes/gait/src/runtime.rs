@@ -8,7 +8,8 @@ use l04_msgs::l04_msgs::{ControlMode, GaitState, JointTargets, PolicyAction};
 use l04_msgs::sensor_msgs::{Imu, JointState};
 use l04_params::Params;
 use l04_ros::{Diagnostics, Level, LoopStats, NodeShell, ShellError, qos, tick_slot};
-use l04_ros::{Publisher, Subscription};
+use l04_ros::offload::OBSERVER_POOL;
+use l04_ros::{Offload, Outlet, Subscription};
 
 use crate::standby::Standby;
 use crate::{GaitNode, GaitNodeParams};
@@ -29,8 +30,8 @@ pub struct GaitRuntime {
     pub standby: Option<Standby>,
     /// The policy node's last applied action (its step), for the standby's comparison.
     last_policy_action: Option<(u64, [f64; 6])>,
-    targets_pub: Publisher<JointTargets>,
-    state_pub: Publisher<GaitState>,
+    targets_pub: Outlet<JointTargets>,
+    state_pub: Outlet<GaitState>,
     diagnostics: Diagnostics,
     action_sub: Subscription<PolicyAction>,
     /// The asked velocity, for the reset rule (which foot swings first).
@@ -50,13 +51,13 @@ pub struct GaitRuntime {
 impl GaitRuntime {
     /// Publishers and the `policy/action` subscription on `shell` (its poll wakes the wait
     /// for a due action); `standby` runs beside the policy node when given.
-    pub fn new(shell: &mut NodeShell, params: &Params, cfg: &GaitNodeParams, standby: Option<Standby>) -> Result<Self, ShellError> {
+    pub fn new(shell: &mut NodeShell, params: &Params, cfg: &GaitNodeParams, standby: Option<Standby>, offload: Option<&Offload>) -> Result<Self, ShellError> {
         Ok(Self {
             gait: GaitNode::new(params, cfg),
             standby,
             last_policy_action: None,
-            targets_pub: shell.publisher("joint_targets", qos::control())?,
-            state_pub: shell.publisher("gait/state", qos::control())?,
+            targets_pub: Outlet::new(shell.publisher("joint_targets", qos::control())?, offload, OBSERVER_POOL),
+            state_pub: Outlet::new(shell.publisher("gait/state", qos::control())?, offload, OBSERVER_POOL),
             diagnostics: shell.diagnostics("l04/gait")?,
             action_sub: shell.subscription("policy/action", qos::control())?,
             cmd_sub: shell.subscription("cmd_vel", qos::default())?,
@@ -161,12 +162,12 @@ impl GaitRuntime {
         }
         let stamp_s = state.header.stamp.as_secs_f64();
         let gait_state = self.gait.on_tick(tick, stamp_s, &mut self.targets);
-        self.targets_pub.send(self.targets.clone());
+        self.targets_pub.send(&self.targets);
         if let Some(s) = gait_state {
             if let Some(standby) = &mut self.standby {
                 standby.note_step(&s, state);
             }
-            self.state_pub.send(s);
+            self.state_pub.send(&s);
         }
         self.stats.record(stamp_s, started.elapsed());
         if tick % u64::from(self.hz) == 0 {

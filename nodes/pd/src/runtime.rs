@@ -13,7 +13,8 @@ use l04_msgs::std_msgs::Header;
 use l04_msgs::std_srvs::{TriggerRequest, TriggerResponse};
 use l04_params::Params;
 use l04_ros::{Diagnostics, Level, LoopStats, NodeError, NodeShell, ParamUpdates, RosArgs, ShellError, qos, stamp, tick_slot};
-use l04_ros::{Context, Publisher, Server, Subscription};
+use l04_ros::offload::OBSERVER_POOL;
+use l04_ros::{Context, Offload, Outlet, Publisher, Server, Subscription};
 
 use crate::{Mode, PdNode, PdParams, Request, StampedImu, StampedTargets, StateIn, Transition};
 
@@ -23,7 +24,7 @@ const TARGET_HISTORY: usize = 8;
 pub struct PdRuntime {
     pub pd: PdNode,
     hz: u32,
-    efforts_pub: Publisher<JointEfforts>,
+    efforts_pub: Outlet<JointEfforts>,
     mode_pub: Publisher<ControlMode>,
     diagnostics: Diagnostics,
     services: Vec<(Request, Server<TriggerRequest, TriggerResponse>)>,
@@ -67,7 +68,9 @@ pub fn mode_message(t: &Transition) -> ControlMode {
 
 impl PdRuntime {
     /// The pd node (its parameters served, the tunable ones live) and its runtime.
-    pub fn new(context: Context, ros: RosArgs, params: &Params, config: PdParams, gait: GaitLink) -> Result<(NodeShell, Self), NodeError> {
+    /// `offload`: publish `joint_efforts` from its worker (the composed chain, where it is
+    /// for observers only; the separate pd's is the bridge's input).
+    pub fn new(context: Context, ros: RosArgs, params: &Params, config: PdParams, gait: GaitLink, offload: Option<&Offload>) -> Result<(NodeShell, Self), NodeError> {
         let hz = params.gait.params.rates.hardware_hz;
         let pd = PdNode::new(params, config).map_err(NodeError::node)?;
         let n = params.robot.joints().len();
@@ -84,7 +87,7 @@ impl PdRuntime {
         let clock_sub = if pd.params().use_sim_time { Some(shell.subscription::<Clock>("/clock", qos::default())?) } else { None };
         let rt = Self {
             hz,
-            efforts_pub: shell.publisher("joint_efforts", qos::control())?,
+            efforts_pub: Outlet::new(shell.publisher("joint_efforts", qos::control())?, offload, OBSERVER_POOL),
             mode_pub: shell.publisher("l04/mode", qos::latched())?,
             diagnostics: shell.diagnostics("l04/pd")?,
             services,
@@ -218,9 +221,7 @@ impl PdRuntime {
 
     /// Publishes the last efforts on `joint_efforts`.
     pub fn publish_efforts(&self) {
-        if let Err(e) = self.efforts_pub.publish(self.efforts.clone()) {
-            tracing::warn!("efforts not published: {e:?}");
-        }
+        self.efforts_pub.send(&self.efforts);
     }
 
     /// Once per second of hardware time: `/diagnostics`.
