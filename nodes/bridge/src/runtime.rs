@@ -74,6 +74,11 @@ impl BridgeRuntime {
         }
     }
 
+    /// Times an offloaded publish waited for its pool ([`Outlet::pool_waits`]).
+    pub fn observer_pool_waits(&self) -> u64 {
+        self.joint_states_pub.pool_waits() + self.imu_pub.pool_waits()
+    }
+
     /// The last converted joint state.
     pub fn joint_state(&self) -> &JointState {
         &self.joint_state

@@ -169,6 +169,11 @@ fn run(argv: Vec<String>, ros: RosArgs) -> Result<(), NodeError> {
     let mut summary = bridge.summary();
     summary["inputs_to_command"] = compute.to_json();
     let per_tick = |n: u64| if allocs.2 > 0 { n as f64 / allocs.2 as f64 } else { 0.0 };
+    let pool_waits = bridge.observer_pool_waits() + pd.observer_pool_waits() + gait.observer_pool_waits();
+    summary["observer_pool_waits"] = pool_waits.into();
+    if pool_waits > 0 {
+        tracing::warn!("the loop waited {pool_waits} times for the observers' publishing worker (it fell {} messages behind)", l04_ros::offload::OBSERVER_POOL);
+    }
     summary["allocations_per_tick"] = serde_json::json!({"state_to_command": per_tick(allocs.0), "whole_tick": per_tick(allocs.1), "ticks": allocs.2});
     tracing::info!("allocations per tick: {:.2} from state to command, {:.2} in the whole tick (publishing included)", per_tick(allocs.0), per_tick(allocs.1));
     l04_ros::node::write_summary(cli.summary.as_deref(), &summary).map_err(NodeError::node)?;

@@ -49,6 +49,11 @@ pub struct GaitRuntime {
 }
 
 impl GaitRuntime {
+    /// Times an offloaded publish waited for its pool ([`Outlet::pool_waits`]).
+    pub fn observer_pool_waits(&self) -> u64 {
+        self.targets_pub.pool_waits() + self.state_pub.pool_waits()
+    }
+
     /// Publishers and the `policy/action` subscription on `shell` (its poll wakes the wait
     /// for a due action); `standby` runs beside the policy node when given.
     pub fn new(shell: &mut NodeShell, params: &Params, cfg: &GaitNodeParams, standby: Option<Standby>, offload: Option<&Offload>) -> Result<Self, ShellError> {

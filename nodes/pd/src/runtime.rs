@@ -219,6 +219,11 @@ impl PdRuntime {
         &self.efforts
     }
 
+    /// Times an offloaded publish waited for its pool ([`Outlet::pool_waits`]).
+    pub fn observer_pool_waits(&self) -> u64 {
+        self.efforts_pub.pool_waits()
+    }
+
     /// Publishes the last efforts on `joint_efforts`.
     pub fn publish_efforts(&self) {
         self.efforts_pub.send(&self.efforts);
