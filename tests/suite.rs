@@ -621,11 +621,27 @@ fn with_a_policy_in_the_loop_every_step_is_answered_and_applied_to_its_tick() {
 #[test]
 fn the_mode_services_latch_estop_until_damp() {
     let _serial = serial();
-    let mut suite = Suite::new("mode-services");
-    suite
-        // Hanging: damping after the e-stop must not let the robot fall (a fall would damp again).
-        .spawn("fake_hw", &["--ros-args", "-p", "duration_s:=60.0", "-p", "fixed_base:=true"])
-        .spawn_controllers(&["--ros-args", "-p", "startup_mode:=stand", "-p", "stand_ramp_s:=0.3", "-p", "use_sim_time:=true", "-p", "input_wait_s:=0.05"]);
+    mode_services_latch_estop_until_damp("mode-services", false);
+    // The composed chain polls pd's services only when its shell says a request came.
+    mode_services_latch_estop_until_damp("mode-services-composed", true);
+}
+
+fn mode_services_latch_estop_until_damp(test: &str, composed: bool) {
+    let mut suite = Suite::new(test);
+    // Hanging: damping after the e-stop must not let the robot fall (a fall would damp again).
+    suite.spawn("fake_hw", &["--ros-args", "-p", "duration_s:=60.0", "-p", "fixed_base:=true"]);
+    let pd_args = ["startup_mode:=stand", "stand_ramp_s:=0.3", "use_sim_time:=true", "input_wait_s:=0.05"];
+    let prefix = if composed { "pd." } else { "" };
+    let mut args = vec!["--ros-args".to_owned()];
+    for a in pd_args {
+        args.extend(["-p".into(), format!("{prefix}{a}")]);
+    }
+    let args: Vec<&str> = args.iter().map(String::as_str).collect();
+    if composed {
+        suite.spawn("chain", &args);
+    } else {
+        suite.spawn_controllers(&args);
+    }
     let mut probe = Probe::new(&suite);
     let mode_sub = probe.subscribe::<ControlMode>("l04/mode");
     let mut modes = Vec::new();

@@ -390,6 +390,14 @@ impl NodeShell {
         Ok(None)
     }
 
+    /// Whether something arrived on this node's subscriptions or services since the last
+    /// poll, without waiting: a caller that polls another node's shell (the composed chain)
+    /// drains this one's only then, since an empty take allocates inside RustDDS. An
+    /// interrupted poll counts as an arrival (draining for nothing is safe, missing is not).
+    pub fn arrived(&mut self) -> bool {
+        self.poll.poll(&mut self.events, Some(Duration::ZERO)).map_or(true, |()| !self.events.is_empty())
+    }
+
     /// Sleeps until something arrives, a signal, or `timeout`. The caller then drains every
     /// subscription (the poll is edge-triggered).
     pub fn wait(&mut self, timeout: Duration) {

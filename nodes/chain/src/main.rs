@@ -94,7 +94,7 @@ fn run(argv: Vec<String>, ros: RosArgs) -> Result<(), NodeError> {
     let read_only = |values| l04_ros::Declared::read_only(values);
     let (mut hw_shell, _) = NodeShell::with_parameters_in(context.clone(), "bridge", ros.clone(), read_only(l04_ros::params::flatten(&bridge_cfg)))?;
     let (mut gait_shell, _) = NodeShell::with_parameters_in(context.clone(), "gait", ros.clone(), read_only(l04_ros::params::flatten(&gait_cfg)))?;
-    let (_pd_shell, mut pd) = PdRuntime::new(context, ros, &params, pd_cfg, GaitLink::InProcess, Some(&offload))?;
+    let (mut pd_shell, mut pd) = PdRuntime::new(context, ros, &params, pd_cfg, GaitLink::InProcess, Some(&offload))?;
     let mut bridge = BridgeRuntime::new(&mut hw_shell, &params, bridge_cfg, Some(&offload))?;
     let standby = l04_gait::standby::Standby::configured(&dir, &params, &gait_cfg).map_err(NodeError::node)?;
     let mut gait = GaitRuntime::new(&mut gait_shell, &params, &gait_cfg, standby, Some(&offload))?;
@@ -118,7 +118,8 @@ fn run(argv: Vec<String>, ros: RosArgs) -> Result<(), NodeError> {
     while hw_shell.running() {
         hw_shell.wait(Duration::from_millis(5));
         drain_imu(&mut bridge, &mut pd, &mut gait);
-        pd.handle_requests();
+        // pd's topics and services are polled on its own shell: drained when something came.
+        pd.handle_requests_if(pd_shell.arrived());
         gait.take_actions();
         for msg in state_sub.messages() {
             let started = Instant::now();
@@ -154,7 +155,7 @@ fn run(argv: Vec<String>, ros: RosArgs) -> Result<(), NodeError> {
             bridge.report();
             pd.report();
             // Every tick, not only between batches: a backlog of states must not delay an e-stop.
-            pd.handle_requests();
+            pd.handle_requests_if(pd_shell.arrived());
             if bridge.bridge.counters.commands > LATENCY_WARMUP {
                 allocs.1 += l04_ros::alloc::thread_allocations() - tick_allocs;
                 allocs.2 += 1;

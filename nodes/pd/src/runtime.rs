@@ -172,18 +172,21 @@ impl PdRuntime {
 
     /// Policy heartbeats, live parameter sets and mode service calls that are waiting.
     pub fn handle_requests(&mut self) {
+        self.handle_requests_if(true);
+    }
+
+    /// [`handle_requests`](Self::handle_requests), the subscriptions and services only when
+    /// `arrived` ([`NodeShell::arrived`] on pd's shell; parameter sets always).
+    pub fn handle_requests_if(&mut self, arrived: bool) {
+        self.handle_parameters();
+        if !arrived {
+            return;
+        }
         for action in self.action_sub.messages() {
             self.pd.on_policy_action(action.header.stamp.as_secs_f64());
         }
         for state in self.gait_sub.iter().flat_map(Subscription::messages) {
             self.pd.on_gait_state(state.mode == GaitState::STANDING);
-        }
-        while let Some((name, value)) = self.param_updates.next() {
-            match l04_ros::params::as_f64(&value).map(|v| self.pd.set_tunable(&name, v)) {
-                Some(Ok(())) => tracing::info!("parameter {name} = {value:?}"),
-                Some(Err(e)) => tracing::warn!("parameter {name} = {value:?} refused: {e}"),
-                None => tracing::warn!("parameter {name} = {value:?} refused: not a number"),
-            }
         }
         for (request, server) in &self.services {
             while let Ok(Some((id, _))) = server.receive_request() {
@@ -195,6 +198,16 @@ impl PdRuntime {
                 if let Err(e) = server.send_response(id, response) {
                     tracing::warn!("service response not sent: {e:?}");
                 }
+            }
+        }
+    }
+
+    fn handle_parameters(&mut self) {
+        while let Some((name, value)) = self.param_updates.next() {
+            match l04_ros::params::as_f64(&value).map(|v| self.pd.set_tunable(&name, v)) {
+                Some(Ok(())) => tracing::info!("parameter {name} = {value:?}"),
+                Some(Err(e)) => tracing::warn!("parameter {name} = {value:?} refused: {e}"),
+                None => tracing::warn!("parameter {name} = {value:?} refused: not a number"),
             }
         }
     }
