@@ -19,6 +19,7 @@ use l04_msgs::geometry_msgs::Twist;
 use l04_msgs::l04_msgs::{GaitState, PolicyAction};
 use l04_msgs::sensor_msgs::{Imu, JointState};
 use l04_params::Params;
+use l04_ros::Refill;
 use l04_policy_node::{LoadError, PolicyNode, RecentInputs, Skip};
 use thiserror::Error;
 
@@ -104,11 +105,12 @@ impl Standby {
     /// A policy step: gait's state of it and the joint state gait computed it from (copied
     /// into kept buffers: no allocation once warm).
     pub fn note_step(&mut self, gait: &GaitState, joint: &JointState) {
+        // `Refill`, not `clone_from`: a derived `clone_from` allocates afresh.
         match &mut self.step {
-            Some(s) => s.clone_from(gait),
+            Some(s) => s.refill(gait),
             None => self.step = Some(gait.clone()),
         }
-        self.joint.clone_from(joint);
+        self.joint.refill(joint);
         self.pending = true;
         self.last_step_s = gait.header.stamp.as_secs_f64();
     }
