@@ -7,9 +7,18 @@
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 cd "$root"
+# Each step's wall time, printed at the end (CI's budget is 40 min on a fresh 2-core machine).
+timings=()
+step_started=$SECONDS
+step() {
+    timings+=("$1 $((SECONDS - step_started)) s")
+    step_started=$SECONDS
+}
 "$root/launch_scripts/setup.sh"
 "$root/launch_scripts/setup_ros2_peer.sh"
+step set-up
 cargo build --release --locked --workspace --bins --tests
+step build
 # Tests stay on this machine: a fresh network namespace with only `lo` where we may create
 # one (root or user namespaces), else loopback-only participants in the default namespace.
 run_isolated() {
@@ -23,6 +32,7 @@ run_isolated() {
     fi
 }
 run_isolated cargo test --release --locked --offline --workspace "$@"
+step tests
 # The node suite again over Zenoh (RMW_IMPLEMENTATION=rmw_zenoh_cpp, a router per suite):
 # every test whose middleware is not pinned (the rclpy peer is DDS, the Zenoh peer always
 # Zenoh; the stop, policy-loss, steering, catch and malformed-CDR tests are DDS only: tests/suite.rs `Steered`,
@@ -31,6 +41,7 @@ if [[ $# -eq 0 ]]; then
     run_isolated env RMW_IMPLEMENTATION=rmw_zenoh_cpp cargo test --release --locked --offline --workspace --test suite -- \
         --skip a_real_ros2_peer --skip a_plain_zenoh_peer \
         --skip a_stand_while_stepping_in_place --skip a_stand_while_walking_forward --skip losing_the_policy --skip malformed_cdr --skip the_committed_policy_survives_a_start --skip a_push_while_standing
+    step zenoh
 fi
 # Offscreen rendering (l04 render), a build option of its own: the GL libraries from apt,
 # then the renderer's tests on real MuJoCo frames. Skipped when a test filter is given.
@@ -38,6 +49,7 @@ if [[ $# -eq 0 ]]; then
     "$root/launch_scripts/setup_render.sh"
     cargo build --release --locked -p l04_render --features render --bins --tests
     run_isolated cargo test --release --locked --offline -p l04_render --features render
+    step render
 fi
 # The robot build (default members) needs neither MuJoCo nor Python: build it with the
 # library hidden and every python on PATH shadowed by one that fails loudly.
@@ -49,3 +61,5 @@ done
 PATH="$no_python:$PATH" MUJOCO_DYNAMIC_LINK_DIR=/nonexistent cargo build --release --locked --quiet
 rm -rf "$no_python"
 echo "robot build (no MuJoCo, no Python): ok"
+step robot-build
+printf 'step times: %s\n' "$(IFS=,; echo "${timings[*]}")"

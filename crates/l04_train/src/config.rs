@@ -19,6 +19,11 @@ pub struct TrainConfig {
     /// Policy steps per environment per iteration (40 Hz: 48 = 1.2 s).
     pub steps_per_env: usize,
     pub episode_s: f64,
+    /// Each env's first episode of a run (fresh or resumed) ends after a uniform share of
+    /// `episode_s`: without it every env of a resumed, rarely falling learner starts, resamples
+    /// and times out in step, and each batch holds one phase of the episode only.
+    #[serde(default)]
+    pub stagger_episodes: bool,
     pub commands: CommandRanges,
     pub network: NetworkParams,
     pub ppo: PpoParams,

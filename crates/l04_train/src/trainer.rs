@@ -235,6 +235,9 @@ impl Trainer {
                 let velocity = VelocityWindow::new(cfg.rewards.velocity_average_s, policy_hz);
                 let mut slot = Slot { env, obs: Vec::new(), privileged: Vec::new(), episode_start_s: 0.0, next_resample_s: 0.0, command: [0.0; 3], terms: RewardTerms::default(), steps: 0, velocity };
                 Worker::reset_slot(&mut slot, &mut w.rng, &mut w.seed, &cfg, cfg.randomization.level(0))?;
+                if cfg.stagger_episodes {
+                    slot.episode_start_s -= w.rng.uniform() * cfg.episode_s;
+                }
                 w.slots.push(slot);
             }
             workers.push(w);

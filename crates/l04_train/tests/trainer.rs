@@ -34,3 +34,18 @@ fn one_seed_one_run_and_the_export_passes_the_contract() {
     let status = l04_policy::contract::check(&mlp, &policy.contract(&params.robot, &params.gait, &params.hardware), policy.observation.size(), l04_math::ACTION_SIZE).unwrap();
     assert_eq!(status, l04_policy::ContractStatus::Matches);
 }
+
+#[test]
+fn staggered_first_episodes_time_out_across_the_episode_not_all_at_its_end() {
+    // Half an episode's steps: unstaggered, only a fall ends an episode that early.
+    let first_iteration = |stagger: bool| {
+        let mut cfg = TrainConfig::load(&root().join("params/train.yaml")).unwrap();
+        (cfg.seed, cfg.envs, cfg.threads, cfg.steps_per_env, cfg.episode_s) = (5, 8, 2, 20, 1.0);
+        cfg.stagger_episodes = stagger;
+        let stats = Trainer::new(cfg, &root().join("params"), &root().join("models/l04.xml")).unwrap().iterate().unwrap();
+        stats.episodes - stats.falls
+    };
+    assert_eq!(first_iteration(false), 0, "an episode timed out before its end");
+    let timed_out = first_iteration(true);
+    assert!((1..8).contains(&timed_out), "{timed_out} of 8 staggered episodes timed out in half an episode");
+}
