@@ -34,13 +34,22 @@ run_isolated() {
 run_isolated cargo test --release --locked --offline --workspace "$@"
 step tests
 # The node suite again over Zenoh (RMW_IMPLEMENTATION=rmw_zenoh_cpp, a router per suite):
-# every test whose middleware is not pinned (the rclpy peer is DDS, the Zenoh peer always
-# Zenoh; the stop, policy-loss, steering, catch and malformed-CDR tests are DDS only: tests/suite.rs `Steered`,
-# the raw CDR writer is a DDS one). Skipped when a test filter is given.
+# the transport, not the robot's behaviour, is what this pass tests. Skipped here:
+# - tests pinned to one middleware (the rclpy peer is DDS, the Zenoh peer always Zenoh; the
+#   stop, policy-loss, steering and catch tests are DDS only: tests/suite.rs `Steered`; the
+#   raw CDR writer is a DDS one);
+# - the committed policy's walks but one (forward): what the policy does with a command does
+#   not depend on how the command arrived, and each walk is ~35 s (CI's 40 min budget).
+# Skipped when a test filter is given.
+zenoh_skips=(
+    a_real_ros2_peer a_plain_zenoh_peer malformed_cdr
+    a_stand_while_stepping_in_place a_stand_while_walking_forward losing_the_policy
+    the_committed_policy_survives_a_start a_push_while_standing
+    the_committed_policy_turns the_committed_policy_walks_backward the_committed_policy_steps_in_place
+)
 if [[ $# -eq 0 ]]; then
     run_isolated env RMW_IMPLEMENTATION=rmw_zenoh_cpp cargo test --release --locked --offline --workspace --test suite -- \
-        --skip a_real_ros2_peer --skip a_plain_zenoh_peer \
-        --skip a_stand_while_stepping_in_place --skip a_stand_while_walking_forward --skip losing_the_policy --skip malformed_cdr --skip the_committed_policy_survives_a_start --skip a_push_while_standing
+        "${zenoh_skips[@]/#/--skip=}"
     step zenoh
 fi
 # Offscreen rendering (l04 render), a build option of its own: the GL libraries from apt,

@@ -1181,7 +1181,7 @@ impl Steered {
     fn with_fake_hw(test: &str, command: [f64; 3], fake_hw_extra: &[&str]) -> Self {
         let model = l04_tests::workspace_root().join("models/policy.onnx");
         // DDS only: the stop is middleware-independent logic in pd, gait and policy, and the
-        // Zenoh rerun of the suite has the other walking tests (CI time).
+        // Zenoh rerun of the suite walks forward with the policy (CI time).
         let mut suite = Suite::on(test, Middleware::Dds);
         let summary = suite.path("summary.json").to_str().unwrap().to_owned();
         let mut fake_hw_args = vec!["--summary", &summary, "--ros-args", "-p", "lockstep_timeout_s:=2.0"];
