@@ -14,6 +14,8 @@ step() {
     timings+=("$1 $((SECONDS - step_started)) s")
     step_started=$SECONDS
 }
+# Formatting first: it takes seconds and needs nothing built (rustfmt.toml; `cargo fmt` fixes it).
+cargo fmt --all --check
 "$root/launch_scripts/setup.sh"
 "$root/launch_scripts/setup_ros2_peer.sh"
 step set-up

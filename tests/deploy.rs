@@ -53,7 +53,10 @@ fn install_lays_out_the_robot_profile_and_its_units_verify() {
     }
     // The Zenoh router runs only when l04.env picks Zenoh, and before the nodes.
     let router = std::fs::read_to_string(share.join("systemd/l04-zenoh-router.service")).unwrap();
-    assert!(router.contains("ExecCondition=/bin/sh -c 'test \"$RMW_IMPLEMENTATION\" = rmw_zenoh_cpp'") && router.contains("Before=l04-bridge.service"), "{router}");
+    assert!(
+        router.contains("ExecCondition=/bin/sh -c 'test \"$RMW_IMPLEMENTATION\" = rmw_zenoh_cpp'") && router.contains("Before=l04-bridge.service"),
+        "{router}"
+    );
     let pd = std::fs::read_to_string(share.join("systemd/l04-pd.service")).unwrap();
     assert!(pd.contains("-p startup_mode:=damping") && pd.contains("Restart=on-failure"), "{pd}");
     for rt in ["l04-bridge.service", "l04-gait.service", "l04-pd.service"] {

@@ -17,8 +17,8 @@ use std::time::{Duration, Instant};
 use l04_msgs::RosMessage;
 use l04_msgs::diagnostic_msgs::DiagnosticArray;
 use l04_msgs::std_srvs::TriggerResponse;
-use l04_ros::{Context, Middleware, NodeShell, RosArgs, qos};
 use l04_ros::Subscription;
+use l04_ros::{Context, Middleware, NodeShell, RosArgs, qos};
 
 use crate::workspace_root;
 
@@ -29,11 +29,7 @@ pub fn bin_dir() -> PathBuf {
 
 pub fn binary(name: &str) -> PathBuf {
     let path = bin_dir().join(name);
-    assert!(
-        path.exists(),
-        "{} is missing: build the nodes first (cargo build --release --workspace, as launch_scripts/test.sh does)",
-        path.display()
-    );
+    assert!(path.exists(), "{} is missing: build the nodes first (cargo build --release --workspace, as launch_scripts/test.sh does)", path.display());
     path
 }
 
@@ -98,9 +94,8 @@ impl Suite {
     /// A suite on `middleware` whatever the environment says (the Zenoh interop tests).
     pub fn on(test: &str, middleware: Middleware) -> Self {
         let domain = domain_for(test);
-        let router = (middleware == Middleware::Zenoh).then(|| {
-            l04_ros::middleware::open_router(&workspace_root().join("params"), &[router_endpoint(domain)]).expect("zenoh router")
-        });
+        let router = (middleware == Middleware::Zenoh)
+            .then(|| l04_ros::middleware::open_router(&workspace_root().join("params"), &[router_endpoint(domain)]).expect("zenoh router"));
         Self { domain, dir: tempfile::tempdir().expect("temp dir"), procs: Vec::new(), middleware, _router: router }
     }
 
@@ -153,10 +148,24 @@ impl Suite {
         self.spawn("bridge", bridge_args)
             .spawn("gait", &["--ros-args", "-p", "expect_policy:=true", "-p", "action_wait_s:=0.5", "-p", &standby_arg])
             .spawn("policy", &["--ros-args", "-p", &model_arg, "-p", "input_wait_s:=0.25"])
-            .spawn("pd", &[
-                "--ros-args", "-p", "startup_mode:=walk", "-p", "startup_delay_s:=0.2", "-p", "stand_ramp_s:=0.5",
-                "-p", "input_wait_s:=1.0", "-p", "use_sim_time:=true", "-p", "policy_timeout_s:=0.2",
-            ])
+            .spawn(
+                "pd",
+                &[
+                    "--ros-args",
+                    "-p",
+                    "startup_mode:=walk",
+                    "-p",
+                    "startup_delay_s:=0.2",
+                    "-p",
+                    "stand_ramp_s:=0.5",
+                    "-p",
+                    "input_wait_s:=1.0",
+                    "-p",
+                    "use_sim_time:=true",
+                    "-p",
+                    "policy_timeout_s:=0.2",
+                ],
+            )
     }
 
     fn find(&mut self, name: &str) -> &mut Proc {

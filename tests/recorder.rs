@@ -65,18 +65,17 @@ fn record() -> Recording {
     let (summary_rec, summary_hw, summary_bridge) = (dir.path().join("recorder.json"), dir.path().join("fake_hw.json"), dir.path().join("bridge.json"));
     // Three recorders, each its own process name.
     suite.spawn_named("recorder_a", "recorder", &["-o", &path(&bags[0]), "--summary", &path(&summary_rec)]);
-    suite.spawn_named("recorder_b", "recorder", &[
-        "-o", &path(&bags[1]), "--ros-args", "-p", "chunk_size_bytes:=65536", "-p", "flush_interval_s:=0.0",
-    ]);
+    suite.spawn_named("recorder_b", "recorder", &["-o", &path(&bags[1]), "--ros-args", "-p", "chunk_size_bytes:=65536", "-p", "flush_interval_s:=0.0"]);
     suite.spawn_named("recorder_c", "recorder", &["-o", &path(&bags[2]), "--ros-args", "-p", "flush_interval_s:=0.2"]);
     for name in RECORDERS {
         suite.wait_for_log(name, &[" recorder: recording bag="], Duration::from_secs(20));
     }
     let mut probe = Probe::new(&suite);
     let cmd_pub = probe.shell.publisher::<Twist>("/cmd_vel", l04_ros::qos::default()).expect("cmd_vel publisher");
-    suite.spawn("bridge", &["--summary", &path(&summary_bridge)]).spawn("gait", &[]).spawn("pd", &[
-        "--ros-args", "-p", "startup_mode:=walk", "-p", "stand_ramp_s:=0.3", "-p", "input_wait_s:=0.05", "-p", "use_sim_time:=true",
-    ]);
+    suite
+        .spawn("bridge", &["--summary", &path(&summary_bridge)])
+        .spawn("gait", &[])
+        .spawn("pd", &["--ros-args", "-p", "startup_mode:=walk", "-p", "stand_ramp_s:=0.3", "-p", "input_wait_s:=0.05", "-p", "use_sim_time:=true"]);
     // Every recorder has matched the controllers' publishers (they publish nothing before
     // fake_hw's first tick, but pd's latched mode) and the probe's /cmd_vel.
     let deadline = Instant::now() + Duration::from_secs(30);
@@ -96,9 +95,7 @@ fn record() -> Recording {
     cmd_pub.publish(twist).expect("cmd_vel published");
     // fake_hw starts once every recorder (and bridge, pd) matched its publishers: the
     // recorders see tick 0.
-    let waits = [
-        "hw/motor_state=4", "hw/imu=4", "/clock=4", "sim/odom=3", "sim/feet=3",
-    ];
+    let waits = ["hw/motor_state=4", "hw/imu=4", "/clock=4", "sim/odom=3", "sim/feet=3"];
     let mut args = vec!["--summary".to_owned(), path(&summary_hw)];
     for w in waits {
         args.extend(["--wait-for-subscribers".to_owned(), w.to_owned()]);
@@ -213,7 +210,9 @@ fn a_recorded_lockstep_run_holds_every_message_sent_and_sigterm_closes_the_bag()
     let cpu = s["cpu_user_s"].as_f64().unwrap() + s["cpu_system_s"].as_f64().unwrap();
     println!(
         "recorder A: {} messages, CPU {cpu:.2} s over {:.1} s alive ({:.0} % of one core, start-up and discovery included)",
-        s["messages_received"], s["wall_s"].as_f64().unwrap(), 100.0 * cpu / s["wall_s"].as_f64().unwrap()
+        s["messages_received"],
+        s["wall_s"].as_f64().unwrap(),
+        100.0 * cpu / s["wall_s"].as_f64().unwrap()
     );
 
     // (a) counts equal what each publisher sent: fake_hw's and bridge's own counters.
@@ -298,16 +297,12 @@ fn after_a_sigkill_the_repair_restores_all_but_the_open_chunk() {
         println!("l04 bag repair {}:\n{repair_text}", bag.display());
         assert!(repair_text.contains("rewritten"), "{repair_text}");
         let kept: Vec<BagMessage> = messages(bag).into_iter().filter(|m| m.topic.name != "/diagnostics").collect();
-        let kept_keys: std::collections::HashSet<(String, u32, Vec<u8>)> =
-            kept.iter().map(|m| (m.topic.name.clone(), m.sequence, m.data.clone())).collect();
+        let kept_keys: std::collections::HashSet<(String, u32, Vec<u8>)> = kept.iter().map(|m| (m.topic.name.clone(), m.sequence, m.data.clone())).collect();
         // What the repaired bag holds is what A holds, minus a tail.
         let lost: Vec<&BagMessage> = a.iter().filter(|m| !kept_keys.contains(&(m.topic.name.clone(), m.sequence, m.data.clone()))).collect();
         assert_eq!(kept.len() + lost.len(), a.len(), "{}: holds messages A does not", bag.display());
         let lost_bytes: u64 = lost.iter().map(|m| m.data.len() as u64 + 31).sum();
-        println!(
-            "{}: {} of {} messages restored; lost {} messages, {lost_bytes} bytes with record overhead",
-            bag.display(), kept.len(), a.len(), lost.len()
-        );
+        println!("{}: {} of {} messages restored; lost {} messages, {lost_bytes} bytes with record overhead", bag.display(), kept.len(), a.len(), lost.len());
         let md = BagReader::open(bag).unwrap();
         let diagnostics = md.metadata().topic("/diagnostics").map_or(0, |t| t.message_count);
         assert_eq!(md.metadata().message_count - diagnostics, kept.len() as u64);
@@ -332,7 +327,11 @@ fn after_a_sigkill_the_repair_restores_all_but_the_open_chunk() {
             // last open period).
             None => {
                 let end = a.iter().map(|m| m.log_time).max().unwrap_or(0);
-                let old: Vec<String> = lost.iter().filter(|m| end - m.log_time > 500_000_000).map(|m| format!("{} ({:.2} s before the end)", m.topic.name, (end - m.log_time) as f64 * 1e-9)).collect();
+                let old: Vec<String> = lost
+                    .iter()
+                    .filter(|m| end - m.log_time > 500_000_000)
+                    .map(|m| format!("{} ({:.2} s before the end)", m.topic.name, (end - m.log_time) as f64 * 1e-9))
+                    .collect();
                 assert!(old.is_empty(), "C lost {} messages older than its flush period: {old:?}", old.len());
                 if !lost.is_empty() {
                     println!("C lost {} messages of its last flush period: {:?}", lost.len(), lost.iter().map(|m| m.topic.name.as_str()).collect::<Vec<_>>());
@@ -409,7 +408,10 @@ fn playing_a_bag_drives_a_subscriber_with_the_recorded_timing() {
     let within_1ms = errors_us.iter().filter(|e| **e <= 1000.0).count();
     println!(
         "bag play, /joint_states at rate 1, {} messages: timing error at the subscriber median {:.0} µs, p99 {:.0} µs, worst {:.0} µs; {within_1ms} within 1 ms",
-        errors_us.len(), at(0.5), at(0.99), errors_us[errors_us.len() - 1]
+        errors_us.len(),
+        at(0.5),
+        at(0.99),
+        errors_us[errors_us.len() - 1]
     );
     // Pacing, not a latency target (the machine is shared: a cold CI run once saw p99 11.8 ms
     // from a few scheduler stalls). Played in a burst or at a wrong rate, the median error would
@@ -421,10 +423,26 @@ fn playing_a_bag_drives_a_subscriber_with_the_recorded_timing() {
     let (start, end) = (md.starting_time_ns, md.end_time_ns().unwrap());
     let offset_s = (md.duration_ns as f64 * 1e-9 - 1.0).max(0.0);
     let clock_sub = probe.subscribe::<Clock>("/clock");
-    suite.spawn_named("l04_clock", "l04", &[
-        "bag", "play", &bag, "--topics", "/clock", "/l04/mode", "--clock", "100", "--start-offset", &format!("{offset_s:.3}"),
-        "--delay", "0.2", "--wait-for-subscribers", "1",
-    ]);
+    suite.spawn_named(
+        "l04_clock",
+        "l04",
+        &[
+            "bag",
+            "play",
+            &bag,
+            "--topics",
+            "/clock",
+            "/l04/mode",
+            "--clock",
+            "100",
+            "--start-offset",
+            &format!("{offset_s:.3}"),
+            "--delay",
+            "0.2",
+            "--wait-for-subscribers",
+            "1",
+        ],
+    );
     let mut clocks = Vec::new();
     let deadline = Instant::now() + Duration::from_secs(30);
     while suite.wait("l04_clock", Duration::ZERO).is_none() {
@@ -441,7 +459,11 @@ fn playing_a_bag_drives_a_subscriber_with_the_recorded_timing() {
     println!("bag play --clock 100 over the last {:.2} s: {} /clock messages", md.duration_ns as f64 * 1e-9 - offset_s, clocks.len());
     assert!((80..=110).contains(&clocks.len()), "{} /clock messages in ~1 s at 100 Hz\n{}", clocks.len(), suite.log("l04_clock"));
     assert!(clocks.windows(2).all(|w| w[1] > w[0]), "/clock does not advance");
-    assert!(clocks.iter().all(|&c| c >= start && c <= end + 20_000_000), "/clock outside the bag's time [{start}, {end}]: {:?}", (clocks.first(), clocks.last()));
+    assert!(
+        clocks.iter().all(|&c| c >= start && c <= end + 20_000_000),
+        "/clock outside the bag's time [{start}, {end}]: {:?}",
+        (clocks.first(), clocks.last())
+    );
     // How close to real time it played (both sides SCHED_FIFO when allowed) is a figure, not an
     // assertion: docs/recording.md has the measured spread; a shared VM's stalls are not the
     // player's fault.
@@ -464,7 +486,12 @@ fn the_python_rosbags_reader_opens_the_bag_and_decodes_every_message() {
         .into_iter()
         .map(|(topic, list)| (topic, (list[0].topic.type_name.clone(), list.len() as u64)))
         .collect::<BTreeMap<_, _>>();
-    let theirs = read["topics"].as_object().expect("topics").iter().map(|(topic, t)| (topic.clone(), (t["type"].as_str().unwrap().to_owned(), t["count"].as_u64().unwrap()))).collect::<BTreeMap<_, _>>();
+    let theirs = read["topics"]
+        .as_object()
+        .expect("topics")
+        .iter()
+        .map(|(topic, t)| (topic.clone(), (t["type"].as_str().unwrap().to_owned(), t["count"].as_u64().unwrap())))
+        .collect::<BTreeMap<_, _>>();
     assert_eq!(theirs, ours, "rosbags decoded other topics or counts");
     assert_eq!(theirs["/hw/motor_state"].1, rec.fake_hw["published"]["/hw/motor_state"].as_u64().unwrap());
     // rosbags' own RIHS01 from the recorded schema text equals the suite's hash.
@@ -572,7 +599,11 @@ fn a_60_s_walk_is_recorded_whole_and_the_policy_replays_bit_for_bit() {
     println!("60 s walk: {} messages, {actions} policy actions, {} commands", all.len(), count("/cmd_vel"));
 
     // Python's rosbags decodes every message; its counts are ours.
-    let out = std::process::Command::new(l04_tests::peer_python()).arg(l04_tests::workspace_root().join("tests/rosbags_read.py")).arg(&bag).output().expect("python runs");
+    let out = std::process::Command::new(l04_tests::peer_python())
+        .arg(l04_tests::workspace_root().join("tests/rosbags_read.py"))
+        .arg(&bag)
+        .output()
+        .expect("python runs");
     assert!(out.status.success(), "rosbags could not read the bag: {}", String::from_utf8_lossy(&out.stderr));
     let read: serde_json::Value = serde_json::from_slice(&out.stdout).expect("the script prints JSON");
     let theirs: BTreeMap<String, u64> = read["topics"].as_object().unwrap().iter().map(|(t, v)| (t.clone(), v["count"].as_u64().unwrap())).collect();
@@ -583,7 +614,14 @@ fn a_60_s_walk_is_recorded_whole_and_the_policy_replays_bit_for_bit() {
     // `l04 plot` draws the run's figures from the bag.
     let plots = dir.path().join("plots");
     let out = std::process::Command::new(l04_tests::launch::binary("l04"))
-        .arg("--params").arg(l04_tests::params_dir()).arg("plot").arg(&bag).arg("--out").arg(&plots).output().expect("l04 runs");
+        .arg("--params")
+        .arg(l04_tests::params_dir())
+        .arg("plot")
+        .arg(&bag)
+        .arg("--out")
+        .arg(&plots)
+        .output()
+        .expect("l04 runs");
     assert!(out.status.success(), "l04 plot failed: {}", String::from_utf8_lossy(&out.stderr));
     for (file, panels) in [("base.png", 4), ("joints.png", 8), ("torques.png", 8), ("timing.png", 3)] {
         let png = std::fs::read(plots.join(file)).unwrap_or_else(|e| panic!("{file}: {e}"));
@@ -593,7 +631,14 @@ fn a_60_s_walk_is_recorded_whole_and_the_policy_replays_bit_for_bit() {
 
     // Offline replay: every recorded action again, bit for bit.
     let replay = |model: &Path| {
-        let out = std::process::Command::new(l04_tests::launch::binary("l04")).arg("--params").arg(l04_tests::params_dir()).args(["bag", "replay-policy"]).arg(&bag).arg(model).output().expect("l04 runs");
+        let out = std::process::Command::new(l04_tests::launch::binary("l04"))
+            .arg("--params")
+            .arg(l04_tests::params_dir())
+            .args(["bag", "replay-policy"])
+            .arg(&bag)
+            .arg(model)
+            .output()
+            .expect("l04 runs");
         (out.status.success(), String::from_utf8_lossy(&out.stdout).into_owned() + &String::from_utf8_lossy(&out.stderr))
     };
     let (ok, text) = replay(&model);
@@ -614,7 +659,11 @@ fn a_60_s_walk_is_recorded_whole_and_the_policy_replays_bit_for_bit() {
     };
     let other = dir.path().join("other.onnx");
     let bytes = l04_policy::export::mlp_to_onnx(&l04_policy::export::MlpExport {
-        layers: &[layer], elu_alpha: 1.0, normalize: None, metadata: &contract, producer: "recorder test",
+        layers: &[layer],
+        elu_alpha: 1.0,
+        normalize: None,
+        metadata: &contract,
+        producer: "recorder test",
     });
     std::fs::write(&other, bytes).unwrap();
     let (ok, text) = replay(&other);

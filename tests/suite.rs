@@ -13,8 +13,8 @@ use l04_msgs::geometry_msgs::{PoseArray, Twist};
 use l04_msgs::l04_msgs::{ControlMode, GaitState, JointTargets};
 use l04_msgs::nav_msgs::Odometry;
 use l04_msgs::sensor_msgs::JointState;
-use l04_tests::launch::{Probe, Suite, read_json};
 use l04_ros::{Middleware, Subscription};
+use l04_tests::launch::{Probe, Suite, read_json};
 
 static SERIAL: Mutex<()> = Mutex::new(());
 
@@ -125,14 +125,28 @@ fn damping_then_stand_holds_20_s_with_every_topic_at_rate() {
 fn lockstep_run(test: &str, seed: u64, seconds: f64) -> serde_json::Value {
     let mut suite = Suite::new(test);
     let summary = suite.path("summary.json");
-    let (summary_arg, seed_arg, duration_arg) =
-        (summary.to_str().unwrap().to_owned(), format!("seed:={seed}"), format!("duration_s:={seconds}"));
+    let (summary_arg, seed_arg, duration_arg) = (summary.to_str().unwrap().to_owned(), format!("seed:={seed}"), format!("duration_s:={seconds}"));
     suite
-        .spawn("fake_hw", &[
-            "--summary", &summary_arg, "--ros-args", "-p", &duration_arg, "-p", &seed_arg, "-p", "lockstep_timeout_s:=2.0",
-            "-p", "initial_joint_noise:=0.01", "-p", "imu_gyro_noise_radps:=0.01",
-            "-p", "pushes:=[{time_s: 1.0, duration_s: 0.1, force_n: [0.0, 40.0, 0.0]}]",
-        ])
+        .spawn(
+            "fake_hw",
+            &[
+                "--summary",
+                &summary_arg,
+                "--ros-args",
+                "-p",
+                &duration_arg,
+                "-p",
+                &seed_arg,
+                "-p",
+                "lockstep_timeout_s:=2.0",
+                "-p",
+                "initial_joint_noise:=0.01",
+                "-p",
+                "imu_gyro_noise_radps:=0.01",
+                "-p",
+                "pushes:=[{time_s: 1.0, duration_s: 0.1, force_n: [0.0, 40.0, 0.0]}]",
+            ],
+        )
         // A bit-identical run needs every tick's own inputs: wait up to the lockstep timeout for
         // them (a late sample on a loaded machine took the 50 ms fallback once, docs/log).
         .spawn_controllers(&["--ros-args", "-p", "startup_mode:=stand", "-p", "stand_ramp_s:=0.5", "-p", "use_sim_time:=true", "-p", "input_wait_s:=2.0"]);
@@ -165,9 +179,17 @@ fn hanging_walk_alternates_the_feet_and_the_sites_follow_the_filtered_ik() {
     let _serial = serial();
     let params = l04_tests::params();
     let mut suite = Suite::new("hanging-walk");
-    suite
-        .spawn("fake_hw", &["--ros-args", "-p", "fixed_base:=true", "-p", "duration_s:=5.0", "-p", "ground_truth_decimation:=5"])
-        .spawn_controllers(&["--ros-args", "-p", "startup_mode:=walk", "-p", "stand_ramp_s:=0.5", "-p", "input_wait_s:=0.05", "-p", "use_sim_time:=true"]);
+    suite.spawn("fake_hw", &["--ros-args", "-p", "fixed_base:=true", "-p", "duration_s:=5.0", "-p", "ground_truth_decimation:=5"]).spawn_controllers(&[
+        "--ros-args",
+        "-p",
+        "startup_mode:=walk",
+        "-p",
+        "stand_ramp_s:=0.5",
+        "-p",
+        "input_wait_s:=0.05",
+        "-p",
+        "use_sim_time:=true",
+    ]);
     let mut probe = Probe::new(&suite);
     let feet_sub = probe.subscribe::<PoseArray>("sim/feet");
     let targets_sub = probe.subscribe::<JointTargets>("joint_targets");
@@ -238,11 +260,13 @@ fn hanging_walk_alternates_the_feet_and_the_sites_follow_the_filtered_ik() {
         ((sum_sq / n.max(1) as f64).sqrt(), worst, n / 2)
     };
     let (rms0, worst0, _) = error_at(0);
-    let (lag, (rms, worst, compared)) =
-        (0..=40).map(|lag| (lag, error_at(lag))).min_by(|a, b| a.1.0.total_cmp(&b.1.0)).expect("lags");
+    let (lag, (rms, worst, compared)) = (0..=40).map(|lag| (lag, error_at(lag))).min_by(|a, b| a.1.0.total_cmp(&b.1.0)).expect("lags");
     println!(
         "foot sites vs FK(filtered IK target): no lag rms {:.2} mm / worst {:.2} mm; best lag {lag} ms: rms {:.2} mm / worst {:.2} mm ({compared} samples)",
-        rms0 * 1e3, worst0 * 1e3, rms * 1e3, worst * 1e3
+        rms0 * 1e3,
+        worst0 * 1e3,
+        rms * 1e3,
+        worst * 1e3
     );
     assert!(compared > 300, "{compared} samples matched by stamp");
     assert!(lag <= 30, "the sites trail their targets by {lag} ms\n{logs}");
@@ -255,9 +279,17 @@ fn hanging_walk_alternates_the_feet_and_the_sites_follow_the_filtered_ik() {
 fn hanging_walk(suite: &mut Suite, extra_fake_hw: &[&str]) {
     let mut args = vec!["--ros-args", "-p", "fixed_base:=true", "-p", "duration_s:=30.0"];
     args.extend_from_slice(extra_fake_hw);
-    suite
-        .spawn("fake_hw", &args)
-        .spawn_controllers(&["--ros-args", "-p", "startup_mode:=walk", "-p", "stand_ramp_s:=0.3", "-p", "input_wait_s:=0.05", "-p", "use_sim_time:=true"]);
+    suite.spawn("fake_hw", &args).spawn_controllers(&[
+        "--ros-args",
+        "-p",
+        "startup_mode:=walk",
+        "-p",
+        "stand_ramp_s:=0.3",
+        "-p",
+        "input_wait_s:=0.05",
+        "-p",
+        "use_sim_time:=true",
+    ]);
 }
 
 fn wait_for_mode(probe: &mut Probe, modes_sub: &Subscription<ControlMode>, modes: &mut Vec<ControlMode>, mode: u8, timeout: Duration) -> bool {
@@ -302,9 +334,17 @@ fn killing_the_bridge_makes_the_drivers_damp() {
     let mut suite = Suite::new("kill-bridge");
     let summary = suite.path("summary.json");
     let summary_arg = summary.to_str().unwrap().to_owned();
-    suite
-        .spawn("fake_hw", &["--summary", &summary_arg, "--ros-args", "-p", "duration_s:=30.0", "-p", "lockstep_timeout_s:=0.02"])
-        .spawn_controllers(&["--ros-args", "-p", "startup_mode:=stand", "-p", "stand_ramp_s:=0.3", "-p", "use_sim_time:=true", "-p", "input_wait_s:=0.05"]);
+    suite.spawn("fake_hw", &["--summary", &summary_arg, "--ros-args", "-p", "duration_s:=30.0", "-p", "lockstep_timeout_s:=0.02"]).spawn_controllers(&[
+        "--ros-args",
+        "-p",
+        "startup_mode:=stand",
+        "-p",
+        "stand_ramp_s:=0.3",
+        "-p",
+        "use_sim_time:=true",
+        "-p",
+        "input_wait_s:=0.05",
+    ]);
     let mut probe = Probe::new(&suite);
     let mode_sub = probe.subscribe::<ControlMode>("l04/mode");
     let mut modes = Vec::new();
@@ -336,9 +376,17 @@ fn nan_from_the_imu_never_reaches_a_motor_command() {
     let mut suite = Suite::new("nan-imu");
     let summary = suite.path("summary.json");
     let summary_arg = summary.to_str().unwrap().to_owned();
-    suite
-        .spawn("fake_hw", &["--summary", &summary_arg, "--ros-args", "-p", "duration_s:=3.0", "-p", "fault_nan_imu_at_s:=2.0"])
-        .spawn_controllers(&["--ros-args", "-p", "startup_mode:=stand", "-p", "stand_ramp_s:=0.3", "-p", "use_sim_time:=true", "-p", "input_wait_s:=0.05"]);
+    suite.spawn("fake_hw", &["--summary", &summary_arg, "--ros-args", "-p", "duration_s:=3.0", "-p", "fault_nan_imu_at_s:=2.0"]).spawn_controllers(&[
+        "--ros-args",
+        "-p",
+        "startup_mode:=stand",
+        "-p",
+        "stand_ramp_s:=0.3",
+        "-p",
+        "use_sim_time:=true",
+        "-p",
+        "input_wait_s:=0.05",
+    ]);
     let mut probe = Probe::new(&suite);
     let command_sub = probe.subscribe::<l04_msgs::l04_msgs::MotorCommand>("hw/motor_command");
     let mode_sub = probe.subscribe::<ControlMode>("l04/mode");
@@ -400,9 +448,13 @@ fn a_real_ros2_peer_sees_the_graph_receives_joint_states_and_calls_stand() {
     let python = l04_tests::peer_python();
     // DDS whatever the environment says: the rclpy peer speaks Fast DDS.
     let mut suite = Suite::on("ros2-peer", Middleware::Dds);
-    suite
-        .spawn("fake_hw", &["--ros-args", "-p", "duration_s:=120.0"])
-        .spawn_controllers(&["--ros-args", "-p", "use_sim_time:=true", "-p", "input_wait_s:=0.05"]);
+    suite.spawn("fake_hw", &["--ros-args", "-p", "duration_s:=120.0"]).spawn_controllers(&[
+        "--ros-args",
+        "-p",
+        "use_sim_time:=true",
+        "-p",
+        "input_wait_s:=0.05",
+    ]);
     let output = std::process::Command::new(&python)
         .arg(l04_tests::workspace_root().join("tests/ros2_peer.py"))
         .env("ROS_DOMAIN_ID", suite.domain.to_string())
@@ -411,10 +463,15 @@ fn a_real_ros2_peer_sees_the_graph_receives_joint_states_and_calls_stand() {
         .output()
         .expect("running the rclpy peer");
     let stdout = String::from_utf8_lossy(&output.stdout);
-    let report: serde_json::Value = serde_json::from_str(stdout.lines().last().unwrap_or("")).unwrap_or_else(|e| {
-        panic!("peer output is not JSON ({e}):\n{stdout}\n{}\n{}", String::from_utf8_lossy(&output.stderr), suite.logs())
-    });
-    println!("rclpy peer saw: nodes {}, {} topics, {} joint_states, stand {}", report["nodes"], report["topics"].as_object().map_or(0, |t| t.len()), report["joint_states"], report["stand"]);
+    let report: serde_json::Value = serde_json::from_str(stdout.lines().last().unwrap_or(""))
+        .unwrap_or_else(|e| panic!("peer output is not JSON ({e}):\n{stdout}\n{}\n{}", String::from_utf8_lossy(&output.stderr), suite.logs()));
+    println!(
+        "rclpy peer saw: nodes {}, {} topics, {} joint_states, stand {}",
+        report["nodes"],
+        report["topics"].as_object().map_or(0, |t| t.len()),
+        report["joint_states"],
+        report["stand"]
+    );
     let nodes: Vec<&str> = report["nodes"].as_array().unwrap().iter().filter_map(|n| n.as_str()).collect();
     for node in ["fake_hw", "bridge", "gait", "pd"] {
         assert!(nodes.contains(&node), "rclpy does not see {node}: {nodes:?}");
@@ -464,16 +521,19 @@ fn a_real_ros2_peer_sees_the_graph_receives_joint_states_and_calls_stand() {
     assert!(suite.log("pd").contains("parameter kp_scale = Double(0.8)"), "{}", suite.log("pd"));
 }
 
-
 #[test]
 fn a_plain_zenoh_peer_reads_joint_states_on_the_exact_rmw_zenoh_key_and_is_heard() {
     // Zenoh whatever the environment says: this is the rmw_zenoh interop check.
     let _serial = serial();
     let python = l04_tests::peer_python();
     let mut suite = Suite::on("zenoh-peer", Middleware::Zenoh);
-    suite
-        .spawn("fake_hw", &["--ros-args", "-p", "duration_s:=120.0"])
-        .spawn_controllers(&["--ros-args", "-p", "use_sim_time:=true", "-p", "input_wait_s:=0.05"]);
+    suite.spawn("fake_hw", &["--ros-args", "-p", "duration_s:=120.0"]).spawn_controllers(&[
+        "--ros-args",
+        "-p",
+        "use_sim_time:=true",
+        "-p",
+        "input_wait_s:=0.05",
+    ]);
     let mut probe = Probe::new(&suite);
     let twists = probe.subscribe::<Twist>("/zenoh_peer/cmd_vel");
     let output = std::process::Command::new(&python)
@@ -484,9 +544,8 @@ fn a_plain_zenoh_peer_reads_joint_states_on_the_exact_rmw_zenoh_key_and_is_heard
         .output()
         .expect("running the zenoh peer");
     let stdout = String::from_utf8_lossy(&output.stdout);
-    let report: serde_json::Value = serde_json::from_str(stdout.lines().last().unwrap_or("")).unwrap_or_else(|e| {
-        panic!("peer output is not JSON ({e}):\n{stdout}\n{}\n{}", String::from_utf8_lossy(&output.stderr), suite.logs())
-    });
+    let report: serde_json::Value = serde_json::from_str(stdout.lines().last().unwrap_or(""))
+        .unwrap_or_else(|e| panic!("peer output is not JSON ({e}):\n{stdout}\n{}\n{}", String::from_utf8_lossy(&output.stderr), suite.logs()));
     println!("zenoh peer saw: {report}");
     // The key carries the real hash (rosbags computed it, not our code).
     assert_eq!(
@@ -534,10 +593,7 @@ fn fixture_policy_with_edited_contract(dir: &std::path::Path, edit: impl FnOnce(
     let mut model = l04_policy::onnx::ModelProto::decode(bytes.as_slice()).unwrap();
     let mut contract = policy.contract(&params.robot, &params.gait, &params.hardware);
     edit(&mut contract);
-    model.metadata_props = contract
-        .into_iter()
-        .map(|(key, value)| l04_policy::onnx::StringStringEntryProto { key, value })
-        .collect();
+    model.metadata_props = contract.into_iter().map(|(key, value)| l04_policy::onnx::StringStringEntryProto { key, value }).collect();
     let path = dir.join(format!("policy-{}.onnx", model.metadata_props.len() + dir.read_dir().map_or(0, Iterator::count)));
     std::fs::write(&path, model.encode_to_vec()).unwrap();
     path
@@ -767,10 +823,26 @@ fn hanging_walk_run(test: &str, composed: bool) -> (serde_json::Value, [usize; 5
     }
     // Let the observers' subscriptions match before fake_hw's first tick.
     probe.spin_until(Duration::from_millis(500), |_| false);
-    suite.spawn("fake_hw", &[
-        "--summary", &summary_arg, "--ros-args", "-p", "duration_s:=3.0", "-p", "seed:=7", "-p", "fixed_base:=true",
-        "-p", "lockstep_timeout_s:=2.0", "-p", "initial_joint_noise:=0.01", "-p", "imu_gyro_noise_radps:=0.01",
-    ]);
+    suite.spawn(
+        "fake_hw",
+        &[
+            "--summary",
+            &summary_arg,
+            "--ros-args",
+            "-p",
+            "duration_s:=3.0",
+            "-p",
+            "seed:=7",
+            "-p",
+            "fixed_base:=true",
+            "-p",
+            "lockstep_timeout_s:=2.0",
+            "-p",
+            "initial_joint_noise:=0.01",
+            "-p",
+            "imu_gyro_noise_radps:=0.01",
+        ],
+    );
     let mut counts = [0usize; 5];
     run_until_exit(&mut suite, &mut probe, "fake_hw", Duration::from_secs(120), |_| {
         for _ in js.messages() {
@@ -834,10 +906,24 @@ fn lockstep_walk_with_the_policy(test: &str, load: bool) -> (serde_json::Value, 
             })
         })
         .collect();
-    suite.spawn("fake_hw", &[
-        "--summary", &summary_arg, "--wait-for-subscribers", "hw/motor_state=1", "--wait-for-subscribers", "hw/imu=1",
-        "--wait-for-subscribers", "/clock=1", "--ros-args", "-p", "duration_s:=4.0", "-p", "lockstep_timeout_s:=2.0",
-    ]);
+    suite.spawn(
+        "fake_hw",
+        &[
+            "--summary",
+            &summary_arg,
+            "--wait-for-subscribers",
+            "hw/motor_state=1",
+            "--wait-for-subscribers",
+            "hw/imu=1",
+            "--wait-for-subscribers",
+            "/clock=1",
+            "--ros-args",
+            "-p",
+            "duration_s:=4.0",
+            "-p",
+            "lockstep_timeout_s:=2.0",
+        ],
+    );
     let status = suite.wait("fake_hw", Duration::from_secs(180));
     stop.store(true, std::sync::atomic::Ordering::Relaxed);
     for s in spinners {
@@ -860,11 +946,11 @@ fn the_policy_is_part_of_lockstep_two_walks_end_in_the_same_state_even_under_loa
         assert_eq!(summary["counters"]["missed_deadlines"], 0, "{logs}");
         assert!(summary["base_position_m"][2].as_f64().unwrap() > 0.7, "fell\n{logs}");
         for fallback in [
-            "no policy action within",         // gait stepped on the prior alone
-            "no policy action for",            // pd stopped the walk
-            "did not arrive within input_wait_s", // pd computed on older inputs
+            "no policy action within",             // gait stepped on the prior alone
+            "no policy action for",                // pd stopped the walk
+            "did not arrive within input_wait_s",  // pd computed on older inputs
             "had not arrived within input_wait_s", // the policy observed older inputs
-            "stepping anyway",                 // fake_hw missed a deadline
+            "stepping anyway",                     // fake_hw missed a deadline
         ] {
             assert!(!logs.contains(fallback), "a node took its fallback ({fallback}):\n{logs}");
         }
@@ -942,7 +1028,9 @@ fn the_gateway_lets_the_network_steer_and_stop_the_robot_and_nothing_else() {
 
     // Nothing of the 1 kHz loop crossed.
     assert!(matches!(targets.take(), Ok(None)) && matches!(hw_state.take(), Ok(None)), "internal topics reached the network side");
-    println!("gateway: joint_states {hz:.1} Hz on the network side, cmd_vel (1.0, -2.0) -> (0.3, -0.5), e-stop and damp answered, walk refused, no internal topic");
+    println!(
+        "gateway: joint_states {hz:.1} Hz on the network side, cmd_vel (1.0, -2.0) -> (0.3, -0.5), e-stop and damp answered, walk refused, no internal topic"
+    );
 }
 
 #[test]
@@ -954,14 +1042,21 @@ fn the_training_env_steps_the_robot_exactly_as_the_deployed_suite_does() {
     let mut suite = Suite::new("env-vs-suite");
     let summary = suite.path("summary.json");
     let summary_arg = summary.to_str().unwrap().to_owned();
-    suite
-        .spawn("fake_hw", &["--summary", &summary_arg, "--ros-args", "-p", "duration_s:=0.801", "-p", "lockstep_timeout_s:=2.0"])
-        .spawn_controllers(&[
-            "--ros-args", "-p", "startup_mode:=walk", "-p", "stand_ramp_s:=0.0", "-p", "startup_delay_s:=0.0",
-            // Bit for bit needs every tick's own inputs: wait up to the lockstep timeout for them
-            // (with 50 ms a cold CI's Zenoh rerun once diverged; pd logs each fallback).
-            "-p", "use_sim_time:=true", "-p", "input_wait_s:=2.0",
-        ]);
+    suite.spawn("fake_hw", &["--summary", &summary_arg, "--ros-args", "-p", "duration_s:=0.801", "-p", "lockstep_timeout_s:=2.0"]).spawn_controllers(&[
+        "--ros-args",
+        "-p",
+        "startup_mode:=walk",
+        "-p",
+        "stand_ramp_s:=0.0",
+        "-p",
+        "startup_delay_s:=0.0",
+        // Bit for bit needs every tick's own inputs: wait up to the lockstep timeout for them
+        // (with 50 ms a cold CI's Zenoh rerun once diverged; pd logs each fallback).
+        "-p",
+        "use_sim_time:=true",
+        "-p",
+        "input_wait_s:=2.0",
+    ]);
     let status = suite.wait("fake_hw", Duration::from_secs(120)).unwrap_or_else(|| panic!("fake_hw hung\n{}", suite.logs()));
     assert!(status.success(), "{}", suite.logs());
     let deployed = read_json(&summary);
@@ -1098,7 +1193,14 @@ fn assert_walks(test: &str, command: [f64; 3]) {
         foot_clearance_m: f64::NAN,
         cost_of_transport: f64::NAN,
     };
-    println!("cmd {command:?}: vx {:+.3} vy {:+.3} wz {:+.3}, 1 s yaw-rate std {yaw_rate_1s_std:.3}, drift {:.2} m over {:.1} s", mean_velocity[0], mean_velocity[1], mean_velocity[2], e.drift_m, walk.span_s());
+    println!(
+        "cmd {command:?}: vx {:+.3} vy {:+.3} wz {:+.3}, 1 s yaw-rate std {yaw_rate_1s_std:.3}, drift {:.2} m over {:.1} s",
+        mean_velocity[0],
+        mean_velocity[1],
+        mean_velocity[2],
+        e.drift_m,
+        walk.span_s()
+    );
     println!("against the policy issue's bands: {:?}", l04_train::benchmark::Bands::default().misses(&e));
     assert!(!walk.fell, "{command:?}: fell\n{}", walk.logs);
     for k in (0..3).filter(|&k| command[k] != 0.0) {
@@ -1144,7 +1246,11 @@ fn the_committed_policy_steps_in_place_on_a_zero_command_and_survives_a_push() {
     let push = format!("pushes:=[{{time_s: 21.7, duration_s: 0.1, force_n: [0.0, {PUSH_N}, 0.0]}}]");
     let walk = walk_with_the_committed_policy("walk-in-place", [0.0; 3], 1.0, 24.0, &["-p", &push]);
     assert!(!walk.fell, "fell stepping in place or after the {PUSH_N} N push\n{}", walk.logs);
-    let in_place = Walk { odom: walk.odom.iter().filter(|o| o.header.stamp.as_secs_f64() <= walk.odom[0].header.stamp.as_secs_f64() + 20.0).cloned().collect(), fell: false, logs: String::new() };
+    let in_place = Walk {
+        odom: walk.odom.iter().filter(|o| o.header.stamp.as_secs_f64() <= walk.odom[0].header.stamp.as_secs_f64() + 20.0).cloned().collect(),
+        fell: false,
+        logs: String::new(),
+    };
     let drift = in_place.drift_m();
     let heights: Vec<f64> = walk.odom.iter().map(|o| o.pose.pose.position.z).collect();
     let lowest = heights.iter().copied().fold(f64::INFINITY, f64::min);
@@ -1192,7 +1298,20 @@ impl Steered {
         let gait_sub = probe.subscribe::<GaitState>("gait/state");
         let odom_sub = probe.subscribe::<Odometry>("sim/odom");
         let cmd_pub = probe.shell.publisher::<Twist>("cmd_vel", l04_ros::qos::default()).unwrap();
-        let mut steered = Self { suite, probe, modes_sub, gait_sub, odom_sub, cmd_pub, modes: Vec::new(), gait: None, odom: None, twist: Twist::default(), last_sent: std::time::Instant::now(), killed: "" };
+        let mut steered = Self {
+            suite,
+            probe,
+            modes_sub,
+            gait_sub,
+            odom_sub,
+            cmd_pub,
+            modes: Vec::new(),
+            gait: None,
+            odom: None,
+            twist: Twist::default(),
+            last_sent: std::time::Instant::now(),
+            killed: "",
+        };
         steered.steer(command);
         steered
     }
@@ -1254,7 +1373,10 @@ impl Steered {
     fn assert_never_fell(&self) {
         let first_walk = self.modes.iter().position(|m| m.mode == ControlMode::WALK).expect("walked");
         // A fall is a fault (tilt, or the watchdogs): pd damps.
-        let bad: Vec<_> = self.modes[first_walk..].iter().filter(|m| ![ControlMode::WALK, ControlMode::STOPPING, ControlMode::STAND, ControlMode::CATCH].contains(&m.mode)).collect();
+        let bad: Vec<_> = self.modes[first_walk..]
+            .iter()
+            .filter(|m| ![ControlMode::WALK, ControlMode::STOPPING, ControlMode::STAND, ControlMode::CATCH].contains(&m.mode))
+            .collect();
         assert!(bad.is_empty(), "{bad:?}\n{}", self.suite.logs());
     }
 }
@@ -1266,10 +1388,14 @@ fn assert_stops_at_every_phase(test: &str, command: [f64; 3]) {
     let mut s = Steered::new(test, command);
     let mut phases = Vec::new();
     for bin in 0..8 {
-        s.until("walking", Duration::from_secs(60), |m, g| m.last().is_some_and(|m| m.mode == ControlMode::WALK) && g.is_some_and(|g| g.mode == GaitState::STEPPING));
+        s.until("walking", Duration::from_secs(60), |m, g| {
+            m.last().is_some_and(|m| m.mode == ControlMode::WALK) && g.is_some_and(|g| g.mode == GaitState::STEPPING)
+        });
         let walking_since = s.now_s();
         let in_bin = |g: &GaitState| (g.phase * 8.0).floor() as usize == bin;
-        s.until("a walk of 2.5 s, at the phase bin", Duration::from_secs(60), |_, g| g.is_some_and(|g| g.header.stamp.as_secs_f64() - walking_since >= 2.5 && in_bin(g)));
+        s.until("a walk of 2.5 s, at the phase bin", Duration::from_secs(60), |_, g| {
+            g.is_some_and(|g| g.header.stamp.as_secs_f64() - walking_since >= 2.5 && in_bin(g))
+        });
         phases.push(s.gait.as_ref().unwrap().phase);
         let r = s.probe.trigger("l04/stand", Duration::from_secs(5)).expect("/l04/stand answered");
         assert!(r.success && r.message == "mode: stopping", "{r:?}");
@@ -1310,7 +1436,9 @@ fn a_push_while_standing_is_caught_by_a_step_and_it_stands_again() {
     const PUSH_AT_S: f64 = 8.0;
     let push = format!("pushes:=[{{time_s: {PUSH_AT_S}, duration_s: 0.1, force_n: [60.0, 0.0, 0.0]}}]");
     let mut s = Steered::with_fake_hw("catch-standing", [0.0; 3], &["-p", &push]);
-    s.until("walking", Duration::from_secs(60), |m, g| m.last().is_some_and(|m| m.mode == ControlMode::WALK) && g.is_some_and(|g| g.mode == GaitState::STEPPING));
+    s.until("walking", Duration::from_secs(60), |m, g| {
+        m.last().is_some_and(|m| m.mode == ControlMode::WALK) && g.is_some_and(|g| g.mode == GaitState::STEPPING)
+    });
     s.hold("stepping in place", 1.0, Duration::from_secs(60));
     let r = s.probe.trigger("l04/stand", Duration::from_secs(5)).expect("/l04/stand answered");
     assert!(r.success, "{r:?}");
@@ -1339,7 +1467,9 @@ fn a_push_while_standing_is_caught_by_a_step_and_it_stands_again() {
 fn the_committed_policy_survives_a_start_to_full_speed_and_a_reversal() {
     let _serial = serial();
     let mut s = Steered::new("steer-changes", [0.0; 3]);
-    s.until("walking", Duration::from_secs(60), |m, g| m.last().is_some_and(|m| m.mode == ControlMode::WALK) && g.is_some_and(|g| g.mode == GaitState::STEPPING));
+    s.until("walking", Duration::from_secs(60), |m, g| {
+        m.last().is_some_and(|m| m.mode == ControlMode::WALK) && g.is_some_and(|g| g.mode == GaitState::STEPPING)
+    });
     s.hold("stepping in place", 3.0, Duration::from_secs(120));
     let (x0, y0, heading) = s.pose();
     s.steer([0.5, 0.0, 0.0]);
@@ -1366,7 +1496,9 @@ fn the_committed_policy_survives_a_start_to_full_speed_and_a_reversal() {
 /// docs/status.md.)
 fn assert_policy_loss_stands(name: &str, command: [f64; 3]) {
     let mut s = Steered::new(name, command);
-    s.until("walking 3 s", Duration::from_secs(60), |m, g| m.last().is_some_and(|m| m.mode == ControlMode::WALK) && g.is_some_and(|g| g.mode == GaitState::STEPPING && g.header.stamp.as_secs_f64() > 4.0));
+    s.until("walking 3 s", Duration::from_secs(60), |m, g| {
+        m.last().is_some_and(|m| m.mode == ControlMode::WALK) && g.is_some_and(|g| g.mode == GaitState::STEPPING && g.header.stamp.as_secs_f64() > 4.0)
+    });
     s.probe.drain_diagnostics();
     let before = s.probe.diag.get("gait: loop").and_then(|g| g.get("standby_max_difference_m")).cloned().unwrap_or_default();
     s.suite.kill("policy");
@@ -1383,7 +1515,10 @@ fn assert_policy_loss_stands(name: &str, command: [f64; 3]) {
     let gait = s.probe.diag.get("gait: loop").unwrap_or_else(|| panic!("no diagnostics from gait: {:?}", s.probe.diag.keys()));
     let by_standby: u64 = gait.get("policy_actions_by_standby").and_then(|v| v.parse().ok()).unwrap_or_else(|| panic!("{gait:?}"));
     assert!(by_standby >= 1, "the standby answered no step after the kill: {gait:?}");
-    println!("policy killed ({name}): {} → stand, no fall; {by_standby} steps answered by gait's standby (before the kill it differed from the policy by {before} m)", after[0].1);
+    println!(
+        "policy killed ({name}): {} → stand, no fall; {by_standby} steps answered by gait's standby (before the kill it differed from the policy by {before} m)",
+        after[0].1
+    );
 }
 
 #[test]
@@ -1402,7 +1537,9 @@ fn losing_the_policy_walking_forward_the_standby_stops_the_gait_and_it_stands_an
 fn malformed_cdr_on_the_control_topics_is_counted_per_topic_and_changes_nothing() {
     let _serial = serial();
     let mut s = Steered::new("malformed-cdr", [0.0; 3]);
-    s.until("walking 2 s", Duration::from_secs(60), |m, g| m.last().is_some_and(|m| m.mode == ControlMode::WALK) && g.is_some_and(|g| g.header.stamp.as_secs_f64() > 3.0));
+    s.until("walking 2 s", Duration::from_secs(60), |m, g| {
+        m.last().is_some_and(|m| m.mode == ControlMode::WALK) && g.is_some_and(|g| g.header.stamp.as_secs_f64() > 3.0)
+    });
     // A raw writer on four control topics: a valid encapsulation header, then 3 bytes no
     // message of these types fits in.
     let raw = l04_ros::raw::RawEndpoints::new(&s.probe.shell).unwrap();

@@ -295,29 +295,17 @@ impl Registry {
         Ok(TypeDescription { type_description: top, referenced_type_descriptions: referenced.into_values().collect() })
     }
 
-    fn collect(
-        &self,
-        td: &IndividualTypeDescription,
-        referenced: &mut BTreeMap<String, IndividualTypeDescription>,
-        path: &mut Vec<String>,
-    ) -> Result<()> {
+    fn collect(&self, td: &IndividualTypeDescription, referenced: &mut BTreeMap<String, IndividualTypeDescription>, path: &mut Vec<String>) -> Result<()> {
         for field in &td.fields {
             let nested = &field.field_type.nested_type_name;
             if nested.is_empty() || referenced.contains_key(nested) {
                 continue;
             }
             if path.contains(nested) {
-                return Err(TypeHashError::Recursive {
-                    type_name: path[0].clone(),
-                    path: format!("{} -> {nested}", path.join(" -> ")),
-                });
+                return Err(TypeHashError::Recursive { type_name: path[0].clone(), path: format!("{} -> {nested}", path.join(" -> ")) });
             }
             let sub = self.individual(nested).map_err(|e| match e {
-                TypeHashError::NotFound(_) => TypeHashError::UnknownType {
-                    type_name: td.type_name.clone(),
-                    field: field.name.clone(),
-                    nested: nested.clone(),
-                },
+                TypeHashError::NotFound(_) => TypeHashError::UnknownType { type_name: td.type_name.clone(), field: field.name.clone(), nested: nested.clone() },
                 other => other,
             })?;
             path.push(nested.clone());
@@ -332,15 +320,7 @@ impl Registry {
 const SERVICE_PARTS: [&str; 3] = ["_Request", "_Response", "_Event"];
 
 fn nested_field(name: &str, nested: String, offset: u8, capacity: u64) -> Field {
-    Field {
-        name: name.to_owned(),
-        field_type: FieldType {
-            type_id: field_type::NESTED_TYPE + offset,
-            capacity,
-            string_capacity: 0,
-            nested_type_name: nested,
-        },
-    }
+    Field { name: name.to_owned(), field_type: FieldType { type_id: field_type::NESTED_TYPE + offset, capacity, string_capacity: 0, nested_type_name: nested } }
 }
 
 fn bad_name(name: &str, reason: &'static str) -> TypeHashError {
@@ -357,8 +337,7 @@ struct TypeName<'a> {
 impl<'a> TypeName<'a> {
     fn parse(full: &'a str) -> Result<Self> {
         let mut parts = full.split('/');
-        let (Some(package), Some(kind), Some(name), None) = (parts.next(), parts.next(), parts.next(), parts.next())
-        else {
+        let (Some(package), Some(kind), Some(name), None) = (parts.next(), parts.next(), parts.next(), parts.next()) else {
             return Err(bad_name(full, "not three `/`-separated parts"));
         };
         if !is_lower_identifier(package) {
@@ -421,12 +400,7 @@ fn split_service<'t>(type_name: &str, text: &'t str) -> Result<(&'t str, &'t str
 fn parse_fields(type_name: &str, package: &str, text: &str, first_line: usize) -> Result<Vec<Field>> {
     let mut fields: Vec<Field> = Vec::new();
     for (index, raw) in text.lines().enumerate() {
-        let err = |reason| TypeHashError::Parse {
-            type_name: type_name.to_owned(),
-            line: first_line + index,
-            text: raw.trim().to_owned(),
-            reason,
-        };
+        let err = |reason| TypeHashError::Parse { type_name: type_name.to_owned(), line: first_line + index, text: raw.trim().to_owned(), reason };
         let line = raw.split_once('#').map_or(raw, |(code, _comment)| code).trim();
         if line.is_empty() {
             continue;

@@ -2,9 +2,7 @@
 //! order, same types (serde's view of the struct, traced, against the parsed definition).
 
 use ::l04_msgs::l04_msgs as suite;
-use ::l04_msgs::{
-    RosMessage, builtin_interfaces, diagnostic_msgs, geometry_msgs, nav_msgs, rosgraph_msgs, sensor_msgs, std_msgs, std_srvs,
-};
+use ::l04_msgs::{RosMessage, builtin_interfaces, diagnostic_msgs, geometry_msgs, nav_msgs, rosgraph_msgs, sensor_msgs, std_msgs, std_srvs};
 use serde_reflection::{ContainerFormat, Format, Tracer, TracerConfig};
 
 /// One field of a `.msg`: name and type text (constants and comments skipped).
@@ -56,9 +54,7 @@ fn check<T: RosMessage>(rust_name: &str) {
     let mut tracer = Tracer::new(TracerConfig::default());
     tracer.trace_simple_type::<T>().unwrap_or_else(|e| panic!("{rust_name}: {e}"));
     let registry = tracer.registry().unwrap();
-    let Some(ContainerFormat::Struct(fields)) = registry.get(rust_name) else {
-        panic!("{rust_name} is not a struct in {registry:?}")
-    };
+    let Some(ContainerFormat::Struct(fields)) = registry.get(rust_name) else { panic!("{rust_name} is not a struct in {registry:?}") };
     let mut expected = parse_fields(T::DEFINITION);
     if expected.is_empty() {
         // ROS 2 puts a one-byte placeholder into empty messages on the wire.

@@ -18,8 +18,8 @@
 use ::l04_msgs::l04_msgs as suite;
 use ::l04_msgs::type_description::{Registry, TypeHashError, field_type};
 use ::l04_msgs::{
-    MESSAGE_DEFINITIONS, RosMessage, SERVICE_DEFINITIONS, builtin_interfaces, diagnostic_msgs, geometry_msgs,
-    nav_msgs, rosgraph_msgs, sensor_msgs, std_msgs, std_srvs,
+    MESSAGE_DEFINITIONS, RosMessage, SERVICE_DEFINITIONS, builtin_interfaces, diagnostic_msgs, geometry_msgs, nav_msgs, rosgraph_msgs, sensor_msgs, std_msgs,
+    std_srvs,
 };
 
 const KNOWN: &[(&str, &str)] = &[
@@ -187,14 +187,8 @@ fn every_field_form_hashes_as_rosbags_does() {
     let mut registry = Registry::builtin();
     registry.insert_msg("l04_test/msg/Everything", EVERYTHING).unwrap();
     registry.insert_msg("l04_test/msg/Empty", "# nothing but a comment\n").unwrap();
-    assert_eq!(
-        registry.type_hash("l04_test/msg/Everything").unwrap(),
-        "RIHS01_c078116a5dcecaa38e81737c1dca7ff4215daf8904cd9579d4c660e1976dc0dc"
-    );
-    assert_eq!(
-        registry.type_hash("l04_test/msg/Empty").unwrap(),
-        "RIHS01_32bec32eec86d8da675c46f533b3690f5f4640957f73ac9b289f798a4687f04f"
-    );
+    assert_eq!(registry.type_hash("l04_test/msg/Everything").unwrap(), "RIHS01_c078116a5dcecaa38e81737c1dca7ff4215daf8904cd9579d4c660e1976dc0dc");
+    assert_eq!(registry.type_hash("l04_test/msg/Empty").unwrap(), "RIHS01_32bec32eec86d8da675c46f533b3690f5f4640957f73ac9b289f798a4687f04f");
     let d = registry.describe("l04_test/msg/Everything").unwrap();
     let field = |name: &str| {
         let f = d.type_description.fields.iter().find(|f| f.name == name).unwrap();
@@ -231,12 +225,8 @@ fn service_types_are_named_and_built_as_rosidl_does() {
     let request = registry.describe("std_srvs/srv/Trigger_Request").unwrap();
     assert_eq!(request.type_description.fields[0].name, "structure_needs_at_least_one_member");
     let service = registry.describe("std_srvs/srv/Trigger").unwrap();
-    let fields: Vec<(&str, u8, &str)> = service
-        .type_description
-        .fields
-        .iter()
-        .map(|f| (f.name.as_str(), f.field_type.type_id, f.field_type.nested_type_name.as_str()))
-        .collect();
+    let fields: Vec<(&str, u8, &str)> =
+        service.type_description.fields.iter().map(|f| (f.name.as_str(), f.field_type.type_id, f.field_type.nested_type_name.as_str())).collect();
     assert_eq!(
         fields,
         [
@@ -259,27 +249,14 @@ fn service_types_are_named_and_built_as_rosidl_does() {
 fn bad_definitions_are_errors_naming_type_and_line() {
     let registry = Registry::builtin();
     let err = registry.describe_text("l04_test/msg/Bad", "uint8 ok\n\nfloat65 x\n").unwrap_err();
-    assert!(
-        matches!(&err, TypeHashError::Parse { type_name, line: 3, text, .. } if type_name == "l04_test/msg/Bad" && text == "float65 x"),
-        "{err:?}"
-    );
-    assert_eq!(
-        err.to_string(),
-        "l04_test/msg/Bad, line 3: unknown type (neither a primitive nor `Name` / `package/Name`): `float65 x`"
-    );
+    assert!(matches!(&err, TypeHashError::Parse { type_name, line: 3, text, .. } if type_name == "l04_test/msg/Bad" && text == "float65 x"), "{err:?}");
+    assert_eq!(err.to_string(), "l04_test/msg/Bad, line 3: unknown type (neither a primitive nor `Name` / `package/Name`): `float65 x`");
     for text in ["int32[0] a\n", "int32[x] a\n", "int32[3 a\n", "uint8\n", "uint8 Bad\n", "uint8 a\nuint8 a\n", "uint8[2] A=1\n", "uint8<=3 a\n"] {
         assert!(matches!(registry.describe_text("l04_test/msg/Bad", text), Err(TypeHashError::Parse { line: 1 | 2, .. })), "{text:?}");
     }
 
     let err = registry.describe_text("l04_test/msg/Bad", "std_msgs/Header h\nMissing m\n").unwrap_err();
-    assert_eq!(
-        err,
-        TypeHashError::UnknownType {
-            type_name: "l04_test/msg/Bad".into(),
-            field: "m".into(),
-            nested: "l04_test/msg/Missing".into()
-        }
-    );
+    assert_eq!(err, TypeHashError::UnknownType { type_name: "l04_test/msg/Bad".into(), field: "m".into(), nested: "l04_test/msg/Missing".into() });
 
     // A nested definition that does not parse is reported as itself.
     let mut broken = Registry::builtin();

@@ -24,10 +24,8 @@ pub const DELIMITER: &str = "===================================================
 const MAX_DEPTH: usize = 50;
 
 /// The field types rosbag2's dependency scan treats as primitive.
-const PRIMITIVES: [&str; 14] = [
-    "bool", "byte", "char", "float32", "float64", "int8", "uint8", "int16", "uint16", "int32", "uint32", "int64",
-    "uint64", "string",
-];
+const PRIMITIVES: [&str; 14] =
+    ["bool", "byte", "char", "float32", "float64", "int8", "uint8", "int16", "uint16", "int32", "uint32", "int64", "uint64", "string"];
 
 /// A schema as stored in the MCAP file.
 #[derive(Clone, Debug, PartialEq, Eq)]
@@ -85,20 +83,12 @@ impl TypeCatalog {
         Ok(MessageDefinition { encoding: ROS2MSG.to_owned(), text })
     }
 
-    fn full_text(
-        &self,
-        type_name: &str,
-        root: &str,
-        seen: &mut HashSet<String>,
-        depth: usize,
-    ) -> Result<String, DefinitionError> {
+    fn full_text(&self, type_name: &str, root: &str, seen: &mut HashSet<String>, depth: usize) -> Result<String, DefinitionError> {
         if depth == 0 {
             return Err(DefinitionError::TooDeep(root.to_owned()));
         }
-        let text = self
-            .registry
-            .msg_text(type_name)
-            .ok_or_else(|| DefinitionError::NotFound { type_name: type_name.to_owned(), needed_by: root.to_owned() })?;
+        let text =
+            self.registry.msg_text(type_name).ok_or_else(|| DefinitionError::NotFound { type_name: type_name.to_owned(), needed_by: root.to_owned() })?;
         let (package, _) = split_type_name(type_name)?;
         let mut out = text.to_string();
         for dep in dependencies(text, package) {
@@ -171,15 +161,7 @@ mod tests {
         let def = catalog.definition("sensor_msgs/msg/Imu").unwrap();
         let headers: Vec<&str> = def.text.lines().filter(|l| l.starts_with("MSG: ")).collect();
         // Sorted at each level, depth first: Quaternion, Vector3, Header, then Header's Time.
-        assert_eq!(
-            headers,
-            [
-                "MSG: geometry_msgs/Quaternion",
-                "MSG: geometry_msgs/Vector3",
-                "MSG: std_msgs/Header",
-                "MSG: builtin_interfaces/Time"
-            ]
-        );
+        assert_eq!(headers, ["MSG: geometry_msgs/Quaternion", "MSG: geometry_msgs/Vector3", "MSG: std_msgs/Header", "MSG: builtin_interfaces/Time"]);
         assert!(def.text.starts_with(catalog.text("sensor_msgs/msg/Imu").unwrap()));
         assert!(matches!(catalog.definition("sensor_msgs/Imu"), Err(DefinitionError::BadTypeName(_))));
         assert!(matches!(catalog.definition("foo_msgs/msg/Bar"), Err(DefinitionError::NotFound { .. })));

@@ -157,11 +157,8 @@ impl BagMetadata {
             })
             .collect();
         // rosbag2 encodes an empty unordered_map as a null node.
-        let custom_data = if self.custom_data.is_empty() {
-            Node::Null
-        } else {
-            Node::Map(self.custom_data.iter().map(|(k, v)| (k.clone(), Node::str(v))).collect())
-        };
+        let custom_data =
+            if self.custom_data.is_empty() { Node::Null } else { Node::Map(self.custom_data.iter().map(|(k, v)| (k.clone(), Node::str(v))).collect()) };
         Node::map([
             ("version", Node::Uint(u64::from(self.version))),
             ("storage_identifier", Node::str(&self.storage_identifier)),
@@ -282,8 +279,7 @@ impl RawMetadata {
             .into_iter()
             .map(|t| {
                 let m = t.topic_metadata;
-                let offered_qos_profiles =
-                    qos::profiles_from_value(&m.offered_qos_profiles).map_err(|e| format!("topic {}: {e}", m.name))?;
+                let offered_qos_profiles = qos::profiles_from_value(&m.offered_qos_profiles).map_err(|e| format!("topic {}: {e}", m.name))?;
                 Ok(TopicInformation {
                     topic: TopicMetadata {
                         name: m.name,
@@ -356,12 +352,7 @@ mod tests {
             message_count: 2,
         });
         md.relative_file_paths.push("bag_0.mcap".into());
-        md.files.push(FileInformation {
-            path: "bag_0.mcap".into(),
-            starting_time_ns: md.starting_time_ns,
-            duration_ns: 5,
-            message_count: 2,
-        });
+        md.files.push(FileInformation { path: "bag_0.mcap".into(), starting_time_ns: md.starting_time_ns, duration_ns: 5, message_count: 2 });
         md
     }
 

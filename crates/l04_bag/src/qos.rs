@@ -112,12 +112,8 @@ impl QosDuration {
     }
 
     fn from_value(value: Option<&Value>, what: &str) -> Result<Self, String> {
-        let field = |key: &str| {
-            value
-                .and_then(|v| v.get(key))
-                .and_then(Value::as_u64)
-                .ok_or_else(|| format!("{what}.{key} missing or not an unsigned integer"))
-        };
+        let field =
+            |key: &str| value.and_then(|v| v.get(key)).and_then(Value::as_u64).ok_or_else(|| format!("{what}.{key} missing or not an unsigned integer"));
         Ok(Self { sec: field("sec")?, nsec: field("nsec")? })
     }
 }
@@ -188,10 +184,7 @@ impl QosProfile {
 
     fn from_value(value: &Value) -> Result<Self, String> {
         let depth = value.get("depth").and_then(Value::as_u64).ok_or("depth missing or not an unsigned integer")?;
-        let avoid = value
-            .get("avoid_ros_namespace_conventions")
-            .and_then(Value::as_bool)
-            .ok_or("avoid_ros_namespace_conventions missing or not a bool")?;
+        let avoid = value.get("avoid_ros_namespace_conventions").and_then(Value::as_bool).ok_or("avoid_ros_namespace_conventions missing or not a bool")?;
         Ok(Self {
             history: History::from_value(value.get("history"))?,
             depth,
@@ -200,10 +193,7 @@ impl QosProfile {
             deadline: QosDuration::from_value(value.get("deadline"), "deadline")?,
             lifespan: QosDuration::from_value(value.get("lifespan"), "lifespan")?,
             liveliness: Liveliness::from_value(value.get("liveliness"))?,
-            liveliness_lease_duration: QosDuration::from_value(
-                value.get("liveliness_lease_duration"),
-                "liveliness_lease_duration",
-            )?,
+            liveliness_lease_duration: QosDuration::from_value(value.get("liveliness_lease_duration"), "liveliness_lease_duration")?,
             avoid_ros_namespace_conventions: avoid,
         })
     }

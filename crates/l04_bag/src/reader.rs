@@ -116,8 +116,7 @@ impl BagReader {
         self.files
             .iter()
             .map(|f| {
-                let compressions: BTreeSet<String> =
-                    f.summary.chunk_indexes.iter().map(|c| c.compression.clone()).collect();
+                let compressions: BTreeSet<String> = f.summary.chunk_indexes.iter().map(|c| c.compression.clone()).collect();
                 FileSummary {
                     path: f.path.clone(),
                     size_bytes: f.size,
@@ -131,9 +130,11 @@ impl BagReader {
 
     /// The schema stored for a message type (`pkg/msg/Name`), from the first file that has it.
     pub fn definition(&self, type_name: &str) -> Option<MessageDefinition> {
-        self.files.iter().flat_map(|f| f.summary.schemas.values()).find(|s| s.name == type_name).map(|s| {
-            MessageDefinition { encoding: s.encoding.clone(), text: String::from_utf8_lossy(&s.data).into_owned() }
-        })
+        self.files
+            .iter()
+            .flat_map(|f| f.summary.schemas.values())
+            .find(|s| s.name == type_name)
+            .map(|s| MessageDefinition { encoding: s.encoding.clone(), text: String::from_utf8_lossy(&s.data).into_owned() })
     }
 
     /// Every message, in log-time order across all files (file order for equal times).
@@ -171,15 +172,7 @@ impl BagReader {
                 })
                 .collect();
             let file = File::open(&f.path).at(&f.path)?;
-            cursors.push(Cursor {
-                path: f.path.clone(),
-                file,
-                reader,
-                channels,
-                buf: Vec::new(),
-                peeked: None,
-                done: false,
-            });
+            cursors.push(Cursor { path: f.path.clone(), file, reader, channels, buf: Vec::new(), peeked: None, done: false });
         }
         Ok(Messages { cursors, failed: false })
     }
@@ -202,9 +195,11 @@ impl Cursor {
                 None => return Ok(None),
                 Some(Err(e)) => return Err(BagError::Mcap { path: self.path.clone(), source: e }),
                 Some(Ok(IndexedReadEvent::Message { header, data })) => {
-                    let topic = self.channels.get(&header.channel_id).cloned().ok_or_else(|| {
-                        BagError::UnknownChannel { path: self.path.clone(), channel_id: header.channel_id }
-                    })?;
+                    let topic = self
+                        .channels
+                        .get(&header.channel_id)
+                        .cloned()
+                        .ok_or_else(|| BagError::UnknownChannel { path: self.path.clone(), channel_id: header.channel_id })?;
                     return Ok(Some(BagMessage {
                         topic,
                         log_time: header.log_time,
@@ -249,11 +244,7 @@ impl Iterator for Messages {
                 }
             }
         }
-        let next = self
-            .cursors
-            .iter_mut()
-            .filter(|c| c.peeked.is_some())
-            .min_by_key(|c| c.peeked.as_ref().map(|m| m.log_time))?;
+        let next = self.cursors.iter_mut().filter(|c| c.peeked.is_some()).min_by_key(|c| c.peeked.as_ref().map(|m| m.log_time))?;
         next.peeked.take().map(Ok)
     }
 }

@@ -77,12 +77,9 @@ pub fn repair(dir: impl AsRef<Path>) -> Result<RepairReport> {
         let outcome = match &scan {
             Scanned::Skipped(reason) => RepairOutcome::Skipped { reason: reason.clone() },
             Scanned::Intact(s) => RepairOutcome::Intact { messages: s.count },
-            Scanned::Rewrite(s, r) => RepairOutcome::Rewritten {
-                messages: s.count,
-                chunks_dropped: r.chunks_dropped,
-                bytes_discarded: r.bytes_discarded,
-                stopped: r.stopped.clone(),
-            },
+            Scanned::Rewrite(s, r) => {
+                RepairOutcome::Rewritten { messages: s.count, chunks_dropped: r.chunks_dropped, bytes_discarded: r.bytes_discarded, stopped: r.stopped.clone() }
+            }
         };
         tracing::info!(file = %path.display(), ?outcome, "repair: file checked");
         reports.push(FileRepair { path, outcome });
@@ -266,26 +263,19 @@ impl Scanner {
             Record::Schema { header, data } => {
                 let tmp = self.tmp.clone();
                 self.type_names.insert(header.id, header.name.clone());
-                let result =
-                    self.out(compression)?.add_schema_with_id(header.id, &header.name, &header.encoding, &data);
+                let result = self.out(compression)?.add_schema_with_id(header.id, &header.name, &header.encoding, &data);
                 self.soft(result, "schema", &tmp)?;
             }
             Record::Channel(ch) => {
                 let tmp = self.tmp.clone();
                 let out = self.out(compression)?;
-                let result =
-                    out.add_channel_with_id(ch.id, ch.schema_id, &ch.topic, &ch.message_encoding, &ch.metadata);
+                let result = out.add_channel_with_id(ch.id, ch.schema_id, &ch.topic, &ch.message_encoding, &ch.metadata);
                 if !self.soft(result, "channel", &tmp)? {
                     return Ok(());
                 }
                 let schema = self.schema_of(ch.schema_id);
-                let channel = mcap::Channel {
-                    id: ch.id,
-                    topic: ch.topic.clone(),
-                    schema,
-                    message_encoding: ch.message_encoding.clone(),
-                    metadata: ch.metadata.clone(),
-                };
+                let channel =
+                    mcap::Channel { id: ch.id, topic: ch.topic.clone(), schema, message_encoding: ch.message_encoding.clone(), metadata: ch.metadata.clone() };
                 self.content.channels.insert(ch.id, storage::topic_from_channel(&self.path, &channel));
             }
             Record::Message { header, data } => self.message(&header, &data, compression)?,
@@ -323,11 +313,7 @@ impl Scanner {
     fn soft(&self, result: mcap::McapResult<u16>, what: &str, tmp: &Path) -> Result<bool> {
         match result {
             Ok(_) => Ok(true),
-            Err(
-                e @ (mcap::McapError::UnknownSchema(..)
-                | mcap::McapError::ConflictingSchemas(_)
-                | mcap::McapError::ConflictingChannels(_)),
-            ) => {
+            Err(e @ (mcap::McapError::UnknownSchema(..) | mcap::McapError::ConflictingSchemas(_) | mcap::McapError::ConflictingChannels(_))) => {
                 tracing::warn!(file = %self.path.display(), error = %e, "repair: {what} record skipped");
                 Ok(false)
             }
@@ -337,14 +323,9 @@ impl Scanner {
 
     fn schema_of(&self, schema_id: u16) -> Option<std::sync::Arc<mcap::Schema<'static>>> {
         // Only the schema's name matters here (the topic's type); the output keeps the data.
-        self.type_names.get(&schema_id).map(|name| {
-            std::sync::Arc::new(mcap::Schema {
-                id: schema_id,
-                name: name.clone(),
-                encoding: String::new(),
-                data: Vec::new().into(),
-            })
-        })
+        self.type_names
+            .get(&schema_id)
+            .map(|name| std::sync::Arc::new(mcap::Schema { id: schema_id, name: name.clone(), encoding: String::new(), data: Vec::new().into() }))
     }
 
     fn message(&mut self, header: &MessageHeader, data: &[u8], compression: Compression) -> Result<()> {
@@ -400,11 +381,8 @@ fn chunk_records(body: &[u8], uncompressed_size: usize) -> mcap::McapResult<Vec<
     record.extend_from_slice(&(body.len() as u64).to_le_bytes());
     record.extend_from_slice(body);
     let limit = uncompressed_size.min(crate::MAX_CHUNK_BYTES).max(body.len());
-    let options = LinearReaderOptions::default()
-        .with_skip_start_magic(true)
-        .with_skip_end_magic(true)
-        .with_validate_chunk_crcs(true)
-        .with_record_length_limit(limit);
+    let options =
+        LinearReaderOptions::default().with_skip_start_magic(true).with_skip_end_magic(true).with_validate_chunk_crcs(true).with_record_length_limit(limit);
     let mut reader = LinearReader::new_with_options(options);
     let (mut input, mut records) = (record.as_slice(), Vec::new());
     while let Some(event) = reader.next_event() {
@@ -440,10 +418,8 @@ fn scan_and_rewrite(path: &Path) -> Result<(FileContent, Rewrite)> {
     };
     // No record can be longer than the file: a garbled length at the tail is refused, not
     // allocated.
-    let options = LinearReaderOptions::default()
-        .with_skip_end_magic(true)
-        .with_emit_chunks(true)
-        .with_record_length_limit(usize::try_from(len).unwrap_or(usize::MAX));
+    let options =
+        LinearReaderOptions::default().with_skip_end_magic(true).with_emit_chunks(true).with_record_length_limit(usize::try_from(len).unwrap_or(usize::MAX));
     let mut reader = LinearReader::new_with_options(options);
     let mut pos = (mcap::MAGIC.len() as u64).min(len);
     let stopped = loop {
@@ -474,14 +450,7 @@ fn scan_and_rewrite(path: &Path) -> Result<(FileContent, Rewrite)> {
     }
     scanner.out(Compression::None)?;
     let Scanner { tmp, out, content, chunks_dropped, .. } = scanner;
-    let rewrite = Rewrite {
-        path: path.to_owned(),
-        tmp,
-        writer: out.expect("created above"),
-        chunks_dropped,
-        bytes_discarded: len - pos,
-        stopped,
-    };
+    let rewrite = Rewrite { path: path.to_owned(), tmp, writer: out.expect("created above"), chunks_dropped, bytes_discarded: len - pos, stopped };
     Ok((content, rewrite))
 }
 
@@ -494,14 +463,13 @@ fn bag_metadata(scans: &[Scanned], old: Option<&BagMetadata>) -> BagMetadata {
             Scanned::Skipped(_) => None,
         })
         .collect();
-    let recorded = contents.iter().rev().filter_map(|c| c.rosbag2.as_deref()).find_map(|text| {
-        BagMetadata::from_yaml(text).map_err(|e| tracing::warn!(error = %e, "repair: unreadable rosbag2 record")).ok()
-    });
+    let recorded = contents
+        .iter()
+        .rev()
+        .filter_map(|c| c.rosbag2.as_deref())
+        .find_map(|text| BagMetadata::from_yaml(text).map_err(|e| tracing::warn!(error = %e, "repair: unreadable rosbag2 record")).ok());
     let source = recorded.as_ref().or(old);
-    let mut md = BagMetadata::empty(
-        source.map_or("", |s| s.ros_distro.as_str()),
-        source.map(|s| s.custom_data.clone()).unwrap_or_default(),
-    );
+    let mut md = BagMetadata::empty(source.map_or("", |s| s.ros_distro.as_str()), source.map(|s| s.custom_data.clone()).unwrap_or_default());
     if let Some(source) = source {
         md.compression_format = source.compression_format.clone();
         md.compression_mode = source.compression_mode.clone();

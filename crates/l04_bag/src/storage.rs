@@ -118,8 +118,7 @@ pub(crate) fn topic_from_channel(path: &Path, channel: &mcap::Channel) -> TopicM
         }
         None => Vec::new(),
     };
-    let serialization_format =
-        if channel.message_encoding.is_empty() { CDR.to_owned() } else { channel.message_encoding.clone() };
+    let serialization_format = if channel.message_encoding.is_empty() { CDR.to_owned() } else { channel.message_encoding.clone() };
     TopicMetadata {
         name: channel.topic.clone(),
         type_name: channel.schema.as_ref().map(|s| s.name.clone()).unwrap_or_default(),

@@ -258,9 +258,7 @@ impl BagWriter {
             .file_name()
             .and_then(|n| n.to_str())
             .filter(|n| !n.is_empty())
-            .ok_or_else(|| {
-                BagError::InvalidOptions(format!("{}: the bag directory needs a UTF-8 name", dir.display()))
-            })?
+            .ok_or_else(|| BagError::InvalidOptions(format!("{}: the bag directory needs a UTF-8 name", dir.display())))?
             .to_owned();
         if dir.exists() {
             return Err(BagError::AlreadyExists(dir));
@@ -297,12 +295,7 @@ impl BagWriter {
     }
 
     /// Adds a topic by type name (`pkg/msg/Name`), its definition and hash taken from the catalog.
-    pub fn add_topic_of_type(
-        &mut self,
-        name: &str,
-        type_name: &str,
-        offered_qos_profiles: &[QosProfile],
-    ) -> Result<TopicId> {
+    pub fn add_topic_of_type(&mut self, name: &str, type_name: &str, offered_qos_profiles: &[QosProfile]) -> Result<TopicId> {
         let topic_err = |source| BagError::Definition { topic: name.to_owned(), source };
         let definition = self.catalog.definition(type_name).map_err(topic_err)?;
         let type_description_hash = self.catalog.type_hash(type_name).map_err(topic_err)?;
@@ -318,11 +311,7 @@ impl BagWriter {
 
     /// Adds a topic whose type the catalog does not know (e.g. forwarded from another bag):
     /// the caller supplies the schema and the hash.
-    pub fn add_topic_with_definition(
-        &mut self,
-        metadata: TopicMetadata,
-        definition: MessageDefinition,
-    ) -> Result<TopicId> {
+    pub fn add_topic_with_definition(&mut self, metadata: TopicMetadata, definition: MessageDefinition) -> Result<TopicId> {
         self.check_usable()?;
         let invalid = |reason: &str| BagError::InvalidTopic { topic: metadata.name.clone(), reason: reason.to_owned() };
         if !metadata.name.starts_with('/') {
@@ -378,12 +367,7 @@ impl BagWriter {
         }
         let t = &mut self.topics[topic.0];
         let file = self.file.as_mut().ok_or_else(|| BagError::Failed("no open file".into()))?;
-        let header = MessageHeader {
-            channel_id: t.channel_id,
-            sequence: meta.sequence,
-            log_time: meta.log_time,
-            publish_time: meta.publish_time,
-        };
+        let header = MessageHeader { channel_id: t.channel_id, sequence: meta.sequence, log_time: meta.log_time, publish_time: meta.publish_time };
         let result = file.writer.write_to_known_channel(&header, data).at(&file.path);
         self.record_failure(result)?;
 
@@ -439,11 +423,7 @@ impl BagWriter {
             md.starting_time_ns = start;
             md.duration_ns = self.bag_end - start;
         }
-        md.topics = self
-            .topics
-            .iter()
-            .map(|t| TopicInformation { topic: t.metadata.clone(), message_count: t.message_count })
-            .collect();
+        md.topics = self.topics.iter().map(|t| TopicInformation { topic: t.metadata.clone(), message_count: t.message_count }).collect();
         md
     }
 
@@ -530,17 +510,7 @@ impl BagWriter {
             // placeholder lengths in the middle of the data.
             .disable_seeking(true);
         let writer = self.record_failure(mcap::Writer::with_options(sink, options).at(&path))?;
-        self.file = Some(OpenFile {
-            writer,
-            position,
-            path: path.clone(),
-            name,
-            schema_ids: HashMap::new(),
-            pending: 0,
-            start: None,
-            end: 0,
-            count: 0,
-        });
+        self.file = Some(OpenFile { writer, position, path: path.clone(), name, schema_ids: HashMap::new(), pending: 0, start: None, end: 0, count: 0 });
         let record = rosbag2_record(&self.metadata());
         let file = self.file.as_mut().expect("just set");
         let result = file.writer.write_metadata(&record).and_then(|()| file.writer.flush()).at(&path);
@@ -594,19 +564,14 @@ fn register_topic(file: &mut OpenFile, topic: &mut WriterTopic) -> Result<()> {
     };
     let qos_yaml = qos::profiles_to_yaml(&md.offered_qos_profiles);
     file.pending += qos_yaml.len() as u64 + md.name.len() as u64 + 128;
-    let channel_metadata =
-        BTreeMap::from([(QOS_KEY.to_owned(), qos_yaml), (TYPE_HASH_KEY.to_owned(), md.type_description_hash.clone())]);
-    topic.channel_id =
-        file.writer.add_channel(schema_id, &md.name, &md.serialization_format, &channel_metadata).at(&file.path)?;
+    let channel_metadata = BTreeMap::from([(QOS_KEY.to_owned(), qos_yaml), (TYPE_HASH_KEY.to_owned(), md.type_description_hash.clone())]);
+    topic.channel_id = file.writer.add_channel(schema_id, &md.name, &md.serialization_format, &channel_metadata).at(&file.path)?;
     Ok(())
 }
 
 /// The `rosbag2` metadata record of `md`.
 pub(crate) fn rosbag2_record(md: &BagMetadata) -> mcap::records::Metadata {
-    mcap::records::Metadata {
-        name: ROSBAG2_RECORD.to_owned(),
-        metadata: BTreeMap::from([(SERIALIZED_METADATA_KEY.to_owned(), md.to_serialized())]),
-    }
+    mcap::records::Metadata { name: ROSBAG2_RECORD.to_owned(), metadata: BTreeMap::from([(SERIALIZED_METADATA_KEY.to_owned(), md.to_serialized())]) }
 }
 
 pub(crate) fn file_information(name: &str, start: Option<u64>, end: u64, count: u64) -> FileInformation {

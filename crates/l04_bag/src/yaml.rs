@@ -161,16 +161,14 @@ mod tests {
             Node::map([
                 ("version", Node::Uint(9)),
                 ("empty", Node::str("")),
-                (
-                    "list",
-                    Node::Seq(vec![Node::map([("a", Node::map([("b", Node::Uint(1))])), ("c", Node::Bool(false))])]),
-                ),
+                ("list", Node::Seq(vec![Node::map([("a", Node::map([("b", Node::Uint(1))])), ("c", Node::Bool(false))])])),
                 ("none", Node::Seq(vec![])),
                 ("nothing", Node::Null),
                 ("files", Node::Seq(vec![Node::str("bag_0.mcap")])),
             ]),
         )]);
-        let expected = "info:\n  version: 9\n  empty: \"\"\n  list:\n    - a:\n        b: 1\n      c: false\n  none: []\n  nothing: ~\n  files:\n    - bag_0.mcap";
+        let expected =
+            "info:\n  version: 9\n  empty: \"\"\n  list:\n    - a:\n        b: 1\n      c: false\n  none: []\n  nothing: ~\n  files:\n    - bag_0.mcap";
         assert_eq!(dump(&doc), expected);
     }
 

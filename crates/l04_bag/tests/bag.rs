@@ -23,8 +23,7 @@ fn write_suite_bag(dir: &std::path::Path, options: WriterOptions, n: u64) -> Bag
     let mut bag = BagWriter::create(dir, options).unwrap();
     let joints = bag.add_topic::<JointState>("/joint_states", &[QosProfile::default()]).unwrap();
     let imu_topic = bag.add_topic::<Imu>("/imu/data", &[QosProfile::default().best_effort()]).unwrap();
-    let gait =
-        bag.add_topic::<GaitState>("/gait/state", &[QosProfile::default().transient_local().keep_last(1)]).unwrap();
+    let gait = bag.add_topic::<GaitState>("/gait/state", &[QosProfile::default().transient_local().keep_last(1)]).unwrap();
     for i in 0..n {
         let t = T0 + i * PERIOD_NS;
         bag.write_message(joints, t, &joint_state(i)).unwrap();
@@ -43,15 +42,10 @@ fn check_suite_bag(dir: &std::path::Path, n: u64) {
     assert_eq!(md.message_count, 2 * n + gait_count);
     assert_eq!(md.starting_time_ns, T0);
     assert_eq!(md.duration_ns, (n - 1) * PERIOD_NS + 1000);
-    let counts: Vec<(&str, &str, u64)> =
-        md.topics.iter().map(|t| (t.topic.name.as_str(), t.topic.type_name.as_str(), t.message_count)).collect();
+    let counts: Vec<(&str, &str, u64)> = md.topics.iter().map(|t| (t.topic.name.as_str(), t.topic.type_name.as_str(), t.message_count)).collect();
     assert_eq!(
         counts,
-        [
-            ("/joint_states", "sensor_msgs/msg/JointState", n),
-            ("/imu/data", "sensor_msgs/msg/Imu", n),
-            ("/gait/state", "l04_msgs/msg/GaitState", gait_count)
-        ]
+        [("/joint_states", "sensor_msgs/msg/JointState", n), ("/imu/data", "sensor_msgs/msg/Imu", n), ("/gait/state", "l04_msgs/msg/GaitState", gait_count)]
     );
     assert_eq!(md.topic("/joint_states").unwrap().topic.type_description_hash, JOINT_STATE_HASH);
     assert_eq!(md.topic("/imu/data").unwrap().topic.type_description_hash, Imu::type_hash().unwrap());
@@ -144,11 +138,8 @@ fn round_trip_every_compression() {
 fn mcap_layout_is_the_ros2_profile() {
     let tmp = tempfile::tempdir().unwrap();
     let dir = tmp.path().join("layout");
-    let options = WriterOptions {
-        compression: Compression::Zstd,
-        custom_data: BTreeMap::from([("run".to_owned(), "walk 3".to_owned())]),
-        ..WriterOptions::default()
-    };
+    let options =
+        WriterOptions { compression: Compression::Zstd, custom_data: BTreeMap::from([("run".to_owned(), "walk 3".to_owned())]), ..WriterOptions::default() };
     let md = write_suite_bag(&dir, options, 100);
     let path = dir.join("layout_0.mcap");
 
@@ -172,15 +163,9 @@ fn mcap_layout_is_the_ros2_profile() {
     assert_eq!(keys, ["offered_qos_profiles", "topic_type_hash"]);
     assert_eq!(joints.metadata["topic_type_hash"], JOINT_STATE_HASH);
     assert_eq!(joints.metadata["offered_qos_profiles"], qos::profiles_to_yaml(&[QosProfile::default()]));
-    assert!(
-        joints.metadata["offered_qos_profiles"]
-            .starts_with("- history: unknown\n  depth: 0\n  reliability: reliable\n")
-    );
+    assert!(joints.metadata["offered_qos_profiles"].starts_with("- history: unknown\n  depth: 0\n  reliability: reliable\n"));
     let gait = channels[2];
-    assert_eq!(
-        qos::profiles_from_yaml(&gait.metadata["offered_qos_profiles"]).unwrap(),
-        [QosProfile::default().transient_local().keep_last(1)]
-    );
+    assert_eq!(qos::profiles_from_yaml(&gait.metadata["offered_qos_profiles"]).unwrap(), [QosProfile::default().transient_local().keep_last(1)]);
 
     let stats = summary.stats.as_ref().unwrap();
     assert_eq!(stats.message_count, md.message_count);
@@ -202,10 +187,7 @@ fn mcap_layout_is_the_ros2_profile() {
     assert_eq!(first.custom_data["run"], "walk 3");
     let last = BagMetadata::from_yaml(&rosbag2[1]["serialized_metadata"]).unwrap();
     assert_eq!(last, md);
-    assert!(
-        rosbag2[1]["serialized_metadata"]
-            .starts_with("version: 9\nstorage_identifier: mcap\nduration:\n  nanoseconds: ")
-    );
+    assert!(rosbag2[1]["serialized_metadata"].starts_with("version: 9\nstorage_identifier: mcap\nduration:\n  nanoseconds: "));
     assert_eq!(summary.metadata_indexes.iter().filter(|m| m.name == "rosbag2").count(), 2);
 
     // metadata.yaml has rosbag2's layout and no trailing newline (yaml-cpp's).
@@ -235,12 +217,7 @@ fn split_by_size_names_files_like_rosbag2() {
         assert_eq!(f.path, dir.join(&names[i]));
         // Split before the message that finds the file at the limit: at most one chunk over.
         if i + 1 < files {
-            assert!(
-                f.size_bytes >= 100 * 1024 && f.size_bytes < 100 * 1024 + 24 * 1024,
-                "{}: {}",
-                names[i],
-                f.size_bytes
-            );
+            assert!(f.size_bytes >= 100 * 1024 && f.size_bytes < 100 * 1024 + 24 * 1024, "{}: {}", names[i], f.size_bytes);
         }
         assert_eq!(f.message_count, md.files[i].message_count);
         // Every file carries every topic (rosbag2 re-registers them on a split).
@@ -268,11 +245,7 @@ fn split_by_duration() {
 
     // A time window across files, one topic.
     let reader = BagReader::open(&dir).unwrap();
-    let filter = MessageFilter {
-        topics: Some(vec!["/joint_states".into()]),
-        start_ns: Some(T0 + 900 * PERIOD_NS),
-        end_ns: Some(T0 + 1100 * PERIOD_NS),
-    };
+    let filter = MessageFilter { topics: Some(vec!["/joint_states".into()]), start_ns: Some(T0 + 900 * PERIOD_NS), end_ns: Some(T0 + 1100 * PERIOD_NS) };
     let picked: Vec<u64> = reader.messages_with(&filter).unwrap().map(|m| m.unwrap().log_time).collect();
     assert_eq!(picked, (900..1100).map(|i| T0 + i * PERIOD_NS).collect::<Vec<_>>());
 }
@@ -293,10 +266,7 @@ fn explicit_header_fields_and_raw_cdr() {
     let yaml = std::fs::read_to_string(dir.join(METADATA_FILE)).unwrap();
     assert!(yaml.contains("        offered_qos_profiles: []\n"));
     let msgs: Vec<_> = BagReader::open(&dir).unwrap().messages().unwrap().map(Result::unwrap).collect();
-    assert_eq!(
-        msgs.iter().map(|m| (m.log_time, m.publish_time, m.sequence)).collect::<Vec<_>>(),
-        [(T0 + 20, T0 + 5, 41), (T0 + 50, T0 + 10, 42)]
-    );
+    assert_eq!(msgs.iter().map(|m| (m.log_time, m.publish_time, m.sequence)).collect::<Vec<_>>(), [(T0 + 20, T0 + 5, 41), (T0 + 50, T0 + 10, 42)]);
     assert_eq!(msgs[0].data, data);
 }
 

@@ -101,14 +101,8 @@ fn check_recovered(dir: &Path, rec: &Recording, expected: u64, compression: Comp
         assert_eq!(names, ["/joint_states", "/gait/state"]);
         let joint_topic = &md.topic("/joint_states").unwrap().topic;
         assert_eq!(joint_topic.type_name, "sensor_msgs/msg/JointState");
-        assert_eq!(
-            joint_topic.type_description_hash,
-            "RIHS01_a13ee3a330e346c9d87b5aa18d24e11690752bd33a0350f11c5882bc9179260e"
-        );
-        assert_eq!(
-            md.topic("/gait/state").unwrap().topic.offered_qos_profiles,
-            [QosProfile::default().transient_local()]
-        );
+        assert_eq!(joint_topic.type_description_hash, "RIHS01_a13ee3a330e346c9d87b5aa18d24e11690752bd33a0350f11c5882bc9179260e");
+        assert_eq!(md.topic("/gait/state").unwrap().topic.offered_qos_profiles, [QosProfile::default().transient_local()]);
         assert_eq!(md.topic("/joint_states").unwrap().message_count, joints);
         assert_eq!(reader.files()[0].compressions, [compression.as_str().to_owned()]);
     }
@@ -150,9 +144,7 @@ fn truncated_file_keeps_every_complete_chunk() {
             assert!(BagReader::open(&dir).is_err(), "no metadata.yaml before the repair");
             let report = repair(&dir).unwrap();
             assert_eq!(report.files.len(), 1);
-            let RepairOutcome::Rewritten { messages, chunks_dropped, bytes_discarded, stopped } =
-                &report.files[0].outcome
-            else {
+            let RepairOutcome::Rewritten { messages, chunks_dropped, bytes_discarded, stopped } = &report.files[0].outcome else {
                 panic!("{name}: {:?}", report.files[0].outcome)
             };
             assert_eq!((*messages, *chunks_dropped), (expected, 0), "{name} cut at {cut}: {stopped}");
@@ -182,10 +174,7 @@ fn damaged_chunk_is_dropped_and_the_rest_kept() {
     let dir = cut_bag(tmp.path(), "damaged", &bytes);
     let report = repair(&dir).unwrap();
     let total = rec.flushes.last().unwrap().1;
-    let RepairOutcome::Rewritten { messages, chunks_dropped, bytes_discarded, .. } = report.files[0].outcome.clone()
-    else {
-        panic!()
-    };
+    let RepairOutcome::Rewritten { messages, chunks_dropped, bytes_discarded, .. } = report.files[0].outcome.clone() else { panic!() };
     assert_eq!((messages, chunks_dropped, bytes_discarded), (total - (after - before), 1, 12));
     // Every kept message is intact (the reader decodes them all).
     let reader = BagReader::open(&dir).unwrap();

@@ -6,8 +6,7 @@ use std::hint::black_box;
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use l04_math::{
-    Feedforward, FeedforwardParams, FilterKind, FirstSwing, Interval, LegGeometry, LegLimits, LowPass, LowPassDesign,
-    SeededRng, Side, VirtualLegModel,
+    Feedforward, FeedforwardParams, FilterKind, FirstSwing, Interval, LegGeometry, LegLimits, LowPass, LowPassDesign, SeededRng, Side, VirtualLegModel,
 };
 
 fn model() -> VirtualLegModel {
@@ -49,7 +48,8 @@ fn benches(c: &mut Criterion) {
         double_support_fraction: 0.2,
         z_max_m: 0.835,
         z_min_m: 0.785,
-        sway_m: 0.02, sway_lead_fraction: 0.0,
+        sway_m: 0.02,
+        sway_lead_fraction: 0.0,
         x_m: 0.0,
         first_swing: FirstSwing::Left,
         apply_prior: true,

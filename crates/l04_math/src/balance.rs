@@ -77,7 +77,11 @@ impl StandBalance {
                 return Err(BalanceError { key, value, problem: "must be finite and not negative" });
             }
             if value > max {
-                return Err(BalanceError { key, value, problem: "is beyond what a stand needs (pitch/roll gain ≤ 20, rate gain ≤ 2 s, max_rad ≤ 0.5, min_rod_load_n ≤ 1e4)" });
+                return Err(BalanceError {
+                    key,
+                    value,
+                    problem: "is beyond what a stand needs (pitch/roll gain ≤ 20, rate gain ≤ 2 s, max_rad ≤ 0.5, min_rod_load_n ≤ 1e4)",
+                });
             }
         }
         Ok(())
@@ -143,7 +147,9 @@ impl CatchStep {
     pub const OFF: Self = Self { enabled: false, beyond_forward_m: 0.05, beyond_sideways_m: 0.12, stepping_s: 0.25 };
 
     pub fn validate(&self) -> Result<(), BalanceError> {
-        for (key, value, max) in [("beyond_forward_m", self.beyond_forward_m, 0.5), ("beyond_sideways_m", self.beyond_sideways_m, 0.5), ("stepping_s", self.stepping_s, 10.0)] {
+        for (key, value, max) in
+            [("beyond_forward_m", self.beyond_forward_m, 0.5), ("beyond_sideways_m", self.beyond_sideways_m, 0.5), ("stepping_s", self.stepping_s, 10.0)]
+        {
             if !(value.is_finite() && value > 0.0 && value <= max) {
                 return Err(BalanceError { key, value, problem: "must be finite, > 0 and at most 0.5 m (beyond_*) or 10 s (stepping_s)" });
             }

@@ -223,12 +223,7 @@ impl FeedforwardParams {
         let w = PerSide::from_fn(|side| self.swing_weight(side, phase));
         let sway = PerSide::from_fn(|side| self.sway_weight(side, phase));
         let lift = self.z_max_m - self.z_min_m;
-        FootPlacement {
-            x_m: PerSide::both(self.x_m),
-            y_m: self.sway_m * (sway.left - sway.right),
-            z_m: w.map(|w| self.z_max_m - lift * w),
-            yaw_rad: 0.0,
-        }
+        FootPlacement { x_m: PerSide::both(self.x_m), y_m: self.sway_m * (sway.left - sway.right), z_m: w.map(|w| self.z_max_m - lift * w), yaw_rad: 0.0 }
     }
 
     /// The command's stride: each foot's x offset (paper frame, forward positive) at `phase`

@@ -374,10 +374,7 @@ impl VirtualLegModel {
     /// Virtual-leg lengths that keep both rods in stroke with a flat foot at hip pitch θ.
     fn length_band(&self, pitch_rad: f64) -> Interval {
         let half_diff = 0.5 * self.geometry.rod_spacing_m * pitch_rad.tan().abs();
-        Interval::new(
-            self.limits.leg_length_m.min.max(self.limits.rod_m.min + half_diff),
-            self.limits.leg_length_m.max.min(self.limits.rod_m.max - half_diff),
-        )
+        Interval::new(self.limits.leg_length_m.min.max(self.limits.rod_m.min + half_diff), self.limits.leg_length_m.max.min(self.limits.rod_m.max - half_diff))
     }
 
     /// A random flat-foot pose strictly inside every limit (each bound shrunk by
@@ -490,9 +487,7 @@ impl VirtualLegModel {
         let (roll, body) = (self.limits.hip_roll_rad, Interval::symmetric(body_roll_max_rad.abs()));
         let length = self.length_band(0.0).mid();
         let widths = (0..steps * steps).filter_map(|k| self.ground_stance_width_m(at(roll, k / steps), at(body, k % steps), length));
-        widths.fold(None, |range: Option<Interval>, w| {
-            Some(range.map_or(Interval::new(w, w), |r| Interval::new(r.min.min(w), r.max.max(w))))
-        })
+        widths.fold(None, |range: Option<Interval>, w| Some(range.map_or(Interval::new(w, w), |r| Interval::new(r.min.min(w), r.max.max(w)))))
     }
 
     /// Inverse kinematics with a flat foot; see the module docs for the derivation.

@@ -45,15 +45,17 @@ pub use balance::{BalanceError, CatchStep, StandBalance, capture_point_m, sagitt
 pub use command::clamp_velocity_command;
 pub use feedforward::{Feedforward, FeedforwardError, FeedforwardParams, FeedforwardSample, FirstSwing, GaitMode, TurnLatch};
 pub use filter::{FilterError, FilterKind, LowPass, LowPassDesign};
+pub use hardware::{
+    ImuMount, ImuSample, MotorMap, MotorMapError, Readings, ReadingsMut, Setpoints, SetpointsMut, Transmission, roll_pitch, tilt_rad, unit_quaternion_wxyz,
+    world_yaw_rate_radps,
+};
 pub use hash::fnv1a64;
-pub use hardware::{ImuMount, ImuSample, MotorMap, MotorMapError, Readings, ReadingsMut, Setpoints, SetpointsMut, Transmission, roll_pitch, tilt_rad, unit_quaternion_wxyz, world_yaw_rate_radps};
 pub use kinematics::{
-    FootPlacement, GeometryError, IkClamps, IkError, IkSolution, LegGeometry, LegLimits, LegPose, LowerBodyJoints,
-    LowerJoint, VirtualLegModel,
+    FootPlacement, GeometryError, IkClamps, IkError, IkSolution, LegGeometry, LegLimits, LegPose, LowerBodyJoints, LowerJoint, VirtualLegModel,
 };
 pub use mirror::{MirrorError, SignedPermutation};
 pub use observation::{ACTION_SIZE, ObsTerm, ObservationBuilder, ObservationError, ObservationInputs, ObservationLayout, TermLayout};
-pub use pd::{JointPd, MAX_GAIN_SCALE, driver_effort, smooth_ramp, PdGains, PdLengthError, PdLimits, PdOutput, PdStats, TargetClamp, pd_effort};
+pub use pd::{JointPd, MAX_GAIN_SCALE, PdGains, PdLengthError, PdLimits, PdOutput, PdStats, TargetClamp, driver_effort, pd_effort, smooth_ramp};
 pub use range::Interval;
 pub use rng::{Corruption, SeededRng};
 pub use side::{PerSide, Side};

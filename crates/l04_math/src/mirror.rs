@@ -61,9 +61,7 @@ impl SignedPermutation {
     /// Mirrors every row of `rows` (row width = [`len`](Self::len)).
     pub fn apply_rows(&self, rows: &[f32]) -> Vec<f32> {
         let n = self.len();
-        rows.chunks_exact(n)
-            .flat_map(|row| self.source.iter().zip(&self.sign).map(move |(&s, &k)| (k as f32) * row[s]))
-            .collect()
+        rows.chunks_exact(n).flat_map(|row| self.source.iter().zip(&self.sign).map(move |(&s, &k)| (k as f32) * row[s])).collect()
     }
 
     pub fn apply(&self, x: &[f64]) -> Vec<f64> {

@@ -16,8 +16,7 @@ fn double_support_fraction_matches_its_parameter_within_one_sample() {
         let both_down = (0..n).filter(|&k| p.in_double_support(k as f64 / n as f64)).count();
         let expected = ds * n as f64;
         assert!((both_down as f64 - expected).abs() <= 1.0, "D={ds}: {both_down} of {n} samples, want {expected}");
-        let samples_with_feet_at_z_max =
-            (0..n).filter(|&k| p.placement_at(k as f64 / n as f64).z_m.to_array_pair() == [p.z_max_m; 2]).count();
+        let samples_with_feet_at_z_max = (0..n).filter(|&k| p.placement_at(k as f64 / n as f64).z_m.to_array_pair() == [p.z_max_m; 2]).count();
         // Plus the two lift-off instants, where the swinging foot is still at z_max.
         assert!((samples_with_feet_at_z_max as f64 - expected - 2.0).abs() <= 1.0);
     }
@@ -273,8 +272,7 @@ fn the_turn_moves_the_yaw_against_the_turn_in_single_support_and_back_in_double_
         assert!((at(0.5 - 1e-9) - 0.5 * delta).abs() < 1e-6);
     }
     let n = 6000;
-    let worst_jump =
-        (0..n).map(|k| (p.turn_at((k + 1) as f64 / n as f64 % 1.0, wz) - p.turn_at(k as f64 / n as f64, wz)).abs()).fold(0.0, f64::max);
+    let worst_jump = (0..n).map(|k| (p.turn_at((k + 1) as f64 / n as f64 % 1.0, wz) - p.turn_at(k as f64 / n as f64, wz)).abs()).fold(0.0, f64::max);
     assert!(worst_jump < 0.01 * delta, "continuous: {worst_jump}");
     for phase in [0.03, 0.2, 0.41, 0.66] {
         assert_eq!(p.turn_at(phase, -wz), -p.turn_at(phase, wz), "a right turn mirrors a left one");

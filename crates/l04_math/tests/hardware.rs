@@ -3,8 +3,8 @@
 
 use std::f64::consts::{FRAC_PI_2, PI};
 
-use l04_math::{ImuMount, ImuSample, MotorMap, MotorMapError, PdGains, PdLimits, SeededRng, Transmission, driver_effort, roll_pitch, smooth_ramp, tilt_rad};
 use l04_math::range::Interval;
+use l04_math::{ImuMount, ImuSample, MotorMap, MotorMapError, PdGains, PdLimits, SeededRng, Transmission, driver_effort, roll_pitch, smooth_ramp, tilt_rad};
 use nalgebra::{UnitQuaternion, Vector3};
 
 fn screw() -> Transmission {

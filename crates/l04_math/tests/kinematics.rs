@@ -78,11 +78,7 @@ fn longer_front_rod_is_toe_down() {
 fn unreachable_targets_are_clamped_flagged_and_inside_limits() {
     let m = model();
     let lim = *m.limits();
-    let stand = m.forward_placement(&LowerBodyJoints {
-        rod_front_m: PerSide::both(0.55),
-        rod_back_m: PerSide::both(0.55),
-        ..Default::default()
-    });
+    let stand = m.forward_placement(&LowerBodyJoints { rod_front_m: PerSide::both(0.55), rod_back_m: PerSide::both(0.55), ..Default::default() });
     let cases = [
         ("too deep", FootPlacement { z_m: PerSide::both(2.0), ..stand }),
         ("above the hips", FootPlacement { z_m: PerSide::both(-1.0), ..stand }),
@@ -112,11 +108,7 @@ fn unreachable_targets_are_clamped_flagged_and_inside_limits() {
 #[test]
 fn a_clamped_length_is_the_nearest_point_along_the_leg() {
     let m = model();
-    let mut target = m.forward_placement(&LowerBodyJoints {
-        rod_front_m: PerSide::both(0.55),
-        rod_back_m: PerSide::both(0.55),
-        ..Default::default()
-    });
+    let mut target = m.forward_placement(&LowerBodyJoints { rod_front_m: PerSide::both(0.55), rod_back_m: PerSide::both(0.55), ..Default::default() });
     target.z_m.left += 0.5; // 0.5 m deeper than a 0.55 m leg can reach
     let ik = m.inverse(&target).unwrap();
     assert!(ik.clamped.length.left && !ik.clamped.length.right);

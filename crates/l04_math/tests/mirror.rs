@@ -2,8 +2,8 @@
 mod common;
 
 use l04_math::{
-    ACTION_SIZE, FeedforwardParams, FootPlacement, LowerBodyJoints, ObsTerm, ObservationBuilder, ObservationInputs, ObservationLayout,
-    SeededRng, SignedPermutation, TermLayout,
+    ACTION_SIZE, FeedforwardParams, FootPlacement, LowerBodyJoints, ObsTerm, ObservationBuilder, ObservationInputs, ObservationLayout, SeededRng,
+    SignedPermutation, TermLayout,
 };
 
 fn close(a: &[f64], b: &[f64], tol: f64) -> bool {

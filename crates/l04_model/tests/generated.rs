@@ -8,10 +8,7 @@ fn the_committed_model_is_generated_from_params() {
     let params = l04_params::Params::load(&root.join("params")).unwrap_or_else(|e| panic!("{e}"));
     let generated = l04_model::generate_mjcf(&params.robot);
     let committed = std::fs::read_to_string(root.join("models/l04.xml")).unwrap();
-    assert!(
-        generated == committed,
-        "models/l04.xml differs from what params/ generates: run `cargo run -p l04 -- gen-model` and commit it"
-    );
+    assert!(generated == committed, "models/l04.xml differs from what params/ generates: run `cargo run -p l04 -- gen-model` and commit it");
 }
 
 #[test]

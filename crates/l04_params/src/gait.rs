@@ -59,11 +59,7 @@ impl Gait {
         if let Err(e) = params.feedforward.validate() {
             p.push(format!("feedforward.{}", feedforward_key(&e)), e.to_string());
         }
-        let filter = LowPassDesign {
-            kind: params.filter.kind,
-            cutoff_hz: params.filter.cutoff_hz,
-            sample_period_s: 1.0 / f64::from(r.hardware_hz.max(1)),
-        };
+        let filter = LowPassDesign { kind: params.filter.kind, cutoff_hz: params.filter.cutoff_hz, sample_period_s: 1.0 / f64::from(r.hardware_hz.max(1)) };
         if let Err(e) = filter.validate() {
             p.push("filter.cutoff_hz", e.to_string());
         }
@@ -88,10 +84,7 @@ impl Gait {
             p.require(
                 (depth - ff.z_max_m).abs() <= STANCE_TOLERANCE_M,
                 "feedforward.z_max_m",
-                format!(
-                    "{} differs from the default stance's {side:?} foot depth {depth:.4} m (robot.yaml) by more than {STANCE_TOLERANCE_M} m",
-                    ff.z_max_m
-                ),
+                format!("{} differs from the default stance's {side:?} foot depth {depth:.4} m (robot.yaml) by more than {STANCE_TOLERANCE_M} m", ff.z_max_m),
             );
         }
         if let Some(phase) = (0..CYCLE_SAMPLES).map(|k| k as f64 / CYCLE_SAMPLES as f64).find(|&phase| {

@@ -58,15 +58,9 @@ impl Hardware {
             p.require(rpy.is_finite(), format!("imu.mount_rpy_deg[{i}]"), "must be finite");
         }
         p.into_result(path)?;
-        let transmissions = params
-            .motors
-            .iter()
-            .map(|m| Transmission { sign: m.sign, gear: m.gear, zero_offset: m.zero_offset })
-            .collect();
-        let motor_map = MotorMap::new(joint_of_motor, transmissions, robot.joints().len()).map_err(|e| ParamsError::Invalid {
-            path: path.to_owned(),
-            problems: vec![crate::Problem::new("motors", describe(&e, &params, robot))],
-        })?;
+        let transmissions = params.motors.iter().map(|m| Transmission { sign: m.sign, gear: m.gear, zero_offset: m.zero_offset }).collect();
+        let motor_map = MotorMap::new(joint_of_motor, transmissions, robot.joints().len())
+            .map_err(|e| ParamsError::Invalid { path: path.to_owned(), problems: vec![crate::Problem::new("motors", describe(&e, &params, robot))] })?;
         let [r, pch, y] = params.imu.mount_rpy_deg.map(f64::to_radians);
         Ok(Self { imu_mount: ImuMount::from_rpy_rad(r, pch, y), motor_map, params })
     }

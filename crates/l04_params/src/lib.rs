@@ -25,8 +25,8 @@ pub use gait::{FilterSection, Gait, GaitParams, RatesSection};
 pub use hardware::{Hardware, HardwareParams, ImuParams, MotorParams};
 pub use node::{NodeParams, NodeParamsSource, read_checked_node_params, read_node_params};
 pub use policy::{ActionParams, CmdVelParams, PerElement, Policy, PolicyParams, TermParams};
-pub use zenoh::{RouterParams, SessionParams, ZENOH_FILE, ZenohParams};
 pub use robot::{BodyParams, Joint, JointKind, JointParams, Robot, RobotParams, SimulationParams, UpperBodyParams};
+pub use zenoh::{RouterParams, SessionParams, ZENOH_FILE, ZenohParams};
 
 /// The file names inside a params directory.
 pub const ROBOT_FILE: &str = "robot.yaml";
@@ -58,8 +58,7 @@ impl Params {
         let gait = Gait::from_params(read_ros_params::<GaitFile>(&gait_path)?.gait, &gait_path)?;
         gait.check_against(&robot, &gait_path)?;
         let hardware_path = dir.join(HARDWARE_FILE);
-        let hardware =
-            Hardware::from_params(read_ros_params::<HardwareFile>(&hardware_path)?.hardware, &robot, &hardware_path)?;
+        let hardware = Hardware::from_params(read_ros_params::<HardwareFile>(&hardware_path)?.hardware, &robot, &hardware_path)?;
         Ok(Self { robot, gait, hardware })
     }
 }

@@ -33,11 +33,8 @@ pub fn read_node_params<T: DeserializeOwned>(namespace: &str, name: &str, source
     let mut found = false;
     for file in &source.files {
         let text = std::fs::read_to_string(file).map_err(|source| ParamsError::Read { path: file.clone(), source })?;
-        let doc: Value = serde_yaml::from_str(&text).map_err(|e| ParamsError::Parse {
-            path: file.clone(),
-            key: "(top level)".into(),
-            message: e.to_string(),
-        })?;
+        let doc: Value =
+            serde_yaml::from_str(&text).map_err(|e| ParamsError::Parse { path: file.clone(), key: "(top level)".into(), message: e.to_string() })?;
         let Value::Mapping(top) = doc else {
             return Err(ParamsError::Parse { path: file.clone(), key: "(top level)".into(), message: "not a mapping of node names".into() });
         };
@@ -65,11 +62,8 @@ pub fn read_node_params<T: DeserializeOwned>(namespace: &str, name: &str, source
         });
     }
     for (key, value) in &source.overrides {
-        let parsed: Value = serde_yaml::from_str(value).map_err(|e| ParamsError::Parse {
-            path: PathBuf::from("-p override"),
-            key: key.clone(),
-            message: e.to_string(),
-        })?;
+        let parsed: Value =
+            serde_yaml::from_str(value).map_err(|e| ParamsError::Parse { path: PathBuf::from("-p override"), key: key.clone(), message: e.to_string() })?;
         set_dotted(&mut merged, key, parsed);
     }
     serde_path_to_error::deserialize(Value::Mapping(merged)).map_err(|err| ParamsError::Parse {
@@ -122,11 +116,7 @@ pub trait NodeParams: DeserializeOwned {
 pub fn read_checked_node_params<T: NodeParams>(namespace: &str, name: &str, source: &NodeParamsSource, params: &crate::Params) -> Result<T, ParamsError> {
     let node: T = read_node_params(namespace, name, source)?;
     let problems = node.problems(params);
-    if problems.is_empty() {
-        Ok(node)
-    } else {
-        Err(ParamsError::Invalid { path: source.files.first().cloned().unwrap_or_default(), problems })
-    }
+    if problems.is_empty() { Ok(node) } else { Err(ParamsError::Invalid { path: source.files.first().cloned().unwrap_or_default(), problems }) }
 }
 
 #[cfg(test)]

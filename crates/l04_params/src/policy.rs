@@ -99,7 +99,9 @@ impl Policy {
                         p.push(format!("observation[{i}].{what}"), format!("{} values for `{}`, which has {n}", xs.len(), t.term.name()));
                         vec![0.0; n]
                     }
-                    PerElement::Named(DefaultPose::Default) if n == default.len() && matches!(t.term, ObsTerm::FeedforwardJoints | ObsTerm::JointPositions) => default.to_vec(),
+                    PerElement::Named(DefaultPose::Default) if n == default.len() && matches!(t.term, ObsTerm::FeedforwardJoints | ObsTerm::JointPositions) => {
+                        default.to_vec()
+                    }
                     PerElement::Named(DefaultPose::Default) => {
                         p.push(format!("observation[{i}].{what}"), format!("`default` (the stance) applies to joint-position terms, not `{}`", t.term.name()));
                         vec![0.0; n]
@@ -127,10 +129,8 @@ impl Policy {
         p.non_negative("input_wait_s", params.input_wait_s);
         p.positive("late_after_s", params.late_after_s);
         p.into_result(path)?;
-        let observation = ObservationLayout::new(terms).map_err(|e| ParamsError::Invalid {
-            path: path.to_owned(),
-            problems: vec![crate::Problem::new("observation", e.to_string())],
-        })?;
+        let observation = ObservationLayout::new(terms)
+            .map_err(|e| ParamsError::Invalid { path: path.to_owned(), problems: vec![crate::Problem::new("observation", e.to_string())] })?;
         Ok(Self { params, observation })
     }
 

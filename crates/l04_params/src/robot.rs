@@ -3,10 +3,7 @@
 use std::collections::BTreeMap;
 use std::path::Path;
 
-use l04_math::{
-    GeometryError, Interval, JointPd, LegGeometry, LegLimits, LowerBodyJoints, LowerJoint, PdGains, PdLimits, TargetClamp,
-    VirtualLegModel,
-};
+use l04_math::{GeometryError, Interval, JointPd, LegGeometry, LegLimits, LowerBodyJoints, LowerJoint, PdGains, PdLimits, TargetClamp, VirtualLegModel};
 use serde::{Deserialize, Serialize};
 
 use crate::error::{ParamsError, Problems};
@@ -176,7 +173,11 @@ impl Robot {
             // A biped's hip and leg dimensions: metres at most (a typo's 1e3 is refused here).
             p.require(value <= 2.0, key, format!("{value} m is not a dimension of this robot (at most 2 m)"));
         }
-        for (key, v) in [("upper_body.neck_m", params.upper_body.neck_m), ("upper_body.head_offset_m", params.upper_body.head_offset_m), ("upper_body.shoulder_m", params.upper_body.shoulder_m)] {
+        for (key, v) in [
+            ("upper_body.neck_m", params.upper_body.neck_m),
+            ("upper_body.head_offset_m", params.upper_body.head_offset_m),
+            ("upper_body.shoulder_m", params.upper_body.shoulder_m),
+        ] {
             p.require(v.iter().all(|x| x.is_finite() && x.abs() <= 2.0), key, format!("{v:?}: each coordinate finite and within ±2 m"));
         }
         p.require(
@@ -191,10 +192,8 @@ impl Robot {
         validate_simulation(&params.simulation, &mut p);
         p.into_result(path)?;
 
-        let leg_model = build_leg_model(&params, &joints, &lower).map_err(|e| ParamsError::Invalid {
-            path: path.to_owned(),
-            problems: vec![crate::Problem::new(geometry_error_key(&e), e.to_string())],
-        })?;
+        let leg_model = build_leg_model(&params, &joints, &lower)
+            .map_err(|e| ParamsError::Invalid { path: path.to_owned(), problems: vec![crate::Problem::new(geometry_error_key(&e), e.to_string())] })?;
         let robot = Self { params, joints, lower, leg_model };
 
         let mut p = Problems::default();
@@ -312,11 +311,7 @@ fn validate_joints(params: &RobotParams, p: &mut Problems) -> Vec<Joint> {
         if let Some([l, r]) = &j.split_pair {
             p.require(l != r, key("split_pair"), "the two members must differ");
             for member in [l, r] {
-                p.require(
-                    !params.joints.contains_key(member),
-                    key("split_pair"),
-                    format!("member `{member}` collides with a canonical joint name"),
-                );
+                p.require(!params.joints.contains_key(member), key("split_pair"), format!("member `{member}` collides with a canonical joint name"));
             }
         }
         joints.push(Joint {
@@ -347,11 +342,7 @@ fn resolve_lower(params: &RobotParams, joints: &[Joint], p: &mut Problems) -> [u
     LowerJoint::ALL.map(|role| match joints.iter().find(|j| j.name == role.name()) {
         Some(joint) => {
             let want = if role.is_prismatic() { JointKind::Prismatic } else { JointKind::Revolute };
-            p.require(
-                joint.kind == want,
-                format!("joints.{}.type", role.name()),
-                format!("must be {want:?} for this role"),
-            );
+            p.require(joint.kind == want, format!("joints.{}.type", role.name()), format!("must be {want:?} for this role"));
             let is_pair = matches!(role, LowerJoint::HipYaw | LowerJoint::HipRoll);
             p.require(
                 joint.split_pair.is_some() == is_pair,
@@ -362,10 +353,7 @@ fn resolve_lower(params: &RobotParams, joints: &[Joint], p: &mut Problems) -> [u
         }
         None => {
             let listed = params.joints.contains_key(role.name());
-            p.push(
-                "joint_order",
-                format!("the lower-body joint `{}` is missing{}", role.name(), if listed { "" } else { " (and has no entry under joints)" }),
-            );
+            p.push("joint_order", format!("the lower-body joint `{}` is missing{}", role.name(), if listed { "" } else { " (and has no entry under joints)" }));
             0
         }
     })
@@ -412,13 +400,7 @@ fn build_leg_model(params: &RobotParams, joints: &[Joint], lower: &[usize; 8]) -
         .fold(Interval::new(f64::NEG_INFINITY, f64::INFINITY), |acc, &r| intersect(acc, at(r).position));
     let g = &params.geometry;
     VirtualLegModel::new(
-        LegGeometry {
-            com_to_o_m: g.com_to_o_m,
-            hip_a_m: g.hip_a_m,
-            hip_b_m: g.hip_b_m,
-            hip_c_m: g.hip_c_m,
-            rod_spacing_m: g.rod_spacing_m,
-        },
+        LegGeometry { com_to_o_m: g.com_to_o_m, hip_a_m: g.hip_a_m, hip_b_m: g.hip_b_m, hip_c_m: g.hip_c_m, rod_spacing_m: g.rod_spacing_m },
         LegLimits {
             hip_yaw_rad: at(LowerJoint::HipYaw).position,
             hip_roll_rad: at(LowerJoint::HipRoll).position,

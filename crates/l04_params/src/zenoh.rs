@@ -46,7 +46,11 @@ impl ZenohParams {
         let path = dir.join(ZENOH_FILE);
         let params = read_ros_params::<ZenohFile>(&path)?.zenoh;
         let mut problems = Vec::new();
-        let lists = [("zenoh.session.connect", &params.session.connect), ("zenoh.session.listen", &params.session.listen), ("zenoh.router.listen", &params.router.listen)];
+        let lists = [
+            ("zenoh.session.connect", &params.session.connect),
+            ("zenoh.session.listen", &params.session.listen),
+            ("zenoh.router.listen", &params.router.listen),
+        ];
         for (key, endpoints) in lists {
             for (i, endpoint) in endpoints.iter().enumerate() {
                 if let Err(problem) = check_endpoint(endpoint) {

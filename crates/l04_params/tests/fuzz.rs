@@ -32,9 +32,7 @@ fn corrupted_params_files_load_or_are_refused_naming_the_file_never_a_panic() {
             let kind = Corruption::ALL[rng.index(3)];
             rng.corrupt(&mut bad, kind, if kind == Corruption::Flips { 4 } else { 24 });
             std::fs::write(dir.join(file), bad).unwrap();
-            let outcome = catch_unwind(AssertUnwindSafe(|| {
-                l04_params::Params::load(&dir).and_then(|p| l04_params::load_policy(&dir, &p.robot).map(|_| ()))
-            }));
+            let outcome = catch_unwind(AssertUnwindSafe(|| l04_params::Params::load(&dir).and_then(|p| l04_params::load_policy(&dir, &p.robot).map(|_| ()))));
             match outcome {
                 Err(_) => failures.push(format!("{file} case {case}: the loader panicked")),
                 Ok(Ok(())) => loaded += 1,

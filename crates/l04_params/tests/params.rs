@@ -37,7 +37,13 @@ fn the_shipped_params_load() {
 
 #[test]
 fn a_typo_in_a_key_is_an_unknown_field() {
-    let (_d, err) = broken(ROBOT_FILE, |t| replace_once(t, "hip_pitch_l: {type: revolute, position_min: -0.70, position_max: 0.70, velocity_max: 10.0, effort_max: 90.0, kp:", "hip_pitch_l: {type: revolute, position_min: -0.70, position_max: 0.70, velocity_max: 10.0, effort_max: 90.0, kpp:"));
+    let (_d, err) = broken(ROBOT_FILE, |t| {
+        replace_once(
+            t,
+            "hip_pitch_l: {type: revolute, position_min: -0.70, position_max: 0.70, velocity_max: 10.0, effort_max: 90.0, kp:",
+            "hip_pitch_l: {type: revolute, position_min: -0.70, position_max: 0.70, velocity_max: 10.0, effort_max: 90.0, kpp:",
+        )
+    });
     let msg = err.to_string();
     assert!(msg.contains("robot.yaml") && msg.contains("robot.joints.hip_pitch_l") && msg.contains("kpp"), "{msg}");
 }

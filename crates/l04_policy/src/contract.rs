@@ -33,15 +33,8 @@ pub enum ContractStatus {
 }
 
 /// Keys compared first, in this order (the most telling difference is named first).
-const FIRST: &[&str] = &[
-    "l04.contract_version",
-    "l04.observation_size",
-    "l04.observation_terms",
-    "l04.joint_order",
-    "l04.action_size",
-    "l04.action_terms",
-    "l04.rates_hz",
-];
+const FIRST: &[&str] =
+    &["l04.contract_version", "l04.observation_size", "l04.observation_terms", "l04.joint_order", "l04.action_size", "l04.action_terms", "l04.rates_hz"];
 const LAST: &str = "l04.robot_params_hash";
 
 /// Keys added to the contract after models were exported without them, with the value every
@@ -63,8 +56,7 @@ pub fn check(model: &Mlp, expected: &BTreeMap<String, String>, observation_size:
     if model.output_size != action_size {
         return Err(ContractError::ActionSize { found: model.output_size, expected: action_size });
     }
-    let mut found: BTreeMap<&str, &str> =
-        model.metadata.iter().filter(|(k, _)| k.starts_with("l04.")).map(|(k, v)| (k.as_str(), v.as_str())).collect();
+    let mut found: BTreeMap<&str, &str> = model.metadata.iter().filter(|(k, _)| k.starts_with("l04.")).map(|(k, v)| (k.as_str(), v.as_str())).collect();
     if found.is_empty() {
         return Ok(ContractStatus::SizesOnly);
     }

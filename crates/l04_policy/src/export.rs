@@ -8,8 +8,8 @@ use std::collections::BTreeMap;
 use prost::Message;
 
 use crate::onnx::{
-    ATTRIBUTE_FLOAT, ATTRIBUTE_INT, AttributeProto, DATA_TYPE_FLOAT, Dimension, GraphProto, ModelProto, NodeProto, OperatorSetIdProto,
-    StringStringEntryProto, TensorProto, TensorShapeProto, TensorTypeProto, TypeProto, ValueInfoProto,
+    ATTRIBUTE_FLOAT, ATTRIBUTE_INT, AttributeProto, DATA_TYPE_FLOAT, Dimension, GraphProto, ModelProto, NodeProto, OperatorSetIdProto, StringStringEntryProto,
+    TensorProto, TensorShapeProto, TensorTypeProto, TypeProto, ValueInfoProto,
 };
 
 /// One dense layer, `y = W x + b`, `W` row-major `[outputs][inputs]` (PyTorch's layout).
@@ -188,9 +188,8 @@ mod tests {
         // The reference, in f64, straight from the layers.
         let mut h: Vec<f64> = x.iter().zip(mean.iter().zip(&std)).map(|(x, (m, s))| (x - f64::from(*m)) / f64::from(*s)).collect();
         for (k, l) in layers.iter().enumerate() {
-            let mut y: Vec<f64> = (0..l.outputs)
-                .map(|o| f64::from(l.bias[o]) + (0..l.inputs).map(|i| f64::from(l.weight[o * l.inputs + i]) * h[i]).sum::<f64>())
-                .collect();
+            let mut y: Vec<f64> =
+                (0..l.outputs).map(|o| f64::from(l.bias[o]) + (0..l.inputs).map(|i| f64::from(l.weight[o * l.inputs + i]) * h[i]).sum::<f64>()).collect();
             if k + 1 < layers.len() {
                 y.iter_mut().for_each(|v| *v = if *v > 0.0 { *v } else { v.exp() - 1.0 });
             }

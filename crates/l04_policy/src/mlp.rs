@@ -27,7 +27,9 @@ pub enum PolicyError {
     Arity { inputs: usize, outputs: usize },
     #[error("input/output `{name}` has shape {shape:?}; a policy takes [1, n], [batch, n] or [n] floats")]
     Shape { name: String, shape: Vec<String> },
-    #[error("node `{node}`: operator `{op}` is not supported (supported: Gemm, MatMul, Add, Sub, Mul, Div, Relu, Elu, Tanh, LeakyRelu, Sigmoid, Clip, Identity, Flatten, Constant)")]
+    #[error(
+        "node `{node}`: operator `{op}` is not supported (supported: Gemm, MatMul, Add, Sub, Mul, Div, Relu, Elu, Tanh, LeakyRelu, Sigmoid, Clip, Identity, Flatten, Constant)"
+    )]
     Unsupported { node: String, op: String },
     #[error("node `{node}` ({op}): {problem}")]
     Node { node: String, op: String, problem: String },
@@ -88,9 +90,17 @@ pub fn fast_exp(x: f32) -> f32 {
 #[derive(Clone, Debug)]
 enum Step {
     /// y = W x + b, W row-major (outputs × inputs).
-    Dense { w: Vec<f32>, b: Vec<f32>, inputs: usize, outputs: usize },
+    Dense {
+        w: Vec<f32>,
+        b: Vec<f32>,
+        inputs: usize,
+        outputs: usize,
+    },
     /// y = x · scale + shift, element-wise (broadcast constants).
-    Affine { scale: Vec<f32>, shift: Vec<f32> },
+    Affine {
+        scale: Vec<f32>,
+        shift: Vec<f32>,
+    },
     Act(Activation),
 }
 
@@ -124,15 +134,11 @@ pub(crate) fn tensor_values(t: &TensorProto) -> Result<Vec<f32>, PolicyError> {
     }
     let count: i64 = t.dims.iter().product();
     let values: Vec<f32> = match t.data_type {
-        onnx::DATA_TYPE_FLOAT if !t.raw_data.is_empty() => {
-            t.raw_data.chunks_exact(4).map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect()
-        }
+        onnx::DATA_TYPE_FLOAT if !t.raw_data.is_empty() => t.raw_data.chunks_exact(4).map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect(),
         onnx::DATA_TYPE_FLOAT => t.float_data.clone(),
-        onnx::DATA_TYPE_DOUBLE if !t.raw_data.is_empty() => t
-            .raw_data
-            .chunks_exact(8)
-            .map(|c| f64::from_le_bytes(c.try_into().expect("8 bytes")) as f32)
-            .collect(),
+        onnx::DATA_TYPE_DOUBLE if !t.raw_data.is_empty() => {
+            t.raw_data.chunks_exact(8).map(|c| f64::from_le_bytes(c.try_into().expect("8 bytes")) as f32).collect()
+        }
         onnx::DATA_TYPE_DOUBLE => t.double_data.iter().map(|&v| v as f32).collect(),
         onnx::DATA_TYPE_INT64 if !t.raw_data.is_empty() => {
             t.raw_data.chunks_exact(8).map(|c| i64::from_le_bytes(c.try_into().expect("8 bytes")) as f32).collect()
@@ -247,9 +253,7 @@ impl Mlp {
                 "LeakyRelu" => Step::Act(Activation::LeakyRelu(attr(node, "alpha").map_or(0.01, |a| a.f))),
                 "Sigmoid" => Step::Act(Activation::Sigmoid),
                 "Clip" => {
-                    let bound = |k: usize, a: &str, default: f32| {
-                        constant(k).map(|(_, v)| v[0]).or_else(|| attr(node, a).map(|a| a.f)).unwrap_or(default)
-                    };
+                    let bound = |k: usize, a: &str, default: f32| constant(k).map(|(_, v)| v[0]).or_else(|| attr(node, a).map(|a| a.f)).unwrap_or(default);
                     Step::Act(Activation::Clip(bound(1, "min", f32::NEG_INFINITY), bound(2, "max", f32::INFINITY)))
                 }
                 "Identity" | "Flatten" => {
@@ -418,7 +422,9 @@ fn fold(steps: Vec<Step>) -> Vec<Step> {
             (Step::Affine { scale, shift }, None) => {
                 pending = Some(match pending.take() {
                     None => (scale, shift),
-                    Some((s0, t0)) => (s0.iter().zip(&scale).map(|(a, b)| a * b).collect(), t0.iter().zip(&scale).zip(&shift).map(|((t, s), u)| t * s + u).collect()),
+                    Some((s0, t0)) => {
+                        (s0.iter().zip(&scale).map(|(a, b)| a * b).collect(), t0.iter().zip(&scale).zip(&shift).map(|((t, s), u)| t * s + u).collect())
+                    }
                 });
             }
             (Step::Dense { mut w, mut b, inputs, outputs }, None) if pending.is_some() => {

@@ -18,7 +18,11 @@ const TICKS: usize = 5000;
 
 fn case(fifo: bool) -> (LatencyHistogram, u64, bool) {
     std::thread::spawn(move || {
-        let params = if fifo { RealtimeParams { fifo_priority: 80, lock_memory: true, prefault_stack_kib: 256, ..Default::default() } } else { RealtimeParams::default() };
+        let params = if fifo {
+            RealtimeParams { fifo_priority: 80, lock_memory: true, prefault_stack_kib: 256, ..Default::default() }
+        } else {
+            RealtimeParams::default()
+        };
         let report = apply(&params);
         let granted = !fifo || report.fifo_priority.is_some();
         let mut hist = LatencyHistogram::new(20_000);

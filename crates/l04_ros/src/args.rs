@@ -73,11 +73,7 @@ impl RosArgs {
     /// same name, so a remap matches either spelling.
     pub fn remap<'a>(&'a self, name: &'a str) -> &'a str {
         let bare = name.trim_start_matches('/');
-        self.remaps
-            .iter()
-            .rev()
-            .find(|(from, _)| from.trim_start_matches('/') == bare)
-            .map_or(name, |(_, to)| to.as_str())
+        self.remaps.iter().rev().find(|(from, _)| from.trim_start_matches('/') == bare).map_or(name, |(_, to)| to.as_str())
     }
 }
 

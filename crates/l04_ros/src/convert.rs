@@ -11,11 +11,7 @@ pub fn imu_sample(msg: &Imu) -> Option<ImuSample> {
     let q = &msg.orientation;
     let orientation = l04_math::unit_quaternion_wxyz([q.w, q.x, q.y, q.z])?;
     let v = |v: &Vector3| NVector3::new(v.x, v.y, v.z);
-    let sample = ImuSample {
-        orientation,
-        angular_velocity_radps: v(&msg.angular_velocity),
-        linear_acceleration_mps2: v(&msg.linear_acceleration),
-    };
+    let sample = ImuSample { orientation, angular_velocity_radps: v(&msg.angular_velocity), linear_acceleration_mps2: v(&msg.linear_acceleration) };
     sample.is_finite().then_some(sample)
 }
 
@@ -37,11 +33,14 @@ mod tests {
     #[test]
     fn nan_or_non_unit_imu_is_refused() {
         let mut msg = Imu::default();
-        fill_imu(&mut msg, &ImuSample {
-            orientation: UnitQuaternion::from_euler_angles(0.1, 0.2, 0.3),
-            angular_velocity_radps: NVector3::new(1.0, 2.0, 3.0),
-            linear_acceleration_mps2: NVector3::new(0.0, 0.0, 9.81),
-        });
+        fill_imu(
+            &mut msg,
+            &ImuSample {
+                orientation: UnitQuaternion::from_euler_angles(0.1, 0.2, 0.3),
+                angular_velocity_radps: NVector3::new(1.0, 2.0, 3.0),
+                linear_acceleration_mps2: NVector3::new(0.0, 0.0, 9.81),
+            },
+        );
         let back = imu_sample(&msg).unwrap();
         assert!((back.angular_velocity_radps.y - 2.0).abs() < 1e-15);
         let mut nan = msg.clone();

@@ -12,9 +12,9 @@
 pub mod alloc;
 pub mod args;
 pub mod convert;
+pub mod middleware;
 pub mod node;
 pub mod offload;
-pub mod middleware;
 pub mod params;
 pub mod qos;
 pub mod raw;
@@ -25,12 +25,14 @@ pub mod stats;
 pub mod ticker;
 
 pub use args::{ArgsError, RosArgs};
-pub use node::{CommonArgs, NodeError, Setup, node_main, setup};
 pub use middleware::{Client, Context, EndpointErrors, Messages, Middleware, PublishError, Publisher, RequestId, Server, Subscription, TakeError};
+pub use node::{CommonArgs, NodeError, Setup, node_main, setup};
 pub use offload::{Offload, Outlet, Refill};
 pub use params::{Declared, ParamUpdates};
-pub use shell::{DiscoveryRange, Endpoints, NodeShell, QUIET_MIDDLEWARE, ShellError, init_logging, log_filter, open_context, open_context_in, open_dds_context_on};
 pub use realtime::{RealtimeParams, RealtimeReport};
+pub use shell::{
+    DiscoveryRange, Endpoints, NodeShell, QUIET_MIDDLEWARE, ShellError, init_logging, log_filter, open_context, open_context_in, open_dds_context_on,
+};
 pub use stats::{Diagnostics, LatencyHistogram, Level, LoopStats, LoopSummary};
 pub use ticker::Ticker;
 

@@ -83,9 +83,7 @@ pub fn zenoh_config(params_dir: &Path, router: bool) -> Result<zenoh::Config, Sh
     config.insert_json5("scouting/multicast/enabled", "false").map_err(bad("scouting/multicast/enabled".into()))?;
     if let Ok(overrides) = std::env::var("ZENOH_CONFIG_OVERRIDE") {
         for item in overrides.split(';').map(str::trim).filter(|s| !s.is_empty()) {
-            let (key, value) = item
-                .split_once('=')
-                .ok_or_else(|| ShellError::Zenoh(format!("ZENOH_CONFIG_OVERRIDE: `{item}` is not key=value")))?;
+            let (key, value) = item.split_once('=').ok_or_else(|| ShellError::Zenoh(format!("ZENOH_CONFIG_OVERRIDE: `{item}` is not key=value")))?;
             config.insert_json5(key.trim(), value.trim()).map_err(bad(format!("ZENOH_CONFIG_OVERRIDE {key}")))?;
         }
     }

@@ -205,7 +205,13 @@ impl<M: RosMessage + Refill + Clone + Default + Send + 'static> Outlet<M> {
         }
         let pump = TopicPump { publisher, ready: ready_rx, free: free_tx };
         offload.shared.pumps.lock().unwrap_or_else(|e| e.into_inner()).push(Box::new(pump));
-        Self(OutletInner::Offloaded(OffloadedTopic { ready: ready_tx, free: free_rx, worker: offload.thread(), shared: offload.shared.clone(), waits: AtomicU64::new(0) }))
+        Self(OutletInner::Offloaded(OffloadedTopic {
+            ready: ready_tx,
+            free: free_rx,
+            worker: offload.thread(),
+            shared: offload.shared.clone(),
+            waits: AtomicU64::new(0),
+        }))
     }
 
     /// [`direct`](Self::direct), or [`offloaded`](Self::offloaded) with `offload`.

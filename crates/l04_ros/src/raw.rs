@@ -334,9 +334,7 @@ impl RawEndpoints {
     /// The raw endpoints of `shell`'s node, on its middleware.
     pub fn new(shell: &NodeShell) -> Result<Self, ShellError> {
         match shell.backend() {
-            Backend::Dds { context, .. } => {
-                Self::dds(context).map_err(|e| ShellError::Dds { context: "raw endpoints".into(), message: e.to_string() })
-            }
+            Backend::Dds { context, .. } => Self::dds(context).map_err(|e| ShellError::Dds { context: "raw endpoints".into(), message: e.to_string() }),
             Backend::Zenoh(node) => Ok(Self { inner: Endpoints::Zenoh(Arc::clone(node)) }),
         }
     }
@@ -365,10 +363,7 @@ impl RawEndpoints {
         let dds_name = dds_topic_name(name)?;
         let dds_type = MessageTypeName::new(pkg, ty).dds_msg_type();
         let (context, _, _) = self.dds_parts()?;
-        context
-            .domain_participant()
-            .create_topic(dds_name, dds_type, &QosPolicies::from(qos), TopicKind::NoKey)
-            .map_err(dds(format!("topic {name}")))
+        context.domain_participant().create_topic(dds_name, dds_type, &QosPolicies::from(qos), TopicKind::NoKey).map_err(dds(format!("topic {name}")))
     }
 
     /// Subscribes `name` (absolute) of type `pkg/msg/Name` with `qos`.
@@ -396,9 +391,8 @@ impl RawEndpoints {
         }
         let topic = self.topic(name, type_name, qos)?;
         let (_, _, publisher) = self.dds_parts()?;
-        let writer = publisher
-            .create_datawriter_no_key::<RawCdr, RawAdapter>(&topic, Some(QosPolicies::from(qos)))
-            .map_err(dds(format!("publisher {name}")))?;
+        let writer =
+            publisher.create_datawriter_no_key::<RawCdr, RawAdapter>(&topic, Some(QosPolicies::from(qos))).map_err(dds(format!("publisher {name}")))?;
         Ok(RawPublisher { topic: name.to_owned(), inner: RawWriter::Dds { writer, matched: std::cell::Cell::new(0) } })
     }
 

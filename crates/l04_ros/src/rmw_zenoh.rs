@@ -177,9 +177,7 @@ impl<'a> EntityToken<'a> {
 impl Graph {
     fn update(&self, sample: &Sample) {
         let key = sample.key_expr().as_str().to_owned();
-        let new_publisher = EntityToken::parse(&key)
-            .filter(|t| sample.kind() == SampleKind::Put && t.kind == "MP")
-            .map(|t| t.name.to_owned());
+        let new_publisher = EntityToken::parse(&key).filter(|t| sample.kind() == SampleKind::Put && t.kind == "MP").map(|t| t.name.to_owned());
         {
             let mut tokens = lock(&self.tokens);
             match sample.kind() {
@@ -199,10 +197,7 @@ impl Graph {
     /// Entities of `kind` (MP, MS, SS, SC) on `name` (fully qualified).
     fn count(&self, kind: &str, name: &str) -> usize {
         let mangled = mangle(name);
-        lock(&self.tokens)
-            .iter()
-            .filter(|key| EntityToken::parse(key).is_some_and(|t| t.kind == kind && t.name == mangled))
-            .count()
+        lock(&self.tokens).iter().filter(|key| EntityToken::parse(key).is_some_and(|t| t.kind == kind && t.name == mangled)).count()
     }
 }
 
@@ -333,13 +328,8 @@ impl Entity {
 impl ZenohNode {
     pub fn new(context: Arc<ZenohContext>, namespace: &str, name: &str) -> Result<Self, ZenohError> {
         let node_id = context.next_node_id.fetch_add(1, Ordering::Relaxed);
-        let key = format!(
-            "{ADMIN_SPACE}/{}/{}/{node_id}/{node_id}/NN/%/{}/{}",
-            context.domain,
-            context.zid,
-            mangle(namespace.trim_end_matches('/')),
-            mangle(name)
-        );
+        let key =
+            format!("{ADMIN_SPACE}/{}/{}/{node_id}/{node_id}/NN/%/{}/{}", context.domain, context.zid, mangle(namespace.trim_end_matches('/')), mangle(name));
         let token = context.session.liveliness().declare_token(key).wait().map_err(zerr("declaring the node"))?;
         Ok(Self { context, node_id, namespace: namespace.to_owned(), name: name.to_owned(), next_entity_id: AtomicU64::new(1), _token: token })
     }
@@ -381,13 +371,7 @@ impl ZenohNode {
             (Reliability::Reliable { .. }, History::KeepAll) => CongestionControl::Block,
             _ => CongestionControl::Drop,
         };
-        let publisher = self
-            .context
-            .session
-            .declare_publisher(key.clone())
-            .congestion_control(congestion)
-            .wait()
-            .map_err(zerr(format!("publisher {name}")))?;
+        let publisher = self.context.session.declare_publisher(key.clone()).congestion_control(congestion).wait().map_err(zerr(format!("publisher {name}")))?;
         // The cache answers before the token tells anyone to ask.
         let cache = match qos.durability {
             Durability::TransientLocal => Some(LatchCache::declare(&self.context.session, &key, depth(qos))?),
@@ -445,7 +429,13 @@ impl ZenohNode {
         Ok(ZenohRawSubscription { inbox, _subscriber: subscriber, _token: token })
     }
 
-    pub fn server<Req: RosMessage, Resp: RosMessage>(&self, name: &str, package: &str, type_name: &str, waker: Arc<Waker>) -> Result<ZenohServer<Req, Resp>, ZenohError> {
+    pub fn server<Req: RosMessage, Resp: RosMessage>(
+        &self,
+        name: &str,
+        package: &str,
+        type_name: &str,
+        waker: Arc<Waker>,
+    ) -> Result<ZenohServer<Req, Resp>, ZenohError> {
         let (dds_type, hash) = service_type(package, type_name)?;
         let key = data_key(self.context.domain, name, &dds_type, &hash);
         let requests: Arc<Mutex<VecDeque<Query>>> = Arc::default();
@@ -467,7 +457,13 @@ impl ZenohNode {
         Ok(ZenohServer { requests, pending: Mutex::default(), next_id: AtomicI64::new(1), gid, _queryable: queryable, _token: token, _type: PhantomData })
     }
 
-    pub fn client<Req: RosMessage, Resp: RosMessage>(&self, name: &str, package: &str, type_name: &str, waker: Arc<Waker>) -> Result<ZenohClient<Req, Resp>, ZenohError> {
+    pub fn client<Req: RosMessage, Resp: RosMessage>(
+        &self,
+        name: &str,
+        package: &str,
+        type_name: &str,
+        waker: Arc<Waker>,
+    ) -> Result<ZenohClient<Req, Resp>, ZenohError> {
         let (dds_type, hash) = service_type(package, type_name)?;
         let key = data_key(self.context.domain, name, &dds_type, &hash);
         let (token, gid) = self.announce(Entity::Client, name, &dds_type, &hash, &crate::qos::services())?;
@@ -814,7 +810,11 @@ mod tests {
     }
 
     fn arrival(gid: u8, sequence_number: i64) -> Arrival {
-        Arrival { payload: vec![sequence_number as u8], received_ns: 0, attachment: Some(Attachment { sequence_number, source_timestamp_ns: 0, gid: [gid; 16] }) }
+        Arrival {
+            payload: vec![sequence_number as u8],
+            received_ns: 0,
+            attachment: Some(Attachment { sequence_number, source_timestamp_ns: 0, gid: [gid; 16] }),
+        }
     }
 
     #[test]

@@ -9,17 +9,17 @@ use std::time::Duration;
 
 use l04_msgs::RosMessage;
 use l04_msgs::std_srvs::{TriggerRequest, TriggerResponse};
-use ros2_client::dds::rustdds::mio1::{Events, Interest, Poll, Token, Waker, event::Source};
 use ros2_client::dds::rustdds::DomainParticipantBuilder;
+use ros2_client::dds::rustdds::mio1::{Events, Interest, Poll, Token, Waker, event::Source};
 use ros2_client::{MessageTypeName, Name, Node, NodeName, NodeOptions, QosProfile, ServiceMapping, ServiceTypeName};
 use thiserror::Error;
 
 use crate::middleware::{Client, Context, EndpointErrors, Middleware, Publisher, PublisherInner, Server, ServiceHalf, Subscription, SubscriptionInner};
 use crate::rmw_zenoh::{ZenohContext, ZenohError, ZenohNode};
 
+use crate::ParamUpdates;
 use crate::args::RosArgs;
 use crate::params::Declared;
-use crate::ParamUpdates;
 use crate::qos;
 
 #[derive(Debug, Error)]
@@ -198,13 +198,11 @@ impl NodeShell {
     fn build(context: Context, default_name: &str, args: RosArgs, options: NodeOptions) -> Result<Self, ShellError> {
         let name = args.node_name.clone().unwrap_or_else(|| default_name.to_owned());
         let namespace = args.namespace.clone().unwrap_or_else(|| "/".to_owned());
-        let node_name = NodeName::new(&namespace, &name)
-            .map_err(|e| ShellError::Name { name: format!("{namespace}/{name}"), message: format!("{e:?}") })?;
+        let node_name = NodeName::new(&namespace, &name).map_err(|e| ShellError::Name { name: format!("{namespace}/{name}"), message: format!("{e:?}") })?;
         let backend = match context {
             Context::Dds(context) => {
-                let mut node = context
-                    .new_node(node_name, options)
-                    .map_err(|e| ShellError::Dds { context: "creating the node".into(), message: format!("{e:?}") })?;
+                let mut node =
+                    context.new_node(node_name, options).map_err(|e| ShellError::Dds { context: "creating the node".into(), message: format!("{e:?}") })?;
                 let spinner = node.spinner().map_err(dds("creating the spinner"))?;
                 std::thread::Builder::new()
                     .name(format!("{name}-spin"))
@@ -219,8 +217,8 @@ impl NodeShell {
             signal_hook::flag::register(signal, Arc::clone(&stop)).map_err(ShellError::Signal)?;
         }
         let poll = Poll::new().map_err(|e| ShellError::Dds { context: "creating the poll".into(), message: e.to_string() })?;
-        let waker = Waker::new(poll.registry(), Token(usize::MAX))
-            .map_err(|e| ShellError::Dds { context: "creating the waker".into(), message: e.to_string() })?;
+        let waker =
+            Waker::new(poll.registry(), Token(usize::MAX)).map_err(|e| ShellError::Dds { context: "creating the waker".into(), message: e.to_string() })?;
         Ok(Self { backend, waker: Arc::new(waker), args, poll, events: Events::with_capacity(64), next_token: 0, stop, name, endpoints: Endpoints::default() })
     }
 
@@ -327,11 +325,10 @@ impl NodeShell {
     {
         let name = self.name_of(service)?;
         let mut entity = match &mut self.backend {
-            Backend::Dds { node, .. } => {
-                Server::Dds(node
-                    .create_server(ServiceMapping::Enhanced, &name, &ServiceTypeName::new(package, type_name), qos::services(), qos::services())
-                    .map_err(dds(format!("service {service}")))?)
-            }
+            Backend::Dds { node, .. } => Server::Dds(
+                node.create_server(ServiceMapping::Enhanced, &name, &ServiceTypeName::new(package, type_name), qos::services(), qos::services())
+                    .map_err(dds(format!("service {service}")))?,
+            ),
             Backend::Zenoh(node) => Server::Zenoh(node.server(&name.to_string(), package, type_name, Arc::clone(&self.waker))?),
         };
         if let Server::Dds(e) = &mut entity {
@@ -348,11 +345,10 @@ impl NodeShell {
     {
         let name = self.name_of(service)?;
         let mut entity = match &mut self.backend {
-            Backend::Dds { node, .. } => {
-                Client::Dds(node
-                    .create_client(ServiceMapping::Enhanced, &name, &ServiceTypeName::new(package, type_name), qos::services(), qos::services())
-                    .map_err(dds(format!("client {service}")))?)
-            }
+            Backend::Dds { node, .. } => Client::Dds(
+                node.create_client(ServiceMapping::Enhanced, &name, &ServiceTypeName::new(package, type_name), qos::services(), qos::services())
+                    .map_err(dds(format!("client {service}")))?,
+            ),
             Backend::Zenoh(node) => Client::Zenoh(node.client(&name.to_string(), package, type_name, Arc::clone(&self.waker))?),
         };
         if let Client::Dds(e) = &mut entity {

@@ -4,10 +4,10 @@
 
 use std::time::{Duration, Instant};
 
+use crate::Publisher;
 use l04_msgs::builtin_interfaces::Time;
 use l04_msgs::diagnostic_msgs::{DiagnosticArray, DiagnosticStatus, KeyValue};
 use l04_msgs::std_msgs::Header;
-use crate::Publisher;
 
 /// Per-window tick statistics. `record` is allocation-free; `summary` is called once a window.
 #[derive(Clone, Debug)]

@@ -120,8 +120,7 @@ impl L04Sim {
         if found != MUJOCO_VERSION {
             return Err(SimError::Version { found: found.to_owned() });
         }
-        let model = MjModel::from_xml(path)
-            .map_err(|e| SimError::Load { path: path.display().to_string(), message: e.to_string() })?;
+        let model = MjModel::from_xml(path).map_err(|e| SimError::Load { path: path.display().to_string(), message: e.to_string() })?;
         Self::from_model(Arc::new(model), robot)
     }
 
@@ -161,9 +160,7 @@ impl L04Sim {
             let tip = |rod: &str| id(m, MjtObjBase::mjOBJ_GEOM, "geom", &l04_model::rod_tip_geom(rod));
             rod_tips[side] = [tip(front)?, tip(back)?];
         }
-        let sensor_adr = |name: &str| -> Result<usize, SimError> {
-            Ok(m.sensor_adr()[id(m, MjtObjBase::mjOBJ_SENSOR, "sensor", name)?] as usize)
-        };
+        let sensor_adr = |name: &str| -> Result<usize, SimError> { Ok(m.sensor_adr()[id(m, MjtObjBase::mjOBJ_SENSOR, "sensor", name)?] as usize) };
         let imu = [sensor_adr(IMU_QUAT_SENSOR)?, sensor_adr(IMU_GYRO_SENSOR)?, sensor_adr(IMU_ACC_SENSOR)?];
         id(m, MjtObjBase::mjOBJ_SITE, "site", IMU_SITE)?;
         let base_body = id(m, MjtObjBase::mjOBJ_BODY, "body", BASE_BODY)?;
@@ -290,11 +287,7 @@ impl L04Sim {
     /// Largest |left − right| over the split pairs (rad): how well the equality holds.
     pub fn split_pair_mismatch(&self) -> f64 {
         let qpos = self.data.qpos();
-        self.joints
-            .iter()
-            .filter(|a| a.qpos.len() == 2)
-            .map(|a| (qpos[a.qpos[0]] - qpos[a.qpos[1]]).abs())
-            .fold(0.0, f64::max)
+        self.joints.iter().filter(|a| a.qpos.len() == 2).map(|a| (qpos[a.qpos[0]] - qpos[a.qpos[1]]).abs()).fold(0.0, f64::max)
     }
 
     /// Applies canonical efforts (N·m or N) and advances one timestep. Refuses non-finite
@@ -345,11 +338,7 @@ impl L04Sim {
     pub fn imu(&self) -> ImuReading {
         let s = self.data.sensordata();
         let [q, g, a] = self.imu;
-        ImuReading {
-            quat_wxyz: [s[q], s[q + 1], s[q + 2], s[q + 3]],
-            gyro_radps: [s[g], s[g + 1], s[g + 2]],
-            accel_mps2: [s[a], s[a + 1], s[a + 2]],
-        }
+        ImuReading { quat_wxyz: [s[q], s[q + 1], s[q + 2], s[q + 3]], gyro_radps: [s[g], s[g + 1], s[g + 2]], accel_mps2: [s[a], s[a + 1], s[a + 2]] }
     }
 
     /// A world point expressed in the paper frame of the base (origin B, x fwd, y left, z down).

@@ -12,9 +12,7 @@ use crate::L04Sim;
 
 #[derive(Debug, Error)]
 pub enum RenderError {
-    #[error(
-        "no offscreen OpenGL context: {0} (headless rendering needs EGL with Mesa: apt-get install libegl1 libegl-mesa0 libgl1-mesa-dri)"
-    )]
+    #[error("no offscreen OpenGL context: {0} (headless rendering needs EGL with Mesa: apt-get install libegl1 libegl-mesa0 libgl1-mesa-dri)")]
     Context(String),
     #[error("rendering a frame: {0}")]
     Frame(String),
@@ -129,11 +127,7 @@ impl SimRenderer {
         if !(16..=4096).contains(&width) || !(16..=4096).contains(&height) {
             return Err(RenderError::Size { width, height });
         }
-        let renderer = MjRenderer::builder()
-            .width(width as u32)
-            .height(height as u32)
-            .build(sim.model())
-            .map_err(|e| RenderError::Context(e.to_string()))?;
+        let renderer = MjRenderer::builder().width(width as u32).height(height as u32).build(sim.model()).map_err(|e| RenderError::Context(e.to_string()))?;
         Ok(Self { renderer, view, size: (width, height), warm: false })
     }
 

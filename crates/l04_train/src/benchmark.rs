@@ -161,17 +161,41 @@ impl PushMode {
 /// One case of the benchmark.
 #[derive(Clone, Debug, PartialEq)]
 enum Case {
-    Nominal { command: [f64; 3], model: usize },
-    Randomised { command: [f64; 3], seed: u64 },
-    Pushed { mode: PushMode, direction_deg: f64, instant: usize },
-    Noisy { command: [f64; 3], seed: u64 },
+    Nominal {
+        command: [f64; 3],
+        model: usize,
+    },
+    Randomised {
+        command: [f64; 3],
+        seed: u64,
+    },
+    Pushed {
+        mode: PushMode,
+        direction_deg: f64,
+        instant: usize,
+    },
+    Noisy {
+        command: [f64; 3],
+        seed: u64,
+    },
     /// `seed`: randomised physics (no pushes); None: nominal. `lost`: the policy dies instead
     /// of `/l04/stand` coming.
-    Stop { mode: PushMode, instant: usize, seed: Option<u64>, lost: bool },
+    Stop {
+        mode: PushMode,
+        instant: usize,
+        seed: Option<u64>,
+        lost: bool,
+    },
     /// pd's stand alone (no gait, no policy) on randomised physics without pushes.
-    Stand { seed: u64 },
+    Stand {
+        seed: u64,
+    },
     /// One command change of [`STEERING`] at one instant.
-    Steer { from: [f64; 3], to: [f64; 3], instant: usize },
+    Steer {
+        from: [f64; 3],
+        to: [f64; 3],
+        instant: usize,
+    },
 }
 
 impl Case {
@@ -331,7 +355,14 @@ impl Plan {
                 let schedule = [Segment { command: from, seconds: lead_s }, Segment { command: to, seconds: STEER_HOLD_S }];
                 let figures = run_schedule(env, Some(mlp), &schedule, 1, None)?;
                 let fell = figures.iter().any(|e| e.fell);
-                Ok(Outcome { group: "steering".into(), what: format!("{} -> {}", label(from), label(to)), seed: instant as u64, figures: figures.last().copied(), survived: !fell, misses: vec![] })
+                Ok(Outcome {
+                    group: "steering".into(),
+                    what: format!("{} -> {}", label(from), label(to)),
+                    seed: instant as u64,
+                    figures: figures.last().copied(),
+                    survived: !fell,
+                    misses: vec![],
+                })
             }
             Case::Randomised { command, seed } => {
                 let e = measured(run_schedule(&mut envs[0], Some(mlp), &settle_then(command), seed, Some(&self.randomization))?);
@@ -359,7 +390,9 @@ impl Plan {
                 let misses = match (s.fell, s.stopped_after_s.is_nan()) {
                     (false, _) => vec![],
                     (true, true) => vec!["fell before gait stood".to_owned()],
-                    (true, false) => vec![format!("fell {:.2} s into pd's stand (stood {:.2} s after the request)", s.fell_in_stand_after_s, s.stopped_after_s)],
+                    (true, false) => {
+                        vec![format!("fell {:.2} s into pd's stand (stood {:.2} s after the request)", s.fell_in_stand_after_s, s.stopped_after_s)]
+                    }
                 };
                 let group = case.group();
                 Ok(Outcome { group: group.into(), what, seed: seed.unwrap_or(instant as u64), figures: None, survived: !s.fell, misses })
@@ -418,8 +451,18 @@ pub fn table(outcomes: &[Outcome], draws: u64) -> String {
         let _ = writeln!(
             s,
             "| {} | {} | {:+.3} | {:+.3} | {:+.3} | {:.2} | {:.3} | {:.0} | {:.4} | {:.1e} | {:.2} | {} |",
-            o.group, o.what, e.mean_velocity[0], e.mean_velocity[1], e.mean_velocity[2], e.drift_m, e.yaw_rate_1s_std,
-            1e3 * e.foot_clearance_m, e.mean_action_change, e.high_frequency_energy, e.cost_of_transport, verdict
+            o.group,
+            o.what,
+            e.mean_velocity[0],
+            e.mean_velocity[1],
+            e.mean_velocity[2],
+            e.drift_m,
+            e.yaw_rate_1s_std,
+            1e3 * e.foot_clearance_m,
+            e.mean_action_change,
+            e.high_frequency_energy,
+            e.cost_of_transport,
+            verdict
         );
     }
     let _ = writeln!(s);
@@ -476,7 +519,12 @@ pub fn table(outcomes: &[Outcome], draws: u64) -> String {
     let up = stands.iter().filter(|o| o.survived).count();
     let verdict = if up == stands.len() { "met" } else { "missed" };
     if !stands.is_empty() {
-        let _ = writeln!(s, "| pd's stand {STAND_S:.0} s, randomised physics | standing | {up}/{} | {:.0} % | no fall: {verdict} |", stands.len(), 100.0 * up as f64 / stands.len().max(1) as f64);
+        let _ = writeln!(
+            s,
+            "| pd's stand {STAND_S:.0} s, randomised physics | standing | {up}/{} | {:.0} % | no fall: {verdict} |",
+            stands.len(),
+            100.0 * up as f64 / stands.len().max(1) as f64
+        );
     }
     let _ = writeln!(s, "\n({draws} randomised draws per command, {} noisy; nominal: {SETTLE_S} s settle, then {MEASURE_S} s measured)", (draws / 4).max(1));
     s
@@ -484,7 +532,9 @@ pub fn table(outcomes: &[Outcome], draws: u64) -> String {
 
 /// Every outcome as one CSV row.
 pub fn csv(outcomes: &[Outcome]) -> String {
-    let mut s = String::from("group,what,seed,survived,walked_s,vx,vy,wz,drift_m,yaw_rate_1s_std,foot_clearance_m,mean_action_change,high_frequency_energy,cost_of_transport,tracking_rms_hips_rad,tracking_rms_rods_m,misses\n");
+    let mut s = String::from(
+        "group,what,seed,survived,walked_s,vx,vy,wz,drift_m,yaw_rate_1s_std,foot_clearance_m,mean_action_change,high_frequency_energy,cost_of_transport,tracking_rms_hips_rad,tracking_rms_rods_m,misses\n",
+    );
     for o in outcomes {
         let f = |v: Option<f64>| v.map_or(String::new(), |v| format!("{v}"));
         let e = o.figures;
@@ -556,11 +606,24 @@ mod tests {
     fn the_steering_group_changes_every_pair_at_every_instant_and_only_selects_it() {
         let root = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..");
         let randomization = crate::config::TrainConfig::load(&root.join("params/train.yaml")).unwrap().randomization;
-        let plan = Plan { params_dir: root.join("params"), models: vec![root.join("models/l04.xml")], randomization, draws: 4, threads: 1, only: vec!["steering".into()] };
+        let plan = Plan {
+            params_dir: root.join("params"),
+            models: vec![root.join("models/l04.xml")],
+            randomization,
+            draws: 4,
+            threads: 1,
+            only: vec!["steering".into()],
+        };
         let cases = plan.cases();
         assert_eq!(cases.len(), STEERING.len() * STEER_INSTANTS);
         for (from, to) in STEERING {
-            let instants: Vec<usize> = cases.iter().filter_map(|c| match *c { Case::Steer { from: f, to: t, instant } if (f, t) == (from, to) => Some(instant), _ => None }).collect();
+            let instants: Vec<usize> = cases
+                .iter()
+                .filter_map(|c| match *c {
+                    Case::Steer { from: f, to: t, instant } if (f, t) == (from, to) => Some(instant),
+                    _ => None,
+                })
+                .collect();
             assert_eq!(instants, (0..STEER_INSTANTS).collect::<Vec<_>>(), "{from:?} -> {to:?}");
         }
         assert!(GROUPS.contains(&"steering"));

@@ -278,7 +278,11 @@ impl TrainConfig {
         p.require(self.episode_s <= 3600.0, "episode_s", "at most an hour");
         let c = &self.commands;
         for (name, r) in [("vx_mps", c.vx_mps), ("vy_mps", c.vy_mps), ("wz_radps", c.wz_radps)] {
-            p.require(r[0].is_finite() && r[1].is_finite() && r[0] <= r[1] && r[0].abs() <= 10.0 && r[1].abs() <= 10.0, format!("commands.{name}"), format!("{r:?} must be an ordered range within ±10"));
+            p.require(
+                r[0].is_finite() && r[1].is_finite() && r[0] <= r[1] && r[0].abs() <= 10.0 && r[1].abs() <= 10.0,
+                format!("commands.{name}"),
+                format!("{r:?} must be an ordered range within ±10"),
+            );
         }
         for (k, v) in c.axis_probability.iter().enumerate() {
             p.require((0.0..=1.0).contains(v), format!("commands.axis_probability[{k}]"), format!("{v} must be in [0, 1]"));
@@ -288,9 +292,17 @@ impl TrainConfig {
             p.require((0.0..=1.0).contains(&v), format!("commands.{name}"), format!("{v} must be in [0, 1]"));
         }
         let n = &self.network;
-        p.require(!n.hidden.is_empty() && n.hidden.iter().all(|&h| (1..=4096).contains(&h)), "network.hidden", format!("{:?}: 1..=4096 units per layer, at least one layer", n.hidden));
+        p.require(
+            !n.hidden.is_empty() && n.hidden.iter().all(|&h| (1..=4096).contains(&h)),
+            "network.hidden",
+            format!("{:?}: 1..=4096 units per layer, at least one layer", n.hidden),
+        );
         p.positive("network.elu_alpha", n.elu_alpha);
-        p.require(n.init_log_std.is_finite() && n.init_log_std.abs() <= 10.0, "network.init_log_std", format!("{} must be finite and within ±10", n.init_log_std));
+        p.require(
+            n.init_log_std.is_finite() && n.init_log_std.abs() <= 10.0,
+            "network.init_log_std",
+            format!("{} must be finite and within ±10", n.init_log_std),
+        );
         p.positive("network.output_gain", n.output_gain);
         let o = &self.ppo;
         for (name, v) in [("gamma", o.gamma), ("lambda", o.lambda)] {
@@ -338,7 +350,9 @@ impl TrainConfig {
                     p.positive(format!("stages[{i}].{name}"), v);
                 }
             }
-            for (name, v) in [("linear_weight", stage.linear_weight), ("yaw_weight", stage.yaw_weight), ("symmetry", stage.symmetry), ("push_force_n", stage.push_force_n)] {
+            for (name, v) in
+                [("linear_weight", stage.linear_weight), ("yaw_weight", stage.yaw_weight), ("symmetry", stage.symmetry), ("push_force_n", stage.push_force_n)]
+            {
                 if let Some(v) = v {
                     p.non_negative(format!("stages[{i}].{name}"), v);
                 }
@@ -430,7 +444,14 @@ mod tests {
         let mut cfg = TrainConfig::load(&root.join("params/train.yaml")).unwrap();
         cfg.stages = vec![
             Stage { from_iteration: 10, linear_sigma: Some(0.02), ..Stage::default() },
-            Stage { from_iteration: 20, desired_kl: Some(0.005), zero_fraction: Some(0.4), linear_coarse_sigma: Some(0.05), linear_weight: Some(2.0), ..Stage::default() },
+            Stage {
+                from_iteration: 20,
+                desired_kl: Some(0.005),
+                zero_fraction: Some(0.4),
+                linear_coarse_sigma: Some(0.05),
+                linear_weight: Some(2.0),
+                ..Stage::default()
+            },
             Stage { from_iteration: 30, yaw_weight: Some(2.0), symmetry: Some(0.1), push_force_n: Some(60.0), ..Stage::default() },
         ];
         assert_eq!(cfg.at_iteration(29).randomization.push_force_n, cfg.randomization.push_force_n);

@@ -170,7 +170,10 @@ impl L04Env {
             observer: Observer::new(&params, policy.clone()),
             hz: params.gait.params.rates.hardware_hz,
             motor_state: MotorState::default(),
-            hw_imu: Imu { header: l04_msgs::std_msgs::Header { frame_id: params.hardware.params.imu.frame_id.clone(), ..Default::default() }, ..Imu::default() },
+            hw_imu: Imu {
+                header: l04_msgs::std_msgs::Header { frame_id: params.hardware.params.imu.frame_id.clone(), ..Default::default() },
+                ..Imu::default()
+            },
             joint_state: JointState::default(),
             imu: Imu::default(),
             efforts: JointEfforts::default(),

@@ -9,7 +9,7 @@ use l04_policy::Mlp;
 
 use crate::config::Randomization;
 use crate::env::{L04Env, Standing, Termination, TickLog};
-use crate::trainer::{to_f32, TrainError};
+use crate::trainer::{TrainError, to_f32};
 
 /// One evaluation run's figures.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -53,7 +53,8 @@ fn window_mean_std(values: &[f64], window: usize) -> Option<f64> {
 
 /// Mean over consecutive windows of `window` ticks and both legs of the highest clearance.
 fn apex_clearance(clearance: &[[f64; 2]], window: usize) -> f64 {
-    let apexes: Vec<f64> = clearance.chunks_exact(window.max(1)).flat_map(|c| [0, 1].map(|k| c.iter().map(|h| h[k]).fold(f64::NEG_INFINITY, f64::max))).collect();
+    let apexes: Vec<f64> =
+        clearance.chunks_exact(window.max(1)).flat_map(|c| [0, 1].map(|k| c.iter().map(|h| h[k]).fold(f64::NEG_INFINITY, f64::max))).collect();
     apexes.iter().sum::<f64>() / apexes.len().max(1) as f64
 }
 
@@ -108,7 +109,15 @@ pub fn energy_above(signal: &[f64], rate_hz: f64, cutoff_hz: f64) -> Option<f64>
 
 /// Runs `model` for `seconds` with `command` (zero residual if `model` is None: the
 /// feedforward alone).
-pub fn evaluate(params_dir: &Path, mjcf: &Path, model: Option<&[u8]>, command: [f64; 3], seconds: f64, seed: u64, physics: Option<&Randomization>) -> Result<Evaluation, TrainError> {
+pub fn evaluate(
+    params_dir: &Path,
+    mjcf: &Path,
+    model: Option<&[u8]>,
+    command: [f64; 3],
+    seconds: f64,
+    seed: u64,
+    physics: Option<&Randomization>,
+) -> Result<Evaluation, TrainError> {
     let figures = evaluate_schedule(params_dir, mjcf, model, &[Segment { command, seconds }], seed, physics)?;
     Ok(figures[0])
 }
@@ -131,7 +140,14 @@ fn widen(action: &[f32; ACTION_SIZE]) -> [f64; ACTION_SIZE] {
 /// it did. Nominal physics, or one draw of `physics` (train.yaml's randomisation, scaled to
 /// a level: friction, masses, COM, latency, motor strength, IMU noise and bias, maybe a
 /// push) from `seed`.
-pub fn evaluate_schedule(params_dir: &Path, mjcf: &Path, model: Option<&[u8]>, schedule: &[Segment], seed: u64, physics: Option<&Randomization>) -> Result<Vec<Evaluation>, TrainError> {
+pub fn evaluate_schedule(
+    params_dir: &Path,
+    mjcf: &Path,
+    model: Option<&[u8]>,
+    schedule: &[Segment],
+    seed: u64,
+    physics: Option<&Randomization>,
+) -> Result<Vec<Evaluation>, TrainError> {
     let mut env = L04Env::new(params_dir, mjcf)?;
     let mut mlp = model.map(Mlp::from_bytes).transpose()?;
     run_schedule(&mut env, mlp.as_mut(), schedule, seed, physics)
@@ -139,7 +155,13 @@ pub fn evaluate_schedule(params_dir: &Path, mjcf: &Path, model: Option<&[u8]>, s
 
 /// [`evaluate_schedule`] on an env already made (its physics and pushes as `physics` draws
 /// them, else as [`L04Env::nominal`] or [`L04Env::set_pushes`] left them).
-pub fn run_schedule(env: &mut L04Env, mut mlp: Option<&mut Mlp>, schedule: &[Segment], seed: u64, physics: Option<&Randomization>) -> Result<Vec<Evaluation>, TrainError> {
+pub fn run_schedule(
+    env: &mut L04Env,
+    mut mlp: Option<&mut Mlp>,
+    schedule: &[Segment],
+    seed: u64,
+    physics: Option<&Randomization>,
+) -> Result<Vec<Evaluation>, TrainError> {
     if let Some(r) = physics {
         let total_s: f64 = schedule.iter().map(|s| s.seconds).sum();
         env.randomize(r, &mut l04_math::SeededRng::new(seed), total_s);
@@ -206,11 +228,7 @@ pub fn run_schedule(env: &mut L04Env, mut mlp: Option<&mut Mlp>, schedule: &[Seg
             tracking_rms: TrackingRms::of(&log, &env.params().robot),
             yaw_rate_1s_std: window_mean_std(&yaw_rates, policy_hz.round() as usize).unwrap_or(f64::NAN),
             foot_clearance_m: apex_clearance(&log.clearance_m, cycle_ticks),
-            cost_of_transport: if drift_m >= 0.5 {
-                log.power_w.iter().sum::<f64>() / rate / (env.total_mass_kg() * 9.81 * drift_m)
-            } else {
-                f64::NAN
-            },
+            cost_of_transport: if drift_m >= 0.5 { log.power_w.iter().sum::<f64>() / rate / (env.total_mass_kg() * 9.81 * drift_m) } else { f64::NAN },
         });
         if fell {
             break;

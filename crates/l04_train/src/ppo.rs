@@ -246,7 +246,13 @@ impl Learner {
                 var.set(&(var.as_tensor() * net.output_gain)?)?;
             }
         }
-        Ok(Self { varmap, actor, critic, log_std, opt, normalizer: Normalizer::new(obs_size),
+        Ok(Self {
+            varmap,
+            actor,
+            critic,
+            log_std,
+            opt,
+            normalizer: Normalizer::new(obs_size),
             privileged_normalizer: Normalizer::new(privileged_size),
             obs_size,
             privileged_size,
@@ -261,7 +267,13 @@ impl Learner {
     /// mirrors a raw observation row, `action` the actor's output.
     pub fn set_mirror(&mut self, observation: SignedPermutation, action: &SignedPermutation) -> Result<()> {
         if observation.len() != self.obs_size || action.len() != self.act_size {
-            candle_core::bail!("mirror sizes {}/{} for an observation of {} and an action of {}", observation.len(), action.len(), self.obs_size, self.act_size);
+            candle_core::bail!(
+                "mirror sizes {}/{} for an observation of {} and an action of {}",
+                observation.len(),
+                action.len(),
+                self.obs_size,
+                self.act_size
+            );
         }
         // Column i of the matrix is the mirrored output's element i: rows · A = mirrored rows.
         let n = self.act_size;
@@ -308,7 +320,9 @@ impl Learner {
         };
         let log_std: Vec<f32> = floats(&state["log_std"]).into_iter().map(|v| v as f32).collect();
         let (Some(obs), Some(privileged)) = (normalizer("normalizer", self.obs_size), normalizer("privileged_normalizer", self.privileged_size)) else {
-            return Err(format!("{}: sizes do not match this network ({} observations, {} privileged)", dir.display(), self.obs_size, self.privileged_size).into());
+            return Err(
+                format!("{}: sizes do not match this network ({} observations, {} privileged)", dir.display(), self.obs_size, self.privileged_size).into()
+            );
         };
         if log_std.len() != self.act_size {
             return Err(format!("{}: {} actions saved, this network has {}", dir.display(), log_std.len(), self.act_size).into());
@@ -509,14 +523,12 @@ impl Learner {
                 let loss = if !train_actor {
                     (&value_loss * ppo.value)?
                 } else {
-                    (&surrogate
-                    + (&value_loss * ppo.value)?
-                    - (&entropy * ppo.entropy)?
-                    + (&temporal * smooth.temporal)?
-                    + (&spatial * smooth.spatial)?
-                    + (&three * smooth.three_policy)?
-                    + (&value_smooth * smooth.value)?
-                    + (&symmetry * ppo.symmetry)?)?
+                    (&surrogate + (&value_loss * ppo.value)? - (&entropy * ppo.entropy)?
+                        + (&temporal * smooth.temporal)?
+                        + (&spatial * smooth.spatial)?
+                        + (&three * smooth.three_policy)?
+                        + (&value_smooth * smooth.value)?
+                        + (&symmetry * ppo.symmetry)?)?
                 };
                 self.opt.backward_step(&loss)?;
 
@@ -565,7 +577,16 @@ impl Learner {
     /// ‖V(s) − V(s̃*)‖², the search itself held constant (no gradient through the choice).
     /// The privileged inputs are not perturbed (the robot does not measure them).
     #[allow(clippy::too_many_arguments)]
-    fn spatial_terms(&self, o: &Tensor, privileged: &[f32], mu: &Tensor, v: &Tensor, m: usize, smooth: &SmoothnessParams, rng: &mut SeededRng) -> Result<(Tensor, Tensor)> {
+    fn spatial_terms(
+        &self,
+        o: &Tensor,
+        privileged: &[f32],
+        mu: &Tensor,
+        v: &Tensor,
+        m: usize,
+        smooth: &SmoothnessParams,
+        rng: &mut SeededRng,
+    ) -> Result<(Tensor, Tensor)> {
         let perturbed = self.worst_in_ball(o, mu, m, smooth, rng)?;
         let mu_p = self.actor.forward(&perturbed)?;
         let v_p = self.critic.forward(&self.critic_input(&perturbed, privileged)?)?.flatten_all()?;
@@ -778,8 +799,21 @@ mod tests {
         batch
     }
 
-    const PPO: PpoParams = PpoParams { gamma: 0.99, lambda: 0.95, clip: 0.2, epochs: 20, minibatches: 1, learning_rate: 3e-3, desired_kl: 1.0, entropy: 0.0, value: 1.0, reward_scale: 1.0, symmetry: 0.0 };
-    const SMOOTH: SmoothnessParams = SmoothnessParams { temporal: 0.0, spatial: 0.0, three_policy: 0.0, value: 0.0, epsilon: 0.1, search_steps: 3, batch_fraction: 1.0 };
+    const PPO: PpoParams = PpoParams {
+        gamma: 0.99,
+        lambda: 0.95,
+        clip: 0.2,
+        epochs: 20,
+        minibatches: 1,
+        learning_rate: 3e-3,
+        desired_kl: 1.0,
+        entropy: 0.0,
+        value: 1.0,
+        reward_scale: 1.0,
+        symmetry: 0.0,
+    };
+    const SMOOTH: SmoothnessParams =
+        SmoothnessParams { temporal: 0.0, spatial: 0.0, three_policy: 0.0, value: 0.0, epsilon: 0.1, search_steps: 3, batch_fraction: 1.0 };
 
     fn mean_at(l: &Learner, s: &[f32; 3]) -> f32 {
         l.actor.forward(&l.tensor(s, 3).unwrap()).unwrap().flatten_all().unwrap().to_vec1::<f32>().unwrap()[0]

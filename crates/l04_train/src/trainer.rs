@@ -133,7 +133,14 @@ impl Worker {
     }
 
     /// `steps` policy steps of every env with the actor `mlp` and exploration `std`.
-    fn collect(&mut self, mlp: &mut Mlp, std: &[f32], cfg: &TrainConfig, leg_range: Interval, level: f64) -> Result<(Batch, RewardTerms, Vec<(usize, bool)>), TrainError> {
+    fn collect(
+        &mut self,
+        mlp: &mut Mlp,
+        std: &[f32],
+        cfg: &TrainConfig,
+        leg_range: Interval,
+        level: f64,
+    ) -> Result<(Batch, RewardTerms, Vec<(usize, bool)>), TrainError> {
         let steps = cfg.steps_per_env;
         let obs_size = self.slots[0].obs.len();
         let mut b = Batch::default();
@@ -221,19 +228,36 @@ fn merge(parts: Vec<Batch>) -> Batch {
 impl Trainer {
     pub fn new(cfg: TrainConfig, params_dir: &Path, model: &Path) -> Result<Self, TrainError> {
         if cfg.threads == 0 || cfg.envs < cfg.threads || cfg.steps_per_env == 0 {
-            return Err(TrainError::Config(format!("need threads >= 1, envs >= threads, steps_per_env >= 1 (got {}, {}, {})", cfg.threads, cfg.envs, cfg.steps_per_env)));
+            return Err(TrainError::Config(format!(
+                "need threads >= 1, envs >= threads, steps_per_env >= 1 (got {}, {}, {})",
+                cfg.threads, cfg.envs, cfg.steps_per_env
+            )));
         }
         let mut rng = SeededRng::new(cfg.seed);
         let mut workers = Vec::new();
         for t in 0..cfg.threads {
             let n = cfg.envs / cfg.threads + usize::from(t < cfg.envs % cfg.threads);
-            let mut w = Worker { slots: Vec::new(), rng: SeededRng::new(cfg.seed.wrapping_mul(1000).wrapping_add(t as u64 + 1)), seed: cfg.seed * 1_000_000 + t as u64 * 100_000 };
+            let mut w = Worker {
+                slots: Vec::new(),
+                rng: SeededRng::new(cfg.seed.wrapping_mul(1000).wrapping_add(t as u64 + 1)),
+                seed: cfg.seed * 1_000_000 + t as u64 * 100_000,
+            };
             for _ in 0..n {
                 let mut env = L04Env::new(params_dir, model)?;
                 env.set_first_swing(Some(l04_math::FirstSwing::Random));
                 let policy_hz = f64::from(env.params().gait.params.rates.policy_hz);
                 let velocity = VelocityWindow::new(cfg.rewards.velocity_average_s, policy_hz);
-                let mut slot = Slot { env, obs: Vec::new(), privileged: Vec::new(), episode_start_s: 0.0, next_resample_s: 0.0, command: [0.0; 3], terms: RewardTerms::default(), steps: 0, velocity };
+                let mut slot = Slot {
+                    env,
+                    obs: Vec::new(),
+                    privileged: Vec::new(),
+                    episode_start_s: 0.0,
+                    next_resample_s: 0.0,
+                    command: [0.0; 3],
+                    terms: RewardTerms::default(),
+                    steps: 0,
+                    velocity,
+                };
                 Worker::reset_slot(&mut slot, &mut w.rng, &mut w.seed, &cfg, cfg.randomization.level(0))?;
                 if cfg.stagger_episodes {
                     slot.episode_start_s -= w.rng.uniform() * cfg.episode_s;

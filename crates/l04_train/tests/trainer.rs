@@ -31,7 +31,9 @@ fn one_seed_one_run_and_the_export_passes_the_contract() {
     let params = l04_params::Params::load(&root().join("params")).unwrap();
     let policy = l04_params::load_policy(&root().join("params"), &params.robot).unwrap();
     let mlp = l04_policy::Mlp::from_bytes(&ea).unwrap();
-    let status = l04_policy::contract::check(&mlp, &policy.contract(&params.robot, &params.gait, &params.hardware), policy.observation.size(), l04_math::ACTION_SIZE).unwrap();
+    let status =
+        l04_policy::contract::check(&mlp, &policy.contract(&params.robot, &params.gait, &params.hardware), policy.observation.size(), l04_math::ACTION_SIZE)
+            .unwrap();
     assert_eq!(status, l04_policy::ContractStatus::Matches);
 }
 

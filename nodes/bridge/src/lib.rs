@@ -182,9 +182,7 @@ impl Bridge {
         out.position.resize(n, 0.0);
         out.velocity.resize(n, 0.0);
         out.effort.resize(n, 0.0);
-        self.map
-            .to_joints((&msg.position, &msg.velocity, &msg.effort), (&mut out.position, &mut out.velocity, &mut out.effort))
-            .expect("lengths checked");
+        self.map.to_joints((&msg.position, &msg.velocity, &msg.effort), (&mut out.position, &mut out.velocity, &mut out.effort)).expect("lengths checked");
         out.header.stamp = msg.header.stamp;
         self.latest_state = Some((msg.tick, msg.header.stamp.as_secs_f64()));
         self.recent[(msg.tick % RECENT as u64) as usize] = (msg.header.stamp, msg.tick);

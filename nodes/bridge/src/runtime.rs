@@ -8,8 +8,8 @@ use std::time::{Duration, Instant};
 use l04_msgs::l04_msgs::{JointEfforts, MotorCommand, MotorState};
 use l04_msgs::sensor_msgs::{Imu, JointState};
 use l04_params::Params;
-use l04_ros::{Diagnostics, LatencyHistogram, Level, LoopStats, NodeShell, ShellError, qos, stamp};
 use l04_ros::offload::OBSERVER_POOL;
+use l04_ros::{Diagnostics, LatencyHistogram, Level, LoopStats, NodeShell, ShellError, qos, stamp};
 use l04_ros::{Offload, Outlet, Publisher};
 
 use crate::{Bridge, BridgeParams, Refusal};
@@ -135,16 +135,22 @@ impl BridgeRuntime {
         self.refused_reported = refused;
         let stamp_s = self.bridge.latest_state().map_or(0.0, |(_, s)| s);
         let l = &self.latency;
-        self.diagnostics.publish(stamp(stamp_s), level, message, &self.stats.summary(), &[
-            ("refused_states", c.refused_states.to_string()),
-            ("refused_imus", c.refused_imus.to_string()),
-            ("refused_commands", c.refused_commands.to_string()),
-            ("clamped_efforts", c.clamped_efforts.to_string()),
-            ("commands", c.commands.to_string()),
-            ("state_to_command_p50_us", l.percentile_us(0.5).to_string()),
-            ("state_to_command_p99_us", l.percentile_us(0.99).to_string()),
-            ("state_to_command_max_us", l.max_us().to_string()),
-        ]);
+        self.diagnostics.publish(
+            stamp(stamp_s),
+            level,
+            message,
+            &self.stats.summary(),
+            &[
+                ("refused_states", c.refused_states.to_string()),
+                ("refused_imus", c.refused_imus.to_string()),
+                ("refused_commands", c.refused_commands.to_string()),
+                ("clamped_efforts", c.clamped_efforts.to_string()),
+                ("commands", c.commands.to_string()),
+                ("state_to_command_p50_us", l.percentile_us(0.5).to_string()),
+                ("state_to_command_p99_us", l.percentile_us(0.99).to_string()),
+                ("state_to_command_max_us", l.max_us().to_string()),
+            ],
+        );
     }
 
     /// One line when the kind of refusal changes, not one per tick (counts go to /diagnostics).

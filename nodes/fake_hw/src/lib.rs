@@ -86,10 +86,7 @@ impl l04_params::NodeParams for FakeHwParams {
 impl FakeHwParams {
     pub fn validate(&self, params: &Params) -> Result<(), FakeHwError> {
         let bad = |key: &str, problem: String| Err(FakeHwError::Param { key: key.to_owned(), problem });
-        for (key, v) in [
-            ("lockstep_timeout_s", self.lockstep_timeout_s),
-            ("driver_watchdog_s", self.driver_watchdog_s),
-        ] {
+        for (key, v) in [("lockstep_timeout_s", self.lockstep_timeout_s), ("driver_watchdog_s", self.driver_watchdog_s)] {
             if !(v.is_finite() && v > 0.0) {
                 return bad(key, format!("must be > 0, got {v}"));
             }
@@ -118,9 +115,7 @@ impl FakeHwParams {
             }
         }
         for (i, p) in self.pushes.iter().enumerate() {
-            if !(p.time_s.is_finite() && p.time_s >= 0.0 && p.duration_s.is_finite() && p.duration_s > 0.0)
-                || p.force_n.iter().any(|f| !f.is_finite())
-            {
+            if !(p.time_s.is_finite() && p.time_s >= 0.0 && p.duration_s.is_finite() && p.duration_s > 0.0) || p.force_n.iter().any(|f| !f.is_finite()) {
                 return bad(&format!("pushes[{i}]"), "needs time_s >= 0, duration_s > 0 and a finite force_n".into());
             }
         }
@@ -239,11 +234,8 @@ impl DriverCommand {
         if !sized || cmd.kp.iter().chain(&cmd.kd).any(|k| *k < 0.0) {
             return false;
         }
-        map.setpoints_to_joints(
-            (&cmd.effort, &cmd.position, &cmd.kp, &cmd.kd),
-            (&mut self.effort, &mut self.position, &mut self.kp, &mut self.kd),
-        )
-        .expect("lengths checked");
+        map.setpoints_to_joints((&cmd.effort, &cmd.position, &cmd.kp, &cmd.kd), (&mut self.effort, &mut self.position, &mut self.kp, &mut self.kd))
+            .expect("lengths checked");
         true
     }
 }
@@ -379,9 +371,7 @@ impl FakeHardware {
         out.position.resize(n, 0.0);
         out.velocity.resize(n, 0.0);
         out.effort.resize(n, 0.0);
-        self.map
-            .to_motors((&self.q, &self.qd, &self.applied), (&mut out.position, &mut out.velocity, &mut out.effort))
-            .expect("sized from the same map");
+        self.map.to_motors((&self.q, &self.qd, &self.applied), (&mut out.position, &mut out.velocity, &mut out.effort)).expect("sized from the same map");
     }
 
     /// The IMU's reading for the current tick, in its mounting frame.

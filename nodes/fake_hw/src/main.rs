@@ -140,11 +140,8 @@ fn run(argv: Vec<String>, ros: RosArgs) -> Result<(), NodeError> {
         l04_ros::convert::fill_imu(&mut imu, &sample);
         // The IMU first, the motor state last: the state triggers the tick downstream, so the
         // tick's IMU sample is usually in by then (the driver contract, docs/hardware.md).
-        let sent = [
-            imu_pub.publish(imu.clone()).is_ok(),
-            state_pub.publish(state.clone()).is_ok(),
-            clock_pub.publish(Clock { clock: state.header.stamp }).is_ok(),
-        ];
+        let sent =
+            [imu_pub.publish(imu.clone()).is_ok(), state_pub.publish(state.clone()).is_ok(), clock_pub.publish(Clock { clock: state.header.stamp }).is_ok()];
         publish_failures += sent.iter().filter(|ok| !**ok).count() as u64;
         published.hw_imu += u64::from(sent[0]);
         published.hw_motor_state += u64::from(sent[1]);
@@ -219,17 +216,23 @@ fn run(argv: Vec<String>, ros: RosArgs) -> Result<(), NodeError> {
                 (Level::Ok, "commanded")
             };
             published.diagnostics += 1;
-            diagnostics.publish(stamp(hw.time_s()), level, message, &summary, &[
-                ("driver_damping", hw.damping().to_string()),
-                ("commands_accepted", c.accepted.to_string()),
-                ("commands_late", c.late.to_string()),
-                ("commands_malformed", c.malformed.to_string()),
-                ("missed_deadlines", c.missed_deadlines.to_string()),
-                ("watchdog_trips", c.watchdog_trips.to_string()),
-                ("damped_ticks", c.damped_ticks.to_string()),
-                ("realtime_missed_ticks", ticker.missed.to_string()),
-                ("publish_failures", publish_failures.to_string()),
-            ]);
+            diagnostics.publish(
+                stamp(hw.time_s()),
+                level,
+                message,
+                &summary,
+                &[
+                    ("driver_damping", hw.damping().to_string()),
+                    ("commands_accepted", c.accepted.to_string()),
+                    ("commands_late", c.late.to_string()),
+                    ("commands_malformed", c.malformed.to_string()),
+                    ("missed_deadlines", c.missed_deadlines.to_string()),
+                    ("watchdog_trips", c.watchdog_trips.to_string()),
+                    ("damped_ticks", c.damped_ticks.to_string()),
+                    ("realtime_missed_ticks", ticker.missed.to_string()),
+                    ("publish_failures", publish_failures.to_string()),
+                ],
+            );
             missed_reported = ticker.missed;
         }
     }

@@ -10,9 +10,7 @@
 //! `stop_settle_s` while the command winds down (at once without a policy answering), then
 //! finishes the step to its touch-down and stands: the stance, no residual.
 
-use l04_math::{
-    Feedforward, FeedforwardSample, FirstSwing, FootPlacement, GaitMode, LowPass, LowerBodyJoints, SeededRng, VirtualLegModel,
-};
+use l04_math::{Feedforward, FeedforwardSample, FirstSwing, FootPlacement, GaitMode, LowPass, LowerBodyJoints, SeededRng, VirtualLegModel};
 use l04_msgs::l04_msgs::{ControlMode, GaitState, JointTargets};
 use l04_params::Params;
 use serde::{Deserialize, Serialize};

@@ -7,8 +7,8 @@ use l04_msgs::geometry_msgs::Twist;
 use l04_msgs::l04_msgs::{ControlMode, GaitState, JointTargets, PolicyAction};
 use l04_msgs::sensor_msgs::{Imu, JointState};
 use l04_params::Params;
-use l04_ros::{Diagnostics, Level, LoopStats, NodeShell, ShellError, qos, tick_slot};
 use l04_ros::offload::OBSERVER_POOL;
+use l04_ros::{Diagnostics, Level, LoopStats, NodeShell, ShellError, qos, tick_slot};
 use l04_ros::{Offload, Outlet, Subscription};
 
 use crate::standby::Standby;
@@ -149,7 +149,8 @@ impl GaitRuntime {
                 });
                 if first_miss {
                     tracing::warn!(
-                        step, missing = self.actions.missing + 1,
+                        step,
+                        missing = self.actions.missing + 1,
                         "no policy action within action_wait_s ({:.4} s): {} until the policy answers",
                         wait.as_secs_f64(),
                         if by_standby { "gait's standby copy of the policy steps on" } else { "the prior steps on alone" }
@@ -191,18 +192,24 @@ impl GaitRuntime {
                 None => ("off".to_owned(), "-".to_owned()),
             };
             let a = self.actions;
-            self.diagnostics.publish(state.header.stamp, level, message, &self.stats.summary(), &[
-                ("phase", format!("{:.3}", self.gait.feedforward().phase())),
-                ("ik_clamped", self.gait.ik_clamped.to_string()),
-                ("policy_actions_applied", a.applied.to_string()),
-                ("policy_actions_dropped", a.dropped.to_string()),
-                ("policy_actions_missing", a.missing.to_string()),
-                ("policy_actions_by_standby", a.standby.to_string()),
-                ("standby", standby),
-                // Over the last second: the same model on the same inputs agrees to rounding.
-                ("standby_max_difference_m", difference),
-                ("standby_skipped", self.standby_skipped.to_string()),
-            ]);
+            self.diagnostics.publish(
+                state.header.stamp,
+                level,
+                message,
+                &self.stats.summary(),
+                &[
+                    ("phase", format!("{:.3}", self.gait.feedforward().phase())),
+                    ("ik_clamped", self.gait.ik_clamped.to_string()),
+                    ("policy_actions_applied", a.applied.to_string()),
+                    ("policy_actions_dropped", a.dropped.to_string()),
+                    ("policy_actions_missing", a.missing.to_string()),
+                    ("policy_actions_by_standby", a.standby.to_string()),
+                    ("standby", standby),
+                    // Over the last second: the same model on the same inputs agrees to rounding.
+                    ("standby_max_difference_m", difference),
+                    ("standby_skipped", self.standby_skipped.to_string()),
+                ],
+            );
         }
         &self.targets
     }

@@ -19,8 +19,8 @@ use l04_msgs::geometry_msgs::Twist;
 use l04_msgs::l04_msgs::{GaitState, PolicyAction};
 use l04_msgs::sensor_msgs::{Imu, JointState};
 use l04_params::Params;
-use l04_ros::Refill;
 use l04_policy_node::{LoadError, PolicyNode, RecentInputs, Skip};
+use l04_ros::Refill;
 use thiserror::Error;
 
 /// Why the standby could not be set up.

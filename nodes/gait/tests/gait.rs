@@ -12,7 +12,18 @@ fn params() -> Params {
 }
 
 fn cfg() -> GaitNodeParams {
-    GaitNodeParams { seed: 1, walk_start_delay_ticks: 25, expect_policy: false, action_wait_s: 0.0, stop_settle_s: 1.5, fallback_stride_scale: 1.0, fallback_fade_steps: 0, standby: false, standby_model_file: String::new(), realtime: Default::default() }
+    GaitNodeParams {
+        seed: 1,
+        walk_start_delay_ticks: 25,
+        expect_policy: false,
+        action_wait_s: 0.0,
+        stop_settle_s: 1.5,
+        fallback_stride_scale: 1.0,
+        fallback_fade_steps: 0,
+        standby: false,
+        standby_model_file: String::new(),
+        realtime: Default::default(),
+    }
 }
 
 fn node(p: &Params) -> GaitNode {
@@ -157,11 +168,12 @@ fn the_reset_rule_starts_with_the_foot_the_command_moves_or_turns_to() {
     g.set_command([0.0, -0.2, 0.0]);
     assert_eq!(first_lift(&mut g, &p, [f64::NAN, 0.0, 0.0]), Right, "NaN command kept the last one");
     // The trainer's rule draws both feet.
-    let draws: Vec<_> = (0..16).map(|seed| {
-        let mut g = GaitNode::new(&p, &GaitNodeParams { seed, ..cfg() })
-            .with_first_swing(l04_math::FirstSwing::Random);
-        first_lift(&mut g, &p, [0.0, 0.0, 0.4])
-    }).collect();
+    let draws: Vec<_> = (0..16)
+        .map(|seed| {
+            let mut g = GaitNode::new(&p, &GaitNodeParams { seed, ..cfg() }).with_first_swing(l04_math::FirstSwing::Random);
+            first_lift(&mut g, &p, [0.0, 0.0, 0.4])
+        })
+        .collect();
     assert!(draws.contains(&Left) && draws.contains(&Right), "{draws:?}");
 }
 

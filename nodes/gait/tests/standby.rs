@@ -31,7 +31,8 @@ fn stamp(tick: u64) -> Time {
 }
 
 fn gait(tick: u64, mode: u8) -> GaitState {
-    let mut g = GaitState { tick, mode, phase: 0.3 + tick as f64 * 1e-4, feedforward_joints: vec![0.0, 0.0, 0.0, 0.0, 0.58, 0.58, 0.58, 0.58], ..Default::default() };
+    let mut g =
+        GaitState { tick, mode, phase: 0.3 + tick as f64 * 1e-4, feedforward_joints: vec![0.0, 0.0, 0.0, 0.0, 0.58, 0.58, 0.58, 0.58], ..Default::default() };
     g.header.stamp = stamp(tick);
     g
 }

@@ -13,8 +13,8 @@ use l04_msgs::geometry_msgs::Twist;
 use l04_msgs::l04_msgs::{ControlMode, GaitState};
 use l04_msgs::sensor_msgs::{Imu, JointState};
 use l04_msgs::std_srvs::{TriggerRequest, TriggerResponse};
-use l04_ros::{CommonArgs, NodeError, NodeShell, RosArgs, Setup, qos};
 use l04_ros::{Client, RequestId, Server};
+use l04_ros::{CommonArgs, NodeError, NodeShell, RosArgs, Setup, qos};
 
 #[derive(Parser, Debug)]
 #[command(name = "gateway", version)]

@@ -19,8 +19,11 @@
 //! the feet (pd.yaml `catch_step`) is caught by stepping: CATCH follows gait as WALK does,
 //! at a zero command (the policy node takes no `/cmd_vel`), then the stop stands it again.
 
-use l04_math::{CatchStep, JointPd, LowerBodyJoints, VirtualLegModel, PdGains, PdStats, StandBalance, TargetClamp, capture_point_m, roll_pitch, sagittal_lean_rad, smooth_ramp, tilt_rad};
 use l04_math::ImuSample;
+use l04_math::{
+    CatchStep, JointPd, LowerBodyJoints, PdGains, PdStats, StandBalance, TargetClamp, VirtualLegModel, capture_point_m, roll_pitch, sagittal_lean_rad,
+    smooth_ramp, tilt_rad,
+};
 use l04_msgs::l04_msgs::{ControlMode, JointEfforts};
 use l04_params::Params;
 use serde::{Deserialize, Serialize};
@@ -113,7 +116,10 @@ impl PdParams {
         }
         for (key, v) in [("kp_scale", self.kp_scale), ("kd_scale", self.kd_scale), ("damping_kd_scale", self.damping_kd_scale)] {
             if v > MAX_GAIN_SCALE {
-                return Err(PdParamError { key, problem: format!("{v} is above {MAX_GAIN_SCALE} (robot.yaml holds the gains; scales only soften or trim them)") });
+                return Err(PdParamError {
+                    key,
+                    problem: format!("{v} is above {MAX_GAIN_SCALE} (robot.yaml holds the gains; scales only soften or trim them)"),
+                });
             }
         }
         Ok(())
@@ -429,8 +435,7 @@ impl PdNode {
 
     /// No policy action within `policy_timeout_s` of `now_s` (never, with the timeout off).
     fn policy_silent(&self, now_s: f64) -> bool {
-        self.params.policy_timeout_s > 0.0
-            && self.last_policy_action_s.is_none_or(|t| now_s - t >= self.params.policy_timeout_s - STAMP_EPS_S)
+        self.params.policy_timeout_s > 0.0 && self.last_policy_action_s.is_none_or(|t| now_s - t >= self.params.policy_timeout_s - STAMP_EPS_S)
     }
 
     /// A service request. Returns the mode after it, or why it was refused.
@@ -510,9 +515,7 @@ impl PdNode {
                     self.fault(Fault::Fall { tilt_rad: tilt, limit_rad: self.params.tilt_limit_rad });
                 }
             }
-            _ if self.mode != Mode::Damping && self.mode != Mode::Estop => {
-                self.fault(Fault::StaleImu { limit_s: self.params.state_timeout_s })
-            }
+            _ if self.mode != Mode::Damping && self.mode != Mode::Estop => self.fault(Fault::StaleImu { limit_s: self.params.state_timeout_s }),
             _ => {}
         }
         // The start-up rule waits for the IMU: standing up without attitude would fault at once.

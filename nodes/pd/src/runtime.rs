@@ -12,9 +12,9 @@ use l04_msgs::sensor_msgs::{Imu, JointState};
 use l04_msgs::std_msgs::Header;
 use l04_msgs::std_srvs::{TriggerRequest, TriggerResponse};
 use l04_params::Params;
-use l04_ros::{Diagnostics, Level, LoopStats, NodeError, NodeShell, ParamUpdates, RosArgs, ShellError, qos, stamp, tick_slot};
 use l04_ros::offload::OBSERVER_POOL;
 use l04_ros::{Context, Offload, Outlet, Publisher, Server, Subscription};
+use l04_ros::{Diagnostics, Level, LoopStats, NodeError, NodeShell, ParamUpdates, RosArgs, ShellError, qos, stamp, tick_slot};
 
 use crate::{Mode, PdNode, PdParams, Request, StampedImu, StampedTargets, StateIn, Transition};
 
@@ -70,7 +70,14 @@ impl PdRuntime {
     /// The pd node (its parameters served, the tunable ones live) and its runtime.
     /// `offload`: publish `joint_efforts` from its worker (the composed chain, where it is
     /// for observers only; the separate pd's is the bridge's input).
-    pub fn new(context: Context, ros: RosArgs, params: &Params, config: PdParams, gait: GaitLink, offload: Option<&Offload>) -> Result<(NodeShell, Self), NodeError> {
+    pub fn new(
+        context: Context,
+        ros: RosArgs,
+        params: &Params,
+        config: PdParams,
+        gait: GaitLink,
+        offload: Option<&Offload>,
+    ) -> Result<(NodeShell, Self), NodeError> {
         let hz = params.gait.params.rates.hardware_hz;
         let pd = PdNode::new(params, config).map_err(NodeError::node)?;
         let n = params.robot.joints().len();
@@ -151,8 +158,8 @@ impl PdRuntime {
         let stamp_s = state.header.stamp.as_secs_f64();
         let slot = tick_slot(&state.header.stamp, self.hz);
         let latest_imu_s = self.imu.as_ref().map(|i| i.stamp_s);
-        let imu_ready = latest_imu_s.is_some_and(|s| s >= stamp_s)
-            || !crate::imu_expected(latest_imu_s, self.first_state_s, stamp_s, self.pd.params().state_timeout_s);
+        let imu_ready =
+            latest_imu_s.is_some_and(|s| s >= stamp_s) || !crate::imu_expected(latest_imu_s, self.first_state_s, stamp_s, self.pd.params().state_timeout_s);
         // Walking without targets ends in damping after target_timeout_s: the wait is bounded.
         imu_ready && (!self.pd.mode().follows_gait() || self.targets.iter().any(|t| t.slot + 1 >= slot))
     }
@@ -254,14 +261,20 @@ impl PdRuntime {
             _ => Level::Ok,
         };
         let fault = self.pd.last_fault.as_ref().map_or_else(String::new, ToString::to_string);
-        self.diagnostics.publish(self.efforts.header.stamp, level, self.pd.mode().name(), &self.stats.summary(), &[
-            ("mode", self.pd.mode().name().to_owned()),
-            ("faults", c.faults.to_string()),
-            ("last_fault", fault),
-            ("late_targets", c.late_targets.to_string()),
-            ("saturated_joint_ticks", c.saturated_joint_ticks.to_string()),
-            ("input_waits_expired", self.input_waits_expired.to_string()),
-        ]);
+        self.diagnostics.publish(
+            self.efforts.header.stamp,
+            level,
+            self.pd.mode().name(),
+            &self.stats.summary(),
+            &[
+                ("mode", self.pd.mode().name().to_owned()),
+                ("faults", c.faults.to_string()),
+                ("last_fault", fault),
+                ("late_targets", c.late_targets.to_string()),
+                ("saturated_joint_ticks", c.saturated_joint_ticks.to_string()),
+                ("input_waits_expired", self.input_waits_expired.to_string()),
+            ],
+        );
     }
 
     /// The state watchdog (on /clock with use_sim_time: a lockstep sim that stalls with the

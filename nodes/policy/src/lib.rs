@@ -10,9 +10,9 @@ use l04_math::{ACTION_SIZE, ImuSample, LowerBodyJoints, ObservationBuilder, Obse
 use l04_msgs::geometry_msgs::Twist;
 use l04_msgs::l04_msgs::{GaitState, PolicyAction};
 use l04_msgs::sensor_msgs::{Imu, JointState};
-use std::collections::VecDeque;
 use l04_params::{Params, Policy};
 use l04_policy::{ContractStatus, Mlp};
+use std::collections::VecDeque;
 use thiserror::Error;
 
 pub mod replay;

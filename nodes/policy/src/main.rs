@@ -102,7 +102,9 @@ fn run(argv: Vec<String>, ros: RosArgs) -> Result<(), NodeError> {
                 if not_own.is_power_of_two() {
                     tracing::warn!(
                         "policy step {}: its own joint state / IMU sample had not arrived within input_wait_s; observed the stamps {:?} / {:?} ({not_own} such steps)",
-                        gait.tick, js.map(|j| j.0), imu.map(|i| i.stamp_s)
+                        gait.tick,
+                        js.map(|j| j.0),
+                        imu.map(|i| i.stamp_s)
                     );
                 }
             }
@@ -128,15 +130,21 @@ fn run(argv: Vec<String>, ros: RosArgs) -> Result<(), NodeError> {
                 // Warn for a window with late or skipped steps; the totals stay in the values.
                 let level = if summary.overruns > 0 || c.skipped > skipped_reported || not_own > not_own_reported { Level::Warn } else { Level::Ok };
                 (skipped_reported, not_own_reported) = (c.skipped, not_own);
-                diagnostics.publish(gait.header.stamp, level, "inferring", &summary, &[
-                    ("published", c.published.to_string()),
-                    ("skipped", c.skipped.to_string()),
-                    ("late_inferences", stats.total_overruns.to_string()),
-                    ("inputs_not_own", not_own.to_string()),
-                    ("refused_commands", c.refused_commands.to_string()),
-                    ("command", format!("{:?}", node.command())),
-                    ("sensor_max_age_s", max_age.to_string()),
-                ]);
+                diagnostics.publish(
+                    gait.header.stamp,
+                    level,
+                    "inferring",
+                    &summary,
+                    &[
+                        ("published", c.published.to_string()),
+                        ("skipped", c.skipped.to_string()),
+                        ("late_inferences", stats.total_overruns.to_string()),
+                        ("inputs_not_own", not_own.to_string()),
+                        ("refused_commands", c.refused_commands.to_string()),
+                        ("command", format!("{:?}", node.command())),
+                        ("sensor_max_age_s", max_age.to_string()),
+                    ],
+                );
             }
         }
     }

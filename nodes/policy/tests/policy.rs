@@ -38,7 +38,10 @@ fn gait(tick: u64) -> GaitState {
 }
 
 fn imu(stamp_s: f64) -> StampedImu {
-    StampedImu { stamp_s, sample: ImuSample { orientation: UnitQuaternion::identity(), angular_velocity_radps: V3::zeros(), linear_acceleration_mps2: V3::new(0.0, 0.0, 9.81) } }
+    StampedImu {
+        stamp_s,
+        sample: ImuSample { orientation: UnitQuaternion::identity(), angular_velocity_radps: V3::zeros(), linear_acceleration_mps2: V3::new(0.0, 0.0, 9.81) },
+    }
 }
 
 #[test]
@@ -168,7 +171,9 @@ fn a_stop_winds_the_command_down_and_takes_no_new_one_until_pd_walks_again() {
     let (mut n, p) = node_with_policy(Params::load(&root().join("params")).unwrap(), |_| ());
     let q = p.robot.default_positions();
     let qd = vec![0.0; q.len()];
-    let step = |n: &mut PolicyNode, t: f64| n.step(&GaitState { mode: GaitState::STEPPING, ..gait((t * 1000.0).round() as u64) }, Some((t, &q, &qd)), Some(&imu(t))).unwrap();
+    let step = |n: &mut PolicyNode, t: f64| {
+        n.step(&GaitState { mode: GaitState::STEPPING, ..gait((t * 1000.0).round() as u64) }, Some((t, &q, &qd)), Some(&imu(t))).unwrap()
+    };
     let forward = Twist { linear: Vector3 { x: 0.3, y: 0.0, z: 0.0 }, ..Default::default() };
     n.on_mode(ControlMode::WALK);
     n.set_command(&forward, 0.0);

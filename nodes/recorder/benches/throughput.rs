@@ -22,8 +22,22 @@ use l04_recorder::{QueueError, QueuedMessage, WriterHandle};
 /// A JointState of the suite's size, its values varying like a running robot's.
 fn joint_state(k: u64) -> Vec<u8> {
     let names = [
-        "hip_yaw_l", "hip_yaw_r", "hip_roll_l", "hip_roll_r", "hip_pitch_l", "hip_pitch_r", "rod_front_l", "rod_back_l",
-        "rod_front_r", "rod_back_r", "waist_yaw", "shoulder_l", "shoulder_r", "elbow_l", "elbow_r", "neck",
+        "hip_yaw_l",
+        "hip_yaw_r",
+        "hip_roll_l",
+        "hip_roll_r",
+        "hip_pitch_l",
+        "hip_pitch_r",
+        "rod_front_l",
+        "rod_back_l",
+        "rod_front_r",
+        "rod_back_r",
+        "waist_yaw",
+        "shoulder_l",
+        "shoulder_r",
+        "elbow_l",
+        "elbow_r",
+        "neck",
     ];
     let t = k as f64 * 1e-3;
     let mut state = JointState::default();

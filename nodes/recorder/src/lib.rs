@@ -102,9 +102,7 @@ impl l04_params::NodeParams for RecorderParams {
 impl RecorderParams {
     pub fn validate(&self) -> Result<RecorderConfig, RecorderParamError> {
         let bad = |key, problem: String| RecorderParamError { key, problem };
-        let compression = parse_compression(&self.compression).ok_or_else(|| {
-            bad("compression", format!("`{}` is not none, zstd or lz4", self.compression))
-        })?;
+        let compression = parse_compression(&self.compression).ok_or_else(|| bad("compression", format!("`{}` is not none, zstd or lz4", self.compression)))?;
         if self.topics.is_empty() {
             return Err(bad("topics", "empty: nothing would be recorded (`[\"*\"]` records every topic)".into()));
         }
@@ -116,11 +114,9 @@ impl RecorderParams {
             return Err(bad("max_bag_size_bytes", format!("{} is below 1024 (0: no split)", self.max_bag_size_bytes)));
         }
         // At most a day: a Duration (and a deadline `now + period`) must exist for it.
-        for (key, v) in [
-            ("max_bag_duration_s", self.max_bag_duration_s),
-            ("flush_interval_s", self.flush_interval_s),
-            ("diagnostics_period_s", self.diagnostics_period_s),
-        ] {
+        for (key, v) in
+            [("max_bag_duration_s", self.max_bag_duration_s), ("flush_interval_s", self.flush_interval_s), ("diagnostics_period_s", self.diagnostics_period_s)]
+        {
             if !(0.0..=MAX_PERIOD_S).contains(&v) {
                 return Err(bad(key, format!("must be 0..={MAX_PERIOD_S} s, got {v}")));
             }
@@ -315,11 +311,7 @@ pub fn playback_qos(offers: &[QosProfile], depth: usize) -> ros2_client::QosProf
     let best_effort = !offers.is_empty() && offers.iter().all(|o| o.reliability == Reliability::BestEffort);
     let latched = !offers.is_empty() && offers.iter().all(|o| o.durability == Durability::TransientLocal);
     let base = ros2_client::QosProfile::publisher_default().history(H::KeepLast { depth });
-    let base = if best_effort {
-        base.reliability_best_effort()
-    } else {
-        base.reliability_reliable(WhenFull::Wait(l04_ros::raw::PLAYER_MAX_BLOCKING))
-    };
+    let base = if best_effort { base.reliability_best_effort() } else { base.reliability_reliable(WhenFull::Wait(l04_ros::raw::PLAYER_MAX_BLOCKING)) };
     base.durability(if latched { D::TransientLocal } else { D::Volatile })
 }
 
@@ -360,10 +352,7 @@ impl LocalTime {
 
     /// `rosbag2_2025_12_14-01_02_03`, `ros2 bag record`'s default bag name.
     pub fn bag_name(&self) -> String {
-        format!(
-            "rosbag2_{:04}_{:02}_{:02}-{:02}_{:02}_{:02}",
-            self.year, self.month, self.day, self.hour, self.minute, self.second
-        )
+        format!("rosbag2_{:04}_{:02}_{:02}-{:02}_{:02}_{:02}", self.year, self.month, self.day, self.hour, self.minute, self.second)
     }
 }
 
@@ -537,12 +526,7 @@ impl Drop for WriterHandle {
     }
 }
 
-fn write_loop(
-    mut bag: BagWriter,
-    rx: Receiver<QueuedMessage>,
-    flush_interval: Option<Duration>,
-    shared: &WriterShared,
-) -> Result<WriterReport, RecorderError> {
+fn write_loop(mut bag: BagWriter, rx: Receiver<QueuedMessage>, flush_interval: Option<Duration>, shared: &WriterShared) -> Result<WriterReport, RecorderError> {
     let result = (|| {
         let mut ids: HashMap<String, TopicId> = HashMap::new();
         let mut unflushed = 0u64;
@@ -599,10 +583,7 @@ pub fn counts_table(rows: &[(String, String, TopicCounts, u64)]) -> String {
     let width = rows.iter().map(|r| r.0.len()).max().unwrap_or(5).max(5);
     let mut out = format!("{:<width$}  {:>9}  {:>9}  {:>7}  {:>5}  {:>12}  type\n", "topic", "received", "in bag", "dropped", "gaps", "before match");
     for (name, type_name, c, in_bag) in rows {
-        out.push_str(&format!(
-            "{name:<width$}  {:>9}  {:>9}  {:>7}  {:>5}  {:>12}  {type_name}\n",
-            c.received, in_bag, c.dropped, c.gaps, c.before_match
-        ));
+        out.push_str(&format!("{name:<width$}  {:>9}  {:>9}  {:>7}  {:>5}  {:>12}  {type_name}\n", c.received, in_bag, c.dropped, c.gaps, c.before_match));
     }
     out
 }

@@ -15,12 +15,12 @@ use l04_msgs::builtin_interfaces::Time;
 use l04_msgs::diagnostic_msgs::{DiagnosticArray, DiagnosticStatus, KeyValue};
 use l04_msgs::std_msgs::Header;
 use l04_recorder::{
-    LocalTime, QueueError, QueuedMessage, RecorderConfig, RecorderParams, TopicTracker, WriterHandle, adapt_to_offers,
-    bag_dir, counts_table, offered_profile, subscription_qos, suite_topics,
+    LocalTime, QueueError, QueuedMessage, RecorderConfig, RecorderParams, TopicTracker, WriterHandle, adapt_to_offers, bag_dir, counts_table, offered_profile,
+    subscription_qos, suite_topics,
 };
+use l04_ros::Publisher;
 use l04_ros::raw::{DiscoveredPublisher, RawEndpoints, RawSubscription, now_ns};
 use l04_ros::{CommonArgs, NodeError, NodeShell, RosArgs, Setup, qos};
-use l04_ros::Publisher;
 use ros2_client::dds::rustdds::mio1::{Events, Interest, Poll, Token};
 
 /// Records topics into a rosbag2 bag (MCAP). Parameters: params/recorder.yaml.
@@ -111,8 +111,7 @@ fn run(argv: Vec<String>, ros: RosArgs) -> Result<(), NodeError> {
                         if t.metadata.is_none() {
                             // Its first message: the offers DDS discovery knows now (a fresh look,
                             // once per topic) go into the bag with the topic.
-                            let now_offered: Vec<DiscoveredPublisher> =
-                                raw.discovered_publishers().into_iter().filter(|p| p.topic == t.name).collect();
+                            let now_offered: Vec<DiscoveredPublisher> = raw.discovered_publishers().into_iter().filter(|p| p.topic == t.name).collect();
                             t.metadata = Some(Arc::new(topic_metadata(t, &now_offered, &catalog)));
                         }
                         let Some(metadata) = &t.metadata else { continue };
@@ -319,13 +318,7 @@ fn publish_diagnostics(publisher: &Publisher<DiagnosticArray>, cfg: &RecorderCon
     } else {
         (DiagnosticStatus::OK, "recording")
     };
-    let status = DiagnosticStatus {
-        level,
-        name: "recorder: bag".to_owned(),
-        message: message.to_owned(),
-        hardware_id: "l04/recorder".to_owned(),
-        values,
-    };
+    let status = DiagnosticStatus { level, name: "recorder: bag".to_owned(), message: message.to_owned(), hardware_id: "l04/recorder".to_owned(), values };
     let ns = now_ns();
     let stamp = Time::from_nanos(ns);
     let msg = DiagnosticArray { header: Header { stamp, frame_id: String::new() }, status: vec![status] };

@@ -28,9 +28,7 @@ pub enum BagCommand {
     },
     /// Restore a bag whose recording was killed: every complete chunk on disk is kept, the
     /// summaries and metadata.yaml are rewritten (`ros2 bag reindex` for MCAP).
-    Repair {
-        bag: PathBuf,
-    },
+    Repair { bag: PathBuf },
     /// Publish the bag's messages with their recorded timing (like `ros2 bag play`).
     Play(PlayArgs),
     /// Feed a recorded run's policy inputs through MODEL again and compare every answer with
@@ -292,8 +290,7 @@ fn play(args: PlayArgs) -> Result<(), BagCliError> {
             return Err(BagCliError::NoSuchTopic(t.clone(), all.join(", ")));
         }
     }
-    let mut chosen: Vec<&l04_bag::TopicInformation> =
-        md.topics.iter().filter(|t| args.topics.is_empty() || args.topics.contains(&t.topic.name)).collect();
+    let mut chosen: Vec<&l04_bag::TopicInformation> = md.topics.iter().filter(|t| args.topics.is_empty() || args.topics.contains(&t.topic.name)).collect();
     if args.clock.is_some() && chosen.iter().any(|t| t.topic.name == "/clock") {
         tracing::info!("--clock: the recorded /clock is not played (the player publishes the bag's time)");
         chosen.retain(|t| t.topic.name != "/clock");
@@ -419,9 +416,7 @@ fn play(args: PlayArgs) -> Result<(), BagCliError> {
 }
 
 fn publish_clock(publisher: &RawPublisher, bag_ns: u64) {
-    let clock = l04_msgs::rosgraph_msgs::Clock {
-        clock: l04_msgs::builtin_interfaces::Time::from_nanos(bag_ns),
-    };
+    let clock = l04_msgs::rosgraph_msgs::Clock { clock: l04_msgs::builtin_interfaces::Time::from_nanos(bag_ns) };
     match l04_bag::cdr::serialize(&clock) {
         Ok(bytes) => {
             if let Err(e) = publisher.publish(&bytes) {

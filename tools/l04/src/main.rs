@@ -189,10 +189,7 @@ fn parse_assignment(s: &str) -> Result<(String, f64), String> {
 }
 
 fn main() -> ExitCode {
-    tracing_subscriber::fmt()
-        .with_writer(std::io::stderr)
-        .with_env_filter(l04_ros::log_filter(None))
-        .init();
+    tracing_subscriber::fmt().with_writer(std::io::stderr).with_env_filter(l04_ros::log_filter(None)).init();
     let cli = Cli::parse();
     match run(cli) {
         Ok(()) => ExitCode::SUCCESS,
@@ -259,10 +256,10 @@ fn run(cli: Cli) -> Result<(), CliError> {
 fn sibling(program: &'static str, build: &str, args: &[String]) -> Result<(), CliError> {
     let next_to_us = std::env::current_exe().ok().and_then(|p| p.parent().map(|d| d.join(program))).filter(|p| p.exists());
     let path = next_to_us.unwrap_or_else(|| PathBuf::from(program));
-    let status = std::process::Command::new(&path).args(args).status().map_err(|source| CliError::Io {
-        path: path.clone(),
-        source: std::io::Error::new(source.kind(), format!("{source} (build it: {build})")),
-    })?;
+    let status = std::process::Command::new(&path)
+        .args(args)
+        .status()
+        .map_err(|source| CliError::Io { path: path.clone(), source: std::io::Error::new(source.kind(), format!("{source} (build it: {build})")) })?;
     if status.success() { Ok(()) } else { Err(CliError::Sibling { program, code: status.code().unwrap_or(1) }) }
 }
 
@@ -282,9 +279,11 @@ fn fk(params: &Params, args: FkArgs) -> Result<(), CliError> {
     let robot = &params.robot;
     let mut joints = robot.default_lower();
     for (name, value) in args.joints {
-        let role = LowerJoint::ALL.iter().copied().find(|j| j.name() == name).ok_or_else(|| {
-            CliError::UnknownJoint(name.clone(), LowerJoint::ALL.map(|j| j.name()).join(", "))
-        })?;
+        let role = LowerJoint::ALL
+            .iter()
+            .copied()
+            .find(|j| j.name() == name)
+            .ok_or_else(|| CliError::UnknownJoint(name.clone(), LowerJoint::ALL.map(|j| j.name()).join(", ")))?;
         joints.set(role, value);
     }
     let model = robot.leg_model();

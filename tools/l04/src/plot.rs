@@ -102,7 +102,8 @@ pub fn plot(args: PlotArgs, params_dir: PathBuf) -> Result<(), BagCliError> {
         }
     }
     std::fs::create_dir_all(&args.out).map_err(|source| BagCliError::Io { path: args.out.clone(), source })?;
-    let lower: Vec<(usize, &str, f64)> = robot.lower_canonical_order().iter().map(|&i| (i, robot.joints()[i].name.as_str(), robot.joints()[i].effort_max)).collect();
+    let lower: Vec<(usize, &str, f64)> =
+        robot.lower_canonical_order().iter().map(|&i| (i, robot.joints()[i].name.as_str(), robot.joints()[i].effort_max)).collect();
     let figures: [(&str, Vec<Panel>, usize); 4] = [
         ("base.png", base_panels(&g), 2),
         ("joints.png", joint_panels(&lower, &g.targets, &g.measured, "target", "measured", "position (rad or m)"), 3),
@@ -132,10 +133,7 @@ fn panel(title: &str, y_label: &str, series: Vec<Series>) -> Panel {
 
 fn base_panels(g: &Gathered) -> Vec<Panel> {
     let speed = |k: usize, what: &str| {
-        vec![
-            series("commanded (smoothed, policy)", g.commanded.iter().map(|(t, c)| (*t, c[k]))),
-            series(what, g.odom.iter().map(|(t, v, _)| (*t, v[k]))),
-        ]
+        vec![series("commanded (smoothed, policy)", g.commanded.iter().map(|(t, c)| (*t, c[k]))), series(what, g.odom.iter().map(|(t, v, _)| (*t, v[k])))]
     };
     vec![
         panel("forward speed", "m/s", speed(0, "measured (sim truth, base frame)")),
@@ -164,11 +162,15 @@ fn torque_panels(lower: &[(usize, &str, f64)], efforts: &[(f64, Vec<f64>)]) -> V
     lower
         .iter()
         .map(|&(i, name, limit)| {
-            panel(name, "effort (N·m or N)", vec![
-                series("effort (drivers)", efforts.iter().filter_map(|(t, v)| v.get(i).map(|x| (*t, *x)))),
-                series("+limit (robot.yaml)", [(t0, limit), (t1, limit)].into_iter()),
-                series("-limit", [(t0, -limit), (t1, -limit)].into_iter()),
-            ])
+            panel(
+                name,
+                "effort (N·m or N)",
+                vec![
+                    series("effort (drivers)", efforts.iter().filter_map(|(t, v)| v.get(i).map(|x| (*t, *x)))),
+                    series("+limit (robot.yaml)", [(t0, limit), (t1, limit)].into_iter()),
+                    series("-limit", [(t0, -limit), (t1, -limit)].into_iter()),
+                ],
+            )
         })
         .collect()
 }
@@ -207,7 +209,12 @@ fn timing_panels(g: &Gathered) -> Vec<Panel> {
             y_label: "samples".into(),
             series: vec![series("joint_states", histogram(&periods_ms, 0.0, 3.0, 60).into_iter())],
         },
-        Panel { title: "per-hop latency (histogram, receive times)".into(), x_label: "ms after the joint state".into(), y_label: "messages".into(), series: latency_hist },
+        Panel {
+            title: "per-hop latency (histogram, receive times)".into(),
+            x_label: "ms after the joint state".into(),
+            y_label: "messages".into(),
+            series: latency_hist,
+        },
         panel("per-hop latency over the run", "ms after the joint state", latency_time),
     ]
 }

@@ -179,11 +179,7 @@ pub fn check_imu(base_samples: &[ImuSample], tolerance_mps2: f64, max_tilt_rad: 
             max_tilt_rad.to_degrees()
         ));
     } else if (accel_tilt - attitude_tilt).abs() > 5f64.to_radians() {
-        problems.push(format!(
-            "attitude tilt {:.1}° disagrees with the accelerometer's {:.1}°",
-            attitude_tilt.to_degrees(),
-            accel_tilt.to_degrees()
-        ));
+        problems.push(format!("attitude tilt {:.1}° disagrees with the accelerometer's {:.1}°", attitude_tilt.to_degrees(), accel_tilt.to_degrees()));
     }
     let detail = format!("|a| {norm:.2} m/s², tilt {:.1}°", attitude_tilt.to_degrees());
     if problems.is_empty() { Check::pass("imu", detail) } else { Check::fail("imu", problems.join("; ")) }
@@ -274,7 +270,11 @@ pub fn run(params: &Params, dir: &Path, args: PreflightArgs) -> Result<(), Prefl
     let hz = f64::from(params.gait.params.rates.hardware_hz);
     checks.push(check_rate("hw/motor_state", &state_stamps, hz, args.listen_s, args.rate_tolerance));
     checks.push(check_rate("hw/imu", &imu_stamps, hz, args.listen_s, args.rate_tolerance));
-    checks.push(if imus.is_empty() { Check::fail("imu", "no finite IMU sample on hw/imu") } else { check_imu(&imus, args.gravity_tolerance_mps2, args.max_tilt_deg.to_radians()) });
+    checks.push(if imus.is_empty() {
+        Check::fail("imu", "no finite IMU sample on hw/imu")
+    } else {
+        check_imu(&imus, args.gravity_tolerance_mps2, args.max_tilt_deg.to_radians())
+    });
     match joints_of(params, last_state.as_ref()) {
         Ok(q) => {
             checks.push(check_joint_limits(&params.robot, &q));
@@ -381,7 +381,11 @@ mod tests {
     }
 
     fn level(accel_z: f64) -> ImuSample {
-        ImuSample { orientation: UnitQuaternion::identity(), angular_velocity_radps: Vector3::zeros(), linear_acceleration_mps2: Vector3::new(0.0, 0.0, accel_z) }
+        ImuSample {
+            orientation: UnitQuaternion::identity(),
+            angular_velocity_radps: Vector3::zeros(),
+            linear_acceleration_mps2: Vector3::new(0.0, 0.0, accel_z),
+        }
     }
 
     #[test]

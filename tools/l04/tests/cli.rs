@@ -106,16 +106,11 @@ fn policy_inspect_warns_without_metadata_and_refuses_a_wrong_size() {
 #[test]
 fn policy_eval_reproduces_the_onnxruntime_golden_rows() {
     let params = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../params");
-    let golden: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(fixture("mlp_tanh.golden.json")).unwrap()).unwrap();
+    let golden: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(fixture("mlp_tanh.golden.json")).unwrap()).unwrap();
     let dir = tempfile::tempdir().unwrap();
     let csv = dir.path().join("obs.csv");
-    let rows: Vec<String> = golden["observations"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|r| r.as_array().unwrap().iter().map(|v| v.to_string()).collect::<Vec<_>>().join(","))
-        .collect();
+    let rows: Vec<String> =
+        golden["observations"].as_array().unwrap().iter().map(|r| r.as_array().unwrap().iter().map(|v| v.to_string()).collect::<Vec<_>>().join(",")).collect();
     std::fs::write(&csv, rows.join("\n")).unwrap();
     let out = l04(&["policy", "eval", &fixture("mlp_tanh.onnx"), "--obs", csv.to_str().unwrap()], &params);
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));

@@ -6,7 +6,7 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use clap::Parser;
-use l04_render::{BasePose, RenderInputError, Recording, evenly_spaced};
+use l04_render::{BasePose, Recording, RenderInputError, evenly_spaced};
 use l04_sim::L04Sim;
 use l04_sim::render::{CameraView, RenderError, RgbImage, SimRenderer};
 

@@ -8,7 +8,7 @@ use std::process::ExitCode;
 
 use clap::Parser;
 use l04_train::config::TrainConfig;
-use l04_train::eval::{evaluate, evaluate_schedule, Segment, HIGH_FREQUENCY_HZ};
+use l04_train::eval::{HIGH_FREQUENCY_HZ, Segment, evaluate, evaluate_schedule};
 use l04_train::trainer::Trainer;
 
 #[derive(Parser)]
@@ -129,13 +129,26 @@ fn eval(cli: &Cli, model: &std::path::Path) -> Result<(), Box<dyn std::error::Er
     let figures = if cli.sequence {
         evaluate_schedule(&cli.params_dir, &cli.model, bytes.as_deref(), &segments, cli.seed, physics.as_ref())?
     } else {
-        commands.iter().map(|&c| evaluate(&cli.params_dir, &cli.model, bytes.as_deref(), c, cli.seconds, cli.seed, physics.as_ref())).collect::<Result<_, _>>()?
+        commands
+            .iter()
+            .map(|&c| evaluate(&cli.params_dir, &cli.model, bytes.as_deref(), c, cli.seconds, cli.seed, physics.as_ref()))
+            .collect::<Result<_, _>>()?
     };
     for e in figures {
         println!(
             "command {:?}: walked {:.2} s{}, mean vx {:.3} m/s, vy {:.3} m/s, wz {:.3} rad/s, drift {:.2} m, mean |a_t - a_t-1| {:.4}, joint-target energy > {} Hz {:.2e}, tracking rms hips {:.4} rad rods {:.2} mm",
-            e.command, e.walked_s, if e.fell { " (fell)" } else { "" }, e.mean_velocity[0], e.mean_velocity[1], e.mean_velocity[2], e.drift_m,
-            e.mean_action_change, HIGH_FREQUENCY_HZ, e.high_frequency_energy, e.tracking_rms.hips_rad, 1e3 * e.tracking_rms.rods_m
+            e.command,
+            e.walked_s,
+            if e.fell { " (fell)" } else { "" },
+            e.mean_velocity[0],
+            e.mean_velocity[1],
+            e.mean_velocity[2],
+            e.drift_m,
+            e.mean_action_change,
+            HIGH_FREQUENCY_HZ,
+            e.high_frequency_energy,
+            e.tracking_rms.hips_rad,
+            1e3 * e.tracking_rms.rods_m
         );
     }
     Ok(())
@@ -214,11 +227,17 @@ fn run(cli: Cli) -> Result<(), Box<dyn std::error::Error + Send + Sync>> {
     let fresh = cli.resume.is_none() || !csv_path.exists();
     let mut csv = std::fs::OpenOptions::new().create(true).append(!fresh).write(true).truncate(fresh).open(&csv_path)?;
     if fresh {
-        write!(csv, "iteration,steps_total,wall_s,steps_per_s,reward,r_linear_velocity,r_yaw_rate,r_stability,r_leg_length,episodes,falls,episode_steps,surrogate,value_loss,entropy,smooth_temporal,smooth_spatial,smooth_three,smooth_value,kl,learning_rate,randomization_level,symmetry\n")?;
+        write!(
+            csv,
+            "iteration,steps_total,wall_s,steps_per_s,reward,r_linear_velocity,r_yaw_rate,r_stability,r_leg_length,episodes,falls,episode_steps,surrogate,value_loss,entropy,smooth_temporal,smooth_spatial,smooth_three,smooth_value,kl,learning_rate,randomization_level,symmetry\n"
+        )?;
     }
     let started = std::time::Instant::now();
     let mut total = 0usize;
-    println!("{:>5} {:>9} {:>7} {:>11} {:>7}  {:>6} {:>6} {:>6} {:>6}  {:>6} {:>5}  {:>8} {:>8} {:>7} {:>5}", "iter", "steps", "st/s", "collect/upd", "reward", "r_lin", "r_yaw", "r_stab", "r_leg", "ep_len", "falls", "surr", "v_loss", "kl", "dr");
+    println!(
+        "{:>5} {:>9} {:>7} {:>11} {:>7}  {:>6} {:>6} {:>6} {:>6}  {:>6} {:>5}  {:>8} {:>8} {:>7} {:>5}",
+        "iter", "steps", "st/s", "collect/upd", "reward", "r_lin", "r_yaw", "r_stab", "r_leg", "ep_len", "falls", "surr", "v_loss", "kl", "dr"
+    );
     while trainer.iteration < iterations {
         let s = trainer.iterate()?;
         total += s.steps;
@@ -226,13 +245,49 @@ fn run(cli: Cli) -> Result<(), Box<dyn std::error::Error + Send + Sync>> {
         let u = &s.update;
         println!(
             "{:>5} {:>9} {:>7.0} {:>5.1}/{:<5.1} {:>7.3}  {:>6.3} {:>6.3} {:>6.3} {:>6.3}  {:>6.1} {:>5}  {:>8.4} {:>8.4} {:>7.4} {:>5.2}",
-            trainer.iteration, total, s.steps_per_s, s.collect_s, s.update_s, t.total(), t.linear_velocity, t.yaw_rate, t.stability, t.leg_length, s.mean_episode_steps, s.falls, u.surrogate, u.value, u.kl, s.randomization_level
+            trainer.iteration,
+            total,
+            s.steps_per_s,
+            s.collect_s,
+            s.update_s,
+            t.total(),
+            t.linear_velocity,
+            t.yaw_rate,
+            t.stability,
+            t.leg_length,
+            s.mean_episode_steps,
+            s.falls,
+            u.surrogate,
+            u.value,
+            u.kl,
+            s.randomization_level
         );
         writeln!(
             csv,
             "{},{},{:.1},{:.1},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
-            trainer.iteration, total, started.elapsed().as_secs_f64(), s.steps_per_s, t.total(), t.linear_velocity, t.yaw_rate, t.stability, t.leg_length,
-            s.episodes, s.falls, s.mean_episode_steps, u.surrogate, u.value, u.entropy, u.smooth_temporal, u.smooth_spatial, u.smooth_three, u.smooth_value, u.kl, u.learning_rate, s.randomization_level, u.symmetry
+            trainer.iteration,
+            total,
+            started.elapsed().as_secs_f64(),
+            s.steps_per_s,
+            t.total(),
+            t.linear_velocity,
+            t.yaw_rate,
+            t.stability,
+            t.leg_length,
+            s.episodes,
+            s.falls,
+            s.mean_episode_steps,
+            u.surrogate,
+            u.value,
+            u.entropy,
+            u.smooth_temporal,
+            u.smooth_spatial,
+            u.smooth_three,
+            u.smooth_value,
+            u.kl,
+            u.learning_rate,
+            s.randomization_level,
+            u.symmetry
         )?;
         if trainer.iteration % cli.export_every == 0 || trainer.iteration == iterations {
             let bytes = trainer.export()?;
