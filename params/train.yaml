@@ -3,12 +3,16 @@
 l04_train:
   ros__parameters:
     seed: 1
-    iterations: 3600              # launch_scripts/train_policy.sh: to 1200 with pd's loop on the host, then in the drivers'
+    iterations: 3900              # launch_scripts/train_policy.sh: to 1200 with pd's loop on the host, then in the drivers'
     envs: 128                     # split over the threads, one MuJoCo MjData each (4096 samples per iteration:
                                   # at 1024 the gradient was too noisy to learn balance in 200 k steps)
     threads: 2
     steps_per_env: 32             # policy steps per env per iteration (0.8 s at 40 Hz)
     episode_s: 20.0
+    stagger_episodes: true        # each env's first episode of a run (fresh or resumed) ends after a uniform share of episode_s:
+                                  # resumed without it, all envs of a learner that rarely falls started, resampled and timed out
+                                  # in step, and every continuation lost speed (docs/log/2026-12-23.md, session 15; the shipped
+                                  # lineage has it from 3600 on)
     commands:
       vx_mps: [-0.3, 0.5]
       vy_mps: [-0.2, 0.2]
@@ -85,3 +89,6 @@ l04_train:
       - {from_iteration: 3000, yaw_weight: 1.5}
       # 3300-3600 with these settings steadied the heading walking straight (1 s yaw-rate std 0.06-0.09 -> 0.03-0.07); the
       # yaw kernel's narrow scale at 0.01 from 3300 did no better (runs ctl, ysig: docs/log/2026-12-23.md).
+      # 3600-3900 with 50 N training pushes and staggered episodes: export 3850 (shipped) met the 0.5 m/s heading, both
+      # walking turns and every randomised command (≥ 97 %); walking pushes unchanged (run pstag: docs/log/2026-12-23.md).
+      - {from_iteration: 3600, push_force_n: 50.0}
