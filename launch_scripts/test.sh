@@ -33,7 +33,8 @@ run_isolated() {
         "$@"
     fi
 }
-run_isolated cargo test --release --locked --offline --workspace "$@"
+# --no-fail-fast: one run reports every failing test binary, not just the first.
+run_isolated cargo test --release --locked --offline --workspace --no-fail-fast "$@"
 step tests
 # The node suite again over Zenoh (RMW_IMPLEMENTATION=rmw_zenoh_cpp, a router per suite):
 # the transport, not the robot's behaviour, is what this pass tests. Skipped here:
