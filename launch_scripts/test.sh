@@ -64,7 +64,8 @@ if [[ $# -eq 0 ]]; then
     step render
 fi
 # The robot build (default members) needs neither MuJoCo nor Python: build it with the
-# library hidden and every python on PATH shadowed by one that fails loudly.
+# library hidden and every python on PATH shadowed by one that fails loudly. It is the
+# workspace build's units (crates/l04_robot_features), so it compiles nothing new.
 no_python="$(mktemp -d)"
 for py in python python3 python3.11; do
     printf '#!/bin/sh\necho "robot build must not run $0" >&2\nexit 1\n' >"$no_python/$py"
