@@ -71,7 +71,11 @@ for py in python python3 python3.11; do
     printf '#!/bin/sh\necho "robot build must not run $0" >&2\nexit 1\n' >"$no_python/$py"
     chmod +x "$no_python/$py"
 done
-PATH="$no_python:$PATH" MUJOCO_DYNAMIC_LINK_DIR=/nonexistent cargo build --release --locked --quiet
+robot_build="$(PATH="$no_python:$PATH" MUJOCO_DYNAMIC_LINK_DIR=/nonexistent cargo build --release --locked --message-format=json-render-diagnostics)"
+recompiled="$(grep '"reason":"compiler-artifact"' <<<"$robot_build" | grep '"fresh":false' | grep -vc 'l04_robot_features' || true)"
+if [[ $recompiled -gt 0 ]]; then
+    echo "warning: the robot build recompiled $recompiled units the workspace build had: a dependency's features moved (crates/l04_robot_features/Cargo.toml)" >&2
+fi
 rm -rf "$no_python"
 echo "robot build (no MuJoCo, no Python): ok"
 step robot-build

@@ -48,6 +48,11 @@ fn run_until_exit(suite: &mut Suite, probe: &mut Probe, name: &str, timeout: Dur
 /// The publisher's rate over sim time: one over the median stamp interval, so a sample the
 /// probe lost (Zenoh on a loaded machine dropped ~5 of 840 gait states once) does not read as
 /// a slower publisher; delivery is asserted apart, by counts.
+/// The controllers' arguments for a stand on /clock, each node's input wait short (a fault
+/// test: a missing input shows at once).
+const STAND_ON_SIM_TIME: &[&str] =
+    &["--ros-args", "-p", "startup_mode:=stand", "-p", "stand_ramp_s:=0.3", "-p", "use_sim_time:=true", "-p", "input_wait_s:=0.05"];
+
 fn rate_hz(stamps: &[f64]) -> f64 {
     let mut intervals: Vec<f64> = stamps.windows(2).map(|w| w[1] - w[0]).filter(|d| *d > 0.0).collect();
     intervals.sort_by(f64::total_cmp);
@@ -334,17 +339,9 @@ fn killing_the_bridge_makes_the_drivers_damp() {
     let mut suite = Suite::new("kill-bridge");
     let summary = suite.path("summary.json");
     let summary_arg = summary.to_str().unwrap().to_owned();
-    suite.spawn("fake_hw", &["--summary", &summary_arg, "--ros-args", "-p", "duration_s:=30.0", "-p", "lockstep_timeout_s:=0.02"]).spawn_controllers(&[
-        "--ros-args",
-        "-p",
-        "startup_mode:=stand",
-        "-p",
-        "stand_ramp_s:=0.3",
-        "-p",
-        "use_sim_time:=true",
-        "-p",
-        "input_wait_s:=0.05",
-    ]);
+    suite
+        .spawn("fake_hw", &["--summary", &summary_arg, "--ros-args", "-p", "duration_s:=30.0", "-p", "lockstep_timeout_s:=0.02"])
+        .spawn_controllers(STAND_ON_SIM_TIME);
     let mut probe = Probe::new(&suite);
     let mode_sub = probe.subscribe::<ControlMode>("l04/mode");
     let mut modes = Vec::new();
@@ -376,17 +373,9 @@ fn nan_from_the_imu_never_reaches_a_motor_command() {
     let mut suite = Suite::new("nan-imu");
     let summary = suite.path("summary.json");
     let summary_arg = summary.to_str().unwrap().to_owned();
-    suite.spawn("fake_hw", &["--summary", &summary_arg, "--ros-args", "-p", "duration_s:=3.0", "-p", "fault_nan_imu_at_s:=2.0"]).spawn_controllers(&[
-        "--ros-args",
-        "-p",
-        "startup_mode:=stand",
-        "-p",
-        "stand_ramp_s:=0.3",
-        "-p",
-        "use_sim_time:=true",
-        "-p",
-        "input_wait_s:=0.05",
-    ]);
+    suite
+        .spawn("fake_hw", &["--summary", &summary_arg, "--ros-args", "-p", "duration_s:=3.0", "-p", "fault_nan_imu_at_s:=2.0"])
+        .spawn_controllers(STAND_ON_SIM_TIME);
     let mut probe = Probe::new(&suite);
     let command_sub = probe.subscribe::<l04_msgs::l04_msgs::MotorCommand>("hw/motor_command");
     let mode_sub = probe.subscribe::<ControlMode>("l04/mode");
