@@ -14,7 +14,7 @@ use l04_msgs::l04_msgs::{ControlMode, GaitState, JointTargets};
 use l04_msgs::nav_msgs::Odometry;
 use l04_msgs::sensor_msgs::JointState;
 use l04_ros::{Middleware, Subscription};
-use l04_tests::launch::{Probe, Suite, read_json};
+use l04_tests::launch::{Probe, Suite, read_json, ros_args};
 
 static SERIAL: Mutex<()> = Mutex::new(());
 
@@ -45,14 +45,17 @@ fn run_until_exit(suite: &mut Suite, probe: &mut Probe, name: &str, timeout: Dur
     });
 }
 
+/// pd's parameters for a stand on /clock, its input wait short (a fault test: a missing input
+/// shows at once).
+const STAND_ON_SIM_TIME: &[&str] = &["startup_mode:=stand", "stand_ramp_s:=0.3", "use_sim_time:=true", "input_wait_s:=0.05"];
+
+/// fake_hw's parameters in the determinism tests: sensor noise on (its stream is part of the
+/// state hash) and a 2 s lockstep timeout (a stall of this shared VM is not a missed tick).
+const NOISY_LOCKSTEP: [&str; 3] = ["lockstep_timeout_s:=2.0", "initial_joint_noise:=0.01", "imu_gyro_noise_radps:=0.01"];
+
 /// The publisher's rate over sim time: one over the median stamp interval, so a sample the
 /// probe lost (Zenoh on a loaded machine dropped ~5 of 840 gait states once) does not read as
 /// a slower publisher; delivery is asserted apart, by counts.
-/// The controllers' arguments for a stand on /clock, each node's input wait short (a fault
-/// test: a missing input shows at once).
-const STAND_ON_SIM_TIME: &[&str] =
-    &["--ros-args", "-p", "startup_mode:=stand", "-p", "stand_ramp_s:=0.3", "-p", "use_sim_time:=true", "-p", "input_wait_s:=0.05"];
-
 fn rate_hz(stamps: &[f64]) -> f64 {
     let mut intervals: Vec<f64> = stamps.windows(2).map(|w| w[1] - w[0]).filter(|d| *d > 0.0).collect();
     intervals.sort_by(f64::total_cmp);
@@ -131,27 +134,11 @@ fn lockstep_run(test: &str, seed: u64, seconds: f64) -> serde_json::Value {
     let mut suite = Suite::new(test);
     let summary = suite.path("summary.json");
     let (summary_arg, seed_arg, duration_arg) = (summary.to_str().unwrap().to_owned(), format!("seed:={seed}"), format!("duration_s:={seconds}"));
+    let mut params = vec![duration_arg.as_str(), seed_arg.as_str()];
+    params.extend(NOISY_LOCKSTEP);
+    params.push("pushes:=[{time_s: 1.0, duration_s: 0.1, force_n: [0.0, 40.0, 0.0]}]");
     suite
-        .spawn(
-            "fake_hw",
-            &[
-                "--summary",
-                &summary_arg,
-                "--ros-args",
-                "-p",
-                &duration_arg,
-                "-p",
-                &seed_arg,
-                "-p",
-                "lockstep_timeout_s:=2.0",
-                "-p",
-                "initial_joint_noise:=0.01",
-                "-p",
-                "imu_gyro_noise_radps:=0.01",
-                "-p",
-                "pushes:=[{time_s: 1.0, duration_s: 0.1, force_n: [0.0, 40.0, 0.0]}]",
-            ],
-        )
+        .spawn("fake_hw", &[&["--summary", summary_arg.as_str()][..], &ros_args(&params)].concat())
         // A bit-identical run needs every tick's own inputs: wait up to the lockstep timeout for
         // them (a late sample on a loaded machine took the 50 ms fallback once, docs/log).
         .spawn_controllers(&["--ros-args", "-p", "startup_mode:=stand", "-p", "stand_ramp_s:=0.5", "-p", "use_sim_time:=true", "-p", "input_wait_s:=2.0"]);
@@ -341,7 +328,7 @@ fn killing_the_bridge_makes_the_drivers_damp() {
     let summary_arg = summary.to_str().unwrap().to_owned();
     suite
         .spawn("fake_hw", &["--summary", &summary_arg, "--ros-args", "-p", "duration_s:=30.0", "-p", "lockstep_timeout_s:=0.02"])
-        .spawn_controllers(STAND_ON_SIM_TIME);
+        .spawn_controllers(&ros_args(STAND_ON_SIM_TIME));
     let mut probe = Probe::new(&suite);
     let mode_sub = probe.subscribe::<ControlMode>("l04/mode");
     let mut modes = Vec::new();
@@ -375,7 +362,7 @@ fn nan_from_the_imu_never_reaches_a_motor_command() {
     let summary_arg = summary.to_str().unwrap().to_owned();
     suite
         .spawn("fake_hw", &["--summary", &summary_arg, "--ros-args", "-p", "duration_s:=3.0", "-p", "fault_nan_imu_at_s:=2.0"])
-        .spawn_controllers(STAND_ON_SIM_TIME);
+        .spawn_controllers(&ros_args(STAND_ON_SIM_TIME));
     let mut probe = Probe::new(&suite);
     let command_sub = probe.subscribe::<l04_msgs::l04_msgs::MotorCommand>("hw/motor_command");
     let mode_sub = probe.subscribe::<ControlMode>("l04/mode");
@@ -437,13 +424,7 @@ fn a_real_ros2_peer_sees_the_graph_receives_joint_states_and_calls_stand() {
     let python = l04_tests::peer_python();
     // DDS whatever the environment says: the rclpy peer speaks Fast DDS.
     let mut suite = Suite::on("ros2-peer", Middleware::Dds);
-    suite.spawn("fake_hw", &["--ros-args", "-p", "duration_s:=120.0"]).spawn_controllers(&[
-        "--ros-args",
-        "-p",
-        "use_sim_time:=true",
-        "-p",
-        "input_wait_s:=0.05",
-    ]);
+    suite.spawn("fake_hw", &ros_args(&["duration_s:=120.0"])).spawn_controllers(&ros_args(&["use_sim_time:=true", "input_wait_s:=0.05"]));
     let output = std::process::Command::new(&python)
         .arg(l04_tests::workspace_root().join("tests/ros2_peer.py"))
         .env("ROS_DOMAIN_ID", suite.domain.to_string())
@@ -516,13 +497,7 @@ fn a_plain_zenoh_peer_reads_joint_states_on_the_exact_rmw_zenoh_key_and_is_heard
     let _serial = serial();
     let python = l04_tests::peer_python();
     let mut suite = Suite::on("zenoh-peer", Middleware::Zenoh);
-    suite.spawn("fake_hw", &["--ros-args", "-p", "duration_s:=120.0"]).spawn_controllers(&[
-        "--ros-args",
-        "-p",
-        "use_sim_time:=true",
-        "-p",
-        "input_wait_s:=0.05",
-    ]);
+    suite.spawn("fake_hw", &ros_args(&["duration_s:=120.0"])).spawn_controllers(&ros_args(&["use_sim_time:=true", "input_wait_s:=0.05"]));
     let mut probe = Probe::new(&suite);
     let twists = probe.subscribe::<Twist>("/zenoh_peer/cmd_vel");
     let output = std::process::Command::new(&python)
@@ -804,34 +779,12 @@ fn hanging_walk_run(test: &str, composed: bool) -> (serde_json::Value, [usize; 5
         }
         suite.spawn("chain", &args.iter().map(String::as_str).collect::<Vec<_>>());
     } else {
-        let mut args = vec!["--ros-args"];
-        for a in &pd_args {
-            args.extend(["-p", a]);
-        }
-        suite.spawn_controllers(&args);
+        suite.spawn_controllers(&ros_args(&pd_args));
     }
     // Let the observers' subscriptions match before fake_hw's first tick.
     probe.spin_until(Duration::from_millis(500), |_| false);
-    suite.spawn(
-        "fake_hw",
-        &[
-            "--summary",
-            &summary_arg,
-            "--ros-args",
-            "-p",
-            "duration_s:=3.0",
-            "-p",
-            "seed:=7",
-            "-p",
-            "fixed_base:=true",
-            "-p",
-            "lockstep_timeout_s:=2.0",
-            "-p",
-            "initial_joint_noise:=0.01",
-            "-p",
-            "imu_gyro_noise_radps:=0.01",
-        ],
-    );
+    let params = [&["duration_s:=3.0", "seed:=7", "fixed_base:=true"][..], &NOISY_LOCKSTEP].concat();
+    suite.spawn("fake_hw", &[&["--summary", summary_arg.as_str()][..], &ros_args(&params)].concat());
     let mut counts = [0usize; 5];
     run_until_exit(&mut suite, &mut probe, "fake_hw", Duration::from_secs(120), |_| {
         for _ in js.messages() {
