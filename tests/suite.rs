@@ -129,6 +129,25 @@ fn damping_then_stand_holds_20_s_with_every_topic_at_rate() {
     assert_eq!(s["counters"]["watchdog_trips"], 0);
 }
 
+/// What a node logs when it takes a fallback that makes one lockstep run differ from another.
+const LOCKSTEP_FALLBACKS: [&str; 5] = [
+    "no policy action within",             // gait stepped on the prior alone
+    "no policy action for",                // pd stopped the walk
+    "did not arrive within input_wait_s",  // pd computed on older inputs
+    "had not arrived within input_wait_s", // the policy observed older inputs
+    "stepping anyway",                     // fake_hw missed a deadline
+];
+
+/// No node of `suite` took a lockstep fallback (their whole logs, not the tails): the first
+/// thing to say when two runs differ.
+fn assert_no_lockstep_fallback(suite: &Suite) {
+    for node in ["fake_hw", "bridge", "gait", "pd", "policy", "chain"] {
+        let log = suite.log(node);
+        let taken: Vec<&str> = log.lines().filter(|l| LOCKSTEP_FALLBACKS.iter().any(|f| l.contains(f))).collect();
+        assert!(taken.is_empty(), "{node} took a lockstep fallback: {taken:#?}\n{}", suite.logs());
+    }
+}
+
 /// Runs the standing scenario with a push for `seconds` and returns fake_hw's summary.
 fn lockstep_run(test: &str, seed: u64, seconds: f64) -> serde_json::Value {
     let mut suite = Suite::new(test);
@@ -151,6 +170,7 @@ fn lockstep_run(test: &str, seed: u64, seconds: f64) -> serde_json::Value {
         assert!(std::time::Instant::now() < deadline, "fake_hw hung\n{}", suite.logs());
     };
     assert!(status.success(), "{}", suite.logs());
+    assert_no_lockstep_fallback(&suite);
     read_json(&summary)
 }
 
@@ -599,7 +619,8 @@ fn with_a_policy_in_the_loop_every_step_is_answered_and_applied_to_its_tick() {
     });
     let logs = suite.logs();
     assert!(suite.log("policy").contains("contract matches params/"), "{logs}");
-    let command = probe.diag.get("policy: loop").and_then(|d| d.get("command")).cloned().unwrap_or_default();
+    let diag = |key: &str| probe.diag.get("policy: loop").and_then(|d| d.get(key)).cloned().unwrap_or_default();
+    let command = diag("command");
     println!("policy's smoothed command at the end: {command}");
     let values: Vec<f64> = command.trim_matches(['[', ']']).split(',').filter_map(|v| v.trim().parse().ok()).collect();
     let want = [0.3, 0.2, 0.0]; // vx as sent; vy clamped to cmd_vel.max[1] = 0.2; wz 0
@@ -610,11 +631,13 @@ fn with_a_policy_in_the_loop_every_step_is_answered_and_applied_to_its_tick() {
     let unanswered: Vec<u64> = steps[..steps.len() - 1].iter().copied().filter(|t| !answered.contains_key(t)).collect();
     println!("{} policy steps, {} actions, unanswered: {unanswered:?}", steps.len(), actions.len());
     assert!(steps.len() >= 155, "{} policy steps in 4 s", steps.len());
-    // fake_hw does not wait for the policy: gait's very first state can go out before DDS
-    // matched the policy's subscription (seen once in a .ci/run: tick 0 unanswered, no skip logged).
-    // What the policy received it answered: none skipped, and at most the first step missing.
-    let skipped = probe.diag.get("policy: loop").and_then(|d| d.get("skipped")).cloned().unwrap_or_default();
-    assert_eq!(skipped, "0", "the policy skipped steps\n{logs}");
+    // fake_hw does not wait for the policy: gait's very first state can go out before the
+    // middleware matched one of the policy's subscriptions (.ci/run: once on DDS, tick 0
+    // unanswered and nothing logged; once on Zenoh, tick 0's IMU sample not in, "no IMU
+    // sample yet"). What the policy received it answered: none skipped, at most the first
+    // step missing or awaiting its inputs.
+    assert_eq!(diag("skipped"), "0", "the policy skipped steps\n{logs}");
+    assert!(["0", "1"].contains(&diag("awaiting_inputs").as_str()), "{} steps awaited their first inputs\n{logs}", diag("awaiting_inputs"));
     assert!(unanswered.is_empty() || unanswered == [steps[0]], "steps without an action: {unanswered:?}\n{logs}");
     for a in &actions {
         let s = states.iter().find(|s| s.tick == a.gait_tick).expect("an action for a step that was published");
@@ -872,6 +895,7 @@ fn lockstep_walk_with_the_policy(test: &str, load: bool) -> (serde_json::Value, 
         s.join().unwrap();
     }
     assert!(status.is_some_and(|s| s.success()), "fake_hw failed or hung\n{}", suite.logs());
+    assert_no_lockstep_fallback(&suite);
     (read_json(&summary), suite.logs())
 }
 
@@ -887,15 +911,6 @@ fn the_policy_is_part_of_lockstep_two_walks_end_in_the_same_state_even_under_loa
     for (summary, logs) in [(&idle, &idle_logs), (&loaded, &loaded_logs)] {
         assert_eq!(summary["counters"]["missed_deadlines"], 0, "{logs}");
         assert!(summary["base_position_m"][2].as_f64().unwrap() > 0.7, "fell\n{logs}");
-        for fallback in [
-            "no policy action within",             // gait stepped on the prior alone
-            "no policy action for",                // pd stopped the walk
-            "did not arrive within input_wait_s",  // pd computed on older inputs
-            "had not arrived within input_wait_s", // the policy observed older inputs
-            "stepping anyway",                     // fake_hw missed a deadline
-        ] {
-            assert!(!logs.contains(fallback), "a node took its fallback ({fallback}):\n{logs}");
-        }
     }
     assert_eq!(idle["state_hash"], loaded["state_hash"], "the load changed what the robot did");
 }
@@ -1001,6 +1016,7 @@ fn the_training_env_steps_the_robot_exactly_as_the_deployed_suite_does() {
     ]);
     let status = suite.wait("fake_hw", Duration::from_secs(120)).unwrap_or_else(|| panic!("fake_hw hung\n{}", suite.logs()));
     assert!(status.success(), "{}", suite.logs());
+    assert_no_lockstep_fallback(&suite);
     let deployed = read_json(&summary);
     assert_eq!(deployed["counters"]["missed_deadlines"], 0);
 

@@ -139,16 +139,17 @@ fn run(argv: Vec<String>, ros: RosArgs) -> Result<(), NodeError> {
             }
             let ready_at = Instant::now();
             let allocs_before = l04_ros::alloc::thread_allocations();
-            let efforts = pd.on_state(bridge.joint_state(), started);
-            let sent = bridge.on_efforts(efforts);
+            let answered = pd.on_state(bridge.joint_state(), started).map(|efforts| bridge.on_efforts(efforts));
             let allocs_compute = l04_ros::alloc::thread_allocations() - allocs_before;
-            if sent && bridge.bridge.counters.commands > LATENCY_WARMUP {
+            if answered == Some(true) && bridge.bridge.counters.commands > LATENCY_WARMUP {
                 compute.record(ready_at.elapsed());
                 allocs.0 += allocs_compute;
             }
             // The command is out; now the observers' copies and the next slot's target.
             bridge.publish_joint_state();
-            pd.publish_efforts();
+            if answered.is_some() {
+                pd.publish_efforts();
+            }
             let targets = gait.on_joint_state(&mut gait_shell, bridge.joint_state());
             pd.push_targets(targets);
             pd.pd.on_gait_state(gait.gait.standing());

@@ -165,7 +165,13 @@ fn run(argv: Vec<String>, ros: RosArgs) -> Result<(), NodeError> {
         // Wait for the command answering tick k.
         match cfg.pacing {
             Pacing::Lockstep => {
-                let deadline = Instant::now() + timeout;
+                // Before the first command the chain may not have heard tick k, or only part
+                // of it (its subscriptions still matching): offer it again soon, not after the
+                // whole timeout. The copies change nothing: pd answers no state before its
+                // first IMU sample and a tick offered again with its first answer, and gait
+                // does not step twice.
+                let wait = if hw.commanded() { timeout } else { timeout.min(HOLD_REOFFER) };
+                let deadline = Instant::now() + wait;
                 let mut answered = drain(&commands, &mut hw, cfg.pacing, &mut on_answer);
                 while !answered && shell.running() {
                     let now = Instant::now();
@@ -255,6 +261,9 @@ fn run(argv: Vec<String>, ros: RosArgs) -> Result<(), NodeError> {
     l04_ros::node::write_summary(cli.summary.as_deref(), &summary).map_err(NodeError::node)?;
     Ok(())
 }
+
+/// How often an uncommanded lockstep tick is offered again.
+const HOLD_REOFFER: Duration = Duration::from_millis(50);
 
 /// Poll wake-ups are relative and late by up to ~100 µs here: stop polling this long before
 /// the deadline and let the absolute sleep hit it.

@@ -194,6 +194,8 @@ pub enum Refused {
     RampRunning { remaining_s: f64 },
     #[error("no joint state received yet: the measured pose is unknown")]
     NoState,
+    #[error("gait's joint targets are not coming (none within target_timeout_s): walking would damp at once")]
+    NoTargets,
 }
 
 /// A fault the watchdogs raise; each one lands in damping.
@@ -275,6 +277,8 @@ pub struct PdCounters {
     pub saturated_joint_ticks: u64,
     /// Pushes caught by a step ([`Mode::Catch`] entered).
     pub catches: u64,
+    /// States of an already answered tick (answered again, not counted in `ticks`).
+    pub repeated_ticks: u64,
 }
 
 pub struct PdNode {
@@ -297,9 +301,15 @@ pub struct PdNode {
     ramp: Option<(Vec<f64>, f64)>,
     targets: Vec<f64>,
     last_state: Option<(u64, f64)>,
+    /// The stamp of the newest target gait sent for a previous slot (whatever the mode).
+    last_target_s: Option<f64>,
+    /// The last tick's efforts and report: what a tick offered again is answered with.
+    last_answer: (Vec<f64>, TickReport),
     last_q: Vec<f64>,
     first_state_s: Option<f64>,
     startup_done: bool,
+    /// The start-up walk was refused once (logged once; retried every tick).
+    startup_walk_refused: bool,
     last_policy_action_s: Option<f64>,
     /// When the current stop began (stopping only).
     stop_started_s: Option<f64>,
@@ -344,9 +354,12 @@ impl PdNode {
             ramp: None,
             targets: vec![0.0; n],
             last_state: None,
+            last_target_s: None,
+            last_answer: (vec![0.0; n], TickReport::default()),
             last_q: vec![0.0; n],
             first_state_s: None,
             startup_done: false,
+            startup_walk_refused: false,
             last_policy_action_s: None,
             stop_started_s: None,
             catch_started: None,
@@ -433,6 +446,21 @@ impl PdNode {
         }
     }
 
+    /// Gait's last target is younger than `target_timeout_s` at the last state.
+    fn targets_fresh(&self) -> bool {
+        match (self.last_target_s, self.last_state) {
+            (Some(t), Some((_, now))) => now - t < self.params.target_timeout_s - STAMP_EPS_S,
+            _ => false,
+        }
+    }
+
+    /// Whether the coming tick waits for gait's target of the previous slot: following gait,
+    /// or with the start-up walk still to come (its first tick needs one: else the walk would
+    /// start a tick later in one lockstep run than in another).
+    pub fn awaits_targets(&self) -> bool {
+        self.mode.follows_gait() || (!self.startup_done && self.params.startup_mode == StartupMode::Walk)
+    }
+
     /// No policy action within `policy_timeout_s` of `now_s` (never, with the timeout off).
     fn policy_silent(&self, now_s: f64) -> bool {
         self.params.policy_timeout_s > 0.0 && self.last_policy_action_s.is_none_or(|t| now_s - t >= self.params.policy_timeout_s - STAMP_EPS_S)
@@ -459,6 +487,9 @@ impl PdNode {
                     let remaining_s = self.ramp_remaining_s();
                     if remaining_s > 0.0 {
                         return Err(Refused::RampRunning { remaining_s });
+                    }
+                    if !self.targets_fresh() {
+                        return Err(Refused::NoTargets);
                     }
                     self.enter(Mode::Walk, format!("walk requested ({why})"));
                 }
@@ -490,14 +521,24 @@ impl PdNode {
     /// One tick: the state, the latest IMU sample and the targets the gait published for the
     /// previous slot (or the latest it has). Writes efforts into `out` (canonical order).
     pub fn on_state(&mut self, state: &StateIn<'_>, imu: Option<&StampedImu>, targets: Option<&StampedTargets>, out: &mut [f64]) -> TickReport {
-        self.counters.ticks += 1;
         let n = self.default_pose.len();
         let mut report = TickReport::default();
         if state.position.len() != n || state.velocity.len() != n || out.len() != n {
+            self.counters.ticks += 1;
             self.fault(Fault::StateLength { found: state.position.len().min(state.velocity.len()), expected: n });
             out.fill(0.0);
             return report;
         }
+        // A tick offered again (lockstep hardware re-offers its first state until commanded):
+        // its answer again, nothing advanced. The load filter, the mode machine and the
+        // counters step once per tick however often it arrives, or a run would depend on
+        // how many copies came (a lockstep run differed from another so, over Zenoh).
+        if self.last_state == Some((state.slot, state.stamp_s)) {
+            self.counters.repeated_ticks += 1;
+            out.copy_from_slice(&self.last_answer.0);
+            return self.last_answer.1;
+        }
+        self.counters.ticks += 1;
         self.last_state = Some((state.slot, state.stamp_s));
         self.first_state_s.get_or_insert(state.stamp_s);
         if let Some(index) = state.position.iter().position(|v| !v.is_finite()) {
@@ -506,6 +547,9 @@ impl PdNode {
             self.fault(Fault::NonFiniteState { field: "velocity", index });
         } else {
             self.last_q.copy_from_slice(state.position);
+        }
+        if let Some(t) = targets {
+            self.last_target_s = Some(t.stamp_s);
         }
         let imu_fresh = imu.is_some_and(|imu| state.stamp_s - imu.stamp_s < self.params.state_timeout_s - STAMP_EPS_S);
         match imu {
@@ -605,6 +649,8 @@ impl PdNode {
         let load: f64 = self.lower[4..].iter().map(|&i| out[i]).sum();
         self.rod_load_n += (load - self.rod_load_n) * ROD_LOAD_SMOOTHING;
         self.counters.saturated_joint_ticks += report.pd.saturated as u64;
+        self.last_answer.0.copy_from_slice(out);
+        self.last_answer.1 = report;
         report
     }
 
@@ -657,7 +703,14 @@ impl PdNode {
                 if self.mode == Mode::Damping {
                     let _ = self.request(Request::Stand, why);
                 } else if self.mode == Mode::Stand && self.ramp_remaining_s() == 0.0 {
-                    self.startup_done = self.request(Request::Walk, why).is_ok();
+                    match self.request(Request::Walk, why) {
+                        Ok(_) => self.startup_done = true,
+                        Err(refused) if !self.startup_walk_refused => {
+                            tracing::warn!("start-up walk waits: {refused}");
+                            self.startup_walk_refused = true;
+                        }
+                        Err(_) => {}
+                    }
                 } else if self.mode != Mode::Stand {
                     self.startup_done = true;
                 }

@@ -61,14 +61,20 @@ fn run(argv: Vec<String>, ros: RosArgs) -> Result<(), NodeError> {
             if !rt.inputs_ready(&state) {
                 rt.input_wait_expired(&state);
             }
-            rt.on_state(&state, started);
-            rt.publish_efforts();
-            rt.report();
+            if rt.on_state(&state, started).is_some() {
+                rt.publish_efforts();
+                rt.report();
+            }
             // Every tick, not only between batches: a backlog of states must not delay an e-stop.
             rt.handle_requests();
         }
         rt.watch();
     }
-    tracing::info!(input_waits_expired = rt.input_waits_expired, "pd stopped");
+    tracing::info!(
+        input_waits_expired = rt.input_waits_expired,
+        repeated_ticks = rt.pd.counters.repeated_ticks,
+        unanswered_without_imu = rt.unanswered_without_imu,
+        "pd stopped"
+    );
     Ok(())
 }

@@ -49,6 +49,8 @@ pub struct PdRuntime {
     /// a lockstep run differ from another): counted on /diagnostics, logged.
     pub input_waits_expired: u64,
     last_expiry_log: Option<Instant>,
+    /// States left unanswered before the first IMU sample ([`on_state`](Self::on_state)).
+    pub unanswered_without_imu: u64,
 }
 
 /// How pd learns whether gait stands.
@@ -117,6 +119,7 @@ impl PdRuntime {
             stats: LoopStats::new(Duration::from_micros(200)),
             input_waits_expired: 0,
             last_expiry_log: None,
+            unanswered_without_imu: 0,
             pd,
         };
         rt.publish_mode(&Transition { mode: rt.pd.mode(), slot: 0, stamp_s: 0.0, reason: "started".into() });
@@ -152,8 +155,8 @@ impl PdRuntime {
         self.targets.push_back(entry);
     }
 
-    /// Whether this tick's inputs are in: the IMU sample of the state's stamp and, walking,
-    /// the target of the previous slot.
+    /// Whether this tick's inputs are in: the IMU sample of the state's stamp and, walking
+    /// (or about to), the target of the previous slot.
     pub fn inputs_ready(&self, state: &JointState) -> bool {
         let stamp_s = state.header.stamp.as_secs_f64();
         let slot = tick_slot(&state.header.stamp, self.hz);
@@ -161,7 +164,7 @@ impl PdRuntime {
         let imu_ready =
             latest_imu_s.is_some_and(|s| s >= stamp_s) || !crate::imu_expected(latest_imu_s, self.first_state_s, stamp_s, self.pd.params().state_timeout_s);
         // Walking without targets ends in damping after target_timeout_s: the wait is bounded.
-        imu_ready && (!self.pd.mode().follows_gait() || self.targets.iter().any(|t| t.slot + 1 >= slot))
+        imu_ready && (!self.pd.awaits_targets() || self.targets.iter().any(|t| t.slot + 1 >= slot))
     }
 
     /// The tick's inputs did not come within `input_wait_s`: it runs on the newest ones.
@@ -220,8 +223,18 @@ impl PdRuntime {
     }
 
     /// One tick: the efforts for `state` from the newest IMU sample and the previous slot's
-    /// target (not yet published).
-    pub fn on_state(&mut self, state: &JointState, started: Instant) -> &JointEfforts {
+    /// target (not yet published). None before pd's first IMU sample: without an attitude
+    /// the only answer is damping, which the drivers do unanswered (their watchdog), and an
+    /// unanswered lockstep tick is offered again, so that the first answer is the same in
+    /// every run however the subscriptions matched.
+    pub fn on_state(&mut self, state: &JointState, started: Instant) -> Option<&JointEfforts> {
+        if self.imu.is_none() {
+            self.unanswered_without_imu += 1;
+            if self.unanswered_without_imu == 1 {
+                tracing::warn!(slot = tick_slot(&state.header.stamp, self.hz), "no IMU sample yet: no efforts until one arrives (the drivers damp)");
+            }
+            return None;
+        }
         self.last_state_at = started;
         self.last_state_s = state.header.stamp.as_secs_f64();
         self.first_state_s.get_or_insert(self.last_state_s);
@@ -236,7 +249,7 @@ impl PdRuntime {
         self.efforts.tick = slot;
         self.efforts.mode = self.pd.mode().code();
         self.stats.record(stamp_s, started.elapsed());
-        &self.efforts
+        Some(&self.efforts)
     }
 
     /// Times an offloaded publish waited for its pool ([`Outlet::pool_waits`]).
@@ -271,6 +284,7 @@ impl PdRuntime {
                 ("faults", c.faults.to_string()),
                 ("last_fault", fault),
                 ("late_targets", c.late_targets.to_string()),
+                ("repeated_ticks", c.repeated_ticks.to_string()),
                 ("saturated_joint_ticks", c.saturated_joint_ticks.to_string()),
                 ("input_waits_expired", self.input_waits_expired.to_string()),
             ],

@@ -154,6 +154,10 @@ fn walk_needs_a_finished_stand_and_estop_latches() {
     for _ in 0..1000 {
         rig.tick(None);
     }
+    // Without gait's targets a walk would damp at its first tick: refused, the stand holds.
+    assert_eq!(rig.pd.request(Request::Walk, "test"), Err(Refused::NoTargets));
+    let target = StampedTargets { slot: rig.slot, stamp_s: rig.slot as f64 * 1e-3, position: params().robot.default_positions() };
+    rig.tick(Some(&target));
     assert_eq!(rig.pd.request(Request::Walk, "test"), Ok(Mode::Walk));
     assert_eq!(rig.pd.request(Request::Estop, "test"), Ok(Mode::Estop));
     assert_eq!(rig.pd.request(Request::Stand, "test"), Err(Refused::EstopLatched));
@@ -176,6 +180,26 @@ fn walking_rig_on(p: Params) -> Rig {
     }
     assert_eq!(rig.pd.mode(), Mode::Walk, "startup walk: stand, then walk when the ramp is done");
     rig
+}
+
+// The start-up walk starts on gait's targets: without them it stands (a walk would damp at
+// its first tick), and until it starts every tick waits for the previous slot's target.
+#[test]
+fn the_startup_walk_waits_for_gaits_targets() {
+    let mut rig = Rig::new(StartupMode::Walk);
+    assert!(rig.pd.awaits_targets(), "the start-up walk's first tick needs a target");
+    for _ in 0..1100 {
+        rig.tick(None);
+    }
+    assert_eq!((rig.pd.mode(), rig.pd.counters.faults), (Mode::Stand, 0), "{:?}", rig.pd.last_fault);
+    assert!(rig.pd.awaits_targets());
+    let target = StampedTargets { slot: rig.slot, stamp_s: rig.slot as f64 * 1e-3, position: params().robot.default_positions() };
+    rig.tick(Some(&target));
+    assert_eq!(rig.pd.mode(), Mode::Walk);
+    // A start-up stand never waits for gait.
+    let mut standing = Rig::new(StartupMode::Stand);
+    standing.tick(None);
+    assert!(!standing.pd.awaits_targets());
 }
 
 #[test]
@@ -265,6 +289,7 @@ fn the_startup_rule_waits_for_the_imu() {
     rig.pd.on_state(&state, None, None, &mut rig.out);
     assert_eq!(rig.pd.mode(), Mode::Damping, "no attitude yet: standing up would fault at once");
     assert!(rig.pd.last_fault.is_none(), "waiting is not a fault");
+    rig.slot = 1; // the next tick, with its IMU sample
     rig.tick(None);
     assert_eq!(rig.pd.mode(), Mode::Stand);
 }
@@ -488,4 +513,40 @@ fn no_catch_during_the_ramp_when_off_or_with_a_silent_policy() {
     rig.tick(1.0);
     assert_eq!(rig.pd.mode(), Mode::Catch);
     assert_eq!(rig.pd.request(Request::Stand, "test"), Ok(Mode::Stopping));
+}
+
+// Lockstep hardware offers its first state again until it is commanded; any tick that comes
+// twice is answered twice alike, and what follows is what follows one copy: the load filter
+// (here switching the stand balance on mid-ramp) and the counters step once per tick.
+#[test]
+fn a_tick_offered_again_is_answered_alike_and_advances_nothing() {
+    let p = params();
+    let balance = StandBalance { pitch_gain: 1.5, pitch_rate_gain_s: 0.0, roll_gain: 0.0, roll_rate_gain_s: 0.0, max_rad: 0.15, min_rod_load_n: 100.0 };
+    let run = |repeated_slot: u64, copies: usize| {
+        let mut rig = Rig::new(StartupMode::Stand);
+        rig.pd = PdNode::new(&p, PdParams { stand_balance: balance, ..cfg(StartupMode::Stand) }).unwrap();
+        let mut imu = level_imu(0.0);
+        imu.sample.orientation = UnitQuaternion::from_euler_angles(0.0, 0.02, 0.0);
+        let mut answers = Vec::new();
+        for slot in 1..=600 {
+            let t = slot as f64 * 1e-3;
+            imu.stamp_s = t;
+            for _ in 0..if slot == repeated_slot { copies } else { 1 } {
+                rig.pd.on_state(&StateIn { slot, stamp_s: t, position: &rig.q, velocity: &rig.qd }, Some(&imu), None, &mut rig.out);
+                answers.push((slot, rig.out.clone()));
+            }
+        }
+        (answers, rig.pd.counters)
+    };
+    let (once, counters) = run(0, 1);
+    // Slot 1 as lockstep repeats it; slot 70 mid-ramp, the rods' load nearing the balance's
+    // threshold (extra filter steps there would switch the balance on early).
+    for (repeated_slot, copies) in [(70, 30), (1, 3)] {
+        let (mut again, again_counters) = run(repeated_slot, copies);
+        let first = again.iter().position(|(slot, _)| *slot == repeated_slot).unwrap();
+        assert!(again[first..first + copies].iter().all(|a| *a == again[first]), "slot {repeated_slot} answered differently");
+        again.dedup();
+        assert!(again == once, "a tick offered {copies} times at slot {repeated_slot} changed what followed");
+        assert_eq!(again_counters, l04_pd::PdCounters { repeated_ticks: copies as u64 - 1, ..counters });
+    }
 }

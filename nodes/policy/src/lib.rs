@@ -60,7 +60,11 @@ pub fn load_checked(params: &Params, policy: &Policy) -> Result<(Mlp, ContractSt
 pub struct PolicyCounters {
     pub steps: u64,
     pub published: u64,
+    /// Steps refused with inputs at hand (stale, malformed, a non-finite output): a fault.
     pub skipped: u64,
+    /// Steps before the first joint state or IMU sample arrived: the node is starting (its
+    /// subscriptions may match after gait's first state), not failing.
+    pub awaiting_inputs: u64,
     pub refused_commands: u64,
 }
 
@@ -362,6 +366,7 @@ impl PolicyNode {
         let result = self.try_step(gait, joint, imu);
         match &result {
             Ok(_) => self.counters.published += 1,
+            Err(Skip::Missing(_)) => self.counters.awaiting_inputs += 1,
             Err(_) => self.counters.skipped += 1,
         }
         result

@@ -138,6 +138,7 @@ fn run(argv: Vec<String>, ros: RosArgs) -> Result<(), NodeError> {
                     &[
                         ("published", c.published.to_string()),
                         ("skipped", c.skipped.to_string()),
+                        ("awaiting_inputs", c.awaiting_inputs.to_string()),
                         ("late_inferences", stats.total_overruns.to_string()),
                         ("inputs_not_own", not_own.to_string()),
                         ("refused_commands", c.refused_commands.to_string()),

@@ -68,7 +68,8 @@ fn stale_or_missing_inputs_publish_nothing() {
     let mut nan = qd.clone();
     nan[4] = f64::NAN;
     assert!(matches!(n.step(&gait(100), Some((0.1, &q, &nan)), Some(&imu(0.1))), Err(Skip::Observation(_))));
-    assert_eq!((n.counters.published, n.counters.skipped), (0, 3));
+    // The missing IMU sample is the start (no sample yet), not a fault.
+    assert_eq!((n.counters.published, n.counters.skipped, n.counters.awaiting_inputs), (0, 2, 1));
 }
 
 #[test]
