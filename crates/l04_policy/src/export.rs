@@ -163,6 +163,61 @@ pub fn onnx_to_mlp(bytes: &[u8]) -> Result<MlpParts, String> {
     Ok(parts)
 }
 
+impl MlpParts {
+    /// The same function with the observation normalisation folded into the first layer
+    /// (`W/std`, `b − W·mean/std`): no separate normaliser.
+    pub fn folded(&self) -> MlpParts {
+        let mut parts = self.clone();
+        if let Some((mean, std)) = parts.normalize.take() {
+            let l = &mut parts.layers[0];
+            for o in 0..l.outputs {
+                let row = &mut l.weight[o * l.inputs..(o + 1) * l.inputs];
+                for ((w, m), s) in row.iter_mut().zip(&mean).zip(&std) {
+                    *w /= s;
+                    l.bias[o] -= *w * m;
+                }
+            }
+        }
+        parts
+    }
+}
+
+/// The average of exports of one training run (stochastic weight averaging: the late
+/// exports of a run swing around a common point): each folded ([`MlpParts::folded`]), then
+/// every weight and bias averaged. They must have one shape, activation and contract (the
+/// `l04.` metadata); the result keeps the last one's metadata and producer.
+pub fn average(models: &[MlpParts]) -> Result<MlpParts, String> {
+    let (first, last) = match models {
+        [] => return Err("nothing to average".into()),
+        [first, .., last] => (first, last),
+        [only] => (only, only),
+    };
+    let contract = |m: &MlpParts| m.metadata.iter().filter(|(k, _)| k.starts_with("l04.")).map(|(k, v)| (k.clone(), v.clone())).collect::<Vec<_>>();
+    let shape = |m: &MlpParts| m.layers.iter().map(|l| (l.inputs, l.outputs)).collect::<Vec<_>>();
+    for (k, m) in models.iter().enumerate() {
+        if shape(m) != shape(first) || m.elu_alpha != first.elu_alpha {
+            return Err(format!("model {k}: layers {:?} (ELU alpha {}), model 0: {:?} ({})", shape(m), m.elu_alpha, shape(first), first.elu_alpha));
+        }
+        if contract(m) != contract(first) {
+            return Err(format!("model {k}: another contract (l04. metadata) than model 0"));
+        }
+    }
+    let folded: Vec<MlpParts> = models.iter().map(MlpParts::folded).collect();
+    let n = folded.len() as f32;
+    let mean_of = |pick: &dyn Fn(&MlpParts) -> &[f32]| -> Vec<f32> {
+        let mut sum = vec![0.0f32; pick(&folded[0]).len()];
+        for m in &folded {
+            sum.iter_mut().zip(pick(m)).for_each(|(s, v)| *s += v);
+        }
+        sum.iter_mut().for_each(|s| *s /= n);
+        sum
+    };
+    let layers = (0..first.layers.len())
+        .map(|k| DenseLayer { weight: mean_of(&|m| &m.layers[k].weight), bias: mean_of(&|m| &m.layers[k].bias), ..first.layers[k].clone() })
+        .collect();
+    Ok(MlpParts { layers, elu_alpha: first.elu_alpha, normalize: None, metadata: last.metadata.clone(), producer: last.producer.clone() })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -218,5 +273,58 @@ mod tests {
         graph.node.push(node("Relu", "relu", &["pre"], "action", vec![]));
         assert!(onnx_to_mlp(&model.encode_to_vec()).unwrap_err().contains("not the one this exporter writes"));
         assert!(onnx_to_mlp(b"not onnx").is_err());
+    }
+
+    fn outputs(parts: &MlpParts, x: &[f64]) -> Vec<f64> {
+        let bytes = mlp_to_onnx(&MlpExport {
+            layers: &parts.layers,
+            elu_alpha: parts.elu_alpha,
+            normalize: parts.normalize.as_ref().map(|(m, s)| (m.as_slice(), s.as_slice())),
+            metadata: &parts.metadata,
+            producer: &parts.producer,
+        });
+        let mut mlp = Mlp::from_bytes(&bytes).unwrap();
+        let mut out = vec![0.0; mlp.output_size];
+        mlp.run_f64(x, &mut out).unwrap();
+        out
+    }
+
+    #[test]
+    fn folding_keeps_the_function_and_an_average_is_the_weights_mean() {
+        let meta: BTreeMap<String, String> = [("l04.contract_version".to_owned(), "1".to_owned())].into();
+        let parts = |seed: u32, mean: Vec<f32>, std: Vec<f32>| MlpParts {
+            layers: vec![layer(4, 6, seed), layer(6, 2, seed + 1)],
+            elu_alpha: 1.0,
+            normalize: Some((mean, std)),
+            metadata: meta.clone(),
+            producer: "test".into(),
+        };
+        let a = parts(1, vec![0.1, -0.2, 0.3, 0.0], vec![1.0, 2.0, 0.5, 4.0]);
+        let x = [0.4, -1.0, 0.25, 2.0];
+        let close = |p: &[f64], q: &[f64]| p.iter().zip(q).all(|(p, q)| (p - q).abs() < 1e-5);
+        assert!(close(&outputs(&a.folded(), &x), &outputs(&a, &x)), "folding changed the function");
+        // One function under two normalisers averages to itself.
+        let mut b = a.folded();
+        b.normalize = Some((vec![0.0; 4], vec![1.0; 4]));
+        let same = average(&[a.clone(), b]).unwrap();
+        assert!(close(&outputs(&same, &x), &outputs(&a, &x)));
+        // Two different networks: each folded weight is the mean of theirs.
+        let c = parts(5, vec![0.0, 0.5, -0.5, 1.0], vec![0.5, 1.0, 1.0, 2.0]);
+        let avg = average(&[a.clone(), c.clone()]).unwrap();
+        let (fa, fc) = (a.folded(), c.folded());
+        for k in 0..2 {
+            for (i, w) in avg.layers[k].weight.iter().enumerate() {
+                assert!((w - (fa.layers[k].weight[i] + fc.layers[k].weight[i]) / 2.0).abs() < 1e-6);
+            }
+        }
+        assert!(!close(&outputs(&avg, &x), &outputs(&a, &x)), "the average must differ from either");
+        // Another contract or shape is refused.
+        let mut other = c.clone();
+        other.metadata.insert("l04.contract_version".into(), "2".into());
+        assert!(average(&[a.clone(), other]).unwrap_err().contains("contract"));
+        let mut wide = c;
+        wide.layers = vec![layer(4, 8, 5), layer(8, 2, 6)];
+        assert!(average(&[a, wide]).is_err());
+        assert!(average(&[]).is_err());
     }
 }

@@ -228,6 +228,12 @@ impl PdRuntime {
     /// unanswered lockstep tick is offered again, so that the first answer is the same in
     /// every run however the subscriptions matched.
     pub fn on_state(&mut self, state: &JointState, started: Instant) -> Option<&JointEfforts> {
+        // States are coming, answered or not: the state watchdog and the IMU wait see them
+        // (pd stops waiting for an IMU that never came after state_timeout_s of states).
+        self.last_state_at = started;
+        self.last_state_s = state.header.stamp.as_secs_f64();
+        self.first_state_s.get_or_insert(self.last_state_s);
+        self.state_timed_out = false;
         if self.imu.is_none() {
             self.unanswered_without_imu += 1;
             if self.unanswered_without_imu == 1 {
@@ -235,10 +241,6 @@ impl PdRuntime {
             }
             return None;
         }
-        self.last_state_at = started;
-        self.last_state_s = state.header.stamp.as_secs_f64();
-        self.first_state_s.get_or_insert(self.last_state_s);
-        self.state_timed_out = false;
         let slot = tick_slot(&state.header.stamp, self.hz);
         let stamp_s = state.header.stamp.as_secs_f64();
         let target = self.targets.iter().rev().find(|t| t.slot < slot).or(self.targets.back());

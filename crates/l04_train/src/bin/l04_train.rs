@@ -77,6 +77,13 @@ struct Cli {
     /// the table; minutes on two cores.
     #[arg(long, value_name = "ONNX", conflicts_with = "eval")]
     benchmark: Option<PathBuf>,
+    /// Do not train: average these exports of one run (stochastic weight averaging over its
+    /// last exports, which swing around a common point) into --average-out.
+    #[arg(long, value_name = "ONNX", num_args = 2.., conflicts_with_all = ["eval", "benchmark"], requires = "average_out")]
+    average: Vec<PathBuf>,
+    /// With --average: the ONNX file to write.
+    #[arg(long, value_name = "ONNX")]
+    average_out: Option<PathBuf>,
     /// With --benchmark: seeded draws of the randomisation per command (a quarter as many
     /// for the observation noise).
     #[arg(long, default_value_t = 64)]
@@ -186,12 +193,35 @@ fn benchmark(cli: &Cli, model: &std::path::Path) -> Result<(), Box<dyn std::erro
     Ok(())
 }
 
+fn average(models: &[PathBuf], out: &std::path::Path) -> Result<(), Box<dyn std::error::Error + Send + Sync>> {
+    let parts = models
+        .iter()
+        .map(|path| l04_policy::export::onnx_to_mlp(&std::fs::read(path)?).map_err(|e| format!("{}: {e}", path.display()).into()))
+        .collect::<Result<Vec<_>, Box<dyn std::error::Error + Send + Sync>>>()?;
+    let mut averaged = l04_policy::export::average(&parts)?;
+    let names: Vec<String> = models.iter().map(|p| p.file_name().map_or_else(|| p.display().to_string(), |n| n.to_string_lossy().into_owned())).collect();
+    averaged.metadata.insert("l04_train.averaged_from".into(), names.join(" "));
+    let bytes = l04_policy::export::mlp_to_onnx(&l04_policy::export::MlpExport {
+        layers: &averaged.layers,
+        elu_alpha: averaged.elu_alpha,
+        normalize: None,
+        metadata: &averaged.metadata,
+        producer: &averaged.producer,
+    });
+    std::fs::write(out, bytes)?;
+    println!("{}: the average of {} exports", out.display(), models.len());
+    Ok(())
+}
+
 fn run(cli: Cli) -> Result<(), Box<dyn std::error::Error + Send + Sync>> {
     if let Some(model) = &cli.eval {
         return eval(&cli, model);
     }
     if let Some(model) = &cli.benchmark {
         return benchmark(&cli, model);
+    }
+    if let Some(out) = &cli.average_out {
+        return average(&cli.average, out);
     }
     let mut cfg = TrainConfig::load(&cli.config)?;
     if let Some(n) = cli.iterations {
