@@ -148,13 +148,7 @@ pub fn onnx_to_mlp(bytes: &[u8]) -> Result<MlpParts, String> {
         return Err("the layers do not chain: not a model this exporter wrote".into());
     }
     let parts = MlpParts { layers, elu_alpha, normalize, metadata, producer: model.producer_name.clone() };
-    let again = mlp_to_onnx(&MlpExport {
-        layers: &parts.layers,
-        elu_alpha: parts.elu_alpha,
-        normalize: parts.normalize.as_ref().map(|(m, s)| (m.as_slice(), s.as_slice())),
-        metadata: &parts.metadata,
-        producer: &parts.producer,
-    });
+    let again = parts.to_onnx();
     let versionless = |m: &ModelProto| ModelProto { producer_version: String::new(), ..m.clone() };
     let written = ModelProto::decode(again.as_slice()).map_err(|e| e.to_string())?;
     if versionless(&written) != versionless(&model) {
@@ -164,6 +158,17 @@ pub fn onnx_to_mlp(bytes: &[u8]) -> Result<MlpParts, String> {
 }
 
 impl MlpParts {
+    /// The ONNX bytes of these parts ([`mlp_to_onnx`]).
+    pub fn to_onnx(&self) -> Vec<u8> {
+        mlp_to_onnx(&MlpExport {
+            layers: &self.layers,
+            elu_alpha: self.elu_alpha,
+            normalize: self.normalize.as_ref().map(|(m, s)| (m.as_slice(), s.as_slice())),
+            metadata: &self.metadata,
+            producer: &self.producer,
+        })
+    }
+
     /// The same function with the observation normalisation folded into the first layer
     /// (`W/std`, `b − W·mean/std`): no separate normaliser.
     pub fn folded(&self) -> MlpParts {
@@ -276,14 +281,7 @@ mod tests {
     }
 
     fn outputs(parts: &MlpParts, x: &[f64]) -> Vec<f64> {
-        let bytes = mlp_to_onnx(&MlpExport {
-            layers: &parts.layers,
-            elu_alpha: parts.elu_alpha,
-            normalize: parts.normalize.as_ref().map(|(m, s)| (m.as_slice(), s.as_slice())),
-            metadata: &parts.metadata,
-            producer: &parts.producer,
-        });
-        let mut mlp = Mlp::from_bytes(&bytes).unwrap();
+        let mut mlp = Mlp::from_bytes(&parts.to_onnx()).unwrap();
         let mut out = vec![0.0; mlp.output_size];
         mlp.run_f64(x, &mut out).unwrap();
         out

@@ -201,14 +201,7 @@ fn average(models: &[PathBuf], out: &std::path::Path) -> Result<(), Box<dyn std:
     let mut averaged = l04_policy::export::average(&parts)?;
     let names: Vec<String> = models.iter().map(|p| p.file_name().map_or_else(|| p.display().to_string(), |n| n.to_string_lossy().into_owned())).collect();
     averaged.metadata.insert("l04_train.averaged_from".into(), names.join(" "));
-    let bytes = l04_policy::export::mlp_to_onnx(&l04_policy::export::MlpExport {
-        layers: &averaged.layers,
-        elu_alpha: averaged.elu_alpha,
-        normalize: None,
-        metadata: &averaged.metadata,
-        producer: &averaged.producer,
-    });
-    std::fs::write(out, bytes)?;
+    std::fs::write(out, averaged.to_onnx())?;
     println!("{}: the average of {} exports", out.display(), models.len());
     Ok(())
 }
