@@ -22,7 +22,6 @@ use l04_ros::{Context, Middleware, NodeShell, RosArgs, qos};
 
 use crate::workspace_root;
 
-/// Where the node binaries are: `$L04_BIN_DIR`, else `target/release` (test.sh builds them).
 /// A node's ROS arguments from its `name:=value` parameters: `--ros-args -p a -p b …`.
 pub fn ros_args<'a>(params: &[&'a str]) -> Vec<&'a str> {
     let mut args = vec!["--ros-args"];
@@ -32,6 +31,7 @@ pub fn ros_args<'a>(params: &[&'a str]) -> Vec<&'a str> {
     args
 }
 
+/// Where the node binaries are: `$L04_BIN_DIR`, else `target/release` (test.sh builds them).
 pub fn bin_dir() -> PathBuf {
     std::env::var_os("L04_BIN_DIR").map(PathBuf::from).unwrap_or_else(|| workspace_root().join("target/release"))
 }

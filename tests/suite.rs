@@ -72,7 +72,7 @@ fn damping_then_stand_holds_20_s_with_every_topic_at_rate() {
         // A 2 s lockstep timeout, as the determinism tests have: a stall of this shared VM
         // (steal time) must not count as a missed deadline; a command lost still does.
         .spawn("fake_hw", &["--summary", &summary_arg, "--ros-args", "-p", "duration_s:=21.0", "-p", "lockstep_timeout_s:=2.0"])
-        .spawn_controllers(&["--ros-args", "-p", "startup_mode:=stand", "-p", "startup_delay_s:=0.3", "-p", "use_sim_time:=true", "-p", "input_wait_s:=0.05"]);
+        .spawn_controllers(&ros_args(&["startup_mode:=stand", "startup_delay_s:=0.3", "use_sim_time:=true", "input_wait_s:=0.05"]));
     let mut probe = Probe::new(&suite);
     let odom_sub = probe.subscribe::<Odometry>("sim/odom");
     let mode_sub = probe.subscribe::<ControlMode>("l04/mode");
@@ -160,7 +160,7 @@ fn lockstep_run(test: &str, seed: u64, seconds: f64) -> serde_json::Value {
         .spawn("fake_hw", &[&["--summary", summary_arg.as_str()][..], &ros_args(&params)].concat())
         // A bit-identical run needs every tick's own inputs: wait up to the lockstep timeout for
         // them (a late sample on a loaded machine took the 50 ms fallback once, docs/log).
-        .spawn_controllers(&["--ros-args", "-p", "startup_mode:=stand", "-p", "stand_ramp_s:=0.5", "-p", "use_sim_time:=true", "-p", "input_wait_s:=2.0"]);
+        .spawn_controllers(&ros_args(&["startup_mode:=stand", "stand_ramp_s:=0.5", "use_sim_time:=true", "input_wait_s:=2.0"]));
     let deadline = std::time::Instant::now() + Duration::from_secs(120);
     let status = loop {
         if let Some(status) = suite.wait("fake_hw", Duration::from_millis(100)) {
@@ -191,17 +191,9 @@ fn hanging_walk_alternates_the_feet_and_the_sites_follow_the_filtered_ik() {
     let _serial = serial();
     let params = l04_tests::params();
     let mut suite = Suite::new("hanging-walk");
-    suite.spawn("fake_hw", &["--ros-args", "-p", "fixed_base:=true", "-p", "duration_s:=5.0", "-p", "ground_truth_decimation:=5"]).spawn_controllers(&[
-        "--ros-args",
-        "-p",
-        "startup_mode:=walk",
-        "-p",
-        "stand_ramp_s:=0.5",
-        "-p",
-        "input_wait_s:=0.05",
-        "-p",
-        "use_sim_time:=true",
-    ]);
+    suite
+        .spawn("fake_hw", &["--ros-args", "-p", "fixed_base:=true", "-p", "duration_s:=5.0", "-p", "ground_truth_decimation:=5"])
+        .spawn_controllers(&ros_args(&["startup_mode:=walk", "stand_ramp_s:=0.5", "input_wait_s:=0.05", "use_sim_time:=true"]));
     let mut probe = Probe::new(&suite);
     let feet_sub = probe.subscribe::<PoseArray>("sim/feet");
     let targets_sub = probe.subscribe::<JointTargets>("joint_targets");
@@ -291,17 +283,7 @@ fn hanging_walk_alternates_the_feet_and_the_sites_follow_the_filtered_ik() {
 fn hanging_walk(suite: &mut Suite, extra_fake_hw: &[&str]) {
     let mut args = vec!["--ros-args", "-p", "fixed_base:=true", "-p", "duration_s:=30.0"];
     args.extend_from_slice(extra_fake_hw);
-    suite.spawn("fake_hw", &args).spawn_controllers(&[
-        "--ros-args",
-        "-p",
-        "startup_mode:=walk",
-        "-p",
-        "stand_ramp_s:=0.3",
-        "-p",
-        "input_wait_s:=0.05",
-        "-p",
-        "use_sim_time:=true",
-    ]);
+    suite.spawn("fake_hw", &args).spawn_controllers(&ros_args(&["startup_mode:=walk", "stand_ramp_s:=0.3", "input_wait_s:=0.05", "use_sim_time:=true"]));
 }
 
 fn wait_for_mode(probe: &mut Probe, modes_sub: &Subscription<ControlMode>, modes: &mut Vec<ControlMode>, mode: u8, timeout: Duration) -> bool {
@@ -999,21 +981,17 @@ fn the_training_env_steps_the_robot_exactly_as_the_deployed_suite_does() {
     let mut suite = Suite::new("env-vs-suite");
     let summary = suite.path("summary.json");
     let summary_arg = summary.to_str().unwrap().to_owned();
-    suite.spawn("fake_hw", &["--summary", &summary_arg, "--ros-args", "-p", "duration_s:=0.801", "-p", "lockstep_timeout_s:=2.0"]).spawn_controllers(&[
-        "--ros-args",
-        "-p",
-        "startup_mode:=walk",
-        "-p",
-        "stand_ramp_s:=0.0",
-        "-p",
-        "startup_delay_s:=0.0",
-        // Bit for bit needs every tick's own inputs: wait up to the lockstep timeout for them
-        // (with 50 ms a cold CI's Zenoh rerun once diverged; pd logs each fallback).
-        "-p",
-        "use_sim_time:=true",
-        "-p",
-        "input_wait_s:=2.0",
-    ]);
+    suite.spawn("fake_hw", &["--summary", &summary_arg, "--ros-args", "-p", "duration_s:=0.801", "-p", "lockstep_timeout_s:=2.0"]).spawn_controllers(
+        &ros_args(&[
+            "startup_mode:=walk",
+            "stand_ramp_s:=0.0",
+            "startup_delay_s:=0.0",
+            "use_sim_time:=true",
+            // Bit for bit needs every tick's own inputs: wait up to the lockstep timeout for them
+            // (with 50 ms a cold CI's Zenoh rerun once diverged; pd logs each fallback).
+            "input_wait_s:=2.0",
+        ]),
+    );
     let status = suite.wait("fake_hw", Duration::from_secs(120)).unwrap_or_else(|| panic!("fake_hw hung\n{}", suite.logs()));
     assert!(status.success(), "{}", suite.logs());
     assert_no_lockstep_fallback(&suite);
