@@ -763,9 +763,20 @@ fn preflight_passes_a_healthy_robot_and_names_each_fault() {
     assert_eq!(out.matches("FAIL").count(), 2, "the FAIL line and the summary only:\n{out}");
 }
 
-/// The hanging rig walking in lockstep for 3 s with noise, the 1 kHz chain as separate
-/// processes or composed; fake_hw's summary, and the canonical messages a probe counted.
-fn hanging_walk_run(test: &str, composed: bool) -> (serde_json::Value, [usize; 5]) {
+/// How a test runs the 1 kHz chain.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum ChainAs {
+    /// bridge, gait and pd as processes, fake_hw behind the topics.
+    Separate,
+    /// `chain`, fake_hw behind the topics.
+    Composed,
+    /// `fake_hw --chain`: the chain calls the simulator in its own thread.
+    InProcess,
+}
+
+/// The hanging rig walking in lockstep for 3 s with noise, the 1 kHz chain run `how`;
+/// fake_hw's summary, and the canonical messages a probe counted.
+fn hanging_walk_run(test: &str, how: ChainAs) -> (serde_json::Value, [Seen; 5]) {
     let mut suite = Suite::new(test);
     let summary = suite.path("summary.json");
     let summary_arg = summary.to_str().unwrap().to_owned();
@@ -777,56 +788,98 @@ fn hanging_walk_run(test: &str, composed: bool) -> (serde_json::Value, [usize; 5
     let gait = probe.subscribe::<GaitState>("/gait/state");
     // Tick for tick: every tick waits for its own inputs up to the lockstep timeout.
     let pd_args = ["startup_mode:=walk", "stand_ramp_s:=0.3", "input_wait_s:=2.0", "use_sim_time:=true"];
-    if composed {
-        let mut args = vec!["--ros-args".to_owned()];
-        for a in pd_args {
-            args.extend(["-p".into(), format!("pd.{a}")]);
+    let hw_args = [&["duration_s:=3.0", "seed:=7", "fixed_base:=true"][..], &NOISY_LOCKSTEP].concat();
+    let named = |component: &str, args: &[&str]| args.iter().map(|a| format!("{component}.{a}")).collect::<Vec<_>>();
+    match how {
+        ChainAs::Separate => {
+            suite.spawn_controllers(&ros_args(&pd_args));
         }
-        suite.spawn("chain", &args.iter().map(String::as_str).collect::<Vec<_>>());
-    } else {
-        suite.spawn_controllers(&ros_args(&pd_args));
+        ChainAs::Composed => {
+            suite.spawn("chain", &ros_args(&named("pd", &pd_args).iter().map(String::as_str).collect::<Vec<_>>()));
+        }
+        ChainAs::InProcess => {}
     }
     // Let the observers' subscriptions match before fake_hw's first tick.
     probe.spin_until(Duration::from_millis(500), |_| false);
-    let params = [&["duration_s:=3.0", "seed:=7", "fixed_base:=true"][..], &NOISY_LOCKSTEP].concat();
-    suite.spawn("fake_hw", &[&["--summary", summary_arg.as_str()][..], &ros_args(&params)].concat());
-    let mut counts = [0usize; 5];
+    match how {
+        ChainAs::InProcess => {
+            let params = [named("fake_hw", &hw_args), named("pd", &pd_args)].concat();
+            let params: Vec<&str> = params.iter().map(String::as_str).collect();
+            suite.spawn("fake_hw", &[&["--chain", "--summary", summary_arg.as_str()][..], &ros_args(&params)].concat());
+        }
+        _ => {
+            suite.spawn("fake_hw", &[&["--summary", summary_arg.as_str()][..], &ros_args(&hw_args)].concat());
+        }
+    }
+    // Per topic: messages seen, and the tick of the first.
+    let mut seen = [Seen::default(); 5];
     run_until_exit(&mut suite, &mut probe, "fake_hw", Duration::from_secs(120), |_| {
-        for _ in js.messages() {
-            counts[0] += 1;
+        for m in js.messages() {
+            seen[0].add(&m.header.stamp);
         }
-        for _ in imu.messages() {
-            counts[1] += 1;
+        for m in imu.messages() {
+            seen[1].add(&m.header.stamp);
         }
-        for _ in targets.messages() {
-            counts[2] += 1;
+        for m in targets.messages() {
+            seen[2].add(&m.header.stamp);
         }
-        for _ in efforts.messages() {
-            counts[3] += 1;
+        for m in efforts.messages() {
+            seen[3].add(&m.header.stamp);
         }
-        for _ in gait.messages() {
-            counts[4] += 1;
+        for m in gait.messages() {
+            seen[4].add(&m.header.stamp);
         }
     });
-    (read_json(&summary), counts)
+    (read_json(&summary), seen)
+}
+
+/// What a probe saw of one topic.
+#[derive(Clone, Copy, Debug, Default)]
+struct Seen {
+    count: usize,
+    first_tick: Option<u64>,
+}
+
+impl Seen {
+    fn add(&mut self, stamp: &l04_msgs::builtin_interfaces::Time) {
+        self.count += 1;
+        self.first_tick.get_or_insert(l04_ros::tick_slot(stamp, 1000));
+    }
+
+    /// Nothing lost from the first message on, at `every` ticks per message over `ticks`.
+    fn complete(&self, ticks: u64, every: u64) -> bool {
+        let first = self.first_tick.unwrap_or(ticks);
+        self.count as u64 + 2 >= (ticks - first.min(ticks)) / every
+    }
 }
 
 #[test]
 fn the_composed_chain_walks_tick_for_tick_like_the_separate_processes() {
     let _serial = serial();
-    let (separate, seen_separate) = hanging_walk_run("walk-separate", false);
-    let (composed, seen_composed) = hanging_walk_run("walk-composed", true);
+    let (separate, seen_separate) = hanging_walk_run("walk-separate", ChainAs::Separate);
+    let (composed, seen_composed) = hanging_walk_run("walk-composed", ChainAs::Composed);
+    let (in_process, seen_in_process) = hanging_walk_run("walk-in-process", ChainAs::InProcess);
     println!(
-        "hanging walk 3 s: separate {} / composed {}; messages seen (joint_states, imu/data, joint_targets, joint_efforts, gait/state): {seen_separate:?} / {seen_composed:?}",
-        separate["state_hash"], composed["state_hash"]
+        "hanging walk 3 s: separate {} / composed {} / in-process {}; seen (joint_states, imu/data, joint_targets, joint_efforts, gait/state): {seen_separate:?} / {seen_composed:?} / {seen_in_process:?}",
+        separate["state_hash"], composed["state_hash"], in_process["state_hash"]
     );
     assert_eq!(composed["counters"]["missed_deadlines"], 0);
+    assert_eq!(in_process["counters"]["missed_deadlines"], 0);
     assert_eq!(separate["state_hash"], composed["state_hash"], "the in-process handoff changed what the robot did");
-    // Observers see every canonical topic of the composed chain, at full rate (40 Hz for
-    // gait/state): 3000 ticks, lockstep, reliable QoS.
-    for (i, (&s, &c)) in seen_separate.iter().zip(&seen_composed).enumerate() {
-        let expected = if i == 4 { 120 } else { 3000 };
-        assert!(c + 2 >= expected && s + 2 >= expected, "topic {i}: separate {s}, composed {c} of {expected}");
+    assert_eq!(separate["state_hash"], in_process["state_hash"], "the in-process hardware changed what the robot did");
+    // With the hardware in the loop's thread nothing on the way from state to command
+    // allocates, and the observers' copies go out from the offload worker's pool.
+    let allocs = &in_process["chain"]["allocations_per_tick"];
+    assert!(allocs["ticks"].as_u64().unwrap() > 1000, "{allocs}");
+    assert_eq!(allocs["state_to_command"].as_f64(), Some(0.0), "{allocs}");
+    // Observers see every canonical topic at full rate (40 Hz for gait/state): 3000 ticks,
+    // lockstep, reliable QoS. The chain behind the topics is matched before the first tick;
+    // in-process the chain starts with the sim, and nothing may be lost once matched.
+    for (i, ((s, c), p)) in seen_separate.iter().zip(&seen_composed).zip(&seen_in_process).enumerate() {
+        let every = if i == 4 { 25 } else { 1 };
+        let from_start = |x: &Seen| x.first_tick.is_some_and(|t| t < 2 * every);
+        assert!(from_start(s) && from_start(c) && p.first_tick.is_some_and(|t| t < 1000), "topic {i}: first ticks {s:?} / {c:?} / {p:?}");
+        assert!(s.complete(3000, every) && c.complete(3000, every) && p.complete(3000, every), "topic {i}: separate {s:?}, composed {c:?}, in-process {p:?}");
     }
 }
 

@@ -17,7 +17,8 @@ use std::thread::{JoinHandle, Thread};
 use std::time::Duration;
 
 use l04_msgs::RosMessage;
-use l04_msgs::l04_msgs::{GaitState, JointEfforts, JointTargets};
+use l04_msgs::l04_msgs::{GaitState, JointEfforts, JointTargets, MotorCommand, MotorState};
+use l04_msgs::rosgraph_msgs::Clock;
 use l04_msgs::sensor_msgs::{Imu, JointState};
 use l04_msgs::std_msgs::Header;
 
@@ -78,6 +79,33 @@ impl Refill for JointEfforts {
         self.position.clone_from(&from.position);
         self.kp.clone_from(&from.kp);
         self.kd.clone_from(&from.kd);
+    }
+}
+
+impl Refill for MotorState {
+    fn refill(&mut self, from: &Self) {
+        self.header.refill(&from.header);
+        self.tick = from.tick;
+        self.position.clone_from(&from.position);
+        self.velocity.clone_from(&from.velocity);
+        self.effort.clone_from(&from.effort);
+    }
+}
+
+impl Refill for MotorCommand {
+    fn refill(&mut self, from: &Self) {
+        self.header.refill(&from.header);
+        self.tick = from.tick;
+        self.effort.clone_from(&from.effort);
+        self.position.clone_from(&from.position);
+        self.kp.clone_from(&from.kp);
+        self.kd.clone_from(&from.kd);
+    }
+}
+
+impl Refill for Clock {
+    fn refill(&mut self, from: &Self) {
+        self.clock = from.clock;
     }
 }
 

@@ -19,11 +19,26 @@ pub const LATENCY_WARMUP: u64 = 1000;
 /// Ring of state arrival times by hardware tick (≫ command_max_age_s at 1 kHz).
 const ARRIVALS: usize = 64;
 
+/// Where the motor command goes.
+#[derive(Clone, Copy)]
+pub enum CommandLink<'a> {
+    /// To the drivers on `hw/motor_command`, published at once (the latency-critical hop).
+    Topic,
+    /// To an in-process hardware interface (`l04_hardware::Hardware`): the topic carries an
+    /// observer's copy, from `offload`'s worker.
+    InProcess(&'a Offload),
+}
+
+enum CommandOut {
+    Topic(Publisher<MotorCommand>),
+    Observed(Outlet<MotorCommand>),
+}
+
 pub struct BridgeRuntime {
     pub bridge: Bridge,
     joint_states_pub: Outlet<JointState>,
     imu_pub: Outlet<Imu>,
-    command_pub: Publisher<MotorCommand>,
+    command_out: CommandOut,
     diagnostics: Diagnostics,
     joint_state: JointState,
     imu: Imu,
@@ -40,12 +55,17 @@ pub struct BridgeRuntime {
 impl BridgeRuntime {
     /// `offload`: publish `joint_states` and `imu/data` from its worker (the composed chain,
     /// where they are for observers only; the separate bridge's are pd's and gait's inputs).
-    pub fn new(shell: &mut NodeShell, params: &Params, cfg: BridgeParams, offload: Option<&Offload>) -> Result<Self, ShellError> {
+    pub fn new(shell: &mut NodeShell, params: &Params, cfg: BridgeParams, offload: Option<&Offload>, link: CommandLink<'_>) -> Result<Self, ShellError> {
+        let command_pub = shell.publisher("hw/motor_command", qos::control())?;
+        let command_out = match link {
+            CommandLink::Topic => CommandOut::Topic(command_pub),
+            CommandLink::InProcess(offload) => CommandOut::Observed(Outlet::offloaded(command_pub, offload, OBSERVER_POOL)),
+        };
         Ok(Self {
             bridge: Bridge::new(params, cfg),
             joint_states_pub: Outlet::new(shell.publisher("joint_states", qos::control())?, offload, OBSERVER_POOL),
             imu_pub: Outlet::new(shell.publisher("imu/data", qos::control())?, offload, OBSERVER_POOL),
-            command_pub: shell.publisher("hw/motor_command", qos::control())?,
+            command_out,
             diagnostics: shell.diagnostics("l04/bridge")?,
             joint_state: JointState::default(),
             imu: Imu::default(),
@@ -76,7 +96,11 @@ impl BridgeRuntime {
 
     /// Times an offloaded publish waited for its pool ([`Outlet::pool_waits`]).
     pub fn observer_pool_waits(&self) -> u64 {
-        self.joint_states_pub.pool_waits() + self.imu_pub.pool_waits()
+        let command = match &self.command_out {
+            CommandOut::Observed(outlet) => outlet.pool_waits(),
+            CommandOut::Topic(_) => 0,
+        };
+        self.joint_states_pub.pool_waits() + self.imu_pub.pool_waits() + command
     }
 
     /// The last converted joint state.
@@ -105,21 +129,41 @@ impl BridgeRuntime {
         self.imu_pub.send(&self.imu);
     }
 
-    /// `joint_efforts` → `hw/motor_command`, published at once (the latency-critical hop).
+    /// `joint_efforts` → `hw/motor_command`, published at once (the latency-critical hop;
+    /// [`CommandLink::Topic`]). Whether it went out.
     pub fn on_efforts(&mut self, msg: &JointEfforts) -> bool {
+        if self.to_command(msg).is_none() {
+            return false;
+        }
+        let sent = match &self.command_out {
+            CommandOut::Topic(p) => p.publish(self.command.clone()).is_ok(),
+            CommandOut::Observed(_) => false,
+        };
+        self.command_sent(sent);
+        sent
+    }
+
+    /// `joint_efforts` → the motor command, not yet sent: hand it to the hardware, then say
+    /// so with [`command_sent`](Self::command_sent).
+    pub fn to_command(&mut self, msg: &JointEfforts) -> Option<&MotorCommand> {
         match self.bridge.on_efforts(msg, &mut self.command) {
-            Ok(()) => {
-                let sent = self.command_pub.publish(self.command.clone()).is_ok();
-                let (tick, taken_at) = self.arrivals[(self.command.tick % ARRIVALS as u64) as usize];
-                if sent && tick == self.command.tick && self.bridge.counters.commands > LATENCY_WARMUP {
-                    self.latency.record(taken_at.elapsed());
-                }
-                sent
-            }
+            Ok(()) => Some(&self.command),
             Err(e) => {
                 self.refuse(e);
-                false
+                None
             }
+        }
+    }
+
+    /// The last command reached the hardware (`taken`): its state → command latency is
+    /// recorded, and in-process the observers' copy goes out on `hw/motor_command`.
+    pub fn command_sent(&mut self, taken: bool) {
+        if let CommandOut::Observed(outlet) = &self.command_out {
+            outlet.send(&self.command);
+        }
+        let (tick, taken_at) = self.arrivals[(self.command.tick % ARRIVALS as u64) as usize];
+        if taken && tick == self.command.tick && self.bridge.counters.commands > LATENCY_WARMUP {
+            self.latency.record(taken_at.elapsed());
         }
     }
 

@@ -4,9 +4,13 @@
 //! robot's motor drivers and IMU. It reports in *hardware* conventions (the motor bus of
 //! `params/hardware.yaml`: order, sign, zero offset, gear; the IMU in its mounting frame),
 //! accepts motor commands for the current tick only, and damps on its own when commands
-//! stop (the driver watchdog), as real drivers do. `main.rs` wires it to DDS and a pacing.
+//! stop (the driver watchdog), as real drivers do. `main.rs` wires it to DDS and a pacing;
+//! [`SimHardware`] puts it behind the in-process hardware interface (`l04_hardware`).
 
 use std::path::PathBuf;
+
+mod in_process;
+pub use in_process::SimHardware;
 
 use l04_math::{ImuMount, ImuSample, JointPd, MotorMap, PdGains, PdLimits, SeededRng, Side, TargetClamp, driver_effort};
 use l04_msgs::l04_msgs::{MotorCommand, MotorState};

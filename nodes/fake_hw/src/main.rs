@@ -15,7 +15,13 @@ use l04_msgs::nav_msgs::Odometry;
 use l04_msgs::rosgraph_msgs::Clock;
 use l04_msgs::sensor_msgs::Imu;
 use l04_msgs::std_msgs::Header;
-use l04_ros::{CommonArgs, LatencyHistogram, Level, LoopStats, NodeError, NodeShell, RosArgs, Setup, Ticker, qos, stamp};
+use l04_ros::{CommonArgs, Diagnostics, LatencyHistogram, Level, LoopStats, NodeError, NodeShell, RosArgs, Setup, Ticker, qos, stamp};
+
+mod with_chain;
+
+// Counts the loop thread's allocations (`--chain`: the chain's summary reports them per tick).
+#[global_allocator]
+static ALLOC: l04_ros::alloc::Counting = l04_ros::alloc::Counting;
 use l04_sim::L04Sim;
 
 /// The L04 in MuJoCo behind the hardware topics. Parameters: params/fake_hw.yaml
@@ -44,6 +50,12 @@ struct Cli {
     /// software renderer the sim runs slower than real time.
     #[arg(long)]
     viewer: bool,
+    /// Run the 1 kHz chain (bridge, gait, pd) in this process with the simulator called in
+    /// its thread (`l04_hardware::Hardware`): no DDS between the drivers and the chain, the
+    /// `/hw/*` topics carry observers' copies. Parameters then name their component:
+    /// `-p fake_hw.pacing:=realtime`, `-p pd.startup_mode:=stand`.
+    #[arg(long)]
+    chain: bool,
 }
 
 fn parse_wait(s: &str) -> Result<(String, usize), String> {
@@ -58,6 +70,9 @@ fn main() -> std::process::ExitCode {
 
 fn run(argv: Vec<String>, ros: RosArgs) -> Result<(), NodeError> {
     let cli = Cli::try_parse_from(argv)?;
+    if cli.chain {
+        return with_chain::run(&cli, ros);
+    }
     let Setup { params, config: cfg, ros } = l04_ros::setup::<FakeHwParams>("fake_hw", "fake_hw.yaml", &cli.common, ros)?;
     cfg.validate(&params).map_err(NodeError::node)?;
     let sim = L04Sim::load(&cfg.model_file, &params.robot).map_err(NodeError::node)?;
@@ -75,42 +90,17 @@ fn run(argv: Vec<String>, ros: RosArgs) -> Result<(), NodeError> {
     let feet_pub = shell.publisher::<PoseArray>("sim/feet", qos::default())?;
     let diagnostics = shell.diagnostics("l04/mujoco")?;
     let commands = shell.subscription::<MotorCommand>("hw/motor_command", qos::control())?;
-    if !cli.wait_for_subscribers.is_empty() {
-        let deadline = Instant::now() + Duration::from_secs_f64(cli.wait_timeout_s.max(0.0));
-        let count = |shell: &NodeShell, topic: &str| -> Option<usize> {
-            Some(match topic {
-                "hw/motor_state" => shell.subscription_count(&state_pub),
-                "hw/imu" => shell.subscription_count(&imu_pub),
-                "/clock" => shell.subscription_count(&clock_pub),
-                "sim/odom" => shell.subscription_count(&odom_pub),
-                "sim/feet" => shell.subscription_count(&feet_pub),
-                _ => return None,
-            })
-        };
-        for (topic, _) in &cli.wait_for_subscribers {
-            if count(&shell, topic).is_none() {
-                return Err(NodeError::node(std::io::Error::other(format!(
-                    "--wait-for-subscribers: fake_hw publishes no `{topic}` (hw/motor_state, hw/imu, /clock, sim/odom, sim/feet)"
-                ))));
-            }
-        }
-        let missing = |shell: &NodeShell| -> Vec<String> {
-            cli.wait_for_subscribers
-                .iter()
-                .filter_map(|(topic, n)| {
-                    let have = count(shell, topic).unwrap_or(0);
-                    (have < *n).then(|| format!("{topic} {have}/{n}"))
-                })
-                .collect()
-        };
-        while shell.running() && !missing(&shell).is_empty() && Instant::now() < deadline {
-            shell.wait(Duration::from_millis(10));
-        }
-        match missing(&shell) {
-            m if m.is_empty() => tracing::info!("every awaited subscriber matched"),
-            m => tracing::warn!(missing = ?m, "starting without every awaited subscriber"),
-        }
-    }
+    let count = |shell: &NodeShell, topic: &str| -> Option<usize> {
+        Some(match topic {
+            "hw/motor_state" => shell.subscription_count(&state_pub),
+            "hw/imu" => shell.subscription_count(&imu_pub),
+            "/clock" => shell.subscription_count(&clock_pub),
+            "sim/odom" => shell.subscription_count(&odom_pub),
+            "sim/feet" => shell.subscription_count(&feet_pub),
+            _ => return None,
+        })
+    };
+    await_subscribers(&mut shell, &cli, &count)?;
 
     let frame_id = params.hardware.params.imu.frame_id.clone();
     let timeout = Duration::from_secs_f64(cfg.lockstep_timeout_s);
@@ -212,33 +202,8 @@ fn run(argv: Vec<String>, ros: RosArgs) -> Result<(), NodeError> {
         window.show(hw.sim_mut());
 
         if hw.tick() % 1000 == 0 {
-            let summary = stats.summary();
-            let c = hw.counters;
-            let (level, message) = if hw.damping() {
-                (Level::Warn, "drivers damping: no motor command within the watchdog time")
-            } else if ticker.missed > missed_reported {
-                (Level::Warn, "missed real-time ticks")
-            } else {
-                (Level::Ok, "commanded")
-            };
             published.diagnostics += 1;
-            diagnostics.publish(
-                stamp(hw.time_s()),
-                level,
-                message,
-                &summary,
-                &[
-                    ("driver_damping", hw.damping().to_string()),
-                    ("commands_accepted", c.accepted.to_string()),
-                    ("commands_late", c.late.to_string()),
-                    ("commands_malformed", c.malformed.to_string()),
-                    ("missed_deadlines", c.missed_deadlines.to_string()),
-                    ("watchdog_trips", c.watchdog_trips.to_string()),
-                    ("damped_ticks", c.damped_ticks.to_string()),
-                    ("realtime_missed_ticks", ticker.missed.to_string()),
-                    ("publish_failures", publish_failures.to_string()),
-                ],
-            );
+            report(&diagnostics, &hw, &mut stats, ticker.missed > missed_reported, publish_failures, ticker.missed);
             missed_reported = ticker.missed;
         }
     }
@@ -260,6 +225,68 @@ fn run(argv: Vec<String>, ros: RosArgs) -> Result<(), NodeError> {
     tracing::info!(ticks = summary.ticks, state_hash = %summary.state_hash, missed_deadlines = summary.counters.missed_deadlines, "fake_hw stopped");
     l04_ros::node::write_summary(cli.summary.as_deref(), &summary).map_err(NodeError::node)?;
     Ok(())
+}
+
+/// Before tick 0: `--wait-for-subscribers`, each topic's matched subscriptions by `count`
+/// (None: fake_hw does not publish it).
+fn await_subscribers(shell: &mut NodeShell, cli: &Cli, count: &dyn Fn(&NodeShell, &str) -> Option<usize>) -> Result<(), NodeError> {
+    if cli.wait_for_subscribers.is_empty() {
+        return Ok(());
+    }
+    let deadline = Instant::now() + Duration::from_secs_f64(cli.wait_timeout_s.max(0.0));
+    for (topic, _) in &cli.wait_for_subscribers {
+        if count(shell, topic).is_none() {
+            return Err(NodeError::node(std::io::Error::other(format!(
+                "--wait-for-subscribers: fake_hw publishes no `{topic}` (hw/motor_state, hw/imu, /clock, sim/odom, sim/feet)"
+            ))));
+        }
+    }
+    let missing = |shell: &NodeShell| -> Vec<String> {
+        cli.wait_for_subscribers
+            .iter()
+            .filter_map(|(topic, n)| {
+                let have = count(shell, topic).unwrap_or(0);
+                (have < *n).then(|| format!("{topic} {have}/{n}"))
+            })
+            .collect()
+    };
+    while shell.running() && !missing(shell).is_empty() && Instant::now() < deadline {
+        shell.wait(Duration::from_millis(10));
+    }
+    match missing(shell) {
+        m if m.is_empty() => tracing::info!("every awaited subscriber matched"),
+        m => tracing::warn!(missing = ?m, "starting without every awaited subscriber"),
+    }
+    Ok(())
+}
+
+/// Once per sim second: `/diagnostics` (`l04/mujoco`) with the loop figures and the drivers' counters.
+fn report(diagnostics: &Diagnostics, hw: &FakeHardware, stats: &mut LoopStats, missed_since_last: bool, publish_failures: u64, missed_total: u64) {
+    let c = hw.counters;
+    let (level, message) = if hw.damping() {
+        (Level::Warn, "drivers damping: no motor command within the watchdog time")
+    } else if missed_since_last {
+        (Level::Warn, "missed real-time ticks")
+    } else {
+        (Level::Ok, "commanded")
+    };
+    diagnostics.publish(
+        stamp(hw.time_s()),
+        level,
+        message,
+        &stats.summary(),
+        &[
+            ("driver_damping", hw.damping().to_string()),
+            ("commands_accepted", c.accepted.to_string()),
+            ("commands_late", c.late.to_string()),
+            ("commands_malformed", c.malformed.to_string()),
+            ("missed_deadlines", c.missed_deadlines.to_string()),
+            ("watchdog_trips", c.watchdog_trips.to_string()),
+            ("damped_ticks", c.damped_ticks.to_string()),
+            ("realtime_missed_ticks", missed_total.to_string()),
+            ("publish_failures", publish_failures.to_string()),
+        ],
+    );
 }
 
 /// How often an uncommanded lockstep tick is offered again.

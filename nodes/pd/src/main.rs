@@ -9,7 +9,7 @@ use clap::Parser;
 use l04_msgs::l04_msgs::JointTargets;
 use l04_msgs::sensor_msgs::{Imu, JointState};
 use l04_pd::PdParams;
-use l04_pd::runtime::{GaitLink, PdRuntime};
+use l04_pd::runtime::{GaitLink, PdRuntime, StateClock};
 use l04_ros::{CommonArgs, NodeError, RosArgs, Setup, qos};
 
 /// The PD stage and the safety mode machine. Parameters: params/pd.yaml.
@@ -29,7 +29,7 @@ fn run(argv: Vec<String>, ros: RosArgs) -> Result<(), NodeError> {
     let Setup { params, config, ros } = l04_ros::setup::<PdParams>("pd", "pd.yaml", &cli.common, ros)?;
     // Before the context: the DDS threads it starts inherit the policy (the hand-off is theirs too).
     l04_ros::realtime::apply(&config.realtime);
-    let (mut shell, mut rt) = PdRuntime::new(l04_ros::open_context()?, ros, &params, config, GaitLink::Topic, None)?;
+    let (mut shell, mut rt) = PdRuntime::new(l04_ros::open_context()?, ros, &params, config, GaitLink::Topic, StateClock::Configured, None)?;
     let imu_sub = shell.subscription::<Imu>("imu/data", qos::control())?;
     let targets_sub = shell.subscription::<JointTargets>("joint_targets", qos::control())?;
     let states_sub = shell.subscription::<JointState>("joint_states", qos::control())?;

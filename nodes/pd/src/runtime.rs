@@ -33,6 +33,7 @@ pub struct PdRuntime {
     /// Gait's state (a stop ends when gait stands), when gait is another process.
     gait_sub: Option<Subscription<GaitState>>,
     clock_sub: Option<Subscription<Clock>>,
+    state_clock: StateClock,
     sim_now_s: Option<f64>,
     last_state_s: f64,
     first_state_s: Option<f64>,
@@ -63,6 +64,18 @@ pub enum GaitLink {
     InProcess,
 }
 
+/// What pd's state watchdog measures a silence of the states against.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum StateClock {
+    /// pd.yaml's `use_sim_time`: `/clock`, else the wall clock.
+    Configured,
+    /// None: the states come from a hardware the loop calls in its own thread (the chain
+    /// with in-process hardware), so there is no silence but the loop's own stall, and that
+    /// leaves the drivers without commands: their watchdog damps. (`/clock` would be this
+    /// participant's own topic, which RustDDS does not deliver to it.)
+    Hardware,
+}
+
 /// `/l04/mode` for a transition.
 pub fn mode_message(t: &Transition) -> ControlMode {
     ControlMode { header: Header { stamp: stamp(t.stamp_s), frame_id: String::new() }, tick: t.slot, mode: t.mode.code(), reason: t.reason.clone() }
@@ -78,6 +91,7 @@ impl PdRuntime {
         params: &Params,
         config: PdParams,
         gait: GaitLink,
+        clock: StateClock,
         offload: Option<&Offload>,
     ) -> Result<(NodeShell, Self), NodeError> {
         let hz = params.gait.params.rates.hardware_hz;
@@ -93,7 +107,10 @@ impl PdRuntime {
             .into_iter()
             .map(|(r, name)| Ok((r, shell.server(name, "std_srvs", "Trigger")?)))
             .collect::<Result<_, ShellError>>()?;
-        let clock_sub = if pd.params().use_sim_time { Some(shell.subscription::<Clock>("/clock", qos::default())?) } else { None };
+        let clock_sub = match clock {
+            StateClock::Configured if pd.params().use_sim_time => Some(shell.subscription::<Clock>("/clock", qos::default())?),
+            _ => None,
+        };
         let rt = Self {
             hz,
             efforts_pub: Outlet::new(shell.publisher("joint_efforts", qos::control())?, offload, OBSERVER_POOL),
@@ -107,6 +124,7 @@ impl PdRuntime {
                 GaitLink::InProcess => None,
             },
             clock_sub,
+            state_clock: clock,
             sim_now_s: None,
             last_state_s: f64::NEG_INFINITY,
             first_state_s: None,
@@ -304,6 +322,7 @@ impl PdRuntime {
         }
         let timeout_s = self.pd.params().state_timeout_s;
         let silent = match self.clock_sub {
+            _ if self.state_clock == StateClock::Hardware => false,
             Some(_) => self.sim_now_s.is_some_and(|now| now - self.last_state_s > timeout_s),
             None => self.last_state_at.elapsed().as_secs_f64() > timeout_s,
         };

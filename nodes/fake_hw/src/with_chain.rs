@@ -1,0 +1,136 @@
+//! `fake_hw --chain`: the composed chain ([`l04_chain::Chain`]) and the simulator in one
+//! thread, the hardware called through [`l04_hardware::Hardware`] ([`SimHardware`]):
+//! read tick k → bridge → pd → bridge → write, then the observers' copies and gait's next
+//! target. Only the policy (and every observer) is on DDS. A lockstep run ends in the same
+//! state hash as fake_hw and the chain on the topics.
+
+use std::time::{Duration, Instant};
+
+use l04_chain::{COMPONENTS, Chain, ChainParams, HardwareLink};
+use l04_fake_hw::{FakeHardware, FakeHwParams, SimHardware};
+use l04_hardware::Hardware;
+use l04_msgs::l04_msgs::MotorState;
+use l04_msgs::rosgraph_msgs::Clock;
+use l04_msgs::sensor_msgs::Imu;
+use l04_msgs::std_msgs::Header;
+use l04_params::Params;
+use l04_ros::offload::OBSERVER_POOL;
+use l04_ros::{LatencyHistogram, LoopStats, NodeError, NodeShell, Outlet, RosArgs, qos};
+use l04_sim::L04Sim;
+
+use super::{Cli, await_subscribers, publish_ground_truth, report, window};
+
+pub fn run(cli: &Cli, ros: RosArgs) -> Result<(), NodeError> {
+    let dir = cli.common.params_dir.clone().unwrap_or_else(l04_params::default_params_dir);
+    let params = Params::load(&dir)?;
+    let components: Vec<&str> = COMPONENTS.iter().copied().chain(["fake_hw"]).collect();
+    let chain_cfg = ChainParams::load(&ros, &dir, &params, &components)?;
+    let ns = ros.namespace.clone().unwrap_or_else(|| "/".into());
+    let cfg: FakeHwParams = l04_params::read_checked_node_params(&ns, "fake_hw", &l04_chain::source(&ros, &dir, "fake_hw", "fake_hw.yaml"), &params)?;
+    cfg.validate(&params).map_err(NodeError::node)?;
+    let sim = L04Sim::load(&cfg.model_file, &params.robot).map_err(NodeError::node)?;
+    let mut hw = SimHardware::new(FakeHardware::new(sim, &params, &cfg).map_err(NodeError::node)?, cfg.pacing);
+    let mut window = window::Window::open(cli.viewer, hw.fake().sim())?;
+
+    // The loop is the chain's: pd's realtime block, before the context (its threads inherit it).
+    l04_ros::realtime::apply(&chain_cfg.pd.realtime);
+    let context = l04_ros::open_context()?;
+    let offload = l04_ros::Offload::start().map_err(NodeError::node)?;
+    let declared = l04_ros::Declared::read_only(l04_ros::params::flatten(&cfg));
+    let (mut shell, _read_only) = NodeShell::with_parameters_in(context.clone(), "fake_hw", ros.clone(), declared)?;
+    let state_pub = shell.publisher::<MotorState>("hw/motor_state", qos::control())?;
+    let imu_pub = shell.publisher::<Imu>("hw/imu", qos::control())?;
+    let clock_pub = shell.publisher::<Clock>("/clock", qos::default())?;
+    let odom_pub = shell.publisher("sim/odom", qos::default())?;
+    let feet_pub = shell.publisher("sim/feet", qos::default())?;
+    let diagnostics = shell.diagnostics("l04/mujoco")?;
+    let mut chain = Chain::new(context, ros, &dir, &params, chain_cfg, &offload, HardwareLink::InProcess)?;
+    let count = |shell: &NodeShell, topic: &str| -> Option<usize> {
+        Some(match topic {
+            "hw/motor_state" => shell.subscription_count(&state_pub),
+            "hw/imu" => shell.subscription_count(&imu_pub),
+            "/clock" => shell.subscription_count(&clock_pub),
+            "sim/odom" => shell.subscription_count(&odom_pub),
+            "sim/feet" => shell.subscription_count(&feet_pub),
+            _ => return None,
+        })
+    };
+    await_subscribers(&mut shell, cli, &count)?;
+    // What the loop reads goes out for observers from the offload worker (no allocation here).
+    let state_out = Outlet::offloaded(state_pub, &offload, OBSERVER_POOL);
+    let imu_out = Outlet::offloaded(imu_pub, &offload, OBSERVER_POOL);
+    let clock_out = Outlet::offloaded(clock_pub, &offload, OBSERVER_POOL);
+
+    let duration_ticks = (cfg.duration_s / hw.fake().sim().timestep_s()).round() as u64;
+    let mut state = MotorState { header: Header { frame_id: String::new(), ..Header::default() }, ..MotorState::default() };
+    let mut imu = Imu { header: Header { frame_id: params.hardware.params.imu.frame_id.clone(), ..Header::default() }, ..Imu::default() };
+    let mut clock = Clock::default();
+    let mut stats = LoopStats::new(Duration::from_millis(1));
+    let mut published = l04_fake_hw::Published::default();
+    let mut missed_reported = 0u64;
+    let mut last_tick = None;
+    let started_at = Instant::now();
+    tracing::info!(pacing = ?cfg.pacing, fixed_base = cfg.fixed_base, seed = cfg.seed, "fake_hw up with the chain in-process: {} motors, model {}", params.hardware.motor_map().len(), cfg.model_file.display());
+
+    while chain.running() && (duration_ticks == 0 || hw.fake().tick() < duration_ticks) {
+        hw.read(&mut state, &mut imu).map_err(NodeError::node)?;
+        let started = Instant::now();
+        let new_tick = last_tick != Some(state.tick);
+        last_tick = Some(state.tick);
+        // A tick held before the first command is read again: its copies went out already.
+        if new_tick {
+            imu_out.send(&imu);
+            state_out.send(&state);
+            clock.clock = state.header.stamp;
+            clock_out.send(&clock);
+            published.hw_imu += 1;
+            published.hw_motor_state += 1;
+            published.clock += 1;
+            if state.tick % u64::from(cfg.ground_truth_decimation) == 0 {
+                let (odom_ok, feet_ok) = publish_ground_truth(hw.fake_mut(), &odom_pub, &feet_pub);
+                published.sim_odom += u64::from(odom_ok);
+                published.sim_feet += u64::from(feet_ok);
+            }
+        }
+        chain.on_imu(&imu);
+        chain.poll();
+        if chain.take_state(&state, started) {
+            // The tick's inputs are in (read together, gait's target computed last tick);
+            // one that is not (a refused IMU sample) is counted as on the topics.
+            if !chain.inputs_ready() {
+                chain.input_wait_expired();
+            }
+            let answered = chain.answer(started, Some(&mut hw)).map_err(NodeError::node)?;
+            chain.after_command(answered);
+        }
+        chain.watch();
+        if new_tick {
+            stats.record(hw.fake().time_s(), started.elapsed());
+            window.show(hw.fake_mut().sim_mut());
+            if state.tick % 1000 == 0 && state.tick > 0 {
+                published.diagnostics += 1;
+                report(&diagnostics, hw.fake(), &mut stats, hw.missed_ticks() > missed_reported, 0, hw.missed_ticks());
+                missed_reported = hw.missed_ticks();
+            }
+        }
+    }
+    let mut summary = hw.fake().summary();
+    summary.published = published;
+    // State taken → command written: the hardware round trip, all of it in this thread.
+    let latency: &LatencyHistogram = &chain.bridge.latency;
+    let wall_s = started_at.elapsed().as_secs_f64();
+    summary.timing = Some(l04_fake_hw::Timing {
+        wall_s,
+        achieved_rate_hz: if wall_s > 0.0 { summary.ticks as f64 / wall_s } else { 0.0 },
+        latency_samples: latency.count(),
+        latency_p50_us: latency.percentile_us(0.5),
+        latency_p99_us: latency.percentile_us(0.99),
+        latency_max_us: latency.max_us(),
+        realtime_missed_ticks: hw.missed_ticks(),
+    });
+    tracing::info!(ticks = summary.ticks, state_hash = %summary.state_hash, missed_deadlines = summary.counters.missed_deadlines, "fake_hw stopped");
+    let mut json = serde_json::to_value(&summary).map_err(|e| NodeError::node(std::io::Error::other(e)))?;
+    json["chain"] = chain.summary();
+    l04_ros::node::write_summary(cli.summary.as_deref(), &json).map_err(NodeError::node)?;
+    Ok(())
+}
