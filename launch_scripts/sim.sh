@@ -8,7 +8,8 @@
 # `l04 watch` prints what it does. Ctrl-C or SIGTERM stops every node.
 #
 #   launch_scripts/sim.sh [--seconds S] [--cmd "VX VY WZ" | --cmd none] [--stand]
-#                         [--realtime] [--hanging] [--composed] [--zenoh] [--record] [--viewer]
+#                         [--realtime] [--hanging] [--composed | --in-process] [--zenoh] [--record]
+#                         [--viewer]
 #     --seconds S  sim seconds to run (default 20; 0 = until Ctrl-C)
 #     --cmd "..."  a velocity command "VX VY WZ" sent on /cmd_vel at 10 Hz from the start
 #                  (default none: zero, stepping in place)
@@ -17,6 +18,9 @@
 #                  controllers, so a stall of a loaded machine cannot trip a watchdog)
 #     --hanging    fixed base in the air (bring-up rig)
 #     --composed   bridge, gait and pd in one process (chain), the robot's low-latency mode
+#     --in-process the composed chain inside fake_hw, calling the simulator in its own thread
+#                  (`fake_hw --chain`: the in-process hardware interface, no DDS hop to the
+#                  drivers; the /hw/* topics carry copies for observers)
 #     --zenoh      over Zenoh instead of DDS (as RMW_IMPLEMENTATION=rmw_zenoh_cpp does):
 #                  `l04 router` first, every node's session connects to it (params/zenoh.yaml)
 #     --record     record every topic into a rosbag2 bag, $L04_LOG_DIR/bag (params/recorder.yaml;
@@ -26,7 +30,7 @@
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 cd "$root"
-seconds=20 pacing=lockstep fixed_base=false startup=walk composed=0 cmd=none record=0
+seconds=20 pacing=lockstep fixed_base=false startup=walk chain=separate cmd=none record=0
 build_features=() fake_hw_viewer=()
 while [[ $# -gt 0 ]]; do
     case "$1" in
@@ -37,11 +41,12 @@ while [[ $# -gt 0 ]]; do
         --walk) startup=walk; shift ;;
         --stand) startup=stand; shift ;;
         --cmd) cmd="$2"; shift 2 ;;
-        --composed) composed=1; shift ;;
+        --composed) chain=composed; shift ;;
+        --in-process) chain=in-process; shift ;;
         --record) record=1; shift ;;
         --zenoh) export RMW_IMPLEMENTATION=rmw_zenoh_cpp; shift ;;
         --viewer) build_features=(--features l04_fake_hw/viewer); fake_hw_viewer=(--viewer); shift ;;
-        -h|--help) sed -n '2,25p' "$0"; exit 0 ;;
+        -h|--help) sed -n '2,29p' "$0"; exit 0 ;;
         *) echo "unknown option $1 (see --help)" >&2; exit 2 ;;
     esac
 done
@@ -70,8 +75,11 @@ input_wait=0.0005 policy_input_wait=0.0005 action_wait=0.0009 lockstep_timeout=1
 fake_hw_wait=()
 if [[ $record == 1 ]]; then
     start_node recorder "$bin/recorder" -o "$L04_LOG_DIR/bag"
-    # Subscribers fake_hw waits for before tick 0: the recorder, and bridge (hw/*) / pd (/clock).
-    for w in hw/motor_state=2 hw/imu=2 /clock=2 sim/odom=1 sim/feet=1; do fake_hw_wait+=(--wait-for-subscribers "$w"); done
+    # Subscribers fake_hw waits for before tick 0: the recorder, and bridge (hw/*) / pd (/clock)
+    # unless the chain runs inside fake_hw.
+    n=2
+    [[ $chain == in-process ]] && n=1
+    for w in hw/motor_state=$n hw/imu=$n /clock=$n sim/odom=1 sim/feet=1; do fake_hw_wait+=(--wait-for-subscribers "$w"); done
 fi
 # The policy runs when a model is there (the trained default lands with the training issue).
 model="$root/models/policy.onnx"
@@ -91,20 +99,29 @@ params_of() {
     shift
     for a in "$@"; do printf -- '-p\n%s%s\n' "$prefix" "$a"; done
 }
-if [[ $composed == 1 ]]; then
-    mapfile -t chain_params < <(params_of gait. "${gait_args[@]}"; params_of pd. "${pd_args[@]}")
-    start_node chain "$bin/chain" --ros-args "${chain_params[@]}"
-else
-    mapfile -t gait_params < <(params_of "" "${gait_args[@]}")
-    mapfile -t pd_params < <(params_of "" "${pd_args[@]}")
-    start_node bridge "$bin/bridge"
-    start_node gait "$bin/gait" --ros-args "${gait_params[@]}"
-    start_node pd "$bin/pd" --ros-args "${pd_params[@]}"
-fi
+fake_hw_args=("pacing:=$pacing" "fixed_base:=$fixed_base" "duration_s:=$seconds" "lockstep_timeout_s:=$lockstep_timeout")
+case $chain in
+    composed)
+        mapfile -t chain_params < <(params_of gait. "${gait_args[@]}"; params_of pd. "${pd_args[@]}")
+        start_node chain "$bin/chain" --ros-args "${chain_params[@]}"
+        ;;
+    separate)
+        mapfile -t gait_params < <(params_of "" "${gait_args[@]}")
+        mapfile -t pd_params < <(params_of "" "${pd_args[@]}")
+        start_node bridge "$bin/bridge"
+        start_node gait "$bin/gait" --ros-args "${gait_params[@]}"
+        start_node pd "$bin/pd" --ros-args "${pd_params[@]}"
+        ;;
+esac
 # Lockstep waits up to 2 s for each command: a stall of a loaded machine is not a missed
 # deadline (a node that died is caught by check_nodes below).
-start_node fake_hw "$bin/fake_hw" --summary "$summary" "${fake_hw_wait[@]}" "${fake_hw_viewer[@]}" --ros-args \
-    -p "pacing:=$pacing" -p "fixed_base:=$fixed_base" -p "duration_s:=$seconds" -p "lockstep_timeout_s:=$lockstep_timeout"
+if [[ $chain == in-process ]]; then
+    mapfile -t hw_params < <(params_of fake_hw. "${fake_hw_args[@]}"; params_of gait. "${gait_args[@]}"; params_of pd. "${pd_args[@]}")
+    start_node fake_hw "$bin/fake_hw" --chain --summary "$summary" "${fake_hw_wait[@]}" "${fake_hw_viewer[@]}" --ros-args "${hw_params[@]}"
+else
+    mapfile -t hw_params < <(params_of "" "${fake_hw_args[@]}")
+    start_node fake_hw "$bin/fake_hw" --summary "$summary" "${fake_hw_wait[@]}" "${fake_hw_viewer[@]}" --ros-args "${hw_params[@]}"
+fi
 fake_hw_pid="${L04_PIDS[-1]}"
 
 "$bin/l04" watch &

@@ -1,16 +1,20 @@
 //! Sensor → torque latency of the 1 kHz chain, separate processes over DDS vs composed in
-//! one process (`chain`), as a bench binary that prints a table
+//! one process (`chain`) vs composed with the simulator in the chain's thread
+//! (`fake_hw --chain`, the in-process hardware interface), as a bench binary that prints a table
 //! (`cargo bench -p l04_tests --bench latency`; build the nodes first: cargo build --release).
 //!
 //! Each run stands the robot for 10 000 measured ticks after a 1000-tick warm-up and reads
 //! two measurements from the processes' own `--summary` files:
 //! - hw round trip (fake_hw): from publishing tick k's motor state to receiving the motor
-//!   command for tick k. Separate: 4 DDS hops (hw → bridge → pd → bridge → hw); composed: 2.
+//!   command for tick k. Separate: 4 DDS hops (hw → bridge → pd → bridge → hw); composed: 2;
+//!   in-process: none (from reading tick k's state to writing its command, one thread).
 //! - state → command (bridge runtime, the same code in both modes): from taking tick k's
 //!   motor state to handing its motor command to DDS. Separate: includes the two internal
 //!   hops bridge → pd → bridge; composed: the in-process chain. For the composed chain also
 //!   inputs → command: from the tick's state and IMU both in hand to the command sent.
-//! Goals: separate p99 < 500 µs (issue 3), composed p99 state → command < 50 µs (issue 6).
+//! Goals: separate p99 < 500 µs (issue 3), composed p99 state → command < 50 µs (issue 6);
+//! in-process hw round trip p99 < 50 µs, state → command p99 < 20 µs with FIFO, 0 missed
+//! real-time ticks (issue 23).
 //! Runs in real time (absolute 1 kHz deadlines), in lockstep (as fast as the chain answers),
 //! and in real time with SCHED_FIFO + mlockall where the machine grants them; the separate
 //! chain in real time also with the recorder writing every topic to a bag (issue 5: the
@@ -24,6 +28,7 @@ use l04_tests::launch::{Suite, read_json};
 enum Chain {
     Separate,
     Composed,
+    InProcess,
 }
 
 struct Run {
@@ -32,7 +37,7 @@ struct Run {
 }
 
 fn run(chain: Chain, pacing: &str, fifo: bool, record: bool) -> Run {
-    let label = format!("latency-{pacing}-{}-{fifo}-{record}", chain == Chain::Composed);
+    let label = format!("latency-{pacing}-{}-{fifo}-{record}", chain.name().replace(' ', "-"));
     let mut suite = Suite::new(&label);
     if record {
         // Started first, as a user starts `ros2 bag record` before the robot.
@@ -73,14 +78,30 @@ fn run(chain: Chain, pacing: &str, fifo: bool, record: bool) -> Run {
             suite.spawn("chain", &strs(&args));
             "chain"
         }
+        Chain::InProcess => "fake_hw",
     };
-    let mut hw = vec!["--summary".to_owned(), hw_arg, "--latency-warmup-ticks".into(), "1000".into(), "--ros-args".into()];
-    hw.extend(["-p".into(), format!("pacing:={pacing}"), "-p".into(), "duration_s:=11.0".into()]);
-    hw.extend(rt("", 70));
+    let mut hw = vec!["--summary".to_owned(), hw_arg, "--latency-warmup-ticks".into(), "1000".into()];
+    // In-process the loop is the chain's: pd's realtime block, every parameter named.
+    let hw_prefix = if chain == Chain::InProcess { "fake_hw." } else { "" };
+    if chain == Chain::InProcess {
+        hw.push("--chain".into());
+    }
+    hw.push("--ros-args".into());
+    hw.extend(["-p".into(), format!("{hw_prefix}pacing:={pacing}"), "-p".into(), format!("{hw_prefix}duration_s:=11.0")]);
+    if chain == Chain::InProcess {
+        for a in pd_args {
+            hw.extend(["-p".into(), format!("pd.{a}")]);
+        }
+        hw.extend(rt("pd.", 80));
+    } else {
+        hw.extend(rt("", 70));
+    }
     suite.spawn("fake_hw", &strs(&hw));
     let status = suite.wait("fake_hw", Duration::from_secs(120)).unwrap_or_else(|| panic!("fake_hw hung\n{}", suite.logs()));
     assert!(status.success(), "{}", suite.logs());
-    suite.terminate(chain_name, Duration::from_secs(5));
+    if chain != Chain::InProcess {
+        suite.terminate(chain_name, Duration::from_secs(5));
+    }
     if record {
         suite.terminate("recorder", Duration::from_secs(5));
     }
@@ -88,7 +109,19 @@ fn run(chain: Chain, pacing: &str, fifo: bool, record: bool) -> Run {
     if fifo && fifo_refused {
         println!("  (this machine refused SCHED_FIFO: the FIFO rows ran at normal priority)");
     }
-    Run { hw: read_json(&hw_summary), bridge: read_json(&bridge_summary) }
+    let hw = read_json(&hw_summary);
+    let bridge = if chain == Chain::InProcess { hw["chain"].clone() } else { read_json(&bridge_summary) };
+    Run { hw, bridge }
+}
+
+impl Chain {
+    fn name(self) -> &'static str {
+        match self {
+            Chain::Separate => "separate",
+            Chain::Composed => "composed",
+            Chain::InProcess => "in-process",
+        }
+    }
 }
 
 fn strs(v: &[String]) -> Vec<&str> {
@@ -103,16 +136,12 @@ fn main() {
     println!("sensor → torque, 10 000 ticks standing after 1000 warm-up (this machine: 2 cores, shared)");
     let runs = [("realtime", false, false), ("lockstep", false, false), ("realtime", true, false), ("realtime", false, true), ("realtime", true, true)];
     for (pacing, fifo, record) in runs {
-        let chains: &[Chain] = if record { &[Chain::Separate] } else { &[Chain::Separate, Chain::Composed] };
+        let chains: &[Chain] = if record { &[Chain::Separate, Chain::InProcess] } else { &[Chain::Separate, Chain::Composed, Chain::InProcess] };
         for &chain in chains {
             let r = run(chain, pacing, fifo, record);
             let t = &r.hw["timing"];
-            let name = match chain {
-                Chain::Separate => "separate",
-                Chain::Composed => "composed",
-            };
             let sched = if fifo { "FIFO" } else { "other" };
-            let name = if record { "separate + recorder" } else { name };
+            let name = if record { format!("{} + recorder", chain.name()) } else { chain.name().to_owned() };
             println!(
                 "{pacing:>8} {sched:>5} {name}: hw round trip {} | state → command {} | {:.1} Hz, {} missed real-time ticks, {} late commands",
                 figures(&serde_json::json!({"p50_us": t["latency_p50_us"], "p99_us": t["latency_p99_us"], "max_us": t["latency_max_us"]})),
@@ -121,7 +150,7 @@ fn main() {
                 t["realtime_missed_ticks"],
                 r.hw["counters"]["late"],
             );
-            if chain == Chain::Composed {
+            if chain != Chain::Separate {
                 println!("{:>24} inputs → command {}", "", figures(&r.bridge["inputs_to_command"]));
             }
         }

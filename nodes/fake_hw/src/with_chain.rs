@@ -94,12 +94,10 @@ pub fn run(cli: &Cli, ros: RosArgs) -> Result<(), NodeError> {
         }
         chain.on_imu(&imu);
         chain.poll();
+        // No input wait: the tick's IMU sample was read with its state and gait computed the
+        // previous slot's target last tick; nothing more can arrive while this thread waits
+        // (a refused IMU sample is the bridge's count).
         if chain.take_state(&state, started) {
-            // The tick's inputs are in (read together, gait's target computed last tick);
-            // one that is not (a refused IMU sample) is counted as on the topics.
-            if !chain.inputs_ready() {
-                chain.input_wait_expired();
-            }
             let answered = chain.answer(started, Some(&mut hw)).map_err(NodeError::node)?;
             chain.after_command(answered);
         }

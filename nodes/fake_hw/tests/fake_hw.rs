@@ -257,3 +257,32 @@ fn a_driver_setpoint_is_tracked_on_each_reading_after_the_latency() {
     }
     assert!((applied[11].0 - applied[3].0).abs() > 1e-3 * applied[3].0.abs(), "the effort follows the moving joint: {applied:?}");
 }
+
+#[test]
+fn in_process_lockstep_steps_once_per_answered_tick_and_holds_an_unanswered_start() {
+    use l04_hardware::{Hardware, HardwareError};
+    let (fake, p) = hw(&cfg());
+    let n = p.robot.joints().len();
+    let mut hw = l04_fake_hw::SimHardware::new(fake, Pacing::Lockstep);
+    let (mut state, mut imu) = (MotorState::default(), l04_msgs::sensor_msgs::Imu::default());
+    hw.read(&mut state, &mut imu).unwrap();
+    assert_eq!((state.tick, state.position.len()), (0, n));
+    assert_eq!(imu.header.stamp, state.header.stamp, "the IMU sample is the tick's");
+    // Nothing drives the robot yet: an unanswered tick is read again, not stepped.
+    hw.read(&mut state, &mut imu).unwrap();
+    assert_eq!(state.tick, 0);
+    let mut cmd = MotorCommand { tick: 0, effort: vec![0.0; n], ..Default::default() };
+    hw.write(&cmd).unwrap();
+    hw.read(&mut state, &mut imu).unwrap();
+    assert_eq!(state.tick, 1, "answered: one step");
+    // A command for another tick is refused and the drivers keep the last.
+    assert!(matches!(hw.write(&cmd), Err(HardwareError::Refused { tick: 0, .. })));
+    cmd.effort.pop();
+    cmd.tick = 1;
+    assert!(matches!(hw.write(&cmd), Err(HardwareError::Refused { tick: 1, .. })), "a short frame");
+    // Once commanded, an unanswered tick steps anyway as a missed deadline (the drivers hold, then damp).
+    hw.read(&mut state, &mut imu).unwrap();
+    assert_eq!(state.tick, 2);
+    assert_eq!(hw.fake().counters.missed_deadlines, 1);
+    assert_eq!(hw.fake().counters.accepted, 1);
+}
