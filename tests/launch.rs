@@ -31,6 +31,16 @@ pub fn ros_args<'a>(params: &[&'a str]) -> Vec<&'a str> {
     args
 }
 
+/// gait's and pd's parameters in the walking suite ([`Suite::spawn_walking_controllers`]),
+/// `key:=value`. Lockstep waits as sim.sh's: each shorter than the one of the node waiting
+/// for it (policy < gait < pd < fake_hw's lockstep_timeout_s), so a loaded machine's stall
+/// slows the run down instead of changing it.
+pub fn walking_params(model: &std::path::Path) -> [Vec<String>; 2] {
+    let gait = vec!["expect_policy:=true".to_owned(), "action_wait_s:=0.5".into(), format!("standby_model_file:={}", model.display())];
+    let pd = ["startup_mode:=walk", "startup_delay_s:=0.2", "stand_ramp_s:=0.5", "input_wait_s:=1.0", "use_sim_time:=true", "policy_timeout_s:=0.2"];
+    [gait, pd.map(str::to_owned).to_vec()]
+}
+
 /// Where the node binaries are: `$L04_BIN_DIR`, else `target/release` (test.sh builds them).
 pub fn bin_dir() -> PathBuf {
     std::env::var_os("L04_BIN_DIR").map(PathBuf::from).unwrap_or_else(|| workspace_root().join("target/release"))
@@ -149,32 +159,15 @@ impl Suite {
     /// bridge (with `bridge_args`), gait expecting a policy, the policy with `model`, and pd
     /// going damping 0.2 s → stand 0.5 s → walk on sim time: the walking suite minus fake_hw.
     pub fn spawn_walking_controllers(&mut self, bridge_args: &[&str], model: &std::path::Path) -> &mut Self {
+        let [gait, pd] = walking_params(model);
+        let (gait, pd): (Vec<&str>, Vec<&str>) = (gait.iter().map(String::as_str).collect(), pd.iter().map(String::as_str).collect());
+        self.spawn("bridge", bridge_args).spawn("gait", &ros_args(&gait)).spawn_policy(model).spawn("pd", &ros_args(&pd))
+    }
+
+    /// The policy node with `model`, its lockstep input wait as sim.sh's.
+    pub fn spawn_policy(&mut self, model: &std::path::Path) -> &mut Self {
         let model_arg = format!("model_file:={}", model.display());
-        let standby_arg = format!("standby_model_file:={}", model.display());
-        // Lockstep waits as sim.sh's: each shorter than the one of the node waiting for it
-        // (policy < gait < pd < fake_hw's lockstep_timeout_s), so a loaded machine's stall
-        // slows the run down instead of changing it.
-        self.spawn("bridge", bridge_args)
-            .spawn("gait", &["--ros-args", "-p", "expect_policy:=true", "-p", "action_wait_s:=0.5", "-p", &standby_arg])
-            .spawn("policy", &["--ros-args", "-p", &model_arg, "-p", "input_wait_s:=0.25"])
-            .spawn(
-                "pd",
-                &[
-                    "--ros-args",
-                    "-p",
-                    "startup_mode:=walk",
-                    "-p",
-                    "startup_delay_s:=0.2",
-                    "-p",
-                    "stand_ramp_s:=0.5",
-                    "-p",
-                    "input_wait_s:=1.0",
-                    "-p",
-                    "use_sim_time:=true",
-                    "-p",
-                    "policy_timeout_s:=0.2",
-                ],
-            )
+        self.spawn("policy", &["--ros-args", "-p", &model_arg, "-p", "input_wait_s:=0.25"])
     }
 
     fn find(&mut self, name: &str) -> &mut Proc {

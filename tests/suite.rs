@@ -885,12 +885,17 @@ fn the_composed_chain_walks_tick_for_tick_like_the_separate_processes() {
 
 /// The whole suite with the committed policy stepping in place for 3 s in lockstep; fake_hw's
 /// summary and every node's log. `load`: two threads of this process spin all the while.
-fn lockstep_walk_with_the_policy(test: &str, load: bool) -> (serde_json::Value, String) {
+/// `in_process`: the chain inside fake_hw (`--chain`), the policy its own process.
+fn lockstep_walk_with_the_policy(test: &str, load: bool, in_process: bool) -> (serde_json::Value, String) {
     let model = l04_tests::workspace_root().join("models/policy.onnx");
     let mut suite = Suite::new(test);
     let summary = suite.path("summary.json");
     let summary_arg = summary.to_str().unwrap().to_owned();
-    suite.spawn_walking_controllers(&[], &model);
+    if in_process {
+        suite.spawn_policy(&model);
+    } else {
+        suite.spawn_walking_controllers(&[], &model);
+    }
     // The policy's first action answers the first step only if it has matched gait by then.
     suite.wait_for_log("policy", &["policy up"], Duration::from_secs(30));
     std::thread::sleep(Duration::from_secs(2));
@@ -906,24 +911,34 @@ fn lockstep_walk_with_the_policy(test: &str, load: bool) -> (serde_json::Value, 
             })
         })
         .collect();
-    suite.spawn(
-        "fake_hw",
-        &[
-            "--summary",
-            &summary_arg,
-            "--wait-for-subscribers",
-            "hw/motor_state=1",
-            "--wait-for-subscribers",
-            "hw/imu=1",
-            "--wait-for-subscribers",
-            "/clock=1",
-            "--ros-args",
-            "-p",
-            "duration_s:=4.0",
-            "-p",
-            "lockstep_timeout_s:=2.0",
-        ],
-    );
+    if in_process {
+        let [gait, pd] = l04_tests::launch::walking_params(&model);
+        let named = |c: &str, v: &[String]| v.iter().map(|a| format!("{c}.{a}")).collect::<Vec<_>>();
+        let params = [vec!["fake_hw.duration_s:=4.0".to_owned(), "fake_hw.lockstep_timeout_s:=2.0".into()], named("gait", &gait), named("pd", &pd)].concat();
+        let params: Vec<&str> = params.iter().map(String::as_str).collect();
+        // The chain starts with fake_hw: its first tick waits for the policy's readers.
+        let wait = ["--wait-for-subscribers", "gait/state=1", "--wait-for-subscribers", "joint_states=1", "--wait-for-subscribers", "imu/data=1"];
+        suite.spawn("fake_hw", &[&["--chain", "--summary", summary_arg.as_str()][..], &wait, &ros_args(&params)].concat());
+    } else {
+        suite.spawn(
+            "fake_hw",
+            &[
+                "--summary",
+                &summary_arg,
+                "--wait-for-subscribers",
+                "hw/motor_state=1",
+                "--wait-for-subscribers",
+                "hw/imu=1",
+                "--wait-for-subscribers",
+                "/clock=1",
+                "--ros-args",
+                "-p",
+                "duration_s:=4.0",
+                "-p",
+                "lockstep_timeout_s:=2.0",
+            ],
+        );
+    }
     let status = suite.wait("fake_hw", Duration::from_secs(180));
     stop.store(true, std::sync::atomic::Ordering::Relaxed);
     for s in spinners {
@@ -940,14 +955,20 @@ fn the_policy_is_part_of_lockstep_two_walks_end_in_the_same_state_even_under_loa
     // the one waiting for it (launch.rs): under load the run only slows down, no node takes
     // its fallback and the robot ends in the idle run's state, bit for bit.
     let _serial = serial();
-    let (idle, idle_logs) = lockstep_walk_with_the_policy("policy-lockstep-idle", false);
-    let (loaded, loaded_logs) = lockstep_walk_with_the_policy("policy-lockstep-loaded", true);
-    println!("stepping in place with the policy, 3.3 s: idle {} / under load {}", idle["state_hash"], loaded["state_hash"]);
-    for (summary, logs) in [(&idle, &idle_logs), (&loaded, &loaded_logs)] {
+    let (idle, idle_logs) = lockstep_walk_with_the_policy("policy-lockstep-idle", false, false);
+    let (loaded, loaded_logs) = lockstep_walk_with_the_policy("policy-lockstep-loaded", true, false);
+    // The chain calling the simulator in its thread, the policy over DDS: the same walk.
+    let (in_process, in_process_logs) = lockstep_walk_with_the_policy("policy-lockstep-in-process", false, true);
+    println!(
+        "stepping in place with the policy, 3.3 s: idle {} / under load {} / in-process {}",
+        idle["state_hash"], loaded["state_hash"], in_process["state_hash"]
+    );
+    for (summary, logs) in [(&idle, &idle_logs), (&loaded, &loaded_logs), (&in_process, &in_process_logs)] {
         assert_eq!(summary["counters"]["missed_deadlines"], 0, "{logs}");
         assert!(summary["base_position_m"][2].as_f64().unwrap() > 0.7, "fell\n{logs}");
     }
     assert_eq!(idle["state_hash"], loaded["state_hash"], "the load changed what the robot did");
+    assert_eq!(idle["state_hash"], in_process["state_hash"], "the in-process hardware changed what the robot did\n{in_process_logs}");
 }
 
 #[test]
@@ -1050,6 +1071,17 @@ fn the_training_env_steps_the_robot_exactly_as_the_deployed_suite_does() {
     assert_no_lockstep_fallback(&suite);
     let deployed = read_json(&summary);
     assert_eq!(deployed["counters"]["missed_deadlines"], 0);
+    // The same with the simulator in the chain's thread (`fake_hw --chain`, no DDS to the drivers).
+    let mut in_process = Suite::new("env-vs-in-process");
+    let in_process_summary = in_process.path("summary.json");
+    let in_process_arg = in_process_summary.to_str().unwrap().to_owned();
+    let in_process_params = ["fake_hw.duration_s:=0.801", "pd.startup_mode:=walk", "pd.stand_ramp_s:=0.0", "pd.startup_delay_s:=0.0", "pd.use_sim_time:=true"];
+    in_process.spawn("fake_hw", &[&["--chain", "--summary", in_process_arg.as_str()][..], &ros_args(&in_process_params)].concat());
+    let status = in_process.wait("fake_hw", Duration::from_secs(120)).unwrap_or_else(|| panic!("fake_hw --chain hung\n{}", in_process.logs()));
+    assert!(status.success(), "{}", in_process.logs());
+    assert_no_lockstep_fallback(&in_process);
+    let in_process = read_json(&in_process_summary);
+    assert_eq!(in_process["counters"]["missed_deadlines"], 0);
 
     let root = l04_tests::workspace_root();
     let mut env = l04_train::env::L04Env::new(&root.join("params"), &root.join("models/l04.xml")).unwrap();
@@ -1061,8 +1093,9 @@ fn the_training_env_steps_the_robot_exactly_as_the_deployed_suite_does() {
     }
     assert_eq!(env.tick(), 801);
     let trained_on = format!("{:016x}", env.state_hash());
-    println!("state after 801 ticks: deployed suite {} / training env {trained_on}", deployed["state_hash"]);
+    println!("state after 801 ticks: deployed suite {} / in-process {} / training env {trained_on}", deployed["state_hash"], in_process["state_hash"]);
     assert_eq!(deployed["state_hash"].as_str(), Some(trained_on.as_str()), "the training env and the deployed suite diverged\n{}", suite.logs());
+    assert_eq!(in_process["state_hash"].as_str(), Some(trained_on.as_str()), "the training env and the in-process chain diverged");
 }
 
 // ---- The committed policy walking (issue 7): the full chain over DDS, lockstep, on fake_hw.

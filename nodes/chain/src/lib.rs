@@ -157,6 +157,14 @@ impl Chain {
         &mut self.bridge_shell
     }
 
+    /// Subscriptions matched on one of the chain's observer topics (`joint_states`,
+    /// `imu/data`, `gait/state`, `joint_targets`), None for another: a hardware in this
+    /// thread that must not tick before a reader is there (`fake_hw --chain
+    /// --wait-for-subscribers gait/state=1`) waits for this.
+    pub fn subscriptions(&self, topic: &str) -> Option<usize> {
+        self.bridge.subscriptions(&self.bridge_shell, topic).or_else(|| self.gait.subscriptions(&self.gait_shell, topic))
+    }
+
     pub fn running(&self) -> bool {
         self.bridge_shell.running()
     }

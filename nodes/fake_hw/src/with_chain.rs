@@ -45,6 +45,9 @@ pub fn run(cli: &Cli, ros: RosArgs) -> Result<(), NodeError> {
     let feet_pub = shell.publisher("sim/feet", qos::default())?;
     let diagnostics = shell.diagnostics("l04/mujoco")?;
     let mut chain = Chain::new(context, ros, &dir, &params, chain_cfg, &offload, HardwareLink::InProcess)?;
+    if cfg.pacing == l04_fake_hw::Pacing::Lockstep {
+        chain.gait.pace_every_step();
+    }
     let count = |shell: &NodeShell, topic: &str| -> Option<usize> {
         Some(match topic {
             "hw/motor_state" => shell.subscription_count(&state_pub),
@@ -52,7 +55,8 @@ pub fn run(cli: &Cli, ros: RosArgs) -> Result<(), NodeError> {
             "/clock" => shell.subscription_count(&clock_pub),
             "sim/odom" => shell.subscription_count(&odom_pub),
             "sim/feet" => shell.subscription_count(&feet_pub),
-            _ => return None,
+            // The chain's observer topics (the policy's inputs: start after it matched them).
+            topic => return chain.subscriptions(topic),
         })
     };
     await_subscribers(&mut shell, cli, &count)?;
@@ -77,7 +81,17 @@ pub fn run(cli: &Cli, ros: RosArgs) -> Result<(), NodeError> {
         let started = Instant::now();
         let new_tick = last_tick != Some(state.tick);
         last_tick = Some(state.tick);
-        // A tick held before the first command is read again: its copies went out already.
+        chain.on_imu(&imu);
+        chain.poll();
+        // No input wait: the tick's IMU sample was read with its state and gait computed the
+        // previous slot's target last tick; nothing more can arrive while this thread waits
+        // (a refused IMU sample is the bridge's count).
+        if chain.take_state(&state, started) {
+            let answered = chain.answer(started, Some(&mut hw)).map_err(NodeError::node)?;
+            chain.after_command(answered);
+        }
+        // The command is out: now the observers' copies of what was read (a tick held before
+        // the first command is read again; its copies went out already).
         if new_tick {
             imu_out.send(&imu);
             state_out.send(&state);
@@ -91,15 +105,6 @@ pub fn run(cli: &Cli, ros: RosArgs) -> Result<(), NodeError> {
                 published.sim_odom += u64::from(odom_ok);
                 published.sim_feet += u64::from(feet_ok);
             }
-        }
-        chain.on_imu(&imu);
-        chain.poll();
-        // No input wait: the tick's IMU sample was read with its state and gait computed the
-        // previous slot's target last tick; nothing more can arrive while this thread waits
-        // (a refused IMU sample is the bridge's count).
-        if chain.take_state(&state, started) {
-            let answered = chain.answer(started, Some(&mut hw)).map_err(NodeError::node)?;
-            chain.after_command(answered);
         }
         chain.watch();
         if new_tick {

@@ -310,6 +310,11 @@ impl GaitNode {
         self.last_step.map(|(t, _, _)| t).filter(|t| self.walking && self.residual_tick != Some(*t))
     }
 
+    /// The tick of the last policy step (its `gait/state`), walking or standing.
+    pub fn last_step_tick(&self) -> Option<u64> {
+        self.last_step.map(|(t, _, _)| t)
+    }
+
     /// The policy missed a step ([`fall_back`](Self::fall_back)) and has not answered since
     /// (cleared by an applied action and by the next walk). A runtime waits for actions only
     /// while this is false: a dead policy costs one wait, not one per step (in lockstep the

@@ -46,6 +46,12 @@ pub struct GaitRuntime {
     standby_skipped: u64,
     /// `actions.missing` at the last /diagnostics.
     missing_reported: u64,
+    /// Wait for the policy's answer to every step, standing too ([`pace_every_step`](Self::pace_every_step)).
+    pace_standing: bool,
+    /// The newest step the policy answered (applied or not).
+    answered_step: Option<u64>,
+    /// A standing step went unanswered within `action_wait_s`: no waiting until an answer comes.
+    standing_unanswered: bool,
 }
 
 impl GaitRuntime {
@@ -74,7 +80,29 @@ impl GaitRuntime {
             actions: ActionCounts::default(),
             missing_reported: 0,
             standby_skipped: 0,
+            pace_standing: false,
+            answered_step: None,
+            standing_unanswered: false,
         })
+    }
+
+    /// Subscriptions matched on `topic` (`gait/state`, `joint_targets`), as `shell` (gait's
+    /// node) sees them; None for another topic.
+    pub fn subscriptions(&self, shell: &NodeShell, topic: &str) -> Option<usize> {
+        Some(match topic {
+            "gait/state" => self.state_pub.subscription_count(shell),
+            "joint_targets" => self.targets_pub.subscription_count(shell),
+            _ => return None,
+        })
+    }
+
+    /// Lockstep with the hardware in this thread (`fake_hw --chain`): also wait for the
+    /// policy's answer to each standing step. Behind the topics the hardware's own pace keeps
+    /// the policy in step while standing; in-process the simulator runs ~10× real time and
+    /// would leave the policy observing steps late (its inputs overwritten), so its state at
+    /// the walk would depend on the machine.
+    pub fn pace_every_step(&mut self) {
+        self.pace_standing = true;
     }
 
     /// pd's mode (`/l04/mode`), for the gait and the standby.
@@ -101,6 +129,8 @@ impl GaitRuntime {
             }
         }
         for a in self.action_sub.messages() {
+            self.answered_step = self.answered_step.max(Some(a.gait_tick));
+            self.standing_unanswered = false;
             let missed = self.gait.policy_missed();
             if self.gait.apply_action(a.gait_tick, a.action) {
                 self.gait.set_tracked_command(a.command);
@@ -115,6 +145,26 @@ impl GaitRuntime {
             } else {
                 self.actions.dropped += 1;
             }
+        }
+    }
+
+    /// [`pace_every_step`](Self::pace_every_step): the tick after a standing step waits for
+    /// the policy's answer to it (not applied: standing, the policy has no say).
+    fn await_standing_answer(&mut self, shell: &mut NodeShell, tick: u64, started: Instant) {
+        let Some(step) = self.gait.last_step_tick().filter(|t| t + 1 == tick) else { return };
+        let unanswered = |rt: &Self| rt.answered_step.is_none_or(|a| a < step);
+        if self.standing_unanswered || !unanswered(self) {
+            return;
+        }
+        let deadline = started + self.action_wait;
+        self.take_actions();
+        while unanswered(self) && Instant::now() < deadline && shell.running() {
+            shell.wait(deadline.saturating_duration_since(Instant::now()));
+            self.take_actions();
+        }
+        if unanswered(self) {
+            self.standing_unanswered = true;
+            tracing::info!(step, "no policy answer to a standing step within action_wait_s: not waiting for one until the policy answers");
         }
     }
 
@@ -163,6 +213,9 @@ impl GaitRuntime {
                 }
             }
         } else {
+            if self.pace_standing && self.expect_policy {
+                self.await_standing_answer(shell, tick, started);
+            }
             // Standing (nothing awaited): the standby still follows every step.
             self.answer_standby();
         }
