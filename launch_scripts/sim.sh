@@ -116,8 +116,6 @@ esac
 # Lockstep waits up to 2 s for each command: a stall of a loaded machine is not a missed
 # deadline (a node that died is caught by check_nodes below).
 if [[ $chain == in-process ]]; then
-    # The chain starts with fake_hw: in lockstep its first tick waits for the policy's readers.
-    [[ -f "$model" ]] && for w in gait/state=1 joint_states=1 imu/data=1; do fake_hw_wait+=(--wait-for-subscribers "$w"); done
     mapfile -t hw_params < <(params_of fake_hw. "${fake_hw_args[@]}"; params_of gait. "${gait_args[@]}"; params_of pd. "${pd_args[@]}")
     start_node fake_hw "$bin/fake_hw" --chain --summary "$summary" "${fake_hw_wait[@]}" "${fake_hw_viewer[@]}" --ros-args "${hw_params[@]}"
 else

@@ -35,7 +35,7 @@ pub fn ros_args<'a>(params: &[&'a str]) -> Vec<&'a str> {
 /// `key:=value`. Lockstep waits as sim.sh's: each shorter than the one of the node waiting
 /// for it (policy < gait < pd < fake_hw's lockstep_timeout_s), so a loaded machine's stall
 /// slows the run down instead of changing it.
-pub fn walking_params(model: &std::path::Path) -> [Vec<String>; 2] {
+fn walking_params(model: &std::path::Path) -> [Vec<String>; 2] {
     let gait = vec!["expect_policy:=true".to_owned(), "action_wait_s:=0.5".into(), format!("standby_model_file:={}", model.display())];
     let pd = ["startup_mode:=walk", "startup_delay_s:=0.2", "stand_ramp_s:=0.5", "input_wait_s:=1.0", "use_sim_time:=true", "policy_timeout_s:=0.2"];
     [gait, pd.map(str::to_owned).to_vec()]

@@ -885,17 +885,12 @@ fn the_composed_chain_walks_tick_for_tick_like_the_separate_processes() {
 
 /// The whole suite with the committed policy stepping in place for 3 s in lockstep; fake_hw's
 /// summary and every node's log. `load`: two threads of this process spin all the while.
-/// `in_process`: the chain inside fake_hw (`--chain`), the policy its own process.
-fn lockstep_walk_with_the_policy(test: &str, load: bool, in_process: bool) -> (serde_json::Value, String) {
+fn lockstep_walk_with_the_policy(test: &str, load: bool) -> (serde_json::Value, String) {
     let model = l04_tests::workspace_root().join("models/policy.onnx");
     let mut suite = Suite::new(test);
     let summary = suite.path("summary.json");
     let summary_arg = summary.to_str().unwrap().to_owned();
-    if in_process {
-        suite.spawn_policy(&model);
-    } else {
-        suite.spawn_walking_controllers(&[], &model);
-    }
+    suite.spawn_walking_controllers(&[], &model);
     // The policy's first action answers the first step only if it has matched gait by then.
     suite.wait_for_log("policy", &["policy up"], Duration::from_secs(30));
     std::thread::sleep(Duration::from_secs(2));
@@ -911,34 +906,24 @@ fn lockstep_walk_with_the_policy(test: &str, load: bool, in_process: bool) -> (s
             })
         })
         .collect();
-    if in_process {
-        let [gait, pd] = l04_tests::launch::walking_params(&model);
-        let named = |c: &str, v: &[String]| v.iter().map(|a| format!("{c}.{a}")).collect::<Vec<_>>();
-        let params = [vec!["fake_hw.duration_s:=4.0".to_owned(), "fake_hw.lockstep_timeout_s:=2.0".into()], named("gait", &gait), named("pd", &pd)].concat();
-        let params: Vec<&str> = params.iter().map(String::as_str).collect();
-        // The chain starts with fake_hw: its first tick waits for the policy's readers.
-        let wait = ["--wait-for-subscribers", "gait/state=1", "--wait-for-subscribers", "joint_states=1", "--wait-for-subscribers", "imu/data=1"];
-        suite.spawn("fake_hw", &[&["--chain", "--summary", summary_arg.as_str()][..], &wait, &ros_args(&params)].concat());
-    } else {
-        suite.spawn(
-            "fake_hw",
-            &[
-                "--summary",
-                &summary_arg,
-                "--wait-for-subscribers",
-                "hw/motor_state=1",
-                "--wait-for-subscribers",
-                "hw/imu=1",
-                "--wait-for-subscribers",
-                "/clock=1",
-                "--ros-args",
-                "-p",
-                "duration_s:=4.0",
-                "-p",
-                "lockstep_timeout_s:=2.0",
-            ],
-        );
-    }
+    suite.spawn(
+        "fake_hw",
+        &[
+            "--summary",
+            &summary_arg,
+            "--wait-for-subscribers",
+            "hw/motor_state=1",
+            "--wait-for-subscribers",
+            "hw/imu=1",
+            "--wait-for-subscribers",
+            "/clock=1",
+            "--ros-args",
+            "-p",
+            "duration_s:=4.0",
+            "-p",
+            "lockstep_timeout_s:=2.0",
+        ],
+    );
     let status = suite.wait("fake_hw", Duration::from_secs(180));
     stop.store(true, std::sync::atomic::Ordering::Relaxed);
     for s in spinners {
@@ -955,20 +940,14 @@ fn the_policy_is_part_of_lockstep_two_walks_end_in_the_same_state_even_under_loa
     // the one waiting for it (launch.rs): under load the run only slows down, no node takes
     // its fallback and the robot ends in the idle run's state, bit for bit.
     let _serial = serial();
-    let (idle, idle_logs) = lockstep_walk_with_the_policy("policy-lockstep-idle", false, false);
-    let (loaded, loaded_logs) = lockstep_walk_with_the_policy("policy-lockstep-loaded", true, false);
-    // The chain calling the simulator in its thread, the policy over DDS: the same walk.
-    let (in_process, in_process_logs) = lockstep_walk_with_the_policy("policy-lockstep-in-process", false, true);
-    println!(
-        "stepping in place with the policy, 3.3 s: idle {} / under load {} / in-process {}",
-        idle["state_hash"], loaded["state_hash"], in_process["state_hash"]
-    );
-    for (summary, logs) in [(&idle, &idle_logs), (&loaded, &loaded_logs), (&in_process, &in_process_logs)] {
+    let (idle, idle_logs) = lockstep_walk_with_the_policy("policy-lockstep-idle", false);
+    let (loaded, loaded_logs) = lockstep_walk_with_the_policy("policy-lockstep-loaded", true);
+    println!("stepping in place with the policy, 3.3 s: idle {} / under load {}", idle["state_hash"], loaded["state_hash"]);
+    for (summary, logs) in [(&idle, &idle_logs), (&loaded, &loaded_logs)] {
         assert_eq!(summary["counters"]["missed_deadlines"], 0, "{logs}");
         assert!(summary["base_position_m"][2].as_f64().unwrap() > 0.7, "fell\n{logs}");
     }
     assert_eq!(idle["state_hash"], loaded["state_hash"], "the load changed what the robot did");
-    assert_eq!(idle["state_hash"], in_process["state_hash"], "the in-process hardware changed what the robot did\n{in_process_logs}");
 }
 
 #[test]

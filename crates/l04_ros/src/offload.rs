@@ -22,7 +22,7 @@ use l04_msgs::rosgraph_msgs::Clock;
 use l04_msgs::sensor_msgs::{Imu, JointState};
 use l04_msgs::std_msgs::Header;
 
-use crate::{NodeShell, Publisher};
+use crate::Publisher;
 
 /// Pool of a 1 kHz observer topic: the worker may fall this many ticks behind.
 pub const OBSERVER_POOL: usize = 64;
@@ -126,8 +126,6 @@ impl Refill for GaitState {
 trait Pump: Send {
     /// Publishes what is queued; whether there was anything.
     fn pump(&mut self) -> bool;
-    /// Subscriptions matched with its publisher, as `shell` (the publisher's node) sees them.
-    fn subscription_count(&self, shell: &NodeShell) -> usize;
 }
 
 struct TopicPump<M: RosMessage> {
@@ -147,10 +145,6 @@ impl<M: RosMessage + Clone + Send> Pump for TopicPump<M> {
             any = true;
         }
         any
-    }
-
-    fn subscription_count(&self, shell: &NodeShell) -> usize {
-        shell.subscription_count(&self.publisher)
     }
 }
 
@@ -211,8 +205,6 @@ struct OffloadedTopic<M> {
     worker: Thread,
     shared: Arc<Shared>,
     waits: AtomicU64,
-    /// Its pump in `shared.pumps`.
-    pump_index: usize,
 }
 
 enum OutletInner<M: RosMessage> {
@@ -240,17 +232,13 @@ impl<M: RosMessage + Refill + Clone + Default + Send + 'static> Outlet<M> {
             free_tx.try_send(Box::default()).expect("room for every slot");
         }
         let pump = TopicPump { publisher, ready: ready_rx, free: free_tx };
-        let mut pumps = offload.shared.pumps.lock().unwrap_or_else(|e| e.into_inner());
-        let pump_index = pumps.len();
-        pumps.push(Box::new(pump));
-        drop(pumps);
+        offload.shared.pumps.lock().unwrap_or_else(|e| e.into_inner()).push(Box::new(pump));
         Self(OutletInner::Offloaded(OffloadedTopic {
             ready: ready_tx,
             free: free_rx,
             worker: offload.thread(),
             shared: offload.shared.clone(),
             waits: AtomicU64::new(0),
-            pump_index,
         }))
     }
 
@@ -286,15 +274,6 @@ impl<M: RosMessage + Refill + Clone + Default + Send + 'static> Outlet<M> {
                 let _queued = t.ready.try_send(slot);
                 t.worker.unpark();
             }
-        }
-    }
-
-    /// Subscriptions matched with the publisher, as `shell` (the node that created it) sees
-    /// them: a start-up that must not publish before its readers are there waits for this.
-    pub fn subscription_count(&self, shell: &NodeShell) -> usize {
-        match &self.0 {
-            OutletInner::Direct(p) => shell.subscription_count(p),
-            OutletInner::Offloaded(t) => t.shared.pumps.lock().unwrap_or_else(|e| e.into_inner())[t.pump_index].subscription_count(shell),
         }
     }
 

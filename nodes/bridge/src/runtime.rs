@@ -103,16 +103,6 @@ impl BridgeRuntime {
         self.joint_states_pub.pool_waits() + self.imu_pub.pool_waits() + command
     }
 
-    /// Subscriptions matched on its observer topic `topic` (`joint_states`, `imu/data`), as
-    /// `shell` (the bridge's node) sees them; None for another topic.
-    pub fn subscriptions(&self, shell: &NodeShell, topic: &str) -> Option<usize> {
-        Some(match topic {
-            "joint_states" => self.joint_states_pub.subscription_count(shell),
-            "imu/data" => self.imu_pub.subscription_count(shell),
-            _ => return None,
-        })
-    }
-
     /// The last converted joint state.
     pub fn joint_state(&self) -> &JointState {
         &self.joint_state

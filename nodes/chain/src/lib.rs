@@ -115,7 +115,15 @@ impl Chain {
     /// The three nodes on `context` (one participant). Call
     /// `l04_ros::realtime::apply(&cfg.pd.realtime)` before the context opens: its DDS
     /// threads inherit the policy. `offload` publishes the observers' topics.
-    pub fn new(context: Context, ros: RosArgs, dir: &Path, params: &Params, cfg: ChainParams, offload: &Offload, link: HardwareLink) -> Result<Self, NodeError> {
+    pub fn new(
+        context: Context,
+        ros: RosArgs,
+        dir: &Path,
+        params: &Params,
+        cfg: ChainParams,
+        offload: &Offload,
+        link: HardwareLink,
+    ) -> Result<Self, NodeError> {
         let read_only = |values| l04_ros::Declared::read_only(values);
         let (mut bridge_shell, _) = NodeShell::with_parameters_in(context.clone(), "bridge", ros.clone(), read_only(l04_ros::params::flatten(&cfg.bridge)))?;
         let (mut gait_shell, _) = NodeShell::with_parameters_in(context.clone(), "gait", ros.clone(), read_only(l04_ros::params::flatten(&cfg.gait)))?;
@@ -155,14 +163,6 @@ impl Chain {
     /// The bridge's shell: the hardware topics' poll, and the process's running flag.
     pub fn shell(&mut self) -> &mut NodeShell {
         &mut self.bridge_shell
-    }
-
-    /// Subscriptions matched on one of the chain's observer topics (`joint_states`,
-    /// `imu/data`, `gait/state`, `joint_targets`), None for another: a hardware in this
-    /// thread that must not tick before a reader is there (`fake_hw --chain
-    /// --wait-for-subscribers gait/state=1`) waits for this.
-    pub fn subscriptions(&self, topic: &str) -> Option<usize> {
-        self.bridge.subscriptions(&self.bridge_shell, topic).or_else(|| self.gait.subscriptions(&self.gait_shell, topic))
     }
 
     pub fn running(&self) -> bool {
@@ -306,7 +306,10 @@ impl Chain {
         let pool_waits = self.bridge.observer_pool_waits() + self.pd.observer_pool_waits() + self.gait.observer_pool_waits();
         summary["observer_pool_waits"] = pool_waits.into();
         if pool_waits > 0 {
-            tracing::warn!("the loop waited {pool_waits} times for the observers' publishing worker (it fell {} messages behind)", l04_ros::offload::OBSERVER_POOL);
+            tracing::warn!(
+                "the loop waited {pool_waits} times for the observers' publishing worker (it fell {} messages behind)",
+                l04_ros::offload::OBSERVER_POOL
+            );
         }
         let (to_command, whole, ticks) = self.allocations_per_tick();
         summary["allocations_per_tick"] = serde_json::json!({"state_to_command": to_command, "whole_tick": whole, "ticks": ticks});

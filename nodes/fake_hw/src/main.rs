@@ -38,8 +38,7 @@ struct Cli {
     #[arg(long, default_value_t = 500)]
     latency_warmup_ticks: u64,
     /// Before tick 0, wait until the publisher of TOPIC has N matched subscriptions
-    /// (repeatable; topics: hw/motor_state, hw/imu, /clock, sim/odom, sim/feet, and with
-    /// `--chain` the chain's joint_states, imu/data, gait/state, joint_targets), so that
+    /// (repeatable; topics: hw/motor_state, hw/imu, /clock, sim/odom, sim/feet), so that
     /// observers started first (a recorder) get every message from the first. At most
     /// --wait-timeout-s, then it starts anyway with a warning.
     #[arg(long = "wait-for-subscribers", value_name = "TOPIC=N", value_parser = parse_wait)]
@@ -238,7 +237,7 @@ fn await_subscribers(shell: &mut NodeShell, cli: &Cli, count: &dyn Fn(&NodeShell
     for (topic, _) in &cli.wait_for_subscribers {
         if count(shell, topic).is_none() {
             return Err(NodeError::node(std::io::Error::other(format!(
-                "--wait-for-subscribers: fake_hw publishes no `{topic}` (hw/motor_state, hw/imu, /clock, sim/odom, sim/feet; with --chain also joint_states, imu/data, gait/state, joint_targets)"
+                "--wait-for-subscribers: fake_hw publishes no `{topic}` (hw/motor_state, hw/imu, /clock, sim/odom, sim/feet)"
             ))));
         }
     }

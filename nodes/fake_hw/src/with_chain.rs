@@ -37,7 +37,10 @@ pub fn run(cli: &Cli, ros: RosArgs) -> Result<(), NodeError> {
     let context = l04_ros::open_context()?;
     let offload = l04_ros::Offload::start().map_err(NodeError::node)?;
     let declared = l04_ros::Declared::read_only(l04_ros::params::flatten(&cfg));
-    let (mut shell, _read_only) = NodeShell::with_parameters_in(context.clone(), "fake_hw", ros.clone(), declared)?;
+    // The simulator's node on a participant of its own: ros2-client counts a node's matched
+    // readers from its participant's status events, which the nodes of one participant share
+    // out between them, so `--wait-for-subscribers` could not count on the chain's.
+    let (mut shell, _read_only) = NodeShell::with_parameters_in(l04_ros::open_context()?, "fake_hw", ros.clone(), declared)?;
     let state_pub = shell.publisher::<MotorState>("hw/motor_state", qos::control())?;
     let imu_pub = shell.publisher::<Imu>("hw/imu", qos::control())?;
     let clock_pub = shell.publisher::<Clock>("/clock", qos::default())?;
@@ -55,8 +58,7 @@ pub fn run(cli: &Cli, ros: RosArgs) -> Result<(), NodeError> {
             "/clock" => shell.subscription_count(&clock_pub),
             "sim/odom" => shell.subscription_count(&odom_pub),
             "sim/feet" => shell.subscription_count(&feet_pub),
-            // The chain's observer topics (the policy's inputs: start after it matched them).
-            topic => return chain.subscriptions(topic),
+            _ => return None,
         })
     };
     await_subscribers(&mut shell, cli, &count)?;

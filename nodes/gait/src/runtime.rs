@@ -86,16 +86,6 @@ impl GaitRuntime {
         })
     }
 
-    /// Subscriptions matched on `topic` (`gait/state`, `joint_targets`), as `shell` (gait's
-    /// node) sees them; None for another topic.
-    pub fn subscriptions(&self, shell: &NodeShell, topic: &str) -> Option<usize> {
-        Some(match topic {
-            "gait/state" => self.state_pub.subscription_count(shell),
-            "joint_targets" => self.targets_pub.subscription_count(shell),
-            _ => return None,
-        })
-    }
-
     /// Lockstep with the hardware in this thread (`fake_hw --chain`): also wait for the
     /// policy's answer to each standing step. Behind the topics the hardware's own pace keeps
     /// the policy in step while standing; in-process the simulator runs ~10× real time and
