@@ -83,24 +83,8 @@ fn run(argv: Vec<String>, ros: RosArgs) -> Result<(), NodeError> {
     // Before the context: the DDS threads it starts inherit the policy (the hand-off is theirs too).
     l04_ros::realtime::apply(&cfg.realtime);
     let (mut shell, _read_only) = NodeShell::with_parameters("fake_hw", ros, declared)?;
-    let state_pub = shell.publisher::<MotorState>("hw/motor_state", qos::control())?;
-    let imu_pub = shell.publisher::<Imu>("hw/imu", qos::control())?;
-    let clock_pub = shell.publisher::<Clock>("/clock", qos::default())?;
-    let odom_pub = shell.publisher::<Odometry>("sim/odom", qos::default())?;
-    let feet_pub = shell.publisher::<PoseArray>("sim/feet", qos::default())?;
-    let diagnostics = shell.diagnostics("l04/mujoco")?;
+    let SimPublishers { state: state_pub, imu: imu_pub, clock: clock_pub, odom: odom_pub, feet: feet_pub, diagnostics } = SimPublishers::new(&mut shell, &cli)?;
     let commands = shell.subscription::<MotorCommand>("hw/motor_command", qos::control())?;
-    let count = |shell: &NodeShell, topic: &str| -> Option<usize> {
-        Some(match topic {
-            "hw/motor_state" => shell.subscription_count(&state_pub),
-            "hw/imu" => shell.subscription_count(&imu_pub),
-            "/clock" => shell.subscription_count(&clock_pub),
-            "sim/odom" => shell.subscription_count(&odom_pub),
-            "sim/feet" => shell.subscription_count(&feet_pub),
-            _ => return None,
-        })
-    };
-    await_subscribers(&mut shell, &cli, &count)?;
 
     let frame_id = params.hardware.params.imu.frame_id.clone();
     let timeout = Duration::from_secs_f64(cfg.lockstep_timeout_s);
@@ -225,6 +209,42 @@ fn run(argv: Vec<String>, ros: RosArgs) -> Result<(), NodeError> {
     tracing::info!(ticks = summary.ticks, state_hash = %summary.state_hash, missed_deadlines = summary.counters.missed_deadlines, "fake_hw stopped");
     l04_ros::node::write_summary(cli.summary.as_deref(), &summary).map_err(NodeError::node)?;
     Ok(())
+}
+
+/// fake_hw's topics, published from its node; created once every `--wait-for-subscribers`
+/// count is met (or the wait timed out).
+struct SimPublishers {
+    state: l04_ros::Publisher<MotorState>,
+    imu: l04_ros::Publisher<Imu>,
+    clock: l04_ros::Publisher<Clock>,
+    odom: l04_ros::Publisher<Odometry>,
+    feet: l04_ros::Publisher<PoseArray>,
+    diagnostics: Diagnostics,
+}
+
+impl SimPublishers {
+    fn new(shell: &mut NodeShell, cli: &Cli) -> Result<Self, NodeError> {
+        let p = Self {
+            state: shell.publisher("hw/motor_state", qos::control())?,
+            imu: shell.publisher("hw/imu", qos::control())?,
+            clock: shell.publisher("/clock", qos::default())?,
+            odom: shell.publisher("sim/odom", qos::default())?,
+            feet: shell.publisher("sim/feet", qos::default())?,
+            diagnostics: shell.diagnostics("l04/mujoco")?,
+        };
+        let count = |shell: &NodeShell, topic: &str| -> Option<usize> {
+            Some(match topic {
+                "hw/motor_state" => shell.subscription_count(&p.state),
+                "hw/imu" => shell.subscription_count(&p.imu),
+                "/clock" => shell.subscription_count(&p.clock),
+                "sim/odom" => shell.subscription_count(&p.odom),
+                "sim/feet" => shell.subscription_count(&p.feet),
+                _ => return None,
+            })
+        };
+        await_subscribers(shell, cli, &count)?;
+        Ok(p)
+    }
 }
 
 /// Before tick 0: `--wait-for-subscribers`, each topic's matched subscriptions by `count`

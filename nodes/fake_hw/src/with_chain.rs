@@ -15,10 +15,10 @@ use l04_msgs::sensor_msgs::Imu;
 use l04_msgs::std_msgs::Header;
 use l04_params::Params;
 use l04_ros::offload::OBSERVER_POOL;
-use l04_ros::{LatencyHistogram, LoopStats, NodeError, NodeShell, Outlet, RosArgs, qos};
+use l04_ros::{LatencyHistogram, LoopStats, NodeError, NodeShell, Outlet, RosArgs};
 use l04_sim::L04Sim;
 
-use super::{Cli, await_subscribers, publish_ground_truth, report, window};
+use super::{Cli, SimPublishers, publish_ground_truth, report, window};
 
 pub fn run(cli: &Cli, ros: RosArgs) -> Result<(), NodeError> {
     let dir = cli.common.params_dir.clone().unwrap_or_else(l04_params::default_params_dir);
@@ -41,27 +41,11 @@ pub fn run(cli: &Cli, ros: RosArgs) -> Result<(), NodeError> {
     // readers from its participant's status events, which the nodes of one participant share
     // out between them, so `--wait-for-subscribers` could not count on the chain's.
     let (mut shell, _read_only) = NodeShell::with_parameters_in(l04_ros::open_context()?, "fake_hw", ros.clone(), declared)?;
-    let state_pub = shell.publisher::<MotorState>("hw/motor_state", qos::control())?;
-    let imu_pub = shell.publisher::<Imu>("hw/imu", qos::control())?;
-    let clock_pub = shell.publisher::<Clock>("/clock", qos::default())?;
-    let odom_pub = shell.publisher("sim/odom", qos::default())?;
-    let feet_pub = shell.publisher("sim/feet", qos::default())?;
-    let diagnostics = shell.diagnostics("l04/mujoco")?;
     let mut chain = Chain::new(context, ros, &dir, &params, chain_cfg, &offload, HardwareLink::InProcess)?;
     if cfg.pacing == l04_fake_hw::Pacing::Lockstep {
         chain.gait.pace_every_step();
     }
-    let count = |shell: &NodeShell, topic: &str| -> Option<usize> {
-        Some(match topic {
-            "hw/motor_state" => shell.subscription_count(&state_pub),
-            "hw/imu" => shell.subscription_count(&imu_pub),
-            "/clock" => shell.subscription_count(&clock_pub),
-            "sim/odom" => shell.subscription_count(&odom_pub),
-            "sim/feet" => shell.subscription_count(&feet_pub),
-            _ => return None,
-        })
-    };
-    await_subscribers(&mut shell, cli, &count)?;
+    let SimPublishers { state: state_pub, imu: imu_pub, clock: clock_pub, odom: odom_pub, feet: feet_pub, diagnostics } = SimPublishers::new(&mut shell, cli)?;
     // What the loop reads goes out for observers from the offload worker (no allocation here).
     let state_out = Outlet::offloaded(state_pub, &offload, OBSERVER_POOL);
     let imu_out = Outlet::offloaded(imu_pub, &offload, OBSERVER_POOL);
