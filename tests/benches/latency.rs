@@ -37,7 +37,7 @@ struct Run {
 }
 
 fn run(chain: Chain, pacing: &str, fifo: bool, record: bool) -> Run {
-    let label = format!("latency-{pacing}-{}-{fifo}-{record}", chain.name().replace(' ', "-"));
+    let label = format!("latency-{pacing}-{}-{fifo}-{record}", chain.name());
     let mut suite = Suite::new(&label);
     if record {
         // Started first, as a user starts `ros2 bag record` before the robot.

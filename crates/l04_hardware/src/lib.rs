@@ -15,7 +15,8 @@ use thiserror::Error;
 pub trait Hardware {
     /// Waits for the next tick and fills its motor state and IMU sample in place (reusing
     /// their vectors): `state.tick` numbers it, both carry its stamp. The first call returns
-    /// tick 0 at once.
+    /// tick 0 at once. A hardware that holds an unanswered tick (a simulator in lockstep
+    /// before its first command) returns the same tick again.
     fn read(&mut self, state: &mut MotorState, imu: &mut Imu) -> Result<(), HardwareError>;
 
     /// The command answering the last read (`command.tick`). A tick left without one is

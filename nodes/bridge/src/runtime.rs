@@ -156,14 +156,16 @@ impl BridgeRuntime {
     }
 
     /// The last command reached the hardware (`taken`): its state → command latency is
-    /// recorded, and in-process the observers' copy goes out on `hw/motor_command`.
+    /// recorded, and in-process the observers' copy of a taken one goes out on `hw/motor_command`.
     pub fn command_sent(&mut self, taken: bool) {
-        if let CommandOut::Observed(outlet) = &self.command_out {
-            outlet.send(&self.command);
-        }
         let (tick, taken_at) = self.arrivals[(self.command.tick % ARRIVALS as u64) as usize];
         if taken && tick == self.command.tick && self.bridge.counters.commands > LATENCY_WARMUP {
             self.latency.record(taken_at.elapsed());
+        }
+        // After the latency: the copy is the observers', not the drivers' (it may wait for
+        // the offload worker's pool).
+        if let (CommandOut::Observed(outlet), true) = (&self.command_out, taken) {
+            outlet.send(&self.command);
         }
     }
 

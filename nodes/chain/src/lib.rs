@@ -109,6 +109,7 @@ pub struct Chain {
     allocs: Allocations,
     tick_started_allocs: u64,
     refused_commands: u64,
+    link: HardwareLink,
 }
 
 impl Chain {
@@ -152,6 +153,7 @@ impl Chain {
             allocs: Allocations::default(),
             tick_started_allocs: 0,
             refused_commands: 0,
+            link,
         })
     }
 
@@ -230,13 +232,19 @@ impl Chain {
     /// answers nothing before its first IMU sample); Some(whether the hardware took it).
     /// A refused command is counted and logged; the drivers hold or damp as without one.
     pub fn answer(&mut self, started: Instant, hardware: Option<&mut dyn Hardware>) -> Result<Option<bool>, HardwareError> {
+        debug_assert_eq!(hardware.is_some(), self.link == HardwareLink::InProcess, "the hardware given must be the link the chain was built for");
         let ready_at = Instant::now();
         let allocs_before = l04_ros::alloc::thread_allocations();
         let Some(efforts) = self.pd.on_state(self.bridge.joint_state(), started) else { return Ok(None) };
-        let taken = match hardware {
-            None => self.bridge.on_efforts(efforts),
+        // Time and allocations up to the command handed over (published, or written to the hardware).
+        let handed = || (ready_at.elapsed(), l04_ros::alloc::thread_allocations() - allocs_before);
+        let (taken, (elapsed, allocs)) = match hardware {
+            None => {
+                let taken = self.bridge.on_efforts(efforts);
+                (taken, handed())
+            }
             Some(hw) => match self.bridge.to_command(efforts) {
-                None => false,
+                None => (false, handed()),
                 Some(command) => {
                     let taken = match hw.write(command) {
                         Ok(()) => true,
@@ -249,14 +257,14 @@ impl Chain {
                         }
                         Err(e) => return Err(e),
                     };
+                    let figures = handed();
                     self.bridge.command_sent(taken);
-                    taken
+                    (taken, figures)
                 }
             },
         };
-        let allocs = l04_ros::alloc::thread_allocations() - allocs_before;
         if taken && self.bridge.bridge.counters.commands > LATENCY_WARMUP {
-            self.compute.record(ready_at.elapsed());
+            self.compute.record(elapsed);
             self.allocs.state_to_command += allocs;
         }
         Ok(Some(taken))

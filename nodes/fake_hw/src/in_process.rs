@@ -55,7 +55,11 @@ impl SimHardware {
             }
             Pacing::Lockstep if !self.answered => {
                 self.hw.counters.missed_deadlines += 1;
-                tracing::warn!(tick = self.hw.tick(), "no motor command for the tick: stepping anyway (a missed deadline)");
+                // Nothing paces an in-process loop that stopped answering: one line per doubling.
+                let missed = self.hw.counters.missed_deadlines;
+                if missed.is_power_of_two() {
+                    tracing::warn!(tick = self.hw.tick(), missed, "no motor command for the tick: stepping anyway (a missed deadline)");
+                }
             }
             Pacing::Lockstep => {}
             Pacing::Realtime => self.ticker.wait(),
@@ -68,6 +72,9 @@ impl Hardware for SimHardware {
     fn read(&mut self, state: &mut MotorState, imu: &mut Imu) -> Result<(), HardwareError> {
         if self.read_pending {
             self.finish_tick()?;
+        } else {
+            // Real time starts at the first read, not when the simulator was loaded.
+            self.ticker = Ticker::new(Duration::from_secs_f64(self.hw.sim().timestep_s()));
         }
         self.hw.motor_state(state);
         let sample = self.hw.imu();

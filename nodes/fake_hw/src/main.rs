@@ -17,12 +17,13 @@ use l04_msgs::sensor_msgs::Imu;
 use l04_msgs::std_msgs::Header;
 use l04_ros::{CommonArgs, Diagnostics, LatencyHistogram, Level, LoopStats, NodeError, NodeShell, RosArgs, Setup, Ticker, qos, stamp};
 
+use l04_sim::L04Sim;
+
 mod with_chain;
 
 // Counts the loop thread's allocations (`--chain`: the chain's summary reports them per tick).
 #[global_allocator]
 static ALLOC: l04_ros::alloc::Counting = l04_ros::alloc::Counting;
-use l04_sim::L04Sim;
 
 /// The L04 in MuJoCo behind the hardware topics. Parameters: params/fake_hw.yaml
 /// (`--ros-args --params-file FILE`, `-p key:=value`).
@@ -34,7 +35,8 @@ struct Cli {
     /// Write the end-of-run summary (ticks, state hash, counters, command latency) as JSON here.
     #[arg(long)]
     summary: Option<PathBuf>,
-    /// Ticks to leave out of the latency figures at the start (discovery, first allocations).
+    /// Ticks to leave out of the latency figures at the start (discovery, first allocations;
+    /// with `--chain` the chain's own warm-up of 1000 commands applies instead).
     #[arg(long, default_value_t = 500)]
     latency_warmup_ticks: u64,
     /// Before tick 0, wait until the publisher of TOPIC has N matched subscriptions

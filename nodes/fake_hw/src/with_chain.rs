@@ -62,8 +62,13 @@ pub fn run(cli: &Cli, ros: RosArgs) -> Result<(), NodeError> {
     let started_at = Instant::now();
     tracing::info!(pacing = ?cfg.pacing, fixed_base = cfg.fixed_base, seed = cfg.seed, "fake_hw up with the chain in-process: {} motors, model {}", params.hardware.motor_map().len(), cfg.model_file.display());
 
-    while chain.running() && (duration_ticks == 0 || hw.fake().tick() < duration_ticks) {
+    let mut publish_failures = 0u64;
+    while chain.running() {
         hw.read(&mut state, &mut imu).map_err(NodeError::node)?;
+        // As behind the topics: the run ends having stepped to `duration_s`, its last tick unanswered.
+        if duration_ticks > 0 && state.tick >= duration_ticks {
+            break;
+        }
         let started = Instant::now();
         let new_tick = last_tick != Some(state.tick);
         last_tick = Some(state.tick);
@@ -90,6 +95,7 @@ pub fn run(cli: &Cli, ros: RosArgs) -> Result<(), NodeError> {
                 let (odom_ok, feet_ok) = publish_ground_truth(hw.fake_mut(), &odom_pub, &feet_pub);
                 published.sim_odom += u64::from(odom_ok);
                 published.sim_feet += u64::from(feet_ok);
+                publish_failures += u64::from(!odom_ok) + u64::from(!feet_ok);
             }
         }
         chain.watch();
@@ -98,7 +104,7 @@ pub fn run(cli: &Cli, ros: RosArgs) -> Result<(), NodeError> {
             window.show(hw.fake_mut().sim_mut());
             if state.tick % 1000 == 0 && state.tick > 0 {
                 published.diagnostics += 1;
-                report(&diagnostics, hw.fake(), &mut stats, hw.missed_ticks() > missed_reported, 0, hw.missed_ticks());
+                report(&diagnostics, hw.fake(), &mut stats, hw.missed_ticks() > missed_reported, publish_failures, hw.missed_ticks());
                 missed_reported = hw.missed_ticks();
             }
         }
@@ -120,6 +126,7 @@ pub fn run(cli: &Cli, ros: RosArgs) -> Result<(), NodeError> {
     tracing::info!(ticks = summary.ticks, state_hash = %summary.state_hash, missed_deadlines = summary.counters.missed_deadlines, "fake_hw stopped");
     let mut json = serde_json::to_value(&summary).map_err(|e| NodeError::node(std::io::Error::other(e)))?;
     json["chain"] = chain.summary();
+    json["hardware_observer_pool_waits"] = (state_out.pool_waits() + imu_out.pool_waits() + clock_out.pool_waits()).into();
     l04_ros::node::write_summary(cli.summary.as_deref(), &json).map_err(NodeError::node)?;
     Ok(())
 }

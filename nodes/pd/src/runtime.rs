@@ -71,8 +71,7 @@ pub enum StateClock {
     Configured,
     /// None: the states come from a hardware the loop calls in its own thread (the chain
     /// with in-process hardware), so there is no silence but the loop's own stall, and that
-    /// leaves the drivers without commands: their watchdog damps. (`/clock` would be this
-    /// participant's own topic, which RustDDS does not deliver to it.)
+    /// leaves the drivers without commands: their watchdog damps.
     Hardware,
 }
 
