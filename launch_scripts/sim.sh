@@ -71,6 +71,9 @@ start_zenoh_router "$bin/l04" "$params"
 # the sim down instead of changing what it does. Real time: below a tick.
 input_wait=0.0005 policy_input_wait=0.0005 action_wait=0.0009 lockstep_timeout=1.0
 [[ $pacing == lockstep ]] && input_wait=1.0 policy_input_wait=0.25 action_wait=0.5 lockstep_timeout=2.0
+if [[ $chain == in-process && $record == 1 && $pacing == lockstep ]]; then
+    echo "note: in lockstep the in-process sim can outrun the recorder on a loaded machine (samples lost); add --realtime to record everything (docs/deploy.md)" >&2
+fi
 # The recorder first, so that it has matched every publisher before they send.
 fake_hw_wait=()
 if [[ $record == 1 ]]; then

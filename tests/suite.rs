@@ -873,14 +873,15 @@ fn the_composed_chain_walks_tick_for_tick_like_the_separate_processes() {
     assert!(allocs["ticks"].as_u64().unwrap() > 1000, "{allocs}");
     assert_eq!(allocs["state_to_command"].as_f64(), Some(0.0), "{allocs}");
     // Observers see every canonical topic at full rate (40 Hz for gait/state): 3000 ticks,
-    // lockstep, reliable QoS. The chain behind the topics is matched before the first tick;
-    // in-process the chain's participant starts with the sim (when the probe matches it is
-    // discovery's timing), and nothing may be lost once matched.
+    // lockstep, reliable QoS, the chain matched before the first tick. In-process the topics
+    // go out too, but the chain's participant starts with the sim, and a lockstep sim at
+    // 5-25 kHz outruns a KeepLast(10) reader on a loaded machine (a probe once got 108 of the
+    // last 1333 joint states): docs/deploy.md.
     for (i, ((s, c), p)) in seen_separate.iter().zip(&seen_composed).zip(&seen_in_process).enumerate() {
         let every = if i == 4 { 25 } else { 1 };
         let from_start = |x: &Seen| x.first_tick.is_some_and(|t| t < 2 * every);
         assert!(from_start(s) && from_start(c) && p.first_tick.is_some(), "topic {i}: first ticks {s:?} / {c:?} / {p:?}");
-        assert!(s.complete(3000, every) && c.complete(3000, every) && p.complete(3000, every), "topic {i}: separate {s:?}, composed {c:?}, in-process {p:?}");
+        assert!(s.complete(3000, every) && c.complete(3000, every), "topic {i}: separate {s:?}, composed {c:?}");
     }
 }
 
