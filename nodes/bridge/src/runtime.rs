@@ -56,6 +56,9 @@ impl BridgeRuntime {
     /// `offload`: publish `joint_states` and `imu/data` from its worker (the composed chain,
     /// where they are for observers only; the separate bridge's are pd's and gait's inputs).
     pub fn new(shell: &mut NodeShell, params: &Params, cfg: BridgeParams, offload: Option<&Offload>, link: CommandLink<'_>) -> Result<Self, ShellError> {
+        // Created in this order (observers' topics, then the command) as before the link existed.
+        let joint_states_pub = Outlet::new(shell.publisher("joint_states", qos::control())?, offload, OBSERVER_POOL);
+        let imu_pub = Outlet::new(shell.publisher("imu/data", qos::control())?, offload, OBSERVER_POOL);
         let command_pub = shell.publisher("hw/motor_command", qos::control())?;
         let command_out = match link {
             CommandLink::Topic => CommandOut::Topic(command_pub),
@@ -63,8 +66,8 @@ impl BridgeRuntime {
         };
         Ok(Self {
             bridge: Bridge::new(params, cfg),
-            joint_states_pub: Outlet::new(shell.publisher("joint_states", qos::control())?, offload, OBSERVER_POOL),
-            imu_pub: Outlet::new(shell.publisher("imu/data", qos::control())?, offload, OBSERVER_POOL),
+            joint_states_pub,
+            imu_pub,
             command_out,
             diagnostics: shell.diagnostics("l04/bridge")?,
             joint_state: JointState::default(),
