@@ -772,6 +772,8 @@ enum ChainAs {
     Composed,
     /// `fake_hw --chain`: the chain calls the simulator in its own thread.
     InProcess,
+    /// `chain --hardware shm`, fake_hw behind the shared-memory link (`--link shm`).
+    SharedMemory,
 }
 
 /// The hanging rig walking in lockstep for 3 s with noise, the 1 kHz chain run `how`;
@@ -790,12 +792,17 @@ fn hanging_walk_run(test: &str, how: ChainAs) -> (serde_json::Value, [Seen; 5]) 
     let pd_args = ["startup_mode:=walk", "stand_ramp_s:=0.3", "input_wait_s:=2.0", "use_sim_time:=true"];
     let hw_args = [&["duration_s:=3.0", "seed:=7", "fixed_base:=true"][..], &NOISY_LOCKSTEP].concat();
     let named = |component: &str, args: &[&str]| args.iter().map(|a| format!("{component}.{a}")).collect::<Vec<_>>();
+    // iceoryx2's services are machine-wide: a link of this run's own.
+    let link = format!("l04_test_{}_{test}", std::process::id()).replace('-', "_");
     match how {
         ChainAs::Separate => {
             suite.spawn_controllers(&ros_args(&pd_args));
         }
-        ChainAs::Composed => {
-            suite.spawn("chain", &ros_args(&named("pd", &pd_args).iter().map(String::as_str).collect::<Vec<_>>()));
+        ChainAs::Composed | ChainAs::SharedMemory => {
+            let pd = named("pd", &pd_args);
+            let pd: Vec<&str> = pd.iter().map(String::as_str).collect();
+            let link_args: &[&str] = if how == ChainAs::SharedMemory { &["--hardware", "shm", "--shm-link", link.as_str()] } else { &[] };
+            suite.spawn("chain", &[link_args, &ros_args(&pd)].concat());
         }
         ChainAs::InProcess => {}
     }
@@ -807,7 +814,10 @@ fn hanging_walk_run(test: &str, how: ChainAs) -> (serde_json::Value, [Seen; 5]) 
             let params: Vec<&str> = params.iter().map(String::as_str).collect();
             suite.spawn("fake_hw", &[&["--chain", "--summary", summary_arg.as_str()][..], &ros_args(&params)].concat());
         }
-        _ => {
+        ChainAs::SharedMemory => {
+            suite.spawn("fake_hw", &[&["--link", "shm", "--shm-link", link.as_str(), "--summary", summary_arg.as_str()][..], &ros_args(&hw_args)].concat());
+        }
+        ChainAs::Separate | ChainAs::Composed => {
             suite.spawn("fake_hw", &[&["--summary", summary_arg.as_str()][..], &ros_args(&hw_args)].concat());
         }
     }
@@ -859,14 +869,17 @@ fn the_composed_chain_walks_tick_for_tick_like_the_separate_processes() {
     let (separate, seen_separate) = hanging_walk_run("walk-separate", ChainAs::Separate);
     let (composed, seen_composed) = hanging_walk_run("walk-composed", ChainAs::Composed);
     let (in_process, seen_in_process) = hanging_walk_run("walk-in-process", ChainAs::InProcess);
+    let (shm, seen_shm) = hanging_walk_run("walk-shm", ChainAs::SharedMemory);
     println!(
-        "hanging walk 3 s: separate {} / composed {} / in-process {}; seen (joint_states, imu/data, joint_targets, joint_efforts, gait/state): {seen_separate:?} / {seen_composed:?} / {seen_in_process:?}",
-        separate["state_hash"], composed["state_hash"], in_process["state_hash"]
+        "hanging walk 3 s: separate {} / composed {} / in-process {} / shared memory {}; seen (joint_states, imu/data, joint_targets, joint_efforts, gait/state): {seen_separate:?} / {seen_composed:?} / {seen_in_process:?} / {seen_shm:?}",
+        separate["state_hash"], composed["state_hash"], in_process["state_hash"], shm["state_hash"]
     );
-    assert_eq!(composed["counters"]["missed_deadlines"], 0);
-    assert_eq!(in_process["counters"]["missed_deadlines"], 0);
+    for run in [&composed, &in_process, &shm] {
+        assert_eq!(run["counters"]["missed_deadlines"], 0);
+    }
     assert_eq!(separate["state_hash"], composed["state_hash"], "the in-process handoff changed what the robot did");
     assert_eq!(separate["state_hash"], in_process["state_hash"], "the in-process hardware changed what the robot did");
+    assert_eq!(separate["state_hash"], shm["state_hash"], "the shared-memory link changed what the robot did");
     // With the hardware in the loop's thread nothing on the way from state to command
     // allocates, and the observers' copies go out from the offload worker's pool.
     let allocs = &in_process["chain"]["allocations_per_tick"];
@@ -877,10 +890,13 @@ fn the_composed_chain_walks_tick_for_tick_like_the_separate_processes() {
     // go out too, but the chain's participant starts with the sim, and a lockstep sim at
     // 5-25 kHz outruns a KeepLast(10) reader on a loaded machine (a probe once got 108 of the
     // last 1333 joint states): docs/deploy.md.
-    for (i, ((s, c), p)) in seen_separate.iter().zip(&seen_composed).zip(&seen_in_process).enumerate() {
+    // Over shared memory the chain is up before the first tick, as composed: observers see
+    // everything from tick 0.
+    for (i, (((s, c), p), m)) in seen_separate.iter().zip(&seen_composed).zip(&seen_in_process).zip(&seen_shm).enumerate() {
         let every = if i == 4 { 25 } else { 1 };
         let from_start = |x: &Seen| x.first_tick.is_some_and(|t| t < 2 * every);
         assert!(from_start(s) && from_start(c) && p.first_tick.is_some(), "topic {i}: first ticks {s:?} / {c:?} / {p:?}");
+        assert!(from_start(m) && m.complete(3000, every), "topic {i}: shared memory {m:?}");
         assert!(s.complete(3000, every) && c.complete(3000, every), "topic {i}: separate {s:?}, composed {c:?}");
     }
 }

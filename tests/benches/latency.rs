@@ -1,13 +1,16 @@
 //! Sensor → torque latency of the 1 kHz chain, separate processes over DDS vs composed in
 //! one process (`chain`) vs composed with the simulator in the chain's thread
-//! (`fake_hw --chain`, the in-process hardware interface), as a bench binary that prints a table
+//! (`fake_hw --chain`, the in-process hardware interface) vs composed with the simulator in
+//! another process behind the shared-memory link (`chain --hardware shm`, `fake_hw --link
+//! shm`, iceoryx2), as a bench binary that prints a table
 //! (`cargo bench -p l04_tests --bench latency`; build the nodes first: cargo build --release).
 //!
 //! Each run stands the robot for 10 000 measured ticks after a 1000-tick warm-up and reads
 //! two measurements from the processes' own `--summary` files:
 //! - hw round trip (fake_hw): from publishing tick k's motor state to receiving the motor
 //!   command for tick k. Separate: 4 DDS hops (hw → bridge → pd → bridge → hw); composed: 2;
-//!   in-process: none (from reading tick k's state to writing its command, one thread).
+//!   in-process: none (from reading tick k's state to writing its command, one thread);
+//!   shared memory: 2 iceoryx2 samples, each with its wake-up event.
 //! - state → command (bridge runtime, the same code in both modes): from taking tick k's
 //!   motor state to handing its motor command to DDS. Separate: includes the two internal
 //!   hops bridge → pd → bridge; composed: the in-process chain. For the composed chain also
@@ -29,6 +32,7 @@ enum Chain {
     Separate,
     Composed,
     InProcess,
+    SharedMemory,
 }
 
 struct Run {
@@ -55,6 +59,8 @@ fn run(chain: Chain, pacing: &str, fifo: bool, record: bool) -> Run {
         }
     };
     let pd_args = ["startup_mode:=stand", "use_sim_time:=true"];
+    // Each run its own shared-memory link (iceoryx2 services are machine-wide).
+    let link = format!("l04_bench_{}_{}", std::process::id(), label.replace(|c: char| !c.is_ascii_alphanumeric(), "_"));
     let chain_name = match chain {
         Chain::Separate => {
             let mut pd: Vec<String> = vec!["--ros-args".into()];
@@ -78,13 +84,25 @@ fn run(chain: Chain, pacing: &str, fifo: bool, record: bool) -> Run {
             suite.spawn("chain", &strs(&args));
             "chain"
         }
+        Chain::SharedMemory => {
+            let mut args =
+                vec!["--summary".to_owned(), bridge_arg.clone(), "--hardware".into(), "shm".into(), "--shm-link".into(), link.clone(), "--ros-args".into()];
+            for a in pd_args {
+                args.extend(["-p".into(), format!("pd.{a}")]);
+            }
+            args.extend(rt("pd.", 80));
+            suite.spawn("chain", &strs(&args));
+            "chain"
+        }
         Chain::InProcess => "fake_hw",
     };
     let mut hw = vec!["--summary".to_owned(), hw_arg, "--latency-warmup-ticks".into(), "1000".into()];
     // In-process the loop is the chain's: pd's realtime block, every parameter named.
     let hw_prefix = if chain == Chain::InProcess { "fake_hw." } else { "" };
-    if chain == Chain::InProcess {
-        hw.push("--chain".into());
+    match chain {
+        Chain::InProcess => hw.push("--chain".into()),
+        Chain::SharedMemory => hw.extend(["--link".into(), "shm".into(), "--shm-link".into(), link]),
+        Chain::Separate | Chain::Composed => {}
     }
     hw.push("--ros-args".into());
     hw.extend(["-p".into(), format!("{hw_prefix}pacing:={pacing}"), "-p".into(), format!("{hw_prefix}duration_s:=11.0")]);
@@ -120,6 +138,7 @@ impl Chain {
             Chain::Separate => "separate",
             Chain::Composed => "composed",
             Chain::InProcess => "in-process",
+            Chain::SharedMemory => "shared memory",
         }
     }
 }
@@ -136,7 +155,11 @@ fn main() {
     println!("sensor → torque, 10 000 ticks standing after 1000 warm-up (this machine: 2 cores, shared)");
     let runs = [("realtime", false, false), ("lockstep", false, false), ("realtime", true, false), ("realtime", false, true), ("realtime", true, true)];
     for (pacing, fifo, record) in runs {
-        let chains: &[Chain] = if record { &[Chain::Separate, Chain::InProcess] } else { &[Chain::Separate, Chain::Composed, Chain::InProcess] };
+        let chains: &[Chain] = if record {
+            &[Chain::Separate, Chain::InProcess, Chain::SharedMemory]
+        } else {
+            &[Chain::Separate, Chain::Composed, Chain::InProcess, Chain::SharedMemory]
+        };
         for &chain in chains {
             let r = run(chain, pacing, fifo, record);
             let t = &r.hw["timing"];

@@ -5,7 +5,8 @@
 //! speaks the topics and one linked into the loop are interchangeable (docs/hardware.md).
 //!
 //! Implementations: the MuJoCo fake robot (`l04_fake_hw::SimHardware`, `fake_hw --chain`);
-//! a real L04 driver crate implements the same trait.
+//! a driver in another process over shared memory (`l04_hw_shm::ShmHardware`, `chain
+//! --hardware shm`); a real L04 driver crate implements the same trait.
 
 use l04_msgs::l04_msgs::{MotorCommand, MotorState};
 use l04_msgs::sensor_msgs::Imu;
@@ -30,6 +31,10 @@ pub enum HardwareError {
     /// The drivers did not take the command (the loop goes on; the drivers hold or damp).
     #[error("command for tick {tick} refused: {reason}")]
     Refused { tick: u64, reason: &'static str },
+    /// No tick came within the read's wait (a driver process that went silent): the loop
+    /// runs its watchdogs and reads again.
+    #[error("no tick from the hardware within {waited:?}")]
+    NoTick { waited: std::time::Duration },
     /// The hardware cannot go on (a simulator error, a bus that went away).
     #[error("hardware failed: {0}")]
     Failed(Box<dyn std::error::Error + Send + Sync>),

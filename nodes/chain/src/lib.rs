@@ -5,8 +5,9 @@
 //! services look the same): motor state → bridge → pd (previous slot's target) → bridge →
 //! motor command, then every canonical topic (joint_states, imu/data, joint_efforts,
 //! joint_targets, gait/state) is published for observers, and gait computes the next slot's
-//! target. The hardware is on the `/hw/*` topics (the `chain` binary) or called in the loop's
-//! thread through [`l04_hardware::Hardware`] (`fake_hw --chain`); only the policy stays on
+//! target. The hardware is on the `/hw/*` topics (the `chain` binary), or called in the loop's
+//! thread through [`l04_hardware::Hardware`]: the simulator in-process (`fake_hw --chain`) or
+//! a driver process over shared memory (`chain --hardware shm`); only the policy stays on
 //! DDS. A lockstep run gives the same states, tick for tick, as the separate processes
 //! (tests/suite.rs checks the state hash).
 //!
@@ -82,8 +83,14 @@ pub fn source(ros: &RosArgs, dir: &Path, component: &str, default_file: &str) ->
 pub enum HardwareLink {
     /// Drivers on `/hw/motor_state`, `/hw/imu` and `/hw/motor_command`.
     Topics,
-    /// Called in the loop's thread ([`Hardware`]); the `/hw/*` topics carry observers' copies.
+    /// Called in the loop's thread ([`Hardware`]): the simulator in this process; the
+    /// `/hw/*` topics carry observers' copies.
     InProcess,
+    /// Called in the loop's thread ([`Hardware`]), the drivers in another process behind a
+    /// shared-memory link (`l04_hw_shm`): they publish `/hw/motor_state` and `/hw/imu` for
+    /// observers, the chain `/hw/motor_command`; pd watches the states for silence as on
+    /// the topics.
+    SharedMemory,
 }
 
 /// Allocations of the loop thread after the warm-up.
@@ -130,13 +137,13 @@ impl Chain {
         let (mut gait_shell, _) = NodeShell::with_parameters_in(context.clone(), "gait", ros.clone(), read_only(l04_ros::params::flatten(&cfg.gait)))?;
         let input_wait = Duration::from_secs_f64(cfg.pd.input_wait_s.max(0.0));
         let clock = match link {
-            HardwareLink::Topics => StateClock::Configured,
+            HardwareLink::Topics | HardwareLink::SharedMemory => StateClock::Configured,
             HardwareLink::InProcess => StateClock::Hardware,
         };
         let (pd_shell, pd) = PdRuntime::new(context, ros, params, cfg.pd, GaitLink::InProcess, clock, Some(offload))?;
         let command = match link {
             HardwareLink::Topics => CommandLink::Topic,
-            HardwareLink::InProcess => CommandLink::InProcess(offload),
+            HardwareLink::InProcess | HardwareLink::SharedMemory => CommandLink::InProcess(offload),
         };
         let bridge = BridgeRuntime::new(&mut bridge_shell, params, cfg.bridge, Some(offload), command)?;
         let standby = l04_gait::standby::Standby::configured(dir, params, &cfg.gait).map_err(NodeError::node)?;
@@ -232,7 +239,7 @@ impl Chain {
     /// answers nothing before its first IMU sample); Some(whether the hardware took it).
     /// A refused command is counted and logged; the drivers hold or damp as without one.
     pub fn answer(&mut self, started: Instant, hardware: Option<&mut dyn Hardware>) -> Result<Option<bool>, HardwareError> {
-        debug_assert_eq!(hardware.is_some(), self.link == HardwareLink::InProcess, "the hardware given must be the link the chain was built for");
+        debug_assert_eq!(hardware.is_some(), self.link != HardwareLink::Topics, "the hardware given must be the link the chain was built for");
         let ready_at = Instant::now();
         let allocs_before = l04_ros::alloc::thread_allocations();
         let Some(efforts) = self.pd.on_state(self.bridge.joint_state(), started) else { return Ok(None) };
@@ -268,6 +275,21 @@ impl Chain {
             self.allocs.state_to_command += allocs;
         }
         Ok(Some(taken))
+    }
+
+    /// One tick read from `hardware` at `started`: its IMU sample and state in, pd's answer
+    /// written, then everything after the command ([`after_command`](Self::after_command)).
+    /// No input wait: the IMU sample came with the state, and gait computed the previous
+    /// slot's target last tick; nothing more can arrive while this thread waits (a refused
+    /// IMU sample is the bridge's count).
+    pub fn tick(&mut self, state: &MotorState, imu: &Imu, started: Instant, hardware: &mut dyn Hardware) -> Result<(), HardwareError> {
+        self.on_imu(imu);
+        self.poll();
+        if self.take_state(state, started) {
+            let answered = self.answer(started, Some(hardware))?;
+            self.after_command(answered);
+        }
+        Ok(())
     }
 
     /// After the command: the observers' copies, the next slot's target, the reports, and

@@ -58,6 +58,23 @@ struct Cli {
     /// `-p fake_hw.pacing:=realtime`, `-p pd.startup_mode:=stand`.
     #[arg(long)]
     chain: bool,
+    /// How the chain reaches the drivers: the `/hw/*` topics, or the shared-memory link
+    /// `--shm-link` (`chain --hardware shm`; the `/hw/*` topics then carry observers' copies).
+    #[arg(long, value_enum, default_value_t = LinkArg::Topics)]
+    link: LinkArg,
+    /// The shared-memory link's name (both sides use the same).
+    #[arg(long, default_value = l04_hw_shm::DEFAULT_LINK)]
+    shm_link: String,
+    /// Over shared memory: after sending a state, poll up to this long for the command
+    /// before sleeping on the chain's event (0: always sleep; the command comes ~30 µs on).
+    #[arg(long, default_value_t = 300)]
+    shm_spin_us: u64,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+enum LinkArg {
+    Topics,
+    Shm,
 }
 
 fn parse_wait(s: &str) -> Result<(String, usize), String> {
@@ -73,6 +90,9 @@ fn main() -> std::process::ExitCode {
 fn run(argv: Vec<String>, ros: RosArgs) -> Result<(), NodeError> {
     let cli = Cli::try_parse_from(argv)?;
     if cli.chain {
+        if cli.link != LinkArg::Topics {
+            return Err(NodeError::node(std::io::Error::other("--chain runs the chain in this process: there is no link to the drivers (--link)")));
+        }
         return with_chain::run(&cli, ros);
     }
     let Setup { params, config: cfg, ros } = l04_ros::setup::<FakeHwParams>("fake_hw", "fake_hw.yaml", &cli.common, ros)?;
@@ -82,11 +102,29 @@ fn run(argv: Vec<String>, ros: RosArgs) -> Result<(), NodeError> {
     let mut window = window::Window::open(cli.viewer, hw.sim())?;
 
     let declared = l04_ros::Declared::read_only(l04_ros::params::flatten(&cfg));
-    // Before the context: the DDS threads it starts inherit the policy (the hand-off is theirs too).
-    l04_ros::realtime::apply(&cfg.realtime);
+    // On the topics the DDS threads carry the hand-off: they inherit the policy (applied
+    // before the context starts them); over shared memory the loop thread alone takes it
+    // (below), as in `chain --hardware shm`.
+    if cli.link == LinkArg::Topics {
+        l04_ros::realtime::apply(&cfg.realtime);
+    }
     let (mut shell, _read_only) = NodeShell::with_parameters("fake_hw", ros, declared)?;
-    let SimPublishers { state: state_pub, imu: imu_pub, clock: clock_pub, odom: odom_pub, feet: feet_pub, diagnostics } = SimPublishers::new(&mut shell, &cli)?;
-    let commands = shell.subscription::<MotorCommand>("hw/motor_command", qos::control())?;
+    let publishers = SimPublishers::new(&mut shell, &cli)?;
+    let mut port = match cli.link {
+        LinkArg::Topics => CommandPort::Topic(shell.subscription::<MotorCommand>("hw/motor_command", qos::control())?),
+        LinkArg::Shm => CommandPort::Shm {
+            driver: l04_hw_shm::ShmDriver::open(&cli.shm_link).map_err(NodeError::node)?,
+            command: MotorCommand::default(),
+            spin: Duration::from_micros(cli.shm_spin_us),
+            errors: 0,
+        },
+    };
+    // On the topics the state is the trigger; over shared memory it went out first and the
+    // topics' copies follow the command.
+    let copies_first = cli.link == LinkArg::Topics;
+    if !copies_first {
+        l04_ros::realtime::apply(&cfg.realtime);
+    }
 
     let frame_id = params.hardware.params.imu.frame_id.clone();
     let timeout = Duration::from_secs_f64(cfg.lockstep_timeout_s);
@@ -114,20 +152,11 @@ fn run(argv: Vec<String>, ros: RosArgs) -> Result<(), NodeError> {
         let sample = hw.imu();
         imu.header.stamp = state.header.stamp;
         l04_ros::convert::fill_imu(&mut imu, &sample);
-        // The IMU first, the motor state last: the state triggers the tick downstream, so the
-        // tick's IMU sample is usually in by then (the driver contract, docs/hardware.md).
-        let sent =
-            [imu_pub.publish(imu.clone()).is_ok(), state_pub.publish(state.clone()).is_ok(), clock_pub.publish(Clock { clock: state.header.stamp }).is_ok()];
-        publish_failures += sent.iter().filter(|ok| !**ok).count() as u64;
-        published.hw_imu += u64::from(sent[0]);
-        published.hw_motor_state += u64::from(sent[1]);
-        published.clock += u64::from(sent[2]);
-        published_at[(hw.tick() % 64) as usize] = Instant::now();
-        if hw.tick() % u64::from(cfg.ground_truth_decimation) == 0 {
-            let (odom_ok, feet_ok) = publish_ground_truth(&mut hw, &odom_pub, &feet_pub);
-            published.sim_odom += u64::from(odom_ok);
-            published.sim_feet += u64::from(feet_ok);
+        port.send_state(&state, &imu, &mut publish_failures);
+        if copies_first {
+            publishers.publish_tick(&mut hw, &state, &imu, cfg.ground_truth_decimation, &mut published, &mut publish_failures);
         }
+        published_at[(hw.tick() % 64) as usize] = Instant::now();
         let busy = started.elapsed();
         let current = hw.tick();
         let mut on_answer = |tick: u64| {
@@ -148,14 +177,14 @@ fn run(argv: Vec<String>, ros: RosArgs) -> Result<(), NodeError> {
                 // does not step twice.
                 let wait = if hw.commanded() { timeout } else { timeout.min(HOLD_REOFFER) };
                 let deadline = Instant::now() + wait;
-                let mut answered = drain(&commands, &mut hw, cfg.pacing, &mut on_answer);
+                let mut answered = port.drain(&mut hw, cfg.pacing, &mut on_answer);
                 while !answered && shell.running() {
                     let now = Instant::now();
                     if now >= deadline {
                         break;
                     }
-                    shell.wait(deadline - now);
-                    answered = drain(&commands, &mut hw, cfg.pacing, &mut on_answer);
+                    port.wait(&mut shell, deadline - now);
+                    answered = port.drain(&mut hw, cfg.pacing, &mut on_answer);
                 }
                 if !answered {
                     if !hw.commanded() {
@@ -165,6 +194,9 @@ fn run(argv: Vec<String>, ros: RosArgs) -> Result<(), NodeError> {
                     }
                     hw.counters.missed_deadlines += 1;
                     tracing::warn!(tick = current, "no motor command within lockstep_timeout_s: stepping anyway (a missed deadline)");
+                }
+                if !copies_first {
+                    publishers.publish_tick(&mut hw, &state, &imu, cfg.ground_truth_decimation, &mut published, &mut publish_failures);
                 }
             }
             Pacing::Realtime => {
@@ -176,11 +208,14 @@ fn run(argv: Vec<String>, ros: RosArgs) -> Result<(), NodeError> {
                     if left < REALTIME_WAKE_MARGIN {
                         break;
                     }
-                    shell.wait(left - REALTIME_WAKE_MARGIN);
-                    answered = drain(&commands, &mut hw, cfg.pacing, &mut on_answer);
+                    port.wait(&mut shell, left - REALTIME_WAKE_MARGIN);
+                    answered = port.drain(&mut hw, cfg.pacing, &mut on_answer);
+                }
+                if !copies_first {
+                    publishers.publish_tick(&mut hw, &state, &imu, cfg.ground_truth_decimation, &mut published, &mut publish_failures);
                 }
                 ticker.wait();
-                drain(&commands, &mut hw, cfg.pacing, &mut on_answer);
+                port.drain(&mut hw, cfg.pacing, &mut on_answer);
             }
         }
         hw.step().map_err(NodeError::node)?;
@@ -189,9 +224,13 @@ fn run(argv: Vec<String>, ros: RosArgs) -> Result<(), NodeError> {
 
         if hw.tick() % 1000 == 0 {
             published.diagnostics += 1;
-            report(&diagnostics, &hw, &mut stats, ticker.missed > missed_reported, publish_failures, ticker.missed);
+            report(&publishers.diagnostics, &hw, &mut stats, ticker.missed > missed_reported, publish_failures, ticker.missed);
             missed_reported = ticker.missed;
         }
+    }
+    if let CommandPort::Shm { driver, .. } = &port {
+        let w = driver.wakeups();
+        tracing::info!(polled = w.polled, woken = w.woken, "shared-memory link: how the waits for a command ended");
     }
     let mut summary = hw.summary();
     summary.published = published;
@@ -246,6 +285,99 @@ impl SimPublishers {
         };
         await_subscribers(shell, cli, &count)?;
         Ok(p)
+    }
+
+    /// Tick k's observers' topics from the loop thread: `hw/imu`, `hw/motor_state`, `/clock`,
+    /// and every `decimation`-th tick the ground truth. The IMU first, the motor state last:
+    /// on the topics the state triggers the tick downstream, so the tick's IMU sample is
+    /// usually in by then (the driver contract, docs/hardware.md).
+    fn publish_tick(&self, hw: &mut FakeHardware, state: &MotorState, imu: &Imu, decimation: u32, published: &mut l04_fake_hw::Published, failures: &mut u64) {
+        let sent =
+            [self.imu.publish(imu.clone()).is_ok(), self.state.publish(state.clone()).is_ok(), self.clock.publish(Clock { clock: state.header.stamp }).is_ok()];
+        *failures += sent.iter().filter(|ok| !**ok).count() as u64;
+        published.hw_imu += u64::from(sent[0]);
+        published.hw_motor_state += u64::from(sent[1]);
+        published.clock += u64::from(sent[2]);
+        if hw.tick() % u64::from(decimation) == 0 {
+            let (odom_ok, feet_ok) = publish_ground_truth(hw, &self.odom, &self.feet);
+            published.sim_odom += u64::from(odom_ok);
+            published.sim_feet += u64::from(feet_ok);
+        }
+    }
+}
+
+/// Where the chain's commands come from (`--link`), and how the loop waits for them.
+enum CommandPort {
+    /// `/hw/motor_command`; the state went out on `/hw/motor_state`.
+    Topic(l04_ros::Subscription<MotorCommand>),
+    /// A shared-memory link, both ways.
+    Shm { driver: l04_hw_shm::ShmDriver, command: MotorCommand, spin: Duration, errors: u64 },
+}
+
+impl CommandPort {
+    /// Over shared memory: tick k's state to the chain (on the topics it is the topics' copy).
+    fn send_state(&mut self, state: &MotorState, imu: &Imu, failures: &mut u64) {
+        if let Self::Shm { driver, errors, .. } = self
+            && let Err(e) = driver.send_state(state, imu)
+        {
+            *failures += 1;
+            shm_error(errors, &e);
+        }
+    }
+
+    /// Until a command may have come, at most `timeout`.
+    fn wait(&mut self, shell: &mut NodeShell, timeout: Duration) {
+        match self {
+            Self::Topic(_) => shell.wait(timeout),
+            Self::Shm { driver, spin, errors, .. } => {
+                if let Err(e) = driver.wait(timeout, *spin) {
+                    shm_error(errors, &e);
+                    std::thread::sleep(timeout);
+                }
+            }
+        }
+    }
+
+    /// Offers every waiting command to the drivers; true if one answered the current tick.
+    fn drain(&mut self, hw: &mut FakeHardware, pacing: Pacing, on_answer: &mut impl FnMut(u64)) -> bool {
+        let mut answered = false;
+        let mut offer = |hw: &mut FakeHardware, cmd: &MotorCommand| match hw.offer(cmd, pacing) {
+            CommandVerdict::Accepted => {
+                answered |= cmd.tick == hw.tick();
+                on_answer(cmd.tick);
+            }
+            CommandVerdict::Malformed => tracing::warn!(tick = cmd.tick, "malformed motor command refused"),
+            CommandVerdict::Late | CommandVerdict::Future => {}
+        };
+        match self {
+            Self::Topic(commands) => {
+                for cmd in commands.messages() {
+                    offer(hw, &cmd);
+                }
+            }
+            Self::Shm { driver, command, errors, .. } => loop {
+                match driver.try_take_command(command) {
+                    Ok(true) => offer(hw, command),
+                    Ok(false) => break,
+                    Err(e) => {
+                        if matches!(e, l04_hw_shm::ShmError::Malformed { .. }) {
+                            hw.counters.malformed += 1;
+                        }
+                        shm_error(errors, &e);
+                    }
+                }
+            },
+        }
+        answered
+    }
+}
+
+/// A shared-memory error, counted; logged once per doubling (the loop goes on: the drivers'
+/// watchdog damps if no command gets through).
+fn shm_error(errors: &mut u64, e: &l04_hw_shm::ShmError) {
+    *errors += 1;
+    if errors.is_power_of_two() {
+        tracing::warn!(count = *errors, "shared-memory link: {e}");
     }
 }
 
@@ -317,22 +449,6 @@ const HOLD_REOFFER: Duration = Duration::from_millis(50);
 /// Poll wake-ups are relative and late by up to ~100 µs here: stop polling this long before
 /// the deadline and let the absolute sleep hit it.
 const REALTIME_WAKE_MARGIN: Duration = Duration::from_micros(150);
-
-/// Takes every waiting command; true if one answered the current tick.
-fn drain(commands: &l04_ros::Subscription<MotorCommand>, hw: &mut FakeHardware, pacing: Pacing, on_answer: &mut impl FnMut(u64)) -> bool {
-    let mut answered = false;
-    for cmd in commands.messages() {
-        match hw.offer(&cmd, pacing) {
-            CommandVerdict::Accepted => {
-                answered |= cmd.tick == hw.tick();
-                on_answer(cmd.tick);
-            }
-            CommandVerdict::Malformed => tracing::warn!(tick = cmd.tick, "malformed motor command refused"),
-            CommandVerdict::Late | CommandVerdict::Future => {}
-        }
-    }
-    answered
-}
 
 /// Publishes `sim/odom` and `sim/feet`; whether each went out.
 fn publish_ground_truth(hw: &mut FakeHardware, odom_pub: &l04_ros::Publisher<Odometry>, feet_pub: &l04_ros::Publisher<PoseArray>) -> (bool, bool) {

@@ -72,15 +72,7 @@ pub fn run(cli: &Cli, ros: RosArgs) -> Result<(), NodeError> {
         let started = Instant::now();
         let new_tick = last_tick != Some(state.tick);
         last_tick = Some(state.tick);
-        chain.on_imu(&imu);
-        chain.poll();
-        // No input wait: the tick's IMU sample was read with its state and gait computed the
-        // previous slot's target last tick; nothing more can arrive while this thread waits
-        // (a refused IMU sample is the bridge's count).
-        if chain.take_state(&state, started) {
-            let answered = chain.answer(started, Some(&mut hw)).map_err(NodeError::node)?;
-            chain.after_command(answered);
-        }
+        chain.tick(&state, &imu, started, &mut hw).map_err(NodeError::node)?;
         // The command is out: now the observers' copies of what was read (a tick held before
         // the first command is read again; its copies went out already).
         if new_tick {
