@@ -8,7 +8,7 @@
 # `l04 watch` prints what it does. Ctrl-C or SIGTERM stops every node.
 #
 #   launch_scripts/sim.sh [--seconds S] [--cmd "VX VY WZ" | --cmd none] [--stand]
-#                         [--realtime] [--hanging] [--composed | --in-process] [--zenoh] [--record]
+#                         [--realtime] [--hanging] [--composed | --in-process | --shm] [--zenoh] [--record]
 #                         [--viewer]
 #     --seconds S  sim seconds to run (default 20; 0 = until Ctrl-C)
 #     --cmd "..."  a velocity command "VX VY WZ" sent on /cmd_vel at 10 Hz from the start
@@ -21,6 +21,9 @@
 #     --in-process the composed chain inside fake_hw, calling the simulator in its own thread
 #                  (`fake_hw --chain`: the in-process hardware interface, no DDS hop to the
 #                  drivers; the /hw/* topics carry copies for observers)
+#     --shm        the composed chain and fake_hw as two processes on the shared-memory
+#                  hardware link (`chain --hardware shm`, `fake_hw --link shm`: how a driver
+#                  process plugs in; docs/hardware.md)
 #     --zenoh      over Zenoh instead of DDS (as RMW_IMPLEMENTATION=rmw_zenoh_cpp does):
 #                  `l04 router` first, every node's session connects to it (params/zenoh.yaml)
 #     --record     record every topic into a rosbag2 bag, $L04_LOG_DIR/bag (params/recorder.yaml;
@@ -43,10 +46,11 @@ while [[ $# -gt 0 ]]; do
         --cmd) cmd="$2"; shift 2 ;;
         --composed) chain=composed; shift ;;
         --in-process) chain=in-process; shift ;;
+        --shm) chain=shm; shift ;;
         --record) record=1; shift ;;
         --zenoh) export RMW_IMPLEMENTATION=rmw_zenoh_cpp; shift ;;
         --viewer) build_features=(--features l04_fake_hw/viewer); fake_hw_viewer=(--viewer); shift ;;
-        -h|--help) sed -n '2,29p' "$0"; exit 0 ;;
+        -h|--help) sed -n '2,32p' "$0"; exit 0 ;;
         *) echo "unknown option $1 (see --help)" >&2; exit 2 ;;
     esac
 done
@@ -80,9 +84,10 @@ if [[ $record == 1 ]]; then
     start_node recorder "$bin/recorder" -o "$L04_LOG_DIR/bag"
     # Subscribers fake_hw waits for before tick 0: the recorder, and bridge (hw/*) / pd (/clock)
     # unless the chain runs inside fake_hw.
-    n=2
-    [[ $chain == in-process ]] && n=1
-    for w in hw/motor_state=$n hw/imu=$n /clock=$n sim/odom=1 sim/feet=1; do fake_hw_wait+=(--wait-for-subscribers "$w"); done
+    n=2 clock=2
+    [[ $chain == in-process ]] && n=1 clock=1
+    [[ $chain == shm ]] && n=1
+    for w in hw/motor_state=$n hw/imu=$n /clock=$clock sim/odom=1 sim/feet=1; do fake_hw_wait+=(--wait-for-subscribers "$w"); done
 fi
 # The policy runs when a model is there (the trained default lands with the training issue).
 model="$root/models/policy.onnx"
@@ -103,10 +108,15 @@ params_of() {
     for a in "$@"; do printf -- '-p\n%s%s\n' "$prefix" "$a"; done
 }
 fake_hw_args=("pacing:=$pacing" "fixed_base:=$fixed_base" "duration_s:=$seconds" "lockstep_timeout_s:=$lockstep_timeout")
+# The shared-memory link's name is machine-wide: this run's own.
+shm_link="l04_sim_$$" link_args=()
+[[ $chain == shm ]] && link_args=(--link shm --shm-link "$shm_link")
 case $chain in
-    composed)
+    composed|shm)
         mapfile -t chain_params < <(params_of gait. "${gait_args[@]}"; params_of pd. "${pd_args[@]}")
-        start_node chain "$bin/chain" --ros-args "${chain_params[@]}"
+        chain_hw=()
+        [[ $chain == shm ]] && chain_hw=(--hardware shm --shm-link "$shm_link")
+        start_node chain "$bin/chain" "${chain_hw[@]}" --ros-args "${chain_params[@]}"
         ;;
     separate)
         mapfile -t gait_params < <(params_of "" "${gait_args[@]}")
@@ -123,7 +133,7 @@ if [[ $chain == in-process ]]; then
     start_node fake_hw "$bin/fake_hw" --chain --summary "$summary" "${fake_hw_wait[@]}" "${fake_hw_viewer[@]}" --ros-args "${hw_params[@]}"
 else
     mapfile -t hw_params < <(params_of "" "${fake_hw_args[@]}")
-    start_node fake_hw "$bin/fake_hw" --summary "$summary" "${fake_hw_wait[@]}" "${fake_hw_viewer[@]}" --ros-args "${hw_params[@]}"
+    start_node fake_hw "$bin/fake_hw" "${link_args[@]}" --summary "$summary" "${fake_hw_wait[@]}" "${fake_hw_viewer[@]}" --ros-args "${hw_params[@]}"
 fi
 fake_hw_pid="${L04_PIDS[-1]}"
 
