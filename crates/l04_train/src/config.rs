@@ -77,6 +77,9 @@ pub struct Stage {
     /// 60 N the policy learnt to stand rather than walk).
     #[serde(default)]
     pub push_force_n: Option<f64>,
+    /// `randomization.pushes_per_episode`: more push recoveries per episode late.
+    #[serde(default)]
+    pub pushes_per_episode: Option<u32>,
 }
 
 /// Domain randomisation, drawn per episode: the simulator's physics (friction, link masses,
@@ -102,10 +105,18 @@ pub struct Randomization {
     /// A constant bias per axis, uniform in ±this.
     pub imu_gyro_bias_radps: f64,
     pub initial_joint_noise: f64,
-    /// One lateral or longitudinal push per episode with this probability, at a random time.
+    /// Each of `pushes_per_episode` pushes happens with this probability, at a random time
+    /// and in a random horizontal direction.
     pub push_probability: f64,
     pub push_force_n: f64,
     pub push_duration_s: f64,
+    /// Pushes an episode may get (1: at most one, as the recipe before 2026-12-24).
+    #[serde(default = "one_push")]
+    pub pushes_per_episode: u32,
+}
+
+fn one_push() -> u32 {
+    1
 }
 
 impl Randomization {
@@ -140,6 +151,7 @@ impl Randomization {
             push_probability: level * self.push_probability,
             push_force_n: level * self.push_force_n,
             push_duration_s: self.push_duration_s,
+            pushes_per_episode: self.pushes_per_episode,
         }
     }
 
@@ -169,6 +181,7 @@ impl Randomization {
             p.require(v <= 1e3, format!("randomization.{name}"), format!("{v} is not a plausible size for this robot (at most 1000)"));
         }
         p.require((0.0..=1.0).contains(&self.push_probability), "randomization.push_probability", format!("{} must be in [0, 1]", self.push_probability));
+        p.require((1..=20).contains(&self.pushes_per_episode), "randomization.pushes_per_episode", format!("{} must be in 1..=20", self.pushes_per_episode));
     }
 
     /// [`check`](Self::check) as one message (the tests and `--randomize`'s own use).
@@ -409,6 +422,9 @@ impl TrainConfig {
             if let Some(v) = stage.push_force_n {
                 cfg.randomization.push_force_n = v;
             }
+            if let Some(v) = stage.pushes_per_episode {
+                cfg.randomization.pushes_per_episode = v;
+            }
         }
         cfg
     }
@@ -435,6 +451,7 @@ mod tests {
         assert!((half.friction[0] - 0.5 * (1.0 + r.friction[0])).abs() < 1e-12);
         assert_eq!(half.actuation_latency_ticks[1], (r.actuation_latency_ticks[1] as f64 / 2.0).round() as u32);
         assert!(Randomization { friction: [1.1, 1.3], ..r.clone() }.validate().is_err(), "a range without the nominal value");
+        assert!(Randomization { pushes_per_episode: 0, ..r.clone() }.validate().is_err(), "no push at all is push_probability 0");
         assert!(Randomization { curriculum_iterations: [5, 4], ..r }.validate().is_err());
     }
 
@@ -452,10 +469,11 @@ mod tests {
                 linear_weight: Some(2.0),
                 ..Stage::default()
             },
-            Stage { from_iteration: 30, yaw_weight: Some(2.0), symmetry: Some(0.1), push_force_n: Some(60.0), ..Stage::default() },
+            Stage { from_iteration: 30, yaw_weight: Some(2.0), symmetry: Some(0.1), push_force_n: Some(60.0), pushes_per_episode: Some(4), ..Stage::default() },
         ];
         assert_eq!(cfg.at_iteration(29).randomization.push_force_n, cfg.randomization.push_force_n);
         assert_eq!(cfg.at_iteration(30).randomization.push_force_n, 60.0);
+        assert_eq!((cfg.at_iteration(29).randomization.pushes_per_episode, cfg.at_iteration(30).randomization.pushes_per_episode), (cfg.randomization.pushes_per_episode, 4));
         assert_eq!(cfg.at_iteration(19).rewards.linear_velocity.weight, cfg.rewards.linear_velocity.weight);
         assert_eq!(cfg.at_iteration(20).rewards.linear_velocity.weight, 2.0);
         assert_eq!(cfg.at_iteration(19).rewards.linear_velocity.coarse_sigma, cfg.rewards.linear_velocity.coarse_sigma);

@@ -331,13 +331,15 @@ impl L04Env {
         c.initial_joint_noise = r.initial_joint_noise;
         c.seed = (rng.uniform() * 1e9) as u64;
         c.pushes.clear();
-        if rng.uniform() < r.push_probability {
-            let angle = rng.uniform() * std::f64::consts::TAU;
-            c.pushes.push(l04_fake_hw::Push {
-                time_s: 1.0 + rng.uniform() * (episode_s - 2.0).max(0.0),
-                duration_s: r.push_duration_s,
-                force_n: [r.push_force_n * angle.cos(), r.push_force_n * angle.sin(), 0.0],
-            });
+        for _ in 0..r.pushes_per_episode {
+            if rng.uniform() < r.push_probability {
+                let angle = rng.uniform() * std::f64::consts::TAU;
+                c.pushes.push(l04_fake_hw::Push {
+                    time_s: 1.0 + rng.uniform() * (episode_s - 2.0).max(0.0),
+                    duration_s: r.push_duration_s,
+                    force_n: [r.push_force_n * angle.cos(), r.push_force_n * angle.sin(), 0.0],
+                });
+            }
         }
     }
 
