@@ -356,6 +356,45 @@ fn killing_the_bridge_makes_the_drivers_damp() {
     assert!(pd_reason.contains("no joint state"), "{pd_reason}");
 }
 
+/// A driver process on the shared-memory link outlives its chain: the chain killed, the
+/// drivers damp; a new chain opens the same link (the dead one's ports cleaned up) and the
+/// drivers take its commands.
+#[test]
+fn a_chain_killed_on_the_shared_memory_link_is_replaced_and_the_drivers_take_the_new_one() {
+    let _serial = serial();
+    let mut suite = Suite::new("shm-replace");
+    let summary = suite.path("summary.json");
+    let summary_arg = summary.to_str().unwrap().to_owned();
+    let link = format!("l04_test_{}_replace", std::process::id());
+    let pd: Vec<String> = STAND_ON_SIM_TIME.iter().map(|a| format!("pd.{a}")).collect();
+    let pd: Vec<&str> = pd.iter().map(String::as_str).collect();
+    let chain_args = [&["--hardware", "shm", "--shm-link", link.as_str()][..], &ros_args(&pd)].concat();
+    suite.spawn_named("chain1", "chain", &chain_args);
+    // Lockstep with a 20 ms timeout: unanswered, each tick waits 20 ms (the robot hangs).
+    let hw = ["duration_s:=20.0", "lockstep_timeout_s:=0.02", "fixed_base:=true"];
+    suite.spawn("fake_hw", &[&["--link", "shm", "--shm-link", link.as_str(), "--summary", summary_arg.as_str()][..], &ros_args(&hw)].concat());
+    let mut probe = Probe::new(&suite);
+    let mode_sub = probe.subscribe::<ControlMode>("l04/mode");
+    let mut modes = Vec::new();
+    assert!(wait_for_mode(&mut probe, &mode_sub, &mut modes, ControlMode::STAND, Duration::from_secs(60)), "never stood\n{}", suite.logs());
+    suite.kill("chain1");
+    let damped = probe.spin_until(Duration::from_secs(30), |_| suite.log("fake_hw").contains("drivers damp"));
+    assert!(damped, "fake_hw never damped\n{}", suite.logs());
+    suite.spawn_named("chain2", "chain", &chain_args);
+    modes.clear();
+    assert!(wait_for_mode(&mut probe, &mode_sub, &mut modes, ControlMode::STAND, Duration::from_secs(60)), "the new chain never stood\n{}", suite.logs());
+    // The rest of the 20 s: seconds when the new chain's commands are taken, many minutes
+    // at 20 ms a tick when not.
+    let status = suite.wait("fake_hw", Duration::from_secs(120)).unwrap_or_else(|| panic!("the drivers took no command of the new chain\n{}", suite.logs()));
+    assert!(status.success(), "{}", suite.logs());
+    suite.terminate("chain2", Duration::from_secs(5));
+    let s = read_json(&summary);
+    println!("the chain replaced on the shared-memory link: {}", s["counters"]);
+    assert_eq!(s["counters"]["watchdog_trips"], 1, "damped once, when the first chain died");
+    assert_eq!(s["counters"]["malformed"], 0);
+    assert!(s["counters"]["accepted"].as_u64().unwrap() > 10_000, "{}", s["counters"]);
+}
+
 #[test]
 fn nan_from_the_imu_never_reaches_a_motor_command() {
     let _serial = serial();

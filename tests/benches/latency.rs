@@ -18,6 +18,9 @@
 //! Goals: separate p99 < 500 µs (issue 3), composed p99 state → command < 50 µs (issue 6);
 //! in-process hw round trip p99 < 50 µs, state → command p99 < 20 µs with FIFO, 0 missed
 //! real-time ticks (issue 23).
+//! - policy round trip (gait, the composed chains only): from the start of a policy step's
+//!   tick in gait (its joint state in hand) to the policy's action for it applied, with the
+//!   policy node (models/policy.onnx) stepping in place: observation, inference, two hops.
 //! Runs in real time (absolute 1 kHz deadlines), in lockstep (as fast as the chain answers),
 //! and in real time with SCHED_FIFO + mlockall where the machine grants them; the separate
 //! chain in real time also with the recorder writing every topic to a bag (issue 5: the
@@ -40,9 +43,14 @@ struct Run {
     bridge: serde_json::Value,
 }
 
-fn run(chain: Chain, pacing: &str, fifo: bool, record: bool) -> Run {
-    let label = format!("latency-{pacing}-{}-{fifo}-{record}", chain.name());
+fn run(chain: Chain, pacing: &str, fifo: bool, record: bool, policy: bool) -> Run {
+    let label = format!("latency-{pacing}-{}-{fifo}-{record}-{policy}", chain.name());
     let mut suite = Suite::new(&label);
+    let model = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../models/policy.onnx");
+    if policy {
+        let model_arg = format!("model_file:={}", model.display());
+        suite.spawn("policy", &["--ros-args", "-p", &model_arg, "-p", "input_wait_s:=0.0005"]);
+    }
     if record {
         // Started first, as a user starts `ros2 bag record` before the robot.
         let bag = suite.path("bag");
@@ -58,40 +66,49 @@ fn run(chain: Chain, pacing: &str, fifo: bool, record: bool) -> Run {
             vec![]
         }
     };
-    let pd_args = ["startup_mode:=stand", "use_sim_time:=true"];
+    // Standing, or stepping in place with the policy (damping 0.2 s → stand 0.5 s → walk;
+    // real-time waits below a tick, as sim.sh --realtime).
+    let pd_args: Vec<String> = if policy {
+        ["startup_mode:=walk", "startup_delay_s:=0.2", "stand_ramp_s:=0.5", "use_sim_time:=true", "policy_timeout_s:=0.2"].map(String::from).to_vec()
+    } else {
+        ["startup_mode:=stand", "use_sim_time:=true"].map(String::from).to_vec()
+    };
+    let gait_args: Vec<String> =
+        if policy { vec!["expect_policy:=true".into(), "action_wait_s:=0.0009".into(), format!("standby_model_file:={}", model.display())] } else { vec![] };
+    // `-p` for each, the component's name in front in the composed chains ("pd.", "gait.").
+    let params = |prefix: &str, args: &[String]| -> Vec<String> { args.iter().flat_map(|a| ["-p".to_owned(), format!("{prefix}{a}")]).collect() };
+    let composed = |shm: Option<&str>| -> Vec<String> {
+        let mut args = vec!["--summary".to_owned(), bridge_arg.clone()];
+        if let Some(link) = shm {
+            args.extend(["--hardware".into(), "shm".into(), "--shm-link".into(), link.to_owned()]);
+        }
+        args.push("--ros-args".into());
+        args.extend(params("pd.", &pd_args));
+        args.extend(params("gait.", &gait_args));
+        args.extend(rt("pd.", 80));
+        args
+    };
     // Each run its own shared-memory link (iceoryx2 services are machine-wide).
     let link = format!("l04_bench_{}_{}", std::process::id(), label.replace(|c: char| !c.is_ascii_alphanumeric(), "_"));
     let chain_name = match chain {
         Chain::Separate => {
-            let mut pd: Vec<String> = vec!["--ros-args".into()];
-            for a in pd_args {
-                pd.extend(["-p".into(), a.into()]);
-            }
+            let mut pd = vec!["--ros-args".to_owned()];
+            pd.extend(params("", &pd_args));
             pd.extend(rt("", 80));
             let mut bridge = vec!["--summary".to_owned(), bridge_arg.clone(), "--ros-args".into()];
             bridge.extend(rt("", 80));
             let mut gait = vec!["--ros-args".to_owned()];
+            gait.extend(params("", &gait_args));
             gait.extend(rt("", 80));
             suite.spawn("bridge", &strs(&bridge)).spawn("gait", &strs(&gait)).spawn("pd", &strs(&pd));
             "bridge"
         }
         Chain::Composed => {
-            let mut args = vec!["--summary".to_owned(), bridge_arg.clone(), "--ros-args".into()];
-            for a in pd_args {
-                args.extend(["-p".into(), format!("pd.{a}")]);
-            }
-            args.extend(rt("pd.", 80));
-            suite.spawn("chain", &strs(&args));
+            suite.spawn("chain", &strs(&composed(None)));
             "chain"
         }
         Chain::SharedMemory => {
-            let mut args =
-                vec!["--summary".to_owned(), bridge_arg.clone(), "--hardware".into(), "shm".into(), "--shm-link".into(), link.clone(), "--ros-args".into()];
-            for a in pd_args {
-                args.extend(["-p".into(), format!("pd.{a}")]);
-            }
-            args.extend(rt("pd.", 80));
-            suite.spawn("chain", &strs(&args));
+            suite.spawn("chain", &strs(&composed(Some(&link))));
             "chain"
         }
         Chain::InProcess => "fake_hw",
@@ -107,9 +124,8 @@ fn run(chain: Chain, pacing: &str, fifo: bool, record: bool) -> Run {
     hw.push("--ros-args".into());
     hw.extend(["-p".into(), format!("{hw_prefix}pacing:={pacing}"), "-p".into(), format!("{hw_prefix}duration_s:=11.0")]);
     if chain == Chain::InProcess {
-        for a in pd_args {
-            hw.extend(["-p".into(), format!("pd.{a}")]);
-        }
+        hw.extend(params("pd.", &pd_args));
+        hw.extend(params("gait.", &gait_args));
         hw.extend(rt("pd.", 80));
     } else {
         hw.extend(rt("", 70));
@@ -122,6 +138,9 @@ fn run(chain: Chain, pacing: &str, fifo: bool, record: bool) -> Run {
     }
     if record {
         suite.terminate("recorder", Duration::from_secs(5));
+    }
+    if policy {
+        suite.terminate("policy", Duration::from_secs(5));
     }
     let fifo_refused = suite.log(chain_name).contains("SCHED_FIFO") && suite.log(chain_name).contains("refused");
     if fifo && fifo_refused {
@@ -161,7 +180,7 @@ fn main() {
             &[Chain::Separate, Chain::Composed, Chain::InProcess, Chain::SharedMemory]
         };
         for &chain in chains {
-            let r = run(chain, pacing, fifo, record);
+            let r = run(chain, pacing, fifo, record, false);
             let t = &r.hw["timing"];
             let sched = if fifo { "FIFO" } else { "other" };
             let name = if record { format!("{} + recorder", chain.name()) } else { chain.name().to_owned() };
@@ -177,5 +196,18 @@ fn main() {
                 println!("{:>24} inputs → command {}", "", figures(&r.bridge["inputs_to_command"]));
             }
         }
+    }
+    println!("stepping in place with the policy (models/policy.onnx), real time, SCHED_FIFO:");
+    for chain in [Chain::Composed, Chain::InProcess, Chain::SharedMemory] {
+        let r = run(chain, "realtime", true, false, true);
+        let t = &r.hw["timing"];
+        println!(
+            "{:>14}: policy round trip {} ({} steps) | hw round trip p99 {} µs | {} missed real-time ticks",
+            chain.name(),
+            figures(&r.bridge["policy_round_trip"]),
+            r.bridge["policy_round_trip"]["samples"],
+            t["latency_p99_us"],
+            t["realtime_missed_ticks"],
+        );
     }
 }

@@ -473,7 +473,10 @@ mod tests {
         ];
         assert_eq!(cfg.at_iteration(29).randomization.push_force_n, cfg.randomization.push_force_n);
         assert_eq!(cfg.at_iteration(30).randomization.push_force_n, 60.0);
-        assert_eq!((cfg.at_iteration(29).randomization.pushes_per_episode, cfg.at_iteration(30).randomization.pushes_per_episode), (cfg.randomization.pushes_per_episode, 4));
+        assert_eq!(
+            (cfg.at_iteration(29).randomization.pushes_per_episode, cfg.at_iteration(30).randomization.pushes_per_episode),
+            (cfg.randomization.pushes_per_episode, 4)
+        );
         assert_eq!(cfg.at_iteration(19).rewards.linear_velocity.weight, cfg.rewards.linear_velocity.weight);
         assert_eq!(cfg.at_iteration(20).rewards.linear_velocity.weight, 2.0);
         assert_eq!(cfg.at_iteration(19).rewards.linear_velocity.coarse_sigma, cfg.rewards.linear_velocity.coarse_sigma);

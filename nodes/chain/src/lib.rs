@@ -332,6 +332,7 @@ impl Chain {
         tracing::info!(states = c.states, commands = c.commands, "chain stopped");
         let mut summary = self.bridge.summary();
         summary["inputs_to_command"] = self.compute.to_json();
+        summary["policy_round_trip"] = self.gait.policy_round_trip.to_json();
         summary["refused_by_hardware"] = self.refused_commands.into();
         let pool_waits = self.bridge.observer_pool_waits() + self.pd.observer_pool_waits() + self.gait.observer_pool_waits();
         summary["observer_pool_waits"] = pool_waits.into();

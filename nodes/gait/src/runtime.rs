@@ -8,7 +8,7 @@ use l04_msgs::l04_msgs::{ControlMode, GaitState, JointTargets, PolicyAction};
 use l04_msgs::sensor_msgs::{Imu, JointState};
 use l04_params::Params;
 use l04_ros::offload::OBSERVER_POOL;
-use l04_ros::{Diagnostics, Level, LoopStats, NodeShell, ShellError, qos, tick_slot};
+use l04_ros::{Diagnostics, LatencyHistogram, Level, LoopStats, NodeShell, ShellError, qos, tick_slot};
 use l04_ros::{Offload, Outlet, Subscription};
 
 use crate::standby::Standby;
@@ -52,6 +52,12 @@ pub struct GaitRuntime {
     answered_step: Option<u64>,
     /// A standing step went unanswered within `action_wait_s`: no waiting until an answer comes.
     standing_unanswered: bool,
+    /// The last policy step gait published, and when its tick started here.
+    step_started: Option<(u64, Instant)>,
+    /// The policy's round trip as gait sees it: from the start of a step's tick (its joint
+    /// state in hand, `gait/state` about to go out) to the policy's action for that step
+    /// applied (its observation, inference and two hops included).
+    pub policy_round_trip: LatencyHistogram,
 }
 
 impl GaitRuntime {
@@ -83,6 +89,8 @@ impl GaitRuntime {
             pace_standing: false,
             answered_step: None,
             standing_unanswered: false,
+            step_started: None,
+            policy_round_trip: LatencyHistogram::new(100_000),
         })
     }
 
@@ -123,6 +131,10 @@ impl GaitRuntime {
             self.standing_unanswered = false;
             let missed = self.gait.policy_missed();
             if self.gait.apply_action(a.gait_tick, a.action) {
+                if let Some((_, at)) = self.step_started.filter(|(step, _)| *step == a.gait_tick) {
+                    self.policy_round_trip.record(at.elapsed());
+                    self.step_started = None;
+                }
                 self.gait.set_tracked_command(a.command);
                 self.last_policy_action = Some((a.gait_tick, a.action));
                 if let Some(s) = &mut self.standby {
@@ -213,6 +225,7 @@ impl GaitRuntime {
         let gait_state = self.gait.on_tick(tick, stamp_s, &mut self.targets);
         self.targets_pub.send(&self.targets);
         if let Some(s) = gait_state {
+            self.step_started = Some((s.tick, started));
             if let Some(standby) = &mut self.standby {
                 standby.note_step(&s, state);
             }
