@@ -262,8 +262,8 @@ impl<Out: std::fmt::Debug + ZeroCopySend + 'static, In: std::fmt::Debug + ZeroCo
 
     /// Until a sample is waiting or `timeout` passes: polling for the first `spin` of it, then
     /// blocked on the other side's event (a notification may be for a sample already taken:
-    /// the caller receives, then waits again). A wake-up from the event costs ~30–40 µs on
-    /// this VM; a poll sees the sample within a microsecond.
+    /// the caller receives, then waits again). Measured with a two-process ping-pong on this
+    /// VM: round trip p50 27 µs sleeping on the events (57 µs under SCHED_FIFO), 7–8 µs polling.
     fn wait(&self, timeout: Duration, spin: Duration) -> Result<(), ShmError> {
         let started = Instant::now();
         let spin = spin.min(timeout);

@@ -35,8 +35,8 @@ struct Cli {
     #[arg(long, default_value = l04_hw_shm::DEFAULT_LINK)]
     shm_link: String,
     /// Over shared memory: poll for the next state from this long before it is due to as
-    /// long after, instead of sleeping on the driver's event (0: always sleep). A wake-up
-    /// from the event costs ~30–40 µs here, a poll < 1 µs; the poll costs up to twice this
+    /// long after, instead of sleeping on the driver's event (0: always sleep). Polling cut
+    /// the hw round trip from p50 94 to 29 µs under FIFO here; it takes at most twice this
     /// of a core per tick (docs/deploy.md).
     #[arg(long, default_value_t = 150)]
     shm_spin_us: u64,
