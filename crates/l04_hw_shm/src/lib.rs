@@ -72,6 +72,8 @@ pub enum ShmError {
     Setup { link: String, what: &'static str, detail: String },
     #[error("{motors} motors: a shared-memory sample carries at most {MAX_MOTORS}")]
     TooManyMotors { motors: usize },
+    #[error("a state's arrays differ in length (position {position}, velocity {velocity}, effort {effort})")]
+    Lengths { position: usize, velocity: usize, effort: usize },
     #[error("a command's setpoints ({setpoints}) are neither empty nor one per motor ({motors})")]
     Setpoints { setpoints: usize, motors: usize },
     #[error("a malformed sample from the other side ({motors} motors, {setpoints} setpoints; at most {MAX_MOTORS})")]
@@ -99,11 +101,12 @@ fn padded(from: &[f64]) -> [f64; MAX_MOTORS] {
 impl StateSample {
     /// The sample of `state` and `imu` (`state`'s stamp for both).
     pub fn new(state: &MotorState, imu: &Imu) -> Result<Self, ShmError> {
-        let motors = checked_len(state.position.len().max(state.velocity.len()).max(state.effort.len()))?;
-        if state.position.len() != state.velocity.len() || state.position.len() != state.effort.len() {
+        let (position, velocity, effort) = (state.position.len(), state.velocity.len(), state.effort.len());
+        if position != velocity || position != effort {
             // The bridge refuses such a state; keep the lengths' mismatch visible rather than pad it.
-            return Err(ShmError::Transfer { what: "state", detail: "position, velocity and effort differ in length".into() });
+            return Err(ShmError::Lengths { position, velocity, effort });
         }
+        let motors = checked_len(position)?;
         let (o, w, a) = (&imu.orientation, &imu.angular_velocity, &imu.linear_acceleration);
         Ok(Self {
             tick: state.tick,
@@ -457,6 +460,8 @@ mod tests {
     #[test]
     fn too_many_motors_or_mismatched_setpoints_are_refused() {
         assert!(matches!(StateSample::new(&state(MAX_MOTORS + 1), &Imu::default()), Err(ShmError::TooManyMotors { .. })));
+        let ragged = MotorState { effort: vec![0.0; 9], ..state(10) };
+        assert!(matches!(StateSample::new(&ragged, &Imu::default()), Err(ShmError::Lengths { position: 10, velocity: 10, effort: 9 })));
         let command = MotorCommand { effort: vec![0.0; 10], position: vec![0.0; 10], kp: vec![1.0; 9], kd: vec![0.0; 10], ..MotorCommand::default() };
         assert!(matches!(CommandSample::new(&command), Err(ShmError::Setpoints { .. })));
         let mut sample = CommandSample::new(&MotorCommand { effort: vec![1.0; 10], ..MotorCommand::default() }).unwrap();
