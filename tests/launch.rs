@@ -18,7 +18,9 @@ use l04_msgs::RosMessage;
 use l04_msgs::diagnostic_msgs::DiagnosticArray;
 use l04_msgs::std_srvs::TriggerResponse;
 use l04_ros::Subscription;
-use l04_ros::{Context, Middleware, NodeShell, RosArgs, qos};
+use l04_ros::topics::{self, Topic};
+use l04_ros::{Context, Middleware, NodeShell, RosArgs};
+use ros2_client::QosProfile;
 
 use crate::workspace_root;
 
@@ -296,13 +298,17 @@ impl Probe {
 
     fn with_context(context: Context) -> Self {
         let mut shell = NodeShell::with_context(context, "probe", RosArgs::default()).expect("probe node");
-        let diagnostics = shell.subscription("/diagnostics", qos::default()).expect("diagnostics");
+        let diagnostics = shell.subscribe(&topics::DIAGNOSTICS).expect("diagnostics");
         Self { shell, diagnostics, diag: BTreeMap::new() }
     }
 
-    pub fn subscribe<M: RosMessage + 'static>(&mut self, topic: &str) -> Subscription<M> {
-        let qos = if topic == "l04/mode" { qos::latched() } else { qos::control() };
-        self.shell.subscription(topic, qos.history(ros2_client::qos::History::KeepLast { depth: 1000 })).expect("subscription")
+    /// A subscription to a suite topic with its QoS and a deep queue (a test drains it late).
+    pub fn subscribe<M: RosMessage + 'static>(&mut self, topic: &Topic<M>) -> Subscription<M> {
+        self.subscribe_named(topic.name, topic.qos.profile())
+    }
+
+    pub fn subscribe_named<M: RosMessage + 'static>(&mut self, name: &str, qos: QosProfile) -> Subscription<M> {
+        self.shell.subscription(name, qos.history(ros2_client::qos::History::KeepLast { depth: 1000 })).expect("subscription")
     }
 
     /// Waits up to `timeout`, handing every poll wake-up to `f` until it returns true.

@@ -23,6 +23,7 @@ use l04_msgs::l04_msgs::{ControlMode, GaitState, JointEfforts, JointTargets, Mot
 use l04_msgs::nav_msgs::Odometry;
 use l04_msgs::rosgraph_msgs::Clock;
 use l04_msgs::sensor_msgs::{Imu, JointState};
+use l04_ros::topics;
 use l04_tests::launch::{Probe, Suite, read_json};
 use serde::Serialize;
 use serde::de::DeserializeOwned;
@@ -71,7 +72,7 @@ fn record() -> Recording {
         suite.wait_for_log(name, &[" recorder: recording bag="], Duration::from_secs(20));
     }
     let mut probe = Probe::new(&suite);
-    let cmd_pub = probe.shell.publisher::<Twist>("/cmd_vel", l04_ros::qos::default()).expect("cmd_vel publisher");
+    let cmd_pub = probe.shell.advertise(&topics::CMD_VEL).expect("cmd_vel publisher");
     suite
         .spawn("bridge", &["--summary", &path(&summary_bridge)])
         .spawn("gait", &[])
@@ -79,11 +80,13 @@ fn record() -> Recording {
     // Every recorder has matched the controllers' publishers (they publish nothing before
     // fake_hw's first tick, but pd's latched mode) and the probe's /cmd_vel.
     let deadline = Instant::now() + Duration::from_secs(30);
-    let topics = ["/joint_states", "/imu/data", "/joint_targets", "/joint_efforts", "/hw/motor_command", "/gait/state", "/l04/mode", "/cmd_vel"];
+    let running = ["bridge", "gait", "pd", "you"];
+    let awaited: Vec<String> = topics::ALL.iter().filter(|t| running.contains(&t.from)).map(|t| t.ros_name()).collect();
+    assert_eq!(awaited.len(), 8, "{awaited:?}");
     loop {
         let matched = RECORDERS.iter().all(|name| {
             let log = suite.log(name);
-            topics.iter().all(|t| log.contains(&format!("topic={t} publishers=1")))
+            awaited.iter().all(|t| log.contains(&format!("topic={t} publishers=1")))
         });
         if matched {
             break;
@@ -359,7 +362,7 @@ fn playing_a_bag_drives_a_subscriber_with_the_recorded_timing() {
     let rt = l04_ros::realtime::apply(&l04_ros::RealtimeParams { fifo_priority: 10, ..Default::default() });
     println!("subscriber SCHED_FIFO: {:?}", rt.fifo_priority);
     let mut probe = Probe::new(&suite);
-    let js = probe.subscribe::<JointState>("/joint_states");
+    let js = probe.subscribe(&topics::JOINT_STATES);
     let bag = r.bags[0].to_str().unwrap().to_owned();
     suite.spawn("l04", &["bag", "play", &bag, "--topics", "/joint_states", "--delay", "0.2", "--wait-for-subscribers", "1", "--rt", "10"]);
     let mut arrivals: Vec<(u64, Instant)> = Vec::with_capacity(3000);
@@ -422,7 +425,7 @@ fn playing_a_bag_drives_a_subscriber_with_the_recorded_timing() {
     let md = BagReader::open(&r.bags[0]).unwrap().metadata().clone();
     let (start, end) = (md.starting_time_ns, md.end_time_ns().unwrap());
     let offset_s = (md.duration_ns as f64 * 1e-9 - 1.0).max(0.0);
-    let clock_sub = probe.subscribe::<Clock>("/clock");
+    let clock_sub = probe.subscribe(&topics::CLOCK);
     suite.spawn_named(
         "l04_clock",
         "l04",
@@ -523,7 +526,7 @@ fn a_60_s_walk_is_recorded_whole_and_the_policy_replays_bit_for_bit() {
     suite.spawn("recorder", &["-o", &path(&bag)]);
     suite.wait_for_log("recorder", &[" recorder: recording bag="], Duration::from_secs(20));
     let mut probe = Probe::new(&suite);
-    let cmd_pub = probe.shell.publisher::<Twist>("/cmd_vel", l04_ros::qos::default()).expect("cmd_vel publisher");
+    let cmd_pub = probe.shell.advertise(&topics::CMD_VEL).expect("cmd_vel publisher");
     suite.spawn_walking_controllers(&["--summary", &path(&summary_bridge)], &model);
     let topics = ["/joint_states", "/imu/data", "/joint_targets", "/gait/state", "/policy/action", "/l04/mode", "/cmd_vel"];
     let deadline = Instant::now() + Duration::from_secs(30);

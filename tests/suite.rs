@@ -12,8 +12,7 @@ use l04_math::Side;
 use l04_msgs::geometry_msgs::{PoseArray, Twist};
 use l04_msgs::l04_msgs::{ControlMode, GaitState, JointTargets};
 use l04_msgs::nav_msgs::Odometry;
-use l04_msgs::sensor_msgs::JointState;
-use l04_ros::{Middleware, Subscription};
+use l04_ros::{Middleware, Subscription, topics};
 use l04_tests::launch::{Probe, Suite, read_json, ros_args};
 
 static SERIAL: Mutex<()> = Mutex::new(());
@@ -74,10 +73,10 @@ fn damping_then_stand_holds_20_s_with_every_topic_at_rate() {
         .spawn("fake_hw", &["--summary", &summary_arg, "--ros-args", "-p", "duration_s:=21.0", "-p", "lockstep_timeout_s:=2.0"])
         .spawn_controllers(&ros_args(&["startup_mode:=stand", "startup_delay_s:=0.3", "use_sim_time:=true", "input_wait_s:=0.05"]));
     let mut probe = Probe::new(&suite);
-    let odom_sub = probe.subscribe::<Odometry>("sim/odom");
-    let mode_sub = probe.subscribe::<ControlMode>("l04/mode");
-    let js_sub = probe.subscribe::<JointState>("joint_states");
-    let gs_sub = probe.subscribe::<GaitState>("gait/state");
+    let odom_sub = probe.subscribe(&topics::SIM_ODOM);
+    let mode_sub = probe.subscribe(&topics::MODE);
+    let js_sub = probe.subscribe(&topics::JOINT_STATES);
+    let gs_sub = probe.subscribe(&topics::GAIT_STATE);
     let (mut odom, mut modes, mut js, mut gs) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
     run_until_exit(&mut suite, &mut probe, "fake_hw", Duration::from_secs(240), |_| {
         drain(&odom_sub, &mut odom);
@@ -195,9 +194,9 @@ fn hanging_walk_alternates_the_feet_and_the_sites_follow_the_filtered_ik() {
         .spawn("fake_hw", &["--ros-args", "-p", "fixed_base:=true", "-p", "duration_s:=5.0", "-p", "ground_truth_decimation:=5"])
         .spawn_controllers(&ros_args(&["startup_mode:=walk", "stand_ramp_s:=0.5", "input_wait_s:=0.05", "use_sim_time:=true"]));
     let mut probe = Probe::new(&suite);
-    let feet_sub = probe.subscribe::<PoseArray>("sim/feet");
-    let targets_sub = probe.subscribe::<JointTargets>("joint_targets");
-    let mode_sub = probe.subscribe::<ControlMode>("l04/mode");
+    let feet_sub = probe.subscribe(&topics::SIM_FEET);
+    let targets_sub = probe.subscribe(&topics::JOINT_TARGETS);
+    let mode_sub = probe.subscribe(&topics::MODE);
     let (mut feet, mut targets, mut modes) = (Vec::new(), Vec::new(), Vec::new());
     run_until_exit(&mut suite, &mut probe, "fake_hw", Duration::from_secs(120), |_| {
         drain(&feet_sub, &mut feet);
@@ -299,8 +298,8 @@ fn killing_gait_while_walking_damps_within_20_ms_of_the_last_target() {
     let mut suite = Suite::new("kill-gait");
     hanging_walk(&mut suite, &[]);
     let mut probe = Probe::new(&suite);
-    let mode_sub = probe.subscribe::<ControlMode>("l04/mode");
-    let targets_sub = probe.subscribe::<JointTargets>("joint_targets");
+    let mode_sub = probe.subscribe(&topics::MODE);
+    let targets_sub = probe.subscribe(&topics::JOINT_TARGETS);
     let mut modes = Vec::new();
     assert!(wait_for_mode(&mut probe, &mode_sub, &mut modes, ControlMode::WALK, Duration::from_secs(60)), "never walked\n{}", suite.logs());
     let mut targets = Vec::new();
@@ -332,7 +331,7 @@ fn killing_the_bridge_makes_the_drivers_damp() {
         .spawn("fake_hw", &["--summary", &summary_arg, "--ros-args", "-p", "duration_s:=30.0", "-p", "lockstep_timeout_s:=0.02"])
         .spawn_controllers(&ros_args(STAND_ON_SIM_TIME));
     let mut probe = Probe::new(&suite);
-    let mode_sub = probe.subscribe::<ControlMode>("l04/mode");
+    let mode_sub = probe.subscribe(&topics::MODE);
     let mut modes = Vec::new();
     assert!(wait_for_mode(&mut probe, &mode_sub, &mut modes, ControlMode::STAND, Duration::from_secs(60)), "never stood\n{}", suite.logs());
     probe.spin_until(Duration::from_secs(1), |_| false);
@@ -374,7 +373,7 @@ fn a_chain_killed_on_the_shared_memory_link_is_replaced_and_the_drivers_take_the
     let hw = ["duration_s:=20.0", "lockstep_timeout_s:=0.02", "fixed_base:=true"];
     suite.spawn("fake_hw", &[&["--link", "shm", "--shm-link", link.as_str(), "--summary", summary_arg.as_str()][..], &ros_args(&hw)].concat());
     let mut probe = Probe::new(&suite);
-    let mode_sub = probe.subscribe::<ControlMode>("l04/mode");
+    let mode_sub = probe.subscribe(&topics::MODE);
     let mut modes = Vec::new();
     assert!(wait_for_mode(&mut probe, &mode_sub, &mut modes, ControlMode::STAND, Duration::from_secs(60)), "never stood\n{}", suite.logs());
     suite.kill("chain1");
@@ -405,8 +404,8 @@ fn nan_from_the_imu_never_reaches_a_motor_command() {
         .spawn("fake_hw", &["--summary", &summary_arg, "--ros-args", "-p", "duration_s:=3.0", "-p", "fault_nan_imu_at_s:=2.0"])
         .spawn_controllers(&ros_args(STAND_ON_SIM_TIME));
     let mut probe = Probe::new(&suite);
-    let command_sub = probe.subscribe::<l04_msgs::l04_msgs::MotorCommand>("hw/motor_command");
-    let mode_sub = probe.subscribe::<ControlMode>("l04/mode");
+    let command_sub = probe.subscribe(&topics::HW_MOTOR_COMMAND);
+    let mode_sub = probe.subscribe(&topics::MODE);
     let (mut commands, mut modes) = (Vec::new(), Vec::new());
     run_until_exit(&mut suite, &mut probe, "fake_hw", Duration::from_secs(60), |_| {
         drain(&command_sub, &mut commands);
@@ -540,7 +539,7 @@ fn a_plain_zenoh_peer_reads_joint_states_on_the_exact_rmw_zenoh_key_and_is_heard
     let mut suite = Suite::on("zenoh-peer", Middleware::Zenoh);
     suite.spawn("fake_hw", &ros_args(&["duration_s:=120.0"])).spawn_controllers(&ros_args(&["use_sim_time:=true", "input_wait_s:=0.05"]));
     let mut probe = Probe::new(&suite);
-    let twists = probe.subscribe::<Twist>("/zenoh_peer/cmd_vel");
+    let twists = probe.subscribe_named::<Twist>("/zenoh_peer/cmd_vel", topics::CMD_VEL.qos.profile());
     let output = std::process::Command::new(&python)
         .arg(l04_tests::workspace_root().join("tests/zenoh_peer.py"))
         .arg(l04_tests::launch::router_endpoint(suite.domain))
@@ -620,10 +619,10 @@ fn with_a_policy_in_the_loop_every_step_is_answered_and_applied_to_its_tick() {
         .spawn("policy", &["--ros-args", "-p", &model_arg, "-p", "input_wait_s:=0.05"])
         .spawn("pd", &["--ros-args", "-p", "startup_mode:=walk", "-p", "stand_ramp_s:=0.5", "-p", "input_wait_s:=0.05", "-p", "use_sim_time:=true"]);
     let mut probe = Probe::new(&suite);
-    let gs_sub = probe.subscribe::<GaitState>("gait/state");
-    let action_sub = probe.subscribe::<l04_msgs::l04_msgs::PolicyAction>("policy/action");
+    let gs_sub = probe.subscribe(&topics::GAIT_STATE);
+    let action_sub = probe.subscribe(&topics::POLICY_ACTION);
     // A user steering as `ros2 topic pub -r 10 /cmd_vel ...` would: 0.3 m/s forward, 2 m/s asked sideways (clamped).
-    let cmd_pub = probe.shell.publisher::<l04_msgs::geometry_msgs::Twist>("cmd_vel", l04_ros::qos::default()).unwrap();
+    let cmd_pub = probe.shell.advertise(&topics::CMD_VEL).unwrap();
     let twist = l04_msgs::geometry_msgs::Twist {
         linear: l04_msgs::geometry_msgs::Vector3 { x: 0.3, y: 2.0, z: 0.0 },
         angular: l04_msgs::geometry_msgs::Vector3::default(),
@@ -707,7 +706,7 @@ fn mode_services_latch_estop_until_damp(test: &str, composed: bool) {
         suite.spawn_controllers(&args);
     }
     let mut probe = Probe::new(&suite);
-    let mode_sub = probe.subscribe::<ControlMode>("l04/mode");
+    let mode_sub = probe.subscribe(&topics::MODE);
     let mut modes = Vec::new();
     assert!(wait_for_mode(&mut probe, &mode_sub, &mut modes, ControlMode::STAND, Duration::from_secs(60)), "never stood\n{}", suite.logs());
     let call = |probe: &mut Probe, service: &str| probe.trigger(service, Duration::from_secs(10)).unwrap_or_else(|| panic!("{service} did not answer"));
@@ -822,11 +821,11 @@ fn hanging_walk_run(test: &str, how: ChainAs) -> (serde_json::Value, [Seen; 5]) 
     let summary = suite.path("summary.json");
     let summary_arg = summary.to_str().unwrap().to_owned();
     let mut probe = Probe::new(&suite);
-    let js = probe.subscribe::<JointState>("/joint_states");
-    let imu = probe.subscribe::<l04_msgs::sensor_msgs::Imu>("/imu/data");
-    let targets = probe.subscribe::<JointTargets>("/joint_targets");
-    let efforts = probe.subscribe::<l04_msgs::l04_msgs::JointEfforts>("/joint_efforts");
-    let gait = probe.subscribe::<GaitState>("/gait/state");
+    let js = probe.subscribe(&topics::JOINT_STATES);
+    let imu = probe.subscribe(&topics::IMU_DATA);
+    let targets = probe.subscribe(&topics::JOINT_TARGETS);
+    let efforts = probe.subscribe(&topics::JOINT_EFFORTS);
+    let gait = probe.subscribe(&topics::GAIT_STATE);
     // Tick for tick: every tick waits for its own inputs up to the lockstep timeout.
     let pd_args = ["startup_mode:=walk", "stand_ramp_s:=0.3", "input_wait_s:=2.0", "use_sim_time:=true"];
     let hw_args = [&["duration_s:=3.0", "seed:=7", "fixed_base:=true"][..], &NOISY_LOCKSTEP].concat();
@@ -1019,13 +1018,13 @@ fn the_gateway_lets_the_network_steer_and_stop_the_robot_and_nothing_else() {
         .spawn_controllers(&[])
         .spawn("gateway", &["--ros-args", "-p", &remote_arg, "-p", "remote_interfaces:=[127.0.0.1]", "-p", "allow_walk:=false"]);
     let mut robot = Probe::new(&suite);
-    let cmd_seen = robot.subscribe::<Twist>("/cmd_vel");
+    let cmd_seen = robot.subscribe(&topics::CMD_VEL);
     let mut remote = Probe::on_dds_domain(remote_domain);
-    let js = remote.subscribe::<JointState>("/joint_states");
-    let modes = remote.subscribe::<ControlMode>("/l04/mode");
-    let targets = remote.subscribe::<JointTargets>("/joint_targets");
-    let hw_state = remote.subscribe::<l04_msgs::l04_msgs::MotorState>("/hw/motor_state");
-    let cmd = remote.shell.publisher::<Twist>("/cmd_vel", l04_ros::qos::default()).unwrap();
+    let js = remote.subscribe(&topics::JOINT_STATES);
+    let modes = remote.subscribe(&topics::MODE);
+    let targets = remote.subscribe(&topics::JOINT_TARGETS);
+    let hw_state = remote.subscribe(&topics::HW_MOTOR_STATE);
+    let cmd = remote.shell.advertise(&topics::CMD_VEL).unwrap();
 
     // Telemetry: joint states at the telemetry rate, not 1 kHz.
     let mut stamps = Vec::new();
@@ -1202,9 +1201,9 @@ fn walk_with_the_committed_policy(test: &str, command: [f64; 3], settle_s: f64, 
     fake_hw_args.extend_from_slice(fake_hw_extra);
     suite.spawn("fake_hw", &fake_hw_args).spawn_walking_controllers(&[], &model);
     let mut probe = Probe::new(&suite);
-    let odom_sub = probe.subscribe::<Odometry>("sim/odom");
-    let mode_sub = probe.subscribe::<ControlMode>("l04/mode");
-    let cmd_pub = probe.shell.publisher::<l04_msgs::geometry_msgs::Twist>("cmd_vel", l04_ros::qos::default()).unwrap();
+    let odom_sub = probe.subscribe(&topics::SIM_ODOM);
+    let mode_sub = probe.subscribe(&topics::MODE);
+    let cmd_pub = probe.shell.advertise(&topics::CMD_VEL).unwrap();
     let twist = l04_msgs::geometry_msgs::Twist {
         linear: l04_msgs::geometry_msgs::Vector3 { x: command[0], y: command[1], z: 0.0 },
         angular: l04_msgs::geometry_msgs::Vector3 { x: 0.0, y: 0.0, z: command[2] },
@@ -1351,10 +1350,10 @@ impl Steered {
         fake_hw_args.extend_from_slice(fake_hw_extra);
         suite.spawn("fake_hw", &fake_hw_args).spawn_walking_controllers(&[], &model);
         let mut probe = Probe::new(&suite);
-        let modes_sub = probe.subscribe::<ControlMode>("l04/mode");
-        let gait_sub = probe.subscribe::<GaitState>("gait/state");
-        let odom_sub = probe.subscribe::<Odometry>("sim/odom");
-        let cmd_pub = probe.shell.publisher::<Twist>("cmd_vel", l04_ros::qos::default()).unwrap();
+        let modes_sub = probe.subscribe(&topics::MODE);
+        let gait_sub = probe.subscribe(&topics::GAIT_STATE);
+        let odom_sub = probe.subscribe(&topics::SIM_ODOM);
+        let cmd_pub = probe.shell.advertise(&topics::CMD_VEL).unwrap();
         let mut steered = Self {
             suite,
             probe,

@@ -5,7 +5,7 @@
 //! loopback-only DDS participant unless `ROS_AUTOMATIC_DISCOVERY_RANGE` opens it, or on Zenoh
 //! when `RMW_IMPLEMENTATION=rmw_zenoh_cpp`: [`middleware`], [`rmw_zenoh`]; one poll,
 //! SIGINT/SIGTERM), the [`qos`] presets, [`LoopStats`]/[`Diagnostics`] for `/diagnostics`,
-//! the absolute-deadline [`Ticker`], [`raw`] (topics as CDR bytes: the recorder and bag
+//! the absolute-deadline [`Ticker`], [`topics`] (the suite's topic and service table), [`raw`] (topics as CDR bytes: the recorder and bag
 //! play), and [`node_main`]/[`setup`]: the start and the end every node binary shares
 //! (flags, logging, params, exit code and error text).
 
@@ -23,6 +23,7 @@ pub mod rmw_zenoh;
 pub mod shell;
 pub mod stats;
 pub mod ticker;
+pub mod topics;
 
 pub use args::{ArgsError, RosArgs};
 pub use middleware::{Client, Context, EndpointErrors, Messages, Middleware, PublishError, Publisher, RequestId, Server, Subscription, TakeError};

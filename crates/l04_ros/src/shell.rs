@@ -21,6 +21,7 @@ use crate::ParamUpdates;
 use crate::args::RosArgs;
 use crate::params::Declared;
 use crate::qos;
+use crate::topics::{self, Topic};
 
 #[derive(Debug, Error)]
 pub enum ShellError {
@@ -291,10 +292,20 @@ impl NodeShell {
         Ok(publisher)
     }
 
+    /// A publisher on one of the suite's topics, with the QoS the table gives it.
+    pub fn advertise<M: RosMessage>(&mut self, topic: &Topic<M>) -> Result<Publisher<M>, ShellError> {
+        self.publisher(topic.name, topic.qos.profile())
+    }
+
+    /// A subscription to one of the suite's topics, with the QoS the table gives it.
+    pub fn subscribe<M: RosMessage + 'static>(&mut self, topic: &Topic<M>) -> Result<Subscription<M>, ShellError> {
+        self.subscription(topic.name, topic.qos.profile())
+    }
+
     /// The node's `/diagnostics` status (`hardware_id`, e.g. `l04/pd`), which also reports
     /// every decode and publish error of this node's endpoints, per topic.
     pub fn diagnostics(&mut self, hardware_id: &str) -> Result<crate::Diagnostics, ShellError> {
-        let publisher = self.publisher("/diagnostics", qos::default())?;
+        let publisher = self.advertise(&topics::DIAGNOSTICS)?;
         Ok(crate::Diagnostics::new(publisher, &self.name, hardware_id).with_endpoints(Arc::clone(&self.endpoints)))
     }
 

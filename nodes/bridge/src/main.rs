@@ -8,9 +8,7 @@ use std::time::{Duration, Instant};
 use clap::Parser;
 use l04_bridge::BridgeParams;
 use l04_bridge::runtime::{BridgeRuntime, CommandLink};
-use l04_msgs::l04_msgs::{JointEfforts, MotorState};
-use l04_msgs::sensor_msgs::Imu;
-use l04_ros::{CommonArgs, NodeError, NodeShell, RosArgs, Setup, qos};
+use l04_ros::{CommonArgs, NodeError, NodeShell, RosArgs, Setup, topics};
 
 /// Hardware <-> canonical joints. Parameters: params/bridge.yaml.
 #[derive(Parser, Debug)]
@@ -35,9 +33,9 @@ fn run(argv: Vec<String>, ros: RosArgs) -> Result<(), NodeError> {
     l04_ros::realtime::apply(&cfg.realtime);
     let (mut shell, _read_only) = NodeShell::with_parameters("bridge", ros, declared)?;
     let mut rt = BridgeRuntime::new(&mut shell, &params, cfg, None, CommandLink::Topic)?;
-    let state_sub = shell.subscription::<MotorState>("hw/motor_state", qos::control())?;
-    let imu_sub = shell.subscription::<Imu>("hw/imu", qos::control())?;
-    let efforts_sub = shell.subscription::<JointEfforts>("joint_efforts", qos::control())?;
+    let state_sub = shell.subscribe(&topics::HW_MOTOR_STATE)?;
+    let imu_sub = shell.subscribe(&topics::HW_IMU)?;
+    let efforts_sub = shell.subscribe(&topics::JOINT_EFFORTS)?;
     tracing::info!("bridge up: {} motors", params.hardware.motor_map().len());
 
     while shell.running() {

@@ -9,7 +9,7 @@ use l04_msgs::l04_msgs::{JointEfforts, MotorCommand, MotorState};
 use l04_msgs::sensor_msgs::{Imu, JointState};
 use l04_params::Params;
 use l04_ros::offload::OBSERVER_POOL;
-use l04_ros::{Diagnostics, LatencyHistogram, Level, LoopStats, NodeShell, ShellError, qos, stamp};
+use l04_ros::{Diagnostics, LatencyHistogram, Level, LoopStats, NodeShell, ShellError, stamp, topics};
 use l04_ros::{Offload, Outlet, Publisher};
 
 use crate::{Bridge, BridgeParams, Refusal};
@@ -57,9 +57,9 @@ impl BridgeRuntime {
     /// where they are for observers only; the separate bridge's are pd's and gait's inputs).
     pub fn new(shell: &mut NodeShell, params: &Params, cfg: BridgeParams, offload: Option<&Offload>, link: CommandLink<'_>) -> Result<Self, ShellError> {
         // Created in this order (observers' topics, then the command) as before the link existed.
-        let joint_states_pub = Outlet::new(shell.publisher("joint_states", qos::control())?, offload, OBSERVER_POOL);
-        let imu_pub = Outlet::new(shell.publisher("imu/data", qos::control())?, offload, OBSERVER_POOL);
-        let command_pub = shell.publisher("hw/motor_command", qos::control())?;
+        let joint_states_pub = Outlet::new(shell.advertise(&topics::JOINT_STATES)?, offload, OBSERVER_POOL);
+        let imu_pub = Outlet::new(shell.advertise(&topics::IMU_DATA)?, offload, OBSERVER_POOL);
+        let command_pub = shell.advertise(&topics::HW_MOTOR_COMMAND)?;
         let command_out = match link {
             CommandLink::Topic => CommandOut::Topic(command_pub),
             CommandLink::InProcess(offload) => CommandOut::Observed(Outlet::offloaded(command_pub, offload, OBSERVER_POOL)),

@@ -29,7 +29,7 @@ use l04_msgs::sensor_msgs::Imu;
 use l04_params::{NodeParamsSource, Params};
 use l04_pd::PdParams;
 use l04_pd::runtime::{GaitLink, PdRuntime, StateClock, mode_message};
-use l04_ros::{Context, LatencyHistogram, NodeError, NodeShell, Offload, RosArgs, Subscription, qos};
+use l04_ros::{Context, LatencyHistogram, NodeError, NodeShell, Offload, RosArgs, Subscription, topics};
 use thiserror::Error;
 
 /// The components, as `-p` names them.
@@ -166,7 +166,7 @@ impl Chain {
 
     /// The hardware topics' subscriptions (state, IMU), on the bridge's node.
     pub fn hardware_topics(&mut self) -> Result<(Subscription<MotorState>, Subscription<Imu>), NodeError> {
-        Ok((self.bridge_shell.subscription("hw/motor_state", qos::control())?, self.bridge_shell.subscription("hw/imu", qos::control())?))
+        Ok((self.bridge_shell.subscribe(&topics::HW_MOTOR_STATE)?, self.bridge_shell.subscribe(&topics::HW_IMU)?))
     }
 
     /// The bridge's shell: the hardware topics' poll, and the process's running flag.

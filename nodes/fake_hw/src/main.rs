@@ -15,7 +15,7 @@ use l04_msgs::nav_msgs::Odometry;
 use l04_msgs::rosgraph_msgs::Clock;
 use l04_msgs::sensor_msgs::Imu;
 use l04_msgs::std_msgs::Header;
-use l04_ros::{CommonArgs, Diagnostics, LatencyHistogram, Level, LoopStats, NodeError, NodeShell, RosArgs, Setup, Ticker, qos, stamp};
+use l04_ros::{CommonArgs, Diagnostics, LatencyHistogram, Level, LoopStats, NodeError, NodeShell, RosArgs, Setup, Ticker, stamp, topics};
 
 use l04_sim::L04Sim;
 
@@ -111,7 +111,7 @@ fn run(argv: Vec<String>, ros: RosArgs) -> Result<(), NodeError> {
     let (mut shell, _read_only) = NodeShell::with_parameters("fake_hw", ros, declared)?;
     let publishers = SimPublishers::new(&mut shell, &cli)?;
     let mut port = match cli.link {
-        LinkArg::Topics => CommandPort::Topic(shell.subscription::<MotorCommand>("hw/motor_command", qos::control())?),
+        LinkArg::Topics => CommandPort::Topic(shell.subscribe(&topics::HW_MOTOR_COMMAND)?),
         LinkArg::Shm => CommandPort::Shm {
             driver: l04_hw_shm::ShmDriver::open(&cli.shm_link).map_err(NodeError::node)?,
             command: MotorCommand::default(),
@@ -266,20 +266,20 @@ struct SimPublishers {
 impl SimPublishers {
     fn new(shell: &mut NodeShell, cli: &Cli) -> Result<Self, NodeError> {
         let p = Self {
-            state: shell.publisher("hw/motor_state", qos::control())?,
-            imu: shell.publisher("hw/imu", qos::control())?,
-            clock: shell.publisher("/clock", qos::default())?,
-            odom: shell.publisher("sim/odom", qos::default())?,
-            feet: shell.publisher("sim/feet", qos::default())?,
+            state: shell.advertise(&topics::HW_MOTOR_STATE)?,
+            imu: shell.advertise(&topics::HW_IMU)?,
+            clock: shell.advertise(&topics::CLOCK)?,
+            odom: shell.advertise(&topics::SIM_ODOM)?,
+            feet: shell.advertise(&topics::SIM_FEET)?,
             diagnostics: shell.diagnostics("l04/mujoco")?,
         };
         let count = |shell: &NodeShell, topic: &str| -> Option<usize> {
             Some(match topic {
-                "hw/motor_state" => shell.subscription_count(&p.state),
-                "hw/imu" => shell.subscription_count(&p.imu),
-                "/clock" => shell.subscription_count(&p.clock),
-                "sim/odom" => shell.subscription_count(&p.odom),
-                "sim/feet" => shell.subscription_count(&p.feet),
+                t if t == topics::HW_MOTOR_STATE.name => shell.subscription_count(&p.state),
+                t if t == topics::HW_IMU.name => shell.subscription_count(&p.imu),
+                t if t == topics::CLOCK.name => shell.subscription_count(&p.clock),
+                t if t == topics::SIM_ODOM.name => shell.subscription_count(&p.odom),
+                t if t == topics::SIM_FEET.name => shell.subscription_count(&p.feet),
                 _ => return None,
             })
         };

@@ -9,9 +9,7 @@ use clap::Parser;
 use l04_gait::GaitNodeParams;
 use l04_gait::runtime::GaitRuntime;
 use l04_gait::standby::Standby;
-use l04_msgs::l04_msgs::ControlMode;
-use l04_msgs::sensor_msgs::{Imu, JointState};
-use l04_ros::{CommonArgs, NodeError, NodeShell, RosArgs, Setup, qos};
+use l04_ros::{CommonArgs, NodeError, NodeShell, RosArgs, Setup, topics};
 
 /// Feedforward + residual -> IK (40 Hz) -> low-pass (1 kHz) -> joint_targets.
 /// Parameters: params/gait_node.yaml (the gait itself: params/gait.yaml).
@@ -36,9 +34,9 @@ fn run(argv: Vec<String>, ros: RosArgs) -> Result<(), NodeError> {
     let dir = cli.common.params_dir.clone().unwrap_or_else(l04_params::default_params_dir);
     let standby = Standby::configured(&dir, &params, &cfg).map_err(NodeError::node)?;
     let mut rt = GaitRuntime::new(&mut shell, &params, &cfg, standby, None)?;
-    let mode_sub = shell.subscription::<ControlMode>("l04/mode", qos::latched())?;
-    let states_sub = shell.subscription::<JointState>("joint_states", qos::control())?;
-    let imu_sub = shell.subscription::<Imu>("imu/data", qos::control())?;
+    let mode_sub = shell.subscribe(&topics::MODE)?;
+    let states_sub = shell.subscribe(&topics::JOINT_STATES)?;
+    let imu_sub = shell.subscribe(&topics::IMU_DATA)?;
     tracing::info!(decimation = params.gait.decimation, "gait up");
 
     while shell.running() {

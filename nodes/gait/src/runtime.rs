@@ -8,7 +8,7 @@ use l04_msgs::l04_msgs::{ControlMode, GaitState, JointTargets, PolicyAction};
 use l04_msgs::sensor_msgs::{Imu, JointState};
 use l04_params::Params;
 use l04_ros::offload::OBSERVER_POOL;
-use l04_ros::{Diagnostics, LatencyHistogram, Level, LoopStats, NodeShell, ShellError, qos, tick_slot};
+use l04_ros::{Diagnostics, LatencyHistogram, Level, LoopStats, NodeShell, ShellError, tick_slot, topics};
 use l04_ros::{Offload, Outlet, Subscription};
 
 use crate::standby::Standby;
@@ -73,11 +73,11 @@ impl GaitRuntime {
             gait: GaitNode::new(params, cfg),
             standby,
             last_policy_action: None,
-            targets_pub: Outlet::new(shell.publisher("joint_targets", qos::control())?, offload, OBSERVER_POOL),
-            state_pub: Outlet::new(shell.publisher("gait/state", qos::control())?, offload, OBSERVER_POOL),
+            targets_pub: Outlet::new(shell.advertise(&topics::JOINT_TARGETS)?, offload, OBSERVER_POOL),
+            state_pub: Outlet::new(shell.advertise(&topics::GAIT_STATE)?, offload, OBSERVER_POOL),
             diagnostics: shell.diagnostics("l04/gait")?,
-            action_sub: shell.subscription("policy/action", qos::control())?,
-            cmd_sub: shell.subscription("cmd_vel", qos::default())?,
+            action_sub: shell.subscribe(&topics::POLICY_ACTION)?,
+            cmd_sub: shell.subscribe(&topics::CMD_VEL)?,
             expect_policy: cfg.expect_policy,
             action_wait: Duration::from_secs_f64(cfg.action_wait_s.max(0.0)),
             hz: params.gait.params.rates.hardware_hz,

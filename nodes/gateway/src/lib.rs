@@ -14,6 +14,7 @@
 
 use std::net::Ipv4Addr;
 
+use l04_ros::topics;
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
@@ -95,12 +96,13 @@ pub enum RemoteService {
 
 impl RemoteService {
     pub fn service(self) -> &'static str {
-        match self {
-            Self::Stand => "/l04/stand",
-            Self::Walk => "/l04/walk",
-            Self::Damp => "/l04/damp",
-            Self::Estop => "/l04/estop",
-        }
+        let service = match self {
+            Self::Stand => topics::STAND,
+            Self::Walk => topics::WALK,
+            Self::Damp => topics::DAMP,
+            Self::Estop => topics::ESTOP,
+        };
+        service.name
     }
 }
 

@@ -8,13 +8,10 @@ use std::time::{Duration, Instant};
 
 use clap::Parser;
 use l04_gateway::{Decimator, GatewayParams, RemoteService};
-use l04_msgs::diagnostic_msgs::DiagnosticArray;
 use l04_msgs::geometry_msgs::Twist;
-use l04_msgs::l04_msgs::{ControlMode, GaitState};
-use l04_msgs::sensor_msgs::{Imu, JointState};
 use l04_msgs::std_srvs::{TriggerRequest, TriggerResponse};
 use l04_ros::{Client, RequestId, Server};
-use l04_ros::{CommonArgs, NodeError, NodeShell, RosArgs, Setup, qos};
+use l04_ros::{CommonArgs, NodeError, NodeShell, RosArgs, Setup, qos, topics};
 
 #[derive(Parser, Debug)]
 #[command(name = "gateway", version)]
@@ -46,18 +43,19 @@ fn run(argv: Vec<String>, ros: RosArgs) -> Result<(), NodeError> {
     let remote_args = RosArgs { namespace: ros.namespace.clone(), remaps: ros.remaps.clone(), ..RosArgs::default() };
     let mut remote = NodeShell::with_context(l04_ros::open_dds_context_on(cfg.remote_domain_id, &interfaces)?, "gateway", remote_args)?;
 
-    let js_in = robot.subscription::<JointState>("joint_states", qos::control())?;
-    let imu_in = robot.subscription::<Imu>("imu/data", qos::control())?;
-    let gait_in = robot.subscription::<GaitState>("gait/state", qos::control())?;
-    let mode_in = robot.subscription::<ControlMode>("l04/mode", qos::latched())?;
-    let diag_in = robot.subscription::<DiagnosticArray>("/diagnostics", qos::default())?;
-    let cmd_out = robot.publisher::<Twist>("cmd_vel", qos::default())?;
-    let js_out = remote.publisher::<JointState>("joint_states", qos::default())?;
-    let imu_out = remote.publisher::<Imu>("imu/data", qos::default())?;
-    let gait_out = remote.publisher::<GaitState>("gait/state", qos::default())?;
-    let mode_out = remote.publisher::<ControlMode>("l04/mode", qos::latched())?;
-    let diag_out = remote.publisher::<DiagnosticArray>("/diagnostics", qos::default())?;
-    let cmd_in = remote.subscription::<Twist>("cmd_vel", qos::default())?;
+    let js_in = robot.subscribe(&topics::JOINT_STATES)?;
+    let imu_in = robot.subscribe(&topics::IMU_DATA)?;
+    let gait_in = robot.subscribe(&topics::GAIT_STATE)?;
+    let mode_in = robot.subscribe(&topics::MODE)?;
+    let diag_in = robot.subscribe(&topics::DIAGNOSTICS)?;
+    let cmd_out = robot.advertise(&topics::CMD_VEL)?;
+    // The decimated telemetry: the slow streams' QoS, not the 1 kHz one.
+    let js_out = remote.publisher(topics::JOINT_STATES.name, qos::default())?;
+    let imu_out = remote.publisher(topics::IMU_DATA.name, qos::default())?;
+    let gait_out = remote.publisher(topics::GAIT_STATE.name, qos::default())?;
+    let mode_out = remote.advertise(&topics::MODE)?;
+    let diag_out = remote.advertise(&topics::DIAGNOSTICS)?;
+    let cmd_in = remote.subscribe(&topics::CMD_VEL)?;
     let mut doors = Vec::new();
     for which in cfg.remote_services() {
         doors.push(Door {

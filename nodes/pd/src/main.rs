@@ -6,11 +6,9 @@
 use std::time::{Duration, Instant};
 
 use clap::Parser;
-use l04_msgs::l04_msgs::JointTargets;
-use l04_msgs::sensor_msgs::{Imu, JointState};
 use l04_pd::PdParams;
 use l04_pd::runtime::{GaitLink, PdRuntime, StateClock};
-use l04_ros::{CommonArgs, NodeError, RosArgs, Setup, qos};
+use l04_ros::{CommonArgs, NodeError, RosArgs, Setup, topics};
 
 /// The PD stage and the safety mode machine. Parameters: params/pd.yaml.
 #[derive(Parser, Debug)]
@@ -30,9 +28,9 @@ fn run(argv: Vec<String>, ros: RosArgs) -> Result<(), NodeError> {
     // Before the context: the DDS threads it starts inherit the policy (the hand-off is theirs too).
     l04_ros::realtime::apply(&config.realtime);
     let (mut shell, mut rt) = PdRuntime::new(l04_ros::open_context()?, ros, &params, config, GaitLink::Topic, StateClock::Configured, None)?;
-    let imu_sub = shell.subscription::<Imu>("imu/data", qos::control())?;
-    let targets_sub = shell.subscription::<JointTargets>("joint_targets", qos::control())?;
-    let states_sub = shell.subscription::<JointState>("joint_states", qos::control())?;
+    let imu_sub = shell.subscribe(&topics::IMU_DATA)?;
+    let targets_sub = shell.subscribe(&topics::JOINT_TARGETS)?;
+    let states_sub = shell.subscribe(&topics::JOINT_STATES)?;
     let input_wait = Duration::from_secs_f64(rt.pd.params().input_wait_s);
     tracing::info!(startup = ?rt.pd.params().startup_mode, "pd up");
 

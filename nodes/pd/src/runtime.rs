@@ -14,7 +14,7 @@ use l04_msgs::std_srvs::{TriggerRequest, TriggerResponse};
 use l04_params::Params;
 use l04_ros::offload::OBSERVER_POOL;
 use l04_ros::{Context, Offload, Outlet, Publisher, Server, Subscription};
-use l04_ros::{Diagnostics, Level, LoopStats, NodeError, NodeShell, ParamUpdates, RosArgs, ShellError, qos, stamp, tick_slot};
+use l04_ros::{Diagnostics, Level, LoopStats, NodeError, NodeShell, ParamUpdates, RosArgs, ShellError, stamp, tick_slot, topics};
 
 use crate::{Mode, PdNode, PdParams, Request, StampedImu, StampedTargets, StateIn, Transition};
 
@@ -102,24 +102,24 @@ impl PdRuntime {
         values.retain(|(name, _)| name != "use_sim_time");
         let declared = l04_ros::Declared { values, tunable: crate::TUNABLE };
         let (mut shell, param_updates) = NodeShell::with_parameters_in(context, "pd", ros, declared)?;
-        let services = [(Request::Stand, "l04/stand"), (Request::Walk, "l04/walk"), (Request::Damp, "l04/damp"), (Request::Estop, "l04/estop")]
+        let services = [(Request::Stand, topics::STAND), (Request::Walk, topics::WALK), (Request::Damp, topics::DAMP), (Request::Estop, topics::ESTOP)]
             .into_iter()
-            .map(|(r, name)| Ok((r, shell.server(name, "std_srvs", "Trigger")?)))
+            .map(|(r, service)| Ok((r, shell.server(service.name, "std_srvs", "Trigger")?)))
             .collect::<Result<_, ShellError>>()?;
         let clock_sub = match clock {
-            StateClock::Configured if pd.params().use_sim_time => Some(shell.subscription::<Clock>("/clock", qos::default())?),
+            StateClock::Configured if pd.params().use_sim_time => Some(shell.subscribe(&topics::CLOCK)?),
             _ => None,
         };
         let rt = Self {
             hz,
-            efforts_pub: Outlet::new(shell.publisher("joint_efforts", qos::control())?, offload, OBSERVER_POOL),
-            mode_pub: shell.publisher("l04/mode", qos::latched())?,
+            efforts_pub: Outlet::new(shell.advertise(&topics::JOINT_EFFORTS)?, offload, OBSERVER_POOL),
+            mode_pub: shell.advertise(&topics::MODE)?,
             diagnostics: shell.diagnostics("l04/pd")?,
             services,
             param_updates,
-            action_sub: shell.subscription("policy/action", qos::control())?,
+            action_sub: shell.subscribe(&topics::POLICY_ACTION)?,
             gait_sub: match gait {
-                GaitLink::Topic => Some(shell.subscription("gait/state", qos::control())?),
+                GaitLink::Topic => Some(shell.subscribe(&topics::GAIT_STATE)?),
                 GaitLink::InProcess => None,
             },
             clock_sub,

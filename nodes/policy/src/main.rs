@@ -8,13 +8,10 @@ use std::time::{Duration, Instant};
 
 use clap::Parser;
 use l04_math::ACTION_SIZE;
-use l04_msgs::geometry_msgs::Twist;
-use l04_msgs::l04_msgs::{ControlMode, GaitState, PolicyAction};
-use l04_msgs::sensor_msgs::{Imu, JointState};
 use l04_params::PolicyParams;
 use l04_policy::ContractStatus;
 use l04_policy_node::{PolicyNode, RecentInputs};
-use l04_ros::{CommonArgs, Level, LoopStats, NodeError, NodeShell, RosArgs, Setup, qos};
+use l04_ros::{CommonArgs, Level, LoopStats, NodeError, NodeShell, RosArgs, Setup, topics};
 
 /// The exported policy at 40 Hz. Parameters: params/policy.yaml.
 #[derive(Parser, Debug)]
@@ -49,13 +46,13 @@ fn run(argv: Vec<String>, ros: RosArgs) -> Result<(), NodeError> {
 
     let declared = l04_ros::Declared::read_only(l04_ros::params::flatten(&node.policy().params));
     let (mut shell, _read_only) = NodeShell::with_parameters("policy", ros, declared)?;
-    let action_pub = shell.publisher::<PolicyAction>("policy/action", qos::control())?;
+    let action_pub = shell.advertise(&topics::POLICY_ACTION)?;
     let diagnostics = shell.diagnostics("l04/policy")?;
-    let gait_sub = shell.subscription::<GaitState>("gait/state", qos::control())?;
-    let js_sub = shell.subscription::<JointState>("joint_states", qos::control())?;
-    let imu_sub = shell.subscription::<Imu>("imu/data", qos::control())?;
-    let cmd_sub = shell.subscription::<Twist>("cmd_vel", qos::default())?;
-    let mode_sub = shell.subscription::<ControlMode>("l04/mode", qos::latched())?;
+    let gait_sub = shell.subscribe(&topics::GAIT_STATE)?;
+    let js_sub = shell.subscribe(&topics::JOINT_STATES)?;
+    let imu_sub = shell.subscribe(&topics::IMU_DATA)?;
+    let cmd_sub = shell.subscribe(&topics::CMD_VEL)?;
+    let mode_sub = shell.subscribe(&topics::MODE)?;
 
     let mut inputs = RecentInputs::default();
     let mut not_own: u64 = 0;

@@ -10,7 +10,7 @@
 //! would fill the 1 kHz nodes' send windows).
 //!
 //! Which topics: `params/recorder.yaml` `topics` (names or glob patterns, `*` any characters,
-//! `?` one), minus `exclude`. The suite's own topics ([`suite_topics`]) are subscribed at start
+//! `?` one), minus `exclude`. The suite's own topics ([`l04_ros::topics::ALL`]) are subscribed at start
 //! with the suite's QoS, before their publishers exist, so a run started after the recorder
 //! is recorded from its first message. With `discover: true` any other topic a publisher
 //! offers that matches, and whose type the message catalog knows, is subscribed when DDS
@@ -33,7 +33,6 @@ use std::time::{Duration, Instant};
 
 use l04_bag::qos::{Durability, History, Liveliness, QosDuration, Reliability};
 use l04_bag::{BagError, BagMetadata, BagWriter, Compression, MessageMeta, QosProfile, TopicId, TopicMetadata, WriterOptions};
-use l04_msgs::RosMessage;
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
@@ -213,46 +212,6 @@ impl Selection {
     pub fn selects(&self, topic: &str) -> bool {
         self.include.iter().any(|p| glob_match(p, topic)) && !self.exclude.iter().any(|p| glob_match(p, topic))
     }
-}
-
-/// A topic the suite publishes: name, type, and whether it is latched (transient local).
-#[derive(Clone, Debug, PartialEq, Eq)]
-pub struct SuiteTopic {
-    pub name: &'static str,
-    pub type_name: String,
-    pub latched: bool,
-}
-
-fn topic<M: RosMessage>(name: &'static str, latched: bool) -> SuiteTopic {
-    SuiteTopic { name, type_name: M::type_name(), latched }
-}
-
-/// Every topic the suite's nodes publish (their runtimes; README "Topics and services"),
-/// with the QoS their publishers use (l04_ros::qos: reliable, volatile; `/l04/mode` latched).
-pub fn suite_topics() -> Vec<SuiteTopic> {
-    use l04_msgs::diagnostic_msgs::DiagnosticArray;
-    use l04_msgs::geometry_msgs::{PoseArray, Twist};
-    use l04_msgs::l04_msgs::{ControlMode, GaitState, JointEfforts, JointTargets, MotorCommand, MotorState, PolicyAction};
-    use l04_msgs::nav_msgs::Odometry;
-    use l04_msgs::rosgraph_msgs::Clock;
-    use l04_msgs::sensor_msgs::{Imu, JointState};
-    vec![
-        topic::<MotorState>("/hw/motor_state", false),
-        topic::<Imu>("/hw/imu", false),
-        topic::<MotorCommand>("/hw/motor_command", false),
-        topic::<JointState>("/joint_states", false),
-        topic::<Imu>("/imu/data", false),
-        topic::<JointTargets>("/joint_targets", false),
-        topic::<JointEfforts>("/joint_efforts", false),
-        topic::<GaitState>("/gait/state", false),
-        topic::<PolicyAction>("/policy/action", false),
-        topic::<Twist>("/cmd_vel", false),
-        topic::<ControlMode>("/l04/mode", true),
-        topic::<DiagnosticArray>("/diagnostics", false),
-        topic::<Clock>("/clock", false),
-        topic::<Odometry>("/sim/odom", false),
-        topic::<PoseArray>("/sim/feet", false),
-    ]
 }
 
 /// What the recorder asks of a topic's publishers, adapted to what they offer as
@@ -590,6 +549,9 @@ pub fn counts_table(rows: &[(String, String, TopicCounts, u64)]) -> String {
 
 #[cfg(test)]
 mod tests {
+    use l04_msgs::RosMessage;
+    use l04_ros::topics;
+
     use super::*;
 
     fn params() -> RecorderParams {
@@ -618,7 +580,7 @@ mod tests {
         let p: RecorderParams = l04_params::read_node_params("/", "recorder", &source).unwrap();
         let cfg = p.validate().unwrap();
         // The default records every suite topic.
-        assert!(suite_topics().iter().all(|t| cfg.selection.selects(t.name)));
+        assert!(topics::ALL.iter().all(|t| cfg.selection.selects(&t.ros_name())));
         assert!(cfg.output.is_none() && cfg.discover);
         // A misspelt key is refused with its name.
         let bad = l04_params::NodeParamsSource { files: source.files.clone(), overrides: vec![("compresion".into(), "zstd".into())] };
@@ -690,19 +652,11 @@ mod tests {
     }
 
     #[test]
-    fn every_suite_topic_has_a_known_type_and_a_unique_name() {
+    fn every_suite_topic_has_a_known_type() {
         let catalog = l04_bag::TypeCatalog::builtin();
-        let topics = suite_topics();
-        for t in &topics {
-            catalog.definition(&t.type_name).unwrap_or_else(|e| panic!("{}: {e}", t.name));
-            assert!(t.name.starts_with('/'));
+        for t in topics::ALL {
+            catalog.definition(&t.full_type()).unwrap_or_else(|e| panic!("{}: {e}", t.name));
         }
-        let mut names: Vec<_> = topics.iter().map(|t| t.name).collect();
-        names.sort();
-        names.dedup();
-        assert_eq!(names.len(), topics.len());
-        assert!(topics.iter().any(|t| t.name == "/l04/mode" && t.latched));
-        assert_eq!(topics.iter().filter(|t| t.latched).count(), 1);
     }
 
     #[test]

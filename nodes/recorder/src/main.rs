@@ -16,11 +16,11 @@ use l04_msgs::diagnostic_msgs::{DiagnosticArray, DiagnosticStatus, KeyValue};
 use l04_msgs::std_msgs::Header;
 use l04_recorder::{
     LocalTime, QueueError, QueuedMessage, RecorderConfig, RecorderParams, TopicTracker, WriterHandle, adapt_to_offers, bag_dir, counts_table, offered_profile,
-    subscription_qos, suite_topics,
+    subscription_qos,
 };
 use l04_ros::Publisher;
 use l04_ros::raw::{DiscoveredPublisher, RawEndpoints, RawSubscription, now_ns};
-use l04_ros::{CommonArgs, NodeError, NodeShell, RosArgs, Setup, qos};
+use l04_ros::{CommonArgs, NodeError, NodeShell, RosArgs, Setup, topics};
 use ros2_client::dds::rustdds::mio1::{Events, Interest, Poll, Token};
 
 /// Records topics into a rosbag2 bag (MCAP). Parameters: params/recorder.yaml.
@@ -61,24 +61,24 @@ fn run(argv: Vec<String>, ros: RosArgs) -> Result<(), NodeError> {
     let context = l04_ros::open_context()?;
     let (mut shell, _read_only) = NodeShell::with_parameters_in(context.clone(), "recorder", ros, declared)?;
     let raw = RawEndpoints::new(&shell)?;
-    let diagnostics = shell.publisher::<DiagnosticArray>("/diagnostics", qos::default())?;
+    let diagnostics = shell.advertise(&topics::DIAGNOSTICS)?;
 
     let started = Instant::now();
     let dir = bag_dir(cli.output.as_deref().or(cfg.output.as_deref()), LocalTime::now());
     let writer = WriterHandle::spawn(&dir, cfg.writer.clone(), cfg.flush_interval, cfg.queue_capacity).map_err(NodeError::node)?;
     let mut poll = Poll::new().map_err(NodeError::node)?;
     let mut events = Events::with_capacity(256);
-    let mut topics: Vec<Recorded> = Vec::new();
-    for t in suite_topics().into_iter().filter(|t| cfg.selection.selects(t.name)) {
-        let qos = subscription_qos(true, t.latched, cfg.reader_depth);
-        subscribe(&raw, &mut poll, &mut topics, t.name, &t.type_name, &qos, t.latched)?;
+    let mut recorded: Vec<Recorded> = Vec::new();
+    for t in topics::ALL.iter().filter(|t| cfg.selection.selects(&t.ros_name())) {
+        let qos = subscription_qos(true, t.latched(), cfg.reader_depth);
+        subscribe(&raw, &mut poll, &mut recorded, &t.ros_name(), &t.full_type(), &qos, t.latched())?;
     }
     tracing::info!(
         bag = %dir.display(),
         compression = ?cfg.writer.compression,
         chunk_size = cfg.writer.chunk_size,
         flush_interval_s = cfg.flush_interval.map_or(0.0, |d| d.as_secs_f64()),
-        topics = topics.len(),
+        topics = recorded.len(),
         "recording"
     );
 
@@ -96,15 +96,15 @@ fn run(argv: Vec<String>, ros: RosArgs) -> Result<(), NodeError> {
         // Drain the subscriptions that woke the poll; every topic on a timeout (the
         // readiness is edge-triggered: a sample that arrived while draining is taken then).
         let ready: Vec<usize> = if events.is_empty() {
-            (0..topics.len()).collect()
+            (0..recorded.len()).collect()
         } else {
-            let mut r: Vec<usize> = events.iter().map(|e| e.token().0).filter(|&i| i < topics.len()).collect();
+            let mut r: Vec<usize> = events.iter().map(|e| e.token().0).filter(|&i| i < recorded.len()).collect();
             r.sort_unstable();
             r.dedup();
             r
         };
         for &i in &ready {
-            let t = &mut topics[i];
+            let t = &mut recorded[i];
             loop {
                 match t.sub.take() {
                     Ok(Some(sample)) => {
@@ -145,7 +145,7 @@ fn run(argv: Vec<String>, ros: RosArgs) -> Result<(), NodeError> {
                 offers.entry(p.topic.clone()).or_default().push(p);
             }
             for (name, list) in &offers {
-                let known = topics.iter().any(|t| &t.name == name);
+                let known = recorded.iter().any(|t| &t.name == name);
                 if known {
                     let n = list.len();
                     if announced.insert(name.clone(), n) != Some(n) {
@@ -169,7 +169,7 @@ fn run(argv: Vec<String>, ros: RosArgs) -> Result<(), NodeError> {
                 let qos = subscription_qos(reliable, latched, cfg.reader_depth);
                 tracing::info!(topic = %name, %type_name, reliable, latched, "discovered: recording");
                 // One odd topic on the graph must not end the recording of the others.
-                if let Err(e) = subscribe(&raw, &mut poll, &mut topics, name, &type_name, &qos, latched) {
+                if let Err(e) = subscribe(&raw, &mut poll, &mut recorded, name, &type_name, &qos, latched) {
                     tracing::warn!(topic = %name, %type_name, "not recorded: {e}");
                     refused_types.push(name.clone());
                 }
@@ -179,7 +179,7 @@ fn run(argv: Vec<String>, ros: RosArgs) -> Result<(), NodeError> {
             && now >= next_diagnostics
         {
             next_diagnostics = now + period;
-            publish_diagnostics(&diagnostics, &cfg, &writer, &topics);
+            publish_diagnostics(&diagnostics, &cfg, &writer, &recorded);
         }
     }
 
@@ -187,7 +187,7 @@ fn run(argv: Vec<String>, ros: RosArgs) -> Result<(), NodeError> {
     let bag = writer.finish();
     let (cpu_user_s, cpu_system_s) = cpu_times();
     let wall_s = started.elapsed().as_secs_f64();
-    let rows: Vec<_> = topics
+    let rows: Vec<_> = recorded
         .iter()
         .map(|t| {
             let in_bag = bag.as_ref().ok().and_then(|r| r.metadata.topic(&t.name)).map_or(0, |i| i.message_count);

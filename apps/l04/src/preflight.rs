@@ -12,10 +12,9 @@ use std::time::{Duration, Instant};
 use clap::Args;
 use l04_math::{ACTION_SIZE, ImuSample, tilt_rad};
 use l04_msgs::l04_msgs::{ControlMode, MotorState};
-use l04_msgs::sensor_msgs::Imu;
 use l04_params::{NodeParamsSource, Params};
 use l04_policy::{ContractStatus, Mlp};
-use l04_ros::{NodeShell, RosArgs, ShellError, qos};
+use l04_ros::{NodeShell, RosArgs, ShellError, topics};
 
 /// Standard gravity (m/s²).
 const G: f64 = 9.80665;
@@ -231,9 +230,9 @@ pub fn run(params: &Params, dir: &Path, args: PreflightArgs) -> Result<(), Prefl
     checks.push(if args.without_policy { Check::skip("policy", "--without-policy") } else { check_policy(params, dir, args.model.as_deref()) });
 
     let mut shell = NodeShell::new("l04_preflight", RosArgs::default())?;
-    let state_sub = shell.subscription::<MotorState>("/hw/motor_state", qos::control())?;
-    let imu_sub = shell.subscription::<Imu>("/hw/imu", qos::control())?;
-    let mode_sub = shell.subscription::<ControlMode>("/l04/mode", qos::latched())?;
+    let state_sub = shell.subscribe(&topics::HW_MOTOR_STATE)?;
+    let imu_sub = shell.subscribe(&topics::HW_IMU)?;
+    let mode_sub = shell.subscribe(&topics::MODE)?;
     let (mut state_stamps, mut imu_stamps, mut imus) = (Vec::new(), Vec::new(), Vec::new());
     let mut last_state: Option<MotorState> = None;
     let mut mode: Option<ControlMode> = None;

@@ -8,10 +8,9 @@ use std::time::{Duration, Instant};
 
 use clap::{Args, ValueEnum};
 use l04_math::tilt_rad;
-use l04_msgs::diagnostic_msgs::DiagnosticArray;
 use l04_msgs::l04_msgs::ControlMode;
 use l04_msgs::nav_msgs::Odometry;
-use l04_ros::{NodeShell, RosArgs, ShellError, qos};
+use l04_ros::{NodeShell, RosArgs, ShellError, topics};
 use nalgebra::{Quaternion, UnitQuaternion};
 
 #[derive(Clone, Copy, Debug, ValueEnum)]
@@ -89,7 +88,7 @@ pub fn mode(args: ModeArgs) -> Result<(), RosError> {
 pub fn cmd_vel(args: CmdVelArgs) -> Result<(), RosError> {
     use l04_msgs::geometry_msgs::{Twist, Vector3};
     let mut shell = NodeShell::new("l04_cmd_vel", RosArgs::default())?;
-    let publisher = shell.publisher::<Twist>("/cmd_vel", qos::default())?;
+    let publisher = shell.advertise(&topics::CMD_VEL)?;
     let twist = Twist { linear: Vector3 { x: args.vx, y: args.vy, z: 0.0 }, angular: Vector3 { x: 0.0, y: 0.0, z: args.wz } };
     let period = Duration::from_secs_f64(1.0 / args.rate.clamp(0.1, 1000.0));
     let started = Instant::now();
@@ -116,9 +115,9 @@ fn mode_name(code: u8) -> &'static str {
 
 pub fn watch(args: WatchArgs) -> Result<(), RosError> {
     let mut shell = NodeShell::new("l04_watch", RosArgs::default())?;
-    let diag_sub = shell.subscription::<DiagnosticArray>("/diagnostics", qos::default())?;
-    let mode_sub = shell.subscription::<ControlMode>("/l04/mode", qos::latched())?;
-    let odom_sub = shell.subscription::<Odometry>("/sim/odom", qos::default())?;
+    let diag_sub = shell.subscribe(&topics::DIAGNOSTICS)?;
+    let mode_sub = shell.subscribe(&topics::MODE)?;
+    let odom_sub = shell.subscribe(&topics::SIM_ODOM)?;
     let started = Instant::now();
     let mut next_print = started + Duration::from_secs(1);
     let mut rates: BTreeMap<String, String> = BTreeMap::new();
