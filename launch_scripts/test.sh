@@ -19,6 +19,10 @@ cargo fmt --all --check
 "$root/launch_scripts/setup.sh"
 "$root/launch_scripts/setup_ros2_peer.sh"
 step set-up
+# Lint and doc gates (their own check build: debug profile, no codegen).
+cargo clippy --locked --workspace --all-targets -- -D warnings
+RUSTDOCFLAGS="-D warnings" cargo doc --locked --workspace --no-deps
+step lints
 cargo build --release --locked --workspace --bins --tests
 step build
 # Tests stay on this machine: a fresh network namespace with only `lo` where we may create

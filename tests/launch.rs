@@ -201,10 +201,10 @@ impl Suite {
     pub fn assert_alive(&mut self, except: &str) {
         let mut dead = Vec::new();
         for p in &mut self.procs {
-            if p.name != except {
-                if let Ok(Some(status)) = p.child.try_wait() {
-                    dead.push(format!("{} exited with {status}", p.name));
-                }
+            if p.name != except
+                && let Ok(Some(status)) = p.child.try_wait()
+            {
+                dead.push(format!("{} exited with {status}", p.name));
             }
         }
         assert!(dead.is_empty(), "{}\n{}", dead.join(", "), self.logs());

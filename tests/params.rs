@@ -8,7 +8,7 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use l04_params::{NodeParams, NodeParamsSource, Params, read_checked_node_params};
-use serde_yaml::Value;
+use yaml_serde::Value;
 
 const PROBES: [(&str, f64); 4] = [("nan", f64::NAN), ("-1", -1.0), ("0", 0.0), ("1e12", 1e12)];
 
@@ -100,7 +100,7 @@ fn every_numeric_key_of_every_params_file_is_refused_by_name_or_accepted_and_nan
     let mut failures = Vec::new();
     for file in &files {
         let text = std::fs::read_to_string(root.join(file)).unwrap();
-        let doc: Value = serde_yaml::from_str(&text).unwrap();
+        let doc: Value = yaml_serde::from_str(&text).unwrap();
         load(file, &root).unwrap_or_else(|e| panic!("params/{file} as committed does not load: {e}"));
         let mut leaves = Vec::new();
         numeric_leaves(&doc, &mut Vec::new(), &mut leaves);
@@ -113,7 +113,7 @@ fn every_numeric_key_of_every_params_file_is_refused_by_name_or_accepted_and_nan
                 copy_dir(&root, &dir);
                 let mut changed = doc.clone();
                 *at(&mut changed, &path) = Value::Number(value.into());
-                std::fs::write(dir.join(file), serde_yaml::to_string(&changed).unwrap()).unwrap();
+                std::fs::write(dir.join(file), yaml_serde::to_string(&changed).unwrap()).unwrap();
                 let outcome = std::panic::catch_unwind(|| load(file, &dir));
                 match outcome {
                     Err(_) => failures.push(format!("{file} {key} = {label}: the loader panicked")),

@@ -1047,7 +1047,7 @@ fn the_gateway_lets_the_network_steer_and_stop_the_robot_and_nothing_else() {
     (fast.linear.x, fast.angular.z) = (1.0, -2.0);
     let mut seen: Vec<Twist> = Vec::new();
     let got = robot.spin_until(Duration::from_secs(5), |_| {
-        let _ = cmd.publish(fast.clone());
+        let _ = cmd.publish(fast);
         drain(&cmd_seen, &mut seen);
         !seen.is_empty()
     });
@@ -1057,7 +1057,7 @@ fn the_gateway_lets_the_network_steer_and_stop_the_robot_and_nothing_else() {
     let mut nan = Twist::default();
     nan.linear.x = f64::NAN;
     for _ in 0..5 {
-        let _ = cmd.publish(nan.clone());
+        let _ = cmd.publish(nan);
     }
     robot.spin_until(Duration::from_millis(500), |_| {
         drain(&cmd_seen, &mut seen);
@@ -1407,7 +1407,7 @@ impl Steered {
                 *odom = Some(o);
             }
             if last_sent.elapsed() > Duration::from_millis(100) {
-                let _ = cmd_pub.publish(twist.clone());
+                let _ = cmd_pub.publish(*twist);
                 *last_sent = std::time::Instant::now();
             }
             done(modes, gait.as_ref())

@@ -15,12 +15,14 @@
 //!   motor state to handing its motor command to DDS. Separate: includes the two internal
 //!   hops bridge → pd → bridge; composed: the in-process chain. For the composed chain also
 //!   inputs → command: from the tick's state and IMU both in hand to the command sent.
-//! Goals: separate p99 < 500 µs (issue 3), composed p99 state → command < 50 µs (issue 6);
-//! in-process hw round trip p99 < 50 µs, state → command p99 < 20 µs with FIFO, 0 missed
-//! real-time ticks (issue 23).
 //! - policy round trip (gait, the composed chains only): from the start of a policy step's
 //!   tick in gait (its joint state in hand) to the policy's action for it applied, with the
 //!   policy node (models/policy.onnx) stepping in place: observation, inference, two hops.
+//!
+//! Goals: separate p99 < 500 µs (issue 3), composed p99 state → command < 50 µs (issue 6);
+//! in-process hw round trip p99 < 50 µs, state → command p99 < 20 µs with FIFO, 0 missed
+//! real-time ticks (issue 23).
+//!
 //! Runs in real time (absolute 1 kHz deadlines), in lockstep (as fast as the chain answers),
 //! and in real time with SCHED_FIFO + mlockall where the machine grants them; the separate
 //! chain in real time also with the recorder writing every topic to a bag (issue 5: the

@@ -14,7 +14,7 @@ use std::time::Duration;
 
 use clap::{Args, Subcommand};
 use l04_bag::{BagMetadata, BagReader, FileSummary, MessageFilter, RepairOutcome, RepairReport};
-use l04_recorder::{LocalTime, playback_qos};
+use l04_recorder::playback_qos;
 use l04_ros::raw::{RawEndpoints, RawError, RawPublisher};
 use l04_ros::ticker::{monotonic_ns, sleep_until_monotonic_ns};
 use l04_ros::{NodeShell, RosArgs, ShellError};
@@ -128,14 +128,17 @@ fn open(bag: &std::path::Path) -> Result<BagReader, BagCliError> {
     BagReader::open(bag).map_err(BagCliError::from)
 }
 
-const MONTHS: [&str; 12] = ["Jan", "Feb", "Mar", "Apr", "May", "Jun", "Jul", "Aug", "Sep", "Oct", "Nov", "Dec"];
-
-/// `Dec 14 2025 01:02:03.123456789 (1765674123.123456789)`, as `ros2 bag info` prints times.
+/// `Dec 14 2025 01:02:03.123456789 (1765674123.123456789)`, as `ros2 bag info` prints times
+/// (in the machine's time zone).
 pub fn format_time(ns: u64) -> String {
+    format_time_in(ns, &jiff::tz::TimeZone::system())
+}
+
+fn format_time_in(ns: u64, zone: &jiff::tz::TimeZone) -> String {
     let (s, frac) = (ns / 1_000_000_000, ns % 1_000_000_000);
-    let t = LocalTime::of_unix(s as i64);
-    let month = MONTHS.get(t.month.saturating_sub(1) as usize).copied().unwrap_or("???");
-    format!("{month} {:02} {} {:02}:{:02}:{:02}.{frac:09} ({s}.{frac:09})", t.day, t.year, t.hour, t.minute, t.second)
+    let local = jiff::Timestamp::from_nanosecond(i128::from(ns))
+        .map_or_else(|_| "???".to_owned(), |t| t.to_zoned_datetime(zone.clone()).strftime("%b %d %Y %H:%M:%S").to_string());
+    format!("{local}.{frac:09} ({s}.{frac:09})")
 }
 
 fn format_size(bytes: u64) -> String {
@@ -430,6 +433,13 @@ fn publish_clock(publisher: &RawPublisher, bag_ns: u64) {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn times_print_as_ros2_bag_info_prints_them() {
+        let utc = jiff::tz::TimeZone::UTC;
+        assert_eq!(format_time_in(1_765_674_123_123_456_789, &utc), "Dec 14 2025 01:02:03.123456789 (1765674123.123456789)");
+        assert_eq!(format_time_in(5, &utc), "Jan 01 1970 00:00:00.000000005 (0.000000005)");
+    }
     use l04_bag::{BagWriter, QosProfile, WriterOptions};
     use l04_msgs::sensor_msgs::JointState;
 

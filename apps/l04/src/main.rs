@@ -44,7 +44,7 @@ enum Command {
     Reach(ReachArgs),
     /// Write the MJCF model generated from robot.yaml (or check the committed one).
     GenModel(GenModelArgs),
-    /// Ask the running suite's pd node for a mode (calls /l04/<mode>, std_srvs/Trigger).
+    /// Ask the running suite's pd node for a mode (calls /l04/{stand,walk,damp,estop}, std_srvs/Trigger).
     Mode(ros::ModeArgs),
     /// Print the running suite's mode, base height, tilt, speed and node rates once a second.
     Watch(ros::WatchArgs),

@@ -11,7 +11,7 @@ use std::io::Write;
 use std::path::Path;
 
 use serde::Deserialize;
-use serde_yaml::Value;
+use yaml_serde::Value;
 
 use crate::error::{BagError, Context, Result};
 use crate::qos::{self, QosProfile};
@@ -178,9 +178,9 @@ impl BagMetadata {
     /// Parses a `metadata.yaml` text (with the `rosbag2_bagfile_information` key) or a
     /// `serialized_metadata` text (without it).
     pub fn from_yaml(text: &str) -> std::result::Result<Self, String> {
-        let value: Value = serde_yaml::from_str(text).map_err(|e| format!("not YAML: {e}"))?;
+        let value: Value = yaml_serde::from_str(text).map_err(|e| format!("not YAML: {e}"))?;
         let inner = value.get("rosbag2_bagfile_information").cloned().unwrap_or(value);
-        let raw: RawMetadata = serde_yaml::from_value(inner).map_err(|e| format!("not rosbag2 metadata: {e}"))?;
+        let raw: RawMetadata = yaml_serde::from_value(inner).map_err(|e| format!("not rosbag2 metadata: {e}"))?;
         raw.into_metadata()
     }
 
@@ -300,7 +300,7 @@ impl RawMetadata {
                 let v = match v {
                     Value::String(s) => s,
                     Value::Null => String::new(),
-                    other => serde_yaml::to_string(&other).map(|s| s.trim_end().to_owned()).unwrap_or_default(),
+                    other => yaml_serde::to_string(&other).map(|s| s.trim_end().to_owned()).unwrap_or_default(),
                 };
                 (k, v)
             })

@@ -8,7 +8,7 @@
 //! metadata.yaml's topics by QoS and yields nothing for a topic whose QoS differs. The writer
 //! and the repair therefore render both from the same [`QosProfile`] values.
 
-use serde_yaml::Value;
+use yaml_serde::Value;
 
 use crate::yaml::{self, Node};
 
@@ -226,7 +226,7 @@ pub fn profiles_from_yaml(text: &str) -> Result<Vec<QosProfile>, String> {
     if text.trim().is_empty() {
         return Ok(Vec::new());
     }
-    let value: Value = serde_yaml::from_str(text).map_err(|e| format!("offered_qos_profiles is not YAML: {e}"))?;
+    let value: Value = yaml_serde::from_str(text).map_err(|e| format!("offered_qos_profiles is not YAML: {e}"))?;
     match value {
         Value::Sequence(_) | Value::Null => profiles_from_value(&value),
         other => Err(format!("offered_qos_profiles is not a list: {other:?}")),

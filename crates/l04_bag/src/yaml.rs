@@ -4,7 +4,7 @@
 //! by two more, `""` for an empty string, `~` for null, `[]` / `{}` for empty collections and no
 //! newline after the last line.
 //!
-//! serde_yaml is used for parsing only: its emitter writes sequences flush with their key and
+//! yaml_serde is used for parsing only: its emitter writes sequences flush with their key and
 //! `''` for empty strings, which would make our files differ from rosbag2's for no reason.
 
 /// A YAML value to emit; maps keep their insertion order (rosbag2's key order).

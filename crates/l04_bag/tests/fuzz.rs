@@ -79,10 +79,10 @@ fn corrupted_bags_give_errors_or_repairs_never_a_panic() {
             let label = format!("{compression:?}, {what}");
             // The reader: an error or messages, each an error or a message.
             let read = catch_unwind(AssertUnwindSafe(|| {
-                if let Ok(reader) = BagReader::open(&dir) {
-                    if let Ok(messages) = reader.messages() {
-                        messages.take(10 * MESSAGES as usize).for_each(drop);
-                    }
+                if let Ok(reader) = BagReader::open(&dir)
+                    && let Ok(messages) = reader.messages()
+                {
+                    messages.take(10 * MESSAGES as usize).for_each(drop);
                 }
             }));
             if read.is_err() {
@@ -183,7 +183,7 @@ fn a_damaged_chunk_in_a_finished_bag_is_repaired_not_called_intact() {
     let tmp = tempfile::tempdir().unwrap();
     let (mut bytes, written) = recorded(&tmp.path().join("source"), Compression::Zstd);
     // The last chunk: the first holds the channel records, without which nothing is typed.
-    let (_, body, len) = records(&bytes).into_iter().filter(|r| r.0 == 0x06).last().expect("a chunk");
+    let (_, body, len) = records(&bytes).into_iter().rfind(|r| r.0 == 0x06).expect("a chunk");
     bytes[body + len / 2] ^= 0x10; // inside its compressed records
     let dir = tmp.path().join("damaged");
     fs::create_dir(&dir).unwrap();

@@ -446,8 +446,7 @@ mod tests {
 
     #[test]
     fn a_state_goes_through_a_sample_unchanged() {
-        let mut imu = Imu::default();
-        imu.orientation = Quaternion { x: 0.1, y: 0.2, z: 0.3, w: 0.9 };
+        let mut imu = Imu { orientation: Quaternion { x: 0.1, y: 0.2, z: 0.3, w: 0.9 }, ..Imu::default() };
         imu.angular_velocity.z = 1.5;
         let sample = StateSample::new(&state(10), &imu).unwrap();
         let (mut back, mut imu_back) = (MotorState::default(), Imu::default());

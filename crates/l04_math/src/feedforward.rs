@@ -415,12 +415,12 @@ impl Feedforward {
             let before = self.phase;
             let advance = (dt_s / self.params.period_s).min(1.0);
             self.phase = (before + advance).rem_euclid(1.0);
-            if self.mode == GaitMode::Stopping {
-                if let Some(touch_down) = self.swing_end_crossed(before, advance) {
-                    // Exactly at the touch-down, also when a coarse tick jumped past it.
-                    self.phase = touch_down;
-                    self.mode = GaitMode::Standing;
-                }
+            if self.mode == GaitMode::Stopping
+                && let Some(touch_down) = self.swing_end_crossed(before, advance)
+            {
+                // Exactly at the touch-down, also when a coarse tick jumped past it.
+                self.phase = touch_down;
+                self.mode = GaitMode::Standing;
             }
         }
         self.sample()

@@ -22,7 +22,7 @@
 //! * Foot positions at this crate's interface are in the **paper frame** (section 3):
 //!   origin at the body point B (the COM), X forward, Y left, **Z down**. That is the frame
 //!   of the policy's action and of the feedforward's `z_max`/`z_min`; internally we work in
-//!   FLU with origin O and convert in [`to_paper`]/[`from_paper`] only.
+//!   FLU with origin O and convert in [`VirtualLegModel::to_paper`]/[`VirtualLegModel::from_paper`] only.
 //!
 //! # Inverse kinematics
 //! Five positional targets (x_L, x_R, shared y, z_L, z_R) plus the shared yaw ψ fix the five

@@ -52,7 +52,7 @@ impl Gait {
         p.require(r.hardware_hz > 0, "rates.hardware_hz", "must be > 0");
         p.require(r.policy_hz > 0, "rates.policy_hz", "must be > 0");
         p.require(
-            r.policy_hz > 0 && r.policy_hz <= r.hardware_hz && r.hardware_hz % r.policy_hz == 0,
+            r.policy_hz > 0 && r.policy_hz <= r.hardware_hz && r.hardware_hz.is_multiple_of(r.policy_hz),
             "rates.policy_hz",
             format!("{} Hz must divide rates.hardware_hz = {} Hz (the policy runs every n-th tick)", r.policy_hz, r.hardware_hz),
         );

@@ -105,7 +105,7 @@ pub(crate) fn read_ros_params<T: DeserializeOwned>(path: &Path) -> Result<T, Par
 }
 
 pub(crate) fn parse_ros_params<T: DeserializeOwned>(text: &str, path: &Path) -> Result<T, ParamsError> {
-    let deserializer = serde_yaml::Deserializer::from_str(text);
+    let deserializer = yaml_serde::Deserializer::from_str(text);
     let parsed: Result<RosParamsFile<T>, _> = serde_path_to_error::deserialize(deserializer);
     match parsed {
         Ok(file) => Ok(file.all_nodes.parameters),

@@ -6,7 +6,7 @@
 use std::path::PathBuf;
 
 use serde::de::DeserializeOwned;
-use serde_yaml::{Mapping, Value};
+use yaml_serde::{Mapping, Value};
 
 use crate::ParamsError;
 
@@ -34,7 +34,7 @@ pub fn read_node_params<T: DeserializeOwned>(namespace: &str, name: &str, source
     for file in &source.files {
         let text = std::fs::read_to_string(file).map_err(|source| ParamsError::Read { path: file.clone(), source })?;
         let doc: Value =
-            serde_yaml::from_str(&text).map_err(|e| ParamsError::Parse { path: file.clone(), key: "(top level)".into(), message: e.to_string() })?;
+            yaml_serde::from_str(&text).map_err(|e| ParamsError::Parse { path: file.clone(), key: "(top level)".into(), message: e.to_string() })?;
         let Value::Mapping(top) = doc else {
             return Err(ParamsError::Parse { path: file.clone(), key: "(top level)".into(), message: "not a mapping of node names".into() });
         };
@@ -44,7 +44,7 @@ pub fn read_node_params<T: DeserializeOwned>(namespace: &str, name: &str, source
             }
             let params = section.get("ros__parameters").cloned().ok_or_else(|| ParamsError::Parse {
                 path: file.clone(),
-                key: format!("{}", key.as_str().unwrap_or("?")),
+                key: key.as_str().unwrap_or("?").to_string(),
                 message: "expected `ros__parameters:` below the node name".into(),
             })?;
             let Value::Mapping(params) = params else {
@@ -63,7 +63,7 @@ pub fn read_node_params<T: DeserializeOwned>(namespace: &str, name: &str, source
     }
     for (key, value) in &source.overrides {
         let parsed: Value =
-            serde_yaml::from_str(value).map_err(|e| ParamsError::Parse { path: PathBuf::from("-p override"), key: key.clone(), message: e.to_string() })?;
+            yaml_serde::from_str(value).map_err(|e| ParamsError::Parse { path: PathBuf::from("-p override"), key: key.clone(), message: e.to_string() })?;
         set_dotted(&mut merged, key, parsed);
     }
     serde_path_to_error::deserialize(Value::Mapping(merged)).map_err(|err| ParamsError::Parse {

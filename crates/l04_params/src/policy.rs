@@ -111,18 +111,18 @@ impl Policy {
             let scale = resolve(&t.scale, "scale", &mut p);
             let offset = resolve(&t.offset, "offset", &mut p);
             p.require(t.history >= 1, format!("observation[{i}].history"), "must be >= 1");
-            p.positive(&format!("observation[{i}].clip"), t.clip);
+            p.positive(format!("observation[{i}].clip"), t.clip);
             terms.push(TermLayout { term: t.term, scale, offset, clip: t.clip, history: t.history });
         }
         for (k, (s, c)) in params.action.scale.iter().zip(&params.action.clip).enumerate() {
             p.require(s.is_finite() && *s != 0.0, format!("action.scale[{k}]"), "must be finite and non-zero");
-            p.positive(&format!("action.clip[{k}]"), *c);
+            p.positive(format!("action.clip[{k}]"), *c);
         }
         for k in 0..3 {
-            p.positive(&format!("cmd_vel.max[{k}]"), params.cmd_vel.max[k]);
+            p.positive(format!("cmd_vel.max[{k}]"), params.cmd_vel.max[k]);
             let min = params.cmd_vel.min[k];
             p.require(min.is_finite() && min < 0.0, format!("cmd_vel.min[{k}]"), "must be finite and negative");
-            p.positive(&format!("cmd_vel.max_accel[{k}]"), params.cmd_vel.max_accel[k]);
+            p.positive(format!("cmd_vel.max_accel[{k}]"), params.cmd_vel.max_accel[k]);
         }
         p.non_negative("cmd_vel.timeout_s", params.cmd_vel.timeout_s);
         p.positive("sensor_max_age_s", params.sensor_max_age_s);

@@ -40,7 +40,8 @@ fn corrupted_params_files_load_or_are_refused_naming_the_file_never_a_panic() {
                     refused += 1;
                     let message = e.to_string();
                     // A corrupted robot.yaml can also fail policy.yaml's checks (its default pose).
-                    if !message.contains(file) && !(file == "robot.yaml" && message.contains("policy.yaml")) {
+                    let named = message.contains(file) || (file == "robot.yaml" && message.contains("policy.yaml"));
+                    if !named {
                         failures.push(format!("{file} case {case}: refused without naming the file: {message}"));
                     }
                 }

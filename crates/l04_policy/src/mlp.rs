@@ -239,7 +239,7 @@ impl Mlp {
                         ("Sub", false) => Step::Affine { scale: vec![-1.0; width], shift: c },
                         ("Mul", _) => Step::Affine { scale: c, shift: vec![0.0; width] },
                         ("Div", true) => {
-                            if c.iter().any(|v| *v == 0.0) {
+                            if c.contains(&0.0) {
                                 return Err(err("division by a zero constant".into()));
                             }
                             Step::Affine { scale: c.iter().map(|v| 1.0 / v).collect(), shift: vec![0.0; width] }

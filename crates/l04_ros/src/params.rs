@@ -10,13 +10,13 @@ use std::sync::{Arc, Mutex};
 
 use ros2_client::ParameterValue;
 use serde::Serialize;
-use serde_yaml::Value;
+use yaml_serde::Value;
 
 /// A node's parameters as ROS 2 parameters: dotted names, scalar or array values.
 /// Sequences of mappings (e.g. fake_hw's `pushes`) are declared as their YAML text.
 pub fn flatten<T: Serialize>(params: &T) -> Vec<(String, ParameterValue)> {
     let mut out = Vec::new();
-    if let Ok(Value::Mapping(m)) = serde_yaml::to_value(params) {
+    if let Ok(Value::Mapping(m)) = yaml_serde::to_value(params) {
         walk("", &Value::Mapping(m), &mut out);
     }
     out
@@ -47,7 +47,7 @@ fn to_parameter(v: &Value) -> ParameterValue {
         Value::Sequence(items) if items.iter().all(Value::is_string) => {
             ParameterValue::StringArray(items.iter().filter_map(|i| i.as_str().map(str::to_owned)).collect())
         }
-        other => ParameterValue::String(serde_yaml::to_string(other).unwrap_or_default().trim().to_owned()),
+        other => ParameterValue::String(yaml_serde::to_string(other).unwrap_or_default().trim().to_owned()),
     }
 }
 

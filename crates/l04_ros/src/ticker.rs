@@ -23,6 +23,8 @@ fn now() -> libc::timespec {
     ts
 }
 
+// time_t and c_long are i32 on 32-bit targets: the casts are needed there.
+#[allow(clippy::unnecessary_cast)]
 fn add_ns(ts: &mut libc::timespec, ns: i64) {
     let total = ts.tv_nsec as i64 + ns;
     ts.tv_sec += (total.div_euclid(1_000_000_000)) as libc::time_t;
@@ -34,6 +36,7 @@ fn before(a: &libc::timespec, b: &libc::timespec) -> bool {
 }
 
 /// CLOCK_MONOTONIC in ns (the clock of [`sleep_until_monotonic_ns`]; `Instant` reads the same clock on Linux).
+#[allow(clippy::unnecessary_cast)]
 pub fn monotonic_ns() -> i64 {
     let t = now();
     t.tv_sec as i64 * 1_000_000_000 + t.tv_nsec as i64
@@ -61,6 +64,7 @@ impl Ticker {
     }
 
     /// Time left until the next deadline (zero if it has passed).
+    #[allow(clippy::unnecessary_cast)]
     pub fn until_next(&self) -> Duration {
         let t = now();
         if before(&self.next, &t) {

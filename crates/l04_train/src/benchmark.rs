@@ -59,8 +59,8 @@ const PUSH_S: f64 = 0.1;
 const STOP_INSTANTS: usize = 16;
 
 /// Command changes a user steers through (nominal physics): each `from` held
-/// [`STEER_LEAD_S`] plus one of [`STEER_INSTANTS`] instants spread over a second (every
-/// phase of a gait cycle up to 1 s), then `to` for [`STEER_HOLD_S`]. A policy that holds
+/// `STEER_LEAD_S` plus one of `STEER_INSTANTS` instants spread over a second (every
+/// phase of a gait cycle up to 1 s), then `to` for `STEER_HOLD_S`. A policy that holds
 /// every command of the grid may still fall between two.
 pub const STEERING: [([f64; 3], [f64; 3]); 6] = [
     ([0.3, 0.0, 0.0], [0.0, 0.0, 0.4]),
@@ -241,7 +241,7 @@ const STAND_S: f64 = 10.0;
 /// One case's outcome.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Outcome {
-    /// nominal, randomised, pushed, noisy, sim2sim:<model>
+    /// nominal, randomised, pushed, noisy, `sim2sim:<model>`
     pub group: String,
     /// The command, or what was pushed.
     pub what: String,

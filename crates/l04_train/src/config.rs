@@ -184,7 +184,7 @@ impl Randomization {
         p.require((1..=20).contains(&self.pushes_per_episode), "randomization.pushes_per_episode", format!("{} must be in 1..=20", self.pushes_per_episode));
     }
 
-    /// [`check`](Self::check) as one message (the tests and `--randomize`'s own use).
+    /// `check` as one message (the tests and `--randomize`'s own use).
     pub fn validate(&self) -> Result<(), String> {
         let mut p = Problems::default();
         self.check(&mut p);

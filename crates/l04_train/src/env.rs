@@ -224,11 +224,11 @@ impl L04Env {
         const MAX_WARMUP: u64 = 500;
         let until = self.hw().tick() + MAX_WARMUP;
         while self.hw().tick() < until {
-            if let Some(gs) = self.tick_once()? {
-                if self.gait.walking() {
-                    self.gait_state = Some(gs);
-                    return self.observe();
-                }
+            if let Some(gs) = self.tick_once()?
+                && self.gait.walking()
+            {
+                self.gait_state = Some(gs);
+                return self.observe();
             }
         }
         Err(EnvError::NoWalk(MAX_WARMUP))
@@ -486,10 +486,10 @@ impl L04Env {
         self.hw_imu.header.stamp = self.motor_state.header.stamp;
         l04_ros::convert::fill_imu(&mut self.hw_imu, &raw);
         // bridge: IMU first, then the state (the driver's order); refusals leave the last value.
-        if self.bridge.on_imu(&self.hw_imu, &mut self.imu).is_ok() {
-            if let Some(sample) = l04_ros::convert::imu_sample(&self.imu) {
-                self.pd_imu = Some(StampedImu { stamp_s: self.imu.header.stamp.as_secs_f64(), sample });
-            }
+        if self.bridge.on_imu(&self.hw_imu, &mut self.imu).is_ok()
+            && let Some(sample) = l04_ros::convert::imu_sample(&self.imu)
+        {
+            self.pd_imu = Some(StampedImu { stamp_s: self.imu.header.stamp.as_secs_f64(), sample });
         }
         let state_ok = self.bridge.on_motor_state(&self.motor_state, &mut self.joint_state).is_ok();
         let stamp = self.joint_state.header.stamp;

@@ -175,7 +175,7 @@ impl BridgeRuntime {
     /// Once per 1000 motor states: `/diagnostics` with the loop figures and the counters.
     pub fn report(&mut self) {
         let c = self.bridge.counters;
-        if c.states == 0 || c.states % 1000 != 0 {
+        if c.states == 0 || !c.states.is_multiple_of(1000) {
             return;
         }
         let refused = c.refused_states + c.refused_imus + c.refused_commands;

@@ -298,7 +298,7 @@ impl SimPublishers {
         published.hw_imu += u64::from(sent[0]);
         published.hw_motor_state += u64::from(sent[1]);
         published.clock += u64::from(sent[2]);
-        if hw.tick() % u64::from(decimation) == 0 {
+        if hw.tick().is_multiple_of(u64::from(decimation)) {
             let (odom_ok, feet_ok) = publish_ground_truth(hw, &self.odom, &self.feet);
             published.sim_odom += u64::from(odom_ok);
             published.sim_feet += u64::from(feet_ok);

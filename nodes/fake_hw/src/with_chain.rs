@@ -83,7 +83,7 @@ pub fn run(cli: &Cli, ros: RosArgs) -> Result<(), NodeError> {
             published.hw_imu += 1;
             published.hw_motor_state += 1;
             published.clock += 1;
-            if state.tick % u64::from(cfg.ground_truth_decimation) == 0 {
+            if state.tick.is_multiple_of(u64::from(cfg.ground_truth_decimation)) {
                 let (odom_ok, feet_ok) = publish_ground_truth(hw.fake_mut(), &odom_pub, &feet_pub);
                 published.sim_odom += u64::from(odom_ok);
                 published.sim_feet += u64::from(feet_ok);
@@ -94,7 +94,7 @@ pub fn run(cli: &Cli, ros: RosArgs) -> Result<(), NodeError> {
         if new_tick {
             stats.record(hw.fake().time_s(), started.elapsed());
             window.show(hw.fake_mut().sim_mut());
-            if state.tick % 1000 == 0 && state.tick > 0 {
+            if state.tick.is_multiple_of(1000) && state.tick > 0 {
                 published.diagnostics += 1;
                 report(&diagnostics, hw.fake(), &mut stats, hw.missed_ticks() > missed_reported, publish_failures, hw.missed_ticks());
                 missed_reported = hw.missed_ticks();

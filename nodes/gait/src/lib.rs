@@ -124,7 +124,7 @@ impl GaitNode {
         let default_lower = robot.default_lower().to_array();
         let ff = Feedforward::new(*params.gait.feedforward()).expect("validated at load");
         Self {
-            model: robot.leg_model().clone(),
+            model: *robot.leg_model(),
             params: params.gait.clone(),
             ff,
             filter: LowPass::new(params.gait.filter, default_lower).expect("validated at load"),
@@ -363,7 +363,7 @@ impl GaitNode {
                 self.residual = [0.0; 6];
                 self.residual_tick = None;
             }
-            if tick % self.decimation == 0 {
+            if tick.is_multiple_of(self.decimation) {
                 state = Some(self.policy_step(tick, stamp_s, &sample));
             }
             self.filter.step(&self.held);

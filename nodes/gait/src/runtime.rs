@@ -232,7 +232,7 @@ impl GaitRuntime {
             self.state_pub.send(&s);
         }
         self.stats.record(stamp_s, started.elapsed());
-        if tick % u64::from(self.hz) == 0 {
+        if tick.is_multiple_of(u64::from(self.hz)) {
             // Warn for a second with missed actions (the totals stay in the values).
             let missed = self.actions.missing > self.missing_reported;
             self.missing_reported = self.actions.missing;

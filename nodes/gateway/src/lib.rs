@@ -10,6 +10,7 @@
 //!   `/l04/stand`, `/l04/walk` only if allowed, forwarded to pd with its answer;
 //! - telemetry out: `/l04/mode`, `/diagnostics`, `/gait/state`, and `/joint_states`,
 //!   `/imu/data` decimated to `telemetry_hz`.
+//!
 //! Nothing else crosses: no joint targets or efforts, no hardware topics, no parameters.
 
 use std::net::Ipv4Addr;

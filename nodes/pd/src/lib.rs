@@ -347,7 +347,7 @@ impl PdNode {
             clamp,
             default_pose: robot.default_positions(),
             lower: *robot.lower_indices(),
-            leg: robot.leg_model().clone(),
+            leg: *robot.leg_model(),
             rod_load_n: 0.0,
             params: cfg,
             mode: Mode::Damping,

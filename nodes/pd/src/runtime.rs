@@ -283,7 +283,7 @@ impl PdRuntime {
 
     /// Once per second of hardware time: `/diagnostics`.
     pub fn report(&mut self) {
-        if self.efforts.tick % u64::from(self.hz) != 0 || self.stats.total_ticks == 0 {
+        if !self.efforts.tick.is_multiple_of(u64::from(self.hz)) || self.stats.total_ticks == 0 {
             return;
         }
         let c = self.pd.counters;

@@ -304,7 +304,7 @@ fn walking_with_a_silent_policy_stops_then_stands_when_the_gait_stands() {
     let target = |slot: u64| StampedTargets { slot, stamp_s: slot as f64 * 1e-3, position: p.robot.default_positions() };
     // Actions arrive every 25 ms while walking: stays in walk.
     for _ in 0..1500 {
-        if rig.slot % 25 == 0 {
+        if rig.slot.is_multiple_of(25) {
             rig.pd.on_policy_action(rig.slot as f64 * 1e-3);
         }
         let t = target(rig.slot);

@@ -121,7 +121,7 @@ fn run(argv: Vec<String>, ros: RosArgs) -> Result<(), NodeError> {
                 }
             }
             stats.record(stamp_s, started.elapsed());
-            if node.counters.steps % 40 == 0 {
+            if node.counters.steps.is_multiple_of(40) {
                 let c = node.counters;
                 let summary = stats.summary();
                 // Warn for a window with late or skipped steps; the totals stay in the values.

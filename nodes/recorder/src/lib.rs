@@ -31,6 +31,8 @@ use std::sync::mpsc::{Receiver, RecvTimeoutError, SyncSender, TrySendError, sync
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
+use globset::{GlobBuilder, GlobSet, GlobSetBuilder};
+use jiff::ZonedDateTime;
 use l04_bag::qos::{Durability, History, Liveliness, QosDuration, Reliability};
 use l04_bag::{BagError, BagMetadata, BagWriter, Compression, MessageMeta, QosProfile, TopicId, TopicMetadata, WriterOptions};
 use serde::{Deserialize, Serialize};
@@ -165,52 +167,33 @@ pub fn parse_compression(name: &str) -> Option<Compression> {
     }
 }
 
-/// Glob match: `*` any run of characters (slashes included), `?` one character.
-pub fn glob_match(pattern: &str, name: &str) -> bool {
-    let (p, n): (Vec<char>, Vec<char>) = (pattern.chars().collect(), name.chars().collect());
-    // Iterative matcher with backtracking to the last `*`.
-    let (mut i, mut j) = (0, 0);
-    let mut star: Option<(usize, usize)> = None;
-    while j < n.len() {
-        if i < p.len() && (p[i] == '?' || p[i] == n[j]) {
-            i += 1;
-            j += 1;
-        } else if i < p.len() && p[i] == '*' {
-            star = Some((i, j));
-            i += 1;
-        } else if let Some((si, sj)) = star {
-            i = si + 1;
-            j = sj + 1;
-            star = Some((si, sj + 1));
-        } else {
-            return false;
-        }
-    }
-    p[i..].iter().all(|&c| c == '*')
-}
-
-/// Which topic names are recorded.
+/// Which topic names are recorded: glob patterns (`*` any run of characters, slashes
+/// included, as `ros2 bag record`'s regexes usually are written; `?` one character; `[ab]`
+/// a class), the included minus the excluded.
 #[derive(Clone, Debug)]
 pub struct Selection {
-    include: Vec<String>,
-    exclude: Vec<String>,
+    include: GlobSet,
+    exclude: GlobSet,
 }
 
 impl Selection {
-    /// Every pattern is absolute (`/...`) or starts with a wildcard.
+    /// Every pattern is absolute (`/...`) or starts with a wildcard, and parses as a glob.
     pub fn new(include: &[String], exclude: &[String]) -> Result<Self, (&'static str, String)> {
-        for (key, list) in [("topics", include), ("exclude", exclude)] {
+        let set = |key: &'static str, list: &[String]| -> Result<GlobSet, (&'static str, String)> {
+            let mut set = GlobSetBuilder::new();
             for p in list {
                 if !(p.starts_with('/') || p.starts_with('*') || p.starts_with('?')) {
                     return Err((key, format!("`{p}` is not an absolute topic name or pattern (write `/{p}`)")));
                 }
+                set.add(GlobBuilder::new(p).literal_separator(false).build().map_err(|e| (key, format!("`{p}`: {}", e.kind())))?);
             }
-        }
-        Ok(Self { include: include.to_vec(), exclude: exclude.to_vec() })
+            set.build().map_err(|e| (key, e.to_string()))
+        };
+        Ok(Self { include: set("topics", include)?, exclude: set("exclude", exclude)? })
     }
 
     pub fn selects(&self, topic: &str) -> bool {
-        self.include.iter().any(|p| glob_match(p, topic)) && !self.exclude.iter().any(|p| glob_match(p, topic))
+        self.include.is_match(topic) && !self.exclude.is_match(topic)
     }
 }
 
@@ -274,50 +257,15 @@ pub fn playback_qos(offers: &[QosProfile], depth: usize) -> ros2_client::QosProf
     base.durability(if latched { D::TransientLocal } else { D::Volatile })
 }
 
-/// Local calendar time of `unix_s` (the machine's time zone, as `ros2 bag record` names bags).
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub struct LocalTime {
-    pub year: i32,
-    pub month: u32,
-    pub day: u32,
-    pub hour: u32,
-    pub minute: u32,
-    pub second: u32,
-}
-
-impl LocalTime {
-    pub fn of_unix(unix_s: i64) -> Self {
-        let t = unix_s as libc::time_t;
-        // SAFETY: a zeroed `tm` is a valid out-parameter; localtime_r only writes into it.
-        let mut tm: libc::tm = unsafe { std::mem::zeroed() };
-        // SAFETY: both pointers are valid for the call.
-        let ok = unsafe { !libc::localtime_r(&t, &mut tm).is_null() };
-        if !ok {
-            return Self { year: 1970, month: 1, day: 1, hour: 0, minute: 0, second: 0 };
-        }
-        Self {
-            year: tm.tm_year + 1900,
-            month: (tm.tm_mon + 1) as u32,
-            day: tm.tm_mday as u32,
-            hour: tm.tm_hour as u32,
-            minute: tm.tm_min as u32,
-            second: tm.tm_sec as u32,
-        }
-    }
-
-    pub fn now() -> Self {
-        Self::of_unix((l04_ros::raw::now_ns() / 1_000_000_000) as i64)
-    }
-
-    /// `rosbag2_2025_12_14-01_02_03`, `ros2 bag record`'s default bag name.
-    pub fn bag_name(&self) -> String {
-        format!("rosbag2_{:04}_{:02}_{:02}-{:02}_{:02}_{:02}", self.year, self.month, self.day, self.hour, self.minute, self.second)
-    }
+/// `rosbag2_2025_12_14-01_02_03`, `ros2 bag record`'s default bag name, in the machine's
+/// time zone.
+pub fn bag_name(now: &ZonedDateTime) -> String {
+    now.strftime("rosbag2_%Y_%m_%d-%H_%M_%S").to_string()
 }
 
 /// The bag directory: the configured one, or the timestamped default in the working directory.
-pub fn bag_dir(output: Option<&Path>, now: LocalTime) -> PathBuf {
-    output.map_or_else(|| PathBuf::from(now.bag_name()), Path::to_path_buf)
+pub fn bag_dir(output: Option<&Path>, now: &ZonedDateTime) -> PathBuf {
+    output.map_or_else(|| PathBuf::from(bag_name(now)), Path::to_path_buf)
 }
 
 /// Per-topic counts on the receiving side.
@@ -589,18 +537,23 @@ mod tests {
     }
 
     #[test]
-    fn globs_match_names_and_patterns() {
-        assert!(glob_match("*", "/joint_states"));
-        assert!(glob_match("/sim/*", "/sim/odom"));
-        assert!(glob_match("/hw/*", "/hw/motor_state"));
-        assert!(!glob_match("/hw/*", "/joint_states"));
-        assert!(glob_match("/joint_states", "/joint_states"));
-        assert!(!glob_match("/joint_states", "/joint_states2"));
-        assert!(glob_match("/*_states", "/joint_states"));
-        assert!(glob_match("/l04/mod?", "/l04/mode"));
-        assert!(glob_match("*/state", "/gait/state"));
-        assert!(!glob_match("/gait/*/x", "/gait/state"));
-        assert!(glob_match("/a*b*c", "/aXXbYYbc"));
+    fn patterns_match_as_globs() {
+        let selects = |pattern: &str, name: &str| Selection::new(&[pattern.to_owned()], &[]).unwrap().selects(name);
+        assert!(selects("*", "/joint_states"));
+        assert!(selects("/sim/*", "/sim/odom"));
+        assert!(selects("/hw/*", "/hw/motor_state"));
+        assert!(!selects("/hw/*", "/joint_states"));
+        assert!(selects("/joint_states", "/joint_states"));
+        assert!(!selects("/joint_states", "/joint_states2"));
+        assert!(selects("/*_states", "/joint_states"));
+        assert!(selects("/l04/mod?", "/l04/mode"));
+        assert!(selects("*/state", "/gait/state"));
+        assert!(!selects("/gait/*/x", "/gait/state"));
+        assert!(selects("/a*b*c", "/aXXbYYbc"));
+        assert!(selects("/hw/{imu,motor_state}", "/hw/imu"));
+        let (key, message) = Selection::new(&[], &["/hw/[imu".into()]).unwrap_err();
+        assert_eq!(key, "exclude");
+        assert!(message.contains("/hw/[imu"), "{message}");
     }
 
     #[test]
@@ -687,12 +640,11 @@ mod tests {
 
     #[test]
     fn bags_are_named_like_ros2_bag_record() {
-        let t = LocalTime { year: 2025, month: 12, day: 4, hour: 1, minute: 2, second: 3 };
-        assert_eq!(t.bag_name(), "rosbag2_2025_12_04-01_02_03");
-        assert_eq!(bag_dir(None, t), PathBuf::from("rosbag2_2025_12_04-01_02_03"));
-        assert_eq!(bag_dir(Some(Path::new("runs/x")), t), PathBuf::from("runs/x"));
-        let now = LocalTime::now();
-        assert!(now.year >= 2024 && (1..=12).contains(&now.month));
+        let t: ZonedDateTime = "2025-12-04T01:02:03+01:00[+01:00]".parse().unwrap();
+        assert_eq!(bag_name(&t), "rosbag2_2025_12_04-01_02_03");
+        assert_eq!(bag_dir(None, &t), PathBuf::from("rosbag2_2025_12_04-01_02_03"));
+        assert_eq!(bag_dir(Some(Path::new("runs/x")), &t), PathBuf::from("runs/x"));
+        assert!(bag_name(&ZonedDateTime::now()).starts_with("rosbag2_20"));
     }
 
     #[test]

@@ -15,7 +15,7 @@ use l04_msgs::builtin_interfaces::Time;
 use l04_msgs::diagnostic_msgs::{DiagnosticArray, DiagnosticStatus, KeyValue};
 use l04_msgs::std_msgs::Header;
 use l04_recorder::{
-    LocalTime, QueueError, QueuedMessage, RecorderConfig, RecorderParams, TopicTracker, WriterHandle, adapt_to_offers, bag_dir, counts_table, offered_profile,
+    QueueError, QueuedMessage, RecorderConfig, RecorderParams, TopicTracker, WriterHandle, adapt_to_offers, bag_dir, counts_table, offered_profile,
     subscription_qos,
 };
 use l04_ros::Publisher;
@@ -64,7 +64,7 @@ fn run(argv: Vec<String>, ros: RosArgs) -> Result<(), NodeError> {
     let diagnostics = shell.advertise(&topics::DIAGNOSTICS)?;
 
     let started = Instant::now();
-    let dir = bag_dir(cli.output.as_deref().or(cfg.output.as_deref()), LocalTime::now());
+    let dir = bag_dir(cli.output.as_deref().or(cfg.output.as_deref()), &jiff::ZonedDateTime::now());
     let writer = WriterHandle::spawn(&dir, cfg.writer.clone(), cfg.flush_interval, cfg.queue_capacity).map_err(NodeError::node)?;
     let mut poll = Poll::new().map_err(NodeError::node)?;
     let mut events = Events::with_capacity(256);
