@@ -3,7 +3,7 @@
 //! computes kinematics of its own.
 
 use std::io::Write as _;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 mod bag;
@@ -29,8 +29,18 @@ struct Cli {
     command: Command,
 }
 
+/// Two kinds of command: those that load params/ first and those that talk to running nodes,
+/// read files or run a sibling binary (the nodes they talk to loaded their own params).
 #[derive(Subcommand)]
 enum Command {
+    #[command(flatten)]
+    WithParams(ParamsCommand),
+    #[command(flatten)]
+    Standalone(StandaloneCommand),
+}
+
+#[derive(Subcommand)]
+enum ParamsCommand {
     /// Validate the params files; names the file, key and problem of every error.
     CheckParams,
     /// Forward kinematics: lower-body joints -> foot points F (paper frame), JSON on stdout.
@@ -44,15 +54,22 @@ enum Command {
     Reach(ReachArgs),
     /// Write the MJCF model generated from robot.yaml (or check the committed one).
     GenModel(GenModelArgs),
+    /// Before the motors are enabled: params, policy contract, hardware topics at rate, IMU
+    /// reads gravity, joints in range, e-stop answers. Exit 1 with the list of failures.
+    Preflight(preflight::PreflightArgs),
+    /// Exported policies: inspect, contract, eval.
+    #[command(subcommand)]
+    Policy(policy::PolicyCommand),
+}
+
+#[derive(Subcommand)]
+enum StandaloneCommand {
     /// Ask the running suite's pd node for a mode (calls /l04/{stand,walk,damp,estop}, std_srvs/Trigger).
     Mode(ros::ModeArgs),
     /// Print the running suite's mode, base height, tilt, speed and node rates once a second.
     Watch(ros::WatchArgs),
     /// Publish a velocity command on /cmd_vel at a rate (as `ros2 topic pub -r 10 /cmd_vel ...`).
     CmdVel(ros::CmdVelArgs),
-    /// Before the motors are enabled: params, policy contract, hardware topics at rate, IMU
-    /// reads gravity, joints in range, e-stop answers. Exit 1 with the list of failures.
-    Preflight(preflight::PreflightArgs),
     /// PFRL training (runs `l04-train`, built with the simulator: cargo build --release -p l04_train).
     #[command(disable_help_flag = true)]
     Train {
@@ -60,9 +77,6 @@ enum Command {
         #[arg(trailing_var_arg = true, allow_hyphen_values = true)]
         args: Vec<String>,
     },
-    /// Exported policies: inspect, contract, eval.
-    #[command(subcommand)]
-    Policy(policy::PolicyCommand),
     /// rosbag2 bags (the recorder's): info, repair after a kill, play with recorded timing,
     /// replay the policy offline against its recorded actions.
     #[command(subcommand)]
@@ -201,22 +215,32 @@ fn main() -> ExitCode {
 }
 
 fn run(cli: Cli) -> Result<(), CliError> {
-    // The ROS commands need no params: they talk to nodes that loaded theirs.
-    match cli.command {
-        Command::Train { args } => return sibling("l04-train", "cargo build --release -p l04_train", &args),
-        Command::Render { args } => return sibling("l04-render", "cargo build --release -p l04_render --features render", &args),
-        Command::Mode(args) => return Ok(ros::mode(args)?),
-        Command::Watch(args) => return Ok(ros::watch(args)?),
-        Command::CmdVel(args) => return Ok(ros::cmd_vel(args)?),
-        Command::Bag(command) => return Ok(bag::run(command, cli.params.unwrap_or_else(l04_params::default_params_dir))?),
-        Command::Plot(args) => return Ok(plot::plot(args, cli.params.unwrap_or_else(l04_params::default_params_dir))?),
-        Command::Router(args) => return Ok(router::router(args, &cli.params.unwrap_or_else(l04_params::default_params_dir))?),
-        _ => {}
-    }
     let dir = cli.params.unwrap_or_else(l04_params::default_params_dir);
-    let params = Params::load(&dir)?;
     match cli.command {
-        Command::CheckParams => {
+        Command::Standalone(command) => standalone(command, dir),
+        Command::WithParams(command) => {
+            let params = Params::load(&dir)?;
+            with_params(command, &params, &dir)
+        }
+    }
+}
+
+fn standalone(command: StandaloneCommand, dir: PathBuf) -> Result<(), CliError> {
+    match command {
+        StandaloneCommand::Train { args } => sibling("l04-train", "cargo build --release -p l04_train", &args),
+        StandaloneCommand::Render { args } => sibling("l04-render", "cargo build --release -p l04_render --features render", &args),
+        StandaloneCommand::Mode(args) => Ok(ros::mode(args)?),
+        StandaloneCommand::Watch(args) => Ok(ros::watch(args)?),
+        StandaloneCommand::CmdVel(args) => Ok(ros::cmd_vel(args)?),
+        StandaloneCommand::Bag(command) => Ok(bag::run(command, dir)?),
+        StandaloneCommand::Plot(args) => Ok(plot::plot(args, dir)?),
+        StandaloneCommand::Router(args) => Ok(router::router(args, &dir)?),
+    }
+}
+
+fn with_params(command: ParamsCommand, params: &Params, dir: &Path) -> Result<(), CliError> {
+    match command {
+        ParamsCommand::CheckParams => {
             let r = &params.robot;
             let g = &params.gait;
             println!(
@@ -230,23 +254,13 @@ fn run(cli: Cli) -> Result<(), CliError> {
             );
             Ok(())
         }
-        Command::Fk(args) => fk(&params, args),
-        Command::Ik(args) => ik(&params, args),
-        Command::Gait(args) => gait(&params, args),
-        Command::Reach(args) => reach(&params, args),
-        Command::GenModel(args) => gen_model(&params, args),
-        Command::Policy(command) => Ok(policy::run(&params, &dir, command)?),
-        Command::Preflight(args) => Ok(preflight::run(&params, &dir, args)?),
-        Command::Mode(_)
-        | Command::Watch(_)
-        | Command::CmdVel(_)
-        | Command::Train { .. }
-        | Command::Render { .. }
-        | Command::Bag(_)
-        | Command::Plot(_)
-        | Command::Router(_) => {
-            unreachable!("handled above")
-        }
+        ParamsCommand::Fk(args) => fk(params, args),
+        ParamsCommand::Ik(args) => ik(params, args),
+        ParamsCommand::Gait(args) => gait(params, args),
+        ParamsCommand::Reach(args) => reach(params, args),
+        ParamsCommand::GenModel(args) => gen_model(params, args),
+        ParamsCommand::Policy(command) => Ok(policy::run(params, dir, command)?),
+        ParamsCommand::Preflight(args) => Ok(preflight::run(params, dir, args)?),
     }
 }
 

@@ -281,6 +281,31 @@ pub struct PdCounters {
     pub repeated_ticks: u64,
 }
 
+/// The mode with the state only it has: a stand ramps from the pose it was entered in, a
+/// stop and a catch count from their start, a catch knows whether gait has stepped.
+#[derive(Clone, Debug)]
+enum Phase {
+    Damping,
+    Stand { from: Vec<f64>, since_s: f64 },
+    Walk,
+    Stopping { since_s: f64 },
+    Estop,
+    Catch { since_s: f64, stepped: bool },
+}
+
+impl Phase {
+    fn mode(&self) -> Mode {
+        match self {
+            Phase::Damping => Mode::Damping,
+            Phase::Stand { .. } => Mode::Stand,
+            Phase::Walk => Mode::Walk,
+            Phase::Stopping { .. } => Mode::Stopping,
+            Phase::Estop => Mode::Estop,
+            Phase::Catch { .. } => Mode::Catch,
+        }
+    }
+}
+
 pub struct PdNode {
     params: PdParams,
     /// The drivers close the loop (hardware.yaml `driver_pd`): pd sends setpoints, not efforts.
@@ -296,9 +321,7 @@ pub struct PdNode {
     leg: VirtualLegModel,
     /// The rods' summed PD effort (N), averaged: the weight on the feet.
     rod_load_n: f64,
-    mode: Mode,
-    /// Stand ramp: start pose and start time.
-    ramp: Option<(Vec<f64>, f64)>,
+    phase: Phase,
     targets: Vec<f64>,
     last_state: Option<(u64, f64)>,
     /// The stamp of the newest target gait sent for a previous slot (whatever the mode).
@@ -311,10 +334,6 @@ pub struct PdNode {
     /// The start-up walk was refused once (logged once; retried every tick).
     startup_walk_refused: bool,
     last_policy_action_s: Option<f64>,
-    /// When the current stop began (stopping only).
-    stop_started_s: Option<f64>,
-    /// When the current catch began, and whether gait has stepped since (catch only).
-    catch_started: Option<(f64, bool)>,
     /// The gait's latest report of standing (feet down, no stepping).
     gait_standing: bool,
     /// The stand's last capture point (m, forward and right of the feet; NaN before one).
@@ -350,8 +369,7 @@ impl PdNode {
             leg: *robot.leg_model(),
             rod_load_n: 0.0,
             params: cfg,
-            mode: Mode::Damping,
-            ramp: None,
+            phase: Phase::Damping,
             targets: vec![0.0; n],
             last_state: None,
             last_target_s: None,
@@ -361,8 +379,6 @@ impl PdNode {
             startup_done: false,
             startup_walk_refused: false,
             last_policy_action_s: None,
-            stop_started_s: None,
-            catch_started: None,
             gait_standing: true,
             last_capture_m: [f64::NAN; 2],
             pending: Vec::new(),
@@ -372,7 +388,7 @@ impl PdNode {
     }
 
     pub fn mode(&self) -> Mode {
-        self.mode
+        self.phase.mode()
     }
 
     /// Standing: the last capture point (m, forward and right of the feet's midpoint; NaN
@@ -408,20 +424,23 @@ impl PdNode {
 
     fn enter(&mut self, mode: Mode, reason: String) {
         let (slot, stamp_s) = self.last_state.unwrap_or((0, 0.0));
-        if mode == Mode::Stand {
-            self.ramp = Some((self.last_q.clone(), stamp_s));
-        }
-        self.stop_started_s = (mode == Mode::Stopping).then_some(stamp_s);
-        self.catch_started = (mode == Mode::Catch).then_some((stamp_s, false));
-        self.counters.catches += u64::from(mode == Mode::Catch && self.mode != Mode::Catch);
+        let previous = self.mode();
+        self.counters.catches += u64::from(mode == Mode::Catch && previous != Mode::Catch);
         if mode == Mode::Stopping {
             // Gait is stepping until it says otherwise.
             self.gait_standing = false;
         }
-        if mode != self.mode || mode == Mode::Stand {
+        if mode != previous || mode == Mode::Stand {
             self.pending.push(Transition { mode, slot, stamp_s, reason });
         }
-        self.mode = mode;
+        self.phase = match mode {
+            Mode::Damping => Phase::Damping,
+            Mode::Stand => Phase::Stand { from: self.last_q.clone(), since_s: stamp_s },
+            Mode::Walk => Phase::Walk,
+            Mode::Stopping => Phase::Stopping { since_s: stamp_s },
+            Mode::Estop => Phase::Estop,
+            Mode::Catch => Phase::Catch { since_s: stamp_s, stepped: false },
+        };
     }
 
     /// A policy action stamped `stamp_s` arrived (the policy is alive).
@@ -433,15 +452,15 @@ impl PdNode {
     /// Stopping, that is when pd stands (at the next tick).
     pub fn on_gait_state(&mut self, standing: bool) {
         self.gait_standing = standing;
-        if let Some((_, stepped)) = self.catch_started.as_mut() {
+        if let Phase::Catch { stepped, .. } = &mut self.phase {
             *stepped |= !standing;
         }
     }
 
     /// Seconds of stand ramp left (0 when done or not standing).
     pub fn ramp_remaining_s(&self) -> f64 {
-        match (&self.ramp, self.last_state) {
-            (Some((_, t0)), Some((_, now))) if self.mode == Mode::Stand => (self.params.stand_ramp_s - (now - t0)).max(0.0),
+        match (&self.phase, self.last_state) {
+            (Phase::Stand { since_s, .. }, Some((_, now))) => (self.params.stand_ramp_s - (now - since_s)).max(0.0),
             _ => 0.0,
         }
     }
@@ -458,7 +477,7 @@ impl PdNode {
     /// or with the start-up walk still to come (its first tick needs one: else the walk would
     /// start a tick later in one lockstep run than in another).
     pub fn awaits_targets(&self) -> bool {
-        self.mode.follows_gait() || (!self.startup_done && self.params.startup_mode == StartupMode::Walk)
+        self.mode().follows_gait() || (!self.startup_done && self.params.startup_mode == StartupMode::Walk)
     }
 
     /// No policy action within `policy_timeout_s` of `now_s` (never, with the timeout off).
@@ -471,7 +490,7 @@ impl PdNode {
         match request {
             Request::Estop => self.enter(Mode::Estop, format!("e-stop ({why})")),
             Request::Damp => self.enter(Mode::Damping, format!("damp requested ({why})")),
-            Request::Stand => match self.mode {
+            Request::Stand => match self.mode() {
                 Mode::Estop => return Err(Refused::EstopLatched),
                 Mode::Stand | Mode::Stopping => {}
                 _ if self.last_state.is_none() => return Err(Refused::NoState),
@@ -479,7 +498,7 @@ impl PdNode {
                 Mode::Walk | Mode::Catch => self.enter(Mode::Stopping, format!("stand requested ({why}): stopping the gait at double support")),
                 _ => self.enter(Mode::Stand, format!("stand requested ({why})")),
             },
-            Request::Walk => match self.mode {
+            Request::Walk => match self.mode() {
                 Mode::Walk => {}
                 Mode::Stopping => self.enter(Mode::Walk, format!("walk requested ({why}): the stop is cancelled")),
                 Mode::Catch => self.enter(Mode::Walk, format!("walk requested ({why}): the catch walks on")),
@@ -497,14 +516,14 @@ impl PdNode {
                 other => return Err(Refused::NotStanding(other.name())),
             },
         }
-        Ok(self.mode)
+        Ok(self.mode())
     }
 
     fn fault(&mut self, fault: Fault) {
         self.counters.faults += 1;
         // A fault ends the automatic start-up: nothing stands the robot up again by itself.
         self.startup_done = true;
-        if !matches!(self.mode, Mode::Damping | Mode::Estop) {
+        if !matches!(self.mode(), Mode::Damping | Mode::Estop) {
             tracing::warn!("fault: {fault}: damping");
             self.enter(Mode::Damping, format!("fault: {fault}"));
         }
@@ -559,7 +578,7 @@ impl PdNode {
                     self.fault(Fault::Fall { tilt_rad: tilt, limit_rad: self.params.tilt_limit_rad });
                 }
             }
-            _ if self.mode != Mode::Damping && self.mode != Mode::Estop => self.fault(Fault::StaleImu { limit_s: self.params.state_timeout_s }),
+            _ if self.mode() != Mode::Damping && self.mode() != Mode::Estop => self.fault(Fault::StaleImu { limit_s: self.params.state_timeout_s }),
             _ => {}
         }
         // The start-up rule waits for the IMU: standing up without attitude would fault at once.
@@ -567,7 +586,7 @@ impl PdNode {
             self.startup();
         }
 
-        if matches!(self.mode, Mode::Walk | Mode::Catch) {
+        if matches!(self.mode(), Mode::Walk | Mode::Catch) {
             // Gait already walks on the feedforward alone when actions stop; after the
             // timeout the robot stops and stands instead of walking blind.
             if self.policy_silent(state.stamp_s) {
@@ -576,14 +595,14 @@ impl PdNode {
                 self.enter(Mode::Stopping, format!("policy silent for {} s: stopping the gait at double support", self.params.policy_timeout_s));
             }
         }
-        if let Some((t0, stepped)) = self.catch_started.filter(|_| self.mode == Mode::Catch) {
+        if let Phase::Catch { since_s: t0, stepped } = self.phase {
             // Gait must be stepping before the stop: a stop before its first step stands at once.
             if stepped && state.stamp_s - t0 >= self.params.catch_step.stepping_s - STAMP_EPS_S {
                 self.enter(Mode::Stopping, "caught: stopping the gait at double support".into());
             }
         }
-        if self.mode == Mode::Stopping {
-            let since_s = self.stop_started_s.map_or(0.0, |t| state.stamp_s - t);
+        if let Phase::Stopping { since_s: t0 } = self.phase {
+            let since_s = state.stamp_s - t0;
             if self.gait_standing {
                 self.enter(Mode::Stand, "the gait stands: ramping to the default pose".into());
             } else if since_s >= self.params.stop_timeout_s - STAMP_EPS_S {
@@ -591,7 +610,7 @@ impl PdNode {
                 self.enter(Mode::Stand, format!("stop timeout ({} s): ramping from the measured pose", self.params.stop_timeout_s));
             }
         }
-        if self.mode.follows_gait() {
+        if self.mode().follows_gait() {
             match targets {
                 Some(t) if t.position.len() != n => self.fault(Fault::TargetLength { found: t.position.len(), expected: n }),
                 Some(t) if state.stamp_s - t.stamp_s < self.params.target_timeout_s - STAMP_EPS_S => {
@@ -606,14 +625,15 @@ impl PdNode {
             }
         }
 
-        let pd = match self.mode {
+        if let Phase::Stand { from, since_s } = &self.phase {
+            let s = smooth_ramp(state.stamp_s - since_s, self.params.stand_ramp_s);
+            for ((t, a), b) in self.targets.iter_mut().zip(from).zip(&self.default_pose) {
+                *t = a + (b - a) * s;
+            }
+        }
+        let pd = match self.mode() {
             Mode::Damping | Mode::Estop => &self.damp,
             Mode::Stand => {
-                let (from, t0) = self.ramp.as_ref().expect("stand always has a ramp");
-                let s = smooth_ramp(state.stamp_s - t0, self.params.stand_ramp_s);
-                for ((t, a), b) in self.targets.iter_mut().zip(from).zip(&self.default_pose) {
-                    *t = a + (b - a) * s;
-                }
                 let loaded = self.rod_load_n >= self.params.stand_balance.min_rod_load_n;
                 if let Some(imu) = imu.filter(|_| imu_fresh && loaded) {
                     let (roll, pitch) = roll_pitch(&imu.sample.orientation);
@@ -640,7 +660,7 @@ impl PdNode {
             }
             Mode::Walk | Mode::Stopping | Mode::Catch => &self.drive,
         };
-        if matches!(self.mode, Mode::Damping | Mode::Estop) {
+        if matches!(self.mode(), Mode::Damping | Mode::Estop) {
             // Damping has kp = 0: the target only matters for the (unused) position term.
             self.targets.copy_from_slice(&self.last_q);
         }
@@ -674,7 +694,7 @@ impl PdNode {
             msg.effort.extend_from_slice(efforts);
             return;
         }
-        let gains = if matches!(self.mode, Mode::Damping | Mode::Estop) { self.damp.gains() } else { self.drive.gains() };
+        let gains = if matches!(self.mode(), Mode::Damping | Mode::Estop) { self.damp.gains() } else { self.drive.gains() };
         for i in 0..n {
             let (target, _) = self.limits[i].position.clamp(self.targets[i]);
             let finite = target.is_finite();
@@ -700,9 +720,9 @@ impl PdNode {
                 self.startup_done = self.request(Request::Stand, why).is_ok();
             }
             StartupMode::Walk => {
-                if self.mode == Mode::Damping {
+                if self.mode() == Mode::Damping {
                     let _ = self.request(Request::Stand, why);
-                } else if self.mode == Mode::Stand && self.ramp_remaining_s() == 0.0 {
+                } else if self.mode() == Mode::Stand && self.ramp_remaining_s() == 0.0 {
                     match self.request(Request::Walk, why) {
                         Ok(_) => self.startup_done = true,
                         Err(refused) if !self.startup_walk_refused => {
@@ -711,7 +731,7 @@ impl PdNode {
                         }
                         Err(_) => {}
                     }
-                } else if self.mode != Mode::Stand {
+                } else if self.mode() != Mode::Stand {
                     self.startup_done = true;
                 }
             }

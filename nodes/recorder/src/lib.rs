@@ -23,6 +23,8 @@
 //! sent before the recorder matched it (its first sequence number minus one). At exit they
 //! are logged and written to `--summary`; while recording they go to `/diagnostics`.
 
+pub mod intake;
+
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
