@@ -189,7 +189,14 @@ fn cpu_times() -> (f64, f64) {
 }
 
 /// A raw subscription registered with the poll as `token`.
-fn subscribe(raw: &RawEndpoints, poll: &mut Poll, token: usize, name: &str, type_name: &str, qos: &ros2_client::QosProfile) -> Result<RawSubscription, NodeError> {
+fn subscribe(
+    raw: &RawEndpoints,
+    poll: &mut Poll,
+    token: usize,
+    name: &str,
+    type_name: &str,
+    qos: &ros2_client::QosProfile,
+) -> Result<RawSubscription, NodeError> {
     let mut sub = raw.subscribe(name, type_name, qos).map_err(NodeError::node)?;
     poll.registry().register(&mut sub, Token(token), Interest::READABLE).map_err(NodeError::node)?;
     Ok(sub)
