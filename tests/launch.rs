@@ -102,7 +102,7 @@ pub fn test_context(domain: u16, middleware: Middleware) -> Context {
         Middleware::Zenoh => {
             let mut config = l04_ros::middleware::zenoh_config(&workspace_root().join("params"), false).expect("zenoh.yaml");
             config.insert_json5("connect/endpoints", &format!("[\"{}\"]", router_endpoint(domain))).expect("endpoint");
-            Context::Zenoh(l04_ros::rmw_zenoh::ZenohContext::open(domain, config).expect("zenoh session"))
+            Context::Zenoh(l04_ros::middleware::rmw_zenoh::ZenohContext::open(domain, config).expect("zenoh session"))
         }
     }
 }

@@ -1598,7 +1598,7 @@ fn malformed_cdr_on_the_control_topics_is_counted_per_topic_and_changes_nothing(
     });
     // A raw writer on four control topics: a valid encapsulation header, then 3 bytes no
     // message of these types fits in.
-    let raw = l04_ros::raw::RawEndpoints::new(&s.probe.shell).unwrap();
+    let raw = s.probe.shell.raw_endpoints().unwrap();
     let topics = [
         ("/joint_states", "sensor_msgs/msg/JointState", "pd"),
         ("/hw/motor_state", "l04_msgs/msg/MotorState", "bridge"),

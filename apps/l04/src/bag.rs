@@ -310,7 +310,7 @@ fn play(args: PlayArgs) -> Result<(), BagCliError> {
     let spin_ns = (args.spin_us * 1000) as i64;
     let context = l04_ros::open_context()?;
     let mut shell = NodeShell::with_context(context.clone(), "l04_bag_player", RosArgs::default())?;
-    let raw = RawEndpoints::new(&shell)?;
+    let raw = shell.raw_endpoints()?;
     let mut played = Vec::with_capacity(chosen.len());
     for t in &chosen {
         let qos = playback_qos(&t.topic.offered_qos_profiles, 100);

@@ -3,7 +3,7 @@
 //! Everything a node binary needs around its pure logic type, and nothing more:
 //! [`RosArgs`] (`--ros-args` as ROS 2 users type them), [`NodeShell`] (a ROS 2 node on a
 //! loopback-only DDS participant unless `ROS_AUTOMATIC_DISCOVERY_RANGE` opens it, or on Zenoh
-//! when `RMW_IMPLEMENTATION=rmw_zenoh_cpp`: [`middleware`], [`rmw_zenoh`]; one poll,
+//! when `RMW_IMPLEMENTATION=rmw_zenoh_cpp`: [`middleware`]: its DDS and Zenoh backends behind one set of types; one poll,
 //! SIGINT/SIGTERM), the [`qos`] presets, [`LoopStats`]/[`Diagnostics`] for `/diagnostics`,
 //! the absolute-deadline [`Ticker`], [`topics`] (the suite's topic and service table), [`raw`] (topics as CDR bytes: the recorder and bag
 //! play), and [`node_main`]/[`setup`]: the start and the end every node binary shares
@@ -12,28 +12,33 @@
 pub mod alloc;
 pub mod args;
 pub mod convert;
+pub mod error;
 pub mod middleware;
+pub mod names;
 pub mod node;
 pub mod offload;
 pub mod params;
 pub mod qos;
-pub mod raw;
 pub mod realtime;
-pub mod rmw_zenoh;
 pub mod shell;
 pub mod stats;
 pub mod ticker;
 pub mod topics;
 
+/// Topics as CDR bytes (the recorder, bag play): [`middleware::raw`].
+pub use middleware::raw;
+
 pub use args::{ArgsError, RosArgs};
-pub use middleware::{Client, Context, EndpointErrors, Messages, Middleware, PublishError, Publisher, RequestId, Server, Subscription, TakeError};
+pub use error::{ShellError, ZenohError};
+pub use middleware::{
+    Client, Context, DiscoveryRange, EndpointErrors, Endpoints, Messages, Middleware, PublishError, Publisher, RequestId, Server, Subscription, TakeError,
+    domain_id_from_env, open_context, open_context_in, open_dds_context_on,
+};
 pub use node::{CommonArgs, NodeError, Setup, node_main, setup};
 pub use offload::{Offload, Outlet, Refill};
 pub use params::{Declared, ParamUpdates};
 pub use realtime::{RealtimeParams, RealtimeReport};
-pub use shell::{
-    DiscoveryRange, Endpoints, NodeShell, QUIET_MIDDLEWARE, ShellError, init_logging, log_filter, open_context, open_context_in, open_dds_context_on,
-};
+pub use shell::{NodeShell, QUIET_MIDDLEWARE, init_logging, log_filter};
 pub use stats::{Diagnostics, LatencyHistogram, Level, LoopStats, LoopSummary};
 pub use ticker::Ticker;
 

@@ -141,7 +141,7 @@ pub struct Diagnostics {
     publisher: Publisher<DiagnosticArray>,
     name: String,
     hardware_id: String,
-    endpoints: Option<crate::shell::Endpoints>,
+    endpoints: Option<crate::middleware::Endpoints>,
 }
 
 impl Diagnostics {
@@ -151,7 +151,7 @@ impl Diagnostics {
 
     /// Also report these endpoints' error counts ([`NodeShell::diagnostics`](crate::NodeShell::diagnostics)):
     /// `io_errors` (the sum) and, per endpoint with errors, `<kind>_errors <topic>`.
-    pub fn with_endpoints(mut self, endpoints: crate::shell::Endpoints) -> Self {
+    pub fn with_endpoints(mut self, endpoints: crate::middleware::Endpoints) -> Self {
         self.endpoints = Some(endpoints);
         self
     }

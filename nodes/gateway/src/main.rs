@@ -36,7 +36,7 @@ struct Door {
 fn run(argv: Vec<String>, ros: RosArgs) -> Result<(), NodeError> {
     let cli = Cli::try_parse_from(argv)?;
     let Setup { config: cfg, ros, .. } = l04_ros::setup::<GatewayParams>("gateway", "gateway.yaml", &cli.common, ros)?;
-    let robot_domain = l04_ros::shell::domain_id_from_env()?;
+    let robot_domain = l04_ros::domain_id_from_env()?;
     let interfaces = cfg.validate(robot_domain).map_err(NodeError::node)?;
     let declared = l04_ros::Declared::read_only(l04_ros::params::flatten(&cfg));
     let (mut robot, _read_only) = NodeShell::with_parameters("gateway", ros.clone(), declared)?;

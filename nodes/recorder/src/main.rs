@@ -43,7 +43,7 @@ fn run(argv: Vec<String>, ros: RosArgs) -> Result<(), NodeError> {
     let declared = l04_ros::Declared::read_only(l04_ros::params::flatten(&params));
     let context = l04_ros::open_context()?;
     let (mut shell, _read_only) = NodeShell::with_parameters_in(context.clone(), "recorder", ros, declared)?;
-    let raw = RawEndpoints::new(&shell)?;
+    let raw = shell.raw_endpoints()?;
     let diagnostics = shell.advertise(&topics::DIAGNOSTICS)?;
 
     let started = Instant::now();

@@ -1,6 +1,6 @@
 //! Topics as serialized CDR bytes: what a recorder takes and a bag player sends, without a
 //! Rust type per message, on DDS or on Zenoh (the node's middleware; on Zenoh the payload is
-//! already these bytes, see [`crate::rmw_zenoh`]).
+//! already these bytes, see [`super::rmw_zenoh`]).
 //!
 //! ros2-client 0.12.1 has no raw (serialized) subscription or publisher in its public API —
 //! its readers and writers with a custom (de)serializer adapter are `pub(crate)`. It does
@@ -29,9 +29,10 @@ use std::sync::Arc;
 
 use ros2_client::{Context, MessageTypeName, QosProfile};
 
-use crate::rmw_zenoh::{ZenohContext, ZenohNode, ZenohRawPublisher, ZenohRawSubscription};
-use crate::shell::Backend;
-use crate::{NodeShell, ShellError};
+use super::Node;
+use super::rmw_zenoh::{ZenohContext, ZenohNode, ZenohRawPublisher, ZenohRawSubscription};
+use crate::error::{ShellError, ZenohError};
+use crate::names::{ros_topic_name, ros_type_name};
 use thiserror::Error;
 
 /// One serialized message: the encapsulation header then the CDR body.
@@ -53,7 +54,7 @@ pub enum RawError {
     #[error("publish on {topic}: the reliable send window stayed full (no subscriber acknowledged in time)")]
     WouldBlock { topic: String },
     #[error(transparent)]
-    Zenoh(#[from] crate::rmw_zenoh::ZenohError),
+    Zenoh(#[from] ZenohError),
 }
 
 fn dds<E: std::fmt::Debug>(context: impl Into<String>) -> impl FnOnce(E) -> RawError {
@@ -126,25 +127,12 @@ pub fn dds_topic_name(ros_topic: &str) -> Result<String, RawError> {
     Ok(format!("rt{ros_topic}"))
 }
 
-/// `rt/joint_states` → `/joint_states`; `None` for DDS topics that are not ROS 2 topics
-/// (services `rq/`/`rr/`, `ros_discovery_info`, ...).
-pub fn ros_topic_name(dds_topic: &str) -> Option<String> {
-    dds_topic.strip_prefix("rt/").filter(|t| !t.is_empty()).map(|t| format!("/{t}"))
-}
-
 /// `sensor_msgs/msg/JointState` → `("sensor_msgs", "JointState")`.
 pub fn split_type_name(type_name: &str) -> Result<(&str, &str), RawError> {
     match type_name.split('/').collect::<Vec<_>>()[..] {
         [pkg, "msg", name] if !pkg.is_empty() && !name.is_empty() => Ok((pkg, name)),
         _ => Err(RawError::TypeName(type_name.to_owned())),
     }
-}
-
-/// `sensor_msgs::msg::dds_::JointState_` → `sensor_msgs/msg/JointState`.
-pub fn ros_type_name(dds_type: &str) -> Option<String> {
-    let (pkg, rest) = dds_type.split_once("::msg::dds_::")?;
-    let name = rest.strip_suffix('_')?;
-    (!pkg.is_empty() && !name.is_empty() && !name.contains("::")).then(|| format!("{pkg}/msg/{name}"))
 }
 
 /// One message as the recorder takes it.
@@ -331,11 +319,11 @@ enum Endpoints {
 }
 
 impl RawEndpoints {
-    /// The raw endpoints of `shell`'s node, on its middleware.
-    pub fn new(shell: &NodeShell) -> Result<Self, ShellError> {
-        match shell.backend() {
-            Backend::Dds { context, .. } => Self::dds(context).map_err(|e| ShellError::Dds { context: "raw endpoints".into(), message: e.to_string() }),
-            Backend::Zenoh(node) => Ok(Self { inner: Endpoints::Zenoh(Arc::clone(node)) }),
+    /// The raw endpoints of `node`, on its middleware ([`crate::NodeShell::raw_endpoints`]).
+    pub fn new(node: &Node) -> Result<Self, ShellError> {
+        match node {
+            Node::Dds(node) => Self::dds(node.context()).map_err(|e| ShellError::Dds { context: "raw endpoints".into(), message: e.to_string() }),
+            Node::Zenoh(node) => Ok(Self { inner: Endpoints::Zenoh(Arc::clone(node)) }),
         }
     }
 
@@ -456,8 +444,8 @@ pub fn now_ns() -> u64 {
 
 /// Loopback helper for tests and tools that need no node: a context on `domain` like
 /// [`crate::open_context_in`].
-pub fn loopback_context(domain: u16) -> Result<crate::Context, ShellError> {
-    crate::open_dds_context_on(domain, &[Ipv4Addr::LOCALHOST])
+pub fn loopback_context(domain: u16) -> Result<super::Context, ShellError> {
+    super::open_dds_context_on(domain, &[Ipv4Addr::LOCALHOST])
 }
 
 /// How long DDS keeps unacknowledged raw samples for a slow reader before a publish fails

@@ -29,11 +29,10 @@ use std::sync::{Arc, Mutex, MutexGuard};
 use std::time::Duration;
 
 use l04_msgs::RosMessage;
-use l04_msgs::cdr::{self, CdrError};
+use l04_msgs::cdr;
 use ros2_client::QosProfile;
 use ros2_client::dds::rustdds::mio1::Waker;
 use ros2_client::qos::{Durability, History, Reliability};
-use thiserror::Error;
 use zenoh::Wait;
 use zenoh::liveliness::LivelinessToken;
 use zenoh::pubsub::Subscriber;
@@ -41,23 +40,14 @@ use zenoh::qos::CongestionControl;
 use zenoh::query::{ConsolidationMode, Query, QueryTarget, Queryable};
 use zenoh::sample::{Sample, SampleKind};
 
+pub use crate::error::ZenohError;
+use crate::names::ros_type_name;
+
 /// Liveliness tokens live under this prefix (rmw_zenoh's admin space).
 pub const ADMIN_SPACE: &str = "@ros2_lv";
 
 /// Keep-all subscriptions are still bounded: this many unread samples, then the oldest go.
 const KEEP_ALL_LIMIT: usize = 100_000;
-
-#[derive(Debug, Error)]
-pub enum ZenohError {
-    #[error("zenoh: {context}: {message}")]
-    Zenoh { context: String, message: String },
-    #[error("type hash of {type_name}: {message}")]
-    TypeHash { type_name: String, message: String },
-    #[error("{0}")]
-    Cdr(#[from] CdrError),
-    #[error("the attachment is not rmw_zenoh's (sequence number, timestamp, GID): {0} bytes")]
-    Attachment(usize),
-}
 
 fn zerr<E: std::fmt::Display>(context: impl Into<String>) -> impl FnOnce(E) -> ZenohError {
     let context = context.into();
@@ -229,7 +219,7 @@ impl GraphPublisher {
         let transient_local = qos.next() == Some("1");
         Some(Self {
             topic: token.name.replace('%', "/"),
-            type_name: crate::raw::ros_type_name(token.dds_type),
+            type_name: ros_type_name(token.dds_type),
             dds_type_name: token.dds_type.to_owned(),
             type_hash: token.hash.to_owned(),
             reliable,

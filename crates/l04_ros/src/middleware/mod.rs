@@ -1,6 +1,9 @@
 //! The middleware a node talks over, chosen the way ROS 2 chooses it: `RMW_IMPLEMENTATION`.
-//! DDS (ros2-client's RustDDS) unless it says `rmw_zenoh_cpp`; then Zenoh ([`crate::rmw_zenoh`]).
-//! The entity types here hide which one it is, so a node's code is the same for both.
+//! DDS (ros2-client's RustDDS, [`dds`]) unless it says `rmw_zenoh_cpp`; then Zenoh
+//! ([`rmw_zenoh`]). This module is the one place that picks ([`open_context_in`]) and the
+//! one that knows there are two: [`Node`] creates entities on either, and the entity types
+//! ([`Publisher`], [`Subscription`], [`Server`], [`Client`], [`raw`]'s byte endpoints) hide
+//! which one it is, so a node's code is the same for both.
 
 use std::path::Path;
 use std::sync::atomic::{AtomicU64, Ordering};
@@ -11,8 +14,19 @@ use l04_msgs::RosMessage;
 use l04_params::ZenohParams;
 use ros2_client::service::RmwRequestId;
 
-use crate::ShellError;
-use crate::rmw_zenoh::{ZenohClient, ZenohContext, ZenohError, ZenohPublisher, ZenohServer, ZenohSubscription};
+pub mod dds;
+pub mod raw;
+pub mod rmw_zenoh;
+
+use std::net::Ipv4Addr;
+
+use ros2_client::dds::rustdds::mio1::{Interest, Registry, Token, Waker};
+use ros2_client::{Name, NodeName, NodeOptions, QosProfile};
+
+pub use self::dds::ServiceHalf;
+use self::dds::{DdsNode, dds};
+use self::rmw_zenoh::{ZenohClient, ZenohContext, ZenohNode, ZenohPublisher, ZenohServer, ZenohSubscription};
+use crate::error::{ShellError, ZenohError};
 
 /// Which middleware: `RMW_IMPLEMENTATION` unset or a DDS one → DDS; `rmw_zenoh_cpp` → Zenoh.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -57,6 +71,60 @@ impl Context {
     }
 }
 
+/// Who may discover this participant, as ROS 2's `ROS_AUTOMATIC_DISCOVERY_RANGE` says.
+/// Unset means LOCALHOST here (ROS 2's default is SUBNET): the 1 kHz topics must not leave
+/// the robot unless the operator asks for it.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum DiscoveryRange {
+    Localhost,
+    Subnet,
+}
+
+impl DiscoveryRange {
+    pub fn from_env() -> Result<Self, ShellError> {
+        match std::env::var("ROS_AUTOMATIC_DISCOVERY_RANGE").as_deref() {
+            Err(_) | Ok("") | Ok("LOCALHOST") | Ok("OFF") => Ok(Self::Localhost),
+            Ok("SUBNET") | Ok("SYSTEM_DEFAULT") => Ok(Self::Subnet),
+            Ok(other) => Err(ShellError::DiscoveryRange(other.to_owned())),
+        }
+    }
+}
+
+/// `ROS_DOMAIN_ID`, default 0.
+pub fn domain_id_from_env() -> Result<u16, ShellError> {
+    match std::env::var("ROS_DOMAIN_ID") {
+        Err(_) => Ok(0),
+        Ok(s) if s.is_empty() => Ok(0),
+        Ok(s) => s.parse::<u16>().ok().filter(|d| *d <= 232).ok_or(ShellError::DomainId(s)),
+    }
+}
+
+/// A ROS 2 context on the middleware, domain and discovery range the environment asks for.
+pub fn open_context() -> Result<Context, ShellError> {
+    open_context_in(domain_id_from_env()?)
+}
+
+/// A ROS 2 context on `domain` (tests give each run its own domain): DDS, or Zenoh with the
+/// session of `$L04_PARAMS_DIR/zenoh.yaml` (see [`zenoh_config`]).
+pub fn open_context_in(domain: u16) -> Result<Context, ShellError> {
+    match Middleware::from_env()? {
+        Middleware::Zenoh => {
+            let config = zenoh_config(&l04_params::default_params_dir(), false)?;
+            Ok(Context::Zenoh(ZenohContext::open(domain, config)?))
+        }
+        Middleware::Dds => match DiscoveryRange::from_env()? {
+            DiscoveryRange::Localhost => open_dds_context_on(domain, &[Ipv4Addr::LOCALHOST]),
+            DiscoveryRange::Subnet => open_dds_context_on(domain, &[]),
+        },
+    }
+}
+
+/// A DDS context on `domain` reachable on the interfaces with these addresses only (empty:
+/// every interface), whatever `RMW_IMPLEMENTATION` says. The remote gateway's network side.
+pub fn open_dds_context_on(domain: u16, interfaces: &[Ipv4Addr]) -> Result<Context, ShellError> {
+    Ok(Context::Dds(dds::participant_context(domain, interfaces)?))
+}
+
 /// The Zenoh configuration of a node's session (`router: false`) or of the router: the
 /// endpoints of `params/zenoh.yaml` (or the file `ZENOH_SESSION_CONFIG_URI` /
 /// `ZENOH_ROUTER_CONFIG_URI` names), multicast scouting off, then `ZENOH_CONFIG_OVERRIDE`
@@ -88,6 +156,98 @@ pub fn zenoh_config(params_dir: &Path, router: bool) -> Result<zenoh::Config, Sh
         }
     }
     Ok(config)
+}
+
+/// The error counters of a node's endpoints (shared with its [`Diagnostics`](crate::Diagnostics)).
+pub type Endpoints = Arc<Mutex<Vec<Arc<EndpointErrors>>>>;
+
+/// How an entity's arrivals wake its node's poll: a DDS entity is a mio source registered
+/// with `registry` as `token`; Zenoh's arrivals come from its threads and wake `waker`.
+pub struct Wake<'a> {
+    pub registry: &'a Registry,
+    pub token: Token,
+    pub waker: &'a Arc<Waker>,
+}
+
+/// A ROS 2 node on its middleware; every entity is created here.
+pub enum Node {
+    Dds(DdsNode),
+    Zenoh(Arc<ZenohNode>),
+}
+
+impl Node {
+    /// The node `namespace`/`name` on `context`; `options` (parameters, rosout) apply on DDS.
+    pub fn new(context: Context, namespace: &str, name: &str, options: NodeOptions) -> Result<Self, ShellError> {
+        match context {
+            Context::Dds(context) => {
+                let node_name = NodeName::new(namespace, name).map_err(|e| ShellError::Name { name: format!("{namespace}/{name}"), message: format!("{e:?}") })?;
+                Ok(Node::Dds(DdsNode::new(context, node_name, options)?))
+            }
+            Context::Zenoh(context) => Ok(Node::Zenoh(Arc::new(ZenohNode::new(context, namespace, name)?))),
+        }
+    }
+
+    pub fn middleware(&self) -> Middleware {
+        match self {
+            Node::Dds(_) => Middleware::Dds,
+            Node::Zenoh(_) => Middleware::Zenoh,
+        }
+    }
+
+    pub fn publisher<M: RosMessage>(&mut self, name: &Name, qos: QosProfile) -> Result<Publisher<M>, ShellError> {
+        let inner = match self {
+            Node::Dds(node) => PublisherInner::Dds(node.publisher(name, qos)?),
+            Node::Zenoh(node) => PublisherInner::Zenoh(node.publisher(&name.to_string(), &qos)?),
+        };
+        Ok(Publisher::new(inner, &name.to_string()))
+    }
+
+    pub fn subscription<M: RosMessage + 'static>(&mut self, name: &Name, qos: QosProfile, wake: Wake) -> Result<Subscription<M>, ShellError> {
+        let inner = match self {
+            Node::Dds(node) => {
+                let mut s = node.subscription(name, qos)?;
+                register(&wake, &mut s, name)?;
+                SubscriptionInner::Dds(s)
+            }
+            Node::Zenoh(node) => SubscriptionInner::Zenoh(node.subscription(&name.to_string(), &qos, Arc::clone(wake.waker))?),
+        };
+        Ok(Subscription::new(inner, &name.to_string()))
+    }
+
+    pub fn server<Req: ServiceHalf, Resp: ServiceHalf>(&mut self, name: &Name, package: &str, type_name: &str, wake: Wake) -> Result<Server<Req, Resp>, ShellError> {
+        match self {
+            Node::Dds(node) => {
+                let mut s = node.server(name, package, type_name)?;
+                register(&wake, &mut s, name)?;
+                Ok(Server::Dds(s))
+            }
+            Node::Zenoh(node) => Ok(Server::Zenoh(node.server(&name.to_string(), package, type_name, Arc::clone(wake.waker))?)),
+        }
+    }
+
+    pub fn client<Req: ServiceHalf, Resp: ServiceHalf>(&mut self, name: &Name, package: &str, type_name: &str, wake: Wake) -> Result<Client<Req, Resp>, ShellError> {
+        match self {
+            Node::Dds(node) => {
+                let mut c = node.client(name, package, type_name)?;
+                register(&wake, &mut c, name)?;
+                Ok(Client::Dds(c))
+            }
+            Node::Zenoh(node) => Ok(Client::Zenoh(node.client(&name.to_string(), package, type_name, Arc::clone(wake.waker))?)),
+        }
+    }
+
+    /// Subscriptions matched with `publisher` (DDS) or on its topic in the graph (Zenoh).
+    pub fn subscription_count<M: RosMessage>(&self, publisher: &Publisher<M>) -> usize {
+        match (self, &publisher.inner) {
+            (Node::Dds(node), PublisherInner::Dds(p)) => node.subscription_count(p),
+            (Node::Zenoh(node), PublisherInner::Zenoh(p)) => node.context().subscription_count(p.name()),
+            _ => 0,
+        }
+    }
+}
+
+fn register(wake: &Wake, source: &mut impl ros2_client::dds::rustdds::mio1::event::Source, name: &Name) -> Result<(), ShellError> {
+    wake.registry.register(source, wake.token, Interest::READABLE).map_err(dds(format!("polling {name}")))
 }
 
 /// Why a publish failed (the sample is dropped; the caller counts or logs it).
@@ -155,7 +315,7 @@ impl EndpointErrors {
     }
 }
 
-pub(crate) enum PublisherInner<M: RosMessage> {
+enum PublisherInner<M: RosMessage> {
     Dds(ros2_client::Publisher<M>),
     Zenoh(ZenohPublisher<M>),
 }
@@ -163,12 +323,12 @@ pub(crate) enum PublisherInner<M: RosMessage> {
 /// A typed publisher on either middleware; every failed publish is counted and logged
 /// ([`EndpointErrors`]).
 pub struct Publisher<M: RosMessage> {
-    pub(crate) inner: PublisherInner<M>,
+    inner: PublisherInner<M>,
     errors: Arc<EndpointErrors>,
 }
 
 impl<M: RosMessage> Publisher<M> {
-    pub(crate) fn new(inner: PublisherInner<M>, topic: &str) -> Self {
+    fn new(inner: PublisherInner<M>, topic: &str) -> Self {
         Self { inner, errors: EndpointErrors::new(topic, "publish") }
     }
 
@@ -195,7 +355,7 @@ impl<M: RosMessage> Publisher<M> {
     }
 }
 
-pub(crate) enum SubscriptionInner<M: RosMessage> {
+enum SubscriptionInner<M: RosMessage> {
     Dds(ros2_client::Subscription<M>),
     Zenoh(ZenohSubscription<M>),
 }
@@ -203,7 +363,7 @@ pub(crate) enum SubscriptionInner<M: RosMessage> {
 /// A typed subscription on either middleware; every sample that does not decode is counted
 /// and logged ([`EndpointErrors`]).
 pub struct Subscription<M: RosMessage> {
-    pub(crate) inner: SubscriptionInner<M>,
+    inner: SubscriptionInner<M>,
     errors: Arc<EndpointErrors>,
 }
 
@@ -212,7 +372,7 @@ pub struct Subscription<M: RosMessage> {
 const MAX_ERRORS_PER_DRAIN: usize = 64;
 
 impl<M: RosMessage + 'static> Subscription<M> {
-    pub(crate) fn new(inner: SubscriptionInner<M>, topic: &str) -> Self {
+    fn new(inner: SubscriptionInner<M>, topic: &str) -> Self {
         Self { inner, errors: EndpointErrors::new(topic, "decode") }
     }
 
@@ -263,10 +423,6 @@ impl<M: RosMessage + 'static> Iterator for Messages<'_, M> {
         None
     }
 }
-
-/// A service's request or response type, as both middlewares carry it.
-pub trait ServiceHalf: RosMessage + ros2_client::Message + Clone + 'static {}
-impl<T: RosMessage + ros2_client::Message + Clone + 'static> ServiceHalf for T {}
 
 /// Names one received request, for its answer.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
