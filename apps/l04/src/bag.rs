@@ -15,7 +15,7 @@ use std::time::Duration;
 use clap::{Args, Subcommand};
 use l04_bag::{BagMetadata, BagReader, FileSummary, MessageFilter, RepairOutcome, RepairReport};
 use l04_recorder::playback_qos;
-use l04_ros::raw::{RawEndpoints, RawError, RawPublisher};
+use l04_ros::raw::{RawError, RawPublisher};
 use l04_ros::ticker::{monotonic_ns, sleep_until_monotonic_ns};
 use l04_ros::{NodeShell, RosArgs, ShellError};
 

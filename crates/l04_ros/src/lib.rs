@@ -56,3 +56,54 @@ pub fn tick_slot(stamp: &l04_msgs::builtin_interfaces::Time, hardware_hz: u32) -
     let ns = u64::try_from(stamp.sec).unwrap_or(0) * 1_000_000_000 + u64::from(stamp.nanosec);
     (ns * hz + 500_000_000) / 1_000_000_000
 }
+
+#[cfg(test)]
+mod layering {
+    use std::path::Path;
+
+    /// The crate's modules from the bottom up: each uses only the modules before it, so
+    /// there is no import cycle (the shell and the middleware using each other, say). Inside
+    /// the crate, code names a module path (`crate::middleware::Publisher`), not a re-export.
+    const LAYERS: &[&str] =
+        &["error", "names", "qos", "topics", "alloc", "args", "convert", "params", "ticker", "realtime", "middleware", "offload", "stats", "shell", "node"];
+
+    #[test]
+    fn each_module_uses_only_the_layers_below_it() {
+        let src = Path::new(env!("CARGO_MANIFEST_DIR")).join("src");
+        let mut files = 0;
+        for entry in walk(&src) {
+            let relative = entry.strip_prefix(&src).unwrap().to_string_lossy().into_owned();
+            if relative == "lib.rs" {
+                continue;
+            }
+            let module = relative.trim_end_matches(".rs").split('/').next().unwrap().to_owned();
+            let layer = LAYERS.iter().position(|m| *m == module).unwrap_or_else(|| panic!("{relative}: not in LAYERS"));
+            let text = std::fs::read_to_string(&entry).unwrap();
+            // Code only: doc links may point anywhere; tests may use anything.
+            let code: String = text.split("#[cfg(test)]").next().unwrap().lines().filter(|l| !l.trim_start().starts_with("//")).collect::<Vec<_>>().join("\n");
+            for (at, _) in code.match_indices("crate::") {
+                let used: String = code[at + 7..].chars().take_while(|c| c.is_ascii_alphanumeric() || *c == '_').collect();
+                if used == module {
+                    continue;
+                }
+                let below = LAYERS[..layer].contains(&used.as_str());
+                assert!(below, "{relative} uses crate::{used}: only {:?} are below {module}", &LAYERS[..layer]);
+            }
+            files += 1;
+        }
+        assert!(files >= LAYERS.len(), "{files} files");
+    }
+
+    fn walk(dir: &Path) -> Vec<std::path::PathBuf> {
+        let mut out = Vec::new();
+        for entry in std::fs::read_dir(dir).unwrap() {
+            let path = entry.unwrap().path();
+            if path.is_dir() {
+                out.extend(walk(&path));
+            } else if path.extension().is_some_and(|e| e == "rs") {
+                out.push(path);
+            }
+        }
+        out
+    }
+}

@@ -8,7 +8,9 @@ use std::process::ExitCode;
 use l04_params::{Params, ParamsError};
 use thiserror::Error;
 
-use crate::{RosArgs, ShellError, init_logging};
+use crate::args::RosArgs;
+use crate::error::ShellError;
+use crate::shell::init_logging;
 
 /// The flags every node has.
 #[derive(Debug, clap::Args)]

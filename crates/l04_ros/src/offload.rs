@@ -22,7 +22,7 @@ use l04_msgs::rosgraph_msgs::Clock;
 use l04_msgs::sensor_msgs::{Imu, JointState};
 use l04_msgs::std_msgs::Header;
 
-use crate::Publisher;
+use crate::middleware::Publisher;
 
 /// Pool of a 1 kHz observer topic: the worker may fall this many ticks behind.
 pub const OBSERVER_POOL: usize = 64;

@@ -12,12 +12,12 @@ use l04_msgs::std_srvs::{TriggerRequest, TriggerResponse};
 use ros2_client::dds::rustdds::mio1::{Events, Poll, Token, Waker};
 use ros2_client::{Name, NodeOptions, QosProfile};
 
-use crate::ParamUpdates;
 use crate::args::RosArgs;
 use crate::error::ShellError;
 use crate::middleware::raw::RawEndpoints;
 use crate::middleware::{Client, Context, Endpoints, Middleware, Node, Publisher, Server, ServiceHalf, Subscription, Wake, open_context};
 use crate::params::Declared;
+use crate::params::ParamUpdates;
 use crate::topics::{self, Topic};
 
 /// A running node: publishers, subscriptions and services registered on one poll.
@@ -144,9 +144,9 @@ impl NodeShell {
 
     /// The node's `/diagnostics` status (`hardware_id`, e.g. `l04/pd`), which also reports
     /// every decode and publish error of this node's endpoints, per topic.
-    pub fn diagnostics(&mut self, hardware_id: &str) -> Result<crate::Diagnostics, ShellError> {
+    pub fn diagnostics(&mut self, hardware_id: &str) -> Result<crate::stats::Diagnostics, ShellError> {
         let publisher = self.advertise(&topics::DIAGNOSTICS)?;
-        Ok(crate::Diagnostics::new(publisher, &self.name, hardware_id).with_endpoints(Arc::clone(&self.endpoints)))
+        Ok(crate::stats::Diagnostics::new(publisher, &self.name, hardware_id).with_endpoints(Arc::clone(&self.endpoints)))
     }
 
     /// A subscription whose arrivals wake [`NodeShell::wait`].

@@ -4,7 +4,7 @@
 
 use std::time::{Duration, Instant};
 
-use crate::Publisher;
+use crate::middleware::Publisher;
 use l04_msgs::builtin_interfaces::Time;
 use l04_msgs::diagnostic_msgs::{DiagnosticArray, DiagnosticStatus, KeyValue};
 use l04_msgs::std_msgs::Header;

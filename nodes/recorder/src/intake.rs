@@ -223,8 +223,16 @@ mod tests {
             vec![publisher("/gait/state", Some("l04_msgs/msg/GaitState"), l04_ros::qos::latched(), 1), publisher("/other", None, l04_ros::qos::control(), 2)]
         };
         let mut queued = Vec::new();
-        t.take(sample(1, 50, Some(40)), offers, &catalog, |m| Ok(queued.push(m))).unwrap();
-        t.take(sample(2, 60, None), offers, &catalog, |m| Ok(queued.push(m))).unwrap();
+        t.take(sample(1, 50, Some(40)), offers, &catalog, |m| {
+            queued.push(m);
+            Ok(())
+        })
+        .unwrap();
+        t.take(sample(2, 60, None), offers, &catalog, |m| {
+            queued.push(m);
+            Ok(())
+        })
+        .unwrap();
         assert_eq!(asked.get(), 1, "discovery is asked at the first message only");
         let first = &queued[0];
         assert!(Arc::ptr_eq(&first.topic, &queued[1].topic));
@@ -240,7 +248,11 @@ mod tests {
         let catalog = TypeCatalog::builtin();
         let mut t = RecordedTopic::new("/l04/mode", "l04_msgs/msg/ControlMode", true);
         let mut queued = Vec::new();
-        t.take(sample(1, 5, None), Vec::new, &catalog, |m| Ok(queued.push(m))).unwrap();
+        t.take(sample(1, 5, None), Vec::new, &catalog, |m| {
+            queued.push(m);
+            Ok(())
+        })
+        .unwrap();
         assert_eq!(queued[0].topic.offered_qos_profiles, [QosProfile::default().transient_local()]);
     }
 

@@ -93,13 +93,23 @@ impl DdsNode {
         self.node.create_subscription(&t, Some(qos)).map_err(dds("subscription"))
     }
 
-    pub fn server<Req: ServiceHalf, Resp: ServiceHalf>(&mut self, name: &Name, package: &str, type_name: &str) -> Result<ros2_client::Server<Req, Resp>, ShellError> {
+    pub fn server<Req: ServiceHalf, Resp: ServiceHalf>(
+        &mut self,
+        name: &Name,
+        package: &str,
+        type_name: &str,
+    ) -> Result<ros2_client::Server<Req, Resp>, ShellError> {
         self.node
             .create_server(ServiceMapping::Enhanced, name, &ServiceTypeName::new(package, type_name), qos::services(), qos::services())
             .map_err(dds(format!("service {name}")))
     }
 
-    pub fn client<Req: ServiceHalf, Resp: ServiceHalf>(&mut self, name: &Name, package: &str, type_name: &str) -> Result<ros2_client::Client<Req, Resp>, ShellError> {
+    pub fn client<Req: ServiceHalf, Resp: ServiceHalf>(
+        &mut self,
+        name: &Name,
+        package: &str,
+        type_name: &str,
+    ) -> Result<ros2_client::Client<Req, Resp>, ShellError> {
         self.node
             .create_client(ServiceMapping::Enhanced, name, &ServiceTypeName::new(package, type_name), qos::services(), qos::services())
             .map_err(dds(format!("client {name}")))

@@ -180,7 +180,8 @@ impl Node {
     pub fn new(context: Context, namespace: &str, name: &str, options: NodeOptions) -> Result<Self, ShellError> {
         match context {
             Context::Dds(context) => {
-                let node_name = NodeName::new(namespace, name).map_err(|e| ShellError::Name { name: format!("{namespace}/{name}"), message: format!("{e:?}") })?;
+                let node_name =
+                    NodeName::new(namespace, name).map_err(|e| ShellError::Name { name: format!("{namespace}/{name}"), message: format!("{e:?}") })?;
                 Ok(Node::Dds(DdsNode::new(context, node_name, options)?))
             }
             Context::Zenoh(context) => Ok(Node::Zenoh(Arc::new(ZenohNode::new(context, namespace, name)?))),
@@ -214,7 +215,13 @@ impl Node {
         Ok(Subscription::new(inner, &name.to_string()))
     }
 
-    pub fn server<Req: ServiceHalf, Resp: ServiceHalf>(&mut self, name: &Name, package: &str, type_name: &str, wake: Wake) -> Result<Server<Req, Resp>, ShellError> {
+    pub fn server<Req: ServiceHalf, Resp: ServiceHalf>(
+        &mut self,
+        name: &Name,
+        package: &str,
+        type_name: &str,
+        wake: Wake,
+    ) -> Result<Server<Req, Resp>, ShellError> {
         match self {
             Node::Dds(node) => {
                 let mut s = node.server(name, package, type_name)?;
@@ -225,7 +232,13 @@ impl Node {
         }
     }
 
-    pub fn client<Req: ServiceHalf, Resp: ServiceHalf>(&mut self, name: &Name, package: &str, type_name: &str, wake: Wake) -> Result<Client<Req, Resp>, ShellError> {
+    pub fn client<Req: ServiceHalf, Resp: ServiceHalf>(
+        &mut self,
+        name: &Name,
+        package: &str,
+        type_name: &str,
+        wake: Wake,
+    ) -> Result<Client<Req, Resp>, ShellError> {
         match self {
             Node::Dds(node) => {
                 let mut c = node.client(name, package, type_name)?;

@@ -339,49 +339,41 @@ impl RawEndpoints {
         })
     }
 
-    fn dds_parts(&self) -> Result<(&Context, &rustdds::Subscriber, &rustdds::Publisher), RawError> {
-        match &self.inner {
-            Endpoints::Dds { context, subscriber, publisher } => Ok((context, subscriber, publisher)),
-            Endpoints::Zenoh(_) => unreachable!("callers match Zenoh first"),
-        }
-    }
-
-    fn topic(&self, name: &str, type_name: &str, qos: &QosProfile) -> Result<rustdds::Topic, RawError> {
-        let (pkg, ty) = split_type_name(type_name)?;
-        let dds_name = dds_topic_name(name)?;
-        let dds_type = MessageTypeName::new(pkg, ty).dds_msg_type();
-        let (context, _, _) = self.dds_parts()?;
-        context.domain_participant().create_topic(dds_name, dds_type, &QosPolicies::from(qos), TopicKind::NoKey).map_err(dds(format!("topic {name}")))
-    }
-
     /// Subscribes `name` (absolute) of type `pkg/msg/Name` with `qos`.
     pub fn subscribe(&self, name: &str, type_name: &str, qos: &QosProfile) -> Result<RawSubscription, RawError> {
-        if let Endpoints::Zenoh(node) = &self.inner {
-            split_type_name(type_name)?;
-            dds_topic_name(name)?;
-            return Ok(RawSubscription { topic: name.to_owned(), inner: RawReader::Zenoh(node.raw_subscription(name, type_name, qos)?) });
-        }
-        let topic = self.topic(name, type_name, qos)?;
-        let (_, subscriber, _) = self.dds_parts()?;
-        let reader = subscriber
-            .create_simple_datareader_no_key::<RawCdr, RawAdapter>(&topic, Some(QosPolicies::from(qos)))
-            .map_err(dds(format!("subscription {name}")))?;
-        Ok(RawSubscription { topic: name.to_owned(), inner: RawReader::Dds(reader) })
+        let inner = match &self.inner {
+            Endpoints::Zenoh(node) => {
+                split_type_name(type_name)?;
+                dds_topic_name(name)?;
+                RawReader::Zenoh(node.raw_subscription(name, type_name, qos)?)
+            }
+            Endpoints::Dds { context, subscriber, .. } => {
+                let topic = dds_topic(context, name, type_name, qos)?;
+                let reader = subscriber
+                    .create_simple_datareader_no_key::<RawCdr, RawAdapter>(&topic, Some(QosPolicies::from(qos)))
+                    .map_err(dds(format!("subscription {name}")))?;
+                RawReader::Dds(reader)
+            }
+        };
+        Ok(RawSubscription { topic: name.to_owned(), inner })
     }
 
     /// A publisher on `name` (absolute) of type `pkg/msg/Name` with `qos`.
     pub fn publisher(&self, name: &str, type_name: &str, qos: &QosProfile) -> Result<RawPublisher, RawError> {
-        if let Endpoints::Zenoh(node) = &self.inner {
-            split_type_name(type_name)?;
-            dds_topic_name(name)?;
-            let publisher = node.raw_publisher(name, type_name, qos)?;
-            return Ok(RawPublisher { topic: name.to_owned(), inner: RawWriter::Zenoh { publisher, context: Arc::clone(node.context()) } });
-        }
-        let topic = self.topic(name, type_name, qos)?;
-        let (_, _, publisher) = self.dds_parts()?;
-        let writer =
-            publisher.create_datawriter_no_key::<RawCdr, RawAdapter>(&topic, Some(QosPolicies::from(qos))).map_err(dds(format!("publisher {name}")))?;
-        Ok(RawPublisher { topic: name.to_owned(), inner: RawWriter::Dds { writer, matched: std::cell::Cell::new(0) } })
+        let inner = match &self.inner {
+            Endpoints::Zenoh(node) => {
+                split_type_name(type_name)?;
+                dds_topic_name(name)?;
+                RawWriter::Zenoh { publisher: node.raw_publisher(name, type_name, qos)?, context: Arc::clone(node.context()) }
+            }
+            Endpoints::Dds { context, publisher, .. } => {
+                let topic = dds_topic(context, name, type_name, qos)?;
+                let writer =
+                    publisher.create_datawriter_no_key::<RawCdr, RawAdapter>(&topic, Some(QosPolicies::from(qos))).map_err(dds(format!("publisher {name}")))?;
+                RawWriter::Dds { writer, matched: std::cell::Cell::new(0) }
+            }
+        };
+        Ok(RawPublisher { topic: name.to_owned(), inner })
     }
 
     /// Every publisher discovery knows on ROS 2 topics (this node's own included): DDS
@@ -422,6 +414,14 @@ impl RawEndpoints {
             })
             .collect()
     }
+}
+
+/// The DDS topic of ROS 2 topic `name` (absolute) and type `pkg/msg/Name`, as ros2-client names them.
+fn dds_topic(context: &Context, name: &str, type_name: &str, qos: &QosProfile) -> Result<rustdds::Topic, RawError> {
+    let (pkg, ty) = split_type_name(type_name)?;
+    let dds_name = dds_topic_name(name)?;
+    let dds_type = MessageTypeName::new(pkg, ty).dds_msg_type();
+    context.domain_participant().create_topic(dds_name, dds_type, &QosPolicies::from(qos), TopicKind::NoKey).map_err(dds(format!("topic {name}")))
 }
 
 /// A publisher found by DDS discovery.
