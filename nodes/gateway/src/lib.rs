@@ -14,7 +14,9 @@
 //! Nothing else crosses: no joint targets or efforts, no hardware topics, no parameters.
 
 use std::net::Ipv4Addr;
+use std::time::{Duration, Instant};
 
+use l04_msgs::geometry_msgs::Twist;
 use l04_ros::topics;
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
@@ -107,6 +109,63 @@ impl RemoteService {
     }
 }
 
+/// A remote `/cmd_vel` as it is forwarded: each axis clamped to `max` (the remote limits),
+/// `None` (refused) if any value is not finite.
+pub fn limit_command(twist: &Twist, max: [f64; 3]) -> Option<Twist> {
+    let v = [twist.linear.x, twist.linear.y, twist.angular.z];
+    let [vx, vy, wz] = l04_math::clamp_velocity_command(v, max.map(|m| -m), max)?;
+    let mut limited = Twist::default();
+    (limited.linear.x, limited.linear.y, limited.angular.z) = (vx, vy, wz);
+    Some(limited)
+}
+
+/// What a remote caller of a mode service is told.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct Answer {
+    pub success: bool,
+    pub message: String,
+}
+
+/// One forwarded mode service: which remote request waits for which request to pd, and until
+/// when. `Id` is the middleware's request id (plain numbers in the tests).
+#[derive(Debug)]
+pub struct Forwarding<Id> {
+    pub which: RemoteService,
+    timeout: Duration,
+    /// (remote request, request to pd, deadline).
+    pending: Vec<(Id, Id, Instant)>,
+}
+
+impl<Id: Copy + PartialEq> Forwarding<Id> {
+    pub fn new(which: RemoteService, timeout: Duration) -> Self {
+        Self { which, timeout, pending: Vec::new() }
+    }
+
+    /// The remote request `remote` went to pd as `to_pd` at `now`.
+    pub fn forwarded(&mut self, remote: Id, to_pd: Id, now: Instant) {
+        self.pending.push((remote, to_pd, now + self.timeout));
+    }
+
+    /// pd answered `to_pd`: the remote request that answer is for, if it still waits.
+    pub fn answered(&mut self, to_pd: Id) -> Option<Id> {
+        let i = self.pending.iter().position(|(_, id, _)| *id == to_pd)?;
+        Some(self.pending.swap_remove(i).0)
+    }
+
+    /// The remote requests pd did not answer in time by `now`, with the failure they get.
+    pub fn expired(&mut self, now: Instant) -> Vec<(Id, Answer)> {
+        let (late, waiting): (Vec<_>, Vec<_>) = self.pending.drain(..).partition(|(_, _, deadline)| now >= *deadline);
+        self.pending = waiting;
+        let message = format!("gateway: pd did not answer {} within {:?}", self.which.service(), self.timeout);
+        late.into_iter().map(|(remote, _, _)| (remote, Answer { success: false, message: message.clone() })).collect()
+    }
+
+    /// The failure a remote request gets when it cannot be sent to pd.
+    pub fn unreachable(error: &dyn std::fmt::Debug) -> Answer {
+        Answer { success: false, message: format!("gateway: pd not reachable ({error:?})") }
+    }
+}
+
 /// Passes one sample per `1 / rate` of stamp time (a 1 kHz topic → `rate` Hz).
 #[derive(Clone, Debug)]
 pub struct Decimator {
@@ -170,5 +229,32 @@ mod tests {
         assert_eq!(passed, 50);
         // A restarted stream (stamps back at 0) passes at once.
         assert!(d.due(0.0));
+    }
+    #[test]
+    fn a_remote_command_is_clamped_to_the_remote_limits_and_a_non_finite_one_refused() {
+        let mut fast = Twist::default();
+        (fast.linear.x, fast.linear.y, fast.angular.z) = (2.0, -1.0, 0.1);
+        let limited = limit_command(&fast, params().cmd_vel_max).unwrap();
+        assert_eq!([limited.linear.x, limited.linear.y, limited.angular.z], [0.3, -0.2, 0.1]);
+        let mut nan = Twist::default();
+        nan.angular.z = f64::NAN;
+        assert_eq!(limit_command(&nan, params().cmd_vel_max), None);
+    }
+
+    #[test]
+    fn a_forwarded_call_gets_pd_s_answer_or_fails_at_its_deadline() {
+        let t0 = Instant::now();
+        let mut f = Forwarding::new(RemoteService::Stand, Duration::from_secs(2));
+        f.forwarded(1, 101, t0);
+        f.forwarded(2, 102, t0 + Duration::from_secs(1));
+        assert_eq!(f.answered(102), Some(2));
+        assert_eq!(f.answered(102), None, "answered once");
+        assert_eq!(f.answered(999), None, "not ours");
+        assert!(f.expired(t0 + Duration::from_millis(1999)).is_empty());
+        let late = f.expired(t0 + Duration::from_secs(2));
+        assert_eq!(late.len(), 1);
+        assert_eq!(late[0].0, 1);
+        assert!(!late[0].1.success && late[0].1.message.contains("l04/stand"), "{:?}", late[0].1);
+        assert_eq!(f.answered(101), None, "an expired call is not answered again");
     }
 }

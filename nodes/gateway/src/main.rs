@@ -7,8 +7,7 @@
 use std::time::{Duration, Instant};
 
 use clap::Parser;
-use l04_gateway::{Decimator, GatewayParams, RemoteService};
-use l04_msgs::geometry_msgs::Twist;
+use l04_gateway::{Answer, Decimator, Forwarding, GatewayParams, limit_command};
 use l04_msgs::std_srvs::{TriggerRequest, TriggerResponse};
 use l04_ros::{Client, RequestId, Server};
 use l04_ros::{CommonArgs, NodeError, NodeShell, RosArgs, Setup, qos, topics};
@@ -24,13 +23,12 @@ fn main() -> std::process::ExitCode {
     l04_ros::node_main(run)
 }
 
-/// One remote mode service: the network-side server and the robot-side client to pd.
+/// One remote mode service: the network-side server, the robot-side client to pd, and the
+/// calls between them.
 struct Door {
-    which: RemoteService,
     server: Server<TriggerRequest, TriggerResponse>,
     client: Client<TriggerRequest, TriggerResponse>,
-    /// Remote requests waiting for pd: (remote id, robot-side id, deadline).
-    pending: Vec<(RequestId, RequestId, Instant)>,
+    calls: Forwarding<RequestId>,
 }
 
 fn run(argv: Vec<String>, ros: RosArgs) -> Result<(), NodeError> {
@@ -56,22 +54,21 @@ fn run(argv: Vec<String>, ros: RosArgs) -> Result<(), NodeError> {
     let mode_out = remote.advertise(&topics::MODE)?;
     let diag_out = remote.advertise(&topics::DIAGNOSTICS)?;
     let cmd_in = remote.subscribe(&topics::CMD_VEL)?;
+    let timeout = Duration::from_secs_f64(cfg.service_timeout_s);
     let mut doors = Vec::new();
     for which in cfg.remote_services() {
         doors.push(Door {
-            which,
             server: remote.server(which.service(), "std_srvs", "Trigger")?,
             client: robot.client(which.service(), "std_srvs", "Trigger")?,
-            pending: Vec::new(),
+            calls: Forwarding::new(which, timeout),
         });
     }
-    let timeout = Duration::from_secs_f64(cfg.service_timeout_s);
     let (mut js_rate, mut imu_rate) = (Decimator::new(cfg.telemetry_hz), Decimator::new(cfg.telemetry_hz));
     let (mut forwarded, mut refused) = (0u64, 0u64);
     tracing::info!(
         remote_domain = cfg.remote_domain_id,
         interfaces = ?cfg.remote_interfaces,
-        services = ?doors.iter().map(|d| d.which.service()).collect::<Vec<_>>(),
+        services = ?doors.iter().map(|d| d.calls.which.service()).collect::<Vec<_>>(),
         "gateway up"
     );
 
@@ -98,44 +95,35 @@ fn run(argv: Vec<String>, ros: RosArgs) -> Result<(), NodeError> {
             diag_out.send(m);
         }
         for twist in cmd_in.messages() {
-            let v = [twist.linear.x, twist.linear.y, twist.angular.z];
-            match l04_math::clamp_velocity_command(v, cfg.cmd_vel_max.map(|m| -m), cfg.cmd_vel_max) {
-                Some([vx, vy, wz]) => {
-                    let mut limited = Twist::default();
-                    (limited.linear.x, limited.linear.y, limited.angular.z) = (vx, vy, wz);
-                    if [vx, vy, wz] != v {
-                        tracing::debug!("remote cmd_vel {v:?} limited to {:?}", [vx, vy, wz]);
+            match limit_command(&twist, cfg.cmd_vel_max) {
+                Some(limited) => {
+                    if limited != twist {
+                        tracing::debug!("remote cmd_vel {twist:?} limited to {limited:?}");
                     }
                     forwarded += u64::from(cmd_out.publish(limited).is_ok());
                 }
                 None => {
                     refused += 1;
-                    tracing::warn!("remote cmd_vel {v:?} refused: not finite");
+                    tracing::warn!("remote cmd_vel {twist:?} refused: not finite");
                 }
             }
         }
         for door in &mut doors {
             while let Ok(Some((remote_id, _))) = door.server.receive_request() {
                 match door.client.send_request(TriggerRequest::default()) {
-                    Ok(robot_id) => door.pending.push((remote_id, robot_id, Instant::now() + timeout)),
-                    Err(e) => answer(&door.server, remote_id, false, format!("gateway: pd not reachable ({e:?})")),
+                    Ok(to_pd) => door.calls.forwarded(remote_id, to_pd, Instant::now()),
+                    Err(e) => answer(&door.server, remote_id, Forwarding::<RequestId>::unreachable(&e)),
                 }
-                tracing::info!("remote {} call forwarded", door.which.service());
+                tracing::info!("remote {} call forwarded", door.calls.which.service());
             }
-            while let Ok(Some((robot_id, response))) = door.client.receive_response() {
-                if let Some(i) = door.pending.iter().position(|(_, id, _)| *id == robot_id) {
-                    let (remote_id, _, _) = door.pending.swap_remove(i);
-                    answer(&door.server, remote_id, response.success, response.message);
+            while let Ok(Some((to_pd, response))) = door.client.receive_response() {
+                if let Some(remote_id) = door.calls.answered(to_pd) {
+                    answer(&door.server, remote_id, Answer { success: response.success, message: response.message });
                 }
             }
-            let now = Instant::now();
-            door.pending.retain(|(remote_id, _, deadline)| {
-                let expired = now >= *deadline;
-                if expired {
-                    answer(&door.server, *remote_id, false, format!("gateway: pd did not answer {} within {:?}", door.which.service(), timeout));
-                }
-                !expired
-            });
+            for (remote_id, failure) in door.calls.expired(Instant::now()) {
+                answer(&door.server, remote_id, failure);
+            }
         }
         // The network side is never waited on: drain its poll's readiness so it cannot fill.
         remote.wait(Duration::ZERO);
@@ -144,8 +132,8 @@ fn run(argv: Vec<String>, ros: RosArgs) -> Result<(), NodeError> {
     Ok(())
 }
 
-fn answer(server: &Server<TriggerRequest, TriggerResponse>, id: RequestId, success: bool, message: String) {
-    if let Err(e) = server.send_response(id, TriggerResponse { success, message }) {
+fn answer(server: &Server<TriggerRequest, TriggerResponse>, id: RequestId, answer: Answer) {
+    if let Err(e) = server.send_response(id, TriggerResponse { success: answer.success, message: answer.message }) {
         tracing::warn!("remote response not sent: {e:?}");
     }
 }
