@@ -2,7 +2,7 @@
 # control path (docs/recording.md). `l04 bag info|play|repair DIR` reads what it writes.
 recorder:
   ros__parameters:
-    topics: ["*"]              # names or glob patterns (`*` any characters, `?` one): ["/hw/*", "/joint_states"]; "*" = every suite topic, and with `discover` every other
+    topics: ["*"]              # names or glob patterns (`*` any characters, `?` one, `[ab]`, `{a,b}`): ["/hw/*", "/joint_states"]; "*" = every suite topic, and with `discover` every other
     exclude: []                # names or patterns left out, e.g. ["/sim/*"]
     discover: true             # also record topics discovered on the graph that match `topics` (types from discovery, must be known to l04_msgs)
     output: ""                 # bag directory; "" = rosbag2_YYYY_MM_DD-HH_MM_SS (local time) in the working directory; `recorder -o DIR` overrides

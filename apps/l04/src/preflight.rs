@@ -340,7 +340,8 @@ fn check_estop(shell: &mut NodeShell, mode_sub: &l04_ros::Subscription<ControlMo
         }
         false
     };
-    match shell.call_trigger("/l04/estop", Duration::from_secs(3)) {
+    let (estop, damp) = (topics::ESTOP.ros_name(), topics::DAMP.ros_name());
+    match shell.call_trigger(&estop, Duration::from_secs(3)) {
         Ok(Some(r)) if r.success => {}
         Ok(Some(r)) => return Check::fail("e-stop", format!("/l04/estop refused: {}", r.message)),
         Ok(None) => return Check::fail("e-stop", "/l04/estop did not answer in 3 s"),
@@ -349,7 +350,7 @@ fn check_estop(shell: &mut NodeShell, mode_sub: &l04_ros::Subscription<ControlMo
     if !wait_mode(shell, ControlMode::ESTOP) {
         return Check::fail("e-stop", "/l04/estop answered but /l04/mode never showed estop");
     }
-    match shell.call_trigger("/l04/damp", Duration::from_secs(3)) {
+    match shell.call_trigger(&damp, Duration::from_secs(3)) {
         Ok(Some(r)) if r.success => {}
         _ => return Check::fail("e-stop", "e-stop latched but /l04/damp did not release it: restart pd"),
     }

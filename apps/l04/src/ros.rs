@@ -68,11 +68,13 @@ pub enum RosError {
 
 pub fn mode(args: ModeArgs) -> Result<(), RosError> {
     let service = match args.mode {
-        ModeName::Stand => "/l04/stand",
-        ModeName::Walk => "/l04/walk",
-        ModeName::Damp => "/l04/damp",
-        ModeName::Estop => "/l04/estop",
-    };
+        ModeName::Stand => topics::STAND,
+        ModeName::Walk => topics::WALK,
+        ModeName::Damp => topics::DAMP,
+        ModeName::Estop => topics::ESTOP,
+    }
+    .ros_name();
+    let service = service.as_str();
     let mut shell = NodeShell::new("l04_cli", RosArgs::default())?;
     match shell.call_trigger(service, Duration::from_secs_f64(args.timeout.max(0.1)))? {
         None => Err(RosError::NoAnswer(service.into())),

@@ -185,11 +185,17 @@ impl Chain {
 
     /// A hardware IMU sample: converted, handed to pd and gait, published on `imu/data`.
     pub fn on_imu(&mut self, msg: &Imu) {
-        if let Some(imu) = self.bridge.on_imu(msg) {
-            self.pd.push_imu(imu);
-            self.gait.push_imu(imu);
+        if self.take_imu(msg) {
             self.bridge.publish_imu();
         }
+    }
+
+    /// [`on_imu`](Self::on_imu) without the publication; whether the sample was taken.
+    fn take_imu(&mut self, msg: &Imu) -> bool {
+        let Some(imu) = self.bridge.on_imu(msg) else { return false };
+        self.pd.push_imu(imu);
+        self.gait.push_imu(imu);
+        true
     }
 
     /// What came for pd (services, parameters, the policy's heartbeat) and gait (policy
@@ -282,12 +288,18 @@ impl Chain {
     /// No input wait: the IMU sample came with the state, and gait computed the previous
     /// slot's target last tick; nothing more can arrive while this thread waits (a refused
     /// IMU sample is the bridge's count).
+    ///
+    /// The IMU sample's observer copy (`imu/data`) goes out after the command: handing it to
+    /// the offload worker (a copy and a wake-up) is not on the state → command path.
     pub fn tick(&mut self, state: &MotorState, imu: &Imu, started: Instant, hardware: &mut dyn Hardware) -> Result<(), HardwareError> {
-        self.on_imu(imu);
+        let imu_taken = self.take_imu(imu);
         self.poll();
-        if self.take_state(state, started) {
-            let answered = self.answer(started, Some(hardware))?;
-            self.after_command(answered);
+        let answered = if self.take_state(state, started) { Some(self.answer(started, Some(hardware))) } else { None };
+        if imu_taken {
+            self.bridge.publish_imu();
+        }
+        if let Some(answered) = answered {
+            self.after_command(answered?);
         }
         Ok(())
     }

@@ -98,14 +98,23 @@ pub enum RemoteService {
 }
 
 impl RemoteService {
+    /// The service as pd serves it (relative: in the node's namespace).
     pub fn service(self) -> &'static str {
-        let service = match self {
+        self.topic().name
+    }
+
+    /// The service in the root namespace, for messages.
+    pub fn ros_name(self) -> String {
+        self.topic().ros_name()
+    }
+
+    fn topic(self) -> topics::Service {
+        match self {
             Self::Stand => topics::STAND,
             Self::Walk => topics::WALK,
             Self::Damp => topics::DAMP,
             Self::Estop => topics::ESTOP,
-        };
-        service.name
+        }
     }
 }
 
@@ -156,7 +165,7 @@ impl<Id: Copy + PartialEq> Forwarding<Id> {
     pub fn expired(&mut self, now: Instant) -> Vec<(Id, Answer)> {
         let (late, waiting): (Vec<_>, Vec<_>) = self.pending.drain(..).partition(|(_, _, deadline)| now >= *deadline);
         self.pending = waiting;
-        let message = format!("gateway: pd did not answer {} within {:?}", self.which.service(), self.timeout);
+        let message = format!("gateway: pd did not answer {} within {:?}", self.which.ros_name(), self.timeout);
         late.into_iter().map(|(remote, _, _)| (remote, Answer { success: false, message: message.clone() })).collect()
     }
 
@@ -254,7 +263,7 @@ mod tests {
         let late = f.expired(t0 + Duration::from_secs(2));
         assert_eq!(late.len(), 1);
         assert_eq!(late[0].0, 1);
-        assert!(!late[0].1.success && late[0].1.message.contains("l04/stand"), "{:?}", late[0].1);
+        assert!(!late[0].1.success && late[0].1.message.contains("/l04/stand"), "{:?}", late[0].1);
         assert_eq!(f.answered(101), None, "an expired call is not answered again");
     }
 }

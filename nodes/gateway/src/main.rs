@@ -47,7 +47,8 @@ fn run(argv: Vec<String>, ros: RosArgs) -> Result<(), NodeError> {
     let mode_in = robot.subscribe(&topics::MODE)?;
     let diag_in = robot.subscribe(&topics::DIAGNOSTICS)?;
     let cmd_out = robot.advertise(&topics::CMD_VEL)?;
-    // The decimated telemetry: the slow streams' QoS, not the 1 kHz one.
+    // The decimated telemetry: published with the slow streams' preset (qos::default), which
+    // the network side keeps whatever the robot's own 1 kHz preset becomes.
     let js_out = remote.publisher(topics::JOINT_STATES.name, qos::default())?;
     let imu_out = remote.publisher(topics::IMU_DATA.name, qos::default())?;
     let gait_out = remote.publisher(topics::GAIT_STATE.name, qos::default())?;
@@ -68,7 +69,7 @@ fn run(argv: Vec<String>, ros: RosArgs) -> Result<(), NodeError> {
     tracing::info!(
         remote_domain = cfg.remote_domain_id,
         interfaces = ?cfg.remote_interfaces,
-        services = ?doors.iter().map(|d| d.calls.which.service()).collect::<Vec<_>>(),
+        services = ?doors.iter().map(|d| d.calls.which.ros_name()).collect::<Vec<_>>(),
         "gateway up"
     );
 
@@ -97,7 +98,7 @@ fn run(argv: Vec<String>, ros: RosArgs) -> Result<(), NodeError> {
         for twist in cmd_in.messages() {
             match limit_command(&twist, cfg.cmd_vel_max) {
                 Some(limited) => {
-                    if limited != twist {
+                    if [limited.linear.x, limited.linear.y, limited.angular.z] != [twist.linear.x, twist.linear.y, twist.angular.z] {
                         tracing::debug!("remote cmd_vel {twist:?} limited to {limited:?}");
                     }
                     forwarded += u64::from(cmd_out.publish(limited).is_ok());
@@ -114,7 +115,7 @@ fn run(argv: Vec<String>, ros: RosArgs) -> Result<(), NodeError> {
                     Ok(to_pd) => door.calls.forwarded(remote_id, to_pd, Instant::now()),
                     Err(e) => answer(&door.server, remote_id, Forwarding::<RequestId>::unreachable(&e)),
                 }
-                tracing::info!("remote {} call forwarded", door.calls.which.service());
+                tracing::info!("remote {} call forwarded", door.calls.which.ros_name());
             }
             while let Ok(Some((to_pd, response))) = door.client.receive_response() {
                 if let Some(remote_id) = door.calls.answered(to_pd) {

@@ -178,12 +178,10 @@ pub enum Node {
 impl Node {
     /// The node `namespace`/`name` on `context`; `options` (parameters, rosout) apply on DDS.
     pub fn new(context: Context, namespace: &str, name: &str, options: NodeOptions) -> Result<Self, ShellError> {
+        // Checked for both middlewares: on Zenoh the names go into liveliness keys.
+        let node_name = NodeName::new(namespace, name).map_err(|e| ShellError::Name { name: format!("{namespace}/{name}"), message: format!("{e:?}") })?;
         match context {
-            Context::Dds(context) => {
-                let node_name =
-                    NodeName::new(namespace, name).map_err(|e| ShellError::Name { name: format!("{namespace}/{name}"), message: format!("{e:?}") })?;
-                Ok(Node::Dds(DdsNode::new(context, node_name, options)?))
-            }
+            Context::Dds(context) => Ok(Node::Dds(DdsNode::new(context, node_name, options)?)),
             Context::Zenoh(context) => Ok(Node::Zenoh(Arc::new(ZenohNode::new(context, namespace, name)?))),
         }
     }
