@@ -408,6 +408,13 @@ impl FakeHardware {
         raw
     }
 
+    /// A command the transport could not decode (a shared-memory sample with bad lengths or
+    /// values): refused and counted as malformed, like one [`offer`](Self::offer) refuses.
+    pub fn refuse_undecodable(&mut self) -> CommandVerdict {
+        self.counters.malformed += 1;
+        CommandVerdict::Malformed
+    }
+
     /// Offers a command. In lockstep only one answering the current tick is kept; in real
     /// time, as real drivers do, the newest command is applied even if it answers an earlier
     /// tick (the watchdog still damps when commands stop).

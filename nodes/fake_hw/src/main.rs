@@ -361,7 +361,7 @@ impl CommandPort {
                     Ok(false) => break,
                     Err(e) => {
                         if matches!(e, l04_hw_shm::ShmError::Malformed { .. }) {
-                            hw.counters.malformed += 1;
+                            hw.refuse_undecodable();
                         }
                         shm_error(errors, &e);
                     }

@@ -124,8 +124,10 @@ fn lockstep_accepts_only_the_current_tick_and_refuses_bad_frames() {
     let mut earlier = command(&hw, n);
     earlier.tick = 0;
     assert_eq!(hw.offer(&earlier, Pacing::Realtime), CommandVerdict::Late, "not newer than the applied one");
+    // One its transport could not decode counts with them.
+    assert_eq!(hw.refuse_undecodable(), CommandVerdict::Malformed);
     let c = hw.counters;
-    assert_eq!((c.accepted, c.late, c.future, c.malformed), (1, 2, 1, 2));
+    assert_eq!((c.accepted, c.late, c.future, c.malformed), (1, 2, 1, 3));
 }
 
 #[test]

@@ -135,6 +135,13 @@ pub struct Answer {
     pub message: String,
 }
 
+impl Answer {
+    /// The failure a remote request gets when it cannot be sent to pd.
+    pub fn pd_unreachable(error: &dyn std::fmt::Debug) -> Self {
+        Self { success: false, message: format!("gateway: pd not reachable ({error:?})") }
+    }
+}
+
 /// One forwarded mode service: which remote request waits for which request to pd, and until
 /// when. `Id` is the middleware's request id (plain numbers in the tests).
 #[derive(Debug)]
@@ -167,11 +174,6 @@ impl<Id: Copy + PartialEq> Forwarding<Id> {
         self.pending = waiting;
         let message = format!("gateway: pd did not answer {} within {:?}", self.which.ros_name(), self.timeout);
         late.into_iter().map(|(remote, _, _)| (remote, Answer { success: false, message: message.clone() })).collect()
-    }
-
-    /// The failure a remote request gets when it cannot be sent to pd.
-    pub fn unreachable(error: &dyn std::fmt::Debug) -> Answer {
-        Answer { success: false, message: format!("gateway: pd not reachable ({error:?})") }
     }
 }
 

@@ -113,7 +113,7 @@ fn run(argv: Vec<String>, ros: RosArgs) -> Result<(), NodeError> {
             while let Ok(Some((remote_id, _))) = door.server.receive_request() {
                 match door.client.send_request(TriggerRequest::default()) {
                     Ok(to_pd) => door.calls.forwarded(remote_id, to_pd, Instant::now()),
-                    Err(e) => answer(&door.server, remote_id, Forwarding::<RequestId>::unreachable(&e)),
+                    Err(e) => answer(&door.server, remote_id, Answer::pd_unreachable(&e)),
                 }
                 tracing::info!("remote {} call forwarded", door.calls.which.ros_name());
             }
