@@ -54,13 +54,16 @@ pub fn binary(name: &str) -> PathBuf {
     path
 }
 
-/// A domain id for this test: derived from its name and the process id, 1..=200.
+/// A domain id for this test: derived from its name and the process id, 1..=70 (the gateway
+/// test's network side adds 30). ROS 2 keeps domains at or below 101 on Linux: above it the
+/// participants' well-known ports fall in the kernel's ephemeral range (32768–60999), where
+/// any socket bound to port 0 may hold them.
 pub fn domain_for(test: &str) -> u16 {
     let mut h: u32 = std::process::id();
     for b in test.bytes() {
         h = h.wrapping_mul(31).wrapping_add(u32::from(b));
     }
-    1 + (h % 200) as u16
+    1 + (h % 70) as u16
 }
 
 pub struct Proc {
@@ -265,6 +268,18 @@ fn wait_timeout(child: &mut Child, timeout: Duration) -> Option<ExitStatus> {
 
 impl Drop for Suite {
     fn drop(&mut self) {
+        if std::thread::panicking() {
+            // A failed assertion: which processes were still running, and what each said
+            // last (CI keeps only the test's output).
+            for p in &mut self.procs {
+                let state = match p.child.try_wait() {
+                    Ok(Some(status)) => format!("exited with {status}"),
+                    _ => "running".to_owned(),
+                };
+                eprintln!("suite on domain {}: {} (pid {}) {state}", self.domain, p.name, p.child.id());
+            }
+            eprintln!("{}", self.logs());
+        }
         for p in &mut self.procs {
             // SAFETY: plain kill(2) on a child we own.
             unsafe { libc::kill(p.child.id() as i32, libc::SIGTERM) };

@@ -483,8 +483,11 @@ fn a_real_ros2_peer_sees_the_graph_receives_joint_states_and_calls_stand() {
         report["stand"]
     );
     let nodes: Vec<&str> = report["nodes"].as_array().unwrap().iter().filter_map(|n| n.as_str()).collect();
+    // Fast DDS's own complaints, if any, are on the peer's stderr (the suite's logs follow
+    // from its drop on a failure).
+    let peer_stderr = String::from_utf8_lossy(&output.stderr);
     for node in ["fake_hw", "bridge", "gait", "pd"] {
-        assert!(nodes.contains(&node), "rclpy does not see {node}: {nodes:?}");
+        assert!(nodes.contains(&node), "rclpy does not see {node}: {nodes:?}\nrclpy stderr:\n{peer_stderr}");
     }
     for (topic, ty) in [
         ("/joint_states", "sensor_msgs/msg/JointState"),
@@ -511,7 +514,7 @@ fn a_real_ros2_peer_sees_the_graph_receives_joint_states_and_calls_stand() {
         }
     }
     assert!(report["services"]["/l04/stand"].as_array().is_some_and(|t| t.iter().any(|t| t == "std_srvs/srv/Trigger")), "services: {}", report["services"]);
-    assert!(report["joint_states"].as_u64().unwrap() >= 200, "{}", report["joint_states"]);
+    assert!(report["joint_states"].as_u64().unwrap() >= 200, "{} joint_states\nrclpy stderr:\n{peer_stderr}", report["joint_states"]);
     let names: Vec<String> = l04_tests::joint_names();
     assert_eq!(report["names"], serde_json::json!(names));
     assert_eq!(report["stand"]["success"], true, "{}\n{}", report["stand"], suite.logs());
