@@ -19,7 +19,7 @@
         apply_prior: true          # false: the phase runs, the feet stay at the stance (training's no-prior baseline)
         stride_gain: 1.0           # share of the command's kinematic stride added to the feet's x (0 = the paper's
                                    # prior, z and y only: 2 M steps of training did not find the forward step, docs/training.md);
-                                   # added by the policy node, which has the command (l04_math::FeedforwardParams::stride_at)
+                                   # added by gait for each policy action's command (l04_math::FeedforwardParams::stride_at)
         turn_gain: 0.0             # the hip-yaw ratchet (FeedforwardParams::turn_at, TurnLatch) is off: the policy
                                    # steers the hip yaw itself, as the paper learns it end to end (the ratchet in
                                    # training from the first iteration got cancelled by the policy: docs/log/2026-12-18.md)

@@ -17,8 +17,8 @@
 //! its stance (the foot stays on the ground while the COM passes over it), forward on a
 //! half cosine through its swing, with `A = stride_gain · u · T_stance / 2`. The speed of a
 //! foot is the forward command less the yaw rate times its lateral lever (turning = a
-//! shorter stride inside the turn). The stride needs the command, so the party that has it adds it: the policy node's
-//! action mapping ([`FeedforwardParams::stride_at`]).
+//! shorter stride inside the turn). The stride needs the command: gait adds it for the command
+//! each policy action carries ([`FeedforwardParams::stride_at`]).
 //!
 //! The command's turn (`turn_gain`) is a ratchet on the hip-yaw motor. That one motor turns
 //! both legs together, so a planted foot's heading is the body's plus the yaw angle and the
@@ -29,7 +29,7 @@
 //! single support the stance foot, carrying the whole weight, holds and the body turns with
 //! the yaw; in double support the body turns back only about a third of that, the feet
 //! twisting the rest, so the body keeps two thirds per step. The ratchet needs the command,
-//! so the policy node adds it, like the stride ([`FeedforwardParams::turn_at`]).
+//! so gait adds it for the action's command, like the stride ([`FeedforwardParams::turn_at`]).
 //!
 //! In stand mode nothing moves: both feet at `z_max`, `y = 0`, the phase frozen. A stop
 //! request takes effect at the next instant with both feet down, so a swing never snaps.

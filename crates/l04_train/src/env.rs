@@ -390,13 +390,11 @@ impl L04Env {
         let gait_tick = self.gait_state.as_ref().map_or(0, |g| g.tick);
         match self.observer.act(raw) {
             Ok(action) => {
-                let applied = match by {
-                    Answer::Policy => self.gait.apply_action(gait_tick, action),
-                    Answer::Standby => self.gait.apply_standby(gait_tick, action),
+                let command = self.observer.command();
+                match by {
+                    Answer::Policy => self.gait.apply_action(gait_tick, action, command),
+                    Answer::Standby => self.gait.apply_standby(gait_tick, action, command),
                 };
-                if applied {
-                    self.gait.set_tracked_command(self.observer.command());
-                }
             }
             // A non-finite output: feedforward only, as the deployed gait does; the episode ends.
             Err(_) => return Ok((self.step_state(), Some(Termination::Fall))),

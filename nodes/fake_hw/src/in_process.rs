@@ -9,7 +9,7 @@ use l04_msgs::l04_msgs::{MotorCommand, MotorState};
 use l04_msgs::sensor_msgs::Imu;
 use l04_ros::Ticker;
 
-use crate::{CommandVerdict, FakeHardware, Pacing};
+use crate::{CommandVerdict, FakeHardware, Pacing, Unanswered};
 
 /// A tick the chain has not answered before any command: held (the robot is not driven
 /// yet) and read again after this long, as fake_hw re-offers it on the topics.
@@ -49,18 +49,19 @@ impl SimHardware {
     /// the tick's wall-clock deadline whatever came.
     fn finish_tick(&mut self) -> Result<(), HardwareError> {
         match self.pacing {
-            Pacing::Lockstep if !self.answered && !self.hw.commanded() => {
-                std::thread::sleep(HOLD);
-                return Ok(());
-            }
-            Pacing::Lockstep if !self.answered => {
-                self.hw.counters.missed_deadlines += 1;
-                // Nothing paces an in-process loop that stopped answering: one line per doubling.
-                let missed = self.hw.counters.missed_deadlines;
-                if missed.is_power_of_two() {
-                    tracing::warn!(tick = self.hw.tick(), missed, "no motor command for the tick: stepping anyway (a missed deadline)");
+            Pacing::Lockstep if !self.answered => match self.hw.unanswered() {
+                Unanswered::Hold => {
+                    std::thread::sleep(HOLD);
+                    return Ok(());
                 }
-            }
+                Unanswered::Step => {
+                    // Nothing paces an in-process loop that stopped answering: one line per doubling.
+                    let missed = self.hw.counters.missed_deadlines;
+                    if missed.is_power_of_two() {
+                        tracing::warn!(tick = self.hw.tick(), missed, "no motor command for the tick: stepping anyway (a missed deadline)");
+                    }
+                }
+            },
             Pacing::Lockstep => {}
             Pacing::Realtime => self.ticker.wait(),
         }

@@ -4,12 +4,17 @@
 //! robot's motor drivers and IMU. It reports in *hardware* conventions (the motor bus of
 //! `params/hardware.yaml`: order, sign, zero offset, gear; the IMU in its mounting frame),
 //! accepts motor commands for the current tick only, and damps on its own when commands
-//! stop (the driver watchdog), as real drivers do. `main.rs` wires it to DDS and a pacing;
+//! stop (the driver watchdog), as real drivers do, and decides what lockstep does with an
+//! unanswered tick ([`FakeHardware::unanswered`]). [`runtime`] puts it behind the hardware
+//! topics (or the shared-memory link) for `main.rs`, which only wires the loop;
 //! [`SimHardware`] puts it behind the in-process hardware interface (`l04_hardware`).
 
 use std::path::PathBuf;
+use std::time::{Duration, Instant};
 
+pub mod ground_truth;
 mod in_process;
+pub mod runtime;
 pub use in_process::SimHardware;
 
 use l04_math::{ImuMount, ImuSample, JointPd, MotorMap, PdGains, PdLimits, SeededRng, Side, TargetClamp, driver_effort};
@@ -206,6 +211,82 @@ pub struct Timing {
     pub realtime_missed_ticks: u64,
 }
 
+impl Timing {
+    /// `ticks` stepped in `wall_s`, with the latency figures of `latency`.
+    pub fn new(wall_s: f64, ticks: u64, latency: &l04_ros::LatencyHistogram, realtime_missed_ticks: u64) -> Self {
+        Self {
+            wall_s,
+            achieved_rate_hz: if wall_s > 0.0 { ticks as f64 / wall_s } else { 0.0 },
+            latency_samples: latency.count(),
+            latency_p50_us: latency.percentile_us(0.5),
+            latency_p99_us: latency.percentile_us(0.99),
+            latency_max_us: latency.max_us(),
+            realtime_missed_ticks,
+        }
+    }
+}
+
+/// Sensor → torque behind the topics: from publishing tick k's state to receiving the
+/// command for tick k (a command may answer one of the last [`CommandLatency::KEPT`] ticks:
+/// real time does not wait for it), leaving out the first `warmup_ticks` (discovery, first
+/// allocations).
+#[derive(Clone, Debug)]
+pub struct CommandLatency {
+    published_at: [Option<Instant>; Self::KEPT as usize],
+    warmup_ticks: u64,
+    histogram: l04_ros::LatencyHistogram,
+    first_command: Option<(Instant, u64)>,
+}
+
+impl CommandLatency {
+    /// Ticks whose publish instant is kept.
+    pub const KEPT: u64 = 64;
+
+    pub fn new(warmup_ticks: u64) -> Self {
+        Self { published_at: [None; Self::KEPT as usize], warmup_ticks, histogram: l04_ros::LatencyHistogram::new(100_000), first_command: None }
+    }
+
+    /// Tick `tick`'s state went out at `at`.
+    pub fn published(&mut self, tick: u64, at: Instant) {
+        self.published_at[(tick % Self::KEPT) as usize] = Some(at);
+    }
+
+    /// A command for `tick` came at `at`, the hardware being at `current`.
+    pub fn answered(&mut self, tick: u64, current: u64, at: Instant) {
+        self.first_command.get_or_insert((at, tick));
+        if tick < self.warmup_ticks || tick > current || current - tick >= Self::KEPT {
+            return;
+        }
+        if let Some(sent) = self.published_at[(tick % Self::KEPT) as usize] {
+            self.histogram.record(at.saturating_duration_since(sent));
+        }
+    }
+
+    pub fn histogram(&self) -> &l04_ros::LatencyHistogram {
+        &self.histogram
+    }
+
+    /// The run's timing from the first command to now, the hardware at `tick`; None if no
+    /// command ever came.
+    pub fn timing(&self, tick: u64, realtime_missed_ticks: u64) -> Option<Timing> {
+        let (at, first) = self.first_command?;
+        Some(Timing::new(at.elapsed().as_secs_f64(), tick.saturating_sub(first), &self.histogram, realtime_missed_ticks))
+    }
+}
+
+/// What lockstep does with a tick whose command did not come in time.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Unanswered {
+    /// No command ever came: nothing drives the robot yet, so the tick is held and offered
+    /// again (the controllers may still be starting) rather than let it fall.
+    Hold,
+    /// The controllers answered before: step anyway, a missed deadline (counted).
+    Step,
+}
+
+/// How often an uncommanded lockstep tick is offered again on the topics.
+pub const HOLD_REOFFER: Duration = Duration::from_millis(50);
+
 /// What the drivers apply, per canonical joint: an effort, or with a setpoint (position,
 /// kp, kd) the drivers' own PD on each physics step's reading, plus the effort.
 #[derive(Clone, Debug)]
@@ -365,6 +446,25 @@ impl FakeHardware {
         self.last_command_s.is_some()
     }
 
+    /// Lockstep: how long to wait for the current tick's command. Before the first command
+    /// the chain may not have heard the tick, or only part of it (its subscriptions still
+    /// matching): at most [`HOLD_REOFFER`], so it is offered again soon, not after the whole
+    /// timeout. The copies change nothing: pd answers no state before its first IMU sample
+    /// and a tick offered again with its first answer, and gait does not step twice.
+    pub fn lockstep_wait(&self, timeout: Duration) -> Duration {
+        if self.commanded() { timeout } else { timeout.min(HOLD_REOFFER) }
+    }
+
+    /// Lockstep: the current tick's command did not come in time ([`Unanswered`]; a missed
+    /// deadline is counted here).
+    pub fn unanswered(&mut self) -> Unanswered {
+        if !self.commanded() {
+            return Unanswered::Hold;
+        }
+        self.counters.missed_deadlines += 1;
+        Unanswered::Step
+    }
+
     /// The drivers' report for the current tick, in motor space.
     pub fn motor_state(&mut self, out: &mut MotorState) {
         let n = self.map.len();
@@ -520,5 +620,34 @@ impl FakeHardware {
             published: Published::default(),
             timing: None,
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_commands_latency_counts_from_its_ticks_state_after_the_warm_up() {
+        let t0 = Instant::now();
+        let ms = |k: u64| t0 + Duration::from_millis(k);
+        let mut l = CommandLatency::new(2);
+        assert!(l.timing(0, 0).is_none(), "no command yet");
+        for tick in 0..10 {
+            l.published(tick, ms(10 * tick));
+        }
+        l.answered(1, 9, ms(11)); // in the warm-up: not counted, but the first command
+        l.answered(5, 9, ms(53));
+        l.answered(8, 9, ms(81));
+        assert_eq!(l.histogram().count(), 2);
+        assert_eq!(l.histogram().max_us(), 3000, "tick 5: published at 50 ms, answered at 53 ms");
+        // A command for a tick not reached, or one whose publish instant is no longer kept.
+        l.answered(12, 9, ms(90));
+        l.published(9 + CommandLatency::KEPT, ms(100));
+        l.answered(9, 9 + CommandLatency::KEPT, ms(101));
+        assert_eq!(l.histogram().count(), 2);
+        let timing = l.timing(101, 3).expect("commanded");
+        assert_eq!(timing.latency_samples, 2);
+        assert_eq!(timing.realtime_missed_ticks, 3);
     }
 }

@@ -7,6 +7,7 @@
 use std::time::{Duration, Instant};
 
 use l04_chain::{COMPONENTS, Chain, ChainParams, HardwareLink};
+use l04_fake_hw::runtime::{SimPublishers, publish_ground_truth, report};
 use l04_fake_hw::{FakeHardware, FakeHwParams, SimHardware};
 use l04_hardware::Hardware;
 use l04_msgs::l04_msgs::MotorState;
@@ -18,7 +19,7 @@ use l04_ros::offload::OBSERVER_POOL;
 use l04_ros::{LatencyHistogram, LoopStats, NodeError, NodeShell, Outlet, RosArgs};
 use l04_sim::L04Sim;
 
-use super::{Cli, SimPublishers, publish_ground_truth, report, window};
+use super::{Cli, window};
 
 pub fn run(cli: &Cli, ros: RosArgs) -> Result<(), NodeError> {
     let dir = cli.common.params_dir.clone().unwrap_or_else(l04_params::default_params_dir);
@@ -45,7 +46,8 @@ pub fn run(cli: &Cli, ros: RosArgs) -> Result<(), NodeError> {
     if cfg.pacing == l04_fake_hw::Pacing::Lockstep {
         chain.gait.pace_every_step();
     }
-    let SimPublishers { state: state_pub, imu: imu_pub, clock: clock_pub, odom: odom_pub, feet: feet_pub, diagnostics } = SimPublishers::new(&mut shell, cli)?;
+    let SimPublishers { state: state_pub, imu: imu_pub, clock: clock_pub, odom: odom_pub, feet: feet_pub, diagnostics } =
+        SimPublishers::new(&mut shell, &cli.wait_for_subscribers, cli.wait_timeout_s)?;
     // What the loop reads goes out for observers from the offload worker (no allocation here).
     let state_out = Outlet::offloaded(state_pub, &offload, OBSERVER_POOL);
     let imu_out = Outlet::offloaded(imu_pub, &offload, OBSERVER_POOL);
@@ -84,10 +86,7 @@ pub fn run(cli: &Cli, ros: RosArgs) -> Result<(), NodeError> {
             published.hw_motor_state += 1;
             published.clock += 1;
             if state.tick.is_multiple_of(u64::from(cfg.ground_truth_decimation)) {
-                let (odom_ok, feet_ok) = publish_ground_truth(hw.fake_mut(), &odom_pub, &feet_pub);
-                published.sim_odom += u64::from(odom_ok);
-                published.sim_feet += u64::from(feet_ok);
-                publish_failures += u64::from(!odom_ok) + u64::from(!feet_ok);
+                publish_failures += publish_ground_truth(hw.fake_mut(), &odom_pub, &feet_pub, &mut published);
             }
         }
         chain.watch();
@@ -105,16 +104,7 @@ pub fn run(cli: &Cli, ros: RosArgs) -> Result<(), NodeError> {
     summary.published = published;
     // State taken → command written: the hardware round trip, all of it in this thread.
     let latency: &LatencyHistogram = &chain.bridge.latency;
-    let wall_s = started_at.elapsed().as_secs_f64();
-    summary.timing = Some(l04_fake_hw::Timing {
-        wall_s,
-        achieved_rate_hz: if wall_s > 0.0 { summary.ticks as f64 / wall_s } else { 0.0 },
-        latency_samples: latency.count(),
-        latency_p50_us: latency.percentile_us(0.5),
-        latency_p99_us: latency.percentile_us(0.99),
-        latency_max_us: latency.max_us(),
-        realtime_missed_ticks: hw.missed_ticks(),
-    });
+    summary.timing = Some(l04_fake_hw::Timing::new(started_at.elapsed().as_secs_f64(), summary.ticks, latency, hw.missed_ticks()));
     tracing::info!(ticks = summary.ticks, state_hash = %summary.state_hash, missed_deadlines = summary.counters.missed_deadlines, "fake_hw stopped");
     let mut json = serde_json::to_value(&summary).map_err(|e| NodeError::node(std::io::Error::other(e)))?;
     json["chain"] = chain.summary();

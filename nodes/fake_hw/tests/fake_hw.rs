@@ -288,3 +288,22 @@ fn in_process_lockstep_steps_once_per_answered_tick_and_holds_an_unanswered_star
     assert_eq!(hw.fake().counters.missed_deadlines, 1);
     assert_eq!(hw.fake().counters.accepted, 1);
 }
+
+#[test]
+fn lockstep_holds_a_tick_until_the_first_command_then_counts_each_unanswered_one_as_missed() {
+    use l04_fake_hw::{HOLD_REOFFER, Unanswered};
+    use std::time::Duration;
+    let (mut hw, p) = hw(&cfg());
+    let timeout = Duration::from_secs(2);
+    // Before any command: a short wait (the chain may still be matching), then held.
+    assert_eq!(hw.lockstep_wait(timeout), HOLD_REOFFER);
+    assert_eq!(hw.lockstep_wait(Duration::from_millis(10)), Duration::from_millis(10), "never longer than the timeout");
+    assert_eq!(hw.unanswered(), Unanswered::Hold);
+    assert_eq!(hw.counters.missed_deadlines, 0, "holding is not a miss");
+    assert_eq!(hw.offer(&command(&hw, p.robot.joints().len()), Pacing::Lockstep), CommandVerdict::Accepted);
+    hw.step().unwrap();
+    // Commanded: the whole timeout, then a step counted as missed.
+    assert_eq!(hw.lockstep_wait(timeout), timeout);
+    assert_eq!(hw.unanswered(), Unanswered::Step);
+    assert_eq!(hw.counters.missed_deadlines, 1);
+}

@@ -3,14 +3,16 @@
 //! [`GaitNode`] runs on the hardware tick: every tick it advances the phase clock by the
 //! measured dt (stamp difference) and steps the 1 kHz low-pass filter; every `decimation`-th
 //! tick (40 Hz) it samples the feedforward, adds the latest policy residual (zero without a
-//! policy) and solves the virtual-leg IK for the new held target. Upper-body joints hold the
+//! policy) and the prior's command terms for the command that action tracked (the stride
+//! and the hip-yaw ratchet of gait.yaml: the prior is gait's, the residual the network's),
+//! and solves the virtual-leg IK for the new held target. Upper-body joints hold the
 //! default stance. Stepping starts when the PD stage enters walk, on a policy-step boundary
 //! a fixed delay later, so lockstep runs start on the same tick every time. When pd stops
 //! (STOPPING: a stand while walking, or the policy silent), gait steps on for
 //! `stop_settle_s` while the command winds down (at once without a policy answering), then
 //! finishes the step to its touch-down and stands: the stance, no residual.
 
-use l04_math::{Feedforward, FeedforwardSample, FirstSwing, FootPlacement, GaitMode, LowPass, LowerBodyJoints, SeededRng, VirtualLegModel};
+use l04_math::{Feedforward, FeedforwardSample, FirstSwing, FootPlacement, GaitMode, LowPass, LowerBodyJoints, SeededRng, TurnLatch, VirtualLegModel};
 use l04_msgs::l04_msgs::{ControlMode, GaitState, JointTargets};
 use l04_params::Params;
 use serde::{Deserialize, Serialize};
@@ -81,7 +83,12 @@ pub struct GaitNode {
     default_lower: [f64; N_LOWER],
     held: [f64; N_LOWER],
     ff_joints: [f64; N_LOWER],
+    /// The policy's residual applied (PolicyAction's `action`; zeros: none).
     residual: [f64; 6],
+    /// What gait adds to the feedforward besides the residual: the command's stride and turn
+    /// at the answered step's phase ([`apply_action`](Self::apply_action)), or the
+    /// fallback's stride and fading correction ([`fall_back`](Self::fall_back)).
+    prior_terms: [f64; 6],
     /// The policy step the applied residual answers (None: feedforward only).
     residual_tick: Option<u64>,
     /// The last policy step: its tick, phase and feedforward placement (an action re-solves it).
@@ -89,15 +96,15 @@ pub struct GaitNode {
     /// The velocity command the last applied action tracked (PolicyAction's `command`): the
     /// stride of the fallback without a policy ([`fall_back`](Self::fall_back)).
     tracked_command: [f64; 3],
+    /// The hip-yaw ratchet's rate, decided once per step (reset while standing).
+    turn: TurnLatch,
     /// Each foot's lateral lever for the stride (robot.yaml's geometry).
     foot_lever_m: f64,
     fallback_stride_scale: f64,
     fallback_fade_steps: u32,
-    /// The policy's last correction of each foot's x (its action less its stride, at the
-    /// phase it answered) and the fallback steps it still fades over.
+    /// The policy's last correction of each foot's x (its residual's x) and the fallback
+    /// steps it still fades over.
     fading: ([f64; 2], u32),
-    /// The phase of the step the applied residual answers.
-    residual_phase: f64,
     /// The last awaited action did not come in time, and none has been applied since.
     policy_missed: bool,
     decimation: u64,
@@ -139,14 +146,15 @@ impl GaitNode {
             held: default_lower,
             ff_joints: default_lower,
             residual: [0.0; 6],
+            prior_terms: [0.0; 6],
             residual_tick: None,
             last_step: None,
             tracked_command: [0.0; 3],
+            turn: TurnLatch::default(),
             foot_lever_m: robot.leg_model().geometry().foot_lateral_offset_m(),
             fallback_stride_scale: cfg.fallback_stride_scale,
             fallback_fade_steps: cfg.fallback_fade_steps,
             fading: ([0.0; 2], 0),
-            residual_phase: 0.0,
             policy_missed: false,
             decimation: u64::from(params.gait.decimation),
             start_delay: cfg.walk_start_delay_ticks,
@@ -219,7 +227,9 @@ impl GaitNode {
         self.filter.reset(self.default_lower);
         self.held = self.default_lower;
         self.residual = [0.0; 6];
+        self.prior_terms = [0.0; 6];
         self.residual_tick = None;
+        self.turn.reset();
         self.fading = ([0.0; 2], 0);
         self.policy_missed = false;
         self.start_at = None;
@@ -228,49 +238,49 @@ impl GaitNode {
     }
 
     /// The policy's residual for the policy step `gait_tick` (its answer to that step's
-    /// GaitState): the held target is re-solved as feedforward(that step) + residual and
-    /// stays until the next step. Returns false (nothing applied) for an action that does not
-    /// answer the latest step (late, or for a step this gait never had) or is not finite.
-    pub fn apply_action(&mut self, gait_tick: u64, residual: [f64; 6]) -> bool {
-        let applied = self.apply(gait_tick, residual);
+    /// GaitState) and the velocity `command` its observation held (PolicyAction's `action`
+    /// and `command`): the held target is re-solved as feedforward(that step) + residual +
+    /// the prior's command terms at that step's phase (gait.yaml's `stride_gain`: each
+    /// foot's x runs through its stance at the command's speed; `turn_gain`: the hip-yaw
+    /// ratchet) and stays until the next step. Returns false (nothing applied) for an action
+    /// that does not answer the latest step (late, or for a step this gait never had) or is
+    /// not finite.
+    pub fn apply_action(&mut self, gait_tick: u64, residual: [f64; 6], command: [f64; 3]) -> bool {
+        let applied = self.apply(gait_tick, residual, command);
         if applied {
             self.policy_missed = false;
         }
         applied
     }
 
-    /// The standby's residual for the step the policy did not answer (same checks as
+    /// The standby's answer for the step the policy did not answer (same checks as
     /// [`apply_action`](Self::apply_action)): applied the same way, but the policy stays
     /// missed (set here), so the runtime does not wait for it at every step.
-    pub fn apply_standby(&mut self, gait_tick: u64, residual: [f64; 6]) -> bool {
+    pub fn apply_standby(&mut self, gait_tick: u64, residual: [f64; 6], command: [f64; 3]) -> bool {
         self.policy_missed = true;
-        self.apply(gait_tick, residual)
+        self.apply(gait_tick, residual, command)
     }
 
-    fn apply(&mut self, gait_tick: u64, residual: [f64; 6]) -> bool {
+    fn apply(&mut self, gait_tick: u64, residual: [f64; 6], command: [f64; 3]) -> bool {
         let Some((tick, phase, ff)) = self.last_step else { return false };
         // Standing, the policy (trained stepping) has no say: the stance holds.
-        if tick != gait_tick || !residual.iter().all(|v| v.is_finite()) || !self.walking {
+        if tick != gait_tick || !residual.iter().chain(&command).all(|v| v.is_finite()) || !self.walking {
             return false;
         }
+        let ff_params = self.params.feedforward();
+        let [vx, _, wz] = command;
+        let stride = ff_params.stride_at(phase, vx, wz, self.foot_lever_m);
+        self.prior_terms = [stride.left, stride.right, 0.0, 0.0, 0.0, self.turn.turn_at(ff_params, phase, vx, wz)];
         self.residual = residual;
         self.residual_tick = Some(gait_tick);
-        self.residual_phase = phase;
+        self.tracked_command = command;
         self.solve(&ff);
         true
     }
 
-    /// The command the policy tracked with its last applied action (PolicyAction's
-    /// `command`); non-finite values are ignored.
-    pub fn set_tracked_command(&mut self, command: [f64; 3]) {
-        if command.iter().all(|v| v.is_finite()) {
-            self.tracked_command = command;
-        }
-    }
-
     /// The policy did not answer the latest step: its feedback goes, and the held target is
-    /// re-solved from that step's feedforward plus the prior's stride (`stride_at`, as the
-    /// policy node adds it) at `fallback_stride_scale` times the command the policy last
+    /// re-solved from that step's feedforward plus the prior's stride (`stride_at`, as an
+    /// action gets it) at `fallback_stride_scale` times the command the policy last
     /// tracked. Without a stride the feet snap under a body still moving at that speed (a
     /// policy killed at 0.3 m/s: 0 of 16 stops held); at the tracked speed's own stride too
     /// (0/16); twice it lands the last step about where the body can be caught (11/16;
@@ -280,23 +290,21 @@ impl GaitNode {
     /// over 4 steps 16/16; its y, z and yaw corrections held or faded: worse, docs/log).
     pub fn fall_back(&mut self) {
         self.policy_missed = true;
-        let ff_params = *self.params.feedforward();
         if self.residual_tick.is_some() {
-            let [vx, _, wz] = self.tracked_command;
-            let stride = ff_params.stride_at(self.residual_phase, vx, wz, self.foot_lever_m);
-            self.fading = ([self.residual[0] - stride.left, self.residual[1] - stride.right], self.fallback_fade_steps);
+            self.fading = ([self.residual[0], self.residual[1]], self.fallback_fade_steps);
         }
         self.residual = [0.0; 6];
+        self.prior_terms = [0.0; 6];
         self.residual_tick = None;
         if let Some((_, phase, ff)) = self.last_step {
             if self.walking {
                 let [vx, _, wz] = self.tracked_command.map(|v| v * self.fallback_stride_scale);
-                let stride = ff_params.stride_at(phase, vx, wz, self.foot_lever_m);
+                let stride = self.params.feedforward().stride_at(phase, vx, wz, self.foot_lever_m);
                 let (correction, left) = &mut self.fading;
                 let share = if self.fallback_fade_steps == 0 { 0.0 } else { f64::from(*left) / f64::from(self.fallback_fade_steps) };
                 *left = left.saturating_sub(1);
-                self.residual[0] = stride.left + share * correction[0];
-                self.residual[1] = stride.right + share * correction[1];
+                self.prior_terms[0] = stride.left + share * correction[0];
+                self.prior_terms[1] = stride.right + share * correction[1];
             }
             self.solve(&ff);
         }
@@ -361,6 +369,7 @@ impl GaitNode {
                 self.stop_at = None;
                 self.walking = false;
                 self.residual = [0.0; 6];
+                self.prior_terms = [0.0; 6];
                 self.residual_tick = None;
             }
             if tick.is_multiple_of(self.decimation) {
@@ -386,6 +395,10 @@ impl GaitNode {
             self.ff_joints = ik.joints.to_array();
         }
         let (applied, applied_tick) = (self.residual, self.residual_tick.unwrap_or(0));
+        if sample.mode == GaitMode::Standing {
+            // The ratchet decides afresh at the next walk's first step.
+            self.turn.reset();
+        }
         // Until the policy answers this step, the last residual is held on the new feedforward.
         self.last_step = Some((tick, sample.phase, ff));
         self.solve(&ff);
@@ -405,11 +418,12 @@ impl GaitNode {
         }
     }
 
-    /// Held target = IK(feedforward + residual).
+    /// Held target = IK(feedforward + (residual + the prior's command terms)), summed in that
+    /// order (the trainer's models were made so: the same bits).
     fn solve(&mut self, ff: &[f64; 6]) {
         let mut commanded = *ff;
-        for (c, r) in commanded.iter_mut().zip(&self.residual) {
-            *c += r;
+        for ((c, r), p) in commanded.iter_mut().zip(&self.residual).zip(&self.prior_terms) {
+            *c += r + p;
         }
         match self.model.inverse(&FootPlacement::from_array(commanded)) {
             Ok(ik) => {

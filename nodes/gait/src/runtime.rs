@@ -130,12 +130,11 @@ impl GaitRuntime {
             self.answered_step = self.answered_step.max(Some(a.gait_tick));
             self.standing_unanswered = false;
             let missed = self.gait.policy_missed();
-            if self.gait.apply_action(a.gait_tick, a.action) {
+            if self.gait.apply_action(a.gait_tick, a.action, a.command) {
                 if let Some((_, at)) = self.step_started.filter(|(step, _)| *step == a.gait_tick) {
                     self.policy_round_trip.record(at.elapsed());
                     self.step_started = None;
                 }
-                self.gait.set_tracked_command(a.command);
                 self.last_policy_action = Some((a.gait_tick, a.action));
                 if let Some(s) = &mut self.standby {
                     s.compare(a.gait_tick, &a.action);
@@ -192,13 +191,7 @@ impl GaitRuntime {
                 // policy): the standby's answer, else the prior (with its stride), until the
                 // policy answers again.
                 let first_miss = !self.gait.policy_missed();
-                let by_standby = standby.is_some_and(|(command, action)| {
-                    let applied = self.gait.apply_standby(step, action);
-                    if applied {
-                        self.gait.set_tracked_command(command);
-                    }
-                    applied
-                });
+                let by_standby = standby.is_some_and(|(command, action)| self.gait.apply_standby(step, action, command));
                 if first_miss {
                     tracing::warn!(
                         step,

@@ -26,6 +26,9 @@ fn cfg() -> GaitNodeParams {
     }
 }
 
+/// An action's command when the test is not about the prior's command terms.
+const ZERO: [f64; 3] = [0.0; 3];
+
 fn node(p: &Params) -> GaitNode {
     GaitNode::new(p, &cfg())
 }
@@ -88,16 +91,16 @@ fn an_action_applies_to_the_step_it_answers_and_leaving_walk_resets_to_the_stanc
     p.gait.params.feedforward.apply_prior = false;
     let mut g = node(&p);
     let mut targets = JointTargets::default();
-    assert!(!g.apply_action(0, [0.05, 0.0, 0.0, 0.0, 0.0, 0.0]), "no policy step yet");
+    assert!(!g.apply_action(0, [0.05, 0.0, 0.0, 0.0, 0.0, 0.0], ZERO), "no policy step yet");
     let state = g.on_tick(0, 0.0, &mut targets).expect("tick 0 is a policy step");
-    assert!(!g.apply_action(state.tick, [0.05, 0.0, 0.0, 0.0, 0.0, 0.0]), "standing: the policy has no say");
+    assert!(!g.apply_action(state.tick, [0.05, 0.0, 0.0, 0.0, 0.0, 0.0], ZERO), "standing: the policy has no say");
     assert_eq!(g.awaiting_action(), None, "standing: no action is waited for");
     g.on_mode(&mode(ControlMode::WALK, 0));
     let step = (1..100u64).find_map(|tick| g.on_tick(tick, tick as f64 * 1e-3, &mut targets).filter(|s| s.mode == GaitState::STEPPING)).expect("stepping");
     let t0 = step.tick;
     assert_eq!((step.residual, step.residual_tick), ([0.0; 6], 0));
     assert_eq!(g.awaiting_action(), Some(t0));
-    assert!(g.apply_action(t0, [0.05, 0.0, 0.0, 0.0, 0.0, 0.0]), "left foot 5 cm forward, answering step {t0}");
+    assert!(g.apply_action(t0, [0.05, 0.0, 0.0, 0.0, 0.0, 0.0], ZERO), "left foot 5 cm forward, answering step {t0}");
     assert_eq!(g.awaiting_action(), None);
     for tick in t0 + 1..t0 + 3000 {
         if let Some(s) = g.on_tick(tick, tick as f64 * 1e-3, &mut targets) {
@@ -109,7 +112,7 @@ fn an_action_applies_to_the_step_it_answers_and_leaving_walk_resets_to_the_stanc
     let legs = p.robot.leg_model().forward(&p.robot.lower_from_canonical(&targets.position));
     assert!((legs.left.foot_m[0] - 0.05).abs() < 1e-6, "left foot x {}", legs.left.foot_m[0]);
     assert!(legs.right.foot_m[0].abs() < 1e-6);
-    assert!(!g.apply_action(t0, [0.0; 6]), "late: step {t0} is long past");
+    assert!(!g.apply_action(t0, [0.0; 6], ZERO), "late: step {t0} is long past");
     // The policy goes silent: feedforward only (no prior here, so no stride) — the left foot
     // comes back under the hip.
     g.fall_back();
@@ -118,7 +121,7 @@ fn an_action_applies_to_the_step_it_answers_and_leaving_walk_resets_to_the_stanc
     }
     let legs = p.robot.leg_model().forward(&p.robot.lower_from_canonical(&targets.position));
     assert!(legs.left.foot_m[0].abs() < 1e-6, "left foot x {} after the fallback", legs.left.foot_m[0]);
-    assert!(!g.apply_action(t0 + 5975, [f64::NAN; 6]), "non-finite: refused");
+    assert!(!g.apply_action(t0 + 5975, [f64::NAN; 6], ZERO), "non-finite: refused");
     assert!(g.walking());
     g.on_mode(&mode(ControlMode::DAMPING, t0 + 6000));
     assert!(!g.walking());
@@ -196,7 +199,7 @@ fn a_stop_steps_on_for_the_settle_then_stands_at_double_support_and_drops_the_re
     assert_eq!(s.mode, GaitState::STANDING);
     assert!(g.standing() && ff.in_double_support(s.phase), "stood at phase {}", s.phase);
     assert_eq!((s.residual, s.residual_tick), ([0.0; 6], 0), "no residual on the stance");
-    assert!(!g.apply_action(s.tick, [0.05; 6]), "standing, the policy has no say");
+    assert!(!g.apply_action(s.tick, [0.05; 6], ZERO), "standing, the policy has no say");
     // Walk again: stepping restarts (after the start delay).
     g.on_mode(&mode(ControlMode::WALK, clock.0));
     run(&mut g, &mut clock, 100, true);
@@ -228,7 +231,7 @@ impl Ticks {
         for _ in 0..ticks {
             if let Some(s) = g.on_tick(self.0, self.0 as f64 * 1e-3, &mut targets) {
                 if answer {
-                    g.apply_action(s.tick, [0.01, 0.0, 0.0, 0.0, 0.0, 0.0]);
+                    g.apply_action(s.tick, [0.01, 0.0, 0.0, 0.0, 0.0, 0.0], ZERO);
                 }
                 last = Some(s);
             }
@@ -236,6 +239,53 @@ impl Ticks {
         }
         last.expect("a policy step")
     }
+}
+
+#[test]
+fn an_action_gets_the_priors_stride_and_turn_for_its_command_at_the_steps_phase() {
+    let mut p = params();
+    // The terms under test, whatever gait.yaml's ratchet is set to.
+    let f = &mut p.gait.params.feedforward;
+    (f.turn_gain, f.turn_max_rad, f.turn_fade_mps, f.turn_settle_steps) = (3.0, 0.4, 0.0, 0);
+    let ff = *p.gait.feedforward();
+    assert!(ff.stride_gain > 0.0, "gait.yaml's stride is on: the comparison could fail");
+    let lever = p.robot.leg_model().geometry().foot_lateral_offset_m();
+    let mut g = node(&p);
+    let mut targets = JointTargets::default();
+    g.on_mode(&mode(ControlMode::WALK, 0));
+    // The ratchet as stepped (l04_math's tests hold its latch and fade).
+    let mut latch = l04_math::TurnLatch::default();
+    let residual = [0.01, -0.005, 0.002, 0.0, 0.0, 0.03];
+    let (mut largest, mut largest_turn): (f64, f64) = (0.0, 0.0);
+    let mut steps = 0;
+    for tick in 0..3000u64 {
+        let Some(s) = g.on_tick(tick, tick as f64 * 1e-3, &mut targets).filter(|s| s.mode == GaitState::STEPPING) else { continue };
+        // A command that changes from step to step, as the policy node's ramp does.
+        let command = [0.3 * (steps as f64 / 40.0).min(1.0), 0.0, 0.2];
+        assert!(g.apply_action(s.tick, residual, command));
+        let stride = ff.stride_at(s.phase, command[0], command[2], lever);
+        let turn = latch.turn_at(&ff, s.phase, command[0], command[2]);
+        let placement = p.robot.leg_model().forward_placement(&g.commanded());
+        let offset = |got: f64, k: usize| got - s.feedforward[k];
+        for (k, got, want) in [
+            (0, placement.x_m.left, residual[0] + stride.left),
+            (1, placement.x_m.right, residual[1] + stride.right),
+            (2, placement.y_m, residual[2]),
+            (5, placement.yaw_rad, residual[5] + turn),
+        ] {
+            assert!((offset(got, k) - want).abs() < 1e-6, "step {steps}, placement {k}: {:+.5} from the feedforward, expected {want:+.5}", offset(got, k));
+        }
+        largest = largest.max(stride.left.abs()).max(stride.right.abs());
+        largest_turn = largest_turn.max(turn.abs());
+        steps += 1;
+        if steps == 60 {
+            break;
+        }
+    }
+    assert!(largest > 0.01 && largest_turn > 0.01, "the command makes a stride of {largest} m and a turn of {largest_turn} rad");
+    // The state reports the policy's residual, not the prior's terms.
+    let s = (0..25).find_map(|k| g.on_tick(3000 + k, (3000 + k) as f64 * 1e-3, &mut targets)).expect("a step");
+    assert_eq!(s.residual, residual);
 }
 
 #[test]
@@ -257,8 +307,7 @@ fn without_a_policy_the_feet_take_the_stride_of_a_multiple_of_the_command_it_tra
                 g.fall_back();
             } else {
                 // One answer, then silence.
-                assert!(g.apply_action(s.tick, [0.0; 6]));
-                g.set_tracked_command([vx, 0.0, 0.0]);
+                assert!(g.apply_action(s.tick, [0.0; 6], [vx, 0.0, 0.0]));
                 answered = true;
                 continue;
             }
@@ -288,10 +337,8 @@ fn without_a_policy_its_last_correction_of_the_feet_fades_out_and_the_rest_goes(
     for tick in 0..3000u64 {
         let Some(s) = g.on_tick(tick, tick as f64 * 1e-3, &mut targets).filter(|s| s.mode == GaitState::STEPPING) else { continue };
         if silent_steps == 0 && s.phase < 0.05 {
-            // The action as the policy node sends it: its correction plus the command's stride.
-            let stride = ff.stride_at(s.phase, vx, 0.0, lever);
-            g.set_tracked_command([vx, 0.0, 0.0]);
-            assert!(g.apply_action(s.tick, [stride.left + correction[0], stride.right + correction[1], 0.01, 0.0, 0.0, 0.05]));
+            // The policy's residual (its correction) for a walk at vx.
+            assert!(g.apply_action(s.tick, [correction[0], correction[1], 0.01, 0.0, 0.0, 0.05], [vx, 0.0, 0.0]));
             silent_steps = 1;
             continue;
         }
@@ -334,12 +381,12 @@ fn after_a_missed_step_no_action_is_waited_for_until_the_policy_answers_or_the_n
     assert_eq!(g.awaiting_action(), Some(s3.tick));
     assert!(g.policy_missed(), "still missing");
     // ... until an action (late, but before the next step) is applied.
-    assert!(g.apply_action(s3.tick, [0.01, 0.0, 0.0, 0.0, 0.0, 0.0]));
+    assert!(g.apply_action(s3.tick, [0.01, 0.0, 0.0, 0.0, 0.0, 0.0], ZERO));
     assert!(!g.policy_missed(), "answering again");
     // A refused action (non-finite) does not count as an answer.
     let s4 = clock.run(&mut g, 25, false);
     g.fall_back();
-    assert!(!g.apply_action(s4.tick, [f64::NAN; 6]) && g.policy_missed());
+    assert!(!g.apply_action(s4.tick, [f64::NAN; 6], ZERO) && g.policy_missed());
     // The next walk starts waiting again, whether after a reset ...
     g.on_mode(&mode(ControlMode::DAMPING, clock.0));
     assert!(!g.policy_missed(), "reset");
@@ -364,18 +411,18 @@ fn a_standby_answer_is_applied_as_an_action_but_the_policy_stays_missed() {
     clock.run(&mut g, 100, true);
     let s = clock.run(&mut g, 25, false);
     let before = g.commanded();
-    assert!(!g.apply_standby(s.tick + 1, [0.03, 0.0, 0.0, 0.0, 0.0, 0.0]), "not the latest step");
-    assert!(!g.apply_standby(s.tick, [f64::NAN; 6]), "non-finite");
-    assert!(g.apply_standby(s.tick, [0.03, 0.0, 0.0, 0.0, 0.0, 0.0]));
+    assert!(!g.apply_standby(s.tick + 1, [0.03, 0.0, 0.0, 0.0, 0.0, 0.0], ZERO), "not the latest step");
+    assert!(!g.apply_standby(s.tick, [f64::NAN; 6], ZERO), "non-finite");
+    assert!(g.apply_standby(s.tick, [0.03, 0.0, 0.0, 0.0, 0.0, 0.0], ZERO));
     assert_ne!(g.commanded(), before, "re-solved with the standby's residual");
     assert_eq!(g.awaiting_action(), None, "the step is answered");
     assert!(g.policy_missed(), "the policy did not answer: the runtime does not wait for it at the next step");
     // The policy answering again (its late answer to the same step) takes over.
-    assert!(g.apply_action(s.tick, [0.01, 0.0, 0.0, 0.0, 0.0, 0.0]) && !g.policy_missed());
+    assert!(g.apply_action(s.tick, [0.01, 0.0, 0.0, 0.0, 0.0, 0.0], ZERO) && !g.policy_missed());
     // Standing, the standby has no more say than the policy.
     g.on_mode(&mode(ControlMode::DAMPING, clock.0));
     let s = clock.run(&mut g, 25, false);
-    assert!(!g.apply_standby(s.tick, [0.03, 0.0, 0.0, 0.0, 0.0, 0.0]));
+    assert!(!g.apply_standby(s.tick, [0.03, 0.0, 0.0, 0.0, 0.0, 0.0], ZERO));
 }
 
 // pd catching a push (CATCH) starts stepping as a walk does; its stop stands the gait again.

@@ -3,8 +3,10 @@
 //! [`PolicyNode`] turns one policy step's inputs (the gait state of step T, the joint state
 //! and IMU sample of the same tick, the smoothed velocity command) into the observation of
 //! params/policy.yaml, runs the ONNX model and maps its output to the residual foot
-//! placement, stamped with the gait tick it answers. Stale or non-finite inputs or outputs
-//! publish nothing (gait then holds feedforward + the last residual, pd falls back later).
+//! placement, stamped with the gait tick it answers, with the command it observed (gait adds
+//! the prior's command terms for it: the prior is gait's). Stale or non-finite inputs or
+//! outputs publish nothing (gait then holds feedforward + the last residual, pd falls back
+//! later).
 
 use l04_math::{ACTION_SIZE, ImuSample, LowerBodyJoints, ObservationBuilder, ObservationInputs, roll_pitch};
 use l04_msgs::geometry_msgs::Twist;
@@ -145,12 +147,6 @@ pub struct Observer {
     target: [f64; 3],
     last_command_s: Option<f64>,
     last_step_s: Option<f64>,
-    /// The prior's shape (the command's stride is added in [`act`](Self::act)).
-    feedforward: l04_math::FeedforwardParams,
-    foot_lever_m: f64,
-    /// The observed step's phase while stepping (None standing: no stride).
-    stepping_phase: Option<f64>,
-    turn: l04_math::TurnLatch,
     /// pd is stopping: the command target is zero and `/cmd_vel` is not taken until pd walks.
     stopping: bool,
     pub refused_commands: u64,
@@ -174,10 +170,6 @@ impl Observer {
             target: [0.0; 3],
             last_command_s: None,
             last_step_s: None,
-            feedforward: *params.gait.feedforward(),
-            foot_lever_m: params.robot.leg_model().geometry().foot_lateral_offset_m(),
-            stepping_phase: None,
-            turn: l04_math::TurnLatch::default(),
             stopping: false,
             refused_commands: 0,
         }
@@ -196,7 +188,6 @@ impl Observer {
     pub fn reset(&mut self) {
         self.builder.reset();
         self.last_raw = [0.0; ACTION_SIZE];
-        self.turn.reset();
     }
 
     /// pd's mode (`/l04/mode`): while it stops the robot the command winds down to zero at
@@ -253,10 +244,6 @@ impl Observer {
             return Err(Skip::JointCount { found: q.len().min(qd.len()), expected: self.joints });
         }
         self.advance_command(now);
-        self.stepping_phase = (gait.mode != GaitState::STANDING).then_some(gait.phase);
-        if self.stepping_phase.is_none() {
-            self.turn.reset();
-        }
         let w = imu.sample.angular_velocity_radps;
         let ff: [f64; N] = std::array::from_fn(|k| gait.feedforward_joints[self.ff_slot[k]]);
         let q_lower: [f64; N] = self.lower_indices.map(|i| q[i]);
@@ -277,24 +264,15 @@ impl Observer {
     }
 
     /// The network's raw output for the last observation → the residual foot placement
-    /// (`clip(scale · raw)`) plus the observed command's stride and turn at its phase
-    /// (gait.yaml's `stride_gain`, `turn_gain`); a non-finite output is refused and not
-    /// remembered.
+    /// (`clip(scale · raw)`: PolicyAction's `action`; gait adds the prior's command terms for
+    /// [`command`](Self::command)); a non-finite output is refused and not remembered.
     pub fn act(&mut self, raw: &[f64; ACTION_SIZE]) -> Result<[f64; ACTION_SIZE], Skip> {
         if let Some(index) = raw.iter().position(|v| !v.is_finite()) {
             return Err(Skip::NonFiniteAction { index });
         }
         self.last_raw = *raw;
         let a = &self.policy.params.action;
-        let mut residual = l04_math::observation::action_residual(raw, &a.scale, &a.clip);
-        if let Some(phase) = self.stepping_phase {
-            let [vx, _, wz] = self.command;
-            let stride = self.feedforward.stride_at(phase, vx, wz, self.foot_lever_m);
-            residual[0] += stride.left;
-            residual[1] += stride.right;
-            residual[5] += self.turn.turn_at(&self.feedforward, phase, vx, wz);
-        }
-        Ok(residual)
+        Ok(l04_math::observation::action_residual(raw, &a.scale, &a.clip))
     }
 
     /// The command moves toward its target at most `max_accel · dt` per step; an unrenewed

@@ -126,9 +126,10 @@ fn an_unrenewed_command_is_zeroed_after_the_timeout_when_one_is_set() {
 }
 
 #[test]
-fn while_stepping_the_action_adds_the_commands_stride_and_turn_at_the_observed_phase() {
+fn the_action_is_the_networks_residual_whatever_the_gait_mode() {
+    // The prior's command terms (stride, ratchet) are gait's: stepping or standing, the same
+    // observation gives the same action, with the command it observed.
     let mut with_turn = Params::load(&root().join("params")).unwrap();
-    // The mapping under test, whatever gait.yaml's ratchet is set to.
     let f = &mut with_turn.gait.params.feedforward;
     (f.turn_gain, f.turn_max_rad, f.turn_fade_mps, f.turn_settle_steps) = (3.0, 0.4, 0.0, 0);
     let (mut standing, p) = node_with_policy(with_turn.clone(), |_| ());
@@ -139,31 +140,16 @@ fn while_stepping_the_action_adds_the_commands_stride_and_turn_at_the_observed_p
     for n in [&mut standing, &mut stepping] {
         n.set_command(&forward, 0.0);
     }
-    let ff = *p.gait.feedforward();
-    let lever = p.robot.leg_model().geometry().foot_lateral_offset_m();
-    assert!(ff.stride_gain > 0.0, "gait.yaml's stride is on: the comparison could fail");
-    let (mut largest, mut largest_turn): (f64, f64) = (0.0, 0.0);
-    // The ratchet as stepped (l04_math's tests hold its latch and fade).
-    let mut latch = l04_math::TurnLatch::default();
     for k in 1..=20u64 {
         let t = 0.025 * k as f64;
-        // The same observation (the phase is one of its terms), standing vs stepping.
         let mut g = GaitState { phase: 0.05 * k as f64, ..gait((t * 1000.0).round() as u64) };
         let a = standing.step(&g, Some((t, &q, &qd)), Some(&imu(t))).unwrap();
         g.mode = GaitState::STEPPING;
         let b = stepping.step(&g, Some((t, &q, &qd)), Some(&imu(t))).unwrap();
-        let [vx, _, wz] = stepping.command();
-        let stride = ff.stride_at(g.phase, vx, wz, lever);
-        assert_eq!(b.action[0], a.action[0] + stride.left, "step {k}");
-        assert_eq!(b.action[1], a.action[1] + stride.right, "step {k}");
-        let turn = latch.turn_at(&ff, g.phase, vx, wz);
-        assert_eq!(b.action[5], a.action[5] + turn, "step {k}: the yaw carries the turn");
-        largest = largest.max(stride.left.abs()).max(stride.right.abs());
-        largest_turn = largest_turn.max(turn.abs());
-        assert_eq!(b.action[2..5], a.action[2..5], "y and z carry neither");
+        assert_eq!(b.action, a.action, "step {k}");
+        assert_eq!(b.command, stepping.command(), "step {k}: the command the observation held");
     }
-    assert!(largest > 0.01, "the ramped command makes a stride of {largest} m");
-    assert!(largest_turn > 0.01, "the ramped command makes a turn of {largest_turn} rad");
+    assert!(stepping.command()[0] > 0.0, "the command ramped up");
 }
 
 #[test]
