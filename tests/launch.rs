@@ -281,8 +281,11 @@ impl Drop for Suite {
             eprintln!("{}", self.logs());
         }
         for p in &mut self.procs {
-            // SAFETY: plain kill(2) on a child we own.
-            unsafe { libc::kill(p.child.id() as i32, libc::SIGTERM) };
+            // Only a child not yet reaped: a reaped one's pid may be another process's now.
+            if matches!(p.child.try_wait(), Ok(None)) {
+                // SAFETY: plain kill(2) on a child we own and have not reaped.
+                unsafe { libc::kill(p.child.id() as i32, libc::SIGTERM) };
+            }
         }
         for p in &mut self.procs {
             if wait_timeout(&mut p.child, Duration::from_secs(3)).is_none() {

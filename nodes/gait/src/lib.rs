@@ -34,9 +34,9 @@ pub struct GaitNodeParams {
     /// Without a policy answering, the feet take the prior's stride at this multiple of the
     /// command the policy last tracked ([`GaitNode::fall_back`]).
     pub fallback_stride_scale: f64,
-    /// Without a policy answering, the policy's last correction of the feet's x (its action
-    /// less its stride) fades out linearly over this many policy steps instead of vanishing
-    /// at once (0: at once).
+    /// Without a policy answering, the policy's last correction of the feet's x (its
+    /// residual's x) fades out linearly over this many policy steps instead of vanishing at
+    /// once (0: at once).
     #[serde(default)]
     pub fallback_fade_steps: u32,
     /// With `expect_policy`: gait runs its own copy of the policy ([`standby::Standby`]) on
@@ -243,8 +243,8 @@ impl GaitNode {
     /// the prior's command terms at that step's phase (gait.yaml's `stride_gain`: each
     /// foot's x runs through its stance at the command's speed; `turn_gain`: the hip-yaw
     /// ratchet) and stays until the next step. Returns false (nothing applied) for an action
-    /// that does not answer the latest step (late, or for a step this gait never had) or is
-    /// not finite.
+    /// that does not answer the latest step (late, or for a step this gait never had), or
+    /// whose residual or command is not finite (a malformed action: the last one holds).
     pub fn apply_action(&mut self, gait_tick: u64, residual: [f64; 6], command: [f64; 3]) -> bool {
         let applied = self.apply(gait_tick, residual, command);
         if applied {
@@ -335,8 +335,8 @@ impl GaitNode {
         self.walking
     }
 
-    /// The held target before the filter: IK(feedforward + residual) of the last policy step
-    /// (the paper's commanded virtual legs).
+    /// The held target before the filter: IK(feedforward + (residual + the prior's command
+    /// terms)) of the last policy step (the paper's commanded virtual legs).
     pub fn commanded(&self) -> l04_math::LowerBodyJoints {
         l04_math::LowerBodyJoints::from_array(self.held)
     }

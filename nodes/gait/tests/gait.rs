@@ -265,6 +265,12 @@ fn an_action_gets_the_priors_stride_and_turn_for_its_command_at_the_steps_phase(
         assert!(g.apply_action(s.tick, residual, command));
         let stride = ff.stride_at(s.phase, command[0], command[2], lever);
         let turn = latch.turn_at(&ff, s.phase, command[0], command[2]);
+        // Bit for bit what the policy node's action with the terms in it gave (the models
+        // were trained so): IK(feedforward + (residual + terms)).
+        let terms = [stride.left, stride.right, 0.0, 0.0, 0.0, turn];
+        let commanded: [f64; 6] = std::array::from_fn(|k| s.feedforward[k] + (residual[k] + terms[k]));
+        let ik = p.robot.leg_model().inverse(&l04_math::FootPlacement::from_array(commanded)).unwrap();
+        assert_eq!(g.commanded(), ik.joints, "step {steps}");
         let placement = p.robot.leg_model().forward_placement(&g.commanded());
         let offset = |got: f64, k: usize| got - s.feedforward[k];
         for (k, got, want) in [
@@ -286,6 +292,76 @@ fn an_action_gets_the_priors_stride_and_turn_for_its_command_at_the_steps_phase(
     // The state reports the policy's residual, not the prior's terms.
     let s = (0..25).find_map(|k| g.on_tick(3000 + k, (3000 + k) as f64 * 1e-3, &mut targets)).expect("a step");
     assert_eq!(s.residual, residual);
+    // A malformed action (its command not finite) is refused: the last one holds.
+    let before = g.commanded();
+    assert!(!g.apply_action(s.tick, residual, [f64::NAN, 0.0, 0.0]));
+    assert_eq!(g.commanded(), before);
+}
+
+#[test]
+fn the_ratchet_decides_afresh_at_each_walk_and_waits_its_settle_after_walking() {
+    let mut p = params();
+    let f = &mut p.gait.params.feedforward;
+    (f.turn_gain, f.turn_max_rad, f.turn_fade_mps, f.turn_settle_steps) = (3.0, 0.4, 0.2, 2);
+    let ff = *p.gait.feedforward();
+    let mut g = node(&p);
+    let mut targets = JointTargets::default();
+    let mut tick = 0u64;
+    // The hip yaw gait commands at each answered step of `steps`, turning in place at 0.4 rad/s
+    // (after `walk_steps` steps walking at 0.3 m/s).
+    let mut walk = |g: &mut GaitNode, walk_steps: usize, steps: usize| -> Vec<f64> {
+        g.on_mode(&mode(ControlMode::WALK, tick));
+        let mut yaws = Vec::new();
+        while yaws.len() < steps {
+            if let Some(s) = g.on_tick(tick, tick as f64 * 1e-3, &mut targets).filter(|s| s.mode == GaitState::STEPPING) {
+                let command = if yaws.len() < walk_steps { [0.3, 0.0, 0.0] } else { [0.0, 0.0, 0.4] };
+                assert!(g.apply_action(s.tick, [0.0; 6], command));
+                let placement = p.robot.leg_model().forward_placement(&g.commanded());
+                yaws.push(placement.yaw_rad - s.feedforward[5]);
+            }
+            tick += 1;
+        }
+        g.on_mode(&mode(ControlMode::DAMPING, tick));
+        yaws
+    };
+    // The reference: a fresh latch stepped through the same phases and commands.
+    let reference = |walk_steps: usize, phases: &[f64]| -> Vec<f64> {
+        let mut latch = l04_math::TurnLatch::default();
+        phases
+            .iter()
+            .enumerate()
+            .map(|(k, &phase)| {
+                let [vx, _, wz] = if k < walk_steps { [0.3, 0.0, 0.0] } else { [0.0, 0.0, 0.4] };
+                latch.turn_at(&ff, phase, vx, wz)
+            })
+            .collect()
+    };
+    let first = walk(&mut g, 0, 60);
+    assert!(first.iter().any(|y| y.abs() > 0.01), "turning in place moves the hip yaw");
+    // After walking the turn waits its settle; then a new walk (pd stood in between) turns
+    // at once again, as a fresh latch does.
+    let after_walking = walk(&mut g, 20, 60);
+    let again = walk(&mut g, 0, 60);
+    let phases = |n: usize| -> Vec<f64> {
+        let mut probe = node(&p);
+        let mut t = 0u64;
+        let mut out = Vec::new();
+        probe.on_mode(&mode(ControlMode::WALK, 0));
+        while out.len() < n {
+            if let Some(s) = probe.on_tick(t, t as f64 * 1e-3, &mut JointTargets::default()).filter(|s| s.mode == GaitState::STEPPING) {
+                out.push(s.phase);
+            }
+            t += 1;
+        }
+        out
+    };
+    let ph = phases(60);
+    for (got, want) in [(&first, reference(0, &ph)), (&again, reference(0, &ph))] {
+        for (k, (a, b)) in got.iter().zip(&want).enumerate() {
+            assert!((a - b).abs() < 1e-6, "step {k}: yaw {a:+.5}, a fresh latch {b:+.5}");
+        }
+    }
+    assert!(after_walking[20..24].iter().zip(&first[20..24]).any(|(a, b)| (a - b).abs() > 1e-3), "after walking the turn waits its settle");
 }
 
 #[test]
