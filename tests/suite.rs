@@ -465,6 +465,10 @@ fn a_real_ros2_peer_sees_the_graph_receives_joint_states_and_calls_stand() {
     // DDS whatever the environment says: the rclpy peer speaks Fast DDS.
     let mut suite = Suite::on("ros2-peer", Middleware::Dds);
     suite.spawn("fake_hw", &ros_args(&["duration_s:=120.0"])).spawn_controllers(&ros_args(&["use_sim_time:=true", "input_wait_s:=0.05"]));
+    // As a user's `ros2 topic echo` meets it: the suite up first (bridge and fake_hw have
+    // their endpoints; a node that died starting fails here, with its log).
+    suite.wait_for_log("fake_hw", &["fake_hw up"], Duration::from_secs(30));
+    suite.wait_for_log("bridge", &["bridge up"], Duration::from_secs(30));
     let output = std::process::Command::new(&python)
         .arg(l04_tests::workspace_root().join("tests/ros2_peer.py"))
         .env("ROS_DOMAIN_ID", suite.domain.to_string())
@@ -482,6 +486,7 @@ fn a_real_ros2_peer_sees_the_graph_receives_joint_states_and_calls_stand() {
         report["joint_states"],
         report["stand"]
     );
+    suite.assert_alive("");
     let nodes: Vec<&str> = report["nodes"].as_array().unwrap().iter().filter_map(|n| n.as_str()).collect();
     // Fast DDS's own complaints, if any, are on the peer's stderr (the suite's logs follow
     // from its drop on a failure).
