@@ -190,6 +190,17 @@ fn assert_sequences_complete(topic: &str, list: &[&BagMessage]) {
     assert!(seqs == expected, "{topic}: sequence numbers are not 1..={}: first {:?}, last {:?}", list.len(), seqs.first(), seqs.last());
 }
 
+/// The ticks sorted, each once: tick 0 may come more than once (fake_hw offers it again every
+/// 50 ms until the first command, on a slow start-up, and the chain answers each copy; the
+/// publishers' counters hold every one), no other tick may repeat.
+fn each_tick_once_but_the_start(topic: &str, mut ticks: Vec<u64>) -> Vec<u64> {
+    ticks.sort_unstable();
+    let repeated: Vec<u64> = ticks.windows(2).filter(|w| w[0] == w[1]).map(|w| w[0]).collect();
+    assert!(repeated.iter().all(|&t| t == 0), "{topic}: ticks recorded twice: {repeated:?}");
+    ticks.dedup();
+    ticks
+}
+
 #[test]
 fn a_recorded_lockstep_run_holds_every_message_sent_and_sigterm_closes_the_bag() {
     let _serial = serial();
@@ -255,10 +266,7 @@ fn a_recorded_lockstep_run_holds_every_message_sent_and_sigterm_closes_the_bag()
 
     // Every message decodes with the right values (and re-encodes to the recorded bytes).
     let states: Vec<JointState> = decode_all(&topics["/joint_states"]);
-    let mut slots: Vec<u64> = states.iter().map(|s| l04_ros::tick_slot(&s.header.stamp, 1000)).collect();
-    slots.sort_unstable();
-    slots.dedup();
-    assert_eq!(slots.len(), states.len(), "/joint_states: a tick recorded twice");
+    let slots = each_tick_once_but_the_start("/joint_states", states.iter().map(|s| l04_ros::tick_slot(&s.header.stamp, 1000)).collect());
     assert_eq!((slots[0], *slots.last().unwrap()), (0, 2999), "/joint_states covers ticks 0..2999");
     assert!(states.iter().all(|s| s.name.len() == 16 && s.position.len() == 16 && s.position.iter().all(|p| p.is_finite())));
     let motor: Vec<MotorState> = decode_all(&topics["/hw/motor_state"]);
@@ -266,8 +274,7 @@ fn a_recorded_lockstep_run_holds_every_message_sent_and_sigterm_closes_the_bag()
     decode_all::<Imu>(&topics["/hw/imu"]);
     decode_all::<Imu>(&topics["/imu/data"]);
     let commands: Vec<MotorCommand> = decode_all(&topics["/hw/motor_command"]);
-    let mut command_ticks: Vec<u64> = commands.iter().map(|c| c.tick).collect();
-    command_ticks.sort_unstable();
+    let command_ticks = each_tick_once_but_the_start("/hw/motor_command", commands.iter().map(|c| c.tick).collect());
     assert_eq!(command_ticks, (0..3000).collect::<Vec<u64>>(), "one motor command per tick");
     let targets: Vec<JointTargets> = decode_all(&topics["/joint_targets"]);
     assert_eq!(targets.iter().map(|t| t.tick).max(), Some(2999));

@@ -29,6 +29,7 @@ with Reader(sys.argv[1]) as reader:
             js["last_position_len"] = len(msg.position)
             js["finite"] = js.get("finite", True) and all(abs(v) < 1e9 for v in msg.position)
             stamp = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
-            js["increasing"] = js.get("increasing", True) and stamp > js.get("last_stamp", -1.0)
+            # Never backwards; the start-up tick may repeat (fake_hw re-offers it until the first command).
+            js["increasing"] = js.get("increasing", True) and stamp >= js.get("last_stamp", -1.0)
             js["last_stamp"] = stamp
 print(json.dumps(out))
