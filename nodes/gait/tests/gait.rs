@@ -241,12 +241,18 @@ impl Ticks {
     }
 }
 
+/// gait.yaml's params with the hip-yaw ratchet on (the terms under test, whatever gait.yaml
+/// sets): gain 3, at most 0.4 rad, faded out by `fade_mps`, `settle_steps` after a walk.
+fn params_with_ratchet(fade_mps: f64, settle_steps: u32) -> Params {
+    let mut p = params();
+    let f = &mut p.gait.params.feedforward;
+    (f.turn_gain, f.turn_max_rad, f.turn_fade_mps, f.turn_settle_steps) = (3.0, 0.4, fade_mps, settle_steps);
+    p
+}
+
 #[test]
 fn an_action_gets_the_priors_stride_and_turn_for_its_command_at_the_steps_phase() {
-    let mut p = params();
-    // The terms under test, whatever gait.yaml's ratchet is set to.
-    let f = &mut p.gait.params.feedforward;
-    (f.turn_gain, f.turn_max_rad, f.turn_fade_mps, f.turn_settle_steps) = (3.0, 0.4, 0.0, 0);
+    let p = params_with_ratchet(0.0, 0);
     let ff = *p.gait.feedforward();
     assert!(ff.stride_gain > 0.0, "gait.yaml's stride is on: the comparison could fail");
     let lever = p.robot.leg_model().geometry().foot_lateral_offset_m();
@@ -300,9 +306,7 @@ fn an_action_gets_the_priors_stride_and_turn_for_its_command_at_the_steps_phase(
 
 #[test]
 fn the_ratchet_decides_afresh_at_each_walk_and_waits_its_settle_after_walking() {
-    let mut p = params();
-    let f = &mut p.gait.params.feedforward;
-    (f.turn_gain, f.turn_max_rad, f.turn_fade_mps, f.turn_settle_steps) = (3.0, 0.4, 0.2, 2);
+    let p = params_with_ratchet(0.2, 2);
     let ff = *p.gait.feedforward();
     let mut g = node(&p);
     let mut targets = JointTargets::default();
