@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
-# Trains the suite's default policy the way models/policy.onnx was made (docs/training.md,
-# "The recipe and its stages"), in two runs of params/train.yaml:
+# Trains a policy with the recipe models/policy.onnx was made by (docs/training.md, "The recipe
+# and its stages"; the shipped model came from six resumed pieces, and this one command has not
+# yet reproduced its figures: docs/status.md), in two runs of params/train.yaml:
 #   1. host   iterations 0..HOST_ITERATIONS with pd's loop on the host and 0-2 ms of delay
 #             (params/ with hardware.yaml driver_pd false): the gait and its balance;
 #   2. drivers the actor of 1. fine-tuned to train.yaml's `iterations` with the loop in the
