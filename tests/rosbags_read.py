@@ -29,7 +29,10 @@ with Reader(sys.argv[1]) as reader:
             js["last_position_len"] = len(msg.position)
             js["finite"] = js.get("finite", True) and all(abs(v) < 1e9 for v in msg.position)
             stamp = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
-            # Never backwards; the start-up tick may repeat (fake_hw re-offers it until the first command).
-            js["increasing"] = js.get("increasing", True) and stamp >= js.get("last_stamp", -1.0)
+            # Increasing, but the start-up tick may repeat before the next one (fake_hw re-offers it
+            # until the first command), as tests/recorder.rs allows for tick 0 alone.
+            first = js.setdefault("first_stamp", stamp)
+            last = js.get("last_stamp", -1.0)
+            js["increasing"] = js.get("increasing", True) and (stamp > last or stamp == last == first)
             js["last_stamp"] = stamp
 print(json.dumps(out))
