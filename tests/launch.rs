@@ -345,6 +345,17 @@ impl Probe {
         }
     }
 
+    /// Waits up to `timeout` until this probe has discovered a publisher on each of `topics`
+    /// (those not yet discovered, if it times out).
+    pub fn await_publishers(&mut self, topics: &[&str], timeout: Duration) -> Result<(), Vec<String>> {
+        let missing = |p: &Self| -> Vec<String> { topics.iter().filter(|t| p.shell.publisher_count(t).unwrap_or(0) == 0).map(|t| t.to_string()).collect() };
+        self.spin_until(timeout, |p| missing(p).is_empty());
+        match missing(self) {
+            m if m.is_empty() => Ok(()),
+            m => Err(m),
+        }
+    }
+
     pub fn drain_diagnostics(&mut self) {
         for array in self.diagnostics.messages() {
             for status in array.status {

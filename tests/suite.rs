@@ -852,18 +852,35 @@ fn hanging_walk_run(test: &str, how: ChainAs) -> (serde_json::Value, [Seen; 5]) 
         }
         ChainAs::InProcess => {}
     }
-    // Let the observers' subscriptions match before fake_hw's first tick.
-    probe.spin_until(Duration::from_millis(500), |_| false);
+    // The observers discover the chain's publishers before fake_hw's first tick. In-process
+    // those come up with fake_hw, which holds tick 0 until the probe subscribes to its
+    // hw/motor_state, and the probe does so once it has discovered them (on a loaded machine
+    // CI's probe once first heard the in-process chain at tick 2801, or not at all).
+    let observed = [topics::JOINT_STATES.name, topics::IMU_DATA.name, topics::JOINT_TARGETS.name, topics::JOINT_EFFORTS.name, topics::GAIT_STATE.name];
+    let discovered = |probe: &mut Probe, suite: &Suite| {
+        if let Err(missing) = probe.await_publishers(&observed, Duration::from_secs(60)) {
+            panic!("the probe discovered no publisher of {missing:?}\n{}", suite.logs());
+        }
+    };
+    let mut _gate = None;
     match how {
         ChainAs::InProcess => {
             let params = [named("fake_hw", &hw_args), named("pd", &pd_args)].concat();
             let params: Vec<&str> = params.iter().map(String::as_str).collect();
-            suite.spawn("fake_hw", &[&["--chain", "--summary", summary_arg.as_str()][..], &ros_args(&params)].concat());
+            let wait = ["--wait-for-subscribers", "hw/motor_state=1", "--wait-timeout-s", "60"];
+            suite.spawn("fake_hw", &[&["--chain", "--summary", summary_arg.as_str()][..], &wait, &ros_args(&params)].concat());
+            discovered(&mut probe, &suite);
+            _gate = Some(probe.subscribe(&topics::HW_MOTOR_STATE));
         }
         ChainAs::SharedMemory => {
+            discovered(&mut probe, &suite);
+            probe.spin_until(Duration::from_millis(500), |_| false);
             suite.spawn("fake_hw", &[&["--link", "shm", "--shm-link", link.as_str(), "--summary", summary_arg.as_str()][..], &ros_args(&hw_args)].concat());
         }
         ChainAs::Separate | ChainAs::Composed => {
+            // And they match them: the chain's first messages come at tick 0.
+            discovered(&mut probe, &suite);
+            probe.spin_until(Duration::from_millis(500), |_| false);
             suite.spawn("fake_hw", &[&["--summary", summary_arg.as_str()][..], &ros_args(&hw_args)].concat());
         }
     }
@@ -933,9 +950,8 @@ fn the_composed_chain_walks_tick_for_tick_like_the_separate_processes() {
     assert_eq!(allocs["state_to_command"].as_f64(), Some(0.0), "{allocs}");
     // Observers see every canonical topic at full rate (40 Hz for gait/state): 3000 ticks,
     // lockstep, reliable QoS, the chain matched before the first tick. In-process the topics
-    // go out too, but the chain's participant starts with the sim, and a lockstep sim at
-    // 5-25 kHz outruns a KeepLast(10) reader on a loaded machine (a probe once got 108 of the
-    // last 1333 joint states): docs/deploy.md.
+    // go out too, but a lockstep sim at 5-25 kHz outruns a KeepLast(10) reader on a loaded
+    // machine (a probe once got 108 of the last 1333 joint states): docs/deploy.md.
     // Over shared memory the lockstep sim runs at 5-7 kHz and outruns the readers the same
     // way (a fresh clone's Zenoh run lost 15 of 3000 joint efforts).
     for (i, (((s, c), p), m)) in seen_separate.iter().zip(&seen_composed).zip(&seen_in_process).zip(&seen_shm).enumerate() {

@@ -104,6 +104,13 @@ impl NodeShell {
         self.node.subscription_count(publisher)
     }
 
+    /// Publishers this node's participant has discovered on `topic` (resolved as a
+    /// subscription's would be), matched or not: e.g. to know an observer will hear a
+    /// process that starts sending at once.
+    pub fn publisher_count(&self, topic: &str) -> Result<usize, ShellError> {
+        Ok(self.node.publisher_count(&self.name_of(topic)?))
+    }
+
     /// False once SIGINT or SIGTERM arrived.
     pub fn running(&self) -> bool {
         !self.stop.load(Ordering::Relaxed)

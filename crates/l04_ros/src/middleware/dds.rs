@@ -118,4 +118,8 @@ impl DdsNode {
     pub fn subscription_count<M: RosMessage>(&self, publisher: &ros2_client::Publisher<M>) -> usize {
         publisher.get_subscription_count(&self.node)
     }
+
+    pub fn publisher_count(&self, name: &Name) -> usize {
+        self.node.publisher_count(&name.to_string())
+    }
 }

@@ -255,6 +255,15 @@ impl Node {
             _ => 0,
         }
     }
+
+    /// Publishers discovered on the fully qualified topic `name` (DDS: SEDP's writers; Zenoh:
+    /// the graph's liveliness tokens).
+    pub fn publisher_count(&self, name: &Name) -> usize {
+        match self {
+            Node::Dds(node) => node.publisher_count(name),
+            Node::Zenoh(node) => node.context().publisher_count(&name.to_string()),
+        }
+    }
 }
 
 fn register(wake: &Wake, source: &mut impl ros2_client::dds::rustdds::mio1::event::Source, name: &Name) -> Result<(), ShellError> {
