@@ -248,6 +248,34 @@ impl Suite {
         s
     }
 
+    /// Every IP socket of the suite's running processes with the address it is bound to: each
+    /// process's socket inodes (/proc/PID/fd) found in its network namespace's tables
+    /// (/proc/PID/net/{udp,udp6,tcp,tcp6}).
+    pub fn bound_sockets(&self) -> Vec<BoundSocket> {
+        let mut found = Vec::new();
+        for p in &self.procs {
+            let pid = p.child.id();
+            let Ok(fds) = std::fs::read_dir(format!("/proc/{pid}/fd")) else { continue };
+            let inodes: std::collections::HashSet<String> = fds
+                .filter_map(|fd| std::fs::read_link(fd.ok()?.path()).ok())
+                .filter_map(|target| Some(target.to_str()?.strip_prefix("socket:[")?.strip_suffix(']')?.to_owned()))
+                .collect();
+            for protocol in ["udp", "udp6", "tcp", "tcp6"] {
+                let table = std::fs::read_to_string(format!("/proc/{pid}/net/{protocol}")).unwrap_or_default();
+                for row in table.lines().skip(1) {
+                    let fields: Vec<&str> = row.split_whitespace().collect();
+                    if let (Some(local), Some(inode)) = (fields.get(1), fields.get(9))
+                        && inodes.contains(*inode)
+                    {
+                        let local = proc_net_address(local).unwrap_or_else(|| panic!("/proc/{pid}/net/{protocol}: {row}"));
+                        found.push(BoundSocket { process: p.name.clone(), protocol, local });
+                    }
+                }
+            }
+        }
+        found
+    }
+
     pub fn path(&self, name: &str) -> PathBuf {
         self.dir.path().join(name)
     }
@@ -294,6 +322,35 @@ impl Drop for Suite {
             }
         }
     }
+}
+
+/// A socket of a suite process ([`Suite::bound_sockets`]).
+#[derive(Debug)]
+pub struct BoundSocket {
+    pub process: String,
+    pub protocol: &'static str,
+    pub local: std::net::SocketAddr,
+}
+
+/// A /proc/net table's `ADDRESS:PORT` (hex; the address as the kernel's native-endian words).
+fn proc_net_address(field: &str) -> Option<std::net::SocketAddr> {
+    let (address, port) = field.split_once(':')?;
+    let port = u16::from_str_radix(port, 16).ok()?;
+    let words: Vec<u32> = (0..address.len() / 8).map(|i| u32::from_str_radix(address.get(8 * i..8 * i + 8)?, 16).ok()).collect::<Option<_>>()?;
+    let bytes: Vec<u8> = words.iter().flat_map(|w| w.to_ne_bytes()).collect();
+    let ip = match bytes.len() {
+        4 => std::net::IpAddr::from(<[u8; 4]>::try_from(bytes).ok()?),
+        16 => std::net::IpAddr::from(<[u8; 16]>::try_from(bytes).ok()?),
+        _ => return None,
+    };
+    Some(std::net::SocketAddr::new(ip, port))
+}
+
+/// Sockets bound anywhere but loopback or DDS's multicast group (239.255.0.1), e.g. 0.0.0.0: a
+/// datagram from the robot's LAN would reach them.
+pub fn reachable_from_the_network(sockets: &[BoundSocket]) -> Vec<&BoundSocket> {
+    let group = std::net::IpAddr::from([239, 255, 0, 1]);
+    sockets.iter().filter(|s| !(s.local.ip().is_loopback() || s.local.ip() == group)).collect()
 }
 
 /// A ROS node inside the test that watches the suite.

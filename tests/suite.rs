@@ -564,6 +564,9 @@ fn a_plain_zenoh_peer_reads_joint_states_on_the_exact_rmw_zenoh_key_and_is_heard
         report["joint_states_key"],
         format!("{}/joint_states/sensor_msgs::msg::dds_::JointState_/RIHS01_a13ee3a330e346c9d87b5aa18d24e11690752bd33a0350f11c5882bc9179260e", suite.domain)
     );
+    // Zenoh's sessions too: every socket on loopback (zenoh.yaml, the suite's endpoints).
+    let sockets = suite.bound_sockets();
+    assert!(!sockets.is_empty() && l04_tests::launch::reachable_from_the_network(&sockets).is_empty(), "{sockets:?}");
     let publishers = report["joint_states_publishers"].as_array().expect("tokens");
     assert_eq!(publishers.len(), 1, "{publishers:?}");
     let token = publishers[0].as_str().unwrap();
@@ -1065,6 +1068,14 @@ fn the_gateway_lets_the_network_steer_and_stop_the_robot_and_nothing_else() {
     );
     let hz = rate_hz(&stamps);
     assert!((hz - 50.0).abs() < 2.0, "network-side joint_states at {hz:.1} Hz");
+    // Every socket on loopback (the gateway's network side included: its remote_interfaces
+    // here), so nothing sent to the robot's other addresses reaches a node (issue 25).
+    let sockets = suite.bound_sockets();
+    for process in ["fake_hw", "bridge", "gait", "pd", "gateway"] {
+        assert!(sockets.iter().any(|s| s.process == process), "no socket of {process} found: {sockets:?}");
+    }
+    let open = l04_tests::launch::reachable_from_the_network(&sockets);
+    assert!(open.is_empty(), "sockets bound beyond loopback: {open:?}");
 
     // Steering: a too-fast command arrives clamped to the remote limits.
     let mut fast = Twist::default();
