@@ -79,6 +79,9 @@ pub struct Suite {
     middleware: Middleware,
     /// On Zenoh: the suite's router (in this process), dropped with the suite.
     _router: Option<zenoh::Session>,
+    /// A named network namespace the processes start in (`ip netns exec`), e.g. the robot's
+    /// side of the LAN test.
+    netns: Option<String>,
 }
 
 /// The middleware the tests run on: the test process's `RMW_IMPLEMENTATION`.
@@ -120,7 +123,15 @@ impl Suite {
         let domain = domain_for(test);
         let router = (middleware == Middleware::Zenoh)
             .then(|| l04_ros::middleware::open_router(&workspace_root().join("params"), &[router_endpoint(domain)]).expect("zenoh router"));
-        Self { domain, dir: tempfile::tempdir().expect("temp dir"), procs: Vec::new(), middleware, _router: router }
+        Self { domain, dir: tempfile::tempdir().expect("temp dir"), procs: Vec::new(), middleware, _router: router, netns: None }
+    }
+
+    /// A DDS suite whose processes start in the network namespace `netns` (`ip netns exec`
+    /// execs the node, so the child is the node itself).
+    pub fn in_netns(test: &str, netns: &str) -> Self {
+        let mut suite = Self::on(test, Middleware::Dds);
+        suite.netns = Some(netns.to_owned());
+        suite
     }
 
     pub fn middleware(&self) -> Middleware {
@@ -137,7 +148,14 @@ impl Suite {
     pub fn spawn_named(&mut self, name: &str, binary_name: &str, args: &[&str]) -> &mut Self {
         let log = self.dir.path().join(format!("{name}-{}.log", self.procs.len()));
         let out = File::create(&log).expect("log file");
-        let mut command = Command::new(binary(binary_name));
+        let mut command = match &self.netns {
+            Some(ns) => {
+                let mut c = Command::new("ip");
+                c.args(["netns", "exec", ns]).arg(binary(binary_name));
+                c
+            }
+            None => Command::new(binary(binary_name)),
+        };
         command.args(args).current_dir(workspace_root()).env("ROS_DOMAIN_ID", self.domain.to_string()).env("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST");
         match self.middleware {
             Middleware::Dds => command.env_remove("RMW_IMPLEMENTATION").env_remove("ZENOH_CONFIG_OVERRIDE"),
