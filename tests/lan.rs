@@ -1,8 +1,8 @@
 //! The robot on a LAN: two network namespaces joined by a veth pair and nothing else (robot
 //! 10.99.0.1, laptop 10.99.0.2), the suite on the robot's side. From the laptop, a datagram to
-//! any port a robot process listens on must be refused, but for the gateway's network side
-//! (issue 25, docs/network.md). Needs root for `ip netns`; without it the test says so and
-//! checks nothing.
+//! any port a robot process listens on must be refused, but for the gateway's network side,
+//! and a standard ROS 2 node there sees the gateway's offer only (issue 25, docs/network.md).
+//! Needs root for `ip netns`; without it the test says so and checks nothing.
 
 use std::process::Command;
 use std::time::Duration;
@@ -53,7 +53,7 @@ impl Drop for Lan {
 }
 
 #[test]
-fn from_the_lan_only_the_gateway_network_side_takes_a_datagram() {
+fn from_the_lan_only_the_gateway_is_reachable_and_it_offers_its_set_alone() {
     let lan = match Lan::new() {
         Ok(lan) => lan,
         Err(e) => {
@@ -99,4 +99,34 @@ fn from_the_lan_only_the_gateway_network_side_takes_a_datagram() {
     for s in inside.iter().filter(|s| !door_ports.contains(&s.local.port())) {
         assert_eq!(verdict(s.local.port()), "refused", "reachable from the LAN: {s:?}");
     }
+
+    // A standard ROS 2 node on the laptop with the robot as its static peer: on the robot's
+    // domain it sees nothing; on the gateway's it sees the gateway's offer and nothing more,
+    // and e-stops the robot through it.
+    let inside = laptop_peer(&lan, suite.domain, "look");
+    assert_eq!(inside, serde_json::json!({"nodes": [], "topics": [], "services": []}), "the robot's own domain from the LAN\n{}", suite.logs());
+    let door = laptop_peer(&lan, suite.domain + 30, "estop");
+    assert_eq!(door["nodes"], serde_json::json!(["gateway"]), "{door}");
+    // docs/network.md's table; /clock is ros2-client's own subscription (ROS time), of which
+    // the gateway reads nothing.
+    let offer = ["/cmd_vel", "/l04/mode", "/diagnostics", "/gait/state", "/joint_states", "/imu/data", "/clock"];
+    let topics: Vec<&str> = door["topics"].as_array().unwrap().iter().filter_map(|t| t.as_str()).collect();
+    assert!(topics.contains(&"/cmd_vel") && topics.iter().all(|t| offer.contains(t)), "network-side topics: {topics:?}");
+    assert_eq!(door["services"], serde_json::json!(["/l04/damp", "/l04/estop", "/l04/stand", "/l04/walk"]), "no parameter services: {door}");
+    assert_eq!(door["estop"]["success"], true, "{door}\n{}", suite.logs());
+}
+
+/// tests/lan_peer.py on the laptop's side: what an rclpy node on `domain` sees (and does).
+fn laptop_peer(lan: &Lan, domain: u16, action: &str) -> serde_json::Value {
+    let script = l04_tests::workspace_root().join("tests/lan_peer.py");
+    let out = Command::new("ip")
+        .args(["netns", "exec", &lan.laptop])
+        .arg(l04_tests::peer_python())
+        .arg(&script)
+        .args([&domain.to_string(), action])
+        .env_remove("RMW_IMPLEMENTATION")
+        .output()
+        .expect("running the laptop's peer");
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    serde_json::from_str(stdout.lines().last().unwrap_or("")).unwrap_or_else(|e| panic!("laptop peer ({e}): {stdout}{}", String::from_utf8_lossy(&out.stderr)))
 }

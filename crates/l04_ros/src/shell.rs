@@ -68,6 +68,12 @@ impl NodeShell {
         Self::build(context, default_name, args, NodeOptions::new().enable_rosout(true))
     }
 
+    /// A node that offers nothing but what is created on it: no parameter services and no
+    /// /rosout (the gateway's network side, whose offer is exactly its topics and services).
+    pub fn closed(context: Context, default_name: &str, args: RosArgs) -> Result<Self, ShellError> {
+        Self::build(context, default_name, args, NodeOptions::new().enable_rosout(false).start_parameter_services(false))
+    }
+
     fn build(context: Context, default_name: &str, args: RosArgs, options: NodeOptions) -> Result<Self, ShellError> {
         let name = args.node_name.clone().unwrap_or_else(|| default_name.to_owned());
         let namespace = args.namespace.clone().unwrap_or_else(|| "/".to_owned());

@@ -39,7 +39,8 @@ fn run(argv: Vec<String>, ros: RosArgs) -> Result<(), NodeError> {
     let declared = l04_ros::Declared::read_only(l04_ros::params::flatten(&cfg));
     let (mut robot, _read_only) = NodeShell::with_parameters("gateway", ros.clone(), declared)?;
     let remote_args = RosArgs { namespace: ros.namespace.clone(), remaps: ros.remaps.clone(), ..RosArgs::default() };
-    let mut remote = NodeShell::with_context(l04_ros::open_dds_context_on(cfg.remote_domain_id, &interfaces)?, "gateway", remote_args)?;
+    // No parameter services or /rosout on the network side: its offer is the table in docs/network.md.
+    let mut remote = NodeShell::closed(l04_ros::open_dds_context_on(cfg.remote_domain_id, &interfaces)?, "gateway", remote_args)?;
 
     let js_in = robot.subscribe(&topics::JOINT_STATES)?;
     let imu_in = robot.subscribe(&topics::IMU_DATA)?;
