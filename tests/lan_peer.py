@@ -35,16 +35,9 @@ def main():
     report["topics"] = sorted(name for name, _types in node.get_topic_names_and_types() if name not in ("/rosout", "/parameter_events"))
     report["services"] = sorted(name for name, _types in node.get_service_names_and_types() if not name.startswith("/laptop/"))
     if action == "estop":
-        from std_srvs.srv import Trigger
+        from ros2_peer import call_trigger  # tests/, this script's directory
 
-        client = node.create_client(Trigger, "/l04/estop")
-        report["estop"] = None
-        if client.wait_for_service(timeout_sec=10.0):
-            future = client.call_async(Trigger.Request())
-            rclpy.spin_until_future_complete(node, future, timeout_sec=10.0)
-            if future.done():
-                result = future.result()
-                report["estop"] = {"success": result.success, "message": result.message}
+        report["estop"] = call_trigger(node, "/l04/estop")
     print(json.dumps(report))
     node.destroy_node()
     rclpy.shutdown()

@@ -16,6 +16,19 @@ from std_srvs.srv import Trigger
 WANTED_NODES = {"fake_hw", "bridge", "gait", "pd"}
 
 
+def call_trigger(node, service):
+    """Calls a std_srvs/Trigger service: {success, message}, or None if it did not answer."""
+    client = node.create_client(Trigger, service)
+    if not client.wait_for_service(timeout_sec=10.0):
+        return None
+    future = client.call_async(Trigger.Request())
+    rclpy.spin_until_future_complete(node, future, timeout_sec=10.0)
+    if not future.done():
+        return None
+    result = future.result()
+    return {"success": result.success, "message": result.message}
+
+
 def main():
     rclpy.init()
     node = Node("ros2_peer")
@@ -42,13 +55,7 @@ def main():
         report["names"] = list(received[-1].name)
         report["positions"] = list(received[-1].position)
 
-    client = node.create_client(Trigger, "/l04/stand")
-    if client.wait_for_service(timeout_sec=10.0):
-        future = client.call_async(Trigger.Request())
-        rclpy.spin_until_future_complete(node, future, timeout_sec=10.0)
-        if future.done():
-            result = future.result()
-            report["stand"] = {"success": result.success, "message": result.message}
+    report["stand"] = call_trigger(node, "/l04/stand")
     # Parameters: list and read pd's, tune a gain scale live, and be refused a start-up-only one.
     from rclpy.parameter import Parameter
     from rclpy.parameter_client import AsyncParameterClient
