@@ -7,6 +7,7 @@
 use std::process::Command;
 use std::time::Duration;
 
+use l04_msgs::geometry_msgs::Twist;
 use l04_tests::launch::Suite;
 
 const ROBOT_IP: &str = "10.99.0.1";
@@ -68,6 +69,9 @@ fn from_the_lan_only_the_gateway_is_reachable_and_it_offers_its_set_alone() {
         .spawn("fake_hw", &["--ros-args", "-p", "pacing:=realtime", "-p", "fixed_base:=true", "-p", "duration_s:=60.0"])
         .spawn_controllers(&[])
         .spawn("gateway", &["--ros-args", "-p", &remote_domain, "-p", &remote_interfaces]);
+    // The robot side's witness of what the laptop's commands became.
+    let bag = suite.path("bag");
+    suite.spawn("recorder", &["-o", bag.to_str().unwrap(), "--ros-args", "-p", "topics:=[/cmd_vel]"]);
     for node in ["fake_hw", "bridge", "gait", "pd", "gateway"] {
         suite.wait_for_log(node, &[&format!("{node} up")], Duration::from_secs(30));
     }
@@ -114,6 +118,15 @@ fn from_the_lan_only_the_gateway_is_reachable_and_it_offers_its_set_alone() {
     assert!(topics.contains(&"/cmd_vel") && topics.iter().all(|t| offer.contains(t)), "network-side topics: {topics:?}");
     assert_eq!(door["services"], serde_json::json!(["/l04/damp", "/l04/estop", "/l04/stand", "/l04/walk"]), "no parameter services: {door}");
     assert_eq!(door["estop"]["success"], true, "{door}\n{}", suite.logs());
+    // Its (1.0, −1.0, −2.0) reached the robot clamped to gateway.yaml's cmd_vel_max.
+    suite.terminate("recorder", Duration::from_secs(10)).expect("the recorder stops on SIGTERM");
+    let reader = l04_bag::BagReader::open(&bag).unwrap_or_else(|e| panic!("{}: {e}\n{}", bag.display(), suite.logs()));
+    let commands: Vec<Twist> = reader.messages().expect("messages").map(|m| m.expect("message").decode().expect("a Twist")).collect();
+    println!("{} laptop commands recorded on the robot's /cmd_vel", commands.len());
+    assert!(!commands.is_empty(), "no /cmd_vel from the laptop reached the robot\n{}", suite.logs());
+    for t in &commands {
+        assert_eq!((t.linear.x, t.linear.y, t.angular.z), (0.3, -0.2, -0.5), "{t:?}");
+    }
 }
 
 /// tests/lan_peer.py on the laptop's side: what an rclpy node on `domain` sees (and does).

@@ -1,6 +1,7 @@
 """A standard ROS 2 node (rclpy, Fast DDS) on the laptop's side of tests/lan.rs, with the
 robot as its static peer: DOMAIN is the robot's own (it must see nothing) or the gateway's
-network side (it must see the gateway's set, and e-stop through it). Prints one JSON object.
+network side (it must see the gateway's set, send a too-fast /cmd_vel and e-stop through
+it). Prints one JSON object.
 
     lan_peer.py DOMAIN look|estop
 """
@@ -35,8 +36,16 @@ def main():
     report["topics"] = sorted(name for name, _types in node.get_topic_names_and_types() if name not in ("/rosout", "/parameter_events"))
     report["services"] = sorted(name for name, _types in node.get_service_names_and_types() if not name.startswith("/laptop/"))
     if action == "estop":
+        from geometry_msgs.msg import Twist
         from ros2_peer import call_trigger  # tests/, this script's directory
 
+        # Too fast on every axis: the gateway forwards it clamped (the robot side records it).
+        publisher = node.create_publisher(Twist, "/cmd_vel", 10)
+        fast = Twist()
+        fast.linear.x, fast.linear.y, fast.angular.z = 1.0, -1.0, -2.0
+        for _ in range(40):
+            publisher.publish(fast)
+            rclpy.spin_once(node, timeout_sec=0.05)
         report["estop"] = call_trigger(node, "/l04/estop")
     print(json.dumps(report))
     node.destroy_node()
