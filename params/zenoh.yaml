@@ -15,3 +15,7 @@
         listen: ["tcp/127.0.0.1:0"]       # any free loopback port for the direct peer links
       router:
         listen: ["tcp/127.0.0.1:7447"]    # loopback only by default: add the Wi-Fi address to let a laptop in
+        lan:                              # and name its interface here: over it only /cmd_vel in, damp/estop (and
+          interfaces: []                  # stand/walk if allowed), the graph, /l04/mode, /diagnostics, /gait/state out
+          allow_stand: false              # (docs/network.md); [] = no access control
+          allow_walk: false

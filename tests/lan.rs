@@ -8,7 +8,8 @@ use std::process::Command;
 use std::time::Duration;
 
 use l04_msgs::geometry_msgs::Twist;
-use l04_tests::launch::Suite;
+use l04_ros::Middleware;
+use l04_tests::launch::{Suite, router_endpoint};
 
 const ROBOT_IP: &str = "10.99.0.1";
 
@@ -16,6 +17,8 @@ const ROBOT_IP: &str = "10.99.0.1";
 struct Lan {
     robot: String,
     laptop: String,
+    /// The robot's end of the veth pair: its LAN interface.
+    veth_robot: String,
 }
 
 fn ip(args: &[&str]) -> Result<(), String> {
@@ -24,10 +27,11 @@ fn ip(args: &[&str]) -> Result<(), String> {
 }
 
 impl Lan {
-    fn new() -> Result<Self, String> {
+    /// `tag`: this test's letter (the tests of this file run at once, in one process).
+    fn new(tag: char) -> Result<Self, String> {
         let pid = std::process::id();
-        let lan = Self { robot: format!("l04r{pid}"), laptop: format!("l04l{pid}") };
-        let (veth_robot, veth_laptop) = (format!("l04vr{pid}"), format!("l04vl{pid}"));
+        let lan = Self { robot: format!("l04r{tag}{pid}"), laptop: format!("l04l{tag}{pid}"), veth_robot: format!("l04r{tag}{pid}") };
+        let (veth_robot, veth_laptop) = (lan.veth_robot.clone(), format!("l04l{tag}{pid}"));
         ip(&["netns", "add", &lan.robot])?;
         ip(&["netns", "add", &lan.laptop])?;
         ip(&["link", "add", &veth_robot, "type", "veth", "peer", "name", &veth_laptop])?;
@@ -55,14 +59,14 @@ impl Drop for Lan {
 
 #[test]
 fn from_the_lan_only_the_gateway_is_reachable_and_it_offers_its_set_alone() {
-    let lan = match Lan::new() {
+    let lan = match Lan::new('d') {
         Ok(lan) => lan,
         Err(e) => {
             eprintln!("note: no LAN test here (network namespaces need root): {e}");
             return;
         }
     };
-    let mut suite = Suite::in_netns("lan", &lan.robot);
+    let mut suite = Suite::in_netns("lan", &lan.robot, Middleware::Dds);
     let remote_domain = format!("remote_domain_id:={}", suite.domain + 30);
     let remote_interfaces = format!("remote_interfaces:=[{ROBOT_IP}]");
     suite
@@ -142,4 +146,69 @@ fn laptop_peer(lan: &Lan, domain: u16, action: &str) -> serde_json::Value {
         .expect("running the laptop's peer");
     let stdout = String::from_utf8_lossy(&out.stdout);
     serde_json::from_str(stdout.lines().last().unwrap_or("")).unwrap_or_else(|e| panic!("laptop peer ({e}): {stdout}{}", String::from_utf8_lossy(&out.stderr)))
+}
+
+#[test]
+fn over_zenoh_the_routers_lan_door_lets_cmd_vel_in_and_keeps_the_rest_inside() {
+    let lan = match Lan::new('z') {
+        Ok(lan) => lan,
+        Err(e) => {
+            eprintln!("note: no LAN test here (network namespaces need root): {e}");
+            return;
+        }
+    };
+    let mut suite = Suite::in_netns("lan-zenoh", &lan.robot, Middleware::Zenoh);
+    // params/ with the veth as zenoh.yaml's LAN interface.
+    let params = suite.path("params");
+    std::fs::create_dir_all(&params).unwrap();
+    for entry in std::fs::read_dir(l04_tests::params_dir()).unwrap() {
+        let path = entry.unwrap().path();
+        if path.extension().is_some_and(|e| e == "yaml") {
+            std::fs::copy(&path, params.join(path.file_name().unwrap())).unwrap();
+        }
+    }
+    let zenoh_yaml = params.join("zenoh.yaml");
+    let text = std::fs::read_to_string(&zenoh_yaml).unwrap();
+    let lan_interfaces = format!("interfaces: [{}]", lan.veth_robot);
+    assert!(text.contains("interfaces: []"), "zenoh.yaml has no router.lan.interfaces");
+    std::fs::write(&zenoh_yaml, text.replacen("interfaces: []", &lan_interfaces, 1)).unwrap();
+    let local = router_endpoint(suite.domain);
+    let port = local.rsplit_once(':').unwrap().1.to_owned();
+    let door = format!("tcp/{ROBOT_IP}:{port}");
+    suite.spawn("l04", &["router", "--params", params.to_str().unwrap(), "--listen", &local, "--listen", &door]);
+    suite.wait_for_log("l04", &["the router's LAN door"], Duration::from_secs(30));
+    suite.spawn("fake_hw", &["--ros-args", "-p", "pacing:=realtime", "-p", "fixed_base:=true", "-p", "duration_s:=60.0"]).spawn_controllers(&[]);
+    for node in ["fake_hw", "bridge", "gait", "pd"] {
+        suite.wait_for_log(node, &[&format!("{node} up")], Duration::from_secs(30));
+    }
+    let script = l04_tests::workspace_root().join("tests/lan_zenoh_peer.py");
+    let python = l04_tests::peer_python();
+    let domain = suite.domain.to_string();
+    let witness = Command::new("ip")
+        .args(["netns", "exec", &lan.robot])
+        .arg(&python)
+        .arg(&script)
+        .args(["witness", &local, &domain, "8"])
+        .stdout(std::process::Stdio::piped())
+        .spawn()
+        .expect("the robot side's witness");
+    std::thread::sleep(Duration::from_secs(2));
+    let laptop = Command::new("ip")
+        .args(["netns", "exec", &lan.laptop])
+        .arg(&python)
+        .arg(&script)
+        .args(["laptop", &door, &domain])
+        .output()
+        .expect("the laptop's session");
+    let witness = witness.wait_with_output().expect("the witness");
+    let parse = |out: &std::process::Output, who: &str| -> serde_json::Value {
+        let stdout = String::from_utf8_lossy(&out.stdout);
+        serde_json::from_str(stdout.lines().last().unwrap_or("")).unwrap_or_else(|e| panic!("{who} ({e}): {stdout}{}", String::from_utf8_lossy(&out.stderr)))
+    };
+    let (laptop, witness) = (parse(&laptop, "laptop"), parse(&witness, "witness"));
+    println!("laptop got (the robot's samples): {laptop}; the robot got (the laptop's): {witness}");
+    assert_eq!(witness["cmd_vel"], 20, "the laptop's /cmd_vel puts on the robot side: {witness}\n{}", suite.logs());
+    assert!(witness.get("joint_targets").is_none(), "a laptop's joint targets reached the robot: {witness}");
+    assert!(laptop["diagnostics"].as_u64().unwrap_or(0) > 0 && laptop["gait/state"].as_u64().unwrap_or(0) > 0, "no telemetry on the LAN: {laptop}");
+    assert!(laptop.get("joint_states").is_none() && laptop.get("joint_targets").is_none(), "1 kHz topics left the robot: {laptop}");
 }

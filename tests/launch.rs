@@ -126,11 +126,13 @@ impl Suite {
         Self { domain, dir: tempfile::tempdir().expect("temp dir"), procs: Vec::new(), middleware, _router: router, netns: None }
     }
 
-    /// A DDS suite whose processes start in the network namespace `netns` (`ip netns exec`
-    /// execs the node, so the child is the node itself).
-    pub fn in_netns(test: &str, netns: &str) -> Self {
+    /// A suite whose processes start in the network namespace `netns` (`ip netns exec` execs
+    /// the node, so the child is the node itself). On Zenoh the test starts the router there
+    /// (`l04 router --listen` [`router_endpoint`]), not in this process.
+    pub fn in_netns(test: &str, netns: &str, middleware: Middleware) -> Self {
         let mut suite = Self::on(test, Middleware::Dds);
         suite.netns = Some(netns.to_owned());
+        suite.middleware = middleware;
         suite
     }
 

@@ -32,6 +32,23 @@ pub struct SessionParams {
 #[serde(deny_unknown_fields)]
 pub struct RouterParams {
     pub listen: Vec<String>,
+    /// What a session reaching the router over another interface than loopback may do.
+    #[serde(default)]
+    pub lan: LanAccess,
+}
+
+/// The router's door to the LAN (a laptop on the robot's Wi-Fi, once `listen` has that
+/// address): over `interfaces` only `/cmd_vel` in, the damp and e-stop services (stand and
+/// walk if allowed), the graph, and `/l04/mode`, `/diagnostics` and `/gait/state` out;
+/// everything else is denied. No interfaces: no access control (a loopback-only router).
+#[derive(Clone, Debug, Default, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct LanAccess {
+    pub interfaces: Vec<String>,
+    #[serde(default)]
+    pub allow_stand: bool,
+    #[serde(default)]
+    pub allow_walk: bool,
 }
 
 #[derive(Deserialize)]
@@ -56,6 +73,14 @@ impl ZenohParams {
                 if let Err(problem) = check_endpoint(endpoint) {
                     problems.push(Problem::new(format!("{key}[{i}]"), problem));
                 }
+            }
+        }
+        for (i, interface) in params.router.lan.interfaces.iter().enumerate() {
+            if interface.is_empty() || interface == "lo" {
+                problems.push(Problem::new(
+                    format!("zenoh.router.lan.interfaces[{i}]"),
+                    format!("`{interface}`: name the LAN interface (e.g. wlan0); loopback is always allowed"),
+                ));
             }
         }
         if params.router.listen.is_empty() {

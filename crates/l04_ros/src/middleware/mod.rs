@@ -144,6 +144,10 @@ pub fn zenoh_config(params_dir: &Path, router: bool) -> Result<zenoh::Config, Sh
             if !router {
                 config.insert_json5("connect/endpoints", &json(&params.session.connect)).map_err(bad("connect/endpoints".into()))?;
             }
+            if router && let Some(acl) = lan_access_control(&params.router.lan) {
+                tracing::info!(interfaces = ?params.router.lan.interfaces, "the router's LAN door: /cmd_vel in, the mode services, the graph and low-rate telemetry; everything else denied");
+                config.insert_json5("access_control", &acl.to_string()).map_err(bad("access_control".into()))?;
+            }
             config
         }
     };
@@ -156,6 +160,42 @@ pub fn zenoh_config(params_dir: &Path, router: bool) -> Result<zenoh::Config, Sh
         }
     }
     Ok(config)
+}
+
+/// zenoh's `access_control` for zenoh.yaml's `router.lan` (None without interfaces): loopback
+/// may do anything; the LAN interfaces what the DDS gateway offers the network (docs/network.md),
+/// but for the 1 kHz joint states and IMU (the gateway decimates them; Zenoh cannot).
+/// Keys are rmw_zenoh's, `<domain>/<name>/<type>/<hash>`.
+pub fn lan_access_control(lan: &l04_params::LanAccess) -> Option<serde_json::Value> {
+    if lan.interfaces.is_empty() {
+        return None;
+    }
+    let keys = |names: &[&str]| names.iter().map(|n| format!("*/{n}/**")).collect::<Vec<_>>();
+    let mut services = vec!["l04/damp", "l04/estop"];
+    services.extend(lan.allow_stand.then_some("l04/stand"));
+    services.extend(lan.allow_walk.then_some("l04/walk"));
+    let telemetry = ["l04/mode", "diagnostics", "gait/state"];
+    let rule = |id: &str, messages: &[&str], flows: &[&str], key_exprs: Vec<String>| serde_json::json!({"id": id, "messages": messages, "flows": flows, "permission": "allow", "key_exprs": key_exprs});
+    let every =
+        ["put", "delete", "declare_subscriber", "query", "reply", "declare_queryable", "liveliness_token", "liveliness_query", "declare_liveliness_subscriber"];
+    Some(serde_json::json!({
+        "enabled": true,
+        "default_permission": "deny",
+        "rules": [
+            rule("loopback", &every, &["ingress", "egress"], vec!["**".into()]),
+            rule("lan_cmd_vel", &["put"], &["ingress"], keys(&["cmd_vel"])),
+            rule("lan_calls", &["query"], &["ingress"], keys(&services)),
+            rule("lan_answers", &["reply"], &["egress"], keys(&services)),
+            rule("lan_graph", &["liveliness_token", "liveliness_query", "declare_liveliness_subscriber"], &["ingress", "egress"], vec!["@ros2_lv/**".into()]),
+            rule("lan_telemetry_asked", &["declare_subscriber", "query"], &["ingress"], keys(&telemetry)),
+            rule("lan_telemetry", &["put", "reply"], &["egress"], keys(&telemetry)),
+        ],
+        "subjects": [{"id": "loopback", "interfaces": ["lo"]}, {"id": "lan", "interfaces": lan.interfaces}],
+        "policies": [
+            {"rules": ["loopback"], "subjects": ["loopback"]},
+            {"rules": ["lan_cmd_vel", "lan_calls", "lan_answers", "lan_graph", "lan_telemetry_asked", "lan_telemetry"], "subjects": ["lan"]},
+        ],
+    }))
 }
 
 /// The error counters of a node's endpoints (shared with its [`Diagnostics`](crate::Diagnostics)).

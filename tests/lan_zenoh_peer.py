@@ -1,0 +1,47 @@
+"""Zenoh from both sides of tests/lan.rs, marked samples in and the robot's traffic out.
+
+    lan_zenoh_peer.py witness ENDPOINT DOMAIN SECONDS   (robot side, a peer on loopback)
+    lan_zenoh_peer.py laptop ENDPOINT DOMAIN            (laptop side, a client of the router)
+
+The witness counts the laptop's marked samples on cmd_vel and joint_targets; the laptop puts
+20 of each and counts the robot's samples (not its own) on a few keys. One JSON line each.
+"""
+import json
+import sys
+import time
+
+import zenoh
+
+MARK = b"LAPTOP"
+role, endpoint, domain = sys.argv[1], sys.argv[2], sys.argv[3]
+config = zenoh.Config()
+config.insert_json5("mode", '"peer"' if role == "witness" else '"client"')
+config.insert_json5("connect/endpoints", json.dumps([endpoint]))
+config.insert_json5("scouting/multicast/enabled", "false")
+if role == "witness":
+    config.insert_json5("listen/endpoints", '["tcp/127.0.0.1:0"]')
+
+
+def counter(counts, marked):
+    def count(sample):
+        if (bytes(sample.payload.to_bytes()) == MARK) == marked:
+            name = "/".join(str(sample.key_expr).split("/")[1:-2])
+            counts[name] = counts.get(name, 0) + 1
+    return count
+
+
+counts = {}
+with zenoh.open(config) as session:
+    if role == "witness":
+        subs = [session.declare_subscriber(f"{domain}/{t}/**", counter(counts, True)) for t in ("cmd_vel", "joint_targets")]
+        time.sleep(float(sys.argv[4]))
+    else:
+        keys = ("joint_states", "joint_targets", "diagnostics", "gait/state")
+        subs = [session.declare_subscriber(f"{domain}/{t}/**", counter(counts, False)) for t in keys]
+        time.sleep(1.0)
+        for _ in range(20):
+            session.put(f"{domain}/cmd_vel/geometry_msgs::msg::dds_::Twist_/RIHS01_0", MARK)
+            session.put(f"{domain}/joint_targets/l04_msgs::msg::dds_::JointTargets_/RIHS01_0", MARK)
+            time.sleep(0.05)
+        time.sleep(2.0)
+print(json.dumps(counts))
