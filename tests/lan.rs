@@ -49,6 +49,13 @@ impl Lan {
     }
 }
 
+impl Lan {
+    /// [`Lan::new`], or None with a note saying why this machine has no LAN test.
+    fn or_note(tag: char) -> Option<Self> {
+        Self::new(tag).map_err(|e| eprintln!("note: no LAN test here (network namespaces need root): {e}")).ok()
+    }
+}
+
 impl Drop for Lan {
     fn drop(&mut self) {
         // Deleting a namespace deletes its end of the veth pair, and so the pair.
@@ -59,13 +66,7 @@ impl Drop for Lan {
 
 #[test]
 fn from_the_lan_only_the_gateway_is_reachable_and_it_offers_its_set_alone() {
-    let lan = match Lan::new('d') {
-        Ok(lan) => lan,
-        Err(e) => {
-            eprintln!("note: no LAN test here (network namespaces need root): {e}");
-            return;
-        }
-    };
+    let Some(lan) = Lan::or_note('d') else { return };
     let mut suite = Suite::in_netns("lan", &lan.robot, Middleware::Dds);
     let remote_domain = format!("remote_domain_id:={}", suite.domain + 30);
     let remote_interfaces = format!("remote_interfaces:=[{ROBOT_IP}]");
@@ -150,13 +151,7 @@ fn laptop_peer(lan: &Lan, domain: u16, action: &str) -> serde_json::Value {
 
 #[test]
 fn over_zenoh_the_routers_lan_door_lets_cmd_vel_in_and_keeps_the_rest_inside() {
-    let lan = match Lan::new('z') {
-        Ok(lan) => lan,
-        Err(e) => {
-            eprintln!("note: no LAN test here (network namespaces need root): {e}");
-            return;
-        }
-    };
+    let Some(lan) = Lan::or_note('z') else { return };
     let mut suite = Suite::in_netns("lan-zenoh", &lan.robot, Middleware::Zenoh);
     // params/ with the veth as zenoh.yaml's LAN interface.
     let params = suite.path("params");
