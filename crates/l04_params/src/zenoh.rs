@@ -130,4 +130,13 @@ mod tests {
         let keys = err.keys();
         assert_eq!(keys, ["zenoh.session.connect[0]", "zenoh.session.listen[0]", "zenoh.router.listen"], "{err}");
     }
+
+    #[test]
+    fn the_lan_door_names_a_lan_interface_not_loopback() {
+        let dir = write(
+            "/**:\n  ros__parameters:\n    zenoh:\n      session: {connect: [\"tcp/127.0.0.1:7447\"], listen: [\"tcp/127.0.0.1:0\"]}\n      router: {listen: [\"tcp/127.0.0.1:7447\"], lan: {interfaces: [wlan0, lo, \"\"]}}\n",
+        );
+        let err = ZenohParams::load(dir.path()).unwrap_err();
+        assert_eq!(err.keys(), ["zenoh.router.lan.interfaces[1]", "zenoh.router.lan.interfaces[2]"], "{err}");
+    }
 }

@@ -560,6 +560,21 @@ mod tests {
     use super::*;
 
     #[test]
+    fn the_lan_door_offers_stand_and_walk_only_when_allowed() {
+        let mut lan = l04_params::LanAccess::default();
+        assert!(lan_access_control(&lan).is_none(), "no interfaces: no access control");
+        lan.interfaces = vec!["wlan0".into()];
+        let calls = |lan: &l04_params::LanAccess| {
+            lan_access_control(lan).unwrap()["rules"].as_array().unwrap().iter().find(|r| r["id"] == "lan_calls").unwrap()["key_exprs"].clone()
+        };
+        assert_eq!(calls(&lan), serde_json::json!(["*/l04/damp/**", "*/l04/estop/**"]));
+        lan.allow_walk = true;
+        assert_eq!(calls(&lan), serde_json::json!(["*/l04/damp/**", "*/l04/estop/**", "*/l04/walk/**"]));
+        let acl = lan_access_control(&lan).unwrap();
+        assert_eq!((acl["default_permission"].as_str(), acl["subjects"][1]["interfaces"].clone()), (Some("deny"), serde_json::json!(["wlan0"])));
+    }
+
+    #[test]
     fn every_endpoint_error_counts_and_the_log_is_rate_limited() {
         let e = EndpointErrors::new("/joint_states", "decode");
         for _ in 0..5 {
