@@ -19,3 +19,6 @@
           interfaces: []                  # stand/walk if allowed), the graph, /l04/mode, /diagnostics, /gait/state out
           allow_stand: false              # (docs/network.md); [] = no access control
           allow_walk: false
+          # Mutual TLS for the door (docs/zenoh.md): listen on tls/<Wi-Fi address>:7448 instead of tcp/, and
+          # only laptops with a certificate this CA signed get in (paths relative to this directory):
+          # tls: {root_ca: certs/ca.pem, certificate: certs/router.pem, private_key: certs/router.key, clients: [laptop]}

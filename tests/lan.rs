@@ -1,7 +1,9 @@
 //! The robot on a LAN: two network namespaces joined by a veth pair and nothing else (robot
 //! 10.99.0.1, laptop 10.99.0.2), the suite on the robot's side. From the laptop, a datagram to
 //! any port a robot process listens on must be refused, but for the gateway's network side,
-//! and a standard ROS 2 node there sees the gateway's offer only (issue 25, docs/network.md).
+//! and a standard ROS 2 node there sees the gateway's offer only; over Zenoh the router's door
+//! lets /cmd_vel in and low-rate telemetry out, with mutual TLS for the named laptop only
+//! (issue 25, docs/network.md, docs/zenoh.md).
 //! Needs root for `ip netns`; without it the test says so and checks nothing.
 
 use std::process::Command;
@@ -145,65 +147,134 @@ fn laptop_peer(lan: &Lan, domain: u16, action: &str) -> serde_json::Value {
         .env_remove("RMW_IMPLEMENTATION")
         .output()
         .expect("running the laptop's peer");
+    json_line(&out, "laptop peer")
+}
+
+/// The robot's side on Zenoh in `lan`'s robot namespace: params/ with the veth as zenoh.yaml's
+/// LAN interface (and `tls`, a line for router.lan), the router on loopback and on the door
+/// (`<protocol>/10.99.0.1:<port>`), fake_hw on the rig and the controllers.
+struct ZenohRobot {
+    suite: Suite,
+    local: String,
+    door: String,
+}
+
+impl ZenohRobot {
+    fn start(lan: &Lan, test: &str, tls: Option<&str>) -> Self {
+        let mut suite = Suite::in_netns(test, &lan.robot, Middleware::Zenoh);
+        let params = suite.path("params");
+        std::fs::create_dir_all(&params).unwrap();
+        for entry in std::fs::read_dir(l04_tests::params_dir()).unwrap() {
+            let path = entry.unwrap().path();
+            if path.extension().is_some_and(|e| e == "yaml") {
+                std::fs::copy(&path, params.join(path.file_name().unwrap())).unwrap();
+            }
+        }
+        let zenoh_yaml = params.join("zenoh.yaml");
+        let text = std::fs::read_to_string(&zenoh_yaml).unwrap();
+        assert!(text.contains("interfaces: []") && text.contains("allow_walk: false\n"), "zenoh.yaml has no router.lan");
+        let mut text = text.replacen("interfaces: []", &format!("interfaces: [{}]", lan.veth_robot), 1);
+        if let Some(tls) = tls {
+            text = text.replacen("allow_walk: false\n", &format!("allow_walk: false\n          tls: {tls}\n"), 1);
+        }
+        std::fs::write(&zenoh_yaml, text).unwrap();
+        let local = router_endpoint(suite.domain);
+        let port = local.rsplit_once(':').unwrap().1.to_owned();
+        let door = format!("{}/{ROBOT_IP}:{port}", if tls.is_some() { "tls" } else { "tcp" });
+        suite.spawn("l04", &["router", "--params", params.to_str().unwrap(), "--listen", &local, "--listen", &door]);
+        suite.wait_for_log("l04", &["the router's LAN door"], Duration::from_secs(30));
+        suite.spawn("fake_hw", &["--ros-args", "-p", "pacing:=realtime", "-p", "fixed_base:=true", "-p", "duration_s:=60.0"]).spawn_controllers(&[]);
+        for node in ["fake_hw", "bridge", "gait", "pd"] {
+            suite.wait_for_log(node, &[&format!("{node} up")], Duration::from_secs(30));
+        }
+        Self { suite, local, door }
+    }
+
+    /// tests/lan_zenoh_peer.py in namespace `ns` with `args`.
+    fn peer(&self, ns: &str, args: &[&str]) -> Command {
+        let mut command = Command::new("ip");
+        command.args(["netns", "exec", ns]).arg(l04_tests::peer_python()).arg(l04_tests::workspace_root().join("tests/lan_zenoh_peer.py")).args(args);
+        command
+    }
+
+    /// The witness on the robot's loopback, counting the laptop's samples for `seconds`.
+    fn witness(&self, lan: &Lan, seconds: u32) -> std::process::Child {
+        let domain = self.suite.domain.to_string();
+        let child = self.peer(&lan.robot, &["witness", &self.local, &domain, &seconds.to_string()]).stdout(std::process::Stdio::piped()).spawn();
+        let child = child.expect("the robot side's witness");
+        std::thread::sleep(Duration::from_secs(2));
+        child
+    }
+
+    /// A laptop session through the door (`tls`: its CA, certificate and key); its JSON line.
+    fn laptop(&self, lan: &Lan, endpoint: &str, tls: &[&str]) -> serde_json::Value {
+        let domain = self.suite.domain.to_string();
+        let out = self.peer(&lan.laptop, &[&["laptop", endpoint, &domain], tls].concat()).output().expect("the laptop's session");
+        json_line(&out, "laptop")
+    }
+}
+
+fn json_line(out: &std::process::Output, who: &str) -> serde_json::Value {
     let stdout = String::from_utf8_lossy(&out.stdout);
-    serde_json::from_str(stdout.lines().last().unwrap_or("")).unwrap_or_else(|e| panic!("laptop peer ({e}): {stdout}{}", String::from_utf8_lossy(&out.stderr)))
+    serde_json::from_str(stdout.lines().last().unwrap_or("")).unwrap_or_else(|e| panic!("{who} ({e}): {stdout}{}", String::from_utf8_lossy(&out.stderr)))
+}
+
+/// What a laptop that got in must see: its /cmd_vel on the robot, its joint targets not, the
+/// low-rate telemetry but no 1 kHz topic.
+fn assert_let_in(laptop: &serde_json::Value, witness: &serde_json::Value, logs: impl std::fmt::Display) {
+    assert_eq!(witness["cmd_vel"], 20, "the laptop's /cmd_vel puts on the robot side: {witness}\n{logs}");
+    assert!(witness.get("joint_targets").is_none(), "a laptop's joint targets reached the robot: {witness}");
+    assert!(laptop["diagnostics"].as_u64().unwrap_or(0) > 0 && laptop["gait/state"].as_u64().unwrap_or(0) > 0, "no telemetry on the LAN: {laptop}");
+    assert!(laptop.get("joint_states").is_none() && laptop.get("joint_targets").is_none(), "1 kHz topics left the robot: {laptop}");
 }
 
 #[test]
 fn over_zenoh_the_routers_lan_door_lets_cmd_vel_in_and_keeps_the_rest_inside() {
     let Some(lan) = Lan::or_note('z') else { return };
-    let mut suite = Suite::in_netns("lan-zenoh", &lan.robot, Middleware::Zenoh);
-    // params/ with the veth as zenoh.yaml's LAN interface.
-    let params = suite.path("params");
-    std::fs::create_dir_all(&params).unwrap();
-    for entry in std::fs::read_dir(l04_tests::params_dir()).unwrap() {
-        let path = entry.unwrap().path();
-        if path.extension().is_some_and(|e| e == "yaml") {
-            std::fs::copy(&path, params.join(path.file_name().unwrap())).unwrap();
-        }
-    }
-    let zenoh_yaml = params.join("zenoh.yaml");
-    let text = std::fs::read_to_string(&zenoh_yaml).unwrap();
-    let lan_interfaces = format!("interfaces: [{}]", lan.veth_robot);
-    assert!(text.contains("interfaces: []"), "zenoh.yaml has no router.lan.interfaces");
-    std::fs::write(&zenoh_yaml, text.replacen("interfaces: []", &lan_interfaces, 1)).unwrap();
-    let local = router_endpoint(suite.domain);
-    let port = local.rsplit_once(':').unwrap().1.to_owned();
-    let door = format!("tcp/{ROBOT_IP}:{port}");
-    suite.spawn("l04", &["router", "--params", params.to_str().unwrap(), "--listen", &local, "--listen", &door]);
-    suite.wait_for_log("l04", &["the router's LAN door"], Duration::from_secs(30));
-    suite.spawn("fake_hw", &["--ros-args", "-p", "pacing:=realtime", "-p", "fixed_base:=true", "-p", "duration_s:=60.0"]).spawn_controllers(&[]);
-    for node in ["fake_hw", "bridge", "gait", "pd"] {
-        suite.wait_for_log(node, &[&format!("{node} up")], Duration::from_secs(30));
-    }
-    let script = l04_tests::workspace_root().join("tests/lan_zenoh_peer.py");
-    let python = l04_tests::peer_python();
-    let domain = suite.domain.to_string();
-    let witness = Command::new("ip")
-        .args(["netns", "exec", &lan.robot])
-        .arg(&python)
-        .arg(&script)
-        .args(["witness", &local, &domain, "8"])
-        .stdout(std::process::Stdio::piped())
-        .spawn()
-        .expect("the robot side's witness");
-    std::thread::sleep(Duration::from_secs(2));
-    let laptop = Command::new("ip")
-        .args(["netns", "exec", &lan.laptop])
-        .arg(&python)
-        .arg(&script)
-        .args(["laptop", &door, &domain])
-        .output()
-        .expect("the laptop's session");
-    let witness = witness.wait_with_output().expect("the witness");
-    let parse = |out: &std::process::Output, who: &str| -> serde_json::Value {
-        let stdout = String::from_utf8_lossy(&out.stdout);
-        serde_json::from_str(stdout.lines().last().unwrap_or("")).unwrap_or_else(|e| panic!("{who} ({e}): {stdout}{}", String::from_utf8_lossy(&out.stderr)))
-    };
-    let (laptop, witness) = (parse(&laptop, "laptop"), parse(&witness, "witness"));
+    let robot = ZenohRobot::start(&lan, "lan-zenoh", None);
+    let witness = robot.witness(&lan, 8);
+    let laptop = robot.laptop(&lan, &robot.door, &[]);
+    let witness = json_line(&witness.wait_with_output().expect("the witness"), "witness");
     println!("laptop got (the robot's samples): {laptop}; the robot got (the laptop's): {witness}");
-    assert_eq!(witness["cmd_vel"], 20, "the laptop's /cmd_vel puts on the robot side: {witness}\n{}", suite.logs());
-    assert!(witness.get("joint_targets").is_none(), "a laptop's joint targets reached the robot: {witness}");
-    assert!(laptop["diagnostics"].as_u64().unwrap_or(0) > 0 && laptop["gait/state"].as_u64().unwrap_or(0) > 0, "no telemetry on the LAN: {laptop}");
-    assert!(laptop.get("joint_states").is_none() && laptop.get("joint_targets").is_none(), "1 kHz topics left the robot: {laptop}");
+    assert_let_in(&laptop, &witness, robot.suite.logs());
+}
+
+#[test]
+fn with_mutual_tls_the_door_takes_only_the_named_laptops_certificate() {
+    let Some(lan) = Lan::or_note('t') else { return };
+    let make_certs = l04_tests::workspace_root().join("launch_scripts/make_certs.sh");
+    let certs = |dir: &std::path::Path, clients: &[&str]| {
+        let status = Command::new(&make_certs).arg(dir).arg(ROBOT_IP).args(clients).status().expect("make_certs.sh");
+        assert!(status.success(), "make_certs.sh {}", dir.display());
+    };
+    let dir = std::env::temp_dir().join(format!("l04-lan-certs-{}", std::process::id()));
+    let (ours, foreign) = (dir.join("robot"), dir.join("foreign"));
+    certs(&ours, &["laptop", "intruder"]);
+    certs(&foreign, &["laptop"]);
+    let tls = format!("{{root_ca: {0}/ca.pem, certificate: {0}/router.pem, private_key: {0}/router.key, clients: [laptop]}}", ours.display());
+    let robot = ZenohRobot::start(&lan, "lan-tls", Some(&tls));
+    let files = |dir: &std::path::Path, name: &str| ["ca.pem", &format!("{name}.pem"), &format!("{name}.key")].map(|f| dir.join(f).display().to_string());
+    let witness = robot.witness(&lan, 18);
+    let plain = robot.laptop(&lan, &robot.door.replacen("tls/", "tcp/", 1), &[]);
+    // Trusting the robot's CA, but with a certificate another CA signed: the router refuses it.
+    let [ca, _, _] = files(&ours, "laptop");
+    let [_, cert, key] = files(&foreign, "laptop");
+    let stranger = robot.laptop(&lan, &robot.door, &[&ca, &cert, &key]);
+    let [ca, cert, key] = files(&ours, "intruder");
+    let intruder = robot.laptop(&lan, &robot.door, &[&ca, &cert, &key]);
+    let [ca, cert, key] = files(&ours, "laptop");
+    let laptop = robot.laptop(&lan, &robot.door, &[&ca, &cert, &key]);
+    let witness = json_line(&witness.wait_with_output().expect("the witness"), "witness");
+    let _ = std::fs::remove_dir_all(&dir);
+    println!("plain TCP: {plain}; another CA's laptop: {stranger}; our CA's intruder: {intruder}; laptop: {laptop}; the robot got: {witness}");
+    assert!(plain.get("refused").is_some(), "a plain TCP session through the TLS door: {plain}");
+    assert!(stranger.get("refused").is_some(), "a certificate another CA signed got in: {stranger}");
+    assert_eq!(intruder, serde_json::json!({}), "a certificate the door does not name saw the robot: {intruder}");
+    // The witness counts every laptop's marked samples: exactly the named laptop's 20.
+    assert_let_in(&laptop, &witness, robot.suite.logs());
+    // The router's log says whom it refused and whom it lets in for nothing.
+    let router = robot.suite.log("l04");
+    for said in ["received corrupt message", "invalid peer certificate", "did not match any configured ACL subject"] {
+        assert!(router.contains(said), "the router's log does not say `{said}`:\n{router}");
+    }
 }

@@ -1,10 +1,12 @@
 """Zenoh from both sides of tests/lan.rs, marked samples in and the robot's traffic out.
 
-    lan_zenoh_peer.py witness ENDPOINT DOMAIN SECONDS   (robot side, a peer on loopback)
-    lan_zenoh_peer.py laptop ENDPOINT DOMAIN            (laptop side, a client of the router)
+    lan_zenoh_peer.py witness ENDPOINT DOMAIN SECONDS             (robot side, a peer on loopback)
+    lan_zenoh_peer.py laptop ENDPOINT DOMAIN [CA CERTIFICATE KEY]  (laptop side, a client of the router)
 
 The witness counts the laptop's marked samples on cmd_vel and joint_targets; the laptop puts
-20 of each and counts the robot's samples (not its own) on a few keys. One JSON line each.
+20 of each and counts the robot's samples (not its own) on a few keys. One JSON line each;
+a laptop the router refuses prints {"refused": why}. With CA CERTIFICATE KEY the laptop
+connects over mutual TLS (a tls/ endpoint).
 """
 import json
 import sys
@@ -20,6 +22,14 @@ config.insert_json5("connect/endpoints", json.dumps([endpoint]))
 config.insert_json5("scouting/multicast/enabled", "false")
 if role == "witness":
     config.insert_json5("listen/endpoints", '["tcp/127.0.0.1:0"]')
+else:
+    # Give up after one try: a refused laptop is an answer, not a reason to wait.
+    config.insert_json5("connect/timeout_ms", "3000")
+    config.insert_json5("connect/exit_on_failure", "true")
+if len(sys.argv) == 7:
+    for key, path in zip(("root_ca_certificate", "connect_certificate", "connect_private_key"), sys.argv[4:7]):
+        config.insert_json5(f"transport/link/tls/{key}", json.dumps(path))
+    config.insert_json5("transport/link/tls/enable_mtls", "true")
 
 
 def counter(counts, marked):
@@ -31,7 +41,12 @@ def counter(counts, marked):
 
 
 counts = {}
-with zenoh.open(config) as session:
+try:
+    session = zenoh.open(config)
+except Exception as e:  # zenoh.ZError: no session with this router
+    print(json.dumps({"refused": str(e)}))
+    sys.exit(0)
+with session:
     if role == "witness":
         subs = [session.declare_subscriber(f"{domain}/{t}/**", counter(counts, True)) for t in ("cmd_vel", "joint_targets")]
         time.sleep(float(sys.argv[4]))

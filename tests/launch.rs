@@ -106,7 +106,7 @@ pub fn test_context(domain: u16, middleware: Middleware) -> Context {
         // Zenoh rerun too.
         Middleware::Dds => l04_ros::open_dds_context_on(domain, &[std::net::Ipv4Addr::LOCALHOST]).expect("DDS context"),
         Middleware::Zenoh => {
-            let mut config = l04_ros::middleware::zenoh_config(&workspace_root().join("params"), false).expect("zenoh.yaml");
+            let mut config = l04_ros::middleware::zenoh_config(&workspace_root().join("params"), l04_ros::middleware::ZenohRole::Session).expect("zenoh.yaml");
             config.insert_json5("connect/endpoints", &format!("[\"{}\"]", router_endpoint(domain))).expect("endpoint");
             Context::Zenoh(l04_ros::middleware::rmw_zenoh::ZenohContext::open(domain, config).expect("zenoh session"))
         }

@@ -26,7 +26,7 @@ pub use hardware::{Hardware, HardwareParams, ImuParams, MotorParams};
 pub use node::{NodeParams, NodeParamsSource, read_checked_node_params, read_node_params};
 pub use policy::{ActionParams, CmdVelParams, PerElement, Policy, PolicyParams, TermParams};
 pub use robot::{BodyParams, Joint, JointKind, JointParams, Robot, RobotParams, SimulationParams, UpperBodyParams};
-pub use zenoh::{LanAccess, RouterParams, SessionParams, ZENOH_FILE, ZenohParams};
+pub use zenoh::{LanAccess, LanTls, RouterParams, SessionParams, ZENOH_FILE, ZenohParams};
 
 /// The file names inside a params directory.
 pub const ROBOT_FILE: &str = "robot.yaml";

@@ -1,7 +1,8 @@
 //! `params/zenoh.yaml`: where the nodes' Zenoh sessions connect and where the router listens,
 //! used when `RMW_IMPLEMENTATION=rmw_zenoh_cpp` picks Zenoh instead of DDS.
 
-use std::path::Path;
+use std::net::IpAddr;
+use std::path::{Path, PathBuf};
 
 use serde::Deserialize;
 
@@ -49,6 +50,24 @@ pub struct LanAccess {
     pub allow_stand: bool,
     #[serde(default)]
     pub allow_walk: bool,
+    /// Mutual TLS on the LAN: without it any host on the LAN may open a session.
+    #[serde(default)]
+    pub tls: Option<LanTls>,
+}
+
+/// The LAN door's mutual TLS (`launch_scripts/make_certs.sh` writes the files): the router
+/// proves itself with `certificate` and takes only laptops whose certificate `root_ca`
+/// signed; the access rules then apply to TLS links from the LAN alone, and only to the
+/// `clients` named (their certificates' common names; empty: any the CA signed).
+/// Relative paths are relative to the params directory.
+#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct LanTls {
+    pub root_ca: PathBuf,
+    pub certificate: PathBuf,
+    pub private_key: PathBuf,
+    #[serde(default)]
+    pub clients: Vec<String>,
 }
 
 #[derive(Deserialize)]
@@ -60,21 +79,45 @@ struct ZenohFile {
 impl ZenohParams {
     /// Reads and checks `<dir>/zenoh.yaml`.
     pub fn load(dir: &Path) -> Result<Self, ParamsError> {
+        Self::load_with_router_listen(dir, &[])
+    }
+
+    /// [`ZenohParams::load`], the router listening on `listen` instead of the file's
+    /// `router.listen` unless it is empty (`l04 router --listen`), checked alike.
+    pub fn load_with_router_listen(dir: &Path, listen: &[String]) -> Result<Self, ParamsError> {
         let path = dir.join(ZENOH_FILE);
-        let params = read_ros_params::<ZenohFile>(&path)?.zenoh;
+        let mut params = read_ros_params::<ZenohFile>(&path)?.zenoh;
+        if !listen.is_empty() {
+            params.router.listen = listen.to_vec();
+        }
         let mut problems = Vec::new();
-        let lists = [
-            ("zenoh.session.connect", &params.session.connect),
-            ("zenoh.session.listen", &params.session.listen),
-            ("zenoh.router.listen", &params.router.listen),
-        ];
-        for (key, endpoints) in lists {
+        // The nodes' sessions stay on loopback: plain TCP.
+        for (key, endpoints) in [("zenoh.session.connect", &params.session.connect), ("zenoh.session.listen", &params.session.listen)] {
             for (i, endpoint) in endpoints.iter().enumerate() {
-                if let Err(problem) = check_endpoint(endpoint) {
-                    problems.push(Problem::new(format!("{key}[{i}]"), problem));
+                match check_endpoint(endpoint) {
+                    Ok(("tcp", _)) => {}
+                    Ok(_) => {
+                        problems.push(Problem::new(format!("{key}[{i}]"), format!("`{endpoint}`: a node's session is tcp/ (the router's door may be tls/)")))
+                    }
+                    Err(problem) => problems.push(Problem::new(format!("{key}[{i}]"), problem)),
                 }
             }
         }
+        if let Some(tls) = &mut params.router.lan.tls {
+            for (key, file) in [("root_ca", &mut tls.root_ca), ("certificate", &mut tls.certificate), ("private_key", &mut tls.private_key)] {
+                *file = dir.join(&*file);
+                if !file.is_file() {
+                    problems.push(Problem::new(
+                        format!("zenoh.router.lan.tls.{key}"),
+                        format!("{}: no such file (launch_scripts/make_certs.sh writes them)", file.display()),
+                    ));
+                }
+            }
+            if params.router.lan.interfaces.is_empty() {
+                problems.push(Problem::new("zenoh.router.lan.tls", "TLS for the LAN door needs the LAN interfaces named (router.lan.interfaces)"));
+            }
+        }
+        problems.extend(check_router_listen(&params.router));
         for (i, interface) in params.router.lan.interfaces.iter().enumerate() {
             if interface.is_empty() || interface == "lo" {
                 problems.push(Problem::new(
@@ -83,22 +126,42 @@ impl ZenohParams {
                 ));
             }
         }
-        if params.router.listen.is_empty() {
-            problems.push(Problem::new("zenoh.router.listen", "the router must listen somewhere"));
-        }
         if problems.is_empty() { Ok(params) } else { Err(ParamsError::Invalid { path, problems }) }
     }
 }
 
-/// `tcp/<host>:<port>`: the only transport this build carries (one TCP link per peer pair).
-fn check_endpoint(endpoint: &str) -> Result<(), String> {
-    let Some(address) = endpoint.strip_prefix("tcp/") else {
-        return Err(format!("`{endpoint}` is not a tcp/<host>:<port> endpoint (this build carries TCP only)"));
+/// `tcp/<host>:<port>` or `tls/<host>:<port>`: the transports this build carries (one link
+/// per peer pair); the protocol and host on success.
+fn check_endpoint(endpoint: &str) -> Result<(&str, &str), String> {
+    let Some((protocol, address)) = endpoint.split_once('/').filter(|(p, _)| ["tcp", "tls"].contains(p)) else {
+        return Err(format!("`{endpoint}` is not a tcp/<host>:<port> or tls/<host>:<port> endpoint (this build carries TCP and TLS only)"));
     };
     match address.rsplit_once(':') {
-        Some((host, port)) if !host.is_empty() && port.parse::<u16>().is_ok() => Ok(()),
-        _ => Err(format!("`{endpoint}`: expected tcp/<host>:<port> with a port 0-65535")),
+        Some((host, port)) if !host.is_empty() && port.parse::<u16>().is_ok() => Ok((protocol, host)),
+        _ => Err(format!("`{endpoint}`: expected {protocol}/<host>:<port> with a port 0-65535")),
     }
+}
+
+/// The router listens somewhere; TLS endpoints only with `lan.tls` (their certificate), and
+/// with `lan.tls` no plain TCP off loopback (the access rules would let it in for nothing, and
+/// a laptop would not know why).
+fn check_router_listen(router: &RouterParams) -> Vec<Problem> {
+    let mut problems = Vec::new();
+    if router.listen.is_empty() {
+        problems.push(Problem::new("zenoh.router.listen", "the router must listen somewhere"));
+    }
+    for (i, endpoint) in router.listen.iter().enumerate() {
+        let key = format!("zenoh.router.listen[{i}]");
+        match (check_endpoint(endpoint), &router.lan.tls) {
+            (Err(problem), _) => problems.push(Problem::new(key, problem)),
+            (Ok(("tls", _)), None) => problems.push(Problem::new(key, format!("`{endpoint}`: a TLS endpoint needs router.lan.tls (its certificate)"))),
+            (Ok(("tcp", host)), Some(_)) if !host.parse::<IpAddr>().is_ok_and(|ip| ip.is_loopback()) => {
+                problems.push(Problem::new(key, format!("`{endpoint}`: with router.lan.tls the LAN door is tls/, plain TCP only on loopback")))
+            }
+            _ => {}
+        }
+    }
+    problems
 }
 
 #[cfg(test)]
@@ -138,5 +201,35 @@ mod tests {
         );
         let err = ZenohParams::load(dir.path()).unwrap_err();
         assert_eq!(err.keys(), ["zenoh.router.lan.interfaces[1]", "zenoh.router.lan.interfaces[2]"], "{err}");
+    }
+
+    const SESSION: &str = "/**:\n  ros__parameters:\n    zenoh:\n      session: {connect: [\"tcp/127.0.0.1:7447\"], listen: [\"tcp/127.0.0.1:0\"]}\n";
+
+    #[test]
+    fn a_tls_door_needs_its_certificate_and_leaves_no_plain_tcp_on_the_lan() {
+        let without = write(&format!("{SESSION}      router: {{listen: [\"tls/10.0.0.2:7448\"], lan: {{interfaces: [wlan0]}}}}\n"));
+        assert_eq!(ZenohParams::load(without.path()).unwrap_err().keys(), ["zenoh.router.listen[0]"]);
+        let tls = "tls: {root_ca: certs/ca.pem, certificate: certs/router.pem, private_key: /nowhere/router.key, clients: [laptop]}";
+        let dir = write(&format!(
+            "{SESSION}      router: {{listen: [\"tcp/127.0.0.1:7447\", \"tcp/10.0.0.2:7447\", \"tls/10.0.0.2:7448\"], lan: {{interfaces: [wlan0], {tls}}}}}\n"
+        ));
+        std::fs::create_dir(dir.path().join("certs")).unwrap();
+        for file in ["ca.pem", "router.pem"] {
+            std::fs::write(dir.path().join("certs").join(file), "").unwrap();
+        }
+        let err = ZenohParams::load(dir.path()).unwrap_err();
+        assert_eq!(err.keys(), ["zenoh.router.lan.tls.private_key", "zenoh.router.listen[1]"], "{err}");
+        // Relative paths are the params directory's; the command line's door is checked alike.
+        let listen = ["tcp/127.0.0.1:7447".to_owned(), "tls/10.0.0.2:7448".to_owned()];
+        std::fs::write(
+            dir.path().join(ZENOH_FILE),
+            format!("{SESSION}      router: {{listen: [\"tcp/10.0.0.2:7447\"], lan: {{interfaces: [wlan0], {}}}}}\n", tls.replace("/nowhere", "certs")),
+        )
+        .unwrap();
+        std::fs::write(dir.path().join("certs/router.key"), "").unwrap();
+        let params = ZenohParams::load_with_router_listen(dir.path(), &listen).unwrap();
+        let tls = params.router.lan.tls.unwrap();
+        assert_eq!((tls.root_ca, tls.clients), (dir.path().join("certs/ca.pem"), vec!["laptop".to_owned()]));
+        assert_eq!(ZenohParams::load(dir.path()).unwrap_err().keys(), ["zenoh.router.listen[0]"]);
     }
 }

@@ -243,8 +243,10 @@ impl NodeShell {
 
 /// What the middleware crates may log unless `RUST_LOG` says otherwise: RustDDS logs every
 /// full wake-up pipe at info and every reader it has no locator for yet at warn (~21 000
-/// lines in a 20 s `sim.sh` run); their errors still show.
-pub const QUIET_MIDDLEWARE: &str = "rustdds=error,ros2_client=warn,zenoh=warn";
+/// lines in a 20 s `sim.sh` run); their errors still show. The router's door says whom it
+/// lets in for nothing (a session no access rule names), once per session; refused TLS
+/// connections are zenoh_link_tls's warnings.
+pub const QUIET_MIDDLEWARE: &str = "rustdds=error,ros2_client=warn,zenoh=warn,zenoh::net::routing::interceptor::access_control=info";
 
 /// The log filter of every node and tool: `level` (a node's `--log-level`) wins over
 /// `RUST_LOG`; the default is `info` with the middleware crates quiet ([`QUIET_MIDDLEWARE`]).

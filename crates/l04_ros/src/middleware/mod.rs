@@ -109,7 +109,7 @@ pub fn open_context() -> Result<Context, ShellError> {
 pub fn open_context_in(domain: u16) -> Result<Context, ShellError> {
     match Middleware::from_env()? {
         Middleware::Zenoh => {
-            let config = zenoh_config(&l04_params::default_params_dir(), false)?;
+            let config = zenoh_config(&l04_params::default_params_dir(), ZenohRole::Session)?;
             Ok(Context::Zenoh(ZenohContext::open(domain, config)?))
         }
         Middleware::Dds => match DiscoveryRange::from_env()? {
@@ -125,28 +125,59 @@ pub fn open_dds_context_on(domain: u16, interfaces: &[Ipv4Addr]) -> Result<Conte
     Ok(Context::Dds(dds::participant_context(domain, interfaces)?))
 }
 
-/// The Zenoh configuration of a node's session (`router: false`) or of the router: the
-/// endpoints of `params/zenoh.yaml` (or the file `ZENOH_SESSION_CONFIG_URI` /
-/// `ZENOH_ROUTER_CONFIG_URI` names), multicast scouting off, then `ZENOH_CONFIG_OVERRIDE`
-/// (`key=value;key=value`), as rmw_zenoh reads them.
-pub fn zenoh_config(params_dir: &Path, router: bool) -> Result<zenoh::Config, ShellError> {
+/// A value as zenoh's json5 configuration takes it.
+fn json<T: serde::Serialize + ?Sized>(value: &T) -> String {
+    serde_json::to_string(value).expect("strings, paths and flags serialize")
+}
+
+/// Which Zenoh configuration [`zenoh_config`] builds.
+#[derive(Clone, Copy, Debug)]
+pub enum ZenohRole<'a> {
+    /// A node's session (peer mode).
+    Session,
+    /// The router, on `listen` instead of zenoh.yaml's `router.listen` unless empty.
+    Router { listen: &'a [String] },
+}
+
+/// The Zenoh configuration of a node's session or of the router: the endpoints of
+/// `params/zenoh.yaml` (or the file `ZENOH_SESSION_CONFIG_URI` / `ZENOH_ROUTER_CONFIG_URI`
+/// names), the router's LAN door (access rules, mutual TLS), multicast scouting off, then
+/// `ZENOH_CONFIG_OVERRIDE` (`key=value;key=value`), as rmw_zenoh reads them.
+pub fn zenoh_config(params_dir: &Path, role: ZenohRole) -> Result<zenoh::Config, ShellError> {
     let bad = |what: String| move |e: Box<dyn std::error::Error + Send + Sync>| ShellError::Zenoh(format!("{what}: {e}"));
-    let uri_var = if router { "ZENOH_ROUTER_CONFIG_URI" } else { "ZENOH_SESSION_CONFIG_URI" };
+    let uri_var = if matches!(role, ZenohRole::Router { .. }) { "ZENOH_ROUTER_CONFIG_URI" } else { "ZENOH_SESSION_CONFIG_URI" };
     let mut config = match std::env::var(uri_var) {
         Ok(uri) if !uri.is_empty() => zenoh::Config::from_file(&uri).map_err(bad(format!("{uri_var}={uri}")))?,
         _ => {
-            let params = ZenohParams::load(params_dir).map_err(|e| ShellError::Zenoh(e.to_string()))?;
+            let listen_override = match role {
+                ZenohRole::Router { listen } => listen,
+                ZenohRole::Session => &[],
+            };
+            let params = ZenohParams::load_with_router_listen(params_dir, listen_override).map_err(|e| ShellError::Zenoh(e.to_string()))?;
             let mut config = zenoh::Config::default();
-            let json = |list: &[String]| serde_json::to_string(list).expect("strings serialize");
-            let (mode, listen) = if router { ("router", &params.router.listen) } else { ("peer", &params.session.listen) };
-            config.insert_json5("mode", &format!("\"{mode}\"")).map_err(bad("mode".into()))?;
-            config.insert_json5("listen/endpoints", &json(listen)).map_err(bad("listen/endpoints".into()))?;
-            if !router {
-                config.insert_json5("connect/endpoints", &json(&params.session.connect)).map_err(bad("connect/endpoints".into()))?;
-            }
-            if router && let Some(acl) = lan_access_control(&params.router.lan) {
-                tracing::info!(interfaces = ?params.router.lan.interfaces, "the router's LAN door: /cmd_vel in, the mode services, the graph and low-rate telemetry; everything else denied");
-                config.insert_json5("access_control", &acl.to_string()).map_err(bad("access_control".into()))?;
+            let mut set = |key: &str, value: String| config.insert_json5(key, &value).map_err(bad(key.into()));
+            match role {
+                ZenohRole::Session => {
+                    set("mode", json(&"peer"))?;
+                    set("listen/endpoints", json(&params.session.listen))?;
+                    set("connect/endpoints", json(&params.session.connect))?;
+                }
+                ZenohRole::Router { .. } => {
+                    set("mode", json(&"router"))?;
+                    set("listen/endpoints", json(&params.router.listen))?;
+                    if let Some(tls) = &params.router.lan.tls {
+                        // Mutual: a laptop shows a certificate the robot's CA signed. Applies to tls/ links only.
+                        set("transport/link/tls/root_ca_certificate", json(&tls.root_ca))?;
+                        set("transport/link/tls/listen_certificate", json(&tls.certificate))?;
+                        set("transport/link/tls/listen_private_key", json(&tls.private_key))?;
+                        set("transport/link/tls/enable_mtls", json(&true))?;
+                        set("transport/link/tls/close_link_on_expiration", json(&true))?;
+                    }
+                    if let Some(acl) = lan_access_control(&params.router.lan) {
+                        tracing::info!(interfaces = ?params.router.lan.interfaces, tls = params.router.lan.tls.is_some(), "the router's LAN door: /cmd_vel in, the mode services, the graph and low-rate telemetry; everything else denied");
+                        set("access_control", acl.to_string())?;
+                    }
+                }
             }
             config
         }
@@ -190,12 +221,25 @@ pub fn lan_access_control(lan: &l04_params::LanAccess) -> Option<serde_json::Val
             rule("lan_telemetry_asked", &["declare_subscriber", "query"], &["ingress"], keys(&telemetry)),
             rule("lan_telemetry", &["put", "reply"], &["egress"], keys(&telemetry)),
         ],
-        "subjects": [{"id": "loopback", "interfaces": ["lo"]}, {"id": "lan", "interfaces": lan.interfaces}],
+        "subjects": [{"id": "loopback", "interfaces": ["lo"]}, lan_subject(lan)],
         "policies": [
             {"rules": ["loopback"], "subjects": ["loopback"]},
             {"rules": ["lan_cmd_vel", "lan_calls", "lan_answers", "lan_graph", "lan_telemetry_asked", "lan_telemetry"], "subjects": ["lan"]},
         ],
     }))
+}
+
+/// Who the LAN rules are for: sessions over the LAN interfaces; with mutual TLS only over TLS
+/// links and, if named, only the clients whose certificate carries one of the common names.
+fn lan_subject(lan: &l04_params::LanAccess) -> serde_json::Value {
+    let mut subject = serde_json::json!({"id": "lan", "interfaces": lan.interfaces});
+    if let Some(tls) = &lan.tls {
+        subject["link_protocols"] = serde_json::json!(["tls"]);
+        if !tls.clients.is_empty() {
+            subject["cert_common_names"] = serde_json::json!(tls.clients);
+        }
+    }
+    subject
 }
 
 /// The error counters of a node's endpoints (shared with its [`Diagnostics`](crate::Diagnostics)).
@@ -547,11 +591,7 @@ where
 /// (a laptop on Wi-Fi), the data. Dropping the session stops it.
 pub fn open_router(params_dir: &Path, listen: &[String]) -> Result<zenoh::Session, ShellError> {
     use zenoh::Wait;
-    let mut config = zenoh_config(params_dir, true)?;
-    if !listen.is_empty() {
-        let endpoints = serde_json::to_string(listen).expect("strings serialize");
-        config.insert_json5("listen/endpoints", &endpoints).map_err(|e| ShellError::Zenoh(format!("--listen {endpoints}: {e}")))?;
-    }
+    let config = zenoh_config(params_dir, ZenohRole::Router { listen })?;
     zenoh::open(config).wait().map_err(|e| ShellError::Zenoh(format!("opening the router: {e}")))
 }
 
@@ -572,6 +612,19 @@ mod tests {
         assert_eq!(calls(&lan), serde_json::json!(["*/l04/damp/**", "*/l04/estop/**", "*/l04/walk/**"]));
         let acl = lan_access_control(&lan).unwrap();
         assert_eq!((acl["default_permission"].as_str(), acl["subjects"][1]["interfaces"].clone()), (Some("deny"), serde_json::json!(["wlan0"])));
+    }
+
+    #[test]
+    fn with_tls_the_lan_rules_are_for_tls_links_and_the_named_clients() {
+        let mut lan = l04_params::LanAccess { interfaces: vec!["wlan0".into()], ..Default::default() };
+        assert!(lan_subject(&lan).get("link_protocols").is_none(), "plain TCP door: any link");
+        let files = |name: &str| std::path::PathBuf::from(format!("/robot/{name}.pem"));
+        let tls = l04_params::LanTls { root_ca: files("ca"), certificate: files("router"), private_key: files("router.key"), clients: vec![] };
+        lan.tls = Some(tls.clone());
+        let subject = lan_subject(&lan);
+        assert_eq!((subject["link_protocols"].clone(), subject.get("cert_common_names")), (serde_json::json!(["tls"]), None));
+        lan.tls = Some(l04_params::LanTls { clients: vec!["operator".into()], ..tls });
+        assert_eq!(lan_access_control(&lan).unwrap()["subjects"][1]["cert_common_names"], serde_json::json!(["operator"]));
     }
 
     #[test]
