@@ -277,4 +277,5 @@ fn with_mutual_tls_the_door_takes_only_the_named_laptops_certificate() {
     for said in ["received corrupt message", "invalid peer certificate", "did not match any configured ACL subject"] {
         assert!(router.contains(said), "the router's log does not say `{said}`:\n{router}");
     }
+    assert!(!router.contains(" ERROR "), "refusing laptops is no error of the router's:\n{router}");
 }

@@ -163,6 +163,10 @@ impl Suite {
             Middleware::Dds => command.env_remove("RMW_IMPLEMENTATION").env_remove("ZENOH_CONFIG_OVERRIDE"),
             Middleware::Zenoh => command.env("RMW_IMPLEMENTATION", l04_ros::middleware::RMW_ZENOH).env("ZENOH_CONFIG_OVERRIDE", zenoh_override(self.domain)),
         };
+        // The override points sessions at the router; the router itself would dial itself.
+        if binary_name == "l04" && args.first() == Some(&"router") {
+            command.env_remove("ZENOH_CONFIG_OVERRIDE");
+        }
         let child = command
             .env("RUST_LOG", "info")
             .env("NO_COLOR", "1")
