@@ -160,7 +160,7 @@ struct ZenohRobot {
 }
 
 impl ZenohRobot {
-    fn start(lan: &Lan, test: &str, tls: Option<&str>) -> Self {
+    fn start(lan: &Lan, test: &str, allow_stand: bool, tls: Option<&str>) -> Self {
         let mut suite = Suite::in_netns(test, &lan.robot, Middleware::Zenoh);
         let params = suite.path("params");
         std::fs::create_dir_all(&params).unwrap();
@@ -174,6 +174,7 @@ impl ZenohRobot {
         let text = std::fs::read_to_string(&zenoh_yaml).unwrap();
         assert!(text.contains("interfaces: []") && text.contains("allow_walk: false\n"), "zenoh.yaml has no router.lan");
         let mut text = text.replacen("interfaces: []", &format!("interfaces: [{}]", lan.veth_robot), 1);
+        text = text.replacen("allow_stand: false", &format!("allow_stand: {allow_stand}"), 1);
         if let Some(tls) = tls {
             text = text.replacen("allow_walk: false\n", &format!("allow_walk: false\n          tls: {tls}\n"), 1);
         }
@@ -220,8 +221,10 @@ fn json_line(out: &std::process::Output, who: &str) -> serde_json::Value {
 }
 
 /// What a laptop that got in must see: its /cmd_vel on the robot, its joint targets not, the
-/// low-rate telemetry but no 1 kHz topic.
-fn assert_let_in(laptop: &serde_json::Value, witness: &serde_json::Value, logs: impl std::fmt::Display) {
+/// low-rate telemetry but no 1 kHz topic; its e-stop answered, its stand only if offered.
+fn assert_let_in(laptop: &serde_json::Value, witness: &serde_json::Value, stand_offered: bool, logs: impl std::fmt::Display) {
+    assert_eq!(laptop["calls"]["l04/estop"]["success"], true, "the laptop's e-stop through the door: {laptop}\n{logs}");
+    assert_eq!(laptop["calls"]["l04/stand"].get("success").is_some(), stand_offered, "stand answered only with allow_stand: {laptop}");
     assert_eq!(witness["cmd_vel"], 20, "the laptop's /cmd_vel puts on the robot side: {witness}\n{logs}");
     assert!(witness.get("joint_targets").is_none(), "a laptop's joint targets reached the robot: {witness}");
     assert!(laptop["diagnostics"].as_u64().unwrap_or(0) > 0 && laptop["gait/state"].as_u64().unwrap_or(0) > 0, "no telemetry on the LAN: {laptop}");
@@ -231,12 +234,12 @@ fn assert_let_in(laptop: &serde_json::Value, witness: &serde_json::Value, logs: 
 #[test]
 fn over_zenoh_the_routers_lan_door_lets_cmd_vel_in_and_keeps_the_rest_inside() {
     let Some(lan) = Lan::or_note('z') else { return };
-    let robot = ZenohRobot::start(&lan, "lan-zenoh", None);
+    let robot = ZenohRobot::start(&lan, "lan-zenoh", true, None);
     let witness = robot.witness(&lan, 8);
     let laptop = robot.laptop(&lan, &robot.door, &[]);
     let witness = json_line(&witness.wait_with_output().expect("the witness"), "witness");
     println!("laptop got (the robot's samples): {laptop}; the robot got (the laptop's): {witness}");
-    assert_let_in(&laptop, &witness, robot.suite.logs());
+    assert_let_in(&laptop, &witness, true, robot.suite.logs());
 }
 
 #[test]
@@ -252,7 +255,7 @@ fn with_mutual_tls_the_door_takes_only_the_named_laptops_certificate() {
     certs(&ours, &["laptop", "intruder"]);
     certs(&foreign, &["laptop"]);
     let tls = format!("{{root_ca: {0}/ca.pem, certificate: {0}/router.pem, private_key: {0}/router.key, clients: [laptop]}}", ours.display());
-    let robot = ZenohRobot::start(&lan, "lan-tls", Some(&tls));
+    let robot = ZenohRobot::start(&lan, "lan-tls", false, Some(&tls));
     let files = |dir: &std::path::Path, name: &str| ["ca.pem", &format!("{name}.pem"), &format!("{name}.key")].map(|f| dir.join(f).display().to_string());
     let witness = robot.witness(&lan, 18);
     let plain = robot.laptop(&lan, &robot.door.replacen("tls/", "tcp/", 1), &[]);
@@ -269,9 +272,10 @@ fn with_mutual_tls_the_door_takes_only_the_named_laptops_certificate() {
     println!("plain TCP: {plain}; another CA's laptop: {stranger}; our CA's intruder: {intruder}; laptop: {laptop}; the robot got: {witness}");
     assert!(plain.get("refused").is_some(), "a plain TCP session through the TLS door: {plain}");
     assert!(stranger.get("refused").is_some(), "a certificate another CA signed got in: {stranger}");
-    assert_eq!(intruder, serde_json::json!({}), "a certificate the door does not name saw the robot: {intruder}");
+    let nothing = serde_json::json!({"calls": {"l04/stand": "no answer", "l04/estop": "no answer"}});
+    assert_eq!(intruder, nothing, "a certificate the door does not name saw or reached the robot: {intruder}");
     // The witness counts every laptop's marked samples: exactly the named laptop's 20.
-    assert_let_in(&laptop, &witness, robot.suite.logs());
+    assert_let_in(&laptop, &witness, false, robot.suite.logs());
     // The router's log says whom it refused and whom it lets in for nothing.
     let router = robot.suite.log("l04");
     for said in ["received corrupt message", "invalid peer certificate", "did not match any configured ACL subject"] {

@@ -4,11 +4,13 @@
     lan_zenoh_peer.py laptop ENDPOINT DOMAIN [CA CERTIFICATE KEY]  (laptop side, a client of the router)
 
 The witness counts the laptop's marked samples on cmd_vel and joint_targets; the laptop puts
-20 of each and counts the robot's samples (not its own) on a few keys. One JSON line each;
+20 of each, counts the robot's samples (not its own) on a few keys, then calls /l04/stand and
+/l04/estop (under "calls": the answer or "no answer"). One JSON line each;
 a laptop the router refuses prints {"refused": why}. With CA CERTIFICATE KEY the laptop
 connects over mutual TLS (a tls/ endpoint).
 """
 import json
+import struct
 import sys
 import time
 
@@ -40,6 +42,20 @@ def counter(counts, marked):
     return count
 
 
+def call(session, service):
+    """A std_srvs/Trigger call on rmw_zenoh's key (any type hash): the answer, or "no answer"."""
+    attachment = struct.pack("<qqB", 1, time.time_ns(), 16) + bytes(16)  # sequence number, time, GID
+    request = bytes([0, 1, 0, 0, 0])  # CDR little-endian header, Trigger_Request's one byte
+    key = f"{service}/std_srvs::srv::dds_::Trigger_/*"
+    for reply in session.get(key, payload=request, attachment=attachment, timeout=3.0):
+        if reply.ok is None:
+            return {"error": str(reply.err.payload.to_string())}
+        data = bytes(reply.ok.payload.to_bytes())  # header, bool success, padding, string
+        (length,) = struct.unpack_from("<I", data, 8)
+        return {"success": data[4] != 0, "message": data[12:12 + length - 1].decode()}
+    return "no answer"
+
+
 counts = {}
 try:
     session = zenoh.open(config)
@@ -59,4 +75,6 @@ with session:
             session.put(f"{domain}/joint_targets/l04_msgs::msg::dds_::JointTargets_/RIHS01_0", MARK)
             time.sleep(0.05)
         time.sleep(2.0)
+        # Then the mode services as rmw_zenoh calls them: stand (not offered by default), e-stop.
+        counts["calls"] = {name: call(session, f"{domain}/{name}") for name in ("l04/stand", "l04/estop")}
 print(json.dumps(counts))
