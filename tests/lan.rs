@@ -250,8 +250,8 @@ fn with_mutual_tls_the_door_takes_only_the_named_laptops_certificate() {
         let status = Command::new(&make_certs).arg(dir).arg(ROBOT_IP).args(clients).status().expect("make_certs.sh");
         assert!(status.success(), "make_certs.sh {}", dir.display());
     };
-    let dir = std::env::temp_dir().join(format!("l04-lan-certs-{}", std::process::id()));
-    let (ours, foreign) = (dir.join("robot"), dir.join("foreign"));
+    let dir = tempfile::tempdir().unwrap();
+    let (ours, foreign) = (dir.path().join("robot"), dir.path().join("foreign"));
     certs(&ours, &["laptop", "intruder"]);
     certs(&foreign, &["laptop"]);
     let tls = format!("{{root_ca: {0}/ca.pem, certificate: {0}/router.pem, private_key: {0}/router.key, clients: [laptop]}}", ours.display());
@@ -268,7 +268,6 @@ fn with_mutual_tls_the_door_takes_only_the_named_laptops_certificate() {
     let [ca, cert, key] = files(&ours, "laptop");
     let laptop = robot.laptop(&lan, &robot.door, &[&ca, &cert, &key]);
     let witness = json_line(&witness.wait_with_output().expect("the witness"), "witness");
-    let _ = std::fs::remove_dir_all(&dir);
     println!("plain TCP: {plain}; another CA's laptop: {stranger}; our CA's intruder: {intruder}; laptop: {laptop}; the robot got: {witness}");
     assert!(plain.get("refused").is_some(), "a plain TCP session through the TLS door: {plain}");
     assert!(stranger.get("refused").is_some(), "a certificate another CA signed got in: {stranger}");
