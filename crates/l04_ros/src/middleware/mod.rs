@@ -147,7 +147,15 @@ pub fn zenoh_config(params_dir: &Path, role: ZenohRole) -> Result<zenoh::Config,
     let bad = |what: String| move |e: Box<dyn std::error::Error + Send + Sync>| ShellError::Zenoh(format!("{what}: {e}"));
     let uri_var = if matches!(role, ZenohRole::Router { .. }) { "ZENOH_ROUTER_CONFIG_URI" } else { "ZENOH_SESSION_CONFIG_URI" };
     let mut config = match std::env::var(uri_var) {
-        Ok(uri) if !uri.is_empty() => zenoh::Config::from_file(&uri).map_err(bad(format!("{uri_var}={uri}")))?,
+        Ok(uri) if !uri.is_empty() => {
+            let mut config = zenoh::Config::from_file(&uri).map_err(bad(format!("{uri_var}={uri}")))?;
+            if let ZenohRole::Router { listen } = role
+                && !listen.is_empty()
+            {
+                config.insert_json5("listen/endpoints", &json(listen)).map_err(bad("--listen".into()))?;
+            }
+            config
+        }
         _ => {
             let listen_override = match role {
                 ZenohRole::Router { listen } => listen,
