@@ -162,14 +162,7 @@ struct ZenohRobot {
 impl ZenohRobot {
     fn start(lan: &Lan, test: &str, allow_stand: bool, tls: Option<&str>) -> Self {
         let mut suite = Suite::in_netns(test, &lan.robot, Middleware::Zenoh);
-        let params = suite.path("params");
-        std::fs::create_dir_all(&params).unwrap();
-        for entry in std::fs::read_dir(l04_tests::params_dir()).unwrap() {
-            let path = entry.unwrap().path();
-            if path.extension().is_some_and(|e| e == "yaml") {
-                std::fs::copy(&path, params.join(path.file_name().unwrap())).unwrap();
-            }
-        }
+        let params = suite.params_copy();
         let zenoh_yaml = params.join("zenoh.yaml");
         let text = std::fs::read_to_string(&zenoh_yaml).unwrap();
         assert!(text.contains("interfaces: []") && text.contains("allow_walk: false\n"), "zenoh.yaml has no router.lan");
@@ -182,7 +175,7 @@ impl ZenohRobot {
         let local = router_endpoint(suite.domain);
         let port = local.rsplit_once(':').unwrap().1.to_owned();
         let door = format!("{}/{ROBOT_IP}:{port}", if tls.is_some() { "tls" } else { "tcp" });
-        suite.spawn("l04", &["router", "--params", params.to_str().unwrap(), "--listen", &local, "--listen", &door]);
+        suite.spawn_router(&["--params", params.to_str().unwrap(), "--listen", &local, "--listen", &door]);
         suite.wait_for_log("l04", &["the router's LAN door"], Duration::from_secs(30));
         suite.spawn("fake_hw", &["--ros-args", "-p", "pacing:=realtime", "-p", "fixed_base:=true", "-p", "duration_s:=60.0"]).spawn_controllers(&[]);
         for node in ["fake_hw", "bridge", "gait", "pd"] {

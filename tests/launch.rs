@@ -148,6 +148,17 @@ impl Suite {
     /// [`spawn`](Self::spawn) under its own `name` (several processes of one binary, each
     /// killed, waited for and logged by its name).
     pub fn spawn_named(&mut self, name: &str, binary_name: &str, args: &[&str]) -> &mut Self {
+        self.spawn_process(name, binary_name, args, true)
+    }
+
+    /// `l04 router ARGS` as a process of the suite (the LAN tests' router in the robot's
+    /// namespace): on Zenoh without the sessions' override, which would make it dial itself.
+    pub fn spawn_router(&mut self, args: &[&str]) -> &mut Self {
+        self.spawn_process("l04", "l04", &[&["router"], args].concat(), false)
+    }
+
+    /// `session`: a node's session, pointed at the suite's router on Zenoh.
+    fn spawn_process(&mut self, name: &str, binary_name: &str, args: &[&str], session: bool) -> &mut Self {
         let log = self.dir.path().join(format!("{name}-{}.log", self.procs.len()));
         let out = File::create(&log).expect("log file");
         let mut command = match &self.netns {
@@ -161,12 +172,11 @@ impl Suite {
         command.args(args).current_dir(workspace_root()).env("ROS_DOMAIN_ID", self.domain.to_string()).env("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST");
         match self.middleware {
             Middleware::Dds => command.env_remove("RMW_IMPLEMENTATION").env_remove("ZENOH_CONFIG_OVERRIDE"),
-            Middleware::Zenoh => command.env("RMW_IMPLEMENTATION", l04_ros::middleware::RMW_ZENOH).env("ZENOH_CONFIG_OVERRIDE", zenoh_override(self.domain)),
+            Middleware::Zenoh if session => {
+                command.env("RMW_IMPLEMENTATION", l04_ros::middleware::RMW_ZENOH).env("ZENOH_CONFIG_OVERRIDE", zenoh_override(self.domain))
+            }
+            Middleware::Zenoh => command.env("RMW_IMPLEMENTATION", l04_ros::middleware::RMW_ZENOH).env_remove("ZENOH_CONFIG_OVERRIDE"),
         };
-        // The override points sessions at the router; the router itself would dial itself.
-        if binary_name == "l04" && args.first() == Some(&"router") {
-            command.env_remove("ZENOH_CONFIG_OVERRIDE");
-        }
         let child = command
             .env("RUST_LOG", "info")
             .env("NO_COLOR", "1")
@@ -302,6 +312,19 @@ impl Suite {
 
     pub fn path(&self, name: &str) -> PathBuf {
         self.dir.path().join(name)
+    }
+
+    /// A copy of params/'s YAML files in the suite's directory, for a test to change one.
+    pub fn params_copy(&self) -> PathBuf {
+        let dir = self.path("params");
+        std::fs::create_dir_all(&dir).expect("params copy");
+        for entry in std::fs::read_dir(crate::params_dir()).expect("params/") {
+            let path = entry.expect("params/ entry").path();
+            if path.extension().is_some_and(|e| e == "yaml") {
+                std::fs::copy(&path, dir.join(path.file_name().expect("a file"))).expect("copying a params file");
+            }
+        }
+        dir
     }
 }
 

@@ -440,12 +440,7 @@ fn a_bad_param_file_stops_the_node_naming_file_and_key() {
     assert!(log.contains(&pd_arg) && log.contains("tilt_limit_rad"), "{log}");
 
     // The same for the shared robot description: a motor for a joint that does not exist.
-    let dir = suite.path("params");
-    std::fs::create_dir(&dir).unwrap();
-    for entry in std::fs::read_dir(l04_tests::params_dir()).unwrap() {
-        let entry = entry.unwrap();
-        std::fs::copy(entry.path(), dir.join(entry.file_name())).unwrap();
-    }
+    let dir = suite.params_copy();
     let hw = dir.join("hardware.yaml");
     let text = std::fs::read_to_string(&hw).unwrap();
     std::fs::write(&hw, text.replacen("joint: hip_yaw,", "joint: hip_yew,", 1)).unwrap();
