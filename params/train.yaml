@@ -3,7 +3,7 @@
 l04_train:
   ros__parameters:
     seed: 1
-    iterations: 3900              # launch_scripts/train_policy.sh: to 1200 with pd's loop on the host, then in the drivers'
+    iterations: 3900              # the last; host_run below trains the first part with pd's loop on the host
     envs: 128                     # split over the threads, one MuJoCo MjData each (4096 samples per iteration:
                                   # at 1024 the gradient was too noisy to learn balance in 200 k steps)
     threads: 2
@@ -72,6 +72,10 @@ l04_train:
       push_probability: 0.5
       push_force_n: 40.0          # the benchmark pushes with 60 N; trained at 60 the policy stood rather than walked (docs/log)
       push_duration_s: 0.1
+    host_run:                     # launch_scripts/train_policy.sh's first run (`l04-train --host-run`, hardware.yaml driver_pd false)
+      iterations: 1200
+      actuation_latency_ticks: [0, 2]   # robot.yaml's gains are stable to 2 ms with pd's loop on the host
+      critic_warmup: 20              # the second run's fresh critic trains alone first
     stages:                       # the recipe's later stages: from an iteration on these replace the values above
       # The narrow kernels are flat at a 0.25 m/s miss: a second, wide scale keeps a gradient towards a backward gait
       # (the kernel averages the two, so twice the weight keeps the narrow slope).

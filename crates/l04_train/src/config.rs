@@ -34,6 +34,23 @@ pub struct TrainConfig {
     /// the ones above (so one file and one command train the committed policy).
     #[serde(default)]
     pub stages: Vec<Stage>,
+    /// The recipe's first run (`l04-train --host-run`): the gait and its balance, learnt with
+    /// pd's loop on the host before the drivers' loop and its longer delay.
+    pub host_run: HostRun,
+}
+
+/// launch_scripts/train_policy.sh's first run and the hand-over to the second (data, so a
+/// recipe is one file).
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct HostRun {
+    /// Its last iteration; the second run's stages go on counting from it.
+    pub iterations: u32,
+    /// Replaces `randomization.actuation_latency_ticks` in the first run.
+    pub actuation_latency_ticks: [u32; 2],
+    /// The second run (`--init-actor` of the first's policy) trains its fresh critic alone
+    /// for this many iterations.
+    pub critic_warmup: u32,
 }
 
 /// One stage of the recipe (see [`TrainConfig::at_iteration`]); an absent value is kept.
@@ -348,6 +365,15 @@ impl TrainConfig {
         p.require(m.search_steps <= 100, "smoothness.search_steps", format!("{} must be 0..=100", m.search_steps));
         p.require(m.batch_fraction > 0.0 && m.batch_fraction <= 1.0, "smoothness.batch_fraction", format!("{} must be in (0, 1]", m.batch_fraction));
         self.randomization.check(p);
+        let h = &self.host_run;
+        p.require(
+            h.iterations >= 1 && h.iterations < self.iterations,
+            "host_run.iterations",
+            format!("{} must be at least 1 and below iterations ({})", h.iterations, self.iterations),
+        );
+        let [lo, hi] = h.actuation_latency_ticks;
+        p.require(lo <= hi && hi <= 1000, "host_run.actuation_latency_ticks", format!("[{lo}, {hi}] must be ordered and at most 1000"));
+        p.require(h.critic_warmup <= 1000, "host_run.critic_warmup", format!("{} must be 0..=1000", h.critic_warmup));
         if self.stages.windows(2).any(|w| w[0].from_iteration >= w[1].from_iteration) {
             p.push("stages", "must be in increasing from_iteration order");
         }
@@ -382,6 +408,15 @@ impl TrainConfig {
     /// trainer then needs the mirror maps.
     pub fn uses_symmetry(&self) -> bool {
         self.ppo.symmetry != 0.0 || self.stages.iter().any(|s| s.symmetry.is_some_and(|w| w != 0.0))
+    }
+
+    /// The recipe's first run: its iteration count and delay range (its params directory has
+    /// pd's loop on the host, hardware.yaml `driver_pd: false`).
+    pub fn host_run_config(&self) -> Self {
+        let mut cfg = self.clone();
+        cfg.iterations = self.host_run.iterations;
+        cfg.randomization.actuation_latency_ticks = self.host_run.actuation_latency_ticks;
+        cfg
     }
 
     /// The settings at `iteration`: train.yaml's, with every stage begun by then applied in
@@ -453,6 +488,28 @@ mod tests {
         assert!(Randomization { friction: [1.1, 1.3], ..r.clone() }.validate().is_err(), "a range without the nominal value");
         assert!(Randomization { pushes_per_episode: 0, ..r.clone() }.validate().is_err(), "no push at all is push_probability 0");
         assert!(Randomization { curriculum_iterations: [5, 4], ..r }.validate().is_err());
+    }
+
+    #[test]
+    fn the_host_run_is_the_recipe_cut_at_its_iteration_with_its_delay_range() {
+        let root = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..");
+        let mut cfg = TrainConfig::load(&root.join("params/train.yaml")).unwrap();
+        cfg.host_run = HostRun { iterations: 7, actuation_latency_ticks: [1, 3], critic_warmup: 5 };
+        let host = cfg.host_run_config();
+        assert_eq!((host.iterations, host.randomization.actuation_latency_ticks), (7, [1, 3]));
+        assert_eq!(host.randomization.friction, cfg.randomization.friction, "the rest of the randomisation is the recipe's");
+        assert_eq!(host.stages, cfg.stages);
+        let problems = |cfg: &TrainConfig| {
+            let mut p = Problems::default();
+            cfg.check(&mut p);
+            p.0.iter().map(|e| e.to_string()).collect::<Vec<_>>()
+        };
+        assert!(problems(&cfg).is_empty(), "{:?}", problems(&cfg));
+        cfg.host_run.iterations = cfg.iterations;
+        cfg.host_run.actuation_latency_ticks = [3, 1];
+        let found = problems(&cfg);
+        assert!(found.iter().any(|e| e.contains("host_run.iterations")), "no second run left: {found:?}");
+        assert!(found.iter().any(|e| e.contains("host_run.actuation_latency_ticks")), "an unordered range: {found:?}");
     }
 
     #[test]

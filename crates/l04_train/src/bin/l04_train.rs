@@ -42,14 +42,21 @@ struct Cli {
     /// --critic-warmup iterations train the critic only.
     #[arg(long, value_name = "ONNX")]
     init_actor: Option<PathBuf>,
-    /// With --init-actor: iterations that update the critic only.
-    #[arg(long, default_value_t = 10, requires = "init_actor")]
-    critic_warmup: u32,
+    /// With --init-actor: iterations that update the critic only (default: train.yaml's
+    /// `host_run.critic_warmup`).
+    #[arg(long, requires = "init_actor")]
+    critic_warmup: Option<u32>,
     /// With --init-actor: continue the recipe at this iteration (its stages and randomisation
     /// level as there), e.g. the iteration the actor was exported at; --iterations is then
-    /// the last iteration (1500 adds 300 to an actor of iteration 1200).
-    #[arg(long, default_value_t = 0, requires = "init_actor")]
-    at_iteration: u32,
+    /// the last iteration (1500 adds 300 to an actor of iteration 1200). Default: train.yaml's
+    /// `host_run.iterations`, so --init-actor of a --host-run's policy is the recipe's second
+    /// run.
+    #[arg(long, requires = "init_actor")]
+    at_iteration: Option<u32>,
+    /// Train the recipe's first run (train.yaml's `host_run`: its iterations and delay range)
+    /// with pd's loop on the host; --params-dir must say so (hardware.yaml `driver_pd: false`).
+    #[arg(long, conflicts_with = "init_actor")]
+    host_run: bool,
     /// Do not train: evaluate this exported policy (or `none`: the feedforward alone) at each
     /// of the walking tests' commands (20 s each) and print the figures.
     #[arg(long, value_name = "ONNX")]
@@ -217,6 +224,13 @@ fn run(cli: Cli) -> Result<(), Box<dyn std::error::Error + Send + Sync>> {
         return average(&cli.average, out);
     }
     let mut cfg = TrainConfig::load(&cli.config)?;
+    if cli.host_run {
+        if l04_params::Params::load(&cli.params_dir)?.hardware.params.driver_pd {
+            return Err(format!("--host-run trains with pd's loop on the host, but {}/hardware.yaml has driver_pd: true", cli.params_dir.display()).into());
+        }
+        cfg = cfg.host_run_config();
+    }
+    let host_run = cfg.host_run.clone();
     if let Some(n) = cli.iterations {
         cfg.iterations = n;
     }
@@ -237,14 +251,11 @@ fn run(cli: Cli) -> Result<(), Box<dyn std::error::Error + Send + Sync>> {
         // The normaliser as if measured over a run's worth of samples: the fine-tune's own
         // rollouts move it, slowly.
         trainer.learner.warm_start_actor(&parts, 1e6)?;
-        trainer.iteration = cli.at_iteration;
-        trainer.critic_only_until = cli.at_iteration + cli.critic_warmup;
-        println!(
-            "fine-tuning {} from iteration {} (critic only for {} iterations); contract keys that params/ changes: {changed:?}",
-            path.display(),
-            cli.at_iteration,
-            cli.critic_warmup
-        );
+        let at = cli.at_iteration.unwrap_or(host_run.iterations);
+        let warmup = cli.critic_warmup.unwrap_or(host_run.critic_warmup);
+        trainer.iteration = at;
+        trainer.critic_only_until = at + warmup;
+        println!("fine-tuning {} from iteration {at} (critic only for {warmup} iterations); contract keys that params/ changes: {changed:?}", path.display());
     }
     let csv_path = cli.out.join("progress.csv");
     let fresh = cli.resume.is_none() || !csv_path.exists();
