@@ -27,7 +27,7 @@ use thiserror::Error;
 pub struct GatewayParams {
     /// The network side's domain (the laptop's ROS_DOMAIN_ID); must differ from the robot's.
     pub remote_domain_id: u16,
-    /// IPv4 addresses of the robot's interfaces the network side uses (empty: all).
+    /// The IPv4 address of the robot's interface the network side binds (one; empty: all).
     pub remote_interfaces: Vec<String>,
     /// Remote /cmd_vel limits: |vx| m/s, |vy| m/s, |wz| rad/s.
     pub cmd_vel_max: [f64; 3],
@@ -71,6 +71,14 @@ impl GatewayParams {
             if !(v.is_finite() && v > 0.0) {
                 return bad(key, format!("must be finite and > 0, got {v}"));
             }
+        }
+        if self.remote_interfaces.len() > 1 {
+            // The patched RustDDS binds a participant's sockets to its one network; with several
+            // it would bind 0.0.0.0 and take datagrams from every interface, unlisted ones too.
+            return bad(
+                "remote_interfaces",
+                format!("{:?}: one address (the sockets bind it) or [] for all; several would bind 0.0.0.0", self.remote_interfaces),
+            );
         }
         self.remote_interfaces
             .iter()
@@ -229,6 +237,9 @@ mod tests {
         assert_eq!(params().validate(42).unwrap_err().key, "remote_domain_id");
         let bad_ip = GatewayParams { remote_interfaces: vec!["wlan0".into()], ..params() };
         assert!(bad_ip.validate(0).unwrap_err().problem.contains("wlan0"));
+        let two = GatewayParams { remote_interfaces: vec!["10.0.0.2".into(), "192.168.1.20".into()], ..params() };
+        assert_eq!(two.validate(0).unwrap_err().key, "remote_interfaces", "two addresses would bind every interface");
+        assert_eq!(GatewayParams { remote_interfaces: vec![], ..params() }.validate(0).unwrap(), Vec::<Ipv4Addr>::new(), "[]: all, as the user asked");
         let nan = GatewayParams { cmd_vel_max: [f64::NAN, 0.0, 0.0], ..params() };
         assert_eq!(nan.validate(0).unwrap_err().key, "cmd_vel_max");
     }
