@@ -48,6 +48,7 @@ l04_train:
       leg_length: {weight: 0.5, sigma: 0.0004}      # m^2, both legs' commanded length, and zero outside robot.yaml's range
       velocity_average_s: 0.6     # track the base velocity averaged over one gait cycle: instantaneous, the sway's
                                   # swing (0.11 m/s rms error) hid a 0.02 m/s forward drift at zero command
+      yaw_average_s: 0.6          # the yaw rate's window (one cycle: blind to the in-step yaw swing, docs/training.md)
     smoothness:                   # the paper's smooth regularisation (section 4.3)
       temporal: 0.01
       spatial: 0.01

@@ -355,8 +355,10 @@ impl TrainConfig {
                 p.positive(format!("rewards.{name}.coarse_sigma"), c);
             }
         }
-        p.non_negative("rewards.velocity_average_s", r.velocity_average_s);
-        p.require(r.velocity_average_s <= 10.0, "rewards.velocity_average_s", "at most 10 s");
+        for (name, v) in [("velocity_average_s", r.velocity_average_s), ("yaw_average_s", r.yaw_average_s)] {
+            p.non_negative(format!("rewards.{name}"), v);
+            p.require(v <= 10.0, format!("rewards.{name}"), "at most 10 s");
+        }
         let m = &self.smoothness;
         for (name, v) in [("temporal", m.temporal), ("spatial", m.spatial), ("three_policy", m.three_policy), ("value", m.value)] {
             p.non_negative(format!("smoothness.{name}"), v);

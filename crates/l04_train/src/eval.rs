@@ -8,7 +8,7 @@ use l04_math::ACTION_SIZE;
 use l04_policy::Mlp;
 
 use crate::config::Randomization;
-use crate::env::{L04Env, Standing, Termination, TickLog};
+use crate::env::{L04Env, Standing, StepState, Termination, TickLog};
 use crate::trainer::{TrainError, to_f32};
 
 /// One evaluation run's figures.
@@ -118,7 +118,7 @@ pub fn evaluate(
     seed: u64,
     physics: Option<&Randomization>,
 ) -> Result<Evaluation, TrainError> {
-    let figures = evaluate_schedule(params_dir, mjcf, model, &[Segment { command, seconds }], seed, physics)?;
+    let figures = evaluate_schedule(params_dir, mjcf, model, &[Segment { command, seconds }], seed, physics, None)?;
     Ok(figures[0])
 }
 
@@ -127,6 +127,33 @@ pub fn evaluate(
 pub struct Segment {
     pub command: [f64; 3],
     pub seconds: f64,
+}
+
+/// One policy step of an evaluation, as `l04-train --eval --trace` writes it: what a heading
+/// that swings, or a gait that limps, looks like step by step.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct TraceRow {
+    /// The schedule's segment (0 for a single command).
+    pub segment: usize,
+    /// Simulated time from the episode's start.
+    pub time_s: f64,
+    pub state: StepState,
+    /// The network's output (zeros without a model).
+    pub action: [f32; ACTION_SIZE],
+}
+
+impl TraceRow {
+    pub const CSV_HEADER: &'static str = "segment,time_s,cmd_vx,cmd_vy,cmd_wz,vx,vy,wz,roll,pitch,leg_left_m,leg_right_m,a0,a1,a2,a3,a4,a5";
+
+    pub fn csv(&self) -> String {
+        let s = &self.state;
+        let mut fields = vec![self.segment.to_string(), format!("{:.4}", self.time_s)];
+        fields.extend(
+            s.command.iter().chain(&s.velocity_xy_mps).chain([&s.yaw_rate_radps]).chain(&s.roll_pitch_rad).chain(&s.leg_length_m).map(|v| format!("{v:.5}")),
+        );
+        fields.extend(self.action.iter().map(|a| format!("{a:.5}")));
+        fields.join(",")
+    }
 }
 
 /// The network's f32 action as the env takes it.
@@ -147,20 +174,33 @@ pub fn evaluate_schedule(
     schedule: &[Segment],
     seed: u64,
     physics: Option<&Randomization>,
+    trace: Option<&mut Vec<TraceRow>>,
 ) -> Result<Vec<Evaluation>, TrainError> {
     let mut env = L04Env::new(params_dir, mjcf)?;
     let mut mlp = model.map(Mlp::from_bytes).transpose()?;
-    run_schedule(&mut env, mlp.as_mut(), schedule, seed, physics)
+    run_schedule_traced(&mut env, mlp.as_mut(), schedule, seed, physics, trace)
 }
 
 /// [`evaluate_schedule`] on an env already made (its physics and pushes as `physics` draws
 /// them, else as [`L04Env::nominal`] or [`L04Env::set_pushes`] left them).
 pub fn run_schedule(
     env: &mut L04Env,
+    mlp: Option<&mut Mlp>,
+    schedule: &[Segment],
+    seed: u64,
+    physics: Option<&Randomization>,
+) -> Result<Vec<Evaluation>, TrainError> {
+    run_schedule_traced(env, mlp, schedule, seed, physics, None)
+}
+
+/// [`run_schedule`], each policy step also appended to `trace`.
+pub fn run_schedule_traced(
+    env: &mut L04Env,
     mut mlp: Option<&mut Mlp>,
     schedule: &[Segment],
     seed: u64,
     physics: Option<&Randomization>,
+    mut trace: Option<&mut Vec<TraceRow>>,
 ) -> Result<Vec<Evaluation>, TrainError> {
     if let Some(r) = physics {
         let total_s: f64 = schedule.iter().map(|s| s.seconds).sum();
@@ -191,6 +231,9 @@ pub fn run_schedule(
             }
             previous = Some(out);
             let (s, done) = env.step(&widen(&out))?;
+            if let Some(t) = trace.as_deref_mut() {
+                t.push(TraceRow { segment: i, time_s: env.time_s(), state: s, action: out });
+            }
             sum[0] += s.velocity_xy_mps[0];
             sum[1] += s.velocity_xy_mps[1];
             sum[2] += s.yaw_rate_radps;

@@ -49,23 +49,31 @@ pub struct RewardParams {
     pub yaw_rate: Kernel,
     pub stability: Kernel,
     pub leg_length: Kernel,
-    /// Velocity tracking uses the base velocity averaged over this window (0: the
+    /// Linear velocity tracking uses the base velocity averaged over this window (0: the
     /// instantaneous one).
     pub velocity_average_s: f64,
+    /// Yaw-rate tracking's window. One gait cycle (as the linear one) cancels the body's
+    /// in-step yaw swing exactly, so the kernel cannot see it; a window that is not whole
+    /// cycles (the benchmark's 1 s) keeps part of the swing in the error.
+    pub yaw_average_s: f64,
 }
 
-/// The last `len` policy steps' base velocity (heading-frame vx, vy, yaw rate) and their mean.
+/// The last policy steps' base velocity (heading-frame vx, vy over the linear window, the yaw
+/// rate over the yaw window) and their means.
 #[derive(Clone, Debug)]
 pub struct VelocityWindow {
     samples: VecDeque<[f64; 3]>,
-    len: usize,
+    /// Steps in the linear and the yaw window (each at least one).
+    linear_len: usize,
+    yaw_len: usize,
 }
 
 impl VelocityWindow {
-    /// A window of `average_s` at `policy_hz` (at least one step).
-    pub fn new(average_s: f64, policy_hz: f64) -> Self {
-        let len = ((average_s * policy_hz).round() as usize).max(1);
-        Self { samples: VecDeque::with_capacity(len), len }
+    /// Windows of `linear_s` and `yaw_s` at `policy_hz` (each at least one step).
+    pub fn new(linear_s: f64, yaw_s: f64, policy_hz: f64) -> Self {
+        let steps = |s: f64| ((s * policy_hz).round() as usize).max(1);
+        let (linear_len, yaw_len) = (steps(linear_s), steps(yaw_s));
+        Self { samples: VecDeque::with_capacity(linear_len.max(yaw_len)), linear_len, yaw_len }
     }
 
     /// Episode start: no history.
@@ -76,12 +84,15 @@ impl VelocityWindow {
     /// Adds the velocity of `s` and returns the mean over the window (over what the episode
     /// has so far, shorter than the window at its start).
     pub fn push(&mut self, s: &StepState) -> [f64; 3] {
-        if self.samples.len() == self.len {
+        if self.samples.len() == self.linear_len.max(self.yaw_len) {
             self.samples.pop_front();
         }
         self.samples.push_back([s.velocity_xy_mps[0], s.velocity_xy_mps[1], s.yaw_rate_radps]);
-        let n = self.samples.len() as f64;
-        std::array::from_fn(|k| self.samples.iter().map(|v| v[k]).sum::<f64>() / n)
+        let mean = |k: usize, len: usize| {
+            let n = len.min(self.samples.len());
+            self.samples.iter().rev().take(n).map(|v| v[k]).sum::<f64>() / n as f64
+        };
+        [mean(0, self.linear_len), mean(1, self.linear_len), mean(2, self.yaw_len)]
     }
 }
 
@@ -131,7 +142,14 @@ mod tests {
 
     fn params() -> RewardParams {
         let k = |weight, sigma| Kernel { weight, sigma, coarse_sigma: None };
-        RewardParams { linear_velocity: k(1.0, 0.05), yaw_rate: k(0.5, 0.1), stability: k(0.5, 0.02), leg_length: k(0.5, 1e-4), velocity_average_s: 0.0 }
+        RewardParams {
+            linear_velocity: k(1.0, 0.05),
+            yaw_rate: k(0.5, 0.1),
+            stability: k(0.5, 0.02),
+            leg_length: k(0.5, 1e-4),
+            velocity_average_s: 0.0,
+            yaw_average_s: 0.0,
+        }
     }
 
     fn perfect() -> StepState {
@@ -181,7 +199,7 @@ mod tests {
     #[test]
     fn the_window_averages_the_last_cycle_and_forgets_at_an_episode_start() {
         // 0.6 s at 40 Hz: 24 steps. A sway-like ±0.1 m/s lateral swing over a 0.3 m/s walk.
-        let mut w = VelocityWindow::new(0.6, 40.0);
+        let mut w = VelocityWindow::new(0.6, 0.6, 40.0);
         let step = |k: usize| StepState { velocity_xy_mps: [0.3, 0.1 * (std::f64::consts::TAU * k as f64 / 24.0).sin()], yaw_rate_radps: 0.05, ..perfect() };
         let first = w.push(&step(6));
         assert!((first[1] - 0.1).abs() < 1e-12, "one sample: its own value {first:?}");
@@ -192,5 +210,23 @@ mod tests {
         assert!((mean[0] - 0.3).abs() < 1e-12 && mean[1].abs() < 1e-12 && (mean[2] - 0.05).abs() < 1e-12, "{mean:?}");
         w.clear();
         assert_eq!(w.push(&StepState { velocity_xy_mps: [0.0, 0.0], ..perfect() })[0], 0.0);
+    }
+
+    #[test]
+    fn a_yaw_window_of_other_than_whole_cycles_sees_the_in_step_yaw_swing() {
+        // A ±0.5 rad/s yaw swing at the 0.6 s gait cycle (24 steps at 40 Hz) around a straight walk.
+        let step = |k: usize| StepState { yaw_rate_radps: 0.5 * (std::f64::consts::TAU * k as f64 / 24.0).sin(), ..perfect() };
+        let worst = |linear_s: f64, yaw_s: f64| {
+            let mut w = VelocityWindow::new(linear_s, yaw_s, 40.0);
+            (0..96).map(|k| w.push(&step(k))).skip(48).map(|m| m[2].abs()).fold(0.0, f64::max)
+        };
+        assert!(worst(0.6, 0.6) < 1e-12, "one cycle cancels the swing");
+        let one_second = worst(0.6, 1.0);
+        // The mean of A sin over 1 s of a 0.6 s cycle swings by A |sin(π/0.6)| / (π/0.6): 0.083.
+        assert!((one_second - 0.5 * (std::f64::consts::PI / 0.6).sin().abs() / (std::f64::consts::PI / 0.6)).abs() < 0.01, "{one_second}");
+        let mut w = VelocityWindow::new(0.6, 1.0, 40.0);
+        let last =
+            (0..96).map(|k| w.push(&StepState { velocity_xy_mps: [0.3, 0.1 * (std::f64::consts::TAU * k as f64 / 24.0).sin()], ..step(k) })).last().unwrap();
+        assert!(last[1].abs() < 1e-12, "the linear window stays one cycle: {last:?}");
     }
 }

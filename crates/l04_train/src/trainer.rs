@@ -246,7 +246,7 @@ impl Trainer {
                 let mut env = L04Env::new(params_dir, model)?;
                 env.set_first_swing(Some(l04_math::FirstSwing::Random));
                 let policy_hz = f64::from(env.params().gait.params.rates.policy_hz);
-                let velocity = VelocityWindow::new(cfg.rewards.velocity_average_s, policy_hz);
+                let velocity = VelocityWindow::new(cfg.rewards.velocity_average_s, cfg.rewards.yaw_average_s, policy_hz);
                 let mut slot = Slot {
                     env,
                     obs: Vec::new(),

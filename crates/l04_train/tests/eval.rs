@@ -28,8 +28,19 @@ fn a_schedule_walks_each_command_in_turn_in_one_episode() {
     use l04_train::eval::{Segment, evaluate_schedule};
     let model = std::fs::read(root().join("models/policy.onnx")).unwrap();
     let schedule = [Segment { command: [0.0; 3], seconds: 3.0 }, Segment { command: [0.3, 0.0, 0.0], seconds: 4.0 }];
-    let figures = evaluate_schedule(&root().join("params"), &root().join("models/l04.xml"), Some(&model), &schedule, 1, None).unwrap();
+    let mut trace = Vec::new();
+    let figures = evaluate_schedule(&root().join("params"), &root().join("models/l04.xml"), Some(&model), &schedule, 1, None, Some(&mut trace)).unwrap();
     assert_eq!(figures.len(), 2, "{figures:?}");
+    // The trace is the steps the figures were made of: 40 Hz, per segment, same means.
+    for (k, f) in figures.iter().enumerate() {
+        let rows: Vec<_> = trace.iter().filter(|r| r.segment == k).collect();
+        assert_eq!(rows.len(), (f.walked_s * 40.0).round() as usize, "segment {k}");
+        let mean_wz = rows.iter().map(|r| r.state.yaw_rate_radps).sum::<f64>() / rows.len() as f64;
+        assert!((mean_wz - f.mean_velocity[2]).abs() < 1e-12, "segment {k}: {mean_wz} against {}", f.mean_velocity[2]);
+    }
+    assert!(trace.windows(2).all(|w| w[1].time_s > w[0].time_s), "time runs on through the segments");
+    let columns = l04_train::eval::TraceRow::CSV_HEADER.split(',').count();
+    assert!(trace.iter().all(|r| r.csv().split(',').count() == columns));
     assert_eq!(figures.iter().map(|f| f.command).collect::<Vec<_>>(), [[0.0; 3], [0.3, 0.0, 0.0]]);
     assert!(figures.iter().all(|f| !f.fell && f.walked_s >= 3.0));
     // In place, then the second command (ramping in) walks forward.

@@ -8,7 +8,7 @@ use std::process::ExitCode;
 
 use clap::Parser;
 use l04_train::config::TrainConfig;
-use l04_train::eval::{HIGH_FREQUENCY_HZ, Segment, evaluate, evaluate_schedule};
+use l04_train::eval::{HIGH_FREQUENCY_HZ, Segment, TraceRow, evaluate_schedule};
 use l04_train::trainer::Trainer;
 
 #[derive(Parser)]
@@ -71,6 +71,10 @@ struct Cli {
     /// would) instead of one fresh episode each.
     #[arg(long)]
     sequence: bool,
+    /// With --eval: also write every policy step (time, command, velocity, yaw rate, roll,
+    /// pitch, leg lengths, the network's output) as CSV here.
+    #[arg(long, value_name = "FILE", requires = "eval")]
+    trace: Option<PathBuf>,
     /// With --eval: the gait's seed (its first-swing draw) and, with --randomize, the physics'.
     #[arg(long, default_value_t = 1)]
     seed: u64,
@@ -140,14 +144,22 @@ fn eval(cli: &Cli, model: &std::path::Path) -> Result<(), Box<dyn std::error::Er
     let commands = if cli.commands.is_empty() { EVAL_COMMANDS.to_vec() } else { cli.commands.clone() };
     let segments: Vec<Segment> = commands.iter().map(|&command| Segment { command, seconds: cli.seconds }).collect();
     let physics = cli.randomize.map(|level| TrainConfig::load(&cli.config).map(|c| c.randomization.at_level(level))).transpose()?;
+    let mut trace = Vec::new();
     let figures = if cli.sequence {
-        evaluate_schedule(&cli.params_dir, &cli.model, bytes.as_deref(), &segments, cli.seed, physics.as_ref())?
+        evaluate_schedule(&cli.params_dir, &cli.model, bytes.as_deref(), &segments, cli.seed, physics.as_ref(), Some(&mut trace))?
     } else {
-        commands
-            .iter()
-            .map(|&c| evaluate(&cli.params_dir, &cli.model, bytes.as_deref(), c, cli.seconds, cli.seed, physics.as_ref()))
-            .collect::<Result<_, _>>()?
+        let mut figures = Vec::new();
+        for (k, segment) in segments.iter().enumerate() {
+            let mut rows = Vec::new();
+            figures.extend(evaluate_schedule(&cli.params_dir, &cli.model, bytes.as_deref(), &[*segment], cli.seed, physics.as_ref(), Some(&mut rows))?);
+            trace.extend(rows.into_iter().map(|r| TraceRow { segment: k, ..r }));
+        }
+        figures
     };
+    if let Some(path) = &cli.trace {
+        let lines: Vec<String> = std::iter::once(TraceRow::CSV_HEADER.to_string()).chain(trace.iter().map(TraceRow::csv)).collect();
+        std::fs::write(path, lines.join("\n") + "\n")?;
+    }
     for e in figures {
         println!(
             "command {:?}: walked {:.2} s{}, mean vx {:.3} m/s, vy {:.3} m/s, wz {:.3} rad/s, drift {:.2} m, mean |a_t - a_t-1| {:.4}, joint-target energy > {} Hz {:.2e}, tracking rms hips {:.4} rad rods {:.2} mm",
