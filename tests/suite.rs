@@ -1276,6 +1276,7 @@ fn assert_walks(test: &str, command: [f64; 3]) {
         high_frequency_energy: 0.0,
         tracking_rms: Default::default(),
         yaw_rate_1s_std,
+        yaw_swing_radps: f64::NAN,
         foot_clearance_m: f64::NAN,
         cost_of_transport: f64::NAN,
     };

@@ -443,14 +443,17 @@ fn file_name(p: &Path) -> String {
 pub fn table(outcomes: &[Outcome], draws: u64) -> String {
     use std::fmt::Write;
     let mut s = String::new();
-    let _ = writeln!(s, "| group | command (vx vy wz) | vx | vy | wz | drift m | 1 s wz std | clearance mm | mean abs da | > 10 Hz | CoT | verdict |");
-    let _ = writeln!(s, "|---|---|---|---|---|---|---|---|---|---|---|---|");
+    let _ = writeln!(
+        s,
+        "| group | command (vx vy wz) | vx | vy | wz | drift m | 1 s wz std | in-step wz rms | clearance mm | mean abs da | > 10 Hz | CoT | verdict |"
+    );
+    let _ = writeln!(s, "|---|---|---|---|---|---|---|---|---|---|---|---|---|");
     for o in outcomes.iter().filter(|o| o.group == "nominal" || o.group.starts_with("sim2sim")) {
         let e = o.figures.expect("walked");
         let verdict = if o.misses.is_empty() { "met".to_owned() } else { o.misses.join("; ") };
         let _ = writeln!(
             s,
-            "| {} | {} | {:+.3} | {:+.3} | {:+.3} | {:.2} | {:.3} | {:.0} | {:.4} | {:.1e} | {:.2} | {} |",
+            "| {} | {} | {:+.3} | {:+.3} | {:+.3} | {:.2} | {:.3} | {:.3} | {:.0} | {:.4} | {:.1e} | {:.2} | {} |",
             o.group,
             o.what,
             e.mean_velocity[0],
@@ -458,6 +461,7 @@ pub fn table(outcomes: &[Outcome], draws: u64) -> String {
             e.mean_velocity[2],
             e.drift_m,
             e.yaw_rate_1s_std,
+            e.yaw_swing_radps,
             1e3 * e.foot_clearance_m,
             e.mean_action_change,
             e.high_frequency_energy,
@@ -533,13 +537,13 @@ pub fn table(outcomes: &[Outcome], draws: u64) -> String {
 /// Every outcome as one CSV row.
 pub fn csv(outcomes: &[Outcome]) -> String {
     let mut s = String::from(
-        "group,what,seed,survived,walked_s,vx,vy,wz,drift_m,yaw_rate_1s_std,foot_clearance_m,mean_action_change,high_frequency_energy,cost_of_transport,tracking_rms_hips_rad,tracking_rms_rods_m,misses\n",
+        "group,what,seed,survived,walked_s,vx,vy,wz,drift_m,yaw_rate_1s_std,yaw_swing_radps,foot_clearance_m,mean_action_change,high_frequency_energy,cost_of_transport,tracking_rms_hips_rad,tracking_rms_rods_m,misses\n",
     );
     for o in outcomes {
         let f = |v: Option<f64>| v.map_or(String::new(), |v| format!("{v}"));
         let e = o.figures;
         s += &format!(
-            "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},\"{}\"\n",
+            "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},\"{}\"\n",
             o.group,
             o.what,
             o.seed,
@@ -550,6 +554,7 @@ pub fn csv(outcomes: &[Outcome]) -> String {
             f(e.map(|e| e.mean_velocity[2])),
             f(e.map(|e| e.drift_m)),
             f(e.map(|e| e.yaw_rate_1s_std)),
+            f(e.map(|e| e.yaw_swing_radps)),
             f(e.map(|e| e.foot_clearance_m)),
             f(e.map(|e| e.mean_action_change)),
             f(e.map(|e| e.high_frequency_energy)),
@@ -578,6 +583,7 @@ mod tests {
             high_frequency_energy: 0.0,
             tracking_rms: TrackingRms::default(),
             yaw_rate_1s_std: 0.01,
+            yaw_swing_radps: 0.2,
             foot_clearance_m: 0.03,
             cost_of_transport: 1.0,
         }

@@ -33,6 +33,10 @@ pub struct Evaluation {
     /// Standard deviation of the yaw rate's 1 s means (rad/s): a heading that swings walking
     /// straight shows here, not in the mean.
     pub yaw_rate_1s_std: f64,
+    /// RMS of the yaw rate about its mean over each gait cycle (rad/s): the body's yaw swing
+    /// within a step. 1 s is not whole cycles (0.6 s), so ~0.17 × this leaks into
+    /// `yaw_rate_1s_std`.
+    pub yaw_swing_radps: f64,
     /// Mean over gait cycles and legs of a leg's highest rod-tip clearance in the cycle (m).
     pub foot_clearance_m: f64,
     /// Mechanical energy Σ|τ·q̇| per weight and distance walked (dimensionless; NaN below
@@ -49,6 +53,18 @@ fn window_mean_std(values: &[f64], window: usize) -> Option<f64> {
     }
     let mean = means.iter().sum::<f64>() / means.len() as f64;
     Some((means.iter().map(|m| (m - mean).powi(2)).sum::<f64>() / (means.len() - 1) as f64).sqrt())
+}
+
+/// RMS of `values` about the mean of each consecutive window of `window` (NaN for none).
+fn rms_about_window_means(values: &[f64], window: usize) -> f64 {
+    let deviations: Vec<f64> = values
+        .chunks_exact(window.max(1))
+        .flat_map(|c| {
+            let mean = c.iter().sum::<f64>() / c.len() as f64;
+            c.iter().map(move |v| (v - mean).powi(2))
+        })
+        .collect();
+    (deviations.iter().sum::<f64>() / deviations.len() as f64).sqrt()
 }
 
 /// Mean over consecutive windows of `window` ticks and both legs of the highest clearance.
@@ -270,6 +286,7 @@ pub fn run_schedule_traced(
             high_frequency_energy: shares.iter().sum::<f64>() / shares.len().max(1) as f64,
             tracking_rms: TrackingRms::of(&log, &env.params().robot),
             yaw_rate_1s_std: window_mean_std(&yaw_rates, policy_hz.round() as usize).unwrap_or(f64::NAN),
+            yaw_swing_radps: rms_about_window_means(&yaw_rates, (env.params().gait.feedforward().period_s * policy_hz).round() as usize),
             foot_clearance_m: apex_clearance(&log.clearance_m, cycle_ticks),
             cost_of_transport: if drift_m >= 0.5 { log.power_w.iter().sum::<f64>() / rate / (env.total_mass_kg() * 9.81 * drift_m) } else { f64::NAN },
         });
@@ -414,5 +431,19 @@ mod tests {
         let both: Vec<f64> = sine(2.0, 1.0).zip(sine(30.0, 1.0)).map(|(a, b)| a + b + 5.0).collect();
         assert!((energy_above(&both, rate, 10.0).unwrap() - 0.5).abs() < 1e-6);
         assert_eq!(energy_above(&[0.3; 100], rate, 10.0), None);
+    }
+
+    #[test]
+    fn the_in_step_swing_is_blind_to_a_turn_and_sees_the_swing_at_its_rms() {
+        // 24 ticks per cycle (0.6 s at 40 Hz): a steady 0.3 rad/s turn plus a 0.2 rad/s sine
+        // over the cycle. The 1 s windows (40 ticks) cut the sine mid-cycle and see part of it.
+        let cycle = 24;
+        let swing: Vec<f64> = (0..cycle * 20).map(|i| 0.3 + 0.2 * (std::f64::consts::TAU * i as f64 / cycle as f64).sin()).collect();
+        let rms = rms_about_window_means(&swing, cycle);
+        assert!((rms - 0.2 / 2f64.sqrt()).abs() < 1e-9, "{rms}");
+        assert!(rms_about_window_means(&[0.3; 240], cycle) < 1e-12);
+        assert!(window_mean_std(&swing, 40).unwrap() > 0.01);
+        assert!(window_mean_std(&swing, cycle).unwrap() < 1e-9);
+        assert!(rms_about_window_means(&[], cycle).is_nan());
     }
 }
