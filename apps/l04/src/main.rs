@@ -52,7 +52,7 @@ enum ParamsCommand {
     /// What the mechanism lets the feet do without slipping: stance width on flat ground,
     /// the sideways speed it allows, the turn the shared hip yaw allows.
     Reach(ReachArgs),
-    /// Write the MJCF model generated from robot.yaml (or check the committed one).
+    /// Write the MJCF and the URDF generated from robot.yaml (or check the committed ones).
     GenModel(GenModelArgs),
     /// Before the motors are enabled: params, policy contract, hardware topics at rate, IMU
     /// reads gravity, joints in range, e-stop answers. Exit 1 with the list of failures.
@@ -153,10 +153,13 @@ enum FirstFoot {
 
 #[derive(Args)]
 struct GenModelArgs {
-    /// Output file.
+    /// The MJCF (fake_hw, the trainer).
     #[arg(short, long, default_value = "models/l04.xml")]
     output: PathBuf,
-    /// Do not write: exit with an error if the file differs from what params/ generates.
+    /// The URDF (robot_state_publisher, RViz, Foxglove).
+    #[arg(long, default_value = "models/l04.urdf")]
+    urdf: PathBuf,
+    /// Do not write: exit with an error if a file differs from what params/ generates.
     #[arg(long)]
     check: bool,
 }
@@ -402,17 +405,17 @@ fn gait(params: &Params, args: GaitArgs) -> Result<(), CliError> {
 }
 
 fn gen_model(params: &Params, args: GenModelArgs) -> Result<(), CliError> {
-    let xml = l04_model::generate_mjcf(&params.robot);
-    let io = |source| CliError::Io { path: args.output.clone(), source };
-    if args.check {
-        let current = std::fs::read_to_string(&args.output).map_err(io)?;
-        if current != xml {
-            return Err(CliError::ModelOutOfDate(args.output));
+    for (path, text) in [(args.output, l04_model::generate_mjcf(&params.robot)), (args.urdf, l04_model::generate_urdf(&params.robot))] {
+        let io = |source| CliError::Io { path: path.clone(), source };
+        if args.check {
+            if std::fs::read_to_string(&path).map_err(io)? != text {
+                return Err(CliError::ModelOutOfDate(path));
+            }
+            println!("{} matches params/", path.display());
+        } else {
+            std::fs::write(&path, text).map_err(io)?;
+            println!("wrote {}", path.display());
         }
-        println!("{} matches params/", args.output.display());
-        return Ok(());
     }
-    std::fs::write(&args.output, xml).map_err(io)?;
-    println!("wrote {}", args.output.display());
     Ok(())
 }

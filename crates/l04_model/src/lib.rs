@@ -1,7 +1,8 @@
-//! # l04_model — the MuJoCo model, generated from `params/robot.yaml`
+//! # l04_model — the MuJoCo model and the URDF, generated from `params/robot.yaml`
 //!
-//! `models/l04.xml` is *generated* by `l04 gen-model` from the robot params, and a test
-//! regenerates it and fails on any difference, so the MJCF and `params/` cannot drift.
+//! `models/l04.xml` and `models/l04.urdf` ([`urdf`]) are *generated* by `l04 gen-model` from
+//! the robot params, and a test regenerates them and fails on any difference, so the models
+//! and `params/` cannot drift.
 //!
 //! Structure (FLU, world z up): a floating `base` at the paper's COM point B with the `imu`
 //! site; head and arms; per leg `yaw_carrier_* (hip_yaw_*) → roll_link_* (hip_roll_*) →
@@ -15,10 +16,16 @@
 //! * Only the spherical rod tips collide, and only with the floor.
 //! * Actuators appear in canonical joint order: actuator `i` drives canonical joint `i`.
 
+pub mod urdf;
+mod xml;
+
 use std::fmt::Write as _;
 
 use l04_math::{LowerJoint, Side};
-use l04_params::{BodyParams, Joint, JointKind, Robot};
+use l04_params::{BodyParams, GeometryParams, Joint, JointKind, Robot};
+
+pub use urdf::{KinematicTree, foot_link, generate_urdf};
+use xml::XmlText;
 
 /// The keyframe holding the default stance on the floor.
 pub const STAND_KEYFRAME: &str = "stand";
@@ -64,8 +71,35 @@ pub fn side_suffix(side: Side) -> &'static str {
     }
 }
 
+/// The body shapes (MJCF geoms, URDF visuals and collisions), in each link's frame: the one
+/// place both generators take them from. [A] like the masses: the L04's CAD is not public.
+mod shape {
+    /// Torso and pelvis boxes on the base (half extents and centre, m).
+    pub const TORSO_HALF_M: [f64; 3] = [0.08, 0.12, 0.14];
+    pub const TORSO_AT_M: [f64; 3] = [0.0, 0.0, 0.14];
+    pub const PELVIS_HALF_M: [f64; 3] = [0.05, 0.1, 0.03];
+    pub const PELVIS_AT_M: [f64; 3] = [0.0, 0.0, -0.14];
+    pub const HEAD_RADIUS_M: f64 = 0.09;
+    pub const UPPER_ARM_RADIUS_M: f64 = 0.035;
+    pub const FOREARM_RADIUS_M: f64 = 0.03;
+    /// The roll link: a capsule from the roll axis A to the pitch axis C.
+    pub const ROLL_LINK_RADIUS_M: f64 = 0.025;
+    /// The thigh box: as wide as the rods' spacing plus this each side, centred half its
+    /// height below C.
+    pub const THIGH_X_MARGIN_M: f64 = 0.02;
+    pub const THIGH_HALF_Y_M: f64 = 0.03;
+    pub const THIGH_HALF_Z_M: f64 = 0.13;
+    /// A rod's shaft: from this far below C at the stance down to its tip.
+    pub const ROD_RADIUS_M: f64 = 0.012;
+    pub const ROD_SHAFT_TOP_M: f64 = 0.1;
+}
+
 fn v3(v: [f64; 3]) -> String {
     format!("{} {} {}", v[0], v[1], v[2])
+}
+
+fn thigh_half_m(g: &GeometryParams) -> [f64; 3] {
+    [0.5 * g.rod_spacing_m + shape::THIGH_X_MARGIN_M, shape::THIGH_HALF_Y_M, shape::THIGH_HALF_Z_M]
 }
 
 fn mirror(v: [f64; 3], side: Side) -> [f64; 3] {
@@ -79,33 +113,14 @@ pub fn generate_mjcf(robot: &Robot) -> String {
 
 struct Generator<'a> {
     robot: &'a Robot,
-    out: String,
-    depth: usize,
+    xml: XmlText,
     /// MJCF joints in tree order with their stand value: the keyframe's qpos layout.
     qpos: Vec<(String, Vec<f64>)>,
 }
 
 impl<'a> Generator<'a> {
     fn new(robot: &'a Robot) -> Self {
-        Self { robot, out: String::with_capacity(16 * 1024), depth: 0, qpos: Vec::new() }
-    }
-
-    fn line(&mut self, text: &str) {
-        for _ in 0..self.depth {
-            self.out.push_str("  ");
-        }
-        self.out.push_str(text);
-        self.out.push('\n');
-    }
-
-    fn open(&mut self, text: &str) {
-        self.line(text);
-        self.depth += 1;
-    }
-
-    fn close(&mut self, tag: &str) {
-        self.depth -= 1;
-        self.line(&format!("</{tag}>"));
+        Self { robot, xml: XmlText::new(), qpos: Vec::new() }
     }
 
     fn joint_params(&self, name: &str) -> &'a Joint {
@@ -115,7 +130,7 @@ impl<'a> Generator<'a> {
     fn inertial(&mut self, body: &BodyParams, side: Side, offset: [f64; 3]) {
         let com = mirror(body.com_m, side);
         let pos = [com[0] + offset[0], com[1] + offset[1], com[2] + offset[2]];
-        self.line(&format!(r#"<inertial pos="{}" mass="{}" diaginertia="{}"/>"#, v3(pos), body.mass_kg, v3(body.inertia_kgm2)));
+        self.xml.line(&format!(r#"<inertial pos="{}" mass="{}" diaginertia="{}"/>"#, v3(pos), body.mass_kg, v3(body.inertia_kgm2)));
     }
 
     /// An MJCF joint for a canonical joint (or a split-pair member of `canonical`).
@@ -127,7 +142,7 @@ impl<'a> Generator<'a> {
         };
         // Slides take `ref` = the default so the body frames below are drawn at the stance.
         let reference = if j.kind == JointKind::Prismatic { format!(r#" ref="{}""#, j.default) } else { String::new() };
-        self.line(&format!(
+        self.xml.line(&format!(
             r#"<joint name="{mjcf_name}" type="{kind}" axis="{}" range="{} {}"{reference} armature="{}" damping="{}"/>"#,
             v3(axis),
             j.position.min,
@@ -143,45 +158,45 @@ impl<'a> Generator<'a> {
         let p = &robot.params;
         let sim = &p.simulation;
         let base_z = self.stand_base_height();
-        self.line(&format!("<!-- GENERATED by `l04 gen-model` from params/robot.yaml ({}). Do not edit: change params/ and regenerate. -->", p.name));
-        self.open(r#"<mujoco model="l04">"#);
-        self.line(r#"<compiler angle="radian" autolimits="true"/>"#);
-        self.line(&format!(r#"<option timestep="{}" integrator="implicitfast"/>"#, sim.timestep_s));
-        self.open("<default>");
-        self.line(r#"<geom contype="0" conaffinity="0" rgba="0.42 0.52 0.72 1"/>"#);
-        self.line(&format!(
+        self.xml.line(&format!("<!-- GENERATED by `l04 gen-model` from params/robot.yaml ({}). Do not edit: change params/ and regenerate. -->", p.name));
+        self.xml.open(r#"<mujoco model="l04">"#);
+        self.xml.line(r#"<compiler angle="radian" autolimits="true"/>"#);
+        self.xml.line(&format!(r#"<option timestep="{}" integrator="implicitfast"/>"#, sim.timestep_s));
+        self.xml.open("<default>");
+        self.xml.line(r#"<geom contype="0" conaffinity="0" rgba="0.42 0.52 0.72 1"/>"#);
+        self.xml.line(&format!(
             r#"<equality solref="{} {}" solimp="{}"/>"#,
             sim.equality_solref[0],
             sim.equality_solref[1],
             sim.equality_solimp.map(|v| v.to_string()).join(" ")
         ));
-        self.close("default");
+        self.xml.close("default");
         // Where the viewer's free camera starts: on the robot, 2.6 m away (1.5 × extent), from
         // the front left and slightly above. Visual only.
-        self.line(r#"<statistic center="0 0 0.55" extent="1.73"/>"#);
-        self.open("<visual>");
-        self.line(r#"<global azimuth="135" elevation="-15"/>"#);
-        self.close("visual");
+        self.xml.line(r#"<statistic center="0 0 0.55" extent="1.73"/>"#);
+        self.xml.open("<visual>");
+        self.xml.line(r#"<global azimuth="135" elevation="-15"/>"#);
+        self.xml.close("visual");
         // A checkered floor (0.5 m squares) for the renderer and the viewer: without it a
         // walk seen by a camera that follows the base shows no motion. Visual only.
-        self.open("<asset>");
-        self.line(r#"<texture name="sky" type="skybox" builtin="gradient" rgb1="0.55 0.7 0.85" rgb2="0.12 0.16 0.22" width="32" height="192"/>"#);
-        self.line(r#"<texture name="floor" type="2d" builtin="checker" rgb1="0.9 0.9 0.86" rgb2="0.74 0.74 0.7" width="64" height="64"/>"#);
-        self.line(r#"<material name="floor" texture="floor" texrepeat="2 2" texuniform="true"/>"#);
-        self.close("asset");
-        self.open("<worldbody>");
-        self.line(r#"<light name="sun" pos="0 0 4" dir="0 0 -1" directional="true"/>"#);
-        self.line(&format!(
+        self.xml.open("<asset>");
+        self.xml.line(r#"<texture name="sky" type="skybox" builtin="gradient" rgb1="0.55 0.7 0.85" rgb2="0.12 0.16 0.22" width="32" height="192"/>"#);
+        self.xml.line(r#"<texture name="floor" type="2d" builtin="checker" rgb1="0.9 0.9 0.86" rgb2="0.74 0.74 0.7" width="64" height="64"/>"#);
+        self.xml.line(r#"<material name="floor" texture="floor" texrepeat="2 2" texuniform="true"/>"#);
+        self.xml.close("asset");
+        self.xml.open("<worldbody>");
+        self.xml.line(r#"<light name="sun" pos="0 0 4" dir="0 0 -1" directional="true"/>"#);
+        self.xml.line(&format!(
             r#"<geom name="floor" type="plane" size="0 0 0.05" contype="1" conaffinity="0" friction="{} 0.005 0.0001" material="floor" rgba="1 1 1 1"/>"#,
             sim.foot_friction
         ));
-        self.open(&format!(r#"<body name="{BASE_BODY}" pos="0 0 {base_z}">"#));
-        self.line(&format!(r#"<freejoint name="{ROOT_JOINT}"/>"#));
+        self.xml.open(&format!(r#"<body name="{BASE_BODY}" pos="0 0 {base_z}">"#));
+        self.xml.line(&format!(r#"<freejoint name="{ROOT_JOINT}"/>"#));
         self.qpos.push((ROOT_JOINT.to_owned(), vec![0.0, 0.0, base_z, 1.0, 0.0, 0.0, 0.0]));
         self.inertial(&p.bodies.torso, Side::Left, [0.0; 3]);
-        self.line(&format!(r#"<geom name="torso" type="box" size="0.08 0.12 0.14" pos="0 0 0.14"{BODY_CONTACT}/>"#));
-        self.line(&format!(r#"<geom name="pelvis" type="box" size="0.05 0.1 0.03" pos="0 0 -0.14"{BODY_CONTACT}/>"#));
-        self.line(&format!(r#"<site name="{IMU_SITE}" pos="0 0 0" size="0.01"/>"#));
+        self.xml.line(&format!(r#"<geom name="torso" type="box" size="{}" pos="{}"{BODY_CONTACT}/>"#, v3(shape::TORSO_HALF_M), v3(shape::TORSO_AT_M)));
+        self.xml.line(&format!(r#"<geom name="pelvis" type="box" size="{}" pos="{}"{BODY_CONTACT}/>"#, v3(shape::PELVIS_HALF_M), v3(shape::PELVIS_AT_M)));
+        self.xml.line(&format!(r#"<site name="{IMU_SITE}" pos="0 0 0" size="0.01"/>"#));
         self.head();
         for side in Side::BOTH {
             self.arm(side);
@@ -189,14 +204,14 @@ impl<'a> Generator<'a> {
         for side in Side::BOTH {
             self.leg(side);
         }
-        self.close("body");
-        self.close("worldbody");
+        self.xml.close("body");
+        self.xml.close("worldbody");
         self.couplings();
         self.actuators();
         self.sensors();
         self.keyframe();
-        self.close("mujoco");
-        self.out
+        self.xml.close("mujoco");
+        self.xml.finish()
     }
 
     /// Base height with the default stance's rod tips touching the floor.
@@ -208,15 +223,15 @@ impl<'a> Generator<'a> {
     fn head(&mut self) {
         let p = &self.robot.params;
         let (bodies, ub) = (&p.bodies, &p.upper_body);
-        self.open(&format!(r#"<body name="neck" pos="{}">"#, v3(ub.neck_m)));
+        self.xml.open(&format!(r#"<body name="neck" pos="{}">"#, v3(ub.neck_m)));
         self.joint("head_yaw", "head_yaw", [0.0, 0.0, 1.0]);
         self.inertial(&bodies.neck, Side::Left, [0.0; 3]);
-        self.open(r#"<body name="head" pos="0 0 0">"#);
+        self.xml.open(r#"<body name="head" pos="0 0 0">"#);
         self.joint("head_pitch", "head_pitch", [0.0, 1.0, 0.0]);
         self.inertial(&bodies.head, Side::Left, ub.head_offset_m);
-        self.line(&format!(r#"<geom name="head" type="sphere" size="0.09" pos="{}"{BODY_CONTACT}/>"#, v3(ub.head_offset_m)));
-        self.close("body");
-        self.close("body");
+        self.xml.line(&format!(r#"<geom name="head" type="sphere" size="{}" pos="{}"{BODY_CONTACT}/>"#, shape::HEAD_RADIUS_M, v3(ub.head_offset_m)));
+        self.xml.close("body");
+        self.xml.close("body");
     }
 
     fn arm(&mut self, side: Side) {
@@ -224,20 +239,24 @@ impl<'a> Generator<'a> {
         let (bodies, ub) = (&p.bodies, &p.upper_body);
         let s = side_suffix(side);
         let (upper, fore) = (ub.upper_arm_length_m, ub.forearm_length_m);
-        self.open(&format!(r#"<body name="shoulder_{s}" pos="{}">"#, v3(mirror(ub.shoulder_m, side))));
+        self.xml.open(&format!(r#"<body name="shoulder_{s}" pos="{}">"#, v3(mirror(ub.shoulder_m, side))));
         self.joint(&format!("shoulder_pitch_{s}"), &format!("shoulder_pitch_{s}"), [0.0, 1.0, 0.0]);
         self.inertial(&bodies.shoulder, side, [0.0; 3]);
-        self.open(&format!(r#"<body name="upper_arm_{s}" pos="0 0 0">"#));
+        self.xml.open(&format!(r#"<body name="upper_arm_{s}" pos="0 0 0">"#));
         self.joint(&format!("shoulder_roll_{s}"), &format!("shoulder_roll_{s}"), [1.0, 0.0, 0.0]);
         self.inertial(&bodies.upper_arm, side, [0.0; 3]);
-        self.line(&format!(r#"<geom name="upper_arm_{s}" type="capsule" size="0.035" fromto="0 0 0 0 0 {}"{BODY_CONTACT}/>"#, -upper));
-        self.open(&format!(r#"<body name="forearm_{s}" pos="0 0 {}">"#, -upper));
+        self.xml.line(&format!(
+            r#"<geom name="upper_arm_{s}" type="capsule" size="{}" fromto="0 0 0 0 0 {}"{BODY_CONTACT}/>"#,
+            shape::UPPER_ARM_RADIUS_M,
+            -upper
+        ));
+        self.xml.open(&format!(r#"<body name="forearm_{s}" pos="0 0 {}">"#, -upper));
         self.joint(&format!("elbow_{s}"), &format!("elbow_{s}"), [0.0, 1.0, 0.0]);
         self.inertial(&bodies.forearm, side, [0.0; 3]);
-        self.line(&format!(r#"<geom name="forearm_{s}" type="capsule" size="0.03" fromto="0 0 0 0 0 {}"{BODY_CONTACT}/>"#, -fore));
-        self.close("body");
-        self.close("body");
-        self.close("body");
+        self.xml.line(&format!(r#"<geom name="forearm_{s}" type="capsule" size="{}" fromto="0 0 0 0 0 {}"{BODY_CONTACT}/>"#, shape::FOREARM_RADIUS_M, -fore));
+        self.xml.close("body");
+        self.xml.close("body");
+        self.xml.close("body");
     }
 
     fn leg(&mut self, side: Side) {
@@ -251,93 +270,103 @@ impl<'a> Generator<'a> {
             Side::Left => (yaw_l, roll_l),
             Side::Right => (yaw_r, roll_r),
         };
-        self.open(&format!(r#"<body name="yaw_carrier_{s}" pos="0 0 {}">"#, -g.com_to_o_m));
+        self.xml.open(&format!(r#"<body name="yaw_carrier_{s}" pos="0 0 {}">"#, -g.com_to_o_m));
         self.joint(&yaw, "hip_yaw", [0.0, 0.0, 1.0]);
         self.inertial(&bodies.yaw_carrier, side, [0.0; 3]);
-        self.open(&format!(r#"<body name="roll_link_{s}" pos="0 {} 0">"#, sign * g.hip_a_m));
+        self.xml.open(&format!(r#"<body name="roll_link_{s}" pos="0 {} 0">"#, sign * g.hip_a_m));
         self.joint(&roll, "hip_roll", [1.0, 0.0, 0.0]);
         self.inertial(&bodies.roll_link, side, [0.0; 3]);
-        self.line(&format!(r#"<geom name="roll_link_{s}" type="capsule" size="0.025" fromto="0 0 0 0 {} {}"/>"#, sign * g.hip_c_m, -g.hip_b_m));
-        self.open(&format!(r#"<body name="thigh_{s}" pos="0 {} {}">"#, sign * g.hip_c_m, -g.hip_b_m));
+        self.xml.line(&format!(
+            r#"<geom name="roll_link_{s}" type="capsule" size="{}" fromto="0 0 0 0 {} {}"/>"#,
+            shape::ROLL_LINK_RADIUS_M,
+            sign * g.hip_c_m,
+            -g.hip_b_m
+        ));
+        self.xml.open(&format!(r#"<body name="thigh_{s}" pos="0 {} {}">"#, sign * g.hip_c_m, -g.hip_b_m));
         let pitch = LowerJoint::hip_pitch(side).name();
         self.joint(pitch, pitch, [0.0, 1.0, 0.0]);
         self.inertial(&bodies.thigh, side, [0.0; 3]);
-        self.line(&format!(r#"<geom name="thigh_{s}" type="box" size="{} 0.03 0.13" pos="0 0 -0.13"{BODY_CONTACT}/>"#, 0.5 * g.rod_spacing_m + 0.02));
+        self.xml.line(&format!(r#"<geom name="thigh_{s}" type="box" size="{}" pos="0 0 {}"{BODY_CONTACT}/>"#, v3(thigh_half_m(g)), -shape::THIGH_HALF_Z_M));
         let rods = LowerJoint::rods(side);
         for (rod, x) in rods.iter().zip([0.5 * g.rod_spacing_m, -0.5 * g.rod_spacing_m]) {
             let name = rod.name();
             let length = self.joint_params(name).default;
-            self.open(&format!(r#"<body name="{name}" pos="{x} 0 0">"#));
+            self.xml.open(&format!(r#"<body name="{name}" pos="{x} 0 0">"#));
             self.joint(name, name, [0.0, 0.0, -1.0]);
             self.inertial(&bodies.rod, side, [0.0; 3]);
-            self.line(&format!(r#"<geom name="{name}_shaft" type="capsule" size="0.012" fromto="0 0 -0.1 0 0 {}"/>"#, -length));
-            self.line(&format!(
+            self.xml.line(&format!(
+                r#"<geom name="{name}_shaft" type="capsule" size="{}" fromto="0 0 {} 0 0 {}"/>"#,
+                shape::ROD_RADIUS_M,
+                -shape::ROD_SHAFT_TOP_M,
+                -length
+            ));
+            self.xml.line(&format!(
                 r#"<geom name="{}" type="sphere" size="{}" pos="0 0 {}" contype="0" conaffinity="1" condim="3" friction="{} 0.005 0.0001" rgba="0.2 0.2 0.25 1"/>"#,
                 rod_tip_geom(name),
                 g.rod_tip_radius_m,
                 -length,
                 p.simulation.foot_friction
             ));
-            self.close("body");
+            self.xml.close("body");
         }
         let leg_ref = 0.5 * (self.joint_params(rods[0].name()).default + self.joint_params(rods[1].name()).default);
         let leg = virtual_leg_joint(side);
-        self.open(&format!(r#"<body name="foot_{s}" pos="0 0 0">"#));
-        self.line(&format!(r#"<joint name="{leg}" type="slide" axis="0 0 -1" ref="{leg_ref}" armature="0.001"/>"#));
+        self.xml.open(&format!(r#"<body name="foot_{s}" pos="0 0 0">"#));
+        self.xml.line(&format!(r#"<joint name="{leg}" type="slide" axis="0 0 -1" ref="{leg_ref}" armature="0.001"/>"#));
         self.qpos.push((leg.to_owned(), vec![leg_ref]));
         self.inertial(&bodies.virtual_foot, side, [0.0, 0.0, -leg_ref]);
-        self.line(&format!(r#"<site name="{}" pos="0 0 {}" size="0.015" rgba="1 0.4 0.1 1"/>"#, foot_site(side), -leg_ref));
-        self.close("body");
-        self.close("body");
-        self.close("body");
-        self.close("body");
+        self.xml.line(&format!(r#"<site name="{}" pos="0 0 {}" size="0.015" rgba="1 0.4 0.1 1"/>"#, foot_site(side), -leg_ref));
+        self.xml.close("body");
+        self.xml.close("body");
+        self.xml.close("body");
+        self.xml.close("body");
     }
 
     fn couplings(&mut self) {
         let pairs: Vec<(String, [String; 2])> = self.robot.joints().iter().filter_map(|j| j.split_pair.clone().map(|pair| (j.name.clone(), pair))).collect();
-        self.open("<tendon>");
+        self.xml.open("<tendon>");
         for (name, [l, r]) in &pairs {
-            self.open(&format!(r#"<fixed name="{name}">"#));
-            self.line(&format!(r#"<joint joint="{l}" coef="0.5"/>"#));
-            self.line(&format!(r#"<joint joint="{r}" coef="0.5"/>"#));
-            self.close("fixed");
+            self.xml.open(&format!(r#"<fixed name="{name}">"#));
+            self.xml.line(&format!(r#"<joint joint="{l}" coef="0.5"/>"#));
+            self.xml.line(&format!(r#"<joint joint="{r}" coef="0.5"/>"#));
+            self.xml.close("fixed");
         }
         for side in Side::BOTH {
             let [front, back] = LowerJoint::rods(side).map(LowerJoint::name);
-            self.open(&format!(r#"<fixed name="{}_mean">"#, virtual_leg_joint(side)));
-            self.line(&format!(r#"<joint joint="{}" coef="1"/>"#, virtual_leg_joint(side)));
-            self.line(&format!(r#"<joint joint="{front}" coef="-0.5"/>"#));
-            self.line(&format!(r#"<joint joint="{back}" coef="-0.5"/>"#));
-            self.close("fixed");
+            self.xml.open(&format!(r#"<fixed name="{}_mean">"#, virtual_leg_joint(side)));
+            self.xml.line(&format!(r#"<joint joint="{}" coef="1"/>"#, virtual_leg_joint(side)));
+            self.xml.line(&format!(r#"<joint joint="{front}" coef="-0.5"/>"#));
+            self.xml.line(&format!(r#"<joint joint="{back}" coef="-0.5"/>"#));
+            self.xml.close("fixed");
         }
-        self.close("tendon");
-        self.open("<equality>");
+        self.xml.close("tendon");
+        self.xml.open("<equality>");
         for (name, [l, r]) in &pairs {
-            self.line(&format!(r#"<joint name="{name}_pair" joint1="{l}" joint2="{r}" polycoef="0 1 0 0 0"/>"#));
+            self.xml.line(&format!(r#"<joint name="{name}_pair" joint1="{l}" joint2="{r}" polycoef="0 1 0 0 0"/>"#));
         }
         for side in Side::BOTH {
             let leg = virtual_leg_joint(side);
-            self.line(&format!(r#"<tendon name="{leg}_midpoint" tendon1="{leg}_mean"/>"#));
+            self.xml.line(&format!(r#"<tendon name="{leg}_midpoint" tendon1="{leg}_mean"/>"#));
         }
-        self.close("equality");
+        self.xml.close("equality");
     }
 
     fn actuators(&mut self) {
-        self.open("<actuator>");
+        self.xml.open("<actuator>");
         for j in self.robot.joints() {
             let target = if j.split_pair.is_some() { "tendon" } else { "joint" };
             let e = j.effort_max;
-            self.line(&format!(r#"<motor name="{0}" {target}="{0}" ctrlrange="{1} {e}"/>"#, j.name, -e));
+            self.xml.line(&format!(r#"<motor name="{0}" {target}="{0}" ctrlrange="{1} {e}"/>"#, j.name, -e));
         }
-        self.close("actuator");
+        self.xml.close("actuator");
     }
 
     fn sensors(&mut self) {
-        self.open("<sensor>");
-        self.line(&format!(r#"<framequat name="{IMU_QUAT_SENSOR}" objtype="site" objname="{IMU_SITE}"/>"#));
-        self.line(&format!(r#"<gyro name="{IMU_GYRO_SENSOR}" site="{IMU_SITE}"/>"#));
-        self.line(&format!(r#"<accelerometer name="{IMU_ACC_SENSOR}" site="{IMU_SITE}"/>"#));
-        self.close("sensor");
+        self.xml.open("<sensor>");
+        self.xml.line(&format!(r#"<framequat name="{IMU_QUAT_SENSOR}" objtype="site" objname="{IMU_SITE}"/>"#));
+        self.xml.line(&format!(r#"<gyro name="{IMU_GYRO_SENSOR}" site="{IMU_SITE}"/>"#));
+        self.xml.line(&format!(r#"<accelerometer name="{IMU_ACC_SENSOR}" site="{IMU_SITE}"/>"#));
+        self.xml.close("sensor");
     }
 
     fn keyframe(&mut self) {
@@ -348,8 +377,8 @@ impl<'a> Generator<'a> {
             }
             let _ = write!(qpos, "{v}");
         }
-        self.open("<keyframe>");
-        self.line(&format!(r#"<key name="{STAND_KEYFRAME}" qpos="{qpos}"/>"#));
-        self.close("keyframe");
+        self.xml.open("<keyframe>");
+        self.xml.line(&format!(r#"<key name="{STAND_KEYFRAME}" qpos="{qpos}"/>"#));
+        self.xml.close("keyframe");
     }
 }

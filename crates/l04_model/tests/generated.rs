@@ -29,3 +29,12 @@ fn generation_follows_the_params() {
     let names: Vec<&str> = params.robot.joints().iter().map(|j| j.name.as_str()).collect();
     assert_eq!(motors, names);
 }
+
+#[test]
+fn the_committed_urdf_is_generated_from_params() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+    let params = l04_params::Params::load(&root.join("params")).unwrap_or_else(|e| panic!("{e}"));
+    let generated = l04_model::generate_urdf(&params.robot);
+    let committed = std::fs::read_to_string(root.join("models/l04.urdf")).unwrap();
+    assert!(generated == committed, "models/l04.urdf differs from what params/ generates: run `cargo run -p l04 -- gen-model` and commit it");
+}

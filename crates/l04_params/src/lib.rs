@@ -25,7 +25,7 @@ pub use gait::{FilterSection, Gait, GaitParams, RatesSection};
 pub use hardware::{Hardware, HardwareParams, ImuParams, MotorParams};
 pub use node::{NodeParams, NodeParamsSource, read_checked_node_params, read_node_params};
 pub use policy::{ActionParams, CmdVelParams, PerElement, Policy, PolicyParams, TermParams};
-pub use robot::{BodyParams, Joint, JointKind, JointParams, Robot, RobotParams, SimulationParams, UpperBodyParams};
+pub use robot::{BodyParams, GeometryParams, Joint, JointKind, JointParams, Robot, RobotParams, SimulationParams, UpperBodyParams};
 pub use zenoh::{LanAccess, LanTls, RouterParams, SessionParams, ZENOH_FILE, ZenohParams};
 
 /// The file names inside a params directory.
