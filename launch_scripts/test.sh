@@ -18,6 +18,7 @@ step() {
 cargo fmt --all --check
 "$root/launch_scripts/setup.sh"
 "$root/launch_scripts/setup_ros2_peer.sh"
+"$root/launch_scripts/setup_colcon.sh"
 step set-up
 # Lint and doc gates (their own check build: debug profile, no codegen).
 cargo clippy --locked --workspace --all-targets -- -D warnings

@@ -594,7 +594,9 @@ fn a_60_s_walk_is_recorded_whole_and_the_policy_replays_bit_for_bit() {
     ] {
         assert_eq!(Some(count(topic)), sent, "{topic}: {} in the bag\n{logs}", count(topic));
     }
-    assert_eq!(count("/joint_targets"), 60_000);
+    // gait answers every /joint_states, a state fake_hw offered again before the controllers
+    // were up included.
+    assert_eq!(Some(count("/joint_targets")), bridge["states"].as_u64(), "{logs}");
     assert_eq!(count("/gait/state"), 60_000 / 25);
     for (topic, list) in &topics {
         if !["/diagnostics", "/cmd_vel"].contains(&topic.as_str()) {

@@ -1,4 +1,6 @@
-"""A real ROS 2 node (rclpy, Fast DDS) looking at the L04 suite: the graph, /joint_states, /l04/stand.
+"""A real ROS 2 node (rclpy, Fast DDS) looking at the L04 suite: the graph, /joint_states, /l04/stand,
+pd's parameters, and the custom topics with the l04_msgs types colcon built from msgs/l04_msgs
+(launch_scripts/setup_colcon.sh), one of which it publishes back.
 
 Run by tests/suite.rs inside the suite's ROS domain with ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST.
 Prints one JSON object on stdout; the Rust test asserts on it.
@@ -7,11 +9,27 @@ import json
 import sys
 import time
 
+import math
+
 import rclpy
+from l04_msgs.msg import ControlMode, GaitState, JointEfforts, JointTargets, MotorCommand, MotorState, PolicyAction
 from rclpy.node import Node
-from rclpy.qos import qos_profile_sensor_data
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
+
+# The suite's custom topics and their l04_msgs types (crates/l04_ros/src/topics.rs).
+CUSTOM_TOPICS = {
+    "/gait/state": GaitState,
+    "/policy/action": PolicyAction,
+    "/joint_targets": JointTargets,
+    "/joint_efforts": JointEfforts,
+    "/hw/motor_state": MotorState,
+    "/hw/motor_command": MotorCommand,
+}
+# What the peer publishes for the suite to read (tests/suite.rs checks the same values).
+PEER_TOPIC = "/ros2_peer/action"
+PEER_ACTION = [0.01, -0.02, 0.03, -0.04, 0.05, -0.06]
 
 WANTED_NODES = {"fake_hw", "bridge", "gait", "pd"}
 
@@ -29,10 +47,87 @@ def call_trigger(node, service):
     return {"success": result.success, "message": result.message}
 
 
+def finite(values):
+    return all(math.isfinite(v) for v in values)
+
+
+def read_custom_topics(node):
+    """A few seconds of each custom topic, summarised: counts, sizes, and what must hold."""
+    received = {topic: [] for topic in CUSTOM_TOPICS}
+    subscriptions = [
+        node.create_subscription(kind, topic, received[topic].append, 50) for topic, kind in CUSTOM_TOPICS.items()
+    ]
+    deadline = time.monotonic() + 20.0
+    while time.monotonic() < deadline and min(len(r) for r in received.values()) < 40:
+        rclpy.spin_once(node, timeout_sec=0.05)
+    for subscription in subscriptions:
+        node.destroy_subscription(subscription)
+    gait, actions = received["/gait/state"], received["/policy/action"]
+    ticks = [g.tick for g in gait]
+    summary = {topic: {"count": len(r)} for topic, r in received.items()}
+    summary["/gait/state"].update(
+        phases_in_range=all(0.0 <= g.phase < 1.0 for g in gait),
+        tick_steps=sorted({b - a for a, b in zip(ticks, ticks[1:])}),
+        finite=all(finite(g.feedforward) and finite(g.residual) for g in gait),
+    )
+    summary["/policy/action"].update(
+        sizes=sorted({len(a.action) for a in actions}),
+        finite=all(finite(a.action) and finite(a.command) for a in actions),
+        answer_gait_ticks=all(a.gait_tick % 25 == 0 and a.gait_tick > 0 for a in actions),
+    )
+    for topic in ("/joint_targets", "/joint_efforts", "/hw/motor_state", "/hw/motor_command"):
+        messages = received[topic]
+        summary[topic].update(
+            sizes=sorted({len(m.position) for m in messages}),
+            finite=all(finite(m.position) for m in messages),
+            ticks_increase=all(b.tick > a.tick for a, b in zip(messages, messages[1:])),
+        )
+    return summary
+
+
+def read_mode(node):
+    """/l04/mode as a late joiner gets it (the latched sample first), until STAND comes."""
+    latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+    modes = []
+    subscription = node.create_subscription(ControlMode, "/l04/mode", modes.append, latched)
+    deadline = time.monotonic() + 10.0
+    while not any(m.mode == ControlMode.STAND for m in modes) and time.monotonic() < deadline:
+        rclpy.spin_once(node, timeout_sec=0.05)
+    node.destroy_subscription(subscription)
+    return [{"mode": m.mode, "reason": m.reason} for m in modes]
+
+
+def publish_action(node):
+    """Five PolicyActions on PEER_TOPIC once the suite's probe has subscribed."""
+    publisher = node.create_publisher(PolicyAction, PEER_TOPIC, 10)
+    deadline = time.monotonic() + 10.0
+    while publisher.get_subscription_count() == 0 and time.monotonic() < deadline:
+        rclpy.spin_once(node, timeout_sec=0.05)
+    if publisher.get_subscription_count() == 0:
+        return 0
+    # Matched here is not yet matched there: RustDDS drops samples of a writer it has not
+    # discovered, and Fast DDS repairs them only at its next heartbeat (3 s).
+    settle = time.monotonic() + 1.0
+    while time.monotonic() < settle:
+        rclpy.spin_once(node, timeout_sec=0.05)
+    for i in range(5):
+        message = PolicyAction()
+        message.gait_tick = 25 * (i + 1)
+        message.action = PEER_ACTION
+        message.command = [0.3, 0.0, -0.1]
+        publisher.publish(message)
+        rclpy.spin_once(node, timeout_sec=0.05)
+    # Reliable: a lost sample is resent after the next heartbeat; stay for it.
+    end = time.monotonic() + 3.5
+    while time.monotonic() < end:
+        rclpy.spin_once(node, timeout_sec=0.05)
+    return 5
+
+
 def main():
     rclpy.init()
     node = Node("ros2_peer")
-    report = {"nodes": [], "topics": {}, "joint_states": 0, "names": [], "stand": None, "services": {}}
+    report = {"nodes": [], "topics": {}, "joint_states": 0, "names": [], "stand": None, "services": {}, "custom": {}}
     deadline = time.monotonic() + 30.0
     while time.monotonic() < deadline:
         rclpy.spin_once(node, timeout_sec=0.1)
@@ -55,7 +150,11 @@ def main():
         report["names"] = list(received[-1].name)
         report["positions"] = list(received[-1].position)
 
+    # Stand first: in damping the robot sinks to the floor within seconds.
     report["stand"] = call_trigger(node, "/l04/stand")
+    report["mode"] = read_mode(node)
+    report["custom"] = read_custom_topics(node)
+    report["published"] = publish_action(node)
     # Parameters: list and read pd's, tune a gain scale live, and be refused a start-up-only one.
     from rclpy.parameter import Parameter
     from rclpy.parameter_client import AsyncParameterClient

@@ -10,7 +10,7 @@ use std::time::Duration;
 
 use l04_math::Side;
 use l04_msgs::geometry_msgs::{PoseArray, Twist};
-use l04_msgs::l04_msgs::{ControlMode, GaitState, JointTargets};
+use l04_msgs::l04_msgs::{ControlMode, GaitState, JointTargets, PolicyAction};
 use l04_msgs::nav_msgs::Odometry;
 use l04_ros::{Middleware, Subscription, topics};
 use l04_tests::launch::{Probe, Suite, read_json, ros_args};
@@ -454,23 +454,43 @@ fn a_bad_param_file_stops_the_node_naming_file_and_key() {
 }
 
 #[test]
-fn a_real_ros2_peer_sees_the_graph_receives_joint_states_and_calls_stand() {
+fn a_real_ros2_peer_sees_the_graph_reads_every_topic_and_calls_stand() {
     let _serial = serial();
-    let python = l04_tests::peer_python();
     // DDS whatever the environment says: the rclpy peer speaks Fast DDS.
     let mut suite = Suite::on("ros2-peer", Middleware::Dds);
     suite.spawn("fake_hw", &ros_args(&["duration_s:=120.0"])).spawn_controllers(&ros_args(&["use_sim_time:=true", "input_wait_s:=0.05"]));
+    suite.spawn_policy(&l04_tests::workspace_root().join("models/policy.onnx"));
+    // What the peer publishes back with its colcon-built type, heard by our l04_msgs.
+    let mut probe = Probe::new(&suite);
+    let peer_actions = probe.subscribe_named::<PolicyAction>("/ros2_peer/action", topics::POLICY_ACTION.qos.profile());
     // As a user's `ros2 topic echo` meets it: the suite up first (bridge and fake_hw have
     // their endpoints; a node that died starting fails here, with its log).
     suite.wait_for_log("fake_hw", &["fake_hw up"], Duration::from_secs(30));
     suite.wait_for_log("bridge", &["bridge up"], Duration::from_secs(30));
-    let output = std::process::Command::new(&python)
-        .arg(l04_tests::workspace_root().join("tests/ros2_peer.py"))
+    let peer = l04_tests::peer_with_l04_msgs("ros2_peer.py")
         .env("ROS_DOMAIN_ID", suite.domain.to_string())
         .env("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
         .env_remove("RMW_IMPLEMENTATION")
-        .output()
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
         .expect("running the rclpy peer");
+    // The probe listens while the peer runs: read after the peer had exited, it heard none of
+    // the samples (RustDDS drops a gone writer's unread samples, it seems).
+    let mut heard = Vec::new();
+    let mut peer = Some(peer);
+    let mut output = None;
+    while output.is_none() {
+        probe.spin_until(Duration::from_millis(100), |_| {
+            heard.extend(peer_actions.messages());
+            false
+        });
+        let running = peer.as_mut().expect("until it exits");
+        if running.try_wait().expect("peer status").is_some() {
+            output = Some(peer.take().expect("once").wait_with_output().expect("peer output"));
+        }
+    }
+    let output = output.expect("the peer exited");
     let stdout = String::from_utf8_lossy(&output.stdout);
     let report: serde_json::Value = serde_json::from_str(stdout.lines().last().unwrap_or(""))
         .unwrap_or_else(|e| panic!("peer output is not JSON ({e}):\n{stdout}\n{}\n{}", String::from_utf8_lossy(&output.stderr), suite.logs()));
@@ -519,6 +539,33 @@ fn a_real_ros2_peer_sees_the_graph_receives_joint_states_and_calls_stand() {
     assert_eq!(report["names"], serde_json::json!(names));
     assert_eq!(report["stand"]["success"], true, "{}\n{}", report["stand"], suite.logs());
     assert!(report["stand"]["message"].as_str().unwrap().contains("stand"));
+    // The latched mode reaches a late joiner, and the stand follows (it may come after the reply).
+    let modes = report["mode"].as_array().expect("modes");
+    assert!(!modes.is_empty(), "no latched /l04/mode");
+    assert_eq!(modes.last().unwrap()["mode"], ControlMode::STAND, "/l04/mode after /l04/stand: {modes:?}");
+
+    // Every custom topic decoded by the types colcon generated from msgs/l04_msgs.
+    let custom = &report["custom"];
+    for (topic, summary) in custom.as_object().expect("custom topics") {
+        assert!(summary["count"].as_u64().unwrap() >= 40, "{topic}: {summary}\n{peer_stderr}");
+        assert_eq!(summary["finite"], true, "{topic}: {summary}");
+    }
+    let gait = &custom["/gait/state"];
+    assert_eq!(gait["phases_in_range"], true, "{gait}");
+    // Policy steps are 25 hardware ticks apart (1 kHz / 40 Hz); a reliable stream skips none.
+    assert_eq!(gait["tick_steps"], serde_json::json!([25]), "{gait}");
+    let action = &custom["/policy/action"];
+    assert_eq!(action["sizes"], serde_json::json!([6]), "{action}");
+    assert_eq!(action["answer_gait_ticks"], true, "{action}");
+    let motors = l04_tests::params().hardware.params.motors.len();
+    for (topic, size) in [("/joint_targets", names.len()), ("/joint_efforts", names.len()), ("/hw/motor_state", motors), ("/hw/motor_command", motors)] {
+        assert_eq!(custom[topic]["sizes"], serde_json::json!([size]), "{topic}: {}", custom[topic]);
+        assert_eq!(custom[topic]["ticks_increase"], true, "{topic}: {}", custom[topic]);
+    }
+    assert_eq!(report["published"], 5, "the probe never matched the peer's publisher");
+    heard.extend(peer_actions.messages());
+    assert_eq!(heard.iter().map(|a| a.gait_tick).collect::<Vec<_>>(), [25, 50, 75, 100, 125], "the peer's actions, in order");
+    assert!(heard.iter().all(|a| a.action == [0.01, -0.02, 0.03, -0.04, 0.05, -0.06] && a.command == [0.3, 0.0, -0.1]), "{heard:?}");
 
     // ROS 2 parameter services: pd's parameters are listed and readable, a gain scale is
     // tuned live (and pd applies it), a start-up-only parameter is refused with the reason.

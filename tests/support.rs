@@ -20,6 +20,23 @@ pub fn peer_python() -> PathBuf {
     python
 }
 
+/// The test venv's Python running `tests/<script>` with the l04_msgs types that colcon built
+/// from msgs/l04_msgs (launch_scripts/setup_colcon.sh) importable, as on a ROS machine.
+pub fn peer_with_l04_msgs(script: &str) -> std::process::Command {
+    let install = workspace_root().join(".venv/l04_msgs_ws/install");
+    let site = install.join("lib/python3.11/site-packages");
+    assert!(site.join("l04_msgs").exists(), "{} is missing: run launch_scripts/setup_colcon.sh (test.sh does)", site.display());
+    // Both before Python starts: the ROS wheels' .pth re-executes it with its own libraries.
+    let prepend = |var: &str, path: PathBuf| {
+        let mut paths = vec![path];
+        paths.extend(std::env::var_os(var).map(|old| std::env::split_paths(&old).collect::<Vec<_>>()).unwrap_or_default());
+        (var.to_owned(), std::env::join_paths(paths).expect("paths without separators"))
+    };
+    let mut command = std::process::Command::new(peer_python());
+    command.arg(workspace_root().join("tests").join(script)).envs([prepend("PYTHONPATH", site), prepend("LD_LIBRARY_PATH", install.join("lib"))]);
+    command
+}
+
 pub fn model_path() -> PathBuf {
     workspace_root().join("models/l04.xml")
 }
