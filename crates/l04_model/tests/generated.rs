@@ -1,14 +1,23 @@
-//! models/l04.xml is exactly what params/robot.yaml generates: the two cannot drift.
+//! models/l04.xml and models/l04.urdf are exactly what params/robot.yaml generates: they cannot drift.
 
 use std::path::Path;
 
-#[test]
-fn the_committed_model_is_generated_from_params() {
+/// `models/<file>` is what `generate` makes of params/.
+fn assert_generated(file: &str, generate: fn(&l04_params::Robot) -> String) {
     let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
     let params = l04_params::Params::load(&root.join("params")).unwrap_or_else(|e| panic!("{e}"));
-    let generated = l04_model::generate_mjcf(&params.robot);
-    let committed = std::fs::read_to_string(root.join("models/l04.xml")).unwrap();
-    assert!(generated == committed, "models/l04.xml differs from what params/ generates: run `cargo run -p l04 -- gen-model` and commit it");
+    let committed = std::fs::read_to_string(root.join("models").join(file)).unwrap();
+    assert!(generate(&params.robot) == committed, "models/{file} differs from what params/ generates: run `cargo run -p l04 -- gen-model` and commit it");
+}
+
+#[test]
+fn the_committed_model_is_generated_from_params() {
+    assert_generated("l04.xml", l04_model::generate_mjcf);
+}
+
+#[test]
+fn the_committed_urdf_is_generated_from_params() {
+    assert_generated("l04.urdf", l04_model::generate_urdf);
 }
 
 #[test]
@@ -28,13 +37,4 @@ fn generation_follows_the_params() {
     let motors: Vec<&str> = xml.lines().filter_map(|l| l.trim().strip_prefix(r#"<motor name=""#)).map(|l| &l[..l.find('"').unwrap()]).collect();
     let names: Vec<&str> = params.robot.joints().iter().map(|j| j.name.as_str()).collect();
     assert_eq!(motors, names);
-}
-
-#[test]
-fn the_committed_urdf_is_generated_from_params() {
-    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
-    let params = l04_params::Params::load(&root.join("params")).unwrap_or_else(|e| panic!("{e}"));
-    let generated = l04_model::generate_urdf(&params.robot);
-    let committed = std::fs::read_to_string(root.join("models/l04.urdf")).unwrap();
-    assert!(generated == committed, "models/l04.urdf differs from what params/ generates: run `cargo run -p l04 -- gen-model` and commit it");
 }
