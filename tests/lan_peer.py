@@ -37,7 +37,7 @@ def main():
     report["services"] = sorted(name for name, _types in node.get_service_names_and_types() if not name.startswith("/laptop/"))
     if action == "estop":
         from geometry_msgs.msg import Twist
-        from ros2_peer import call_trigger  # tests/, this script's directory
+        from ros2_common import call_trigger  # tests/, this script's directory
 
         # Too fast on every axis: the gateway forwards it clamped (the robot side records it).
         publisher = node.create_publisher(Twist, "/cmd_vel", 10)

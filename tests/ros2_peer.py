@@ -6,17 +6,16 @@ Run by tests/suite.rs inside the suite's ROS domain with ROS_AUTOMATIC_DISCOVERY
 Prints one JSON object on stdout; the Rust test asserts on it.
 """
 import json
+import math
 import sys
 import time
-
-import math
 
 import rclpy
 from l04_msgs.msg import ControlMode, GaitState, JointEfforts, JointTargets, MotorCommand, MotorState, PolicyAction
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from ros2_common import call_trigger  # tests/, this script's directory
 from sensor_msgs.msg import JointState
-from std_srvs.srv import Trigger
 
 # The suite's custom topics and their l04_msgs types (crates/l04_ros/src/topics.rs).
 CUSTOM_TOPICS = {
@@ -32,19 +31,6 @@ PEER_TOPIC = "/ros2_peer/action"
 PEER_ACTION = [0.01, -0.02, 0.03, -0.04, 0.05, -0.06]
 
 WANTED_NODES = {"fake_hw", "bridge", "gait", "pd"}
-
-
-def call_trigger(node, service):
-    """Calls a std_srvs/Trigger service: {success, message}, or None if it did not answer."""
-    client = node.create_client(Trigger, service)
-    if not client.wait_for_service(timeout_sec=10.0):
-        return None
-    future = client.call_async(Trigger.Request())
-    rclpy.spin_until_future_complete(node, future, timeout_sec=10.0)
-    if not future.done():
-        return None
-    result = future.result()
-    return {"success": result.success, "message": result.message}
 
 
 def finite(values):
