@@ -59,7 +59,8 @@ def read_custom_topics(node):
     summary["/policy/action"].update(
         sizes=sorted({len(a.action) for a in actions}),
         finite=all(finite(a.action) and finite(a.command) for a in actions),
-        answer_gait_ticks=all(a.gait_tick % 25 == 0 and a.gait_tick > 0 for a in actions),
+        # Each action answers a policy step gait published (those before the peer listened aside).
+        answer_gait_ticks=all(a.gait_tick in set(ticks) for a in actions if ticks and a.gait_tick >= ticks[0]),
     )
     for topic in ("/joint_targets", "/joint_efforts", "/hw/motor_state", "/hw/motor_command"):
         messages = received[topic]

@@ -552,8 +552,8 @@ fn a_real_ros2_peer_sees_the_graph_reads_every_topic_and_calls_stand() {
     }
     let gait = &custom["/gait/state"];
     assert_eq!(gait["phases_in_range"], true, "{gait}");
-    // Policy steps are 25 hardware ticks apart (1 kHz / 40 Hz); a reliable stream skips none.
-    assert_eq!(gait["tick_steps"], serde_json::json!([25]), "{gait}");
+    // Policy steps are gait.yaml's decimation apart (1 kHz / 40 Hz); a reliable stream skips none.
+    assert_eq!(gait["tick_steps"], serde_json::json!([l04_tests::params().gait.decimation]), "{gait}");
     let action = &custom["/policy/action"];
     assert_eq!(action["sizes"], serde_json::json!([6]), "{action}");
     assert_eq!(action["answer_gait_ticks"], true, "{action}");
