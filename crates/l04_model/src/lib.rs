@@ -102,6 +102,13 @@ fn thigh_half_m(g: &GeometryParams) -> [f64; 3] {
     [0.5 * g.rod_spacing_m + shape::THIGH_X_MARGIN_M, shape::THIGH_HALF_Y_M, shape::THIGH_HALF_Z_M]
 }
 
+/// A body's centre of mass in its link frame: robot.yaml's, mirrored for `side`, shifted by
+/// `offset` (where a generator's link frame is not the one robot.yaml's centre is given in).
+fn centre_of_mass(body: &BodyParams, side: Side, offset: [f64; 3]) -> [f64; 3] {
+    let com = mirror(body.com_m, side);
+    [com[0] + offset[0], com[1] + offset[1], com[2] + offset[2]]
+}
+
 fn mirror(v: [f64; 3], side: Side) -> [f64; 3] {
     [v[0], side.sign() * v[1], v[2]]
 }
@@ -128,8 +135,7 @@ impl<'a> Generator<'a> {
     }
 
     fn inertial(&mut self, body: &BodyParams, side: Side, offset: [f64; 3]) {
-        let com = mirror(body.com_m, side);
-        let pos = [com[0] + offset[0], com[1] + offset[1], com[2] + offset[2]];
+        let pos = centre_of_mass(body, side, offset);
         self.xml.line(&format!(r#"<inertial pos="{}" mass="{}" diaginertia="{}"/>"#, v3(pos), body.mass_kg, v3(body.inertia_kgm2)));
     }
 

@@ -19,7 +19,7 @@ use l04_params::{BodyParams, Joint, JointKind, Robot};
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 
 use crate::xml::XmlText;
-use crate::{BASE_BODY, IMU_SITE, mirror, shape, side_suffix, thigh_half_m, v3, virtual_leg_joint};
+use crate::{BASE_BODY, IMU_SITE, centre_of_mass, mirror, shape, side_suffix, thigh_half_m, v3, virtual_leg_joint};
 
 /// The URDF link of a leg's foot point F.
 pub fn foot_link(side: Side) -> String {
@@ -233,10 +233,8 @@ impl<'a> TreeBuilder<'a> {
 
     /// A link with robot.yaml's body (mirrored for `side`, its centre shifted by `offset`).
     fn link(&mut self, name: &str, body: Option<(&BodyParams, Side, [f64; 3])>, shapes: Vec<Shape>) {
-        let inertial = body.map(|(body, side, offset)| {
-            let com = mirror(body.com_m, side);
-            Inertial { at_m: [com[0] + offset[0], com[1] + offset[1], com[2] + offset[2]], mass_kg: body.mass_kg, inertia_kgm2: body.inertia_kgm2 }
-        });
+        let inertial =
+            body.map(|(body, side, offset)| Inertial { at_m: centre_of_mass(body, side, offset), mass_kg: body.mass_kg, inertia_kgm2: body.inertia_kgm2 });
         self.tree.links.push(Link { name: name.to_owned(), inertial, shapes });
     }
 
